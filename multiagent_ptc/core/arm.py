@@ -1,0 +1,159 @@
+"""The arm: a Pinocchio model from a URDF, and the plant dynamics of eqs. (1)-(2).
+
+M(q), C(q, q')q' + G(q) and forward dynamics all come from Pinocchio. A :class:`Team`
+holds several arms in one Pinocchio model (each arm its own kinematic tree under the
+universe), so that one ``aba`` call advances every arm of a batch; Pinocchio's
+recursions never mix trees, so each arm's numbers are bit-identical to a single-arm
+model's (checked in ``test/test_arm.py``). One follower node uses a Team of one.
+"""
+
+from __future__ import annotations
+
+import os
+import numpy as np
+import pinocchio as pin
+
+from .errors import ScenarioError
+from .signals import Sinusoid
+
+PACKAGE_URDF_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "urdf")
+
+
+def resolve_urdf(path: str, base_dir: str | None = None) -> str:
+    """A URDF path as given in a scenario: absolute, relative to the scenario file, or a packaged name."""
+    candidates = [path] if os.path.isabs(path) else []
+    if not os.path.isabs(path):
+        if base_dir:
+            candidates.append(os.path.join(base_dir, path))
+        candidates.append(os.path.join(PACKAGE_URDF_DIR, path))
+        candidates.append(os.path.abspath(path))
+    for c in candidates:
+        if os.path.isfile(c):
+            return os.path.abspath(c)
+    raise ScenarioError("arm.urdf", "file not found (absolute, relative to the scenario, or a packaged URDF)", path)
+
+
+def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
+    """A fixed-base Pinocchio model from a URDF, gravity ``-gravity`` along z."""
+    try:
+        with open(urdf_path, encoding="utf-8") as f:
+            xml = f.read()
+        model = pin.buildModelFromXML(xml)
+    except Exception as exc:  # Pinocchio raises a bare RuntimeError / ValueError on bad XML
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ScenarioError("arm.urdf", f"not a valid URDF ({first})", urdf_path) from None
+    if model.nq != model.nv:
+        raise ScenarioError("arm.urdf", "only joints with nq == nv (revolute, prismatic) are supported", urdf_path)
+    if model.nv < 1:
+        raise ScenarioError("arm.urdf", "the URDF has no movable joint", urdf_path)
+    model.gravity = pin.Motion(np.array([0.0, 0.0, -float(gravity)]), np.zeros(3))
+    return model
+
+
+def joint_names(model: pin.Model) -> list[str]:
+    return [model.names[j] for j in range(1, model.njoints)]
+
+
+class Team:
+    """Several arms in one Pinocchio model; state vectors are flat, arm a at [a*n, (a+1)*n)."""
+
+    def __init__(self, arms: list[pin.Model]):
+        if not arms:
+            raise ValueError("a team needs at least one arm")
+        n = arms[0].nv
+        if any(a.nv != n for a in arms):
+            raise ScenarioError("arm", "every arm of a team must have the same number of joints")
+        model = pin.Model()
+        model.gravity = arms[0].gravity
+        for k, arm in enumerate(arms):
+            idmap = {0: 0}
+            for jid in range(1, arm.njoints):
+                new = model.addJoint(idmap[arm.parents[jid]], arm.joints[jid], arm.jointPlacements[jid], f"arm{k}/{arm.names[jid]}")
+                model.appendBodyToJoint(new, arm.inertias[jid], pin.SE3.Identity())
+                idmap[jid] = new
+        self.model = model
+        self.data = model.createData()
+        self.size = len(arms)
+        self.dof = n
+        base = np.arange(self.size)[:, None, None] * n
+        r = np.arange(n)
+        # flat indices of the diagonal blocks of an (N n) x (N n) matrix
+        self._blocks = ((base + r[None, :, None]) * (self.size * n) + base + r[None, None, :]).reshape(-1)
+        self._shape = (self.size, n, n)
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """q'' = M^-1 (u - C q' - G) for flat state (eq. 2); u already includes -f_dis."""
+        return pin.aba(self.model, self.data, q, v, u)
+
+    def mass_blocks(self, q: np.ndarray) -> np.ndarray:
+        """M_i(q_i) for every arm, shape (N, n, n)."""
+        return pin.crba(self.model, self.data, q).take(self._blocks).reshape(self._shape)
+
+    def mass_and_inverse_blocks(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M_i, M_i^-1) for every arm, each (N, n, n), both from Pinocchio."""
+        M = pin.crba(self.model, self.data, q).take(self._blocks).reshape(self._shape)
+        Minv = pin.computeMinverse(self.model, self.data, q).take(self._blocks).reshape(self._shape)
+        return M, Minv
+
+    def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C(q, q') q' + G(q), flat."""
+        return pin.nonLinearEffects(self.model, self.data, q, v).copy()
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """G(q), flat."""
+        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+
+class Integrator:
+    """One fixed step of the arms under a held input (zero-order hold over [t_k, t_k+1)).
+
+    The state is one flat array x = [q; q'] (q of every arm, then q' of every arm). ``method``
+    is ``rk4`` (classic Runge-Kutta; f_dis evaluated at the stage times t_k, t_k + dt/2,
+    t_k+1) or ``euler``. Only elementwise NumPy operations, so a batch of arms integrates
+    bit-identically to the same arms one by one.
+    """
+
+    CHUNK = 4096  # half-steps of f_dis tabulated at a time
+
+    def __init__(self, team: Team, disturbance: Sinusoid, dt: float, method: str = "rk4"):
+        if method not in ("rk4", "euler"):
+            raise ValueError(f"unknown integrator {method!r}")
+        self.team = team
+        self.disturbance = disturbance
+        self.dt = dt
+        self.method = method
+        self._m = team.size * team.dof
+        self._table_start = 0
+        self._table = np.zeros((0, self._m))
+
+    def disturbance_rows(self, j: int, count: int = 3) -> np.ndarray:
+        """f_dis at the half-step times (j + r) dt/2, r < count, for every arm: shape (count, N n).
+
+        Each value is computed once with scalar math (tabulated in chunks), so every process agrees.
+        """
+        i = j - self._table_start
+        if i < 0 or i + count > len(self._table):
+            self._table_start = j
+            h = 0.5 * self.dt
+            rows = [self.disturbance.value_list((j + r) * h) for r in range(self.CHUNK + count)]
+            self._table = np.tile(np.array(rows), (1, self.team.size))
+            i = 0
+        return self._table[i:i + count]
+
+    def step(self, x: np.ndarray, u: np.ndarray, k: int) -> np.ndarray:
+        """x at t_{k+1} from x at t_k = k dt with the input u (flat, N n) held; f_dis enters as u - f_dis."""
+        fd = self.team.forward_dynamics
+        m, dt = self._m, self.dt
+        if self.method == "euler":
+            U = u - self.disturbance_rows(2 * k, 1)
+            return x + dt * np.concatenate((x[m:], fd(x[:m], x[m:], U[0])))
+        U = u - self.disturbance_rows(2 * k, 3)  # inputs at t_k, t_k + dt/2, t_k+1
+        h2 = 0.5 * dt
+        k1 = np.concatenate((x[m:], fd(x[:m], x[m:], U[0])))
+        x2 = x + h2 * k1
+        k2 = np.concatenate((x2[m:], fd(x2[:m], x2[m:], U[1])))
+        x3 = x + h2 * k2
+        k3 = np.concatenate((x3[m:], fd(x3[:m], x3[m:], U[1])))
+        x4 = x + dt * k3
+        k4 = np.concatenate((x4[m:], fd(x4[:m], x4[m:], U[2])))
+        return x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)

@@ -1,0 +1,73 @@
+"""The predefined-time pieces: gamma (Lemma 7, eq. 14), varpi (eqs. 28-29, 47), sig^a.
+
+See PAPER_NOTES.md for the two misprints corrected here: eq. (28) uses
+``lambda10^(-j+(1+alpha)/2)`` (not ``(lambda10^2)^...``), and gamma follows Lemma 7
+(Algorithm 1 prints half of it; offered as ``gamma: algorithm1``).
+"""
+
+from __future__ import annotations
+
+import math
+
+
+
+def gamma_lemma7(alpha: float, beta: float) -> float:
+    """gamma of Lemma 7 (eq. 14) for the bound of eq. (63).
+
+    With V' <= -(gamma/T)(V^p + b V^q), p = (1+alpha)/2, q = (1+beta)/2, k = a = 1,
+    b = 3^((1-beta)/2):  gamma = Gamma(m1) Gamma(m2) / (q - p) * (1/b)^m1 with
+    m1 = (1-alpha)/(beta-alpha), m2 = (beta-1)/(beta-alpha). Then the settling-time
+    bound integral_0^inf dV / ((gamma/T)(V^p + b V^q)) equals T exactly.
+    """
+    m1 = (1.0 - alpha) / (beta - alpha)
+    m2 = (beta - 1.0) / (beta - alpha)
+    return math.gamma(m1) * math.gamma(m2) / ((beta - alpha) / 2.0) * 3.0 ** ((beta - 1.0) * m1 / 2.0)
+
+
+def gamma_algorithm1(alpha: float, beta: float) -> float:
+    """gamma as printed in Algorithm 1: (beta - alpha) instead of (beta - alpha)/2, half of Lemma 7's."""
+    return gamma_lemma7(alpha, beta) / 2.0
+
+
+def settling_time_bound_integrand(V, alpha: float, beta: float):
+    """1 / (V^p + 3^((1-beta)/2) V^q): integrating it over V in (0, inf) gives gamma (eq. 63-64)."""
+    p = (1.0 + alpha) / 2.0
+    q = (1.0 + beta) / 2.0
+    return 1.0 / (V**p + 3.0 ** ((1.0 - beta) / 2.0) * V**q)
+
+
+def varpi_coefficients(alpha: float) -> tuple[float, float]:
+    """a1, a2 solving [[1, 1], [1, 2]] [a1, a2] = [1, (1+alpha)/2] (eq. 29)."""
+    a2 = (1.0 + alpha) / 2.0 - 1.0
+    return 1.0 - a2, a2
+
+
+class VarpiTerm:
+    """The singularity-free power term of eqs. (28)/(47), used as the ratio varpi(s)/s.
+
+    varpi(s) = s^((1+alpha)/2) for s >= lam, and a1 s lam^((alpha-1)/2) + a2 s^2 lam^((alpha-3)/2)
+    below (s = z^T z, corrected eq. 28), which matches value and slope at s = lam.
+    The controller needs only ``z / s * varpi(s) = z * ratio(s)``, which is finite at s = 0.
+    The same form serves z_{i,2} (eq. 47 corrected to the eq. 28 form, see PAPER_NOTES.md).
+    """
+
+    def __init__(self, alpha: float, lam: float):
+        self.alpha = alpha
+        self.lam = lam
+        self.power = (alpha - 1.0) / 2.0
+        a1, a2 = varpi_coefficients(alpha)
+        self.c0 = a1 * lam ** ((alpha - 1.0) / 2.0)
+        self.c1 = a2 * lam ** ((alpha - 3.0) / 2.0)
+
+    def ratio(self, s: float) -> float:
+        """varpi(s) / s for s >= 0."""
+        return s**self.power if s >= self.lam else self.c0 + self.c1 * s
+
+    def __call__(self, s: float) -> float:
+        """varpi(s) itself (eq. 28)."""
+        return s * self.ratio(s)
+
+
+def sig(x: float, a: float) -> float:
+    """sig^a(x) = |x|^a sgn(x) (Section III, with sgn of eq. 15)."""
+    return math.copysign(abs(x) ** a, x) if x != 0.0 else 0.0

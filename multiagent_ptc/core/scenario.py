@@ -1,0 +1,320 @@
+"""Scenario files: load a YAML file, validate every value, build typed objects.
+
+Every bad value raises :class:`ScenarioError` whose message is one line naming the field
+and the rule. Nothing is built until the whole file has been checked.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import yaml
+
+from .controller import ControllerParams
+from .errors import ScenarioError
+from .graph import CommunicationGraph
+from .signals import Sinusoid
+
+SECTIONS = {
+    "name": None,
+    "description": None,
+    "graph": {"adjacency", "pinning"},
+    "arm": {"urdf", "gravity"},
+    "controller": {"T_rho", "sigma", "l1", "l2", "alpha", "beta", "gamma", "epsilon", "lambda10", "lambda20", "n_bar", "theta0"},
+    "rbf": {"nodes", "low", "high", "width"},
+    "trigger": {"type", "rule", "rho", "n1", "n2", "D", "fixed_threshold", "relative_delta", "relative_offset", "period_steps"},
+    "leader": {"amplitude", "frequency", "phase", "offset"},
+    "disturbance": {"amplitude", "frequency", "phase", "offset"},
+    "initial": {"q", "dq"},
+    "simulation": {"dt", "horizon", "integrator", "torque_limit", "max_state"},
+    "metrics": {"nu"},
+}
+REQUIRED = ("graph", "arm", "controller", "trigger", "leader", "simulation")
+TRIGGER_TYPES = ("switching", "fixed", "relative", "time", "periodic")
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _num(sec: dict, key: str, path: str, rule: str, check, default=None, integer: bool = False):
+    where = f"{path}.{key}"
+    if key not in sec:
+        if default is None:
+            raise ScenarioError(where, "is required")
+        return default
+    x = sec[key]
+    if not _is_number(x) or (integer and not float(x).is_integer()):
+        raise ScenarioError(where, "must be " + ("an integer" if integer else "a number"), x)
+    x = int(x) if integer else float(x)
+    if not math.isfinite(x) or not check(x):
+        raise ScenarioError(where, rule, x)
+    return x
+
+
+def _matrix(x, where: str, shape_rule: str) -> np.ndarray:
+    if not isinstance(x, list):
+        raise ScenarioError(where, shape_rule, x)
+    try:
+        arr = np.array(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(where, shape_rule + " of numbers", x) from None
+    if arr.dtype == object or not np.all(np.isfinite(arr)):
+        raise ScenarioError(where, "entries must be finite numbers", x)
+    if any(isinstance(v, bool) for v in np.array(x, dtype=object).ravel().tolist()):
+        raise ScenarioError(where, "entries must be numbers, not booleans", x)
+    return arr
+
+
+def _vector(sec: dict, key: str, path: str, n: int, default=None, check=None, rule=None) -> np.ndarray:
+    where = f"{path}.{key}"
+    if key not in sec:
+        if default is None:
+            raise ScenarioError(where, "is required")
+        return np.full(n, float(default))
+    arr = _matrix(sec[key], where, f"must be a list of {n} numbers (one per joint)")
+    if arr.shape != (n,):
+        raise ScenarioError(where, f"must be a list of {n} numbers (one per joint)", sec[key])
+    if check is not None and not np.all(check(arr)):
+        raise ScenarioError(where, rule, sec[key])
+    return arr
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; every field has been checked against its rule."""
+
+    name: str
+    description: str
+    source: str | None
+    graph: CommunicationGraph
+    urdf: str
+    gravity: float
+    dof: int
+    joint_names: tuple[str, ...]
+    controller: ControllerParams
+    theta0: float
+    rbf_nodes: int
+    rbf_low: float
+    rbf_high: float
+    rbf_width: float
+    trigger: dict
+    leader: Sinusoid
+    disturbance: Sinusoid
+    q0: np.ndarray
+    dq0: np.ndarray
+    dt: float
+    horizon: float
+    integrator: str
+    torque_limit: np.ndarray | None
+    max_state: float
+    nu: float
+    raw: dict = field(repr=False, compare=False, default_factory=dict)
+
+    @property
+    def agents(self) -> int:
+        return self.graph.size
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps K: samples at t_k = k dt, k = 0..K."""
+        return int(round(self.horizon / self.dt))
+
+    def with_trigger(self, **changes) -> "Scenario":
+        """The same scenario with some trigger settings changed (for comparisons)."""
+        raw = copy.deepcopy(self.raw)
+        raw.setdefault("trigger", {}).update(changes)
+        return from_dict(raw, source=self.source)
+
+    def with_overrides(self, section: str, **changes) -> "Scenario":
+        raw = copy.deepcopy(self.raw)
+        raw.setdefault(section, {}).update(changes)
+        return from_dict(raw, source=self.source)
+
+
+def load(path: str) -> Scenario:
+    """Read and validate a scenario file. Raises ScenarioError (one line, names the field)."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+    except OSError as exc:
+        raise ScenarioError("scenario", f"cannot read file ({exc.strerror})", path) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ScenarioError("scenario", f"not valid YAML{where}", source=path) from None
+    try:
+        return from_dict(data, source=path)
+    except ScenarioError as exc:
+        raise exc.with_source(path) from None
+
+
+def from_dict(data, source: str | None = None) -> Scenario:
+    """Validate a scenario given as a dict (the parsed YAML)."""
+    if not isinstance(data, dict):
+        raise ScenarioError("scenario", "must be a mapping of sections", type(data).__name__)
+    for key in data:
+        if key not in SECTIONS:
+            raise ScenarioError(str(key), "unknown section (allowed: " + ", ".join(SECTIONS) + ")")
+    for key in REQUIRED:
+        if key not in data:
+            raise ScenarioError(key, "section is required")
+    secs = {}
+    for key, allowed in SECTIONS.items():
+        if allowed is None:
+            continue
+        sec = data.get(key, {})
+        if sec is None:
+            sec = {}
+        if not isinstance(sec, dict):
+            raise ScenarioError(key, "must be a mapping", sec)
+        for k in sec:
+            if k not in allowed:
+                raise ScenarioError(f"{key}.{k}", "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
+        secs[key] = sec
+    name = data.get("name", os.path.splitext(os.path.basename(source))[0] if source else "scenario")
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\ \t\n"):
+        raise ScenarioError("name", "must be a non-empty string without spaces or slashes", name)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError("description", "must be a string", description)
+
+    # graph
+    g = secs["graph"]
+    for key in ("adjacency", "pinning"):
+        if key not in g:
+            raise ScenarioError(f"graph.{key}", "is required")
+    A = _matrix(g["adjacency"], "graph.adjacency", "must be a square N x N matrix")
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1:
+        raise ScenarioError("graph.adjacency", "must be a square N x N matrix", g["adjacency"])
+    b = _matrix(g["pinning"], "graph.pinning", "must be a list of N weights")
+    graph = CommunicationGraph(A, b)
+    N = graph.size
+
+    # arm
+    from .arm import joint_names, load_arm, resolve_urdf  # Pinocchio only once the rest is valid
+
+    arm_sec = secs["arm"]
+    if "urdf" not in arm_sec or not isinstance(arm_sec["urdf"], str):
+        raise ScenarioError("arm.urdf", "is required (a path to a URDF file)", arm_sec.get("urdf"))
+    gravity = _num(arm_sec, "gravity", "arm", "must be >= 0", lambda x: x >= 0, default=9.81)
+
+    # controller
+    c = secs["controller"]
+    pos = lambda x: x > 0  # noqa: E731
+    T_rho = _num(c, "T_rho", "controller", "must be > 0 (the predefined time, seconds)", pos)
+    sigma = _num(c, "sigma", "controller", "must be > 0", pos)
+    l1 = _num(c, "l1", "controller", "must be > 0", pos)
+    l2 = _num(c, "l2", "controller", "must be > 0", pos)
+    alpha = _num(c, "alpha", "controller", "must be in (0, 1)", lambda x: 0 < x < 1)
+    beta = _num(c, "beta", "controller", "must be > 1", lambda x: x > 1)
+    gamma_rule = c.get("gamma", "lemma7")
+    if gamma_rule not in ("lemma7", "algorithm1"):
+        raise ScenarioError("controller.gamma", "must be 'lemma7' or 'algorithm1'", gamma_rule)
+    epsilon = _num(c, "epsilon", "controller", "must be > 0", pos)
+    lambda10 = _num(c, "lambda10", "controller", "must be > 0", pos)
+    lambda20 = _num(c, "lambda20", "controller", "must be > 0", pos)
+    theta0 = _num(c, "theta0", "controller", "must be a finite number", lambda x: True, default=0.0)
+
+    # trigger
+    t = dict(secs["trigger"])
+    ttype = t.get("type", "switching")
+    if ttype not in TRIGGER_TYPES:
+        raise ScenarioError("trigger.type", "must be one of " + ", ".join(TRIGGER_TYPES), ttype)
+    rule = t.get("rule", "per_joint")
+    if rule not in ("per_joint", "norm"):
+        raise ScenarioError("trigger.rule", "must be 'per_joint' or 'norm'", rule)
+    rho = _num(t, "rho", "trigger", "must be in (0, 1)", lambda x: 0 < x < 1)
+    n1 = _num(t, "n1", "trigger", "must be > 0", pos)
+    n2 = _num(t, "n2", "trigger", "must be > 0", pos)
+    D = _num(t, "D", "trigger", "must be > 0", pos)
+    trig = {"type": ttype, "rule": rule, "rho": rho, "n1": n1, "n2": n2, "D": D,
+            "fixed_threshold": _num(t, "fixed_threshold", "trigger", "must be > 0", pos, default=n2),
+            "relative_delta": _num(t, "relative_delta", "trigger", "must be in (0, 1)", lambda x: 0 < x < 1, default=rho),
+            "relative_offset": _num(t, "relative_offset", "trigger", "must be > 0", pos, default=n1),
+            "period_steps": _num(t, "period_steps", "trigger", "must be an integer >= 1", lambda x: x >= 1, default=1, integer=True)}
+
+    n_bar_min = max(n1, n2) / (1.0 - rho)
+    nb = c.get("n_bar", "auto")
+    if nb == "auto":
+        n_bar = n_bar_min
+    else:
+        n_bar = _num(c, "n_bar", "controller", f"must be 'auto' or a number >= max(n1, n2)/(1 - rho) = {n_bar_min:.6g}",
+                     lambda x: x >= n_bar_min * (1 - 1e-12))
+
+    # rbf
+    r = secs["rbf"]
+    rbf_nodes = _num(r, "nodes", "rbf", "must be an integer >= 2 (eq. 9: q > 1)", lambda x: x >= 2, default=11, integer=True)
+    rbf_low = _num(r, "low", "rbf", "must be a finite number", lambda x: True, default=-2.0)
+    rbf_high = _num(r, "high", "rbf", "must be greater than rbf.low", lambda x: x > rbf_low, default=2.0)
+    rbf_width = _num(r, "width", "rbf", "must be > 0", pos, default=2.0)
+
+    # simulation
+    s = secs["simulation"]
+    dt = _num(s, "dt", "simulation", "must be > 0 (seconds)", pos)
+    horizon = _num(s, "horizon", "simulation", "must be > 0 and at least one step dt", lambda x: x >= dt)
+    integrator = s.get("integrator", "rk4")
+    if integrator not in ("rk4", "euler"):
+        raise ScenarioError("simulation.integrator", "must be 'rk4' or 'euler'", integrator)
+    max_state = _num(s, "max_state", "simulation", "must be > 0", pos, default=1e3)
+
+    m = secs["metrics"]
+    nu = _num(m, "nu", "metrics", "must be > 0 (radians)", pos, default=0.05)
+
+    # the arm file last among the checks that need no dimension, then everything with n
+    urdf = resolve_urdf(arm_sec["urdf"], os.path.dirname(os.path.abspath(source)) if source else None)
+    arm = load_arm(urdf, gravity)
+    n = arm.nv
+
+    def sinusoid(sec: dict, path: str, required: bool) -> Sinusoid:
+        if not sec and not required:
+            return Sinusoid.zero(n)
+        return Sinusoid(
+            tuple(_vector(sec, "amplitude", path, n).tolist()),
+            tuple(_vector(sec, "frequency", path, n, default=0.0).tolist()),
+            tuple(_vector(sec, "phase", path, n, default=0.0).tolist()),
+            tuple(_vector(sec, "offset", path, n, default=0.0).tolist()),
+        )
+
+    leader = sinusoid(secs["leader"], "leader", True)
+    disturbance = sinusoid(secs["disturbance"], "disturbance", False)
+
+    def initial(key: str) -> np.ndarray:
+        sec = secs["initial"]
+        if key not in sec:
+            return np.zeros((N, n))
+        arr = _matrix(sec[key], f"initial.{key}", f"must be a list of {n} numbers or an N x {n} matrix")
+        if arr.shape == (n,):
+            return np.tile(arr, (N, 1))
+        if arr.shape != (N, n):
+            raise ScenarioError(f"initial.{key}", f"must be a list of {n} numbers or a {N} x {n} matrix", sec[key])
+        return arr
+
+    q0, dq0 = initial("q"), initial("dq")
+    limit = s.get("torque_limit")
+    if limit is None:
+        torque_limit = None
+    elif _is_number(limit):
+        if not (math.isfinite(limit) and limit > 0):
+            raise ScenarioError("simulation.torque_limit", "must be > 0, a list of n values > 0, or null", limit)
+        torque_limit = np.full(n, float(limit))
+    else:
+        torque_limit = _vector(s, "torque_limit", "simulation", n, check=lambda a: a > 0,
+                               rule="must be > 0, a list of n values > 0, or null")
+
+    params = ControllerParams(T_rho, sigma, l1, l2, alpha, beta, lambda10, lambda20, epsilon, rho, n_bar, gamma_rule)
+    from .arm import joint_names as _names  # noqa: F811
+
+    return Scenario(
+        name=name, description=description, source=source, graph=graph, urdf=urdf, gravity=gravity, dof=n,
+        joint_names=tuple(_names(arm)), controller=params, theta0=theta0, rbf_nodes=rbf_nodes, rbf_low=rbf_low,
+        rbf_high=rbf_high, rbf_width=rbf_width, trigger=trig, leader=leader, disturbance=disturbance, q0=q0, dq0=dq0,
+        dt=dt, horizon=horizon, integrator=integrator, torque_limit=torque_limit, max_state=max_state, nu=nu,
+        raw=copy.deepcopy(data),
+    )
