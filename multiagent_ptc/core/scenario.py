@@ -48,12 +48,41 @@ def _num(sec: dict, key: str, path: str, rule: str, check, default=None, integer
             raise ScenarioError(where, "is required")
         return default
     x = sec[key]
-    if not _is_number(x) or (integer and not float(x).is_integer()):
+    if not _is_number(x):
         raise ScenarioError(where, "must be " + ("an integer" if integer else "a number"), x)
-    x = int(x) if integer else float(x)
-    if not math.isfinite(x) or not check(x):
+    try:
+        f = float(x)
+    except OverflowError:  # an integer too large for a float
+        raise ScenarioError(where, rule, x) from None
+    if integer and math.isfinite(f) and not f.is_integer():
+        raise ScenarioError(where, "must be an integer", x)
+    if not math.isfinite(f):
+        raise ScenarioError(where, rule, f)
+    x = int(f) if integer else f
+    if not check(x):
         raise ScenarioError(where, rule, x)
     return x
+
+
+def _key(k) -> str:
+    """A key as it may appear in a one-line message (repr if it holds a newline or other control)."""
+    text = str(k)
+    return text if text.isprintable() else repr(text)
+
+
+def _check_xml(path: str) -> None:
+    """Reject a URDF that is not well-formed XML before urdfdom parses it (urdfdom writes its own
+    multi-line errors straight to stderr)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise ScenarioError("arm.urdf", f"not a valid URDF (XML: {exc})", path) from None
+    except (OSError, UnicodeError) as exc:
+        raise ScenarioError("arm.urdf", f"cannot read file ({type(exc).__name__})", path) from None
+    if root.tag != "robot":
+        raise ScenarioError("arm.urdf", f"not a valid URDF (root element <{_key(root.tag)}>, expected <robot>)", path)
 
 
 def _matrix(x, where: str, shape_rule: str) -> np.ndarray:
@@ -61,7 +90,7 @@ def _matrix(x, where: str, shape_rule: str) -> np.ndarray:
         raise ScenarioError(where, shape_rule, x)
     try:
         arr = np.array(x, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ScenarioError(where, shape_rule + " of numbers", x) from None
     if arr.dtype == object or not np.all(np.isfinite(arr)):
         raise ScenarioError(where, "entries must be finite numbers", x)
@@ -143,6 +172,8 @@ def load(path: str) -> Scenario:
             text = f.read()
     except OSError as exc:
         raise ScenarioError("scenario", f"cannot read file ({exc.strerror})", path) from None
+    except UnicodeDecodeError:
+        raise ScenarioError("scenario", "not a UTF-8 text file", path) from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -161,7 +192,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
         raise ScenarioError("scenario", "must be a mapping of sections", type(data).__name__)
     for key in data:
         if key not in SECTIONS:
-            raise ScenarioError(str(key), "unknown section (allowed: " + ", ".join(SECTIONS) + ")")
+            raise ScenarioError(_key(key), "unknown section (allowed: " + ", ".join(SECTIONS) + ")")
     for key in REQUIRED:
         if key not in data:
             raise ScenarioError(key, "section is required")
@@ -176,7 +207,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
             raise ScenarioError(key, "must be a mapping", sec)
         for k in sec:
             if k not in allowed:
-                raise ScenarioError(f"{key}.{k}", "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
+                raise ScenarioError(f"{key}.{_key(k)}", "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
         secs[key] = sec
     name = data.get("name", os.path.splitext(os.path.basename(source))[0] if source else "scenario")
     if not isinstance(name, str) or not name or any(c in name for c in "/\\ \t\n"):
@@ -269,6 +300,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
 
     # the arm file last among the checks that need no dimension, then everything with n
     urdf = resolve_urdf(arm_sec["urdf"], os.path.dirname(os.path.abspath(source)) if source else None)
+    _check_xml(urdf)
     arm = load_arm(urdf, gravity)
     n = arm.nv
 
@@ -301,9 +333,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
     if limit is None:
         torque_limit = None
     elif _is_number(limit):
-        if not (math.isfinite(limit) and limit > 0):
-            raise ScenarioError("simulation.torque_limit", "must be > 0, a list of n values > 0, or null", limit)
-        torque_limit = np.full(n, float(limit))
+        torque_limit = np.full(n, _num(s, "torque_limit", "simulation", "must be > 0, a list of n values > 0, or null", pos))
     else:
         torque_limit = _vector(s, "torque_limit", "simulation", n, check=lambda a: a > 0,
                                rule="must be > 0, a list of n values > 0, or null")

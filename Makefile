@@ -1,0 +1,39 @@
+# Two commands do all the set-up on a fresh machine:
+#   make demo   the paper's scenario, with metrics and figures (creates .venv on first use)
+#   make test   the test suite (what CI runs)
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+OUT ?= out/paper
+# DDS isolation: localhost-only discovery and a domain of our own for everything started here
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= 73
+# the ROS wheels' .pth sets LD_LIBRARY_PATH; never hand it on to another interpreter
+unexport LD_LIBRARY_PATH
+
+SOURCES := $(shell find multiagent_ptc config -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.urdf' \)) setup.py setup.cfg package.xml
+
+.PHONY: demo test bench venv clean
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: requirements.txt requirements-test.txt $(SOURCES)
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements-test.txt
+	$(PY) -m pip install -q --no-deps --force-reinstall .
+	@touch $@
+
+demo: venv
+	$(VENV)/bin/multiagent-ptc simulate config/paper.yaml --out $(OUT)
+	$(VENV)/bin/multiagent-ptc compare config/paper.yaml --out $(OUT)/compare
+
+test: venv
+	$(PY) -m pytest -q test
+
+bench: venv
+	$(PY) benchmarks/core_speed.py
+
+clean:
+	rm -rf $(VENV) out build *.egg-info

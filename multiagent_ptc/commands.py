@@ -1,0 +1,129 @@
+"""The run commands of ``multiagent-ptc``: simulate, compare (registered by :mod:`multiagent_ptc.cli`)."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+from .core.metrics import AGENT_COLUMNS, format_table, result_metrics, team_summary
+
+COMPARE_COLUMNS = [
+    ("trigger", "trigger", "s"), ("events", "events", "d"), ("saved", "transmissions_saved", "%"),
+    ("ss max err", "steady_max_error", ".4f"), ("ss rms err", "steady_rms_error", ".4f"),
+    ("max|tau|", "max_tau", ".1f"), ("TV(tau)", "tau_total_variation", ".0f"),
+    ("min gap [s]", "min_inter_event", ".4f"), ("burst", "longest_burst", "d"), ("settle [s]", "settling_time", "t"),
+]
+
+
+def _write_json(path: str, data) -> None:
+    tmp = path + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(data, f, indent=2)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def _run(scen, label: str):
+    from .cli import _progress
+    from .core.simulator import simulate
+
+    return simulate(scen, progress=_progress(label), progress_every=max(1, scen.steps // 50))
+
+
+def scenario_summary(scen) -> dict:
+    return {"name": scen.name, "source": scen.source, "agents": scen.agents, "dof": scen.dof, "dt": scen.dt,
+            "horizon": scen.horizon, "steps": scen.steps, "trigger": scen.trigger, "T_rho": scen.controller.T_rho,
+            "gamma": scen.controller.gamma, "nu": scen.nu, "integrator": scen.integrator,
+            "torque_limit": None if scen.torque_limit is None else scen.torque_limit.tolist()}
+
+
+def cmd_simulate(args) -> int:
+    from .cli import _load
+
+    scen = _load(args.scenario, args.set)
+    result = _run(scen, f"simulate {scen.name}")
+    rows = result_metrics(result)
+    team = team_summary(rows)
+    rtf = scen.horizon / result.wall_time if result.wall_time > 0 else float("inf")
+    print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.dt:g} s, trigger {result.trigger_name}; "
+          f"{result.wall_time:.2f} s wall, {rtf:.1f}x real time, "
+          f"{1e6 * result.wall_time / (scen.steps * scen.agents):.1f} us per agent-step")
+    print(format_table([r.as_dict() for r in rows], AGENT_COLUMNS))
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        data = {"scenario": scenario_summary(scen), "wall_time_s": result.wall_time, "real_time_factor": rtf,
+                "agents": [r.as_dict() for r in rows], "team": team}
+        _write_json(os.path.join(args.out, "metrics.json"), data)
+        if not args.no_figures:
+            from . import plots
+
+            figs = plots.run_figures(args.out, result.times, result.q, result.yd, result.applied, result.events,
+                                     result.theta, scen.controller.T_rho, scen.nu, list(scen.joint_names),
+                                     title=scen.name)
+            print(f"wrote {os.path.join(args.out, 'metrics.json')} and {len(figs)} figures to {args.out}")
+    return 0
+
+
+DEFAULT_TRIGGERS = ["switching", "fixed", "relative", "time", "periodic:5", "periodic:10", "periodic:20"]
+
+
+def trigger_variants(scen, names: list[str]):
+    """(label, scenario) for each trigger name; ``periodic:P`` sets the period in steps."""
+    from .core.errors import ScenarioError
+
+    out = []
+    for name in names:
+        if name.startswith("periodic"):
+            _, _, p = name.partition(":")
+            try:
+                period = int(p) if p else scen.trigger["period_steps"]
+            except ValueError:
+                raise ScenarioError("--triggers", "periodic takes a whole number of steps, e.g. periodic:10", name) from None
+            out.append((f"periodic {1.0 / (period * scen.dt):g} Hz", scen.with_trigger(type="periodic", period_steps=period)))
+        else:
+            if name not in ("switching", "fixed", "relative", "time"):
+                raise ScenarioError("--triggers", "names are switching, fixed, relative, time, periodic:P", name)
+            out.append((name, scen.with_trigger(type=name)))
+    return out
+
+
+def cmd_compare(args) -> int:
+    from . import plots
+    from .cli import _load
+
+    scen = _load(args.scenario, args.set)
+    names = args.triggers.split(",") if args.triggers else DEFAULT_TRIGGERS
+    table = []
+    for label, variant in trigger_variants(scen, names):
+        result = _run(variant, f"compare {label}")
+        rows = result_metrics(result)
+        summary = team_summary(rows)
+        summary["trigger"] = label
+        summary["wall_time_s"] = result.wall_time
+        summary["agents"] = [r.as_dict() for r in rows]
+        table.append(summary)
+    print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.dt:g} s per run "
+          f"(time-triggered sends {scen.steps * scen.agents} messages)")
+    print(format_table(table, COMPARE_COLUMNS))
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        _write_json(os.path.join(args.out, "compare.json"), {"scenario": scenario_summary(scen), "triggers": table})
+        path = plots.compare_figure(args.out, table)
+        print(f"wrote {os.path.join(args.out, 'compare.json')} and {path}")
+    return 0
+
+
+def register(sub, scenario_args) -> None:
+    sp = sub.add_parser("simulate", help="run a scenario in process; print metrics, write metrics.json and figures")
+    scenario_args(sp)
+    sp.add_argument("--out", help="output folder for metrics.json and the figures")
+    sp.add_argument("--no-figures", action="store_true", help="write metrics.json only")
+    sp.set_defaults(func=cmd_simulate)
+
+    sp = sub.add_parser("compare", help="run the triggers side by side on one scenario and print one table")
+    scenario_args(sp)
+    sp.add_argument("--out", help="output folder for compare.json and compare_triggers.png")
+    sp.add_argument("--triggers", help="comma-separated: switching,fixed,relative,time,periodic:P (default: all, "
+                                       "periodic at 5, 10 and 20 steps)")
+    sp.set_defaults(func=cmd_compare)

@@ -1,0 +1,148 @@
+"""Metrics of a run, from its samples alone (so a simulation and a recorded bag are scored alike)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+@dataclass
+class AgentMetrics:
+    """One follower's scores. Times in seconds, errors in rad, torques in N m."""
+
+    agent: int  # 1-based, as in the paper
+    settling_time: float | None  # first t after which ||y_i - y_d|| <= nu for good (None: never)
+    steady_max_error: float  # max ||y_i - y_d|| for t >= T_rho
+    steady_rms_error: float  # RMS of ||y_i - y_d|| for t >= T_rho
+    max_tau: float  # max |tau_ij| applied
+    tau_total_variation: float  # sum_k ||tau(t_k+1) - tau(t_k)||_1 (smoothness of the input)
+    theta_min: float
+    theta_max: float
+    events: int  # transmissions of tau_i (the first sample included)
+    steps: int  # control steps K
+    transmissions_saved: float  # 1 - events / K: share saved against time-triggered at the same dt
+    min_inter_event: float | None  # shortest time between two transmissions
+    mean_inter_event: float | None
+    longest_burst: int  # most consecutive steps that all transmitted
+    saturated_steps: int  # steps with a joint's input clipped by the torque limit
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def tracking_error(q: np.ndarray, yd: np.ndarray) -> np.ndarray:
+    """||y_i(t_k) - y_d(t_k)|| for samples q (K+1, N, n), yd (K+1, n): shape (K+1, N)."""
+    return np.linalg.norm(q - yd[:, None, :], axis=-1)
+
+
+def _longest_run(flags: np.ndarray) -> int:
+    best = run = 0
+    for f in flags.tolist():
+        run = run + 1 if f else 0
+        best = max(best, run)
+    return best
+
+
+def agent_metrics(times, q, yd, tau, events, theta, T_rho: float, nu: float, saturated=None) -> list[AgentMetrics]:
+    """Scores of every follower.
+
+    ``times`` (K+1,), ``q`` (K+1, N, n), ``yd`` (K+1, n), ``tau`` (K, N, n) applied over
+    [t_k, t_k+1), ``events`` (K, N) bool, ``theta`` (K+1, N), ``saturated`` (K, N) bool or None.
+    """
+    times = np.asarray(times)
+    err = tracking_error(np.asarray(q), np.asarray(yd))
+    K = len(times) - 1
+    dt = (times[-1] - times[0]) / K if K else 0.0
+    steady = times >= T_rho - 1e-12
+    out = []
+    for i in range(err.shape[1]):
+        e = err[:, i]
+        outside = np.flatnonzero(e > nu)
+        if outside.size == 0:
+            settle = float(times[0])
+        elif outside[-1] == len(e) - 1:
+            settle = None
+        else:
+            settle = float(times[outside[-1] + 1])
+        es = e[steady] if steady.any() else e
+        ev = np.flatnonzero(np.asarray(events)[:, i])
+        gaps = np.diff(ev) * dt
+        ti = np.asarray(tau)[:, i, :]
+        out.append(AgentMetrics(
+            agent=i + 1,
+            settling_time=settle,
+            steady_max_error=float(es.max()),
+            steady_rms_error=float(math.sqrt(float((es * es).mean()))),
+            max_tau=float(np.abs(ti).max()) if ti.size else 0.0,
+            tau_total_variation=float(np.abs(np.diff(ti, axis=0)).sum()) if len(ti) > 1 else 0.0,
+            theta_min=float(np.min(theta[:, i])),
+            theta_max=float(np.max(theta[:, i])),
+            events=int(ev.size),
+            steps=K,
+            transmissions_saved=float(1.0 - ev.size / K) if K else 0.0,
+            min_inter_event=float(gaps.min()) if gaps.size else None,
+            mean_inter_event=float(gaps.mean()) if gaps.size else None,
+            longest_burst=_longest_run(np.asarray(events)[:, i]),
+            saturated_steps=int(np.asarray(saturated)[:, i].sum()) if saturated is not None else 0,
+        ))
+    return out
+
+
+def result_metrics(result) -> list[AgentMetrics]:
+    """:func:`agent_metrics` of a :class:`~multiagent_ptc.core.simulator.Result`."""
+    sc = result.scenario
+    return agent_metrics(result.times, result.q, result.yd, result.applied, result.events, result.theta,
+                         sc.controller.T_rho, sc.nu, result.saturated)
+
+
+def team_summary(rows: list[AgentMetrics]) -> dict:
+    """The team's worst case (errors, torque, settling) and totals (events)."""
+    settle = [r.settling_time for r in rows]
+    gaps = [r.min_inter_event for r in rows if r.min_inter_event is not None]
+    steps = rows[0].steps if rows else 0
+    events = sum(r.events for r in rows)
+    return {
+        "settling_time": None if any(s is None for s in settle) else max(settle),
+        "steady_max_error": max(r.steady_max_error for r in rows),
+        "steady_rms_error": max(r.steady_rms_error for r in rows),
+        "max_tau": max(r.max_tau for r in rows),
+        "tau_total_variation": sum(r.tau_total_variation for r in rows),
+        "events": events,
+        "steps": steps,
+        "transmissions_saved": 1.0 - events / (steps * len(rows)) if steps else 0.0,
+        "min_inter_event": min(gaps) if gaps else None,
+        "longest_burst": max(r.longest_burst for r in rows),
+        "saturated_steps": sum(r.saturated_steps for r in rows),
+    }
+
+
+def _fmt(x, spec: str) -> str:
+    if x is None:
+        return "never" if spec == "t" else "-"
+    if spec == "t":
+        return f"{x:.3f}"
+    if spec == "%":
+        return f"{100 * x:.1f}%"
+    if spec == "d":
+        return str(int(x))
+    return format(x, spec)
+
+
+AGENT_COLUMNS = [
+    ("agent", "agent", "d"), ("settle [s]", "settling_time", "t"), ("ss max err", "steady_max_error", ".4f"),
+    ("ss rms err", "steady_rms_error", ".4f"), ("max|tau|", "max_tau", ".1f"), ("theta min", "theta_min", ".2e"),
+    ("theta max", "theta_max", ".3g"), ("events", "events", "d"), ("saved", "transmissions_saved", "%"),
+    ("min gap [s]", "min_inter_event", ".4f"), ("mean gap [s]", "mean_inter_event", ".4f"),
+    ("burst", "longest_burst", "d"), ("sat", "saturated_steps", "d"),
+]
+
+
+def format_table(rows: list[dict], columns) -> str:
+    """A plain text table; ``columns`` are (header, key, format) triples."""
+    cells = [[h for h, _, _ in columns]] + [[_fmt(r.get(k), f) for _, k, f in columns] for r in rows]
+    widths = [max(len(c[j]) for c in cells) for j in range(len(columns))]
+    lines = ["  ".join(c[j].rjust(widths[j]) for j in range(len(columns))) for c in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)

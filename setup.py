@@ -1,0 +1,36 @@
+"""ament_python package: `colcon build` on a ROS 2 install, or `pip install .` into a venv."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "multiagent_ptc"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={package_name: ["urdf/*.urdf"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        ("share/" + package_name + "/urdf", sorted(glob(package_name + "/urdf/*.urdf"))),
+    ],
+    # Runtime dependencies are declared in package.xml (rosdep) and requirements.txt (pip);
+    # listing them here would break console scripts on a ROS install, where they are not pip
+    # distributions.
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="multiagent_ptc maintainers",
+    maintainer_email="maintainers@multiagent-ptc.invalid",
+    description="Adaptive predefined-time event-triggered consensus of robot arms (ROS 2)",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    python_requires=">=3.10",
+    entry_points={
+        "console_scripts": [
+            "multiagent-ptc = multiagent_ptc.cli:main",
+        ],
+    },
+)

@@ -1,0 +1,90 @@
+"""Each trigger fires exactly on its rule, on hand-made sequences of omega."""
+
+import numpy as np
+import pytest
+
+from multiagent_ptc.core.triggers import FixedThreshold, Periodic, RelativeThreshold, SwitchingThreshold
+
+
+def run(trigger, omegas, agents=1):
+    """Feed omega_k (lists of per-agent vectors); return the event flags per step and the held inputs."""
+    trigger.reset(agents, len(omegas[0][0]))
+    flags, held = [], []
+    for k, om in enumerate(omegas):
+        flags.append(trigger.update(k, np.array(om, dtype=float)))
+        held.append(trigger.held.copy())
+    return flags, held
+
+
+# binary-exact parameters and values, so that "exactly at the threshold" is exact
+RHO, N1, N2, D = 0.25, 0.5, 0.75, 10.0
+
+
+def test_switching_relative_branch_below_D():
+    # held 2.0 (< D): threshold rho |tau| + n1 = 1.0
+    trig = SwitchingThreshold(RHO, N1, N2, D)
+    flags, held = run(trig, [[[2.0]], [[2.96875]], [[3.0]], [[3.5]], [[4.25]]])
+    # 3.0: |e| = 1.0 fires (>=); then held 3.0: threshold 1.25; 3.5 no; 4.25 fires
+    assert [f[0] for f in flags] == [True, False, True, False, True]
+    assert held[2][0, 0] == 3.0 and held[3][0, 0] == 3.0 and held[4][0, 0] == 4.25
+    flags, _ = run(trig, [[[-2.0]], [[-1.0]]])  # negative inputs: |tau| = 2, |e| = 1
+    assert [f[0] for f in flags] == [True, True]
+
+
+def test_switching_fixed_branch_at_and_above_D():
+    # held 20 (>= D): threshold n2 = 0.75, much tighter than rho |tau| + n1 = 5.5
+    trig = SwitchingThreshold(RHO, N1, N2, D)
+    flags, _ = run(trig, [[[20.0]], [[20.5]], [[20.75]], [[21.25]], [[21.5]]])
+    assert [f[0] for f in flags] == [True, False, True, False, True]
+    # exactly at |tau| = D the fixed branch applies; just below D the relative one
+    flags, _ = run(trig, [[[10.0]], [[10.5]], [[10.75]]])
+    assert [f[0] for f in flags] == [True, False, True]
+    flags, _ = run(trig, [[[9.5]], [[12.0]], [[12.5]]])
+    assert [f[0] for f in flags] == [True, False, True]  # held 9.5 < D: |e| = 2.5 < 2.875, then 3.0 fires
+
+
+def test_switching_per_joint_and_norm_rules():
+    omegas = [[[1.0, 1.0]], [[1.5, 1.5]], [[1.5, 2.0]]]
+    per_joint = SwitchingThreshold(0.2, 0.5, 0.7, 10.0, rule="per_joint")
+    # joint thresholds 0.7: |e| = 0.5, 0.5 -> no; then 0.5, 1.0 -> joint 2 fires, whole vector sent
+    flags, held = run(per_joint, omegas)
+    assert [f[0] for f in flags] == [True, False, True]
+    np.testing.assert_array_equal(held[2], [[1.5, 2.0]])
+    norm = SwitchingThreshold(0.2, 0.5, 0.7, 10.0, rule="norm")
+    # ||tau|| = sqrt 2: threshold 0.2 sqrt2 + 0.5 = 0.783; ||e|| = 0.707 -> no; then ||(0.5, 1)|| = 1.118 -> yes
+    flags, _ = run(norm, omegas)
+    assert [f[0] for f in flags] == [True, False, True]
+
+
+def test_one_decision_per_agent_per_step_and_agents_independent():
+    trig = SwitchingThreshold(0.2, 0.5, 0.7, 10.0)
+    flags, held = run(trig, [[[0.0], [0.0]], [[5.0], [0.1]], [[5.0], [0.2]]], agents=2)
+    assert flags == [[True, True], [True, False], [False, False]]
+    assert all(len(f) == 2 for f in flags)  # exactly one decision per agent per step
+    assert trig.last_event == [1, 0]
+
+
+def test_fixed_and_relative():
+    fixed = FixedThreshold(0.7)
+    flags, _ = run(fixed, [[[100.0]], [[100.6]], [[100.7]]])
+    assert [f[0] for f in flags] == [True, False, True]
+    rel = RelativeThreshold(delta=0.1, offset=0.5)
+    # held 100: threshold 10.5
+    flags, _ = run(rel, [[[100.0]], [[110.4]], [[110.5]]])
+    assert [f[0] for f in flags] == [True, False, True]
+
+
+def test_time_triggered_and_periodic():
+    om = [[[float(k)]] for k in range(10)]
+    flags, _ = run(Periodic(1), om)
+    assert all(f[0] for f in flags)
+    flags, held = run(Periodic(3), om)
+    assert [k for k, f in enumerate(flags) if f[0]] == [0, 3, 6, 9]
+    assert held[5][0, 0] == 3.0
+
+
+@pytest.mark.parametrize("trig", [SwitchingThreshold(0.2, 0.5, 0.7, 10.0), FixedThreshold(0.7),
+                                  RelativeThreshold(0.2, 0.5), Periodic(4)])
+def test_first_sample_always_transmits(trig):
+    flags, held = run(trig, [[[0.0, 0.0]], [[0.0, 0.0]]])
+    assert flags[0] == [True] and flags[1] == [False]
