@@ -26,7 +26,6 @@ setup(
     maintainer_email="maintainers@multiagent-ptc.invalid",
     description="Adaptive predefined-time event-triggered consensus of robot arms (ROS 2)",
     license="Apache-2.0",
-    tests_require=["pytest"],
     python_requires=">=3.10",
     entry_points={
         "console_scripts": [

@@ -6,6 +6,7 @@ import json
 import os
 import sys
 
+from .core.errors import SimulationDiverged
 from .core.metrics import AGENT_COLUMNS, format_table, result_metrics, team_summary
 
 COMPARE_COLUMNS = [
@@ -13,6 +14,7 @@ COMPARE_COLUMNS = [
     ("ss max err", "steady_max_error", ".4f"), ("ss rms err", "steady_rms_error", ".4f"),
     ("max|tau|", "max_tau", ".1f"), ("TV(tau)", "tau_total_variation", ".0f"),
     ("min gap [s]", "min_inter_event", ".4f"), ("burst", "longest_burst", "d"), ("settle [s]", "settling_time", "t"),
+    ("note", "note", "s"),
 ]
 
 
@@ -96,10 +98,16 @@ def cmd_compare(args) -> int:
     names = args.triggers.split(",") if args.triggers else DEFAULT_TRIGGERS
     table = []
     for label, variant in trigger_variants(scen, names):
-        result = _run(variant, f"compare {label}")
+        try:
+            result = _run(variant, f"compare {label}")
+        except SimulationDiverged as exc:  # one diverging baseline does not end the comparison
+            print(f"{label}: {exc}", file=sys.stderr)
+            table.append({"trigger": label, "note": f"diverged at t = {exc.time:.3f} s (step {exc.step})"})
+            continue
         rows = result_metrics(result)
         summary = team_summary(rows)
         summary["trigger"] = label
+        summary["note"] = ""
         summary["wall_time_s"] = result.wall_time
         summary["agents"] = [r.as_dict() for r in rows]
         table.append(summary)
@@ -109,7 +117,7 @@ def cmd_compare(args) -> int:
     if args.out:
         os.makedirs(args.out, exist_ok=True)
         _write_json(os.path.join(args.out, "compare.json"), {"scenario": scenario_summary(scen), "triggers": table})
-        path = plots.compare_figure(args.out, table)
+        path = plots.compare_figure(args.out, [row for row in table if "events" in row])
         print(f"wrote {os.path.join(args.out, 'compare.json')} and {path}")
     return 0
 

@@ -159,5 +159,8 @@ class AgentBatch:
         bad = ~np.isfinite(x).all(axis=1)
         if bad.any():
             return int(np.flatnonzero(bad)[0]), "non-finite state"
-        i = int(np.flatnonzero((np.abs(x) > lim).any(axis=1))[0])
+        big = np.flatnonzero((np.abs(x) > lim).any(axis=1))
+        if big.size == 0:
+            return None  # large norm, but every component within the limit
+        i = int(big[0])
         return i, f"state magnitude {np.abs(x[i]).max():.3g} exceeds simulation.max_state = {lim:g}"

@@ -121,6 +121,8 @@ def team_summary(rows: list[AgentMetrics]) -> dict:
 def _fmt(x, spec: str) -> str:
     if x is None:
         return "never" if spec == "t" else "-"
+    if spec == "s":
+        return str(x)
     if spec == "t":
         return f"{x:.3f}"
     if spec == "%":
@@ -141,8 +143,10 @@ AGENT_COLUMNS = [
 
 def format_table(rows: list[dict], columns) -> str:
     """A plain text table; ``columns`` are (header, key, format) triples."""
-    cells = [[h for h, _, _ in columns]] + [[_fmt(r.get(k), f) for _, k, f in columns] for r in rows]
+    cells = [[h for h, _, _ in columns]] + [[_fmt(r.get(k), f) if k in r else "" for _, k, f in columns] for r in rows]
     widths = [max(len(c[j]) for c in cells) for j in range(len(columns))]
-    lines = ["  ".join(c[j].rjust(widths[j]) for j in range(len(columns))) for c in cells]
+    left = [f == "s" for _, _, f in columns]
+    lines = ["  ".join(c[j].ljust(widths[j]) if left[j] else c[j].rjust(widths[j]) for j in range(len(columns))).rstrip()
+             for c in cells]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)

@@ -1,0 +1,125 @@
+"""Core speed: the hot path of every run, measured on this machine.
+
+Prints a table and writes benchmarks/results/core_speed.json:
+  * us per controller evaluation (a team batch of the paper's 3 agents),
+  * us per Pinocchio forward-dynamics call (one arm, and the 3-arm team model),
+  * us per agent-step (controller + trigger + adaptive law + RK4 of the arm),
+  * the in-process paper scenario (3 followers, 10 s, dt 1 ms, RK4): wall time and real-time factor,
+  * per agent-step cost for larger teams on a chain (the batch vectorises across agents).
+Medians of repeated runs. Target (issue 2): paper scenario >= 20x real time, aim 50x.
+
+Usage: python benchmarks/core_speed.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+import timeit
+
+import numpy as np
+import pinocchio as pin
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from multiagent_ptc.core import scenario as scenario_mod  # noqa: E402
+from multiagent_ptc.core.agent import AgentBatch  # noqa: E402
+from multiagent_ptc.core.controller import consensus_error  # noqa: E402
+from multiagent_ptc.core.metrics import format_table  # noqa: E402
+from multiagent_ptc.core.simulator import simulate  # noqa: E402
+
+
+def per_call_us(fn, number: int, repeat: int = 7) -> float:
+    return statistics.median(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+
+
+def chain_scenario(paper, N: int):
+    A = np.zeros((N, N))
+    for i in range(1, N):
+        A[i, i - 1] = 1.0
+    raw = dict(paper.raw)
+    raw["graph"] = {"adjacency": A.tolist(), "pinning": [1.0] + [0.0] * (N - 1)}
+    return scenario_mod.from_dict(raw, source=paper.source)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="fewer repeats (for a smoke run)")
+    args = ap.parse_args()
+    reps = 3 if args.quick else 5
+    paper = scenario_mod.load(os.path.join(REPO, "config", "paper.yaml"))
+    rows = []
+
+    # Pinocchio forward dynamics
+    batch = AgentBatch(paper, range(paper.agents))
+    arm = batch.plant
+    q = np.full(arm.size * arm.dof, 0.3)
+    v = np.full_like(q, -0.2)
+    u = np.full_like(q, 1.0)
+    single = AgentBatch(paper, [0]).plant
+    rows.append({"what": "Pinocchio aba, one 2-link arm", "us": per_call_us(
+        lambda: single.forward_dynamics(q[:2], v[:2], u[:2]), 20000), "target": ""})
+    rows.append({"what": "Pinocchio aba, 3-arm team model", "us": per_call_us(
+        lambda: arm.forward_dynamics(q, v, u), 20000), "target": ""})
+
+    # one controller evaluation for the 3-agent batch at a typical state
+    batch.x[:] = np.array([0.1, 0.2, 0.05, 0.1, 0.0, -0.1, 0.3, 0.1, 0.2, 0.1, -0.1, 0.2])
+    leader = np.array([[0.1, 0.1], [1.0, 1.0]])
+    nbr = batch.state().take(batch.slot_sources, axis=0)
+    N, n = batch.size, batch.dof
+    XV = batch.x.reshape(2, N, n)
+    M, Minv = batch.model.mass_and_inverse_blocks(batch.q)
+
+    def controller_eval():
+        z1 = consensus_error(XV[0], batch.b_col, leader[0], batch.slot_weights, nbr[:, :, 0, :])
+        S = batch.rbf_norms(nbr, leader)
+        M, Minv = batch.model.mass_and_inverse_blocks(batch.q)
+        return batch.controller.compute(XV[1], z1, batch.db, batch.db_col, batch.theta,
+                                        [s[0] for s in S], [s[1] for s in S], M, Minv)
+
+    c = per_call_us(controller_eval, 5000)
+    rows.append({"what": "controller evaluation, 3-agent batch", "us": c, "target": ""})
+    rows.append({"what": "controller evaluation, per agent", "us": c / 3, "target": ""})
+
+    # the paper scenario end to end
+    walls = []
+    for _ in range(reps):
+        r = simulate(paper)
+        walls.append(r.wall_time)
+    wall = statistics.median(walls)
+    K = paper.steps
+    rows.append({"what": "agent-step (paper scenario, in situ)", "us": wall / (K * paper.agents) * 1e6, "target": ""})
+    rows.append({"what": "paper scenario 10 s: wall time [s]", "us": wall, "target": "<= 0.5 (20x)"})
+    rtf = paper.horizon / wall
+    rows.append({"what": "paper scenario: real-time factor", "us": rtf, "target": ">= 20 (aim 50)"})
+
+    # larger teams on a chain (per agent-step)
+    for N in (10, 30):
+        sc = chain_scenario(paper, N).with_overrides("simulation", horizon=1.0)
+        w = statistics.median(simulate(sc).wall_time for _ in range(max(1, reps - 2)))
+        rows.append({"what": f"agent-step, chain of {N} (1 s)", "us": w / (sc.steps * N) * 1e6, "target": ""})
+
+    print(f"core speed on {platform.node()} ({platform.processor() or platform.machine()}), "
+          f"Python {platform.python_version()}, NumPy {np.__version__}, Pinocchio {pin.__version__}")
+    print(format_table(rows, [("measurement", "what", "s"), ("value (us unless stated)", "us", ".2f"),
+                              ("target", "target", "s")]))
+    met = rtf >= 20
+    print(f"paper scenario: {rtf:.1f}x real time -> target 20x {'met' if met else 'NOT met'}")
+    os.makedirs(os.path.join(REPO, "benchmarks", "results"), exist_ok=True)
+    out = os.path.join(REPO, "benchmarks", "results", "core_speed.json")
+    with open(out, "w", encoding="utf-8") as f:
+        json.dump({"measured": time.strftime("%Y-%m-%d %H:%M:%S"), "python": platform.python_version(),
+                   "numpy": np.__version__, "pinocchio": pin.__version__, "rows": rows,
+                   "paper_real_time_factor": rtf}, f, indent=2)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
