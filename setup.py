@@ -30,6 +30,9 @@ setup(
     entry_points={
         "console_scripts": [
             "multiagent-ptc = multiagent_ptc.cli:main",
+            "leader = multiagent_ptc.nodes.leader:main",
+            "follower = multiagent_ptc.nodes.follower:main",
+            "recorder = multiagent_ptc.nodes.recorder:main",
         ],
     },
 )

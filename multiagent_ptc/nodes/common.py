@@ -1,0 +1,173 @@
+"""What the nodes share: topic names, QoS, stamps, parameters, and the process wrapper.
+
+Topic names (users and tools rely on them; followers are numbered 1..N as in the paper):
+  /leader/reference            sensor_msgs/JointState  y_d (position), y_d' (velocity), every step
+  /clock                       rosgraph_msgs/Clock     simulated time t_k (lockstep mode)
+  /follower_<i>/joint_states   sensor_msgs/JointState  q_i(t_k), q_i'(t_k), effort = tau_i applied over
+                                                       [t_{k-1}, t_k) (zeros at k = 0), every step
+  /follower_<i>/tau            sensor_msgs/JointState  effort = tau_i transmitted at t_k, only at events
+  /follower_<i>/diagnostics    diagnostic_msgs/DiagnosticArray  theta_hat_i, events, last inter-event time
+Stamps carry simulated time t_k = k dt (in both modes), so a message's step is round(t / dt).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+
+from ..core.errors import ScenarioError
+
+LEADER_TOPIC = "/leader/reference"
+CLOCK_TOPIC = "/clock"
+MODES = ("lockstep", "realtime")
+
+
+def state_topic(i: int) -> str:
+    """Joint states of follower i (1-based)."""
+    return f"/follower_{i}/joint_states"
+
+
+def tau_topic(i: int) -> str:
+    return f"/follower_{i}/tau"
+
+
+def diagnostics_topic(i: int) -> str:
+    return f"/follower_{i}/diagnostics"
+
+
+def stamp_ns(k: int, dt: float) -> int:
+    """Simulated time of step k in nanoseconds."""
+    return int(round(k * dt * 1e9))
+
+
+def set_stamp(stamp, ns: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+
+
+def step_of(stamp, dt: float) -> int:
+    return int(round((stamp.sec * 1_000_000_000 + stamp.nanosec) / (dt * 1e9)))
+
+
+def qos_profile(mode: str, depth: int):
+    """Reliable, volatile, keep-last ``depth``: the run-ahead window bounds every queue in lockstep."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def qos_as_dict(qos) -> dict:
+    """The offered QoS as the recorder writes it into the bag's channel metadata."""
+    return {"history": "keep_last", "depth": int(qos.depth), "reliability": "reliable", "durability": "volatile"}
+
+
+def resolve_scenario(path: str) -> str:
+    """A scenario path as given, or a file name under the installed share/config or the source config/."""
+    if not path:
+        raise ScenarioError("scenario", "parameter is required (a scenario YAML file)")
+    if os.path.isfile(path):
+        return path
+    candidates = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(os.path.join(get_package_share_directory("multiagent_ptc"), "config", path))
+    except Exception:  # not installed in an ament prefix: fall back to the source tree
+        pass
+    candidates.append(os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "config", path))
+    for c in candidates:
+        if os.path.isfile(c):
+            return c
+    raise ScenarioError("scenario", "file not found (a path, or a name under the package's config/)", path)
+
+
+def peek_int_parameter(argv: list[str], name: str) -> int | None:
+    """The value of ``-p name:=N`` / ``--param name:=N`` after --ros-args, or in a --params-file (to name the node)."""
+    import yaml
+
+    value = None
+    in_ros = False
+    it = iter(range(len(argv)))
+    for idx in it:
+        a = argv[idx]
+        if a == "--ros-args":
+            in_ros = True
+        elif a == "--":
+            in_ros = False
+        elif in_ros and a in ("-p", "--param") and idx + 1 < len(argv):
+            key, _, val = argv[idx + 1].partition(":=")
+            if key == name:
+                value = val
+        elif in_ros and a == "--params-file" and idx + 1 < len(argv):
+            try:
+                with open(argv[idx + 1], encoding="utf-8") as f:
+                    data = yaml.safe_load(f) or {}
+                for section in data.values():
+                    params = (section or {}).get("ros__parameters", {}) if isinstance(section, dict) else {}
+                    if name in params and value is None:
+                        value = params[name]
+            except (OSError, yaml.YAMLError, AttributeError):
+                pass
+    if value is None:
+        return None
+    try:
+        return int(value)
+    except (TypeError, ValueError):
+        return None
+
+
+class NodeFailure(RuntimeError):
+    """A run cannot go on (a neighbour vanished, a timeout, divergence): one line, exit code 1."""
+
+
+class Stopped(Exception):
+    """SIGINT/SIGTERM arrived: shut down cleanly, exit code 0."""
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the nodes' wait loops check it every few tens of milliseconds."""
+
+    def __init__(self):
+        self.event = threading.Event()
+
+    def install(self) -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: self.event.set())
+
+    def check(self) -> None:
+        if self.event.is_set():
+            raise Stopped()
+
+
+def run_process(body, name: str, argv: list[str] | None = None) -> int:
+    """Run ``body(args, stop)`` inside an rclpy context; map outcomes to exit codes.
+
+    0: finished or stopped by SIGINT/SIGTERM; 1: NodeFailure; 2: bad scenario or parameter.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    argv = sys.argv if argv is None else argv
+    stop = StopFlag()
+    stop.install()
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    code = 0
+    try:
+        body(argv, stop)
+    except Stopped:
+        code = 0
+    except ScenarioError as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        code = 2
+    except NodeFailure as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        try:
+            rclpy.shutdown()
+        except Exception:  # already shut down
+            pass
+    sys.stderr.flush()
+    return code

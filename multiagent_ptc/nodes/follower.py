@@ -1,0 +1,261 @@
+"""Follower node: one arm (Pinocchio) and its controller, stepped by the core's AgentBatch.
+
+Subscribes only to its in-neighbours' joint states (a_ij > 0) and, if b_i > 0, to the leader;
+publishes its own joint states every step, its control input tau_i only at trigger instants
+(one message per event), and diagnostics at a low rate.
+
+  ros2 run multiagent_ptc follower --ros-args -p scenario:=paper.yaml -p agent_id:=2
+
+Parameters: scenario (path or name under config/), agent_id (1..N), mode (lockstep | realtime),
+window (steps the leader may run ahead of the slowest follower; sets queue depths), record (a
+recorder will subscribe: wait for it), startup_timeout and timeout (seconds), diagnostics_period
+(simulated seconds), start_at (realtime: wall-clock epoch seconds to start, 0 = when matched).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from .common import (LEADER_TOPIC, MODES, NodeFailure, diagnostics_topic, peek_int_parameter, qos_profile,
+                     resolve_scenario, run_process, set_stamp, stamp_ns, state_topic, step_of, tau_topic)
+
+
+def declare(node, name, default, description=""):
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+
+class Follower:
+    """The rclpy side of one follower; every control computation is ``AgentBatch.step``."""
+
+    def __init__(self, stop):
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import JointState
+
+        from ..core import scenario as scenario_mod
+        from ..core.agent import AgentBatch
+        from ..core.errors import ScenarioError
+
+        self.stop = stop
+        ident = peek_int_parameter(sys.argv, "agent_id")
+        self.node = node = rclpy.create_node(f"follower_{ident}" if ident and ident > 0 else "follower")
+        path = declare(node, "scenario", "", "scenario YAML file")
+        agent_id = declare(node, "agent_id", 0, "this follower's number, 1..N")
+        self.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
+        self.window = int(declare(node, "window", 50, "run-ahead window in steps"))
+        self.record = bool(declare(node, "record", False, "wait for a recorder's subscriptions"))
+        self.startup_timeout = float(declare(node, "startup_timeout", 60.0, "seconds to wait for peers at start"))
+        self.timeout = float(declare(node, "timeout", 10.0, "seconds to wait for a neighbour before failing"))
+        diag_period = float(declare(node, "diagnostics_period", 0.1, "simulated seconds between diagnostics"))
+        self.start_at = float(declare(node, "start_at", 0.0, "realtime: wall-clock epoch seconds to start"))
+        if self.mode not in MODES:
+            raise ScenarioError("mode", "must be 'lockstep' or 'realtime'", self.mode)
+        if self.window < 1:
+            raise ScenarioError("window", "must be >= 1", self.window)
+        self.scenario = sc = scenario_mod.load(resolve_scenario(path))
+        if not isinstance(agent_id, int) or not 1 <= agent_id <= sc.agents:
+            raise ScenarioError("agent_id", f"must be an integer in 1..{sc.agents} (the scenario's followers)", agent_id)
+        self.i = agent_id
+        self.index = agent_id - 1
+        self.batch = AgentBatch(sc, [self.index])
+        self.dt = sc.dt
+        self.K = sc.steps
+        self.diag_every = max(1, int(round(diag_period / sc.dt)))
+        self.joint_names = list(sc.joint_names)
+        self.neighbours = sc.graph.in_neighbours[self.index]  # 0-based ids
+        self.pinned = sc.graph.pinning[self.index] > 0
+        self.JointState = JointState
+        self.DiagnosticArray = DiagnosticArray
+        qos = qos_profile(self.mode, max(1000, 4 * self.window))
+        self.buffers = {j: {} for j in self.neighbours}
+        self.latest = {}
+        self.leader_buf = {}
+        self.subs = []
+        for j in self.neighbours:
+            self.subs.append(node.create_subscription(JointState, state_topic(j + 1), self._on_state(j), qos))
+        if self.pinned:
+            self.subs.append(node.create_subscription(JointState, LEADER_TOPIC, self._on_leader, qos))
+        self.state_pub = node.create_publisher(JointState, state_topic(self.i), qos)
+        self.tau_pub = node.create_publisher(JointState, tau_topic(self.i), qos)
+        self.diag_pub = node.create_publisher(DiagnosticArray, diagnostics_topic(self.i), qos)
+        out = len(sc.graph.out_neighbours(self.index))
+        self.expect_state_subs = out + (1 if self.mode == "lockstep" else 0) + (1 if self.record else 0)
+        self.expect_tau_subs = 1 if self.record else 0
+        self.executor = EventsExecutor(context=node.context)
+        self.executor.add_node(node)
+        self.events = 0
+        self.last_event_step = None
+        self.last_gap = 0.0
+        self.late_inputs = 0
+        self._last_rx = time.monotonic()
+
+    # -- receiving
+    def _on_state(self, j):
+        def cb(msg):
+            k = step_of(msg.header.stamp, self.dt)
+            item = (np.array(msg.position), np.array(msg.velocity))
+            if self.mode == "lockstep":
+                self.buffers[j][k] = item
+            if k >= self.latest.get(j, (-1, None))[0]:
+                self.latest[j] = (k, item)
+            self._last_rx = time.monotonic()
+        return cb
+
+    def _on_leader(self, msg):
+        k = step_of(msg.header.stamp, self.dt)
+        item = np.array((msg.position, msg.velocity), dtype=float)
+        if self.mode == "lockstep":
+            self.leader_buf[k] = item
+        if k >= self.latest.get("leader", (-1, None))[0]:
+            self.latest["leader"] = (k, item)
+        self._last_rx = time.monotonic()
+
+    def spin(self, timeout: float = 0.05) -> None:
+        self.stop.check()
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def wait_matched(self) -> None:
+        """Start only when every publisher we need has matched its subscribers, and ours theirs."""
+        deadline = time.monotonic() + self.startup_timeout
+        while True:
+            missing = [s.topic_name for s in self.subs if s.get_publisher_count() < 1]
+            if self.state_pub.get_subscription_count() < self.expect_state_subs:
+                missing.append(f"{self.state_pub.topic_name} subscribers "
+                               f"({self.state_pub.get_subscription_count()}/{self.expect_state_subs})")
+            if self.tau_pub.get_subscription_count() < self.expect_tau_subs:
+                missing.append(f"{self.tau_pub.topic_name} subscribers")
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise NodeFailure(f"follower_{self.i}: peers missing after {self.startup_timeout:g} s: " + ", ".join(missing))
+            self.spin(0.02)
+
+    # -- publishing
+    def _joint_state(self, k: int, q=None, v=None, effort=None):
+        msg = self.JointState()
+        set_stamp(msg.header.stamp, stamp_ns(k, self.dt))
+        msg.header.frame_id = f"follower_{self.i}"
+        msg.name = self.joint_names
+        if q is not None:
+            msg.position = q
+            msg.velocity = v
+        msg.effort = effort
+        return msg
+
+    def publish_state(self, k: int, effort) -> None:
+        self.state_pub.publish(self._joint_state(k, self.batch.q, self.batch.v, effort))
+
+    def publish_diagnostics(self, k: int) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+        msg = self.DiagnosticArray()
+        set_stamp(msg.header.stamp, stamp_ns(k, self.dt))
+        st = DiagnosticStatus(level=DiagnosticStatus.OK, name=f"follower_{self.i}", hardware_id=f"arm_{self.i}",
+                              message=f"step {k}/{self.K}")
+        st.values = [KeyValue(key="step", value=str(k)), KeyValue(key="theta_hat", value=repr(self.batch.theta[0])),
+                     KeyValue(key="events", value=str(self.events)),
+                     KeyValue(key="last_inter_event_s", value=repr(self.last_gap)),
+                     KeyValue(key="late_inputs", value=str(self.late_inputs)), KeyValue(key="mode", value=self.mode)]
+        msg.status = [st]
+        self.diag_pub.publish(msg)
+
+    def after_step(self, k: int, r) -> None:
+        if r.events[0]:
+            self.events += 1
+            if self.last_event_step is not None:
+                self.last_gap = (k - self.last_event_step) * self.dt
+            self.last_event_step = k
+            self.tau_pub.publish(self._joint_state(k, effort=r.tau[0]))
+        bad = self.batch.check()
+        if bad is not None:
+            raise NodeFailure(f"follower_{self.i}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} s): {bad[1]}; "
+                              "hint: use a smaller simulation.dt or set simulation.torque_limit")
+        self.publish_state(k + 1, r.applied[0])
+        if (k + 1) % self.diag_every == 0:
+            self.publish_diagnostics(k + 1)
+
+    # -- the two time modes
+    def run_lockstep(self) -> None:
+        zeros = np.zeros(self.batch.dof)
+        self.publish_state(0, zeros)
+        no_leader = np.zeros((2, self.batch.dof))
+        for k in range(self.K):
+            self._last_rx = time.monotonic()
+            while not (all(k in self.buffers[j] for j in self.neighbours) and (not self.pinned or k in self.leader_buf)):
+                self.spin()
+                if time.monotonic() - self._last_rx > self.timeout:
+                    missing = [f"follower_{j + 1}" for j in self.neighbours if k not in self.buffers[j]]
+                    if self.pinned and k not in self.leader_buf:
+                        missing.append("leader")
+                    raise NodeFailure(f"follower_{self.i}: no input for step {k} from {', '.join(missing)} "
+                                      f"within {self.timeout:g} s (node gone?)")
+            nbr = self.batch.neighbour_array({j: self.buffers[j].pop(k) for j in self.neighbours})
+            leader = self.leader_buf.pop(k) if self.pinned else no_leader
+            self.after_step(k, self.batch.step(k, nbr, leader))
+
+    def run_realtime(self) -> None:
+        zeros = np.zeros(self.batch.dof)
+        no_leader = np.zeros((2, self.batch.dof))
+        start = self.start_at if self.start_at > 0 else time.time()
+        self.publish_state(0, zeros)
+        for k in range(self.K):
+            target = start + k * self.dt
+            while True:
+                now = time.time()
+                if now >= target:
+                    break
+                self.spin(min(0.05, target - now))
+            states = {}
+            for j in self.neighbours:
+                kj, item = self.latest.get(j, (-1, None))
+                if kj < k:
+                    self.late_inputs += 1
+                states[j] = item if item is not None else (np.asarray(self.scenario.q0[j]), np.asarray(self.scenario.dq0[j]))
+            if self.pinned:
+                kl, lead = self.latest.get("leader", (-1, None))
+                if kl < k:
+                    self.late_inputs += 1
+                leader = lead if lead is not None else np.stack(self.scenario.leader.sample([0.0]))[:, 0, :]
+            else:
+                leader = no_leader
+            self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
+
+    def run(self) -> None:
+        self.wait_matched()
+        (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)()
+        self.publish_diagnostics(self.K)
+        for pub in (self.state_pub, self.tau_pub, self.diag_pub):
+            pub.wait_for_all_acked(_duration(5.0))
+        self.node.get_logger().info(f"done: {self.K} steps, {self.events} events")
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def _duration(seconds: float):
+    from rclpy.duration import Duration
+
+    return Duration(seconds=seconds)
+
+
+def _body(argv, stop):
+    f = Follower(stop)
+    try:
+        f.run()
+    finally:
+        f.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_process(_body, "follower", argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

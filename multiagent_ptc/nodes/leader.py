@@ -1,0 +1,150 @@
+"""Leader node: publishes the reference y_d, y_d' (sensor_msgs/JointState) at every step.
+
+  ros2 run multiagent_ptc leader --ros-args -p scenario:=paper.yaml
+
+lockstep: publishes step k, and /clock = t_k, only when every follower has reported step k - window
+or later (it hears their joint states), so no node runs more than ``window`` steps ahead and every
+queue stays bounded; it ends when every follower has reached the last step. realtime: publishes at
+wall-clock pace from ``start_at``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, qos_profile, resolve_scenario, run_process,
+                     set_stamp, stamp_ns, state_topic, step_of)
+from .follower import _duration, declare
+
+
+class Leader:
+    def __init__(self, stop):
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+
+        from ..core import scenario as scenario_mod
+        from ..core.errors import ScenarioError
+
+        self.stop = stop
+        self.node = node = rclpy.create_node("leader")
+        path = declare(node, "scenario", "", "scenario YAML file")
+        self.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
+        self.window = int(declare(node, "window", 50, "steps the leader may run ahead of the slowest follower"))
+        self.record = bool(declare(node, "record", False, "wait for a recorder's subscriptions"))
+        self.startup_timeout = float(declare(node, "startup_timeout", 60.0, "seconds to wait for peers at start"))
+        self.timeout = float(declare(node, "timeout", 10.0, "seconds without follower progress before failing"))
+        self.start_at = float(declare(node, "start_at", 0.0, "realtime: wall-clock epoch seconds to start"))
+        if self.mode not in MODES:
+            raise ScenarioError("mode", "must be 'lockstep' or 'realtime'", self.mode)
+        if self.window < 1:
+            raise ScenarioError("window", "must be >= 1", self.window)
+        self.scenario = sc = scenario_mod.load(resolve_scenario(path))
+        self.dt, self.K, self.N = sc.dt, sc.steps, sc.agents
+        self.JointState, self.Clock = JointState, Clock
+        qos = qos_profile(self.mode, max(1000, 4 * self.window))
+        self.pub = node.create_publisher(JointState, LEADER_TOPIC, qos)
+        self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == "lockstep" else None
+        self.progress = [-1] * self.N
+        self.subs = []
+        if self.mode == "lockstep":
+            for i in range(self.N):
+                self.subs.append(node.create_subscription(JointState, state_topic(i + 1), self._on_state(i), qos))
+        self.expect_subs = int((sc.graph.pinning > 0).sum()) + (1 if self.record else 0)
+        self.executor = EventsExecutor(context=node.context)
+        self.executor.add_node(node)
+        self.values, self.rates = sc.leader.sample([k * self.dt for k in range(self.K + 1)])
+        self.names = list(sc.joint_names)
+        self._last_rx = time.monotonic()
+
+    def _on_state(self, i):
+        def cb(msg):
+            k = step_of(msg.header.stamp, self.dt)
+            if k > self.progress[i]:
+                self.progress[i] = k
+                self._last_rx = time.monotonic()
+        return cb
+
+    def spin(self, timeout: float = 0.05) -> None:
+        self.stop.check()
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def wait_matched(self) -> None:
+        deadline = time.monotonic() + self.startup_timeout
+        while True:
+            missing = [s.topic_name for s in self.subs if s.get_publisher_count() < 1]
+            if self.pub.get_subscription_count() < self.expect_subs:
+                missing.append(f"{LEADER_TOPIC} subscribers ({self.pub.get_subscription_count()}/{self.expect_subs})")
+            if self.clock_pub is not None and self.record and self.clock_pub.get_subscription_count() < 1:
+                missing.append(f"{CLOCK_TOPIC} subscribers")
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise NodeFailure(f"leader: peers missing after {self.startup_timeout:g} s: " + ", ".join(missing))
+            self.spin(0.02)
+
+    def publish(self, k: int) -> None:
+        ns = stamp_ns(k, self.dt)
+        if self.clock_pub is not None:
+            c = self.Clock()
+            set_stamp(c.clock, ns)
+            self.clock_pub.publish(c)
+        msg = self.JointState()
+        set_stamp(msg.header.stamp, ns)
+        msg.header.frame_id = "leader"
+        msg.name = self.names
+        msg.position = self.values[k]
+        msg.velocity = self.rates[k]
+        self.pub.publish(msg)
+
+    def wait_progress(self, k: int, what: str) -> None:
+        """Until every follower has reported step >= k; fail if none moves for ``timeout`` seconds."""
+        self._last_rx = time.monotonic()
+        while min(self.progress) < k:
+            self.spin()
+            if time.monotonic() - self._last_rx > self.timeout:
+                slow = [f"follower_{i + 1} (at step {p})" for i, p in enumerate(self.progress) if p < k]
+                raise NodeFailure(f"leader: no progress for {self.timeout:g} s {what}: waiting for {', '.join(slow)}")
+
+    def run(self) -> None:
+        self.wait_matched()
+        if self.mode == "lockstep":
+            for k in range(self.K + 1):
+                if min(self.progress) < k - self.window:
+                    self.wait_progress(k - self.window, f"before step {k}")
+                self.publish(k)
+                if k % 64 == 0:
+                    self.executor.spin_once(timeout_sec=0)  # keep up with the followers' progress
+            self.wait_progress(self.K, "at the end of the run")
+        else:
+            start = self.start_at if self.start_at > 0 else time.time()
+            for k in range(self.K + 1):
+                while (now := time.time()) < start + k * self.dt:
+                    self.spin(min(0.05, start + k * self.dt - now))
+                self.publish(k)
+        for pub in (self.pub, self.clock_pub):
+            if pub is not None:
+                pub.wait_for_all_acked(_duration(5.0))
+        self.node.get_logger().info(f"done: {self.K + 1} reference samples")
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def _body(argv, stop):
+    leader = Leader(stop)
+    try:
+        leader.run()
+    finally:
+        leader.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_process(_body, "leader", argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""Recorder node: every topic of a run, as received (raw CDR), into an MCAP bag in rosbag2's layout.
+
+  ros2 run multiagent_ptc recorder --ros-args -p scenario:=paper.yaml -p bag:=bags/run1
+
+It subscribes to the leader's, every follower's and (lockstep) the clock topic, writes each message
+with its receive time, flushes small chunks every ``flush_period`` seconds (so a SIGKILL loses at
+most that much; ``multiagent-ptc bag recover`` completes such a file), and stops by itself once the
+leader and every follower have reported the last step (``stop_when_done``), or on SIGINT/SIGTERM,
+closing a complete bag either way.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import sys
+import time
+
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, diagnostics_topic, qos_as_dict, qos_profile,
+                     resolve_scenario, run_process, state_topic, tau_topic)
+from .follower import declare
+
+_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
+
+
+def stamp_of_cdr(data: bytes) -> int:
+    """Nanoseconds of the first field's stamp (std_msgs/Header or builtin_interfaces/Time first)."""
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def message_class(type_name: str):
+    """The Python class of an installed message type such as ``sensor_msgs/msg/JointState``."""
+    import importlib
+
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def run_topics(scenario, mode: str) -> list[tuple[str, str]]:
+    """(topic, type) of every topic a run publishes."""
+    topics = [(LEADER_TOPIC, "sensor_msgs/msg/JointState")]
+    if mode == "lockstep":
+        topics.append((CLOCK_TOPIC, "rosgraph_msgs/msg/Clock"))
+    for i in range(1, scenario.agents + 1):
+        topics += [(state_topic(i), "sensor_msgs/msg/JointState"), (tau_topic(i), "sensor_msgs/msg/JointState"),
+                   (diagnostics_topic(i), "diagnostic_msgs/msg/DiagnosticArray")]
+    return topics
+
+
+class Recorder:
+    def __init__(self, stop):
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+
+        from ..bag import BagWriter
+        from ..core import scenario as scenario_mod
+        from ..core.errors import ScenarioError
+
+        self.stop = stop
+        self.node = node = rclpy.create_node("recorder")
+        path = declare(node, "scenario", "", "scenario YAML file")
+        bag = declare(node, "bag", "", "bag folder to create (rosbag2 layout)")
+        self.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
+        window = int(declare(node, "window", 50, "run-ahead window of the run (sets queue depths)"))
+        self.flush_period = float(declare(node, "flush_period", 0.1, "seconds between flushes of complete chunks"))
+        self.stop_when_done = bool(declare(node, "stop_when_done", True, "stop after the last step of the run"))
+        self.timeout = float(declare(node, "timeout", 120.0, "seconds without any message before failing"))
+        if self.mode not in MODES:
+            raise ScenarioError("mode", "must be 'lockstep' or 'realtime'", self.mode)
+        if not bag:
+            raise ScenarioError("bag", "parameter is required (the bag folder to create)")
+        if os.path.exists(bag) and os.listdir(bag):
+            raise ScenarioError("bag", "folder exists and is not empty", bag)
+        self.scenario = sc = scenario_mod.load(resolve_scenario(path))
+        self.bag_dir = bag
+        qos = qos_profile(self.mode, max(10000, 40 * window))
+        offered = [qos_as_dict(qos_profile(self.mode, max(1000, 4 * window)))]
+        self.writer = BagWriter(bag)
+        self.counts = {}
+        self.last_stamp = {}
+        self.subs = []
+        for topic, type_name in run_topics(sc, self.mode):
+            self.writer.add_topic(topic, type_name, offered)
+            self.counts[topic] = 0
+            self.subs.append(node.create_subscription(message_class(type_name), topic, self._on_raw(topic), qos, raw=True))
+        self.end_ns = int(round(sc.steps * sc.dt * 1e9))
+        self.done_topics = [LEADER_TOPIC] + [diagnostics_topic(i) for i in range(1, sc.agents + 1)]
+        self.executor = EventsExecutor(context=node.context)
+        self.executor.add_node(node)
+        self._last_rx = time.monotonic()
+
+    def _on_raw(self, topic: str):
+        write = self.writer.write
+        counts, last = self.counts, self.last_stamp
+
+        def cb(data: bytes):
+            now = time.time_ns()
+            write(topic, data, now)
+            counts[topic] += 1
+            last[topic] = stamp_of_cdr(data)
+            self._last_rx = time.monotonic()
+        return cb
+
+    def done(self) -> bool:
+        return all(self.last_stamp.get(t, -1) >= self.end_ns for t in self.done_topics)
+
+    def run(self) -> None:
+        next_flush = time.monotonic() + self.flush_period
+        self.node.get_logger().info(f"recording {len(self.subs)} topics to {self.bag_dir}")
+        quiet_since = None
+        while True:
+            self.stop.check()
+            self.executor.spin_once(timeout_sec=0.02)
+            now = time.monotonic()
+            if now >= next_flush:
+                self.writer.flush()
+                next_flush = now + self.flush_period
+            if self.stop_when_done and self.done():
+                # the last messages of other topics may still be on their way: wait for 0.3 s of quiet
+                if quiet_since is None or self._last_rx > quiet_since:
+                    quiet_since = max(now, self._last_rx)
+                elif now - quiet_since > 0.3:
+                    return
+            elif now - self._last_rx > self.timeout:
+                raise NodeFailure(f"recorder: no message for {self.timeout:g} s; bag closed at {self.bag_dir}")
+
+    def close(self) -> None:
+        self.writer.close()
+        total = sum(self.counts.values())
+        print(f"recorder: wrote {total} messages on {len(self.counts)} topics to {self.bag_dir}", file=sys.stderr)
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def _body(argv, stop):
+    rec = Recorder(stop)
+    try:
+        rec.run()
+    finally:
+        rec.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_process(_body, "recorder", argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
