@@ -77,6 +77,9 @@ def _load(path: str, overrides: list[str]):
 
 def cmd_validate(args) -> int:
     scen = _load(args.scenario, args.set)
+    if args.agents:  # for scripts: just the number of followers
+        print(scen.agents)
+        return EXIT_OK
     g = scen.graph
     print(f"{args.scenario}: ok ({scen.agents} followers, {scen.dof} joints, {scen.steps} steps of {scen.dt:g} s, "
           f"trigger {scen.trigger['type']}, gamma {scen.controller.gamma:.4f}, sigma(L+B) {g.min_singular_value():.4f})")
@@ -94,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("validate", help="check a scenario file and print a summary")
     scenario_args(sp)
+    sp.add_argument("--agents", action="store_true", help="print only the number of followers")
     sp.set_defaults(func=cmd_validate)
 
     from . import commands  # the heavier commands (simulate, compare, ...) live there

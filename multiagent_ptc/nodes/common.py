@@ -146,17 +146,23 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
 
     0: finished or stopped by SIGINT/SIGTERM; 1: NodeFailure; 2: bad scenario or parameter.
     """
+    stop = StopFlag()
+    stop.install()  # first: a signal during start-up is a clean stop too
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
     argv = sys.argv if argv is None else argv
-    stop = StopFlag()
-    stop.install()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # malformed --ros-args
+        print(f"{name}: error: bad ROS arguments ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})",
+              file=sys.stderr)
+        return 2
     code = 0
     try:
+        stop.check()
         body(argv, stop)
-    except Stopped:
+    except (Stopped, KeyboardInterrupt):
         code = 0
     except ScenarioError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)

@@ -24,9 +24,18 @@ from .common import (LEADER_TOPIC, MODES, NodeFailure, diagnostics_topic, peek_i
 
 
 def declare(node, name, default, description=""):
+    """Declare a parameter; the value must have the default's type (an int is accepted for a float)."""
     from rcl_interfaces.msg import ParameterDescriptor
 
-    return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+    from ..core.errors import ScenarioError
+
+    value = node.declare_parameter(name, default, ParameterDescriptor(description=description, dynamic_typing=True)).value
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if type(value) is not type(default):
+        kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}[type(default)]
+        raise ScenarioError(name, f"parameter must be {kind}", value)
+    return value
 
 
 class Follower:

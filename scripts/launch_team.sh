@@ -1,0 +1,114 @@
+#!/usr/bin/env bash
+# Start a whole team from one scenario as separate processes: the recorder, one follower per agent
+# and the leader; wait for the run to end; stop everything on Ctrl-C; print the bag and the metrics.
+#
+# usage: scripts/launch_team.sh SCENARIO [--mode lockstep|realtime] [--name RUN] [--bags DIR]
+#                               [--no-record] [--window STEPS] [--timeout SECONDS] [--no-analyze]
+#
+# Runs localhost-only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in a ROS domain of its own
+# (ROS_DOMAIN_ID, random in 10..99) unless those variables are already set. Uses `ros2 run
+# multiagent_ptc ...` when a ROS 2 install provides the package, the venv's entry points otherwise.
+# Exit code: 0 if every node exited 0; 1 naming the node(s) that failed; 2 for bad arguments.
+set -uo pipefail
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+
+usage() { sed -n '2,12p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --mode) mode=${2:-}; shift 2 ;;
+    --name) name=${2:-}; shift 2 ;;
+    --bags) bags=${2:-}; shift 2 ;;
+    --no-record) record=false; shift ;;
+    --window) window=${2:-}; shift 2 ;;
+    --timeout) timeout=${2:-}; shift 2 ;;
+    --no-analyze) analyze=0; shift ;;
+    -h|--help) usage; exit 0 ;;
+    -*) echo "launch_team: unknown option $1" >&2; exit 2 ;;
+    *) if [ -z "$scenario" ]; then scenario=$1; shift; else echo "launch_team: one scenario only" >&2; exit 2; fi ;;
+  esac
+done
+[ -n "$scenario" ] || { usage >&2; exit 2; }
+[ -f "$scenario" ] || { echo "launch_team: scenario file not found: $scenario" >&2; exit 2; }
+case "$mode" in lockstep|realtime) ;; *) echo "launch_team: --mode must be lockstep or realtime" >&2; exit 2 ;; esac
+scenario=$(cd "$(dirname "$scenario")" && pwd)/$(basename "$scenario")
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 10 + RANDOM % 90 ))}"
+
+if command -v ros2 >/dev/null 2>&1 && ros2 pkg prefix multiagent_ptc >/dev/null 2>&1; then
+  node_cmd() { echo ros2 run multiagent_ptc "$1"; }
+  cli() { ros2 run multiagent_ptc multiagent-ptc "$@"; }
+else
+  bin="${VIRTUAL_ENV:-$here/.venv}/bin"
+  if [ ! -x "$bin/follower" ]; then
+    echo "launch_team: no ROS 2 install provides multiagent_ptc and there is no venv at $bin (run 'make venv')" >&2
+    exit 2
+  fi
+  unset LD_LIBRARY_PATH  # the venv's ROS wheels set their own; never hand another environment's on
+  node_cmd() { echo "$bin/$1"; }
+  cli() { "$bin/multiagent-ptc" "$@"; }
+fi
+
+N=$(cli validate --agents "$scenario") || exit 2
+run_name=${name:-$(basename "$scenario" .yaml)_$(date +%Y%m%d_%H%M%S)}
+bag="$bags/$run_name"
+if [ "$record" = true ] && [ -e "$bag" ]; then echo "launch_team: $bag exists already (choose --name)" >&2; exit 2; fi
+mkdir -p "$bags"
+params=(-p "scenario:=$scenario" -p "mode:=$mode" -p "window:=$window" -p "timeout:=$timeout" -p "record:=$record")
+if [ "$mode" = realtime ]; then
+  params+=(-p "start_at:=$(( $(date +%s) + 5 )).0")  # everyone starts together once discovery is done
+fi
+
+pids=() names=()
+start() {  # start NAME CMD...: output prefixed with [NAME]
+  local label=$1; shift
+  "$@" > >(sed -u "s/^/[$label] /") 2> >(sed -u "s/^/[$label] /" >&2) &
+  pids+=($!) names+=("$label")
+}
+stop_all() {
+  trap - INT TERM
+  echo "launch_team: stopping the team" >&2
+  for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null; done
+}
+trap stop_all INT TERM
+
+echo "launch_team: $N followers, mode $mode, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, discovery $ROS_AUTOMATIC_DISCOVERY_RANGE"
+if [ "$record" = true ]; then
+  start recorder $(node_cmd recorder) --ros-args -r __node:=recorder -p "bag:=$bag" "${params[@]}"
+fi
+for i in $(seq 1 "$N"); do
+  start "follower_$i" $(node_cmd follower) --ros-args -r "__node:=follower_$i" -p "agent_id:=$i" "${params[@]}"
+done
+t0=$(date +%s.%N)
+start leader $(node_cmd leader) --ros-args -r __node:=leader "${params[@]}"
+
+failed=() remaining=${#pids[@]} stopping=0
+declare -A rc_of=()
+while [ "$remaining" -gt 0 ]; do
+  wait -n -p done_pid "${pids[@]}" 2>/dev/null
+  rc=$?
+  [ -n "${done_pid:-}" ] || continue
+  for j in "${!pids[@]}"; do
+    if [ "${pids[$j]}" = "$done_pid" ]; then
+      rc_of[${names[$j]}]=$rc
+      if [ "$rc" -ne 0 ]; then
+        failed+=("${names[$j]} (exit code $rc)")
+        if [ "$stopping" -eq 0 ]; then stopping=1; stop_all; fi
+      fi
+    fi
+  done
+  remaining=$((remaining - 1)); done_pid=""
+done
+t1=$(date +%s.%N)
+wait 2>/dev/null  # the output filters
+if [ ${#failed[@]} -gt 0 ]; then
+  echo "launch_team: failed: ${failed[*]}" >&2
+  exit 1
+fi
+echo "launch_team: all ${#pids[@]} nodes exited 0 in $(printf '%.1f' "$(echo "$t1 - $t0" | bc)") s"
+if [ "$record" = true ]; then
+  echo "launch_team: bag $bag"
+  if [ "$analyze" -eq 1 ]; then cli analyze "$bag" || exit 1; fi
+fi
+exit 0
