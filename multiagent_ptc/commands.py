@@ -122,7 +122,63 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_analyze(args) -> int:
+    """Metrics and figures of a recorded run, from the bag alone."""
+    import numpy as np
+
+    from .core.errors import ScenarioError
+    from .core.metrics import agent_metrics
+
+    try:
+        from .bag.metadata import BagError
+        from .ros_io import load_run
+
+        run = load_run(args.bag)
+    except (BagError, FileNotFoundError, OSError) as exc:
+        raise ScenarioError("bag", str(exc).splitlines()[0] if str(exc) else type(exc).__name__, args.bag) from None
+    c = run.constants
+    K = len(run.times) - 1
+    # score the longest prefix where every sample is present (a recovered bag may end early)
+    present = np.isfinite(run.q).all(axis=(1, 2)) & np.isfinite(run.yd).all(axis=1)
+    last = K if present.all() else int(np.argmin(present)) - 1
+    if last < 1:
+        raise ScenarioError("bag", "holds no complete step of the run", args.bag)
+    if last < K:
+        print(f"warning: samples missing after step {last} of {K}; scoring t <= {last * c['dt']:.3f} s", file=sys.stderr)
+    tau = np.where(np.isnan(run.tau), run.applied, run.tau)[:last]
+    applied = run.applied[:last]
+    rows = agent_metrics(run.times[: last + 1], run.q[: last + 1], run.yd[: last + 1], applied, run.events[:last],
+                         run.theta[: last + 1], c["T_rho"], c["nu"], saturated=(tau != applied).any(axis=-1))
+    team = team_summary(rows)
+    total = sum(run.counts.values())
+    print(f"{args.bag}: {c['name']}, {c['mode']}, {c['agents']} followers, {last} steps of {c['dt']:g} s; "
+          f"{total} messages; tau messages {sum(r.events for r in rows)} against {last * c['agents']} steps")
+    print(format_table([r.as_dict() for r in rows], AGENT_COLUMNS))
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        _write_json(os.path.join(args.out, "metrics.json"), {"bag": args.bag, "run": c, "steps_scored": last,
+                                                              "messages": run.counts, "agents": [r.as_dict() for r in rows],
+                                                              "team": team})
+        if not args.no_figures:
+            from . import plots
+
+            figs = plots.run_figures(args.out, run.times[: last + 1], run.q[: last + 1], run.yd[: last + 1], applied,
+                                     run.events[:last], run.theta[: last + 1], c["T_rho"], c["nu"], c["joint_names"],
+                                     title=c["name"] + " (bag)")
+            print(f"wrote {os.path.join(args.out, 'metrics.json')} and {len(figs)} figures to {args.out}")
+    return 0
+
+
 def register(sub, scenario_args) -> None:
+    from .bag.commands import register as register_bag
+
+    register_bag(sub)
+    sp = sub.add_parser("analyze", help="metrics and figures of a recorded run, from its bag alone")
+    sp.add_argument("bag", help="bag folder (rosbag2 layout) recorded by scripts/launch_team.sh")
+    sp.add_argument("--out", help="output folder for metrics.json and the figures")
+    sp.add_argument("--no-figures", action="store_true", help="write metrics.json only")
+    sp.set_defaults(func=cmd_analyze)
+
     sp = sub.add_parser("simulate", help="run a scenario in process; print metrics, write metrics.json and figures")
     scenario_args(sp)
     sp.add_argument("--out", help="output folder for metrics.json and the figures")

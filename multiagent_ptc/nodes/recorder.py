@@ -76,7 +76,11 @@ class Recorder:
         self.bag_dir = bag
         qos = qos_profile(self.mode, max(10000, 40 * window))
         offered = [qos_as_dict(qos_profile(self.mode, max(1000, 4 * window)))]
-        self.writer = BagWriter(bag)
+        import json
+
+        from ..ros_io import CUSTOM_KEY, run_constants
+
+        self.writer = BagWriter(bag, custom_data={CUSTOM_KEY: json.dumps(run_constants(sc, self.mode))})
         self.counts = {}
         self.last_stamp = {}
         self.subs = []

@@ -1,0 +1,120 @@
+"""A recorded run as arrays: read a bag of the project's topics back into the samples the core scores.
+
+Uses rclpy's deserializer (the messages are CDR as received). The layout of a run is described in
+:mod:`multiagent_ptc.nodes.common`; the recorder stores the run's constants in the bag's custom data
+(``multiagent_ptc.*`` keys), so a bag is enough to score it.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .bag import read_bag
+from .bag.metadata import BagError, read_metadata
+
+CUSTOM_KEY = "multiagent_ptc.run"
+
+
+def run_constants(scenario, mode: str) -> dict:
+    """What analysis needs to score a bag without the scenario file (stored as custom data)."""
+    return {"name": scenario.name, "mode": mode, "dt": scenario.dt, "steps": scenario.steps,
+            "agents": scenario.agents, "dof": scenario.dof, "T_rho": scenario.controller.T_rho, "nu": scenario.nu,
+            "theta0": scenario.theta0, "joint_names": list(scenario.joint_names),
+            "torque_limit": None if scenario.torque_limit is None else scenario.torque_limit.tolist()}
+
+
+@dataclass
+class RecordedRun:
+    """Samples of a recorded run on the grid t_k = k dt (NaN where a sample is missing)."""
+
+    constants: dict
+    times: np.ndarray  # (K+1,)
+    q: np.ndarray  # (K+1, N, n)
+    dq: np.ndarray  # (K+1, N, n)
+    yd: np.ndarray  # (K+1, n)
+    yd_rate: np.ndarray  # (K+1, n)
+    applied: np.ndarray  # (K, N, n): effort of joint state k+1 (tau applied over [t_k, t_k+1))
+    tau: np.ndarray  # (K, N, n): held input, from the event messages
+    events: np.ndarray  # (K, N) bool
+    theta: np.ndarray  # (K+1, N): from diagnostics, held between samples
+    theta_samples: list = field(default_factory=list)  # per agent: [(step, theta_hat)]
+    diagnostics: list = field(default_factory=list)  # per agent: last diagnostics as a dict
+    counts: dict = field(default_factory=dict)  # messages per topic
+    missing: dict = field(default_factory=dict)  # per topic: steps with no message
+
+    @property
+    def complete(self) -> bool:
+        return not any(self.missing.values())
+
+
+def load_run(bag_dir: str) -> RecordedRun:
+    """Read a bag recorded by the project's recorder into a :class:`RecordedRun`."""
+    from rclpy.serialization import deserialize_message
+
+    from .nodes.common import LEADER_TOPIC, diagnostics_topic, state_topic, step_of, tau_topic
+    from .nodes.recorder import message_class
+
+    meta = read_metadata(bag_dir)
+    custom = (meta or {}).get("custom_data") or {}
+    if CUSTOM_KEY not in custom:
+        raise BagError(f"{bag_dir}: not a multiagent_ptc run (no {CUSTOM_KEY} in the bag's custom data)")
+    c = json.loads(custom[CUSTOM_KEY])
+    K, N, n, dt = c["steps"], c["agents"], c["dof"], c["dt"]
+    nan = np.nan
+    q = np.full((K + 1, N, n), nan)
+    dq = np.full((K + 1, N, n), nan)
+    effort = np.full((K + 1, N, n), nan)
+    yd = np.full((K + 1, n), nan)
+    ydr = np.full((K + 1, n), nan)
+    events = np.zeros((K, N), dtype=bool)
+    event_tau = {}
+    theta_samples = [[] for _ in range(N)]
+    diagnostics = [{} for _ in range(N)]
+    state_idx = {state_topic(i + 1): i for i in range(N)}
+    tau_idx = {tau_topic(i + 1): i for i in range(N)}
+    diag_idx = {diagnostics_topic(i + 1): i for i in range(N)}
+    counts: dict = {}
+    classes: dict = {}
+    for topic, type_name, _, data in read_bag(bag_dir):
+        counts[topic] = counts.get(topic, 0) + 1
+        cls = classes.get(type_name) or classes.setdefault(type_name, message_class(type_name))
+        msg = deserialize_message(data, cls)
+        if topic in state_idx:
+            k, i = step_of(msg.header.stamp, dt), state_idx[topic]
+            if 0 <= k <= K:
+                q[k, i], dq[k, i], effort[k, i] = msg.position, msg.velocity, msg.effort
+        elif topic == LEADER_TOPIC:
+            k = step_of(msg.header.stamp, dt)
+            if 0 <= k <= K:
+                yd[k], ydr[k] = msg.position, msg.velocity
+        elif topic in tau_idx:
+            k, i = step_of(msg.header.stamp, dt), tau_idx[topic]
+            if 0 <= k < K:
+                events[k, i] = True
+                event_tau[(k, i)] = np.array(msg.effort)
+        elif topic in diag_idx:
+            i = diag_idx[topic]
+            for st in msg.status:
+                values = {kv.key: kv.value for kv in st.values}
+                diagnostics[i] = values
+                if "theta_hat" in values and "step" in values:
+                    theta_samples[i].append((int(values["step"]), float(values["theta_hat"])))
+    tau = np.full((K, N, n), nan)
+    for i in range(N):
+        held = None
+        for k in range(K):
+            if (k, i) in event_tau:
+                held = event_tau[(k, i)]
+            if held is not None:
+                tau[k, i] = held
+    theta = np.full((K + 1, N), float(c.get("theta0", 0.0)))
+    for i in range(N):
+        for step, value in sorted(theta_samples[i]):
+            theta[step:, i] = value
+    missing = {state_topic(i + 1): int(np.isnan(q[:, i, 0]).sum()) for i in range(N)}
+    missing[LEADER_TOPIC] = int(np.isnan(yd[:, 0]).sum())
+    return RecordedRun(c, np.arange(K + 1) * dt, q, dq, yd, ydr, effort[1:], tau, events, theta, theta_samples,
+                       diagnostics, counts, missing)
