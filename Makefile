@@ -10,7 +10,7 @@ OUT ?= out/paper
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 73
 # the ROS wheels' .pth sets LD_LIBRARY_PATH; never hand it on to another interpreter
-unexport LD_LIBRARY_PATH
+unexport LD_LIBRARY_PATH _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
 SOURCES := $(shell find multiagent_ptc config -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.urdf' \)) setup.py setup.cfg package.xml
 

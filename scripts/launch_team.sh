@@ -45,7 +45,8 @@ else
     echo "launch_team: no ROS 2 install provides multiagent_ptc and there is no venv at $bin (run 'make venv')" >&2
     exit 2
   fi
-  unset LD_LIBRARY_PATH  # the venv's ROS wheels set their own; never hand another environment's on
+  # the venv's ROS wheels bootstrap their own LD_LIBRARY_PATH (and a guard variable): hand on neither
+  unset LD_LIBRARY_PATH _ROS_WHEELS_BOOTSTRAP_COMPLETE
   node_cmd() { echo "$bin/$1"; }
   cli() { "$bin/multiagent-ptc" "$@"; }
 fi

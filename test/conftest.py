@@ -15,7 +15,10 @@ os.environ.setdefault("ROS_DOMAIN_ID", "73")
 def child_env(**extra) -> dict:
     """Environment for a subprocess: the repo importable, DDS isolated, no inherited LD_LIBRARY_PATH."""
     env = dict(os.environ)
+    # the ROS wheels' bootstrap re-execs Python with its own LD_LIBRARY_PATH and a guard variable;
+    # drop both so that the child bootstraps itself (whichever venv it belongs to)
     env.pop("LD_LIBRARY_PATH", None)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
     env["PYTHONPATH"] = REPO + os.pathsep + env.get("PYTHONPATH", "")
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.update({k: str(v) for k, v in extra.items()})

@@ -83,7 +83,6 @@ class Follower:
         self.DiagnosticArray = DiagnosticArray
         qos = qos_profile(self.mode, max(1000, 4 * self.window))
         self.buffers = {j: {} for j in self.neighbours}
-        self.latest = {}
         self.leader_buf = {}
         self.subs = []
         for j in self.neighbours:
@@ -102,27 +101,20 @@ class Follower:
         self.last_event_step = None
         self.last_gap = 0.0
         self.late_inputs = 0
+        self.overruns = 0
         self._last_rx = time.monotonic()
 
     # -- receiving
     def _on_state(self, j):
         def cb(msg):
             k = step_of(msg.header.stamp, self.dt)
-            item = (np.array(msg.position), np.array(msg.velocity))
-            if self.mode == "lockstep":
-                self.buffers[j][k] = item
-            if k >= self.latest.get(j, (-1, None))[0]:
-                self.latest[j] = (k, item)
+            self.buffers[j][k] = (np.array(msg.position), np.array(msg.velocity))
             self._last_rx = time.monotonic()
         return cb
 
     def _on_leader(self, msg):
         k = step_of(msg.header.stamp, self.dt)
-        item = np.array((msg.position, msg.velocity), dtype=float)
-        if self.mode == "lockstep":
-            self.leader_buf[k] = item
-        if k >= self.latest.get("leader", (-1, None))[0]:
-            self.latest["leader"] = (k, item)
+        self.leader_buf[k] = np.array((msg.position, msg.velocity), dtype=float)
         self._last_rx = time.monotonic()
 
     def spin(self, timeout: float = 0.05) -> None:
@@ -170,7 +162,8 @@ class Follower:
         st.values = [KeyValue(key="step", value=str(k)), KeyValue(key="theta_hat", value=repr(self.batch.theta[0])),
                      KeyValue(key="events", value=str(self.events)),
                      KeyValue(key="last_inter_event_s", value=repr(self.last_gap)),
-                     KeyValue(key="late_inputs", value=str(self.late_inputs)), KeyValue(key="mode", value=self.mode)]
+                     KeyValue(key="late_inputs", value=str(self.late_inputs)),
+                     KeyValue(key="overruns", value=str(self.overruns)), KeyValue(key="mode", value=self.mode)]
         msg.status = [st]
         self.diag_pub.publish(msg)
 
@@ -208,31 +201,36 @@ class Follower:
             leader = self.leader_buf.pop(k) if self.pinned else no_leader
             self.after_step(k, self.batch.step(k, nbr, leader))
 
+    def _newest(self, buf: dict, k: int, default):
+        """The newest sample of step <= k (what existed at t_k); counts it late if it is not step k."""
+        if k in buf:
+            item = buf[k]
+        else:
+            self.late_inputs += 1
+            older = [s for s in buf if s < k]
+            item = buf[max(older)] if older else default
+        for s in [s for s in buf if s < k - 2 * self.window]:  # bounded memory
+            del buf[s]
+        return item
+
     def run_realtime(self) -> None:
+        """Step on the wall clock at dt from ``start_at``, with the newest inputs of step <= k."""
         zeros = np.zeros(self.batch.dof)
         no_leader = np.zeros((2, self.batch.dof))
+        sc = self.scenario
+        lead0 = np.array([sc.leader.value(0.0), sc.leader.rate(0.0)])
         start = self.start_at if self.start_at > 0 else time.time()
         self.publish_state(0, zeros)
         for k in range(self.K):
             target = start + k * self.dt
-            while True:
-                now = time.time()
-                if now >= target:
-                    break
+            while (now := time.time()) < target:
                 self.spin(min(0.05, target - now))
-            states = {}
-            for j in self.neighbours:
-                kj, item = self.latest.get(j, (-1, None))
-                if kj < k:
-                    self.late_inputs += 1
-                states[j] = item if item is not None else (np.asarray(self.scenario.q0[j]), np.asarray(self.scenario.dq0[j]))
-            if self.pinned:
-                kl, lead = self.latest.get("leader", (-1, None))
-                if kl < k:
-                    self.late_inputs += 1
-                leader = lead if lead is not None else np.stack(self.scenario.leader.sample([0.0]))[:, 0, :]
-            else:
-                leader = no_leader
+            if now > target + self.dt:
+                self.overruns += 1
+            for _ in range(len(self.neighbours) + 2):  # take what has just arrived, without blocking
+                self.executor.spin_once(timeout_sec=0)
+            states = {j: self._newest(self.buffers[j], k, (sc.q0[j], sc.dq0[j])) for j in self.neighbours}
+            leader = self._newest(self.leader_buf, k, lead0) if self.pinned else no_leader
             self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
 
     def run(self) -> None:

@@ -1,0 +1,132 @@
+"""launch_testing-style helpers: start a team's real node processes, watch them, stop them.
+
+A :class:`Team` starts the recorder, one follower per agent and the leader as separate processes
+(`python -m multiagent_ptc.nodes.<node>`), each in the test's own ROS domain with localhost-only
+discovery; waits until every node is visible in the ROS graph (ready); lets tests inspect the graph
+while it runs (active checks); then stops it and keeps the exit codes, logs and the bag (post-shutdown
+checks).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+from conftest import REPO, child_env
+
+
+def fresh_domain() -> int:
+    """A ROS domain for one team (FastDDS accepts 0..232), away from the default one."""
+    return random.Random(os.getpid() * 1000 + time.time_ns() % 1000).randint(120, 230)
+
+
+class Team:
+    def __init__(self, scenario: str, workdir: str, mode: str = "lockstep", record: bool = True,
+                 domain: int | None = None, params: dict | None = None):
+        self.scenario = scenario
+        self.workdir = workdir
+        self.mode = mode
+        self.record = record
+        self.domain = domain or fresh_domain()
+        self.params = dict(params or {})
+        self.bag = os.path.join(workdir, "bag")
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.codes: dict[str, int] = {}
+        from multiagent_ptc.core import scenario as scenario_mod
+
+        self.sc = scenario_mod.load(scenario)
+
+    def env(self) -> dict:
+        return child_env(ROS_DOMAIN_ID=self.domain)
+
+    def _args(self, extra: dict) -> list[str]:
+        p = {"scenario": self.scenario, "mode": self.mode, "record": "true" if self.record else "false", **self.params, **extra}
+        out = ["--ros-args"]
+        for k, v in p.items():
+            out += ["-p", f"{k}:={v}"]
+        return out
+
+    def start_node(self, name: str, module: str, extra: dict | None = None) -> subprocess.Popen:
+        log = open(os.path.join(self.workdir, f"{name}.log"), "wb")
+        proc = subprocess.Popen([sys.executable, "-m", f"multiagent_ptc.nodes.{module}", *self._args(extra or {})],
+                                cwd=REPO, env=self.env(), stdout=log, stderr=subprocess.STDOUT)
+        self.procs[name] = proc
+        return proc
+
+    def start(self) -> "Team":
+        if self.record:
+            self.start_node("recorder", "recorder", {"bag": self.bag})
+        for i in range(1, self.sc.agents + 1):
+            self.start_node(f"follower_{i}", "follower", {"agent_id": i})
+        self.start_node("leader", "leader")
+        return self
+
+    def log(self, name: str) -> str:
+        with open(os.path.join(self.workdir, f"{name}.log"), encoding="utf-8", errors="replace") as f:
+            return f.read()
+
+    def wait(self, timeout: float) -> dict[str, int]:
+        """Wait for every process to exit by itself; kill the rest after ``timeout``; return exit codes."""
+        deadline = time.monotonic() + timeout
+        for name, proc in self.procs.items():
+            try:
+                self.codes[name] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        hung = [n for n in self.procs if n not in self.codes]
+        if hung:
+            self.stop()
+        return self.codes
+
+    def stop(self, sig=signal.SIGINT, grace: float = 15.0) -> dict[str, int]:
+        """SIGINT every live process, wait, then SIGKILL what still hangs (exit code -9 recorded)."""
+        for name, proc in self.procs.items():
+            if proc.poll() is None:
+                proc.send_signal(sig)
+        deadline = time.monotonic() + grace
+        for name, proc in self.procs.items():
+            try:
+                self.codes[name] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                self.codes[name] = proc.wait()
+        return self.codes
+
+
+class GraphProbe:
+    """An rclpy node of the test process, in the team's domain, to see the ROS graph (active checks)."""
+
+    def __init__(self, domain: int):
+        os.environ["ROS_DOMAIN_ID"] = str(domain)
+        import rclpy
+        from rclpy.context import Context
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("graph_probe", context=self.context)
+
+    def node_names(self) -> set[str]:
+        return set(self.node.get_node_names())
+
+    def wait_for_nodes(self, names, timeout: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not set(names) <= self.node_names():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"nodes not visible after {timeout} s: {sorted(set(names) - self.node_names())}")
+            time.sleep(0.05)
+
+    def subscriptions(self, node: str) -> set[str]:
+        return {t for t, _ in self.node.get_subscriber_names_and_types_by_node(node, "/")}
+
+    def publications(self, node: str) -> set[str]:
+        return {t for t, _ in self.node.get_publisher_names_and_types_by_node(node, "/")}
+
+    def close(self) -> None:
+        import rclpy
+
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)

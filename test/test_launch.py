@@ -1,0 +1,174 @@
+"""The team as real processes (launch_testing style): ready, active checks, shutdown, post-shutdown checks."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import PAPER, REPO, child_env
+from launching import GraphProbe, Team
+
+from multiagent_ptc.core import scenario as scenario_mod
+from multiagent_ptc.core.simulator import simulate
+
+
+def short_scenario(tmp_path, horizon: float, **sections) -> str:
+    with open(PAPER, encoding="utf-8") as f:
+        data = yaml.safe_load(f)
+    data["simulation"]["horizon"] = horizon
+    for sec, values in sections.items():
+        data.setdefault(sec, {}).update(values)
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def lockstep_team(tmp_path_factory):
+    """The paper team (2 s) in lockstep with a recorder; the graph is probed while it runs."""
+    tmp = tmp_path_factory.mktemp("lockstep")
+    path = short_scenario(tmp, 2.0)
+    team = Team(path, str(tmp))
+    probe = GraphProbe(team.domain)
+    team.start()
+    names = ["leader", "recorder"] + [f"follower_{i}" for i in range(1, team.sc.agents + 1)]
+    try:
+        probe.wait_for_nodes(names, timeout=60)  # ready
+        graph = {n: (probe.subscriptions(n), probe.publications(n)) for n in names}  # active check, while running
+        alive = {n: p.poll() is None for n, p in team.procs.items()}
+    finally:
+        probe.close()
+    codes = team.wait(timeout=120)
+    yield {"team": team, "graph": graph, "alive": alive, "codes": codes}
+
+
+def test_every_node_was_ready_and_exited_0(lockstep_team):
+    t = lockstep_team
+    assert all(t["alive"].values()), t["alive"]
+    for name, code in t["codes"].items():
+        assert code == 0, f"{name} exited {code}:\n{t['team'].log(name)[-2000:]}"
+
+
+def test_subscriptions_are_exactly_the_graph_edges(lockstep_team):
+    team, graph = lockstep_team["team"], lockstep_team["graph"]
+    g = team.sc.graph
+    for i in range(g.size):
+        subs, pubs = graph[f"follower_{i + 1}"]
+        expected = {f"/follower_{j + 1}/joint_states" for j in g.in_neighbours[i]}
+        if g.pinning[i] > 0:
+            expected.add("/leader/reference")
+        assert {t for t in subs if not t.startswith("/parameter_events")} == expected
+        assert {f"/follower_{i + 1}/joint_states", f"/follower_{i + 1}/tau", f"/follower_{i + 1}/diagnostics"} <= pubs
+    lsubs, lpubs = graph["leader"]
+    assert {"/leader/reference", "/clock"} <= lpubs
+    assert {t for t in lsubs if t.startswith("/follower_")} == {f"/follower_{i + 1}/joint_states" for i in range(g.size)}
+
+
+def _read_rosbags(bag):
+    from rosbags.highlevel import AnyReader
+    from pathlib import Path
+
+    out = {}
+    with AnyReader([Path(bag)]) as reader:
+        for conn, stamp, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return out
+
+
+def test_bag_opens_with_rosbags_and_counts_match(lockstep_team):
+    team = lockstep_team["team"]
+    sc = team.sc
+    msgs = _read_rosbags(team.bag)
+    K = sc.steps
+    assert len(msgs["/leader/reference"]) == K + 1 and len(msgs["/clock"]) == K + 1
+    for i in range(1, sc.agents + 1):
+        assert len(msgs[f"/follower_{i}/joint_states"]) == K + 1
+        final = msgs[f"/follower_{i}/diagnostics"][-1].status[0]
+        values = {kv.key: kv.value for kv in final.values}
+        assert int(values["step"]) == K
+        # every tau event the follower published is in the bag, and far fewer than steps
+        assert len(msgs[f"/follower_{i}/tau"]) == int(values["events"])
+        assert int(values["events"]) < 0.8 * K
+
+
+def test_lockstep_run_equals_the_in_process_simulation(lockstep_team):
+    from multiagent_ptc.ros_io import load_run
+
+    team = lockstep_team["team"]
+    ref = simulate(team.sc)
+    run = load_run(team.bag)
+    assert run.complete
+    np.testing.assert_allclose(run.q, ref.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.dq, ref.dq, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.yd, ref.yd, rtol=0, atol=1e-12)
+    assert np.array_equal(run.events, ref.events)
+    np.testing.assert_allclose(run.tau, ref.tau, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.applied, ref.applied, rtol=0, atol=1e-9)
+    for i, samples in enumerate(run.theta_samples):
+        assert samples
+        for step, value in samples:
+            assert abs(value - ref.theta[step, i]) <= 1e-9
+
+
+def test_realtime_run_tracks_the_leader(tmp_path):
+    path = short_scenario(tmp_path, 2.0)
+    team = Team(path, str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 6.0:.3f}"})
+    team.start()
+    codes = team.wait(timeout=90)
+    assert all(c == 0 for c in codes.values()), {n: team.log(n)[-1500:] for n, c in codes.items() if c}
+    from multiagent_ptc.ros_io import load_run
+
+    run = load_run(team.bag)
+    err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
+    after = run.times >= team.sc.controller.T_rho
+    ok = np.isfinite(err[after]).all(axis=1)
+    assert ok.mean() > 0.95
+    assert np.nanmax(err[after][ok]) < 2 * team.sc.nu  # close to the simulator's band, not equal
+
+
+def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):
+    path = short_scenario(tmp_path, 30.0)
+    team = Team(path, str(tmp_path))
+    probe = GraphProbe(team.domain)
+    team.start()
+    try:
+        probe.wait_for_nodes(["leader", "recorder", "follower_1", "follower_2", "follower_3"], timeout=60)
+    finally:
+        probe.close()
+    time.sleep(3.0)  # mid-run
+    assert all(p.poll() is None for p in team.procs.values())
+    codes = team.stop(signal.SIGINT)
+    assert codes == {n: 0 for n in team.procs}, {n: team.log(n)[-1500:] for n in team.procs}
+    msgs = _read_rosbags(team.bag)
+    assert len(msgs["/follower_1/joint_states"]) > 10
+
+
+@pytest.mark.parametrize("params,needle", [({"agent_id": 7}, "agent_id"), ({"agent_id": 1, "scenario": "missing.yaml"}, "scenario")])
+def test_follower_with_bad_input_fails_at_once_with_one_line(tmp_path, params, needle):
+    args = [sys.executable, "-m", "multiagent_ptc.nodes.follower", "--ros-args", "-p", f"scenario:={PAPER}"]
+    for k, v in params.items():
+        args += ["-p", f"{k}:={v}"]
+    t0 = time.monotonic()
+    res = subprocess.run(args, cwd=REPO, env=child_env(ROS_DOMAIN_ID=231), capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in res.stderr
+    assert time.monotonic() - t0 < 30
+
+
+def test_bad_scenario_file_fails_with_exit_2(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(open(PAPER, encoding="utf-8").read().replace("alpha: 0.5", "alpha: 1.5"))
+    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.nodes.follower", "--ros-args", "-p", f"scenario:={bad}",
+                          "-p", "agent_id:=1"], cwd=REPO, env=child_env(ROS_DOMAIN_ID=231), capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 2
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "controller.alpha" in lines[0]
