@@ -14,7 +14,7 @@ unexport LD_LIBRARY_PATH _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
 SOURCES := $(shell find multiagent_ptc config -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.urdf' \)) setup.py setup.cfg package.xml
 
-.PHONY: demo test bench venv clean
+.PHONY: demo simulate test bench venv clean
 
 venv: $(VENV)/.installed
 
@@ -25,9 +25,14 @@ $(VENV)/.installed: requirements.txt requirements-test.txt $(SOURCES)
 	$(PY) -m pip install -q --no-deps --force-reinstall .
 	@touch $@
 
+# the main job: the paper's team as 5 ROS 2 processes (leader, 3 followers, recorder), recorded to
+# bags/<run>/, scored from the bag (metrics + figures in $(OUT)); then the trigger comparison in process
 demo: venv
-	$(VENV)/bin/multiagent-ptc simulate config/paper.yaml --out $(OUT)
+	VIRTUAL_ENV=$(abspath $(VENV)) scripts/launch_team.sh config/paper.yaml --out $(OUT)
 	$(VENV)/bin/multiagent-ptc compare config/paper.yaml --out $(OUT)/compare
+
+simulate: venv
+	$(VENV)/bin/multiagent-ptc simulate config/paper.yaml --out $(OUT)/simulated
 
 test: venv
 	$(PY) -m pytest -q test

@@ -151,12 +151,16 @@ def cmd_analyze(args) -> int:
                          run.theta[: last + 1], c["T_rho"], c["nu"], saturated=(tau != applied).any(axis=-1))
     team = team_summary(rows)
     total = sum(run.counts.values())
-    print(f"{args.bag}: {c['name']}, {c['mode']}, {c['agents']} followers, {last} steps of {c['dt']:g} s; "
-          f"{total} messages; tau messages {sum(r.events for r in rows)} against {last * c['agents']} steps")
+    span = run.wall_span_s
+    speed = f"{last * c['dt'] / span:.2f}x real time over {span:.2f} s of wall time" if span > 0 else "no wall span"
+    print(f"{args.bag}: {c['name']}, {c['mode']}, {c['agents']} followers, {last} steps of {c['dt']:g} s "
+          f"({speed}); {total} messages; tau messages {sum(r.events for r in rows)} for {last * c['agents']} "
+          f"agent-steps ({100 * (1 - sum(r.events for r in rows) / (last * c['agents'])):.1f}% saved)")
     print(format_table([r.as_dict() for r in rows], AGENT_COLUMNS))
     if args.out:
         os.makedirs(args.out, exist_ok=True)
         _write_json(os.path.join(args.out, "metrics.json"), {"bag": args.bag, "run": c, "steps_scored": last,
+                                                              "wall_span_s": span,
                                                               "messages": run.counts, "agents": [r.as_dict() for r in rows],
                                                               "team": team})
         if not args.no_figures:

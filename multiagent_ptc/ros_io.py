@@ -8,6 +8,7 @@ Uses rclpy's deserializer (the messages are CDR as received). The layout of a ru
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,6 +25,24 @@ def run_constants(scenario, mode: str) -> dict:
             "agents": scenario.agents, "dof": scenario.dof, "T_rho": scenario.controller.T_rho, "nu": scenario.nu,
             "theta0": scenario.theta0, "joint_names": list(scenario.joint_names),
             "torque_limit": None if scenario.torque_limit is None else scenario.torque_limit.tolist()}
+
+
+def run_constants_of(bag_dir: str) -> dict:
+    """The run constants from metadata.yaml's custom data, or from the MCAP's metadata record."""
+    import glob
+
+    from mcap.reader import make_reader
+
+    meta = read_metadata(bag_dir)
+    custom = (meta or {}).get("custom_data") or {}
+    if CUSTOM_KEY in custom:
+        return json.loads(custom[CUSTOM_KEY])
+    for path in sorted(glob.glob(os.path.join(bag_dir, "*.mcap"))):
+        with open(path, "rb") as f:
+            for record in make_reader(f).iter_metadata():
+                if record.name == CUSTOM_KEY and CUSTOM_KEY in record.metadata:
+                    return json.loads(record.metadata[CUSTOM_KEY])
+    raise BagError(f"{bag_dir}: not a multiagent_ptc run (no {CUSTOM_KEY} in the bag's custom data)")
 
 
 @dataclass
@@ -44,6 +63,7 @@ class RecordedRun:
     diagnostics: list = field(default_factory=list)  # per agent: last diagnostics as a dict
     counts: dict = field(default_factory=dict)  # messages per topic
     missing: dict = field(default_factory=dict)  # per topic: steps with no message
+    wall_span_s: float = 0.0  # receive time of the last state message minus that of the first
 
     @property
     def complete(self) -> bool:
@@ -57,11 +77,7 @@ def load_run(bag_dir: str) -> RecordedRun:
     from .nodes.common import LEADER_TOPIC, diagnostics_topic, state_topic, step_of, tau_topic
     from .nodes.recorder import message_class
 
-    meta = read_metadata(bag_dir)
-    custom = (meta or {}).get("custom_data") or {}
-    if CUSTOM_KEY not in custom:
-        raise BagError(f"{bag_dir}: not a multiagent_ptc run (no {CUSTOM_KEY} in the bag's custom data)")
-    c = json.loads(custom[CUSTOM_KEY])
+    c = run_constants_of(bag_dir)
     K, N, n, dt = c["steps"], c["agents"], c["dof"], c["dt"]
     nan = np.nan
     q = np.full((K + 1, N, n), nan)
@@ -78,7 +94,8 @@ def load_run(bag_dir: str) -> RecordedRun:
     diag_idx = {diagnostics_topic(i + 1): i for i in range(N)}
     counts: dict = {}
     classes: dict = {}
-    for topic, type_name, _, data in read_bag(bag_dir):
+    first_rx = last_rx = None
+    for topic, type_name, log_time, data in read_bag(bag_dir):
         counts[topic] = counts.get(topic, 0) + 1
         cls = classes.get(type_name) or classes.setdefault(type_name, message_class(type_name))
         msg = deserialize_message(data, cls)
@@ -86,6 +103,8 @@ def load_run(bag_dir: str) -> RecordedRun:
             k, i = step_of(msg.header.stamp, dt), state_idx[topic]
             if 0 <= k <= K:
                 q[k, i], dq[k, i], effort[k, i] = msg.position, msg.velocity, msg.effort
+                first_rx = log_time if first_rx is None else min(first_rx, log_time)
+                last_rx = log_time if last_rx is None else max(last_rx, log_time)
         elif topic == LEADER_TOPIC:
             k = step_of(msg.header.stamp, dt)
             if 0 <= k <= K:
@@ -117,4 +136,5 @@ def load_run(bag_dir: str) -> RecordedRun:
     missing = {state_topic(i + 1): int(np.isnan(q[:, i, 0]).sum()) for i in range(N)}
     missing[LEADER_TOPIC] = int(np.isnan(yd[:, 0]).sum())
     return RecordedRun(c, np.arange(K + 1) * dt, q, dq, yd, ydr, effort[1:], tau, events, theta, theta_samples,
-                       diagnostics, counts, missing)
+                       diagnostics, counts, missing,
+                       (last_rx - first_rx) * 1e-9 if first_rx is not None else 0.0)

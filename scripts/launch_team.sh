@@ -4,6 +4,7 @@
 #
 # usage: scripts/launch_team.sh SCENARIO [--mode lockstep|realtime] [--name RUN] [--bags DIR]
 #                               [--no-record] [--window STEPS] [--timeout SECONDS] [--no-analyze]
+#                               [--out DIR]   (metrics.json and figures of the recorded run)
 #
 # Runs localhost-only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in a ROS domain of its own
 # (ROS_DOMAIN_ID, random in 10..99) unless those variables are already set. Uses `ros2 run
@@ -12,8 +13,8 @@
 set -uo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 
-usage() { sed -n '2,12p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
-scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1
+usage() { sed -n '2,13p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1 out=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode=${2:-}; shift 2 ;;
@@ -23,6 +24,7 @@ while [ $# -gt 0 ]; do
     --window) window=${2:-}; shift 2 ;;
     --timeout) timeout=${2:-}; shift 2 ;;
     --no-analyze) analyze=0; shift ;;
+    --out) out=${2:-}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     -*) echo "launch_team: unknown option $1" >&2; exit 2 ;;
     *) if [ -z "$scenario" ]; then scenario=$1; shift; else echo "launch_team: one scenario only" >&2; exit 2; fi ;;
@@ -110,6 +112,8 @@ fi
 echo "launch_team: all ${#pids[@]} nodes exited 0 in $(printf '%.1f' "$(echo "$t1 - $t0" | bc)") s"
 if [ "$record" = true ]; then
   echo "launch_team: bag $bag"
-  if [ "$analyze" -eq 1 ]; then cli analyze "$bag" || exit 1; fi
+  if [ "$analyze" -eq 1 ]; then
+    if [ -n "$out" ]; then cli analyze "$bag" --out "$out" || exit 1; else cli analyze "$bag" || exit 1; fi
+  fi
 fi
 exit 0

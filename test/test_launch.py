@@ -172,3 +172,51 @@ def test_bad_scenario_file_fails_with_exit_2(tmp_path):
     assert res.returncode == 2
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "controller.alpha" in lines[0]
+
+
+def test_a_vanished_follower_stops_the_run_with_a_clear_error_not_a_hang(tmp_path):
+    path = short_scenario(tmp_path, 60.0)
+    team = Team(path, str(tmp_path), record=False, params={"timeout": 3.0})
+    probe = GraphProbe(team.domain)
+    team.start()
+    try:
+        probe.wait_for_nodes(["leader", "follower_1", "follower_2", "follower_3"], timeout=60)
+    finally:
+        probe.close()
+    time.sleep(2.0)
+    team.procs["follower_1"].kill()  # SIGKILL: no goodbye
+    codes = team.wait(timeout=45)
+    assert codes["follower_1"] == -9
+    # its out-neighbours and the leader notice within the timeout and stop with exit code 1, naming it
+    for name in ("follower_2", "follower_3", "leader"):
+        assert codes[name] == 1, team.log(name)[-1500:]
+        assert "follower_1" in team.log(name)
+
+
+def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
+    from multiagent_ptc.bag import recover
+    from multiagent_ptc.ros_io import load_run
+
+    path = short_scenario(tmp_path, 60.0)
+    team = Team(path, str(tmp_path), params={"timeout": 3.0})
+    probe = GraphProbe(team.domain)
+    team.start()
+    try:
+        probe.wait_for_nodes(["leader", "recorder", "follower_1", "follower_2", "follower_3"], timeout=60)
+    finally:
+        probe.close()
+    time.sleep(4.0)
+    team.procs["recorder"].kill()
+    t_kill = time.time_ns()
+    team.stop(signal.SIGINT)
+    result = recover(team.bag)
+    assert result["action"] == "rewritten"
+    msgs = _read_rosbags(team.bag)  # rosbags reads the recovered bag
+    assert len(msgs["/follower_1/joint_states"]) > 100
+    # at most the last flush period (0.1 s) plus one chunk's worth is lost before the kill
+    from multiagent_ptc.bag import read_bag
+
+    last = max(t for _, _, t, _ in read_bag(team.bag))
+    assert t_kill - last < 0.5e9
+    run = load_run(team.bag)
+    assert np.isfinite(run.q[:100]).all()

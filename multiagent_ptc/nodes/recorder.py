@@ -80,7 +80,12 @@ class Recorder:
 
         from ..ros_io import CUSTOM_KEY, run_constants
 
-        self.writer = BagWriter(bag, custom_data={CUSTOM_KEY: json.dumps(run_constants(sc, self.mode))})
+        constants = {CUSTOM_KEY: json.dumps(run_constants(sc, self.mode))}
+        self.writer = BagWriter(bag, custom_data=constants)
+        # also inside the MCAP (written at once), so that a recovered bag still knows its run
+        self.writer.add_metadata(CUSTOM_KEY, constants)
+        with open(sc.source, "rb") as f:
+            self.writer.add_attachment("scenario.yaml", "application/yaml", f.read())
         self.counts = {}
         self.last_stamp = {}
         self.subs = []
