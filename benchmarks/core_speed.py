@@ -30,7 +30,6 @@ sys.path.insert(0, REPO)
 
 from multiagent_ptc.core import scenario as scenario_mod  # noqa: E402
 from multiagent_ptc.core.agent import AgentBatch  # noqa: E402
-from multiagent_ptc.core.controller import consensus_error  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 from multiagent_ptc.core.simulator import simulate  # noqa: E402
 
@@ -73,15 +72,10 @@ def main() -> int:
     leader = np.array([[0.1, 0.1], [1.0, 1.0]])
     nbr = batch.state().take(batch.slot_sources, axis=0)
     N, n = batch.size, batch.dof
-    XV = batch.x.reshape(2, N, n)
-    M, Minv = batch.model.mass_and_inverse_blocks(batch.q)
 
     def controller_eval():
-        z1 = consensus_error(XV[0], batch.b_col, leader[0], batch.slot_weights, nbr[:, :, 0, :])
-        S = batch.rbf_norms(nbr, leader)
-        M, Minv = batch.model.mass_and_inverse_blocks(batch.q)
-        return batch.controller.compute(XV[1], z1, batch.db, batch.db_col, batch.theta,
-                                        [s[0] for s in S], [s[1] for s in S], M, Minv)
+        # consensus error, RBF norms, M and M^-1, control law (steps 1-2 of AgentBatch.step)
+        return batch.control(nbr, leader)
 
     c = per_call_us(controller_eval, 5000)
     rows.append({"what": "controller evaluation, 3-agent batch", "us": c, "target": ""})

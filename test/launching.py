@@ -19,9 +19,20 @@ import time
 from conftest import REPO, child_env
 
 
+_used: set[int] = set()
+
+
 def fresh_domain() -> int:
-    """A ROS domain for one team (FastDDS accepts 0..232), away from the default one."""
-    return random.Random(os.getpid() * 1000 + time.time_ns() % 1000).randint(120, 230)
+    """A ROS domain for one team, different from the session's and from earlier teams of this run.
+
+    Only 1..101 and 215..232: the ports of domains 102..214 fall in Linux's ephemeral port range,
+    where discovery can fail (seen here with domains 120..230)."""
+    rng = random.Random(os.getpid() * 1000 + time.time_ns() % 1000)
+    taken = _used | {int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)}
+    choices = [d for d in list(range(1, 102)) + list(range(215, 233)) if d not in taken]
+    d = rng.choice(choices)
+    _used.add(d)
+    return d
 
 
 class Team:

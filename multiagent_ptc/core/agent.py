@@ -17,7 +17,6 @@ Per step k (t_k = k dt), for each follower i of the batch:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -29,18 +28,41 @@ from .scenario import Scenario
 from .triggers import make_trigger
 
 
-@dataclass
 class StepResult:
-    """What one step computed at t_k, per agent of the batch."""
+    """What one step computed at t_k, per agent of the batch.
 
-    q: np.ndarray  # x_{i,1}(t_k), (N, n)
-    v: np.ndarray  # x_{i,2}(t_k), (N, n)
-    theta: list  # theta_hat_i(t_k), N floats
-    z1: np.ndarray  # z_{i,1}(t_k), (N, n)
-    omega: np.ndarray  # omega_i(t_k), (N, n)
-    tau: np.ndarray  # held input tau_i(t_k) before saturation, (N, n)
-    applied: np.ndarray  # input applied to the arm over [t_k, t_k+1), (N, n)
-    events: list  # transmitted at t_k, N bools
+    ``q``, ``v``, ``z1`` and ``omega`` are views made on access (the hot loop reads only theta, tau,
+    applied and events); the arrays are not modified afterwards.
+    """
+
+    __slots__ = ("_x", "_z1", "_omega", "theta", "tau", "applied", "events")
+
+    def __init__(self, x, z1, omega, theta, tau, applied, events):
+        self._x, self._z1, self._omega = x, z1, omega
+        self.theta = theta  # theta_hat_i(t_k), N floats
+        self.tau = tau  # held input tau_i(t_k) before saturation, (N, n)
+        self.applied = applied  # input applied to the arm over [t_k, t_k+1), (N, n)
+        self.events = events  # transmitted at t_k, N bools
+
+    @property
+    def q(self) -> np.ndarray:
+        """x_{i,1}(t_k), (N, n)."""
+        return self._x.reshape(2, *self.tau.shape)[0]
+
+    @property
+    def v(self) -> np.ndarray:
+        """x_{i,2}(t_k), (N, n)."""
+        return self._x.reshape(2, *self.tau.shape)[1]
+
+    @property
+    def z1(self) -> np.ndarray:
+        """z_{i,1}(t_k), (N, n)."""
+        return self._z1[:, 0]
+
+    @property
+    def omega(self) -> np.ndarray:
+        """omega_i(t_k), (N, n)."""
+        return self._omega
 
 
 class AgentBatch:
@@ -64,7 +86,7 @@ class AgentBatch:
         self.pinned = [1.0 if x > 0 else 0.0 for x in b]
         self.b_col = b[:, None].copy()
         self.db = (graph.in_degree + graph.pinning)[self.ids].tolist()
-        self.db_col = np.array(self.db)[:, None]
+        self.db_col = np.array(self.db).reshape(N, 1, 1)
         # in-neighbour slots, S = max in-degree of the whole graph (so every process pads alike)
         self.neighbours = [graph.in_neighbours[i] for i in self.ids]
         S = max((len(x) for x in graph.in_neighbours), default=0)
@@ -72,14 +94,43 @@ class AgentBatch:
         self.slot_sources = np.array([[x[s] if s < len(x) else i for s in range(S)] for x, i in zip(self.neighbours, self.ids)], dtype=int).reshape(N, S)
         self.slot_weights = np.array([[graph.adjacency[i, x[s]] if s < len(x) else 0.0 for s in range(S)] for x, i in zip(self.neighbours, self.ids)]).reshape(N, S, 1)
         self.slot_mask = np.array([[1.0 if s < len(x) else 0.0 for s in range(S)] for x in self.neighbours]).reshape(N, S, 1, 1)
+        # eq. (16) over the slots and then the leader: weights a_ij (0 on padding), then b_i
+        self.z1_weights = np.concatenate((self.slot_weights, b.reshape(N, 1, 1)), axis=1)
         # RBF inputs (eqs. 25, 38): v_{i,1} = [q_i, q_j (j in N_i), y_d if b_i > 0], v_{i,2} = v_{i,1} and the
-        # matching velocities. The buffer holds their parts: [agent, position/velocity, part, joint] with
-        # part 0 = own, 1..S = in-neighbours (masked), S+1 = leader (pinned agents only).
+        # matching velocities. The buffer holds their parts and squares: [agent, value/square, position/velocity,
+        # part, joint] with part 0 = own, 1..S = in-neighbours (masked), S+1 = leader (pinned agents only).
         m1 = [n * (1 + len(x) + (1 if p else 0)) for x, p in zip(self.neighbours, self.pinned)]
-        self.rbf_offsets = self.rbf.offsets([[m, 2 * m] for m in m1])
-        self._parts = np.zeros((N, 2, S + 2, n))
-        self._part_mask = self.slot_mask.reshape(N, 1, S, 1) if S else None
-        self._pinned_idx = [a for a, p in enumerate(self.pinned) if p]
+        # statistics per agent: (sum of positions, sum of velocities, squares of both, 1); v_{i,1} is made
+        # of the position parts, v_{i,2} of both
+        self.rbf_weights = self.rbf.exponent_weights([[m, 2 * m] for m in m1], [[[1.0, 0.0], [1.0, 1.0]]] * N)
+        self._buf = buf = np.zeros((N, 2, 2, S + 2, n))
+        self._parts = buf[:, 0]
+        self._squares = buf[:, 1]
+        self._flat = buf.reshape(N, 2, 2, (S + 2) * n)
+        self._own = buf[:, 0, :, 0]
+        self._own_q = buf[:, 0, 0, :1]
+        self._slots_in = buf[:, 0, :, 1:S + 1]
+        self._leader_in = buf[:, 0, :, S + 1]
+        self._others = buf[:, 0, 0, 1:]
+        self._part_mask = self.slot_mask.reshape(N, 1, S, 1)
+        # rows of the pinned agents (the leader slot of the others stays zero)
+        rows_p = [a for a, p in enumerate(self.pinned) if p]
+        if not rows_p:
+            self._leader_rows = None
+        elif rows_p == list(range(rows_p[0], rows_p[-1] + 1)):
+            self._leader_rows = slice(rows_p[0], rows_p[-1] + 1)
+        else:
+            self._leader_rows = rows_p
+        self._stats = np.ones((N, 5))
+        self._stats_sums = self._stats[:, :4].reshape(N, 2, 2)
+        self._stats_b = self._stats[:, None, None, :]
+        # flat indices into x of the (N, S, 2, n) slot array when every in-neighbour is in this batch
+        rows = {i: a for a, i in enumerate(self.ids)}
+        self._team_slots = None
+        if all(j in rows for x in self.neighbours for j in x):
+            src = np.array([[rows.get(int(j), a) for j in r] for a, r in enumerate(self.slot_sources)], dtype=int).reshape(N, S)
+            self._team_slots = (np.arange(2)[None, None, :, None] * (N * n) + src[:, :, None, None] * n
+                                + np.arange(n)[None, None, None, :])
         self.limit = sc.torque_limit
         # the state x = [q; q'] of every arm of the batch, flat (see Integrator)
         self.x = np.concatenate((sc.q0[self.ids].reshape(-1), sc.dq0[self.ids].reshape(-1))).astype(float)
@@ -109,20 +160,42 @@ class AgentBatch:
                 out[a, s, 1] = states[j][1]
         return out
 
+    def team_neighbour_array(self) -> np.ndarray:
+        """The (N, S, 2, n) slot array from this batch's own states (every in-neighbour in the batch,
+        as in the in-process simulator); padding slots repeat the agent's own state (masked in :meth:`step`)."""
+        if self._team_slots is None:
+            raise ValueError("some in-neighbour is not in this batch")
+        return self.x.take(self._team_slots)
+
+    def _load_inputs(self, nbr, leader) -> None:
+        """Copy own state, in-neighbour slots (masked) and the leader (pinned agents only) into the parts buffer."""
+        N, n = self.size, self.dof
+        np.copyto(self._own, self.x.reshape(2, N, n).transpose(1, 0, 2))
+        if self.slots:
+            np.multiply(nbr.transpose(0, 2, 1, 3), self._part_mask, out=self._slots_in)
+        if self._leader_rows is not None:
+            self._leader_in[self._leader_rows] = leader
+
+    def _rbf_norms(self) -> list:
+        """[||S_{i,1}||^2, ||S_{i,2}||^2] per agent from the parts buffer (eqs. 10, 25, 38)."""
+        np.multiply(self._parts, self._parts, out=self._squares)
+        np.add.reduce(self._flat, axis=-1, out=self._stats_sums)
+        return self.rbf.squared_norm_of_stats(self._stats_b, self.rbf_weights).tolist()
+
     def rbf_norms(self, nbr, leader) -> list:
         """[||S_{i,1}||^2, ||S_{i,2}||^2] per agent from the parts of v_{i,1} and v_{i,2} (eqs. 10, 25, 38)."""
-        X = self._parts
-        N, n, S = self.size, self.dof, self.slots
-        X[:, :, 0] = self.x.reshape(2, N, n).transpose(1, 0, 2)
-        if S:
-            np.multiply(nbr.transpose(0, 2, 1, 3), self._part_mask, out=X[:, :, 1:S + 1])
-        if self._pinned_idx:
-            X[self._pinned_idx, :, S + 1] = leader
-        flat = X.reshape(N, 2, (S + 2) * n)
-        # v_{i,2} contains v_{i,1}: its statistics are the running sums over (positions, velocities)
-        norm2 = (flat * flat).sum(axis=-1).cumsum(axis=1)
-        total = flat.sum(axis=-1).cumsum(axis=1)
-        return self.rbf.squared_norm(norm2, total, self.rbf_offsets).tolist()
+        self._load_inputs(nbr, leader)
+        return self._rbf_norms()
+
+    def control(self, nbr, leader):
+        """(z_{i,1} (N, 1, n), the controller's output) at the current state: steps 1-2 of :meth:`step`."""
+        N, n = self.size, self.dof
+        self._load_inputs(nbr, leader)
+        z1 = consensus_error(self._own_q, self.z1_weights, self._others)
+        S = self._rbf_norms()
+        M, Minv = self.model.mass_and_inverse_blocks(self.x[: N * n])
+        v = self.x[N * n:].reshape(N, 1, n)
+        return z1, self.controller.compute(v, z1, self.db, self.db_col, self.theta, S, M, Minv)
 
     def step(self, k: int, nbr: np.ndarray, leader: np.ndarray) -> StepResult:
         """Advance every agent from t_k to t_{k+1}; return what was computed at t_k.
@@ -130,30 +203,23 @@ class AgentBatch:
         ``nbr`` (N, S, 2, n): slot s of agent i holds (q_j, v_j) of its s-th in-neighbour at t_k.
         ``leader`` (2, n): (y_d, y_d') at t_k (only read by pinned agents; may be zeros elsewhere).
         """
-        N, n = self.size, self.dof
-        XV = self.x.reshape(2, N, n)
-        Q, V = XV[0], XV[1]
-        z1 = consensus_error(Q, self.b_col, leader[0], self.slot_weights, nbr[:, :, 0, :])
-        S = self.rbf_norms(nbr, leader)
-        M, Minv = self.model.mass_and_inverse_blocks(self.x[: N * n])
-        out = self.controller.compute(V, z1, self.db, self.db_col, self.theta,
-                                      [x[0] for x in S], [x[1] for x in S], M, Minv)
-        events = self.trigger.update(k, out.omega)
-        tau = self.trigger.held
+        z1, out = self.control(nbr, leader)
+        trigger = self.trigger
+        events = trigger.update(k, out.omega)
+        tau = trigger.held
         applied = tau if self.limit is None else np.clip(tau, -self.limit, self.limit)
-        result = StepResult(Q, V, self.theta, z1, out.omega, tau, applied, events)
-        dt = self.dt
-        self.theta = [th + dt * r for th, r in zip(self.theta, out.theta_rate)]
-        self.x = self.integrator.step(self.x, applied.reshape(-1), k)
+        x, theta, dt = self.x, self.theta, self.dt
+        result = StepResult(x, z1, out.omega, theta, tau, applied, events)
+        self.theta = [th + dt * r for th, r in zip(theta, out.theta_rate)]
+        self.x = self.integrator.step(x, applied.reshape(-1), k)
         self.step_index = k + 1
         return result
 
     def check(self) -> tuple[int, str] | None:
         """(batch index, what) of the first agent whose state is non-finite or runaway, else None."""
         lim = self.scenario.max_state
-        # fast path: one number; NaN and inf fail the comparison
         # fast path: ||x||^2 < lim^2 implies every |x_j| < lim; NaN and inf fail the comparison
-        if float(self.x @ self.x) < lim * lim and max(abs(t) for t in self.theta) < lim:
+        if float(self.x @ self.x) < lim * lim and max(map(abs, self.theta)) < lim:
             return None
         x = np.concatenate([self.state().reshape(self.size, -1), np.array(self.theta)[:, None]], axis=1)
         bad = ~np.isfinite(x).all(axis=1)

@@ -78,8 +78,7 @@ class Team:
         base = np.arange(self.size)[:, None, None] * n
         r = np.arange(n)
         # flat indices of the diagonal blocks of an (N n) x (N n) matrix
-        self._blocks = ((base + r[None, :, None]) * (self.size * n) + base + r[None, None, :]).reshape(-1)
-        self._shape = (self.size, n, n)
+        self._blocks = (base + r[None, :, None]) * (self.size * n) + base + r[None, None, :]  # (N, n, n)
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
         """q'' = M^-1 (u - C q' - G) for flat state (eq. 2); u already includes -f_dis."""
@@ -87,13 +86,12 @@ class Team:
 
     def mass_blocks(self, q: np.ndarray) -> np.ndarray:
         """M_i(q_i) for every arm, shape (N, n, n)."""
-        return pin.crba(self.model, self.data, q).take(self._blocks).reshape(self._shape)
+        return pin.crba(self.model, self.data, q).take(self._blocks)
 
     def mass_and_inverse_blocks(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M_i, M_i^-1) for every arm, each (N, n, n), both from Pinocchio."""
-        M = pin.crba(self.model, self.data, q).take(self._blocks).reshape(self._shape)
-        Minv = pin.computeMinverse(self.model, self.data, q).take(self._blocks).reshape(self._shape)
-        return M, Minv
+        return (pin.crba(self.model, self.data, q).take(self._blocks),
+                pin.computeMinverse(self.model, self.data, q).take(self._blocks))
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, q') q' + G(q), flat."""
@@ -109,8 +107,9 @@ class Integrator:
 
     The state is one flat array x = [q; q'] (q of every arm, then q' of every arm). ``method``
     is ``rk4`` (classic Runge-Kutta; f_dis evaluated at the stage times t_k, t_k + dt/2,
-    t_k+1) or ``euler``. Only elementwise NumPy operations, so a batch of arms integrates
-    bit-identically to the same arms one by one.
+    t_k+1) or ``euler``. Only elementwise NumPy operations and the RK4 weighted sum as a
+    reduction over the four stages (a last axis of length 4 for any batch), so a batch of arms
+    integrates bit-identically to the same arms one by one.
     """
 
     CHUNK = 4096  # half-steps of f_dis tabulated at a time
@@ -125,6 +124,19 @@ class Integrator:
         self._m = team.size * team.dof
         self._table_start = 0
         self._table = np.zeros((0, self._m))
+        m = self._m
+        # stage scratch: column s = [q_s; q'_s; q''_s], so that the stage state x_s = [q_s; q'_s] and its
+        # derivative k_s = [q'_s; q''_s] are overlapping views of one column
+        self._Z = Z = np.zeros((3 * m, 4))
+        self._x = [Z[: 2 * m, s] for s in range(4)]
+        self._q = [Z[:m, s] for s in range(4)]
+        self._v = [Z[m: 2 * m, s] for s in range(4)]
+        self._a = [Z[2 * m:, s] for s in range(4)]
+        self._k = [Z[m:, s] for s in range(4)]
+        self._K = Z[m:]  # (2m, 4): k_1..k_4 side by side
+        self._weights = np.array([dt / 6.0, dt / 3.0, dt / 3.0, dt / 6.0])  # classic RK4
+        # stage steps dt/2, dt/2, dt as arrays (a Python float operand costs a scalar conversion per call)
+        self._stages = [(s, np.full(2 * m, h)) for s, h in ((1, 0.5 * dt), (2, 0.5 * dt), (3, dt))]
 
     def disturbance_rows(self, j: int, count: int = 3) -> np.ndarray:
         """f_dis at the half-step times (j + r) dt/2, r < count, for every arm: shape (count, N n).
@@ -135,25 +147,30 @@ class Integrator:
         if i < 0 or i + count > len(self._table):
             self._table_start = j
             h = 0.5 * self.dt
-            rows = [self.disturbance.value_list((j + r) * h) for r in range(self.CHUNK + count)]
-            self._table = np.tile(np.array(rows), (1, self.team.size))
+            cols = self.disturbance.value_columns([(j + r) * h for r in range(self.CHUNK + count)])
+            self._table = np.tile(np.array(cols).reshape(-1, self.CHUNK + count).T, (1, self.team.size))
             i = 0
         return self._table[i:i + count]
 
     def step(self, x: np.ndarray, u: np.ndarray, k: int) -> np.ndarray:
-        """x at t_{k+1} from x at t_k = k dt with the input u (flat, N n) held; f_dis enters as u - f_dis."""
-        fd = self.team.forward_dynamics
-        m, dt = self._m, self.dt
+        """x at t_{k+1} from x at t_k = k dt with the input u (flat, N n) held; f_dis enters as u - f_dis.
+
+        RK4: x_{k+1} = x + dt/6 k_1 + dt/3 k_2 + dt/3 k_3 + dt/6 k_4, the weighted sum taken as one
+        reduction over the four stages (the same length for every batch size).
+        """
+        model, data, aba, m = self.team.model, self.team.data, pin.aba, self._m
         if self.method == "euler":
             U = u - self.disturbance_rows(2 * k, 1)
-            return x + dt * np.concatenate((x[m:], fd(x[:m], x[m:], U[0])))
-        U = u - self.disturbance_rows(2 * k, 3)  # inputs at t_k, t_k + dt/2, t_k+1
-        h2 = 0.5 * dt
-        k1 = np.concatenate((x[m:], fd(x[:m], x[m:], U[0])))
-        x2 = x + h2 * k1
-        k2 = np.concatenate((x2[m:], fd(x2[:m], x2[m:], U[1])))
-        x3 = x + h2 * k2
-        k3 = np.concatenate((x3[m:], fd(x3[:m], x3[m:], U[1])))
-        x4 = x + dt * k3
-        k4 = np.concatenate((x4[m:], fd(x4[:m], x4[m:], U[2])))
-        return x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+            self._v[0][:] = x[m:]
+            self._a[0][:] = aba(model, data, x[:m], x[m:], U[0])
+            return x + self.dt * self._k[0]
+        U0, U1, U2 = u - self.disturbance_rows(2 * k, 3)  # inputs at t_k, t_k + dt/2, t_k+1
+        xs, qs, vs, acc, ks = self._x, self._q, self._v, self._a, self._k
+        vs[0][:] = x[m:]
+        acc[0][:] = aba(model, data, x[:m], x[m:], U0)
+        for (s, h), U in zip(self._stages, (U1, U1, U2)):
+            xn = xs[s]
+            np.multiply(ks[s - 1], h, xn)
+            np.add(x, xn, xn)
+            acc[s][:] = aba(model, data, qs[s], vs[s], U)
+        return x + np.add.reduce(self._K * self._weights, axis=-1)

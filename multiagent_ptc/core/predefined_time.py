@@ -61,7 +61,12 @@ class VarpiTerm:
 
     def ratio(self, s: float) -> float:
         """varpi(s) / s for s >= 0."""
-        return s**self.power if s >= self.lam else self.c0 + self.c1 * s
+        return self.ratios([s])[0]
+
+    def ratios(self, s_list) -> list:
+        """varpi(s) / s for each s >= 0 of a list."""
+        p, lam, c0, c1 = self.power, self.lam, self.c0, self.c1
+        return [s**p if s >= lam else c0 + c1 * s for s in s_list]
 
     def __call__(self, s: float) -> float:
         """varpi(s) itself (eq. 28)."""
@@ -70,4 +75,10 @@ class VarpiTerm:
 
 def sig(x: float, a: float) -> float:
     """sig^a(x) = |x|^a sgn(x) (Section III, with sgn of eq. 15)."""
-    return math.copysign(abs(x) ** a, x) if x != 0.0 else 0.0
+    return sigs([x], a)[0]
+
+
+def sigs(xs, a: float) -> list:
+    """:func:`sig` for each float of a list."""
+    cs = math.copysign
+    return [cs(abs(x) ** a, x) if x != 0.0 else 0.0 for x in xs]

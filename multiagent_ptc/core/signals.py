@@ -30,11 +30,22 @@ class Sinusoid:
     def dim(self) -> int:
         return len(self.amplitude)
 
+    def value_columns(self, times) -> list[list[float]]:
+        """The value on a list of times, one list per joint."""
+        sin = math.sin
+        return [[o + a * sin(w * t + p) for t in times]
+                for a, w, p, o in zip(self.amplitude, self.frequency, self.phase, self.offset)]
+
+    def rate_columns(self, times) -> list[list[float]]:
+        """d/dt of :meth:`value_columns`."""
+        cos = math.cos
+        return [[a * w * cos(w * t + p) for t in times] for a, w, p in zip(self.amplitude, self.frequency, self.phase)]
+
     def value_list(self, t: float) -> list[float]:
-        return [o + a * math.sin(w * t + p) for a, w, p, o in zip(self.amplitude, self.frequency, self.phase, self.offset)]
+        return [c[0] for c in self.value_columns((t,))]
 
     def rate_list(self, t: float) -> list[float]:
-        return [a * w * math.cos(w * t + p) for a, w, p in zip(self.amplitude, self.frequency, self.phase)]
+        return [c[0] for c in self.rate_columns((t,))]
 
     def value(self, t: float) -> np.ndarray:
         return np.array(self.value_list(t))
@@ -45,5 +56,7 @@ class Sinusoid:
 
     def sample(self, times) -> tuple[np.ndarray, np.ndarray]:
         """value and rate on a time grid, shapes (K, n), with the same scalar arithmetic."""
-        return (np.array([self.value_list(float(t)) for t in times]).reshape(len(times), self.dim),
-                np.array([self.rate_list(float(t)) for t in times]).reshape(len(times), self.dim))
+        ts = [float(t) for t in times]
+        K = len(ts)
+        return (np.array(self.value_columns(ts)).reshape(self.dim, K).T.copy(),
+                np.array(self.rate_columns(ts)).reshape(self.dim, K).T.copy())

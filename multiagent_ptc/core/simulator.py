@@ -44,27 +44,33 @@ def simulate(scenario: Scenario, progress: Callable[[int, int], None] | None = N
     K, N, n, dt = scenario.steps, scenario.agents, scenario.dof, scenario.dt
     times = np.arange(K + 1) * dt
     yd, ydr = scenario.leader.sample(times)
-    q = np.empty((K + 1, N, n))
-    dq = np.empty((K + 1, N, n))
-    tau = np.empty((K, N, n))
-    applied = np.empty((K, N, n))
-    events = np.zeros((K, N), dtype=bool)
-    theta = np.empty((K + 1, N))
-    src = batch.slot_sources
+    # per step: x = [q; q'] (see Integrator), theta_hat, held and applied input, events. Every array the
+    # batch hands out is fresh or never modified afterwards, so the loop keeps references and stacks once.
+    xs, theta, tau, applied, events = [], [], [], [], []
     leader = np.stack((yd, ydr), axis=1)  # (K+1, 2, n)
+    step, check, nbrs = batch.step, batch.check, batch.team_neighbour_array
+    limited = batch.limit is not None
     start = time.perf_counter()
     for k in range(K):
-        r = batch.step(k, batch.state().take(src, axis=0), leader[k])
-        q[k], dq[k], theta[k], tau[k], events[k] = r.q, r.v, r.theta, r.tau, r.events
-        if batch.limit is not None:
-            applied[k] = r.applied
-        bad = batch.check()
+        xs.append(batch.x)
+        r = step(k, nbrs(), leader[k])
+        theta.append(r.theta)
+        tau.append(r.tau)
+        events.append(r.events)
+        if limited:
+            applied.append(r.applied)
+        bad = check()
         if bad is not None:
             raise SimulationDiverged(k + 1, (k + 1) * dt, batch.ids[bad[0]], bad[1])
         if progress is not None and (k + 1) % progress_every == 0:
             progress(k + 1, K)
-    q[K], dq[K], theta[K] = batch.q.reshape(N, n), batch.v.reshape(N, n), batch.theta
-    if batch.limit is None:
-        applied = tau
+    xs.append(batch.x)
+    theta.append(batch.theta)
+    XV = np.array(xs).reshape(K + 1, 2, N, n)
+    q, dq = XV[:, 0].copy(), XV[:, 1].copy()
+    theta = np.array(theta, dtype=float).reshape(K + 1, N)
+    tau = np.array(tau, dtype=float).reshape(K, N, n)
+    applied = np.array(applied, dtype=float).reshape(K, N, n) if limited else tau
+    events = np.array(events, dtype=bool).reshape(K, N)
     wall = time.perf_counter() - start
     return Result(scenario, times, q, dq, yd, ydr, tau, applied, events, theta, wall, batch.trigger.name)

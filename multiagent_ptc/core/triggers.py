@@ -15,6 +15,7 @@ cheaper than NumPy calls, and it reads like the paper.
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
@@ -33,38 +34,63 @@ class Trigger:
 
     def reset(self, agents: int, dof: int) -> None:
         self._held = [[0.0] * dof for _ in range(agents)]
+        self._held_array = None
+        self._limits = [None] * agents  # limits(held) per agent, set at each event
         self.last_event = [-1] * agents
 
     @property
     def held(self) -> np.ndarray:
-        """The held (last transmitted) input tau_i of every agent, (N, n)."""
-        return np.array(self._held)
+        """The held (last transmitted) input tau_i of every agent, (N, n).
+
+        Rebuilt only after an event; the array is never modified in place (treat it as read-only)."""
+        if self._held_array is None:
+            self._held_array = np.array(self._held)
+            self._held_array.flags.writeable = False
+        return self._held_array
 
     def bound(self, t: float) -> float:
         """The threshold on |e| for a held input of size t (threshold rules)."""
         raise NotImplementedError
 
-    def fires(self, step: int, last_event: int, omega: list[float], held: list[float]) -> bool:
-        """Whether one agent transmits, given its omega_i and held tau_i (per joint)."""
-        bound = self.bound
+    def limits(self, held: list[float]) -> list[float]:
+        """The thresholds on |e| for a held input: bound(|tau_j|) per joint, or [bound(||tau||)] for the
+        norm rule. They change only with tau, i.e. at events, so :meth:`update` keeps them per agent."""
         if self.rule == "norm":
-            e2 = sum((w - t) * (w - t) for w, t in zip(omega, held))
-            return math.sqrt(e2) >= bound(math.sqrt(sum(t * t for t in held)))
-        for w, t in zip(omega, held):
-            if abs(w - t) >= bound(abs(t)):
-                return True
-        return False
+            return [self.bound(math.sqrt(sum(t * t for t in held)))]
+        return [self.bound(abs(t)) for t in held]
 
-    def update(self, step: int, omega: np.ndarray) -> list[bool]:
-        """Decide this step's events for every agent, update the held input, return the event flags."""
-        flags = []
-        for i, om in enumerate(omega.tolist()):
-            last = self.last_event[i]
-            fire = last < 0 or self.fires(step, last, om, self._held[i])
-            if fire:
-                self._held[i] = om
-                self.last_event[i] = step
-            flags.append(fire)
+    def fires(self, step: int, last_event: int, omega: list[float], held: list[float], limits=None) -> bool:
+        """Whether one agent transmits, given its omega_i and held tau_i (per joint), and
+        ``limits`` = :meth:`limits` of ``held`` if already known."""
+        if limits is None:
+            limits = self.limits(held)
+        return self.fires_rows(step, [last_event], [omega], [held], [limits])[0]
+
+    def fires_rows(self, step: int, last_events, omegas, helds, limits) -> list[bool]:
+        """:meth:`fires` for every agent (rows of floats): |e_j| = |omega_j - tau_j| >= limit_j for some
+        joint j (per_joint), or ||e|| >= limit (norm). An agent that never transmitted always does."""
+        if self.rule == "norm":
+            return [last < 0 or math.sqrt(sum((w - t) * (w - t) for w, t in zip(om, h))) >= lim[0]
+                    for last, om, h, lim in zip(last_events, omegas, helds, limits)]
+        ge, sub = operator.ge, operator.sub
+        return [last < 0 or any(map(ge, map(abs, map(sub, om, h)), lim))
+                for last, om, h, lim in zip(last_events, omegas, helds, limits)]
+
+    def update(self, step: int, omega) -> list[bool]:
+        """Decide this step's events for every agent, update the held input, return the event flags.
+
+        ``omega``: (N, n) array or N lists of n floats."""
+        if isinstance(omega, np.ndarray):
+            omega = omega.tolist()
+        held, last, lim = self._held, self.last_event, self._limits
+        flags = self.fires_rows(step, last, omega, held, lim)
+        if True in flags:
+            for i, fire in enumerate(flags):
+                if fire:
+                    held[i] = omega[i]
+                    lim[i] = self.limits(omega[i])
+                    last[i] = step
+            self._held_array = None
         return flags
 
 
@@ -118,8 +144,11 @@ class Periodic(Trigger):
         self.period = int(period)
         self.name = "time" if self.period == 1 else f"periodic_{self.period}"
 
-    def fires(self, step, last_event, omega, held):
-        return step - last_event >= self.period
+    def limits(self, held):
+        return None
+
+    def fires_rows(self, step, last_events, omegas, helds, limits):
+        return [last < 0 or step - last >= self.period for last in last_events]
 
 
 def make_trigger(spec: dict) -> Trigger:

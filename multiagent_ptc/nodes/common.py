@@ -16,6 +16,7 @@ import os
 import signal
 import sys
 import threading
+import time
 
 from ..core.errors import ScenarioError
 
@@ -177,3 +178,71 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
             pass
     sys.stderr.flush()
     return code
+
+
+class ProcessNode:
+    """One rclpy node per process, driven from the main thread with an EventsExecutor (the fastest
+    executor measured here; its spin() in a thread hung, so it is spun from the run loop)."""
+
+    process_name = "node"
+
+    def __init__(self, stop: StopFlag, node_name: str):
+        import rclpy
+
+        self.stop = stop
+        self.node = rclpy.create_node(node_name)
+        self.executor = None
+
+    def start_executor(self) -> None:
+        """Call once every publisher and subscription exists."""
+        from rclpy.experimental import EventsExecutor
+
+        self.executor = EventsExecutor(context=self.node.context)
+        self.executor.add_node(self.node)
+
+    def spin(self, timeout: float = 0.05) -> None:
+        self.stop.check()
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def wait_matched(self, subscriptions, publishers, timeout: float) -> None:
+        """Wait until each subscription has a publisher and each (publisher, n) has n subscribers:
+        only then is every message of the run delivered (volatile, reliable)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            missing = [s.topic_name for s in subscriptions if s.get_publisher_count() < 1]
+            missing += [f"{p.topic_name} subscribers ({p.get_subscription_count()}/{n})"
+                        for p, n in publishers if p.get_subscription_count() < n]
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise NodeFailure(f"{self.node.get_name()}: peers missing after {timeout:g} s: " + ", ".join(missing))
+            self.spin(0.02)
+
+    def wait_acked(self, publishers, seconds: float = 5.0) -> None:
+        """Before exiting: until every subscriber has every message (reliable delivery done)."""
+        from rclpy.duration import Duration
+
+        for pub in publishers:
+            if pub is not None:
+                pub.wait_for_all_acked(Duration(seconds=seconds))
+
+    def run(self) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        if self.executor is not None:
+            self.executor.shutdown()
+        self.node.destroy_node()
+
+    @classmethod
+    def main(cls, argv: list[str] | None = None) -> int:
+        """Console-script entry point: construct, run, close; exit codes as :func:`run_process`."""
+
+        def body(_argv, stop):
+            node = cls(stop)
+            try:
+                node.run()
+            finally:
+                node.close()
+
+        return run_process(body, cls.process_name, argv)

@@ -19,8 +19,8 @@ import time
 
 import numpy as np
 
-from .common import (LEADER_TOPIC, MODES, NodeFailure, diagnostics_topic, peek_int_parameter, qos_profile,
-                     resolve_scenario, run_process, set_stamp, stamp_ns, state_topic, step_of, tau_topic)
+from .common import (LEADER_TOPIC, MODES, NodeFailure, ProcessNode, diagnostics_topic, peek_int_parameter,
+                     qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic, step_of, tau_topic)
 
 
 def declare(node, name, default, description=""):
@@ -38,12 +38,12 @@ def declare(node, name, default, description=""):
     return value
 
 
-class Follower:
+class Follower(ProcessNode):
     """The rclpy side of one follower; every control computation is ``AgentBatch.step``."""
 
+    process_name = "follower"
+
     def __init__(self, stop):
-        import rclpy
-        from rclpy.experimental import EventsExecutor
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
 
@@ -51,9 +51,9 @@ class Follower:
         from ..core.agent import AgentBatch
         from ..core.errors import ScenarioError
 
-        self.stop = stop
         ident = peek_int_parameter(sys.argv, "agent_id")
-        self.node = node = rclpy.create_node(f"follower_{ident}" if ident and ident > 0 else "follower")
+        super().__init__(stop, f"follower_{ident}" if ident and ident > 0 else "follower")
+        node = self.node
         path = declare(node, "scenario", "", "scenario YAML file")
         agent_id = declare(node, "agent_id", 0, "this follower's number, 1..N")
         self.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
@@ -95,8 +95,7 @@ class Follower:
         out = len(sc.graph.out_neighbours(self.index))
         self.expect_state_subs = out + (1 if self.mode == "lockstep" else 0) + (1 if self.record else 0)
         self.expect_tau_subs = 1 if self.record else 0
-        self.executor = EventsExecutor(context=node.context)
-        self.executor.add_node(node)
+        self.start_executor()
         self.events = 0
         self.last_event_step = None
         self.last_gap = 0.0
@@ -116,26 +115,6 @@ class Follower:
         k = step_of(msg.header.stamp, self.dt)
         self.leader_buf[k] = np.array((msg.position, msg.velocity), dtype=float)
         self._last_rx = time.monotonic()
-
-    def spin(self, timeout: float = 0.05) -> None:
-        self.stop.check()
-        self.executor.spin_once(timeout_sec=timeout)
-
-    def wait_matched(self) -> None:
-        """Start only when every publisher we need has matched its subscribers, and ours theirs."""
-        deadline = time.monotonic() + self.startup_timeout
-        while True:
-            missing = [s.topic_name for s in self.subs if s.get_publisher_count() < 1]
-            if self.state_pub.get_subscription_count() < self.expect_state_subs:
-                missing.append(f"{self.state_pub.topic_name} subscribers "
-                               f"({self.state_pub.get_subscription_count()}/{self.expect_state_subs})")
-            if self.tau_pub.get_subscription_count() < self.expect_tau_subs:
-                missing.append(f"{self.tau_pub.topic_name} subscribers")
-            if not missing:
-                return
-            if time.monotonic() > deadline:
-                raise NodeFailure(f"follower_{self.i}: peers missing after {self.startup_timeout:g} s: " + ", ".join(missing))
-            self.spin(0.02)
 
     # -- publishing
     def _joint_state(self, k: int, q=None, v=None, effort=None):
@@ -234,34 +213,15 @@ class Follower:
             self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
 
     def run(self) -> None:
-        self.wait_matched()
+        self.wait_matched(self.subs, [(self.state_pub, self.expect_state_subs), (self.tau_pub, self.expect_tau_subs)],
+                          self.startup_timeout)
         (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)()
         self.publish_diagnostics(self.K)
-        for pub in (self.state_pub, self.tau_pub, self.diag_pub):
-            pub.wait_for_all_acked(_duration(5.0))
+        self.wait_acked((self.state_pub, self.tau_pub, self.diag_pub))
         self.node.get_logger().info(f"done: {self.K} steps, {self.events} events")
 
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
 
-
-def _duration(seconds: float):
-    from rclpy.duration import Duration
-
-    return Duration(seconds=seconds)
-
-
-def _body(argv, stop):
-    f = Follower(stop)
-    try:
-        f.run()
-    finally:
-        f.close()
-
-
-def main(argv: list[str] | None = None) -> int:
-    return run_process(_body, "follower", argv)
+main = Follower.main
 
 
 if __name__ == "__main__":

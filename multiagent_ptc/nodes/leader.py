@@ -13,23 +13,23 @@ from __future__ import annotations
 import sys
 import time
 
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, qos_profile, resolve_scenario, run_process,
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, qos_profile, resolve_scenario,
                      set_stamp, stamp_ns, state_topic, step_of)
-from .follower import _duration, declare
+from .follower import declare
 
 
-class Leader:
+class Leader(ProcessNode):
+    process_name = "leader"
+
     def __init__(self, stop):
-        import rclpy
-        from rclpy.experimental import EventsExecutor
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
 
         from ..core import scenario as scenario_mod
         from ..core.errors import ScenarioError
 
-        self.stop = stop
-        self.node = node = rclpy.create_node("leader")
+        super().__init__(stop, "leader")
+        node = self.node
         path = declare(node, "scenario", "", "scenario YAML file")
         self.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
         self.window = int(declare(node, "window", 50, "steps the leader may run ahead of the slowest follower"))
@@ -53,8 +53,7 @@ class Leader:
             for i in range(self.N):
                 self.subs.append(node.create_subscription(JointState, state_topic(i + 1), self._on_state(i), qos))
         self.expect_subs = int((sc.graph.pinning > 0).sum()) + (1 if self.record else 0)
-        self.executor = EventsExecutor(context=node.context)
-        self.executor.add_node(node)
+        self.start_executor()
         self.values, self.rates = sc.leader.sample([k * self.dt for k in range(self.K + 1)])
         self.names = list(sc.joint_names)
         self._last_rx = time.monotonic()
@@ -66,24 +65,6 @@ class Leader:
                 self.progress[i] = k
                 self._last_rx = time.monotonic()
         return cb
-
-    def spin(self, timeout: float = 0.05) -> None:
-        self.stop.check()
-        self.executor.spin_once(timeout_sec=timeout)
-
-    def wait_matched(self) -> None:
-        deadline = time.monotonic() + self.startup_timeout
-        while True:
-            missing = [s.topic_name for s in self.subs if s.get_publisher_count() < 1]
-            if self.pub.get_subscription_count() < self.expect_subs:
-                missing.append(f"{LEADER_TOPIC} subscribers ({self.pub.get_subscription_count()}/{self.expect_subs})")
-            if self.clock_pub is not None and self.record and self.clock_pub.get_subscription_count() < 1:
-                missing.append(f"{CLOCK_TOPIC} subscribers")
-            if not missing:
-                return
-            if time.monotonic() > deadline:
-                raise NodeFailure(f"leader: peers missing after {self.startup_timeout:g} s: " + ", ".join(missing))
-            self.spin(0.02)
 
     def publish(self, k: int) -> None:
         ns = stamp_ns(k, self.dt)
@@ -109,7 +90,8 @@ class Leader:
                 raise NodeFailure(f"leader: no progress for {self.timeout:g} s {what}: waiting for {', '.join(slow)}")
 
     def run(self) -> None:
-        self.wait_matched()
+        pubs = [(self.pub, self.expect_subs)] + ([(self.clock_pub, 1)] if self.clock_pub is not None and self.record else [])
+        self.wait_matched(self.subs, pubs, self.startup_timeout)
         if self.mode == "lockstep":
             for k in range(self.K + 1):
                 if min(self.progress) < k - self.window:
@@ -124,26 +106,11 @@ class Leader:
                 while (now := time.time()) < start + k * self.dt:
                     self.spin(min(0.05, start + k * self.dt - now))
                 self.publish(k)
-        for pub in (self.pub, self.clock_pub):
-            if pub is not None:
-                pub.wait_for_all_acked(_duration(5.0))
+        self.wait_acked((self.pub, self.clock_pub))
         self.node.get_logger().info(f"done: {self.K + 1} reference samples")
 
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
 
-
-def _body(argv, stop):
-    leader = Leader(stop)
-    try:
-        leader.run()
-    finally:
-        leader.close()
-
-
-def main(argv: list[str] | None = None) -> int:
-    return run_process(_body, "leader", argv)
+main = Leader.main
 
 
 if __name__ == "__main__":

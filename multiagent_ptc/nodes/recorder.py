@@ -16,8 +16,8 @@ import struct
 import sys
 import time
 
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, diagnostics_topic, qos_as_dict, qos_profile,
-                     resolve_scenario, run_process, state_topic, tau_topic)
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, diagnostics_topic, qos_as_dict,
+                     qos_profile, resolve_scenario, state_topic, tau_topic)
 from .follower import declare
 
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
@@ -48,17 +48,17 @@ def run_topics(scenario, mode: str) -> list[tuple[str, str]]:
     return topics
 
 
-class Recorder:
-    def __init__(self, stop):
-        import rclpy
-        from rclpy.experimental import EventsExecutor
+class Recorder(ProcessNode):
+    process_name = "recorder"
 
+    def __init__(self, stop):
         from ..bag import BagWriter
         from ..core import scenario as scenario_mod
         from ..core.errors import ScenarioError
 
-        self.stop = stop
-        self.node = node = rclpy.create_node("recorder")
+        super().__init__(stop, "recorder")
+        node = self.node
+        self.writer = None
         path = declare(node, "scenario", "", "scenario YAML file")
         bag = declare(node, "bag", "", "bag folder to create (rosbag2 layout)")
         self.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
@@ -95,8 +95,7 @@ class Recorder:
             self.subs.append(node.create_subscription(message_class(type_name), topic, self._on_raw(topic), qos, raw=True))
         self.end_ns = int(round(sc.steps * sc.dt * 1e9))
         self.done_topics = [LEADER_TOPIC] + [diagnostics_topic(i) for i in range(1, sc.agents + 1)]
-        self.executor = EventsExecutor(context=node.context)
-        self.executor.add_node(node)
+        self.start_executor()
         self._last_rx = time.monotonic()
 
     def _on_raw(self, topic: str):
@@ -135,23 +134,14 @@ class Recorder:
                 raise NodeFailure(f"recorder: no message for {self.timeout:g} s; bag closed at {self.bag_dir}")
 
     def close(self) -> None:
-        self.writer.close()
-        total = sum(self.counts.values())
-        print(f"recorder: wrote {total} messages on {len(self.counts)} topics to {self.bag_dir}", file=sys.stderr)
-        self.executor.shutdown()
-        self.node.destroy_node()
+        if self.writer is not None:
+            self.writer.close()
+            total = sum(self.counts.values())
+            print(f"recorder: wrote {total} messages on {len(self.counts)} topics to {self.bag_dir}", file=sys.stderr)
+        super().close()
 
 
-def _body(argv, stop):
-    rec = Recorder(stop)
-    try:
-        rec.run()
-    finally:
-        rec.close()
-
-
-def main(argv: list[str] | None = None) -> int:
-    return run_process(_body, "recorder", argv)
+main = Recorder.main
 
 
 if __name__ == "__main__":
