@@ -118,7 +118,9 @@ def test_lockstep_run_equals_the_in_process_simulation(lockstep_team):
 
 
 def test_realtime_run_tracks_the_leader(tmp_path):
-    path = short_scenario(tmp_path, 2.0)
+    # 500 Hz: five processes at 1 kHz overrun this 2-core machine, and stale inputs can destabilise the
+    # high-gain loop (the overruns and late inputs are counted in the diagnostics)
+    path = short_scenario(tmp_path, 2.0, simulation={"dt": 0.002})
     team = Team(path, str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 6.0:.3f}"})
     team.start()
     codes = team.wait(timeout=90)
@@ -129,8 +131,9 @@ def test_realtime_run_tracks_the_leader(tmp_path):
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     after = run.times >= team.sc.controller.T_rho
     ok = np.isfinite(err[after]).all(axis=1)
-    assert ok.mean() > 0.95
-    assert np.nanmax(err[after][ok]) < 2 * team.sc.nu  # close to the simulator's band, not equal
+    late = {i + 1: (d.get("late_inputs"), d.get("overruns")) for i, d in enumerate(run.diagnostics)}
+    assert ok.mean() > 0.95, late
+    assert np.nanmax(err[after][ok]) < 2 * team.sc.nu, late  # close to the simulator's band, not equal
 
 
 def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):

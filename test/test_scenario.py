@@ -385,9 +385,6 @@ def test_cli_validate_bad_override(cli):
     _assert_one_line_error(cli("validate", "config/paper.yaml", "--set", "controller.alpha=2"), "controller.alpha")
 
 
-@pytest.mark.xfail(strict=True, reason="urdfdom (inside pinocchio.buildModelFromXML, core/arm.py load_arm) writes "
-                                       "its own 'Error: ...' lines to stderr for well-formed XML that is not a valid "
-                                       "URDF; only the XML pre-check in scenario.py keeps stderr to one line")
 def test_cli_validate_semantically_bad_urdf(cli, tmp_path):
     edit = _urdf_file("<robot name='x'><link name='a'/><joint name='j' type='revolute'>"
                       "<parent link='a'/><child link='missing'/></joint></robot>")

@@ -9,7 +9,10 @@ model's (checked in ``test/test_arm.py``). One follower node uses a Team of one.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
+import tempfile
 import numpy as np
 import pinocchio as pin
 
@@ -33,15 +36,42 @@ def resolve_urdf(path: str, base_dir: str | None = None) -> str:
     raise ScenarioError("arm.urdf", "file not found (absolute, relative to the scenario, or a packaged URDF)", path)
 
 
+@contextlib.contextmanager
+def _stderr_captured():
+    """Collect what C++ code writes to file descriptor 2 (urdfdom prints its own error lines there)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield tmp
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+
+
 def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
-    """A fixed-base Pinocchio model from a URDF, gravity ``-gravity`` along z."""
+    """A fixed-base Pinocchio model from a URDF, gravity ``-gravity`` along z.
+
+    A file Pinocchio cannot parse gives one ScenarioError line; urdfdom's own messages are folded into it.
+    """
     try:
         with open(urdf_path, encoding="utf-8") as f:
             xml = f.read()
-        model = pin.buildModelFromXML(xml)
-    except Exception as exc:  # Pinocchio raises a bare RuntimeError / ValueError on bad XML
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ScenarioError("arm.urdf", f"not a valid URDF ({first})", urdf_path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError("arm.urdf", f"cannot read the file ({type(exc).__name__})", urdf_path) from None
+    with _stderr_captured() as err:
+        try:
+            model = pin.buildModelFromXML(xml)
+            failure = None
+        except Exception as exc:  # Pinocchio raises a bare RuntimeError / ValueError on bad XML
+            failure = str(exc).strip()
+        err.seek(0)
+        printed = err.read().decode("utf-8", "replace").strip()
+    if failure is not None:
+        lines = [ln.strip() for ln in (printed + "\n" + failure).splitlines() if ln.strip()]
+        detail = lines[0] if lines else "unknown error"
+        raise ScenarioError("arm.urdf", f"not a valid URDF ({detail})", urdf_path) from None
     if model.nq != model.nv:
         raise ScenarioError("arm.urdf", "only joints with nq == nv (revolute, prismatic) are supported", urdf_path)
     if model.nv < 1:
