@@ -109,25 +109,33 @@ class Team:
 
 
 class GraphProbe:
-    """An rclpy node of the test process, in the team's domain, to see the ROS graph (active checks)."""
+    """An rclpy node of the test process, in the team's domain, to see the ROS graph (active checks).
+
+    Discovery through localhost unicast peers takes up to ~3.5 s here (one announcement period)
+    whichever side joins first, so the team under test must live longer than that.
+    """
 
     def __init__(self, domain: int):
-        os.environ["ROS_DOMAIN_ID"] = str(domain)
+        self.domain = domain
+        os.environ["ROS_DOMAIN_ID"] = str(self.domain)
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         import rclpy
         from rclpy.context import Context
 
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain)
+        rclpy.init(context=self.context, domain_id=self.domain)
         self.node = rclpy.create_node("graph_probe", context=self.context)
 
     def node_names(self) -> set[str]:
         return set(self.node.get_node_names())
 
     def wait_for_nodes(self, names, timeout: float = 30.0) -> None:
+        """Until every node is visible (ready)."""
         deadline = time.monotonic() + timeout
         while not set(names) <= self.node_names():
             if time.monotonic() > deadline:
-                raise TimeoutError(f"nodes not visible after {timeout} s: {sorted(set(names) - self.node_names())}")
+                raise TimeoutError(f"nodes not visible after {timeout} s in domain {self.domain}: "
+                                   f"{sorted(set(names) - self.node_names())}")
             time.sleep(0.05)
 
     def subscriptions(self, node: str) -> set[str]:

@@ -32,12 +32,12 @@ def short_scenario(tmp_path, horizon: float, **sections) -> str:
 
 @pytest.fixture(scope="module")
 def lockstep_team(tmp_path_factory):
-    """The paper team (2 s) in lockstep with a recorder; the graph is probed while it runs."""
+    """The paper team (6 s) in lockstep with a recorder; the graph is probed while it runs."""
     tmp = tmp_path_factory.mktemp("lockstep")
-    path = short_scenario(tmp, 2.0)
+    path = short_scenario(tmp, 6.0)  # long enough for discovery by the probe (~3.5 s at worst here)
     team = Team(path, str(tmp))
-    probe = GraphProbe(team.domain)
     team.start()
+    probe = GraphProbe(team.domain)
     names = ["leader", "recorder"] + [f"follower_{i}" for i in range(1, team.sc.agents + 1)]
     try:
         probe.wait_for_nodes(names, timeout=60)  # ready
@@ -139,8 +139,8 @@ def test_realtime_run_tracks_the_leader(tmp_path):
 def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):
     path = short_scenario(tmp_path, 30.0)
     team = Team(path, str(tmp_path))
-    probe = GraphProbe(team.domain)
     team.start()
+    probe = GraphProbe(team.domain)
     try:
         probe.wait_for_nodes(["leader", "recorder", "follower_1", "follower_2", "follower_3"], timeout=60)
     finally:
@@ -180,8 +180,8 @@ def test_bad_scenario_file_fails_with_exit_2(tmp_path):
 def test_a_vanished_follower_stops_the_run_with_a_clear_error_not_a_hang(tmp_path):
     path = short_scenario(tmp_path, 60.0)
     team = Team(path, str(tmp_path), record=False, params={"timeout": 3.0})
-    probe = GraphProbe(team.domain)
     team.start()
+    probe = GraphProbe(team.domain)
     try:
         probe.wait_for_nodes(["leader", "follower_1", "follower_2", "follower_3"], timeout=60)
     finally:
@@ -202,8 +202,8 @@ def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
 
     path = short_scenario(tmp_path, 60.0)
     team = Team(path, str(tmp_path), params={"timeout": 3.0})
-    probe = GraphProbe(team.domain)
     team.start()
+    probe = GraphProbe(team.domain)
     try:
         probe.wait_for_nodes(["leader", "recorder", "follower_1", "follower_2", "follower_3"], timeout=60)
     finally:

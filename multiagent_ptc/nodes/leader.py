@@ -16,6 +16,7 @@ import time
 from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, qos_profile, resolve_scenario,
                      set_stamp, stamp_ns, state_topic, step_of)
 from .follower import declare
+from .recorder import stamp_of_cdr
 
 
 class Leader(ProcessNode):
@@ -51,7 +52,9 @@ class Leader(ProcessNode):
         self.subs = []
         if self.mode == "lockstep":
             for i in range(self.N):
-                self.subs.append(node.create_subscription(JointState, state_topic(i + 1), self._on_state(i), qos))
+                # raw: only the stamp is read, straight from the CDR bytes (no Python message per step)
+                self.subs.append(node.create_subscription(JointState, state_topic(i + 1), self._on_state(i), qos,
+                                                          raw=True))
         self.expect_subs = int((sc.graph.pinning > 0).sum()) + (1 if self.record else 0)
         self.start_executor()
         self.values, self.rates = sc.leader.sample([k * self.dt for k in range(self.K + 1)])
@@ -59,8 +62,10 @@ class Leader(ProcessNode):
         self._last_rx = time.monotonic()
 
     def _on_state(self, i):
-        def cb(msg):
-            k = step_of(msg.header.stamp, self.dt)
+        step_ns = self.dt * 1e9
+
+        def cb(data: bytes):
+            k = int(round(stamp_of_cdr(data) / step_ns))
             if k > self.progress[i]:
                 self.progress[i] = k
                 self._last_rx = time.monotonic()
