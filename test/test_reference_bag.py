@@ -1,0 +1,42 @@
+"""The committed reference bag: readable by rosbags, complete, and scored by `analyze` like a simulation."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from conftest import REPO, child_env
+
+BAG = os.path.join(REPO, "bags", "reference")
+
+
+def test_reference_bag_is_complete_and_rosbags_reads_it():
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+
+    counts = {}
+    with AnyReader([Path(BAG)]) as reader:
+        for conn, _, raw in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == "/follower_2/tau" and counts[conn.topic] == 1:
+                msg = reader.deserialize(raw, conn.msgtype)
+                assert len(msg.effort) == 2 and np.all(np.isfinite(msg.effort))
+    assert counts["/leader/reference"] == 10001 and counts["/clock"] == 10001
+    for i in (1, 2, 3):
+        assert counts[f"/follower_{i}/joint_states"] == 10001
+        assert 0 < counts[f"/follower_{i}/tau"] < 5000
+
+
+def test_analyze_scores_the_reference_bag(tmp_path):
+    from multiagent_ptc.ros_io import load_run
+
+    run = load_run(BAG)
+    assert run.complete and run.constants["mode"] == "lockstep"
+    err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
+    assert err[run.times >= 0.2].max() < 0.1
+    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "analyze", BAG, "--out", str(tmp_path)],
+                         cwd=REPO, env=child_env(), capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "metrics.json").is_file() and (tmp_path / "tracking_error.png").is_file()
