@@ -9,7 +9,8 @@
 # Runs localhost-only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in a ROS domain of its own
 # (ROS_DOMAIN_ID, random in 10..99) unless those variables are already set. Uses `ros2 run
 # multiagent_ptc ...` when a ROS 2 install provides the package, the venv's entry points otherwise.
-# Exit code: 0 if every node exited 0; 1 naming the node(s) that failed; 2 for bad arguments.
+# Exit code: 0 if every node exited 0; 1 naming the node(s) that failed; 2 for bad arguments;
+# 130 after Ctrl-C (SIGINT/SIGTERM), once every node has stopped cleanly and the bag is closed.
 set -uo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 
@@ -66,15 +67,18 @@ fi
 pids=() names=()
 start() {  # start NAME CMD...: output prefixed with [NAME]
   local label=$1; shift
-  "$@" > >(sed -u "s/^/[$label] /") 2> >(sed -u "s/^/[$label] /" >&2) &
+  # the prefix filters ignore Ctrl-C: they must outlive the nodes to carry their last lines
+  "$@" > >(trap '' INT TERM; exec sed -u "s/^/[$label] /") 2> >(trap '' INT TERM; exec sed -u "s/^/[$label] /" >&2) &
   pids+=($!) names+=("$label")
 }
+interrupted=0
 stop_all() {
   trap - INT TERM
   echo "launch_team: stopping the team" >&2
   for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null; done
 }
-trap stop_all INT TERM
+on_signal() { interrupted=1; stop_all; }
+trap on_signal INT TERM
 
 echo "launch_team: $N followers, mode $mode, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, discovery $ROS_AUTOMATIC_DISCOVERY_RANGE"
 if [ "$record" = true ]; then
@@ -97,7 +101,7 @@ while [ "$remaining" -gt 0 ]; do
       rc_of[${names[$j]}]=$rc
       if [ "$rc" -ne 0 ]; then
         failed+=("${names[$j]} (exit code $rc)")
-        if [ "$stopping" -eq 0 ]; then stopping=1; stop_all; fi
+        if [ "$stopping" -eq 0 ] && [ "$interrupted" -eq 0 ]; then stopping=1; stop_all; fi
       fi
     fi
   done
@@ -108,6 +112,10 @@ wait 2>/dev/null  # the output filters
 if [ ${#failed[@]} -gt 0 ]; then
   echo "launch_team: failed: ${failed[*]}" >&2
   exit 1
+fi
+if [ "$interrupted" -eq 1 ]; then
+  echo "launch_team: interrupted; every node stopped cleanly (bag, if recording: $bag)" >&2
+  exit 130
 fi
 echo "launch_team: all ${#pids[@]} nodes exited 0 in $(printf '%.1f' "$(echo "$t1 - $t0" | bc)") s"
 if [ "$record" = true ]; then

@@ -1,0 +1,86 @@
+"""scripts/launch_team.sh end to end, the ROS parameter conventions, and clean stops of single nodes."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from conftest import PAPER, REPO, child_env
+from launching import fresh_domain
+
+SCRIPT = os.path.join(REPO, "scripts", "launch_team.sh")
+VENV_BIN = os.path.dirname(sys.executable)
+
+
+def script_env(**extra):
+    # the script runs the venv's entry points (or `ros2 run` on a ROS install)
+    return child_env(VIRTUAL_ENV=os.path.dirname(VENV_BIN), ROS_DOMAIN_ID=fresh_domain(), **extra)
+
+
+def needs_entry_points():
+    if not os.path.exists(os.path.join(VENV_BIN, "follower")):
+        pytest.skip("the package's entry points are not installed in this venv (run `make venv`)")
+
+
+def short(tmp_path, horizon):
+    data = yaml.safe_load(open(PAPER, encoding="utf-8"))
+    data["simulation"]["horizon"] = horizon
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def test_launch_team_runs_records_and_scores(tmp_path):
+    needs_entry_points()
+    res = subprocess.run(["bash", SCRIPT, short(tmp_path, 1.0), "--name", "run1", "--bags", str(tmp_path / "bags"),
+                          "--out", str(tmp_path / "out")], cwd=REPO, env=script_env(), capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    assert "all 5 nodes exited 0" in res.stdout
+    assert os.path.isfile(tmp_path / "bags" / "run1" / "metadata.yaml")
+    assert os.path.isfile(tmp_path / "bags" / "run1" / "run1_0.mcap")
+    assert "tau messages" in res.stdout and (tmp_path / "out" / "metrics.json").is_file()
+    assert "ROS_DOMAIN_ID=" in res.stdout and "discovery LOCALHOST" in res.stdout
+
+
+def test_launch_team_rejects_a_bad_scenario_with_exit_2(tmp_path):
+    needs_entry_points()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(open(PAPER, encoding="utf-8").read().replace("beta: 3.0", "beta: 0.5"))
+    res = subprocess.run(["bash", SCRIPT, str(bad)], cwd=REPO, env=script_env(), capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 2 and "controller.beta" in res.stderr
+
+
+def test_launch_team_ctrl_c_stops_every_node_cleanly(tmp_path):
+    needs_entry_points()
+    proc = subprocess.Popen(["bash", SCRIPT, short(tmp_path, 60.0), "--name", "run2", "--bags", str(tmp_path / "bags"),
+                             "--no-analyze"], cwd=REPO, env=script_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(12.0)
+    assert proc.poll() is None
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, out[-1500:] + err[-1500:]
+    assert "failed" not in err
+    from multiagent_ptc.bag import bag_info
+
+    assert bag_info(str(tmp_path / "bags" / "run2"))["complete"]
+
+
+def test_params_file_with_a_wildcard_section_and_sigterm_exit_0(tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario": PAPER, "agent_id": 2,
+                                                                   "startup_timeout": 60.0}}}))
+    proc = subprocess.Popen([sys.executable, "-m", "multiagent_ptc.nodes.follower", "--ros-args", "--params-file",
+                             str(params)], cwd=REPO, env=child_env(ROS_DOMAIN_ID=fresh_domain()),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)  # started and waiting for its peers
+    assert proc.poll() is None, proc.communicate()[1]
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
