@@ -39,6 +39,7 @@ test: venv
 
 bench: venv
 	$(PY) benchmarks/core_speed.py
+	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lockstep_speed.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
