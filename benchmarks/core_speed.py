@@ -71,7 +71,6 @@ def main() -> int:
     batch.x[:] = np.array([0.1, 0.2, 0.05, 0.1, 0.0, -0.1, 0.3, 0.1, 0.2, 0.1, -0.1, 0.2])
     leader = np.array([[0.1, 0.1], [1.0, 1.0]])
     nbr = batch.state().take(batch.slot_sources, axis=0)
-    N, n = batch.size, batch.dof
 
     def controller_eval():
         # consensus error, RBF norms, M and M^-1, control law (steps 1-2 of AgentBatch.step)

@@ -7,8 +7,6 @@ Exit codes: 0 success, 2 bad input (scenario file, arguments; one line on stderr
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 import time
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -15,7 +14,6 @@ import yaml
 from conftest import PAPER, REPO, child_env
 from launching import GraphProbe, Team
 
-from multiagent_ptc.core import scenario as scenario_mod
 from multiagent_ptc.core.simulator import simulate
 
 

@@ -117,21 +117,13 @@ class CdrTrimmer:
                     pos = ((pos + base - 1) & -base) + base
                 else:
                     if count == -1:
-                        pos = (pos + 3) & -4
-                        if pos + 4 > size:
-                            raise CdrLayoutError("data ends inside a sequence length")
-                        (count,) = u32(buf, pos)
-                        pos += 4
+                        count, pos = _sequence_length(buf, pos, u32, size)
                     if count:
                         pos = ((pos + base - 1) & -base) + base * count
             elif kind == "str":
                 n = 1 if count is None else count
                 if count == -1:
-                    pos = (pos + 3) & -4
-                    if pos + 4 > size:
-                        raise CdrLayoutError("data ends inside a sequence length")
-                    (n,) = u32(buf, pos)
-                    pos += 4
+                    n, pos = _sequence_length(buf, pos, u32, size)
                 for _ in range(n):
                     pos = (pos + 3) & -4
                     if pos + 4 > size:
@@ -143,11 +135,7 @@ class CdrTrimmer:
             else:  # msg
                 n = 1 if count is None else count
                 if count == -1:
-                    pos = (pos + 3) & -4
-                    if pos + 4 > size:
-                        raise CdrLayoutError("data ends inside a sequence length")
-                    (n,) = u32(buf, pos)
-                    pos += 4
+                    n, pos = _sequence_length(buf, pos, u32, size)
                 for _ in range(n):
                     pos = self._walk(buf, pos, base, u32, size)
             if pos > size:
@@ -162,3 +150,12 @@ class CdrTrimmer:
             return data
         keep = (end + 3) & -4
         return data[:keep] if keep < len(data) else data
+
+
+def _sequence_length(buf, pos: int, u32, size: int) -> tuple[int, int]:
+    """The uint32 length of a sequence at ``pos`` (4-aligned) and the offset after it."""
+    pos = (pos + 3) & -4
+    if pos + 4 > size:
+        raise CdrLayoutError("data ends inside a sequence length")
+    (n,) = u32(buf, pos)
+    return n, pos + 4

@@ -9,7 +9,7 @@ from __future__ import annotations
 import copy
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import yaml
@@ -339,11 +339,10 @@ def from_dict(data, source: str | None = None) -> Scenario:
                                rule="must be > 0, a list of n values > 0, or null")
 
     params = ControllerParams(T_rho, sigma, l1, l2, alpha, beta, lambda10, lambda20, epsilon, rho, n_bar, gamma_rule)
-    from .arm import joint_names as _names  # noqa: F811
 
     return Scenario(
         name=name, description=description, source=source, graph=graph, urdf=urdf, gravity=gravity, dof=n,
-        joint_names=tuple(_names(arm)), controller=params, theta0=theta0, rbf_nodes=rbf_nodes, rbf_low=rbf_low,
+        joint_names=tuple(joint_names(arm)), controller=params, theta0=theta0, rbf_nodes=rbf_nodes, rbf_low=rbf_low,
         rbf_high=rbf_high, rbf_width=rbf_width, trigger=trig, leader=leader, disturbance=disturbance, q0=q0, dq0=dq0,
         dt=dt, horizon=horizon, integrator=integrator, torque_limit=torque_limit, max_state=max_state, nu=nu,
         raw=copy.deepcopy(data),

@@ -180,6 +180,36 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
     return code
 
 
+def declare(node, name, default, description=""):
+    """Declare a parameter; the value must have the default's type (an int is accepted for a float)."""
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    value = node.declare_parameter(name, default, ParameterDescriptor(description=description, dynamic_typing=True)).value
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if type(value) is not type(default):
+        kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}[type(default)]
+        raise ScenarioError(name, f"parameter must be {kind}", value)
+    return value
+
+
+def declare_run_parameters(obj, timeout_help: str) -> str:
+    """The parameters every team node shares, set on ``obj``; returns the scenario path given."""
+    node = obj.node
+    path = declare(node, "scenario", "", "scenario YAML file (a path, or a name under the package's config/)")
+    obj.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
+    obj.window = declare(node, "window", 50, "steps the leader may run ahead of the slowest follower")
+    obj.record = declare(node, "record", False, "a recorder will subscribe: wait for it")
+    obj.startup_timeout = declare(node, "startup_timeout", 60.0, "seconds to wait for peers at start")
+    obj.timeout = declare(node, "timeout", 10.0, timeout_help)
+    obj.start_at = declare(node, "start_at", 0.0, "realtime: wall-clock epoch seconds to start (0: when matched)")
+    if obj.mode not in MODES:
+        raise ScenarioError("mode", "must be 'lockstep' or 'realtime'", obj.mode)
+    if obj.window < 1:
+        raise ScenarioError("window", "must be >= 1", obj.window)
+    return path
+
+
 class ProcessNode:
     """One rclpy node per process, driven from the main thread with an EventsExecutor (the fastest
     executor measured here; its spin() in a thread hung, so it is spun from the run loop)."""

@@ -19,23 +19,9 @@ import time
 
 import numpy as np
 
-from .common import (LEADER_TOPIC, MODES, NodeFailure, ProcessNode, diagnostics_topic, peek_int_parameter,
-                     qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic, step_of, tau_topic)
-
-
-def declare(node, name, default, description=""):
-    """Declare a parameter; the value must have the default's type (an int is accepted for a float)."""
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    from ..core.errors import ScenarioError
-
-    value = node.declare_parameter(name, default, ParameterDescriptor(description=description, dynamic_typing=True)).value
-    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if type(value) is not type(default):
-        kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}[type(default)]
-        raise ScenarioError(name, f"parameter must be {kind}", value)
-    return value
+from .common import (LEADER_TOPIC, NodeFailure, ProcessNode, declare, declare_run_parameters, diagnostics_topic,
+                     peek_int_parameter, qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic, step_of,
+                     tau_topic)
 
 
 class Follower(ProcessNode):
@@ -54,19 +40,9 @@ class Follower(ProcessNode):
         ident = peek_int_parameter(sys.argv, "agent_id")
         super().__init__(stop, f"follower_{ident}" if ident and ident > 0 else "follower")
         node = self.node
-        path = declare(node, "scenario", "", "scenario YAML file")
+        path = declare_run_parameters(self, "seconds to wait for a neighbour before failing")
         agent_id = declare(node, "agent_id", 0, "this follower's number, 1..N")
-        self.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
-        self.window = int(declare(node, "window", 50, "run-ahead window in steps"))
-        self.record = bool(declare(node, "record", False, "wait for a recorder's subscriptions"))
-        self.startup_timeout = float(declare(node, "startup_timeout", 60.0, "seconds to wait for peers at start"))
-        self.timeout = float(declare(node, "timeout", 10.0, "seconds to wait for a neighbour before failing"))
-        diag_period = float(declare(node, "diagnostics_period", 0.1, "simulated seconds between diagnostics"))
-        self.start_at = float(declare(node, "start_at", 0.0, "realtime: wall-clock epoch seconds to start"))
-        if self.mode not in MODES:
-            raise ScenarioError("mode", "must be 'lockstep' or 'realtime'", self.mode)
-        if self.window < 1:
-            raise ScenarioError("window", "must be >= 1", self.window)
+        diag_period = declare(node, "diagnostics_period", 0.1, "simulated seconds between diagnostics")
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         if not isinstance(agent_id, int) or not 1 <= agent_id <= sc.agents:
             raise ScenarioError("agent_id", f"must be an integer in 1..{sc.agents} (the scenario's followers)", agent_id)

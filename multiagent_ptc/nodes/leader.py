@@ -13,9 +13,8 @@ from __future__ import annotations
 import sys
 import time
 
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, qos_profile, resolve_scenario,
-                     set_stamp, stamp_ns, state_topic, step_of)
-from .follower import declare
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, NodeFailure, ProcessNode, declare_run_parameters, qos_profile,
+                     resolve_scenario, set_stamp, stamp_ns, state_topic)
 from .recorder import stamp_of_cdr
 
 
@@ -27,21 +26,10 @@ class Leader(ProcessNode):
         from sensor_msgs.msg import JointState
 
         from ..core import scenario as scenario_mod
-        from ..core.errors import ScenarioError
 
         super().__init__(stop, "leader")
         node = self.node
-        path = declare(node, "scenario", "", "scenario YAML file")
-        self.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
-        self.window = int(declare(node, "window", 50, "steps the leader may run ahead of the slowest follower"))
-        self.record = bool(declare(node, "record", False, "wait for a recorder's subscriptions"))
-        self.startup_timeout = float(declare(node, "startup_timeout", 60.0, "seconds to wait for peers at start"))
-        self.timeout = float(declare(node, "timeout", 10.0, "seconds without follower progress before failing"))
-        self.start_at = float(declare(node, "start_at", 0.0, "realtime: wall-clock epoch seconds to start"))
-        if self.mode not in MODES:
-            raise ScenarioError("mode", "must be 'lockstep' or 'realtime'", self.mode)
-        if self.window < 1:
-            raise ScenarioError("window", "must be >= 1", self.window)
+        path = declare_run_parameters(self, "seconds without follower progress before failing")
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.dt, self.K, self.N = sc.dt, sc.steps, sc.agents
         self.JointState, self.Clock = JointState, Clock

@@ -16,9 +16,8 @@ import struct
 import sys
 import time
 
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, diagnostics_topic, qos_as_dict,
-                     qos_profile, resolve_scenario, state_topic, tau_topic)
-from .follower import declare
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, declare, diagnostics_topic,
+                     qos_as_dict, qos_profile, resolve_scenario, state_topic, tau_topic)
 
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
 
