@@ -173,6 +173,31 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+def cmd_rerun(args) -> int:
+    """Re-run one follower against the bag's inputs; exit 0 if it agrees, 1 where it diverges."""
+    from .bag.metadata import BagError
+    from .core.errors import ScenarioError
+    from .rerun import rerun, scenario_of_bag
+
+    try:
+        from .ros_io import load_run
+
+        run = load_run(args.bag)
+    except (BagError, FileNotFoundError, OSError) as exc:
+        raise ScenarioError("bag", str(exc).splitlines()[0] if str(exc) else type(exc).__name__, args.bag) from None
+    scen = scenario_of_bag(args.bag, args.scenario)
+    tol = args.tolerance if args.tolerance is not None else (1e-9 if run.constants.get("mode") == "lockstep" else 1e-3)
+    report = rerun(run, scen, args.agent, tol)
+    print(report.summary())
+    for note in report.notes:
+        print(f"note: {note}")
+    if args.json:
+        from dataclasses import asdict
+
+        _write_json(args.json, asdict(report))
+    return 0 if report.agrees else 1
+
+
 def register(sub, scenario_args) -> None:
     from .bag.commands import register as register_bag
 
@@ -182,6 +207,14 @@ def register(sub, scenario_args) -> None:
     sp.add_argument("--out", help="output folder for metrics.json and the figures")
     sp.add_argument("--no-figures", action="store_true", help="write metrics.json only")
     sp.set_defaults(func=cmd_analyze)
+
+    sp = sub.add_parser("rerun", help="re-run one follower in process against a bag's inputs and compare")
+    sp.add_argument("bag", help="bag folder recorded by scripts/launch_team.sh")
+    sp.add_argument("--agent", type=int, required=True, help="the follower to re-run, 1..N")
+    sp.add_argument("--scenario", help="scenario file (default: the copy stored in the bag)")
+    sp.add_argument("--tolerance", type=float, help="agreement tolerance (default 1e-9 lockstep, 1e-3 realtime)")
+    sp.add_argument("--json", help="write the report to this JSON file")
+    sp.set_defaults(func=cmd_rerun)
 
     sp = sub.add_parser("simulate", help="run a scenario in process; print metrics, write metrics.json and figures")
     scenario_args(sp)

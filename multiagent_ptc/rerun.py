@@ -1,0 +1,153 @@
+"""Re-run one follower of a recorded run, in process, against the inputs the bag recorded.
+
+Follower i is stepped by the core's AgentBatch (a batch of one, exactly as the follower node runs)
+with the leader's and its in-neighbours' messages from the bag, step by step, and what it computes
+(its state, tau_i events and values, theta_hat_i) is compared with what the recorded follower
+published. For a lockstep bag the two agree to 1e-9 (bit for bit when the code is unchanged); for a
+realtime bag the inputs of step k are the newest messages of step <= k, as the node used them, and
+the difference is reported. The first step where they part is the place to look when one robot
+misbehaves.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .core import scenario as scenario_mod
+from .core.agent import AgentBatch
+from .core.errors import ScenarioError
+
+
+@dataclass
+class Divergence:
+    step: int
+    time: float
+    what: str
+
+
+@dataclass
+class RerunReport:
+    agent: int  # 1-based
+    mode: str
+    steps: int
+    tolerance: float
+    max_state_error: float = 0.0
+    max_tau_error: float = 0.0
+    max_theta_error: float = 0.0
+    event_mismatches: int = 0
+    first: Divergence | None = None
+    missing_inputs: int = 0
+    notes: list = field(default_factory=list)
+
+    @property
+    def agrees(self) -> bool:
+        return self.first is None
+
+    def summary(self) -> str:
+        head = (f"follower {self.agent} re-run against {self.steps} recorded steps ({self.mode}): "
+                f"max |state diff| {self.max_state_error:.3g}, max |tau diff| {self.max_tau_error:.3g}, "
+                f"max |theta diff| {self.max_theta_error:.3g}, event mismatches {self.event_mismatches}")
+        if self.first is None:
+            return head + f"; agrees within {self.tolerance:g}"
+        return head + f"; diverges at step {self.first.step} (t = {self.first.time:.4f} s): {self.first.what}"
+
+
+def scenario_of_bag(bag_dir: str, override: str | None = None):
+    """The scenario a bag was recorded with: ``override`` if given, else the copy stored in the bag."""
+    if override:
+        return scenario_mod.load(override)
+    from mcap.reader import make_reader
+
+    for path in sorted(glob.glob(os.path.join(bag_dir, "*.mcap"))):
+        with open(path, "rb") as f:
+            for att in make_reader(f).iter_attachments():
+                if att.name == "scenario.yaml":
+                    import yaml
+
+                    try:
+                        return scenario_mod.from_dict(yaml.safe_load(att.data.decode("utf-8")))
+                    except ScenarioError as exc:
+                        raise ScenarioError("--scenario", f"the bag's scenario does not load here ({exc}); "
+                                                          "give the file with --scenario") from None
+    raise ScenarioError("--scenario", "the bag holds no scenario.yaml attachment; give the file with --scenario")
+
+
+def _newest(samples: np.ndarray, k: int):
+    """Row of the newest finite sample of step <= k (samples: (K+1, ...)), and whether it is step k."""
+    if np.isfinite(samples[k]).all():
+        return samples[k], True
+    ok = np.flatnonzero(np.isfinite(samples[: k + 1].reshape(k + 1, -1)).all(axis=1))
+    return (samples[ok[-1]] if ok.size else None), False
+
+
+def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
+    """Step follower ``agent`` (1-based) of ``scenario`` against the RecordedRun ``run``."""
+    N, K = scenario.agents, len(run.times) - 1
+    if not 1 <= agent <= N:
+        raise ScenarioError("--agent", f"must be in 1..{N}", agent)
+    i = agent - 1
+    batch = AgentBatch(scenario, [i])
+    graph = scenario.graph
+    nbrs = graph.in_neighbours[i]
+    pinned = graph.pinning[i] > 0
+    mode = run.constants.get("mode", "lockstep")
+    rep = RerunReport(agent, mode, K, tolerance)
+    lead = np.stack((run.yd, run.yd_rate), axis=1)  # (K+1, 2, n)
+    nbr_states = {j: np.stack((run.q[:, j], run.dq[:, j]), axis=1) for j in nbrs}  # (K+1, 2, n)
+    zeros = np.zeros((2, scenario.dof))
+    diag = {step: value for step, value in run.theta_samples[i]}
+    own = np.stack((run.q[:, i], run.dq[:, i]), axis=1)
+
+    def diverge(k, what):
+        if rep.first is None:
+            rep.first = Divergence(k, k * scenario.dt, what)
+
+    for k in range(K):
+        # the recorded state at t_k against ours
+        if np.isfinite(own[k]).all():
+            err = float(np.abs(batch.state()[0] - own[k]).max())
+            rep.max_state_error = max(rep.max_state_error, err)
+            if err > tolerance:
+                diverge(k, f"state differs by {err:.3g}")
+        states = {}
+        for j in nbrs:
+            s, exact = _newest(nbr_states[j], k)
+            if s is None:
+                raise ScenarioError("bag", f"no state of follower {j + 1} at or before step {k}")
+            rep.missing_inputs += 0 if exact else 1
+            states[j] = (s[0], s[1])
+        if pinned:
+            ld, exact = _newest(lead, k)
+            if ld is None:
+                raise ScenarioError("bag", f"no leader reference at or before step {k}")
+            rep.missing_inputs += 0 if exact else 1
+        else:
+            ld = zeros
+        r = batch.step(k, batch.neighbour_array(states), ld)
+        recorded_event = bool(run.events[k, i])
+        if bool(r.events[0]) != recorded_event:
+            rep.event_mismatches += 1
+            diverge(k, "the re-run " + ("transmits" if r.events[0] else "does not transmit") +
+                    " where the recorded follower " + ("did" if recorded_event else "did not"))
+        if recorded_event and r.events[0]:
+            err = float(np.abs(r.tau[0] - run.tau[k, i]).max())
+            rep.max_tau_error = max(rep.max_tau_error, err)
+            if err > tolerance:
+                diverge(k, f"transmitted tau differs by {err:.3g}")
+        if k + 1 in diag:
+            err = abs(batch.theta[0] - diag[k + 1])
+            rep.max_theta_error = max(rep.max_theta_error, err)
+            if err > tolerance:
+                diverge(k, f"theta_hat differs by {err:.3g} (diagnostics at step {k + 1})")
+    if np.isfinite(own[K]).all():
+        err = float(np.abs(batch.state()[0] - own[K]).max())
+        rep.max_state_error = max(rep.max_state_error, err)
+        if err > tolerance:
+            diverge(K, f"final state differs by {err:.3g}")
+    if rep.missing_inputs:
+        rep.notes.append(f"{rep.missing_inputs} inputs were not there for their own step (newest older one used)")
+    return rep

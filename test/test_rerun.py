@@ -1,0 +1,110 @@
+"""Re-running one follower against a bag's inputs: exact on a lockstep bag, and a doctored input is found."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import REPO, child_env
+
+REFERENCE = os.path.join(REPO, "bags", "reference")
+
+
+@pytest.fixture(scope="module")
+def reference_run():
+    from multiagent_ptc.ros_io import load_run
+
+    return load_run(REFERENCE)
+
+
+def test_rerun_of_a_lockstep_bag_agrees_to_1e9(reference_run):
+    from multiagent_ptc.rerun import rerun, scenario_of_bag
+
+    scen = scenario_of_bag(REFERENCE)
+    for agent in (1, 2):
+        rep = rerun(reference_run, scen, agent)
+        assert rep.agrees, rep.summary()
+        assert rep.max_state_error <= 1e-9 and rep.max_tau_error <= 1e-9 and rep.max_theta_error <= 1e-9
+        assert rep.missing_inputs == 0
+
+
+def doctor(src: str, dst: str, topic: str, step: int, delta: float) -> None:
+    """Copy a bag, adding ``delta`` to position[0] of the ``topic`` message of ``step``."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from multiagent_ptc.bag import BagWriter, read_bag
+    from multiagent_ptc.bag.metadata import read_metadata
+    from multiagent_ptc.nodes.common import step_of
+    from multiagent_ptc.nodes.recorder import message_class
+
+    custom = read_metadata(src)["custom_data"]
+    dt = json.loads(custom["multiagent_ptc.run"])["dt"]
+    w = BagWriter(dst, custom_data=custom)
+    mcap = [os.path.join(src, f) for f in os.listdir(src) if f.endswith(".mcap")][0]
+    with open(mcap, "rb") as f:
+        for att in make_reader(f).iter_attachments():
+            w.add_attachment(att.name, att.media_type, att.data)
+    changed = 0
+    for t, type_name, log_time, data in read_bag(src):
+        w.add_topic(t, type_name)
+        if t == topic:
+            msg = deserialize_message(data, message_class(type_name))
+            if step_of(msg.header.stamp, dt) == step:
+                msg.position[0] += delta
+                data = serialize_message(msg)
+                changed += 1
+        w.write(t, data, log_time)
+    w.close()
+    assert changed == 1
+
+
+def test_rerun_reports_the_step_of_a_doctored_neighbour_message(tmp_path):
+    bad = str(tmp_path / "doctored")
+    doctor(REFERENCE, bad, "/follower_1/joint_states", 5000, 0.5)
+    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "rerun", bad, "--agent", "2",
+                          "--json", str(tmp_path / "report.json")], cwd=REPO, env=child_env(), capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 1, res.stdout + res.stderr
+    assert "diverges at step 5000" in res.stdout
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["first"]["step"] == 5000
+    # the same follower against the untouched bag agrees (exit 0)
+    ok = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "rerun", REFERENCE, "--agent", "3"], cwd=REPO,
+                        env=child_env(), capture_output=True, text=True, timeout=300)
+    assert ok.returncode == 0 and "agrees within 1e-09" in ok.stdout
+
+
+def test_rerun_rejects_a_bad_agent_with_one_line(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "rerun", REFERENCE, "--agent", "9"], cwd=REPO,
+                         env=child_env(), capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "--agent" in lines[0]
+
+
+def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
+    """A realtime run: the re-run uses the newest input of step <= k and reports how far it is."""
+    import time
+
+    import yaml
+
+    from launching import Team
+    from multiagent_ptc.rerun import rerun
+    from multiagent_ptc.ros_io import load_run
+
+    data = yaml.safe_load(open(os.path.join(REPO, "config", "paper.yaml"), encoding="utf-8"))
+    data["simulation"].update(horizon=1.0, dt=0.002)
+    path = tmp_path / "rt.yaml"
+    path.write_text(yaml.safe_dump(data))
+    team = Team(str(path), str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 6.0:.3f}"})
+    team.start()
+    codes = team.wait(timeout=90)
+    assert all(c == 0 for c in codes.values())
+    run = load_run(team.bag)
+    rep = rerun(run, team.sc, 2, tolerance=1e-3)
+    assert np.isfinite(rep.max_state_error)
+    assert "re-run against" in rep.summary() and ("agrees" in rep.summary() or "diverges" in rep.summary())
