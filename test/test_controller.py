@@ -1,0 +1,110 @@
+"""The controller against a plain NumPy transcription of the paper (the oracle is written here only).
+
+Eqs. (16), (27)-(29) (corrected, PAPER_NOTES.md), (46)-(47), (40) and (51), with M from the closed form of
+eq. (74) and M^-1 by numpy.linalg.inv, the RBF basis of eq. (10) evaluated node by node, and gamma of
+Lemma 7. Random states, several agents of the paper graph (pinned and not), and a second graph where an
+agent has two in-neighbours.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from multiagent_ptc.core.agent import AgentBatch
+from multiagent_ptc.core.scenario import from_dict
+
+
+def M_eq74(q, m1=1.0, m2=1.0, d1=0.8, d2=0.7):
+    c2 = math.cos(q[1])
+    M11 = m1 * d1**2 + m2 * (d1**2 + d2**2 + 2 * d1 * d2 * c2)
+    M12 = m2 * (d2**2 + d1 * d2 * c2)
+    return np.array([[M11, M12], [M12, m2 * d2**2]])
+
+
+def oracle(sc, i, q, v, nbr_q, nbr_v, yd, ydr, theta):
+    """omega_i and d theta_i/dt, transcribed from the paper for follower i (0-based)."""
+    p = sc.controller
+    g = sc.graph
+    A, b = g.adjacency, g.pinning
+    d = A[i].sum()
+    al, be, T, sig_, eps, rho, nb = p.alpha, p.beta, p.T_rho, p.sigma, p.epsilon, p.rho, p.n_bar
+    m1 = (1 - al) / (be - al)
+    m2 = (be - 1) / (be - al)
+    gamma = math.gamma(m1) * math.gamma(m2) / ((be - al) / 2) * 3 ** ((be - 1) * m1 / 2)
+    a2c = (1 + al) / 2 - 1
+    a1c = 1 - a2c
+
+    def varpi(s, lam):  # eq. (28) with the corrected power of lambda (eq. 29 for a1, a2)
+        if s >= lam:
+            return s ** ((1 + al) / 2)
+        return a1c * s * lam ** (-1 + (1 + al) / 2) + a2c * s**2 * lam ** (-2 + (1 + al) / 2)
+
+    centres = np.linspace(sc.rbf_low, sc.rbf_high, sc.rbf_nodes)
+
+    def S_sq(vec):  # eq. (10), node by node
+        S = np.array([math.exp(-float((vec - c) @ (vec - c)) / sc.rbf_width**2) for c in centres])
+        return float(S @ S)
+
+    js = g.in_neighbours[i]
+    z1 = b[i] * (q - yd) + sum(A[i, j] * (q - nbr_q[j]) for j in js)  # eq. (16)
+    v1 = np.concatenate([q] + [nbr_q[j] for j in js] + ([yd] if b[i] > 0 else []))
+    v2 = np.concatenate([v1, v] + [nbr_v[j] for j in js] + ([ydr] if b[i] > 0 else []))
+    S1, S2 = S_sq(v1), S_sq(v2)
+    s1 = float(z1 @ z1)
+    c = gamma / (math.sqrt(2) * T)
+    alpha1 = (1 / (d + b[i])) * (-(1 + sig_) / 2 * z1
+                                 - c * (2 ** (-al / 2) * z1 / s1 * varpi(s1, p.lambda10)
+                                        + 2 ** (-be / 2) * z1 / s1 * s1 ** ((1 + be) / 2))
+                                 - theta * z1 * S1 / (2 * p.l1**2))  # eq. (27)
+    z2 = v - alpha1  # eq. (16)
+    s2 = float(z2 @ z2)
+    M = M_eq74(q)
+    Minv = np.linalg.inv(M)
+    alpha2 = (-0.5 * M @ z2 - (d + b[i]) * M @ z1 - sig_ / 2 * M @ z2
+              - c * M @ (2 ** (-al / 2) * z2 / s2 * varpi(s2, p.lambda20) + 2 ** (-be / 2) * z2 / s2 * s2 ** ((1 + be) / 2))
+              - theta * M @ z2 * S2 / (2 * p.l2**2))  # eq. (46)
+    nvec = nb * np.ones(2)
+    omega = -(1 + rho) * (alpha2 * math.tanh(z2 @ Minv @ alpha2 / eps) + nvec * math.tanh(z2 @ Minv @ nvec / eps))  # (40)
+
+    def sg(x, a):
+        return abs(x) ** a * np.sign(x)
+
+    rate = (s1 * S1 / (2 * p.l1**2) + s2 * S2 / (2 * p.l2**2) - theta
+            - 2 ** ((1 + al) / 2) * gamma / T * sg(theta, al) - 2 ** ((1 + be) / 2) * gamma / T * sg(theta, be))  # (51)
+    return omega, rate
+
+
+GRAPHS = {
+    "paper": {"adjacency": [[0, 0, 0], [1, 0, 0], [2, 0, 0]], "pinning": [1, 0, 0]},
+    "two in-neighbours": {"adjacency": [[0, 0, 0], [1.5, 0, 0], [0.5, 2.0, 0]], "pinning": [1, 0, 0.7]},
+}
+
+
+@pytest.mark.parametrize("graph", list(GRAPHS))
+def test_controller_matches_the_paper_transcription(paper, graph):
+    raw = dict(paper.raw)
+    raw["graph"] = GRAPHS[graph]
+    sc = from_dict(raw, source=paper.source)
+    rng = np.random.default_rng(7)
+    for trial in range(20):
+        Q = rng.uniform(-1.2, 1.2, (3, 2))
+        V = rng.uniform(-2, 2, (3, 2))
+        yd, ydr = rng.uniform(-1, 1, 2), rng.uniform(-1.5, 1.5, 2)
+        theta = float(rng.choice([0.1, -3e-4, 0.02]))
+        if trial == 0:
+            Q[1] = Q[0]  # z1 = 0 for agent 2 of the paper graph: the singularity-free branch at s = 0
+        for i in range(3):
+            batch = AgentBatch(sc, [i])
+            batch.x[:] = np.concatenate((Q[i], V[i]))
+            batch.theta = [theta]
+            states = {j: (Q[j], V[j]) for j in range(3)}
+            leader = np.stack((yd, ydr)) if sc.graph.pinning[i] > 0 else np.zeros((2, 2))
+            _, out = batch.control(batch.neighbour_array(states), leader)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                omega, rate = oracle(sc, i, Q[i], V[i], Q, V, yd, ydr, theta)
+            if not np.all(np.isfinite(omega)):  # 0/0 of the literal z/s at z = 0: the limit is finite
+                assert np.all(np.isfinite(out.omega))
+                continue
+            np.testing.assert_allclose(out.omega[0], omega, rtol=1e-9, atol=1e-9)
+            assert out.theta_rate[0] == pytest.approx(rate, rel=1e-9, abs=1e-9)
