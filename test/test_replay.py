@@ -1,0 +1,468 @@
+"""`replay`: a bag republished as recorded (raw CDR, topic, type, QoS), at the recorded pace.
+
+Real processes, each test in a ROS domain of its own (localhost only). Messages are compared by value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import PAPER, REPO, child_env
+from launching import GraphProbe, fresh_domain
+
+from multiagent_ptc.bag import bag_info, read_bag
+
+BAG = os.path.join(REPO, "bags", "reference")
+DISCOVERY = 3.5  # seconds: localhost-unicast discovery takes up to that long here
+
+# the `register(sub)` entry point, through a tiny argparse harness (as multiagent_ptc.commands will call it)
+HARNESS = ("import argparse, sys\n"
+           "from multiagent_ptc.nodes.replay import register\n"
+           "p = argparse.ArgumentParser(prog='multiagent-ptc')\n"
+           "register(p.add_subparsers(dest='command', required=True))\n"
+           "a = p.parse_args(sys.argv[1:])\n"
+           "sys.exit(a.func(a))\n")
+
+
+def replay_cmd(*args, harness: bool = False) -> list[str]:
+    if harness:
+        return [sys.executable, "-c", HARNESS, "replay", *map(str, args)]
+    return [sys.executable, "-m", "multiagent_ptc.nodes.replay", *map(str, args)]
+
+
+def start(cmd, domain, **kw) -> subprocess.Popen:
+    return subprocess.Popen(cmd, cwd=REPO, env=child_env(ROS_DOMAIN_ID=domain), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+
+
+def run(cmd, domain, timeout=120) -> subprocess.CompletedProcess:
+    return subprocess.run(cmd, cwd=REPO, env=child_env(ROS_DOMAIN_ID=domain), capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def printed_counts(stdout: str) -> dict[str, int]:
+    """The per-topic table replay prints at the end."""
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r"^  (/\S+)\s+(\d+)$", stdout, re.M)}
+
+
+def bag_counts(bag, since_ns: int = 0, topics=None) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for topic, _, t, _ in read_bag(bag, topics):
+        if t >= since_ns:
+            out[topic] = out.get(topic, 0) + 1
+    return out
+
+
+def read_values(bag) -> dict[str, list]:
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+
+    out: dict[str, list] = {}
+    with AnyReader([Path(bag)]) as reader:
+        for conn, _, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return out
+
+
+def same(a, b) -> bool:
+    """Equal by value: same message type, every field equal, float arrays exactly (NaN where NaN)."""
+    if getattr(a, "__msgtype__", type(a)) != getattr(b, "__msgtype__", type(b)):
+        return False
+    if isinstance(a, np.ndarray):
+        return (a.dtype == b.dtype and a.shape == b.shape
+                and np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"))
+    if dataclasses.is_dataclass(a):
+        return all(same(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+class Listener:
+    """Subscriptions of the test process (raw), in the replay's domain; arrival times on the monotonic clock."""
+
+    def __init__(self, domain: int, topics: dict[str, str]):
+        from rclpy.experimental import EventsExecutor
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        from multiagent_ptc.nodes.recorder import message_class
+
+        self.probe = GraphProbe(domain)
+        self.got: dict[str, list[tuple[float, bytes]]] = {t: [] for t in topics}
+        qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        self.subs = [self.probe.node.create_subscription(message_class(ty), t, self._cb(t), qos, raw=True)
+                     for t, ty in topics.items()]
+        self.executor = EventsExecutor(context=self.probe.context)
+        self.executor.add_node(self.probe.node)
+
+    def _cb(self, topic):
+        box = self.got[topic]
+
+        def cb(data: bytes):
+            box.append((time.monotonic(), data))
+        return cb
+
+    def spin_until(self, cond, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+            if cond():
+                return True
+        return False
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.probe.close()
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+# --- 1. replay -> record again: the same messages ------------------------------------------------
+
+@pytest.fixture(scope="module")
+def round_trip(tmp_path_factory):
+    """The reference bag replayed at rate 2 into the project's recorder (paper scenario).
+
+    Rate 2 (22 k messages/s at rate 4 is near what the recorder's Python callbacks take on 2 shared cores)."""
+    tmp = tmp_path_factory.mktemp("round_trip")
+    domain = fresh_domain()
+    again = tmp / "again"
+    rec = start([sys.executable, "-m", "multiagent_ptc.nodes.recorder", "--ros-args", "-p", f"scenario:={PAPER}",
+                 "-p", f"bag:={again}", "-p", "stop_when_done:=true"], domain)
+    t0 = time.monotonic()
+    res = run(replay_cmd(BAG, "--rate", 2, "--wait-subscribers", 1), domain, timeout=120)
+    try:
+        rec_out, rec_err = rec.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        rec.send_signal(signal.SIGINT)
+        rec_out, rec_err = rec.communicate(timeout=20)
+    return {"replay": res, "recorder": (rec.returncode, rec_err), "bag": str(again), "wall": time.monotonic() - t0}
+
+
+def test_reference_replay_exits_0_and_sends_every_message(round_trip):
+    res = round_trip["replay"]
+    assert res.returncode == 0, res.stderr
+    info = bag_info(BAG)
+    expected = {t["name"]: t["count"] for t in info["topics"]}
+    assert sum(expected.values()) == 56741 and len(expected) == 11
+    assert printed_counts(res.stdout) == expected
+    assert "sent 56741 messages on 11 topics" in res.stdout
+
+
+def test_recording_the_replay_gives_the_same_messages_by_value(round_trip):
+    code, err = round_trip["recorder"]
+    assert code == 0, err[-2000:]
+    original, again = read_values(BAG), read_values(round_trip["bag"])
+    assert {t: len(v) for t, v in again.items()} == {t: len(v) for t, v in original.items()}
+    for topic, msgs in original.items():
+        bad = [i for i, (a, b) in enumerate(zip(msgs, again[topic])) if not same(a, b)]
+        assert not bad, f"{topic}: {len(bad)} messages differ, first at index {bad[0]}"
+    # the comparison is not vacuous: consecutive steps differ
+    assert not same(original["/follower_1/joint_states"][1], original["/follower_1/joint_states"][2])
+
+
+def test_the_replay_of_the_reference_bag_took_the_recorded_duration_over_the_rate(round_trip):
+    m = re.search(r"in ([0-9.]+) s \(1 pass, rate 2", round_trip["replay"].stdout)
+    assert m, round_trip["replay"].stdout
+    want = bag_info(BAG)["duration_ns"] / 2e9
+    assert abs(float(m.group(1)) - want) <= 0.1 * want + 0.05, (m.group(1), want)
+
+
+# --- 2. a subscriber started during a replay: the recorded pace ----------------------------------
+
+def pacing_errors(arrivals: list[tuple[float, int]], log_of: dict[int, int], rate: float):
+    """(span received, span recorded / rate, |arrival - recorded pace| per message).
+
+    The deviations are taken after aligning both time lines by their median offset, so that one late
+    first message (this VM stalls a process for 15-30 ms now and then even when idle) does not shift them all."""
+    arr = np.array([a for a, _ in arrivals])
+    log = np.array([log_of[s] for _, s in arrivals], dtype=np.int64)
+    want = (log - log[0]) / 1e9 / rate
+    got = arr - arr[0]
+    diff = got - want
+    return got[-1], want[-1], np.abs(diff - np.median(diff))
+
+
+def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_the_chosen_topics():
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    from multiagent_ptc.nodes.recorder import stamp_of_cdr
+
+    rate, offset = 2.0, 6.0  # passes of (10.14 - 6) / 2 = 2.07 s
+    domain = fresh_domain()
+    info = bag_info(BAG)
+    since = info["start_ns"] + int(offset * 1e9)
+    log_of = {}  # the leader's stamp -> its recorded log time (stamps are unique: one per step)
+    for _, _, t, data in read_bag(BAG, ["/leader/reference"]):
+        if t >= since:
+            log_of[stamp_ns(deserialize_message(data, JointState))] = t
+    proc = start(replay_cmd(BAG, "--rate", rate, "--start", offset, "--loop",
+                            "--topics", "/leader/reference,/follower_1/tau"), domain)
+    try:
+        time.sleep(1.0)  # the replay is sending (nobody listens yet): this subscriber joins during the replay
+        listener = Listener(domain, {"/leader/reference": "sensor_msgs/msg/JointState",
+                                     "/follower_2/joint_states": "sensor_msgs/msg/JointState",
+                                     "/follower_1/tau": "sensor_msgs/msg/JointState"})
+        try:
+            leader = listener.got["/leader/reference"]
+            assert listener.spin_until(lambda: len(leader) > 0, DISCOVERY + 10), "no message after discovery"
+            pubs = listener.probe.node.get_publishers_info_by_topic("/leader/reference")
+            seen = {"n": 0, "last": -1, "boundaries": 0}
+
+            def two_pass_boundaries():  # the stamps go back where a pass starts again
+                for _, data in leader[seen["n"]:]:
+                    s = stamp_of_cdr(data)
+                    seen["boundaries"] += s < seen["last"]
+                    seen["last"] = s
+                seen["n"] = len(leader)
+                return seen["boundaries"] >= 2
+
+            assert listener.spin_until(two_pass_boundaries, 12.0), seen
+        finally:
+            listener.close()
+        assert proc.poll() is None, proc.communicate()[1]
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    print(out.splitlines()[0])
+    # --topics: nothing else is published
+    assert listener.got["/follower_2/joint_states"] == []
+    assert len(listener.got["/follower_1/tau"]) > 0
+    assert set(printed_counts(out)) == {"/leader/reference", "/follower_1/tau"}
+    # the offered QoS is the recorded one (reliable, volatile)
+    assert len(pubs) == 1
+    assert pubs[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    assert pubs[0].qos_profile.durability == DurabilityPolicy.VOLATILE
+    # --start: every message received is from the window; split into passes where the stamps go back
+    arrivals = [(a, stamp_ns(deserialize_message(d, JointState))) for a, d in leader]
+    assert all(s in log_of for _, s in arrivals)
+    passes, cur = [], [arrivals[0]]
+    for prev, nxt in zip(arrivals, arrivals[1:]):
+        if nxt[1] < prev[1]:
+            passes.append(cur)
+            cur = []
+        cur.append(nxt)
+    passes.append(cur)
+    # --loop: the second pass is whole, from the start offset on (nothing lost)
+    assert [s for _, s in passes[1]] == sorted(log_of, key=log_of.get)
+    # the pace: a whole pass, and the pass the subscriber joined, less its first 0.3 s (the messages sent
+    # while the subscriber was being matched arrive in one burst)
+    joined = [x for x in passes[0] if x[0] >= passes[0][0][0] + 0.3]
+    for name, p in (("whole pass", passes[1]), ("joined pass", joined)):
+        if name == "joined pass" and len(p) < 200:
+            continue  # joined near the end of the pass
+        span_got, span_want, dev = pacing_errors(p, log_of, rate)
+        print(f"{name}: {len(p)} messages over {span_want:.3f} s: span error {1e3 * (span_got - span_want):+.1f} ms; "
+              f"arrival vs recorded pace: median {1e3 * np.median(dev):.2f} ms, p90 {1e3 * np.percentile(dev, 90):.2f} ms, p95 {1e3 * np.percentile(dev, 95):.2f} ms, "
+              f"max {1e3 * dev.max():.2f} ms")
+        assert abs(span_got - span_want) <= 0.1 * span_want + 0.05, (name, span_got, span_want)
+        assert np.median(dev) < 0.005 and np.percentile(dev, 75) < 0.025, name
+
+
+# --- 2b. --clock on a bag without /clock -----------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def small_bag(tmp_path_factory):
+    """300 JointStates at ~2 ms (0.6 s), a transient-local status topic, no /clock."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from multiagent_ptc.bag import BagWriter
+
+    path = str(tmp_path_factory.mktemp("small") / "small")
+    w = BagWriter(path)
+    w.add_topic("/leader/reference", "sensor_msgs/msg/JointState",
+                [{"history": "keep_last", "depth": 50, "reliability": "reliable", "durability": "volatile"}])
+    w.add_topic("/status", "std_msgs/msg/String",
+                [{"history": "keep_last", "depth": 5, "reliability": "reliable", "durability": "transient_local"}])
+    base = 1_700_000_000_123_456_789
+    for i in range(300):
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(i * 1_000_000, 1_000_000_000)
+        msg.name = ["j1", "j2"]
+        msg.position = [0.1 * i, -1.0 / (i + 1)]
+        msg.velocity = [float(i), 2.5]
+        w.write("/leader/reference", serialize_message(msg), base + i * 2_000_000 + (i % 3) * 100_000)
+        if i % 100 == 0:
+            w.write("/status", serialize_message(String(data=f"at {i}")), base + i * 2_000_000 + 1)
+    w.close()
+    return path
+
+
+def test_clock_publishes_the_recorded_times_and_qos_follows_the_bag(small_bag):
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    domain = fresh_domain()
+    recorded = [(t, d) for _, _, t, d in read_bag(small_bag, ["/leader/reference"])]
+    listener = Listener(domain, {"/clock": "rosgraph_msgs/msg/Clock", "/leader/reference": "sensor_msgs/msg/JointState",
+                                 "/status": "std_msgs/msg/String"})
+    try:
+        proc = start(replay_cmd(small_bag, "--clock", "--wait-subscribers", 1, harness=True), domain)
+        try:
+            leader = listener.got["/leader/reference"]
+            listener.spin_until(lambda: len(leader) > 0 or proc.poll() is not None, DISCOVERY + 20)
+            status = listener.probe.node.get_publishers_info_by_topic("/status")  # while it runs
+            ref = listener.probe.node.get_publishers_info_by_topic("/leader/reference")
+            listener.spin_until(lambda: proc.poll() is not None, 20)
+            listener.spin_until(lambda: False, 0.2)  # the last messages still on their way
+        finally:
+            listener.close()
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert printed_counts(out)["/leader/reference"] == 300 and printed_counts(out)["/status"] == 3
+    # every message, by value, in order
+    got = [deserialize_message(d, JointState) for _, d in leader]
+    want = [deserialize_message(d, JointState) for _, d in recorded]
+    assert len(got) == 300
+    for a, b in zip(got, want):
+        assert stamp_ns(a) == stamp_ns(b) and list(a.name) == list(b.name)
+        assert np.array_equal(a.position, b.position) and np.array_equal(a.velocity, b.velocity)
+    # the clock: ticks every 1 ms of bag time from the first log time, and the last log time at the end
+    first, last = recorded[0][0], recorded[-1][0]
+    ticks = list(range(first, last + 1, 1_000_000)) + [last]
+    assert printed_counts(out)["/clock"] == len(ticks)
+    clock = [(a, deserialize_message(d, Clock).clock) for a, d in listener.got["/clock"]]
+    values = [c.sec * 1_000_000_000 + c.nanosec for _, c in clock]
+    assert values[-1] == last and set(values) <= set(ticks)
+    assert all(x < y for x, y in zip(values, values[1:]))
+    assert len(values) >= 0.9 * len(ticks)  # the first ticks may go before /clock's subscriber matched
+    span_want = (values[-1] - values[0]) / 1e9
+    span_got = clock[-1][0] - clock[0][0]
+    assert abs(span_got - span_want) <= 0.1 * span_want + 0.05
+    # QoS as offered in the bag
+    assert [p.qos_profile.durability for p in status] == [DurabilityPolicy.TRANSIENT_LOCAL]
+    assert [p.qos_profile.reliability for p in ref] == [ReliabilityPolicy.RELIABLE]
+    assert [p.qos_profile.durability for p in ref] == [DurabilityPolicy.VOLATILE]
+
+
+def test_qos_from_mixed_profiles_follows_rosbag2_rules():
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+
+    from multiagent_ptc.nodes.replay import qos_from_profiles
+
+    q = qos_from_profiles([{"reliability": "reliable", "durability": "transient_local", "depth": 7}])
+    assert (q.reliability, q.durability, q.history, q.depth) == (
+        ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL, HistoryPolicy.KEEP_LAST, 7)
+    q = qos_from_profiles([{"reliability": "reliable", "depth": 7},
+                           {"reliability": "best_effort", "durability": "transient_local", "depth": 20}])
+    assert (q.reliability, q.durability, q.depth) == (ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE, 20)
+    q = qos_from_profiles([{"history": "keep_all", "depth": 0, "deadline": {"sec": 1, "nsec": 5}}])
+    assert q.history == HistoryPolicy.KEEP_ALL and q.deadline.nanoseconds == 1_000_000_005
+    q = qos_from_profiles([])
+    assert (q.reliability, q.durability, q.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 1000)
+
+
+# --- 3. --topics, --start, --loop, SIGINT ----------------------------------------------------------
+
+def test_topics_and_start_select_what_is_sent():
+    info = bag_info(BAG)
+    topics = ["/follower_1/tau", "/leader/reference"]
+    res = run(replay_cmd(BAG, "--rate", 0, "--topics", ",".join(topics), "--start", 9, harness=True), fresh_domain())
+    assert res.returncode == 0, res.stderr
+    want = bag_counts(BAG, info["start_ns"] + 9_000_000_000, topics)
+    assert printed_counts(res.stdout) == want
+    assert 0 < want["/leader/reference"] < 10001 / 5
+
+
+def test_library_call_with_clock_replays_the_recorded_clock_instead_of_making_one():
+    """``replay()`` initialises rclpy itself; --clock on a bag with /clock adds the recorded /clock."""
+    code = ("import json, sys\n"
+            "from multiagent_ptc.nodes.replay import replay\n"
+            f"counts = replay({BAG!r}, rate=0, topics=['/leader/reference'], start_offset=9.5, clock=True)\n"
+            "print(json.dumps(counts))\n")
+    res = run([sys.executable, "-c", code], fresh_domain())
+    assert res.returncode == 0, res.stderr
+    import json
+
+    want = bag_counts(BAG, bag_info(BAG)["start_ns"] + 9_500_000_000, ["/leader/reference", "/clock"])
+    assert json.loads(res.stdout.strip().splitlines()[-1]) == want and len(want) == 2
+
+
+def test_loop_repeats_until_sigterm():
+    one_pass = bag_counts(BAG, bag_info(BAG)["start_ns"] + 9_900_000_000, ["/leader/reference"])["/leader/reference"]
+    proc = start(replay_cmd(BAG, "--loop", "--start", 9.9, "--topics", "/leader/reference"), fresh_domain())
+    try:
+        time.sleep(4.0)  # start-up, then passes of 0.24 s
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    n = printed_counts(out)["/leader/reference"]
+    assert n > 2 * one_pass, (n, one_pass)
+    assert int(re.search(r"\((\d+) passes", out).group(1)) >= 3
+
+
+def test_sigint_mid_replay_exits_0_promptly_with_the_counts_so_far():
+    proc = start(replay_cmd(BAG), fresh_domain())
+    try:
+        time.sleep(3.5)  # start-up, then a few seconds into the 10 s bag
+        assert proc.poll() is None
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20)
+        stopped_in = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    assert stopped_in < 3.0
+    total = sum(printed_counts(out).values())
+    assert 0 < total < 56741
+
+
+# --- 4. bad input: one line on stderr, exit 2 --------------------------------------------------------
+
+@pytest.mark.parametrize("case", ["missing", "broken", "topic", "rate", "start"])
+def test_bad_input_exits_2_with_one_line(tmp_path, case):
+    bag, extra = BAG, []
+    if case == "missing":
+        bag = tmp_path / "no_such_bag"
+    elif case == "broken":
+        bag = tmp_path / "broken"
+        bag.mkdir()
+        (bag / "broken_0.mcap").write_bytes(b"\x89MCAP0\r\n" + os.urandom(200))
+    elif case == "topic":
+        extra = ["--topics", "/nope"]
+    elif case == "rate":
+        extra = ["--rate", "-1"]
+    else:
+        extra = ["--start", "99"]
+    t0 = time.monotonic()
+    res = run(replay_cmd(bag, *extra), fresh_domain(), timeout=60)
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert res.stdout == ""
+    assert time.monotonic() - t0 < 20
