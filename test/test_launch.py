@@ -221,3 +221,21 @@ def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
     assert t_kill - last < 0.5e9
     run = load_run(team.bag)
     assert np.isfinite(run.q[:100]).all()
+
+
+def test_rerun_and_replay_work_on_a_freshly_recorded_bag(lockstep_team):
+    from multiagent_ptc.bag import bag_info
+    from multiagent_ptc.rerun import rerun, scenario_of_bag
+    from multiagent_ptc.ros_io import load_run
+
+    from launching import fresh_domain
+
+    team = lockstep_team["team"]
+    run = load_run(team.bag)
+    rep = rerun(run, scenario_of_bag(team.bag), 3)
+    assert rep.agrees, rep.summary()
+    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "replay", team.bag, "--rate", "0"], cwd=REPO,
+                         env=child_env(ROS_DOMAIN_ID=fresh_domain()), capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    total = bag_info(team.bag)["message_count"]
+    assert total > 0 and f"sent {total} messages" in res.stdout
