@@ -122,6 +122,18 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def _load_recorded(bag: str):
+    """A bag as a RecordedRun; a missing or foreign bag is a one-line input error."""
+    from .bag.metadata import BagError
+    from .core.errors import ScenarioError
+    from .ros_io import load_run
+
+    try:
+        return load_run(bag)
+    except (BagError, FileNotFoundError, OSError) as exc:
+        raise ScenarioError("bag", str(exc).splitlines()[0] if str(exc) else type(exc).__name__, bag) from None
+
+
 def cmd_analyze(args) -> int:
     """Metrics and figures of a recorded run, from the bag alone."""
     import numpy as np
@@ -129,13 +141,7 @@ def cmd_analyze(args) -> int:
     from .core.errors import ScenarioError
     from .core.metrics import agent_metrics
 
-    try:
-        from .bag.metadata import BagError
-        from .ros_io import load_run
-
-        run = load_run(args.bag)
-    except (BagError, FileNotFoundError, OSError) as exc:
-        raise ScenarioError("bag", str(exc).splitlines()[0] if str(exc) else type(exc).__name__, args.bag) from None
+    run = _load_recorded(args.bag)
     c = run.constants
     K = len(run.times) - 1
     # score the longest prefix where every sample is present (a recovered bag may end early)
@@ -175,16 +181,9 @@ def cmd_analyze(args) -> int:
 
 def cmd_rerun(args) -> int:
     """Re-run one follower against the bag's inputs; exit 0 if it agrees, 1 where it diverges."""
-    from .bag.metadata import BagError
-    from .core.errors import ScenarioError
     from .rerun import rerun, scenario_of_bag
 
-    try:
-        from .ros_io import load_run
-
-        run = load_run(args.bag)
-    except (BagError, FileNotFoundError, OSError) as exc:
-        raise ScenarioError("bag", str(exc).splitlines()[0] if str(exc) else type(exc).__name__, args.bag) from None
+    run = _load_recorded(args.bag)
     scen = scenario_of_bag(args.bag, args.scenario)
     tol = args.tolerance if args.tolerance is not None else (1e-9 if run.constants.get("mode") == "lockstep" else 1e-3)
     report = rerun(run, scen, args.agent, tol)

@@ -33,6 +33,8 @@ def run_constants_of(bag_dir: str) -> dict:
 
     from mcap.reader import make_reader
 
+    if not os.path.isdir(bag_dir):
+        raise BagError(f"{bag_dir}: no such bag folder")
     meta = read_metadata(bag_dir)
     custom = (meta or {}).get("custom_data") or {}
     if CUSTOM_KEY in custom:
