@@ -76,6 +76,23 @@ class Team:
         self.start_node("leader", "leader")
         return self
 
+    def node_names(self) -> list[str]:
+        return list(self.procs)
+
+    def start_ready(self, inspect=None, timeout: float = 60.0):
+        """Start the team and wait until every node is visible in the ROS graph (ready).
+
+        ``inspect(probe)`` runs while the team runs and the probe is open (active checks); its
+        result is returned.
+        """
+        self.start()
+        probe = GraphProbe(self.domain)
+        try:
+            probe.wait_for_nodes(self.node_names(), timeout=timeout)
+            return inspect(probe) if inspect is not None else None
+        finally:
+            probe.close()
+
     def log(self, name: str) -> str:
         with open(os.path.join(self.workdir, f"{name}.log"), encoding="utf-8", errors="replace") as f:
             return f.read()

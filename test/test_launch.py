@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from conftest import PAPER, REPO, child_env
-from launching import GraphProbe, Team
+from launching import Team
 
 from multiagent_ptc.core.simulator import simulate
 
@@ -34,15 +34,12 @@ def lockstep_team(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("lockstep")
     path = short_scenario(tmp, 6.0)  # long enough for discovery by the probe (~3.5 s at worst here)
     team = Team(path, str(tmp))
-    team.start()
-    probe = GraphProbe(team.domain)
-    names = ["leader", "recorder"] + [f"follower_{i}" for i in range(1, team.sc.agents + 1)]
-    try:
-        probe.wait_for_nodes(names, timeout=60)  # ready
-        graph = {n: (probe.subscriptions(n), probe.publications(n)) for n in names}  # active check, while running
-        alive = {n: p.poll() is None for n, p in team.procs.items()}
-    finally:
-        probe.close()
+
+    def inspect(probe):  # active checks, while the team runs
+        graph = {n: (probe.subscriptions(n), probe.publications(n)) for n in team.node_names()}
+        return graph, {n: p.poll() is None for n, p in team.procs.items()}
+
+    graph, alive = team.start_ready(inspect)
     codes = team.wait(timeout=120)
     yield {"team": team, "graph": graph, "alive": alive, "codes": codes}
 
@@ -137,12 +134,7 @@ def test_realtime_run_tracks_the_leader(tmp_path):
 def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):
     path = short_scenario(tmp_path, 30.0)
     team = Team(path, str(tmp_path))
-    team.start()
-    probe = GraphProbe(team.domain)
-    try:
-        probe.wait_for_nodes(["leader", "recorder", "follower_1", "follower_2", "follower_3"], timeout=60)
-    finally:
-        probe.close()
+    team.start_ready()
     time.sleep(3.0)  # mid-run
     assert all(p.poll() is None for p in team.procs.values())
     codes = team.stop(signal.SIGINT)
@@ -178,12 +170,7 @@ def test_bad_scenario_file_fails_with_exit_2(tmp_path):
 def test_a_vanished_follower_stops_the_run_with_a_clear_error_not_a_hang(tmp_path):
     path = short_scenario(tmp_path, 60.0)
     team = Team(path, str(tmp_path), record=False, params={"timeout": 3.0})
-    team.start()
-    probe = GraphProbe(team.domain)
-    try:
-        probe.wait_for_nodes(["leader", "follower_1", "follower_2", "follower_3"], timeout=60)
-    finally:
-        probe.close()
+    team.start_ready()
     time.sleep(2.0)
     team.procs["follower_1"].kill()  # SIGKILL: no goodbye
     codes = team.wait(timeout=45)
@@ -200,12 +187,7 @@ def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
 
     path = short_scenario(tmp_path, 60.0)
     team = Team(path, str(tmp_path), params={"timeout": 3.0})
-    team.start()
-    probe = GraphProbe(team.domain)
-    try:
-        probe.wait_for_nodes(["leader", "recorder", "follower_1", "follower_2", "follower_3"], timeout=60)
-    finally:
-        probe.close()
+    team.start_ready()
     time.sleep(4.0)
     team.procs["recorder"].kill()
     t_kill = time.time_ns()

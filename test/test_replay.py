@@ -5,6 +5,7 @@ Real processes, each test in a ROS domain of its own (localhost only). Messages 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import re
@@ -42,6 +43,18 @@ def replay_cmd(*args, harness: bool = False) -> list[str]:
 def start(cmd, domain, **kw) -> subprocess.Popen:
     return subprocess.Popen(cmd, cwd=REPO, env=child_env(ROS_DOMAIN_ID=domain), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, **kw)
+
+
+@contextlib.contextmanager
+def running(cmd, domain, **kw):
+    """A started process that is killed (and reaped) if it is still alive when the block ends."""
+    proc = start(cmd, domain, **kw)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
 
 
 def run(cmd, domain, timeout=120) -> subprocess.CompletedProcess:
@@ -210,9 +223,8 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
     for _, _, t, data in read_bag(BAG, ["/leader/reference"]):
         if t >= since:
             log_of[stamp_ns(deserialize_message(data, JointState))] = t
-    proc = start(replay_cmd(BAG, "--rate", rate, "--start", offset, "--loop",
-                            "--topics", "/leader/reference,/follower_1/tau"), domain)
-    try:
+    with running(replay_cmd(BAG, "--rate", rate, "--start", offset, "--loop",
+                            "--topics", "/leader/reference,/follower_1/tau"), domain) as proc:
         time.sleep(1.0)  # the replay is sending (nobody listens yet): this subscriber joins during the replay
         listener = Listener(domain, {"/leader/reference": "sensor_msgs/msg/JointState",
                                      "/follower_2/joint_states": "sensor_msgs/msg/JointState",
@@ -237,10 +249,6 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
         assert proc.poll() is None, proc.communicate()[1]
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert proc.returncode == 0, err
     print(out.splitlines()[0])
     # --topics: nothing else is published
@@ -318,8 +326,7 @@ def test_clock_publishes_the_recorded_times_and_qos_follows_the_bag(small_bag):
     recorded = [(t, d) for _, _, t, d in read_bag(small_bag, ["/leader/reference"])]
     listener = Listener(domain, {"/clock": "rosgraph_msgs/msg/Clock", "/leader/reference": "sensor_msgs/msg/JointState",
                                  "/status": "std_msgs/msg/String"})
-    try:
-        proc = start(replay_cmd(small_bag, "--clock", "--wait-subscribers", 1, harness=True), domain)
+    with running(replay_cmd(small_bag, "--clock", "--wait-subscribers", 1, harness=True), domain) as proc:
         try:
             leader = listener.got["/leader/reference"]
             listener.spin_until(lambda: len(leader) > 0 or proc.poll() is not None, DISCOVERY + 20)
@@ -330,10 +337,6 @@ def test_clock_publishes_the_recorded_times_and_qos_follows_the_bag(small_bag):
         finally:
             listener.close()
         out, err = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert proc.returncode == 0, err
     assert printed_counts(out)["/leader/reference"] == 300 and printed_counts(out)["/status"] == 3
     # every message, by value, in order
@@ -406,16 +409,11 @@ def test_library_call_with_clock_replays_the_recorded_clock_instead_of_making_on
 
 def test_loop_repeats_until_sigterm():
     one_pass = bag_counts(BAG, bag_info(BAG)["start_ns"] + 9_900_000_000, ["/leader/reference"])["/leader/reference"]
-    proc = start(replay_cmd(BAG, "--loop", "--start", 9.9, "--topics", "/leader/reference"), fresh_domain())
-    try:
+    with running(replay_cmd(BAG, "--loop", "--start", 9.9, "--topics", "/leader/reference"), fresh_domain()) as proc:
         time.sleep(4.0)  # start-up, then passes of 0.24 s
         assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert proc.returncode == 0, err
     n = printed_counts(out)["/leader/reference"]
     assert n > 2 * one_pass, (n, one_pass)
@@ -423,18 +421,13 @@ def test_loop_repeats_until_sigterm():
 
 
 def test_sigint_mid_replay_exits_0_promptly_with_the_counts_so_far():
-    proc = start(replay_cmd(BAG), fresh_domain())
-    try:
+    with running(replay_cmd(BAG), fresh_domain()) as proc:
         time.sleep(3.5)  # start-up, then a few seconds into the 10 s bag
         assert proc.poll() is None
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=20)
         stopped_in = time.monotonic() - t0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     assert stopped_in < 3.0
