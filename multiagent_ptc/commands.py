@@ -33,6 +33,22 @@ def _run(scen, label: str):
     return simulate(scen, progress=_progress(label), progress_every=max(1, scen.steps // 50))
 
 
+def _report(args, rows, payload: dict, samples: tuple, title: str) -> None:
+    """The per-agent table; with ``--out``, metrics.json (``payload`` + the scores) and, unless
+    ``--no-figures``, the paper's figures from ``samples`` (the arguments of plots.run_figures)."""
+    print(format_table([r.as_dict() for r in rows], AGENT_COLUMNS))
+    if not args.out:
+        return
+    os.makedirs(args.out, exist_ok=True)
+    path = os.path.join(args.out, "metrics.json")
+    _write_json(path, {**payload, "agents": [r.as_dict() for r in rows], "team": team_summary(rows)})
+    if not args.no_figures:
+        from . import plots
+
+        figs = plots.run_figures(args.out, *samples, title=title)
+        print(f"wrote {path} and {len(figs)} figures to {args.out}")
+
+
 def scenario_summary(scen) -> dict:
     return {"name": scen.name, "source": scen.source, "agents": scen.agents, "dof": scen.dof, "dt": scen.dt,
             "horizon": scen.horizon, "steps": scen.steps, "trigger": scen.trigger, "T_rho": scen.controller.T_rho,
@@ -46,24 +62,14 @@ def cmd_simulate(args) -> int:
     scen = _load(args.scenario, args.set)
     result = _run(scen, f"simulate {scen.name}")
     rows = result_metrics(result)
-    team = team_summary(rows)
     rtf = scen.horizon / result.wall_time if result.wall_time > 0 else float("inf")
     print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.dt:g} s, trigger {result.trigger_name}; "
           f"{result.wall_time:.2f} s wall, {rtf:.1f}x real time, "
           f"{1e6 * result.wall_time / (scen.steps * scen.agents):.1f} us per agent-step")
-    print(format_table([r.as_dict() for r in rows], AGENT_COLUMNS))
-    if args.out:
-        os.makedirs(args.out, exist_ok=True)
-        data = {"scenario": scenario_summary(scen), "wall_time_s": result.wall_time, "real_time_factor": rtf,
-                "agents": [r.as_dict() for r in rows], "team": team}
-        _write_json(os.path.join(args.out, "metrics.json"), data)
-        if not args.no_figures:
-            from . import plots
-
-            figs = plots.run_figures(args.out, result.times, result.q, result.yd, result.applied, result.events,
-                                     result.theta, scen.controller.T_rho, scen.nu, list(scen.joint_names),
-                                     title=scen.name)
-            print(f"wrote {os.path.join(args.out, 'metrics.json')} and {len(figs)} figures to {args.out}")
+    _report(args, rows, {"scenario": scenario_summary(scen), "wall_time_s": result.wall_time,
+                         "real_time_factor": rtf},
+            (result.times, result.q, result.yd, result.applied, result.events, result.theta, scen.controller.T_rho,
+             scen.nu, list(scen.joint_names)), scen.name)
     return 0
 
 
@@ -155,27 +161,15 @@ def cmd_analyze(args) -> int:
     applied = run.applied[:last]
     rows = agent_metrics(run.times[: last + 1], run.q[: last + 1], run.yd[: last + 1], applied, run.events[:last],
                          run.theta[: last + 1], c["T_rho"], c["nu"], saturated=(tau != applied).any(axis=-1))
-    team = team_summary(rows)
     total = sum(run.counts.values())
     span = run.wall_span_s
     speed = f"{last * c['dt'] / span:.2f}x real time over {span:.2f} s of wall time" if span > 0 else "no wall span"
     print(f"{args.bag}: {c['name']}, {c['mode']}, {c['agents']} followers, {last} steps of {c['dt']:g} s "
           f"({speed}); {total} messages; tau messages {sum(r.events for r in rows)} for {last * c['agents']} "
           f"agent-steps ({100 * (1 - sum(r.events for r in rows) / (last * c['agents'])):.1f}% saved)")
-    print(format_table([r.as_dict() for r in rows], AGENT_COLUMNS))
-    if args.out:
-        os.makedirs(args.out, exist_ok=True)
-        _write_json(os.path.join(args.out, "metrics.json"), {"bag": args.bag, "run": c, "steps_scored": last,
-                                                              "wall_span_s": span,
-                                                              "messages": run.counts, "agents": [r.as_dict() for r in rows],
-                                                              "team": team})
-        if not args.no_figures:
-            from . import plots
-
-            figs = plots.run_figures(args.out, run.times[: last + 1], run.q[: last + 1], run.yd[: last + 1], applied,
-                                     run.events[:last], run.theta[: last + 1], c["T_rho"], c["nu"], c["joint_names"],
-                                     title=c["name"] + " (bag)")
-            print(f"wrote {os.path.join(args.out, 'metrics.json')} and {len(figs)} figures to {args.out}")
+    _report(args, rows, {"bag": args.bag, "run": c, "steps_scored": last, "wall_span_s": span, "messages": run.counts},
+            (run.times[: last + 1], run.q[: last + 1], run.yd[: last + 1], applied, run.events[:last],
+             run.theta[: last + 1], c["T_rho"], c["nu"], c["joint_names"]), c["name"] + " (bag)")
     return 0
 
 

@@ -76,28 +76,28 @@ def format_recover(res: dict) -> str:
     return "\n".join(lines)
 
 
-def cmd_bag_info(args) -> int:
+def _run(args, action, formatter) -> int:
+    """``action(bag_dir)``, printed as JSON or with ``formatter``; a bad bag is one line and exit 2."""
     from .metadata import BagError
-    from .reader import bag_info
 
     try:
-        info = bag_info(args.bag_dir)
+        result = action(args.bag_dir)
     except (BagError, OSError, ValueError) as exc:
         return _error(exc)
-    print(json.dumps(info, indent=2) if getattr(args, "json", False) else format_info(info))
+    print(json.dumps(result, indent=2) if getattr(args, "json", False) else formatter(result))
     return EXIT_OK
+
+
+def cmd_bag_info(args) -> int:
+    from .reader import bag_info
+
+    return _run(args, bag_info, format_info)
 
 
 def cmd_bag_recover(args) -> int:
-    from .metadata import BagError
     from .recover import recover
 
-    try:
-        res = recover(args.bag_dir)
-    except (BagError, OSError, ValueError) as exc:
-        return _error(exc)
-    print(json.dumps(res, indent=2) if getattr(args, "json", False) else format_recover(res))
-    return EXIT_OK
+    return _run(args, recover, format_recover)
 
 
 def register(sub) -> None:
