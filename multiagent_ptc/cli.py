@@ -51,26 +51,14 @@ def _load(path: str, overrides: list[str]):
     from .core.errors import ScenarioError
 
     scen = sc_mod.load(path)
-    if not overrides:
-        return scen
-    import copy
-
-    raw = copy.deepcopy(scen.raw)
+    changes: dict = {}
     for item in overrides:
         if "=" not in item or "." not in item.split("=", 1)[0]:
             raise ScenarioError("--set", "must look like section.key=value", item)
         key, value = item.split("=", 1)
         section, name = key.split(".", 1)
-        if not isinstance(raw.get(section, {}), dict):
-            raise ScenarioError(section, "is not a section that takes keys", item)
-        raw.setdefault(section, {})
-        if raw[section] is None:
-            raw[section] = {}
-        raw[section][name] = _parse_value(value)
-    try:
-        return sc_mod.from_dict(raw, source=path)
-    except ScenarioError as exc:
-        raise exc.with_source(path) from None
+        changes.setdefault(section, {})[name] = _parse_value(value)
+    return scen.with_changes(changes) if changes else scen
 
 
 def cmd_validate(args) -> int:

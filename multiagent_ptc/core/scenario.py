@@ -153,16 +153,26 @@ class Scenario:
         """Number of control steps K: samples at t_k = k dt, k = 0..K."""
         return int(round(self.horizon / self.dt))
 
+    def with_changes(self, changes: dict) -> "Scenario":
+        """The same scenario with ``{section: {key: value}}`` changed, validated again like a file."""
+        raw = copy.deepcopy(self.raw)
+        for section, values in changes.items():
+            if raw.get(section) is None:
+                raw[section] = {}
+            if not isinstance(raw[section], dict):
+                raise ScenarioError(section, "is not a section that takes keys", source=self.source)
+            raw[section].update(values)
+        try:
+            return from_dict(raw, source=self.source)
+        except ScenarioError as exc:
+            raise (exc.with_source(self.source) if self.source else exc) from None
+
     def with_trigger(self, **changes) -> "Scenario":
         """The same scenario with some trigger settings changed (for comparisons)."""
-        raw = copy.deepcopy(self.raw)
-        raw.setdefault("trigger", {}).update(changes)
-        return from_dict(raw, source=self.source)
+        return self.with_changes({"trigger": changes})
 
     def with_overrides(self, section: str, **changes) -> "Scenario":
-        raw = copy.deepcopy(self.raw)
-        raw.setdefault(section, {}).update(changes)
-        return from_dict(raw, source=self.source)
+        return self.with_changes({section: changes})
 
 
 def load(path: str) -> Scenario:

@@ -51,7 +51,7 @@ def step_of(stamp, dt: float) -> int:
     return int(round((stamp.sec * 1_000_000_000 + stamp.nanosec) / (dt * 1e9)))
 
 
-def qos_profile(mode: str, depth: int):
+def qos_profile(depth: int):
     """Reliable, volatile, keep-last ``depth``: the run-ahead window bounds every queue in lockstep."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 

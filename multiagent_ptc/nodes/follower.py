@@ -57,7 +57,7 @@ class Follower(ProcessNode):
         self.pinned = sc.graph.pinning[self.index] > 0
         self.JointState = JointState
         self.DiagnosticArray = DiagnosticArray
-        qos = qos_profile(self.mode, max(1000, 4 * self.window))
+        qos = qos_profile(max(1000, 4 * self.window))
         self.buffers = {j: {} for j in self.neighbours}
         self.leader_buf = {}
         self.subs = []

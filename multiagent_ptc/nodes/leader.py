@@ -33,7 +33,7 @@ class Leader(ProcessNode):
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.dt, self.K, self.N = sc.dt, sc.steps, sc.agents
         self.JointState, self.Clock = JointState, Clock
-        qos = qos_profile(self.mode, max(1000, 4 * self.window))
+        qos = qos_profile(max(1000, 4 * self.window))
         self.pub = node.create_publisher(JointState, LEADER_TOPIC, qos)
         self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == "lockstep" else None
         self.progress = [-1] * self.N

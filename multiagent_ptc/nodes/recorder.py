@@ -73,8 +73,8 @@ class Recorder(ProcessNode):
             raise ScenarioError("bag", "folder exists and is not empty", bag)
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.bag_dir = bag
-        qos = qos_profile(self.mode, max(10000, 40 * window))
-        offered = [qos_as_dict(qos_profile(self.mode, max(1000, 4 * window)))]
+        qos = qos_profile(max(10000, 40 * window))
+        offered = [qos_as_dict(qos_profile(max(1000, 4 * window)))]
         import json
 
         from ..ros_io import CUSTOM_KEY, run_constants
