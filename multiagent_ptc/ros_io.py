@@ -77,7 +77,7 @@ def load_run(bag_dir: str) -> RecordedRun:
     from rclpy.serialization import deserialize_message
 
     from .nodes.common import LEADER_TOPIC, diagnostics_topic, state_topic, step_of, tau_topic
-    from .nodes.recorder import message_class
+    from .nodes.common import message_class
 
     c = run_constants_of(bag_dir)
     K, N, n, dt = c["steps"], c["agents"], c["dof"], c["dt"]

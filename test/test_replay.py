@@ -108,7 +108,7 @@ class Listener:
         from rclpy.experimental import EventsExecutor
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-        from multiagent_ptc.nodes.recorder import message_class
+        from multiagent_ptc.nodes.common import message_class
 
         self.probe = GraphProbe(domain)
         self.got: dict[str, list[tuple[float, bytes]]] = {t: [] for t in topics}
@@ -213,7 +213,7 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
-    from multiagent_ptc.nodes.recorder import stamp_of_cdr
+    from multiagent_ptc.nodes.common import stamp_of_cdr
 
     rate, offset = 2.0, 6.0  # passes of (10.14 - 6) / 2 = 2.07 s
     domain = fresh_domain()

@@ -39,7 +39,7 @@ def doctor(src: str, dst: str, topic: str, step: int, delta: float) -> None:
     from multiagent_ptc.bag import BagWriter, read_bag
     from multiagent_ptc.bag.metadata import read_metadata
     from multiagent_ptc.nodes.common import step_of
-    from multiagent_ptc.nodes.recorder import message_class
+    from multiagent_ptc.nodes.common import message_class
 
     custom = read_metadata(src)["custom_data"]
     dt = json.loads(custom["multiagent_ptc.run"])["dt"]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import signal
+import struct
 import sys
 import threading
 import time
@@ -36,6 +37,23 @@ def tau_topic(i: int) -> str:
 
 def diagnostics_topic(i: int) -> str:
     return f"/follower_{i}/diagnostics"
+
+
+_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
+
+
+def stamp_of_cdr(data: bytes) -> int:
+    """Nanoseconds of the first field's stamp (std_msgs/Header or builtin_interfaces/Time first)."""
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def message_class(type_name: str):
+    """The Python class of an installed message type such as ``sensor_msgs/msg/JointState``."""
+    import importlib
+
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 def stamp_ns(k: int, dt: float) -> int:

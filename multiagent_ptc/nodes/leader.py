@@ -14,8 +14,7 @@ import sys
 import time
 
 from .common import (CLOCK_TOPIC, LEADER_TOPIC, NodeFailure, ProcessNode, declare_run_parameters, qos_profile,
-                     resolve_scenario, set_stamp, stamp_ns, state_topic)
-from .recorder import stamp_of_cdr
+                     resolve_scenario, set_stamp, stamp_ns, stamp_of_cdr, state_topic)
 
 
 class Leader(ProcessNode):

@@ -12,29 +12,12 @@ closing a complete bag either way.
 from __future__ import annotations
 
 import os
-import struct
 import sys
 import time
 
 from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, declare, diagnostics_topic,
-                     qos_as_dict, qos_profile, resolve_scenario, state_topic, tau_topic)
-
-_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
-
-
-def stamp_of_cdr(data: bytes) -> int:
-    """Nanoseconds of the first field's stamp (std_msgs/Header or builtin_interfaces/Time first)."""
-    sec, nsec = _STAMP.unpack_from(data, 4)
-    return sec * 1_000_000_000 + nsec
-
-
-def message_class(type_name: str):
-    """The Python class of an installed message type such as ``sensor_msgs/msg/JointState``."""
-    import importlib
-
-    pkg, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
-
+                     message_class, qos_as_dict, qos_profile, resolve_scenario, stamp_of_cdr, state_topic,
+                     tau_topic)
 
 def run_topics(scenario, mode: str) -> list[tuple[str, str]]:
     """(topic, type) of every topic a run publishes."""

@@ -144,7 +144,7 @@ def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None
                 clock: bool = False, clock_period: float = DEFAULT_CLOCK_PERIOD) -> ReplayPlan:
     """Check the bag and the options without touching ROS; bad input raises ScenarioError (exit 2)."""
     from ..bag import BagError, bag_info
-    from .recorder import message_class
+    from .common import message_class
 
     try:
         rate = float(rate)
@@ -210,7 +210,7 @@ class Replayer(ProcessNode):
                  startup_timeout: float = 30.0, node_name: str = "replay"):
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        from .recorder import message_class
+        from .common import message_class
 
         super().__init__(stop, node_name)
         self.plan = plan
