@@ -9,7 +9,21 @@ publishes its own joint states every step, its control input tau_i only at trigg
 Parameters: scenario (path or name under config/), agent_id (1..N), mode (lockstep | realtime),
 window (steps the leader may run ahead of the slowest follower; sets queue depths), record (a
 recorder will subscribe: wait for it), startup_timeout and timeout (seconds), diagnostics_period
-(simulated seconds), start_at (realtime: wall-clock epoch seconds to start, 0 = when matched).
+(simulated seconds), start_at (realtime: wall-clock epoch seconds to start, 0 = when matched),
+stamp_horizon (realtime: seconds an input's stamp may be behind or ahead of this follower's clock).
+
+Bad input: every received message goes through :class:`multiagent_ptc.core.inputs.InputCheck`
+(its docstring has the rules). A rejected message is dropped, counted per reason in the diagnostics
+(``rejected_non_finite``, ``rejected_joint_count``, ``rejected_joint_names``, ``rejected_stale_stamp``,
+``rejected_future_stamp``, ``rejected_sender``; the status level turns WARN) and logged with a WARN
+line the first time each reason occurs. The follower keeps its last good value and goes on: in
+realtime the newest good sample of step <= k is used anyway; in lockstep, when the message of
+neighbour j (or the leader) for step k was rejected for its content (wrong joint count or names,
+NaN/inf) and no good one for step k has arrived by the time step k is computed, the follower uses
+j's last good sample (the one it used at step k - 1; the initial state or y_d(0) at step 0) for
+step k and counts it in ``held_inputs``. Rejections for the sender or the stamp do not name a step
+of the real sender, so the follower waits for that as usual. Rejected messages do not count as
+"heard from" for ``timeout``. A run without bad messages is unchanged (bit for bit).
 """
 
 from __future__ import annotations
@@ -20,7 +34,7 @@ import time
 import numpy as np
 
 from .common import (LEADER_TOPIC, NodeFailure, ProcessNode, declare, declare_run_parameters, diagnostics_topic,
-                     peek_int_parameter, qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic, step_of,
+                     peek_int_parameter, qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic,
                      tau_topic)
 
 
@@ -36,6 +50,7 @@ class Follower(ProcessNode):
         from ..core import scenario as scenario_mod
         from ..core.agent import AgentBatch
         from ..core.errors import ScenarioError
+        from ..core.inputs import REASONS, InputCheck
 
         ident = peek_int_parameter(sys.argv, "agent_id")
         super().__init__(stop, f"follower_{ident}" if ident and ident > 0 else "follower")
@@ -43,9 +58,13 @@ class Follower(ProcessNode):
         path = declare_run_parameters(self, "seconds to wait for a neighbour before failing")
         agent_id = declare(node, "agent_id", 0, "this follower's number, 1..N")
         diag_period = declare(node, "diagnostics_period", 0.1, "simulated seconds between diagnostics")
+        horizon = declare(node, "stamp_horizon", 5.0, "realtime: seconds an input's stamp may be behind or ahead "
+                          "of this follower's clock")
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         if not isinstance(agent_id, int) or not 1 <= agent_id <= sc.agents:
             raise ScenarioError("agent_id", f"must be an integer in 1..{sc.agents} (the scenario's followers)", agent_id)
+        if not horizon > 0:
+            raise ScenarioError("stamp_horizon", "must be > 0 (seconds)", horizon)
         self.i = agent_id
         self.index = agent_id - 1
         self.batch = AgentBatch(sc, [self.index])
@@ -60,6 +79,20 @@ class Follower(ProcessNode):
         qos = qos_profile(max(1000, 4 * self.window))
         self.buffers = {j: {} for j in self.neighbours}
         self.leader_buf = {}
+        # input validation (core.inputs): one check per stream; steps whose message was rejected for its
+        # content (lockstep: hold the last good sample there); the last good sample of each stream
+        checks = dict(dt=sc.dt, window=self.window, mode=self.mode, agents=sc.agents, horizon=horizon)
+        self.checks = {j: InputCheck(self.joint_names, sender=f"follower_{j + 1}", **checks) for j in self.neighbours}
+        self.leader_check = InputCheck(self.joint_names, sender="leader", **checks)
+        self.bad_steps = {j: set() for j in self.neighbours}
+        self.leader_bad = set()
+        self.last_good = {j: (np.array(sc.q0[j], dtype=float), np.array(sc.dq0[j], dtype=float))
+                          for j in self.neighbours}
+        self.last_good_leader = np.array([sc.leader.value(0.0), sc.leader.rate(0.0)], dtype=float)
+        self.rejected = dict.fromkeys(REASONS, 0)
+        self.held_inputs = 0
+        self.now = 0  # lockstep: the step being waited for / computed
+        self.rt_start = self.start_at if self.mode == "realtime" and self.start_at > 0 else None
         self.subs = []
         for j in self.neighbours:
             self.subs.append(node.create_subscription(JointState, state_topic(j + 1), self._on_state(j), qos))
@@ -80,17 +113,59 @@ class Follower(ProcessNode):
         self._last_rx = time.monotonic()
 
     # -- receiving
-    def _on_state(self, j):
-        def cb(msg):
-            k = step_of(msg.header.stamp, self.dt)
-            self.buffers[j][k] = (np.array(msg.position), np.array(msg.velocity))
+    def _step_now(self) -> int:
+        """The step this follower is at: lockstep, the one it waits for; realtime, its wall-clock step."""
+        if self.mode == "lockstep":
+            return self.now
+        if self.rt_start is None:
+            return 0
+        return max(0, int((time.time() - self.rt_start) / self.dt))
+
+    def _check(self, check, msg):
+        st = msg.header.stamp
+        return check.check(st.sec * 1_000_000_000 + st.nanosec, msg.header.frame_id, msg.name, msg.position,
+                           msg.velocity, self._step_now())
+
+    def _reject(self, r, topic: str, bad_steps: set) -> None:
+        self.rejected[r.reason] += 1
+        if self.rejected[r.reason] == 1:
+            self.node.get_logger().warning(f"rejected a message on {topic} ({r.reason}: {r.detail}); further "
+                                           f"{r.reason} rejections are only counted (diagnostics rejected_{r.reason})")
+        if r.step is not None and self.mode == "lockstep":
+            bad_steps.add(r.step)  # that step's input will not come: hold the last good one there
             self._last_rx = time.monotonic()
+
+    def _on_state(self, j):
+        check, topic, buf, bad = self.checks[j], state_topic(j + 1), self.buffers[j], self.bad_steps[j]
+
+        def cb(msg):
+            r = self._check(check, msg)
+            if r.ok:
+                buf[r.k] = (r.q, r.v)
+                self._last_rx = time.monotonic()
+            else:
+                self._reject(r, topic, bad)
         return cb
 
     def _on_leader(self, msg):
-        k = step_of(msg.header.stamp, self.dt)
-        self.leader_buf[k] = np.array((msg.position, msg.velocity), dtype=float)
-        self._last_rx = time.monotonic()
+        r = self._check(self.leader_check, msg)
+        if r.ok:
+            self.leader_buf[r.k] = np.array((r.q, r.v), dtype=float)
+            self._last_rx = time.monotonic()
+        else:
+            self._reject(r, LEADER_TOPIC, self.leader_bad)
+
+    def _take(self, buf: dict, bad: set, k: int, last, who: str):
+        """Lockstep: the input of step k, or (its message rejected) the last good one, counted."""
+        bad.discard(k)
+        if k in buf:
+            return buf.pop(k)
+        self.held_inputs += 1
+        if self.held_inputs == 1:
+            self.node.get_logger().warning(f"step {k}: the message of {who} for this step was rejected; using its "
+                                           "last good value (further held inputs are only counted: diagnostics "
+                                           "held_inputs)")
+        return last
 
     # -- publishing
     def _joint_state(self, k: int, q=None, v=None, effort=None):
@@ -112,13 +187,17 @@ class Follower(ProcessNode):
 
         msg = self.DiagnosticArray()
         set_stamp(msg.header.stamp, stamp_ns(k, self.dt))
-        st = DiagnosticStatus(level=DiagnosticStatus.OK, name=f"follower_{self.i}", hardware_id=f"arm_{self.i}",
-                              message=f"step {k}/{self.K}")
+        n_bad = sum(self.rejected.values())
+        st = DiagnosticStatus(level=DiagnosticStatus.WARN if n_bad or self.held_inputs else DiagnosticStatus.OK,
+                              name=f"follower_{self.i}", hardware_id=f"arm_{self.i}",
+                              message=f"step {k}/{self.K}" + (f", {n_bad} inputs rejected" if n_bad else ""))
         st.values = [KeyValue(key="step", value=str(k)), KeyValue(key="theta_hat", value=repr(self.batch.theta[0])),
                      KeyValue(key="events", value=str(self.events)),
                      KeyValue(key="last_inter_event_s", value=repr(self.last_gap)),
                      KeyValue(key="late_inputs", value=str(self.late_inputs)),
                      KeyValue(key="overruns", value=str(self.overruns)), KeyValue(key="mode", value=self.mode)]
+        st.values += [KeyValue(key=f"rejected_{reason}", value=str(n)) for reason, n in self.rejected.items()]
+        st.values += [KeyValue(key="held_inputs", value=str(self.held_inputs))]
         msg.status = [st]
         self.diag_pub.publish(msg)
 
@@ -142,19 +221,29 @@ class Follower(ProcessNode):
         zeros = np.zeros(self.batch.dof)
         self.publish_state(0, zeros)
         no_leader = np.zeros((2, self.batch.dof))
+        buffers, bad, lbuf, lbad = self.buffers, self.bad_steps, self.leader_buf, self.leader_bad
         for k in range(self.K):
+            self.now = k
             self._last_rx = time.monotonic()
-            while not (all(k in self.buffers[j] for j in self.neighbours) and (not self.pinned or k in self.leader_buf)):
+            while not (all(k in buffers[j] or k in bad[j] for j in self.neighbours)
+                       and (not self.pinned or k in lbuf or k in lbad)):
                 self.spin()
                 if time.monotonic() - self._last_rx > self.timeout:
-                    missing = [f"follower_{j + 1}" for j in self.neighbours if k not in self.buffers[j]]
-                    if self.pinned and k not in self.leader_buf:
+                    missing = [f"follower_{j + 1}" for j in self.neighbours if k not in buffers[j] and k not in bad[j]]
+                    if self.pinned and k not in lbuf and k not in lbad:
                         missing.append("leader")
+                    n_bad = sum(self.rejected.values())
                     raise NodeFailure(f"follower_{self.i}: no input for step {k} from {', '.join(missing)} "
-                                      f"within {self.timeout:g} s (node gone?)")
-            nbr = self.batch.neighbour_array({j: self.buffers[j].pop(k) for j in self.neighbours})
-            leader = self.leader_buf.pop(k) if self.pinned else no_leader
-            self.after_step(k, self.batch.step(k, nbr, leader))
+                                      f"within {self.timeout:g} s (node gone?)"
+                                      + (f"; {n_bad} messages rejected: {self._rejected_summary()}" if n_bad else ""))
+            states = {}
+            for j in self.neighbours:
+                states[j] = self.last_good[j] = self._take(buffers[j], bad[j], k, self.last_good[j], f"follower_{j + 1}")
+            if self.pinned:
+                leader = self.last_good_leader = self._take(lbuf, lbad, k, self.last_good_leader, "leader")
+            else:
+                leader = no_leader
+            self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
 
     def _newest(self, buf: dict, k: int, default):
         """The newest sample of step <= k (what existed at t_k); counts it late if it is not step k."""
@@ -175,6 +264,7 @@ class Follower(ProcessNode):
         sc = self.scenario
         lead0 = np.array([sc.leader.value(0.0), sc.leader.rate(0.0)])
         start = self.start_at if self.start_at > 0 else time.time()
+        self.rt_start = start
         self.publish_state(0, zeros)
         for k in range(self.K):
             target = start + k * self.dt
@@ -194,7 +284,13 @@ class Follower(ProcessNode):
         (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)()
         self.publish_diagnostics(self.K)
         self.wait_acked((self.state_pub, self.tau_pub, self.diag_pub))
-        self.node.get_logger().info(f"done: {self.K} steps, {self.events} events")
+        n_bad = sum(self.rejected.values())
+        self.node.get_logger().info(f"done: {self.K} steps, {self.events} events"
+                                    + (f"; {n_bad} inputs rejected ({self._rejected_summary()}), "
+                                       f"{self.held_inputs} held" if n_bad else ""))
+
+    def _rejected_summary(self) -> str:
+        return ", ".join(f"{reason} {n}" for reason, n in self.rejected.items() if n)
 
 
 main = Follower.main

@@ -1,0 +1,143 @@
+"""Validation of the inputs a follower receives: a neighbour's joint state or the leader's reference.
+
+Pure (no rclpy): the follower node hands each received ``sensor_msgs/JointState`` to
+:meth:`InputCheck.check` as plain values and gets back either :class:`Accepted` ``(k, q, v)`` or
+:class:`Rejected` with one reason out of a fixed set, checked in this order (the first that applies
+is the one counted):
+
+``sender``
+    ``header.frame_id`` is not the sender this topic belongs to (``follower_<j>`` on
+    ``/follower_<j>/joint_states``, ``leader`` on ``/leader/reference``): the message comes from a
+    node that is not this follower's in-neighbour (or the leader). Publisher GIDs would identify the
+    writer itself, but rclpy's EventsExecutor, which the nodes use, crashes on subscription callbacks
+    that take ``(msg, info)``; so the sender is identified by the frame_id the nodes stamp on every
+    message. That catches a misconfigured or replaying node, not a malicious one that forges it.
+``joint_count``
+    ``name``, ``position`` or ``velocity`` does not have exactly one entry per joint of the scenario.
+``joint_names``
+    ``name`` is not the scenario's joint names in the scenario's order (no reordering by name).
+``non_finite``
+    a position or velocity is NaN or +-inf (``effort`` is not checked: the follower does not use it).
+``stale_stamp``
+    the stamp is not on the step grid (more than 1 us away from a multiple of dt, or negative), or
+    its step k = round(t / dt) is too old: in lockstep, a step the follower has already consumed
+    (k < the step it is at); in realtime, more than ``horizon`` seconds behind the follower's clock.
+``future_stamp``
+    the step is too far ahead: in lockstep more than ``4 * window + agents`` steps ahead of the step
+    the follower is at (a legitimate in-neighbour is never more than ``window + agents`` steps ahead:
+    the leader publishes step k only when every follower has reported step k - window, and a follower
+    that is d hops from the leader is at most d steps ahead of it); in realtime more than ``horizon``
+    seconds ahead of the follower's clock (the nodes' clocks may start a few seconds apart when
+    ``start_at`` is 0, so the step bound of lockstep does not apply there).
+
+So a stamp is accepted iff it is on the grid and ``now - behind <= k <= now + ahead``, with
+(behind, ahead) = (0, 4 window + agents) in lockstep and (horizon/dt, horizon/dt) in realtime.
+
+A content rejection (``joint_count``, ``joint_names``, ``non_finite``) of a message whose frame_id
+and stamp are fine still names the step it was meant for (:attr:`Rejected.step`): in lockstep the
+follower then uses the sender's last good sample for that step instead of waiting for a message
+that will not come (see the follower node). A ``sender`` or stamp rejection says nothing about the
+real sender's step, so the follower goes on waiting for it (and fails with a clear error after its
+``timeout`` if it never comes).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+REASONS = ("non_finite", "joint_count", "joint_names", "stale_stamp", "future_stamp", "sender")
+"""Every reason a message can be rejected for (the diagnostics report one counter per reason)."""
+
+CONTENT_REASONS = ("joint_count", "joint_names", "non_finite")
+GRID_TOLERANCE_NS = 1000  # a stamp within 1 us of k * dt is on the grid
+
+
+@dataclass(frozen=True)
+class Accepted:
+    k: int
+    q: np.ndarray
+    v: np.ndarray
+
+    ok = True
+
+
+@dataclass(frozen=True)
+class Rejected:
+    reason: str  # one of REASONS
+    detail: str  # for the log line, e.g. "position[1] = nan"
+    step: int | None = None  # content rejections with a good stamp: the step the message was meant for
+
+    ok = False
+
+
+class InputCheck:
+    """The checks for one input stream (one neighbour's joint states, or the leader's reference).
+
+    ``joint_names``: the scenario's joint names, in order; ``dt``: the step [s]; ``window``: the
+    lockstep run-ahead window [steps]; ``sender``: the frame_id this stream's messages must carry;
+    ``mode``: ``lockstep`` or ``realtime``; ``agents``: the team size (widens the lockstep future
+    bound); ``horizon``: realtime only, seconds a stamp may be behind or ahead of the follower's clock.
+    """
+
+    def __init__(self, joint_names, dt: float, window: int, sender: str, mode: str = "lockstep", agents: int = 1,
+                 horizon: float = 5.0):
+        if mode not in ("lockstep", "realtime"):
+            raise ValueError(f"mode must be 'lockstep' or 'realtime', not {mode!r}")
+        if not dt > 0 or window < 1 or not horizon > 0:
+            raise ValueError("dt and horizon must be > 0 and window >= 1")
+        self.names = list(joint_names)
+        self.n = len(self.names)
+        self.dt = float(dt)
+        self.step_ns = self.dt * 1e9
+        self.sender = sender
+        self.mode = mode
+        if mode == "lockstep":
+            self.behind, self.ahead = 0, 4 * int(window) + int(agents)
+        else:
+            self.behind = self.ahead = max(1, int(math.ceil(horizon / self.dt)))
+
+    def step_of(self, stamp_ns: int) -> int | None:
+        """The step of a stamp, or None if it is negative or not on the grid."""
+        if stamp_ns < 0:
+            return None
+        k = int(round(stamp_ns / self.step_ns))
+        if abs(stamp_ns - int(round(k * self.step_ns))) > GRID_TOLERANCE_NS:
+            return None
+        return k
+
+    def _stamp(self, stamp_ns: int, now: int) -> tuple[int | None, Rejected | None]:
+        k = self.step_of(stamp_ns)
+        if k is None:
+            return None, Rejected("stale_stamp", f"stamp {stamp_ns} ns is not on the {self.dt:g} s step grid")
+        if k < now - self.behind:
+            return None, Rejected("stale_stamp", f"step {k} is older than step {now - self.behind} "
+                                  + ("(already consumed)" if self.mode == "lockstep" else f"(follower at step {now})"))
+        if k > now + self.ahead:
+            return None, Rejected("future_stamp", f"step {k} is more than {self.ahead} steps ahead of step {now}")
+        return k, None
+
+    def check(self, stamp_ns: int, frame_id: str, names, position, velocity, now: int):
+        """Accepted(k, q, v) or Rejected(reason, detail, step); ``now``: the step the follower is at
+        (lockstep: the step it waits for or computes; realtime: its wall-clock step)."""
+        if frame_id != self.sender:
+            return Rejected("sender", f"frame_id {frame_id!r}, expected {self.sender!r}")
+        names = list(names)
+        if len(names) != self.n or len(position) != self.n or len(velocity) != self.n:
+            why = Rejected("joint_count", f"{len(names)} names, {len(position)} positions, {len(velocity)} velocities; "
+                           f"expected {self.n} of each")
+        elif names != self.names:
+            why = Rejected("joint_names", f"names {names}, expected {self.names}")
+        else:
+            q = np.array(position, dtype=float)
+            v = np.array(velocity, dtype=float)
+            if np.isfinite(q).all() and np.isfinite(v).all():
+                k, bad = self._stamp(stamp_ns, now)
+                return bad if bad is not None else Accepted(k, q, v)
+            field, arr = ("position", q) if not np.isfinite(q).all() else ("velocity", v)
+            idx = int(np.flatnonzero(~np.isfinite(arr))[0])
+            why = Rejected("non_finite", f"{field}[{idx}] = {float(arr[idx])}")
+        k, bad = self._stamp(stamp_ns, now)
+        return why if bad is not None else Rejected(why.reason, why.detail, k)
