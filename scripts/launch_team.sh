@@ -5,17 +5,19 @@
 # usage: scripts/launch_team.sh SCENARIO [--mode lockstep|realtime] [--name RUN] [--bags DIR]
 #                               [--no-record] [--window STEPS] [--timeout SECONDS] [--no-analyze]
 #                               [--out DIR]   (metrics.json and figures of the recorded run)
+#                               [--grace SECONDS]  (after a stop: SIGKILL what still runs, default 20)
 #
 # Runs localhost-only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in a ROS domain of its own
 # (ROS_DOMAIN_ID, random in 10..99) unless those variables are already set. Uses `ros2 run
 # multiagent_ptc ...` when a ROS 2 install provides the package, the venv's entry points otherwise.
 # Exit code: 0 if every node exited 0; 1 naming the node(s) that failed; 2 for bad arguments;
 # 130 after Ctrl-C (SIGINT/SIGTERM), once every node has stopped cleanly and the bag is closed.
+# A node still running --grace seconds after the stop is killed and reported (exit code 1).
 set -uo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 
-usage() { sed -n '2,13p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
-scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1 out=""
+usage() { sed -n '2,15p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1 out="" grace=20
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode=${2:-}; shift 2 ;;
@@ -26,6 +28,7 @@ while [ $# -gt 0 ]; do
     --timeout) timeout=${2:-}; shift 2 ;;
     --no-analyze) analyze=0; shift ;;
     --out) out=${2:-}; shift 2 ;;
+    --grace) grace=${2:-}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     -*) echo "launch_team: unknown option $1" >&2; exit 2 ;;
     *) if [ -z "$scenario" ]; then scenario=$1; shift; else echo "launch_team: one scenario only" >&2; exit 2; fi ;;
@@ -34,6 +37,7 @@ done
 [ -n "$scenario" ] || { usage >&2; exit 2; }
 [ -f "$scenario" ] || { echo "launch_team: scenario file not found: $scenario" >&2; exit 2; }
 case "$mode" in lockstep|realtime) ;; *) echo "launch_team: --mode must be lockstep or realtime" >&2; exit 2 ;; esac
+case "$grace" in ''|*[!0-9]*) echo "launch_team: --grace must be a whole number of seconds" >&2; exit 2 ;; esac
 scenario=$(cd "$(dirname "$scenario")" && pwd)/$(basename "$scenario")
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
@@ -71,11 +75,23 @@ start() {  # start NAME CMD...: output prefixed with [NAME]
   "$@" > >(trap '' INT TERM; exec sed -u "s/^/[$label] /") 2> >(trap '' INT TERM; exec sed -u "s/^/[$label] /" >&2) &
   pids+=($!) names+=("$label")
 }
-interrupted=0
+interrupted=0 watchdog=""
 stop_all() {
   trap - INT TERM
   echo "launch_team: stopping the team" >&2
   for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null; done
+  # a node that hangs in shutdown (an rclpy process may ignore signals then) must not hang the script
+  (
+    trap - INT TERM
+    sleep "$grace"
+    for j in "${!pids[@]}"; do
+      if kill -0 "${pids[$j]}" 2>/dev/null; then
+        echo "launch_team: ${names[$j]} still running ${grace} s after the stop: killed" >&2
+        kill -KILL "${pids[$j]}" 2>/dev/null
+      fi
+    done
+  ) &
+  watchdog=$!
 }
 on_signal() { interrupted=1; stop_all; }
 trap on_signal INT TERM
@@ -108,6 +124,7 @@ while [ "$remaining" -gt 0 ]; do
   remaining=$((remaining - 1)); done_pid=""
 done
 t1=$(date +%s.%N)
+[ -n "$watchdog" ] && kill "$watchdog" 2>/dev/null
 wait 2>/dev/null  # the output filters
 if [ ${#failed[@]} -gt 0 ]; then
   echo "launch_team: failed: ${failed[*]}" >&2

@@ -93,6 +93,17 @@ class Team:
         finally:
             probe.close()
 
+    def start_stepping(self, sim_time: float = 0.2, timeout: float = 120.0) -> None:
+        """Start the team and wait until it runs: every follower has published a state of simulated
+        time >= ``sim_time`` (discovery and matching are over; on a loaded machine that takes a while)."""
+        self.start()
+        probe = GraphProbe(self.domain)
+        try:
+            for i in range(1, self.sc.agents + 1):
+                probe.wait_for_stamp(f"/follower_{i}/joint_states", sim_time, timeout)
+        finally:
+            probe.close()
+
     def log(self, name: str) -> str:
         with open(os.path.join(self.workdir, f"{name}.log"), encoding="utf-8", errors="replace") as f:
             return f.read()
@@ -154,6 +165,28 @@ class GraphProbe:
                 raise TimeoutError(f"nodes not visible after {timeout} s in domain {self.domain}: "
                                    f"{sorted(set(names) - self.node_names())}")
             time.sleep(0.05)
+
+    def wait_for_stamp(self, topic: str, seconds: float, timeout: float) -> None:
+        """Until a JointState on ``topic`` carries a header stamp >= ``seconds``."""
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import JointState
+
+        seen = []
+        sub = self.node.create_subscription(
+            JointState, topic, lambda m: seen.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), 10)
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(self.node)
+        deadline = time.monotonic() + timeout
+        try:
+            while not seen or max(seen) < seconds:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"no message on {topic} with stamp >= {seconds} s after {timeout} s "
+                                       f"(newest: {max(seen) if seen else 'none'})")
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            executor.remove_node(self.node)
+            executor.shutdown()
+            self.node.destroy_subscription(sub)
 
     def subscriptions(self, node: str) -> set[str]:
         return {t for t, _ in self.node.get_subscriber_names_and_types_by_node(node, "/")}

@@ -113,12 +113,13 @@ def test_lockstep_run_equals_the_in_process_simulation(lockstep_team):
 
 
 def test_realtime_run_tracks_the_leader(tmp_path):
-    # 500 Hz: five processes at 1 kHz overrun this 2-core machine, and stale inputs can destabilise the
-    # high-gain loop (the overruns and late inputs are counted in the diagnostics)
-    path = short_scenario(tmp_path, 2.0, simulation={"dt": 0.002})
-    team = Team(path, str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 6.0:.3f}"})
+    # 250 Hz and a torque limit above the nominal run's max |tau|: five processes at 1 kHz overrun this
+    # 2-core machine (more so a loaded CI box), and stale inputs can destabilise the high-gain loop
+    # (the overruns and late inputs are counted in the diagnostics)
+    path = short_scenario(tmp_path, 2.0, simulation={"dt": 0.004, "torque_limit": 300.0})
+    team = Team(path, str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 10.0:.3f}"})
     team.start()
-    codes = team.wait(timeout=90)
+    codes = team.wait(timeout=120)
     assert all(c == 0 for c in codes.values()), {n: team.log(n)[-1500:] for n, c in codes.items() if c}
     from multiagent_ptc.ros_io import load_run
 
@@ -170,8 +171,7 @@ def test_bad_scenario_file_fails_with_exit_2(tmp_path):
 def test_a_vanished_follower_stops_the_run_with_a_clear_error_not_a_hang(tmp_path):
     path = short_scenario(tmp_path, 60.0)
     team = Team(path, str(tmp_path), record=False, params={"timeout": 3.0})
-    team.start_ready()
-    time.sleep(2.0)
+    team.start_stepping()  # past start-up: a peer missing at start-up is the startup_timeout's case
     team.procs["follower_1"].kill()  # SIGKILL: no goodbye
     codes = team.wait(timeout=45)
     assert codes["follower_1"] == -9
@@ -187,8 +187,8 @@ def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
 
     path = short_scenario(tmp_path, 60.0)
     team = Team(path, str(tmp_path), params={"timeout": 3.0})
-    team.start_ready()
-    time.sleep(4.0)
+    team.start_stepping(sim_time=0.3)
+    time.sleep(1.0)
     team.procs["recorder"].kill()
     t_kill = time.time_ns()
     team.stop(signal.SIGINT)

@@ -34,6 +34,17 @@ def short(tmp_path, horizon):
     return str(path)
 
 
+def communicate(proc, timeout):
+    """proc.communicate, but on a timeout: say which of the run's processes still live, then kill them."""
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        ps = subprocess.run(["ps", "-o", "pid,stat,etime,args", "-s", str(proc.pid)], capture_output=True, text=True)
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        pytest.fail(f"launch_team still running {timeout} s after the signal:\n{ps.stdout}\n{err[-3000:]}")
+
+
 def test_launch_team_runs_records_and_scores(tmp_path):
     needs_entry_points()
     res = subprocess.run(["bash", SCRIPT, short(tmp_path, 1.0), "--name", "run1", "--bags", str(tmp_path / "bags"),
@@ -64,12 +75,31 @@ def test_launch_team_ctrl_c_stops_every_node_cleanly(tmp_path):
     time.sleep(12.0)
     assert proc.poll() is None
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
-    out, err = proc.communicate(timeout=60)
+    out, err = communicate(proc, timeout=60)
     assert proc.returncode == 130, out[-1500:] + err[-1500:]
     assert "failed" not in err
     from multiagent_ptc.bag import bag_info
 
     assert bag_info(str(tmp_path / "bags" / "run2"))["complete"]
+
+
+def test_launch_team_kills_a_node_that_hangs_in_shutdown_and_names_it(tmp_path):
+    needs_entry_points()
+    proc = subprocess.Popen(["bash", SCRIPT, short(tmp_path, 60.0), "--no-record", "--grace", "3"], cwd=REPO,
+                            env=script_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    time.sleep(8.0)
+    assert proc.poll() is None
+    hung = subprocess.run(["pgrep", "-s", str(proc.pid), "-f", "agent_id:=2"], capture_output=True, text=True)
+    pids = [int(p) for p in hung.stdout.split()]
+    assert pids, "follower 2 not found"
+    for pid in pids:
+        os.kill(pid, signal.SIGSTOP)  # a process that no longer reacts to SIGINT
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = communicate(proc, timeout=60)
+    assert proc.returncode == 1, err[-1500:]
+    assert "follower_2 still running 3 s after the stop: killed" in err
+    assert "failed: follower_2" in err
 
 
 def test_params_file_with_a_wildcard_section_and_sigterm_exit_0(tmp_path):

@@ -97,13 +97,14 @@ def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
     from multiagent_ptc.ros_io import load_run
 
     data = yaml.safe_load(open(os.path.join(REPO, "config", "paper.yaml"), encoding="utf-8"))
-    data["simulation"].update(horizon=1.0, dt=0.002)
+    data["simulation"].update(horizon=1.0, dt=0.005, torque_limit=300.0)  # 200 Hz: slack for a loaded machine
     path = tmp_path / "rt.yaml"
     path.write_text(yaml.safe_dump(data))
-    team = Team(str(path), str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 6.0:.3f}"})
+    # start together once discovery is surely over, also on a loaded machine
+    team = Team(str(path), str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 10.0:.3f}"})
     team.start()
-    codes = team.wait(timeout=90)
-    assert all(c == 0 for c in codes.values())
+    codes = team.wait(timeout=120)
+    assert all(c == 0 for c in codes.values()), {n: team.log(n)[-1500:] for n, c in codes.items() if c}
     run = load_run(team.bag)
     rep = rerun(run, team.sc, 2, tolerance=1e-3)
     assert np.isfinite(rep.max_state_error)

@@ -70,16 +70,30 @@ def step_of(stamp, dt: float) -> int:
 
 
 def qos_profile(depth: int):
-    """Reliable, volatile, keep-last ``depth``: the run-ahead window bounds every queue in lockstep."""
+    """Reliable, transient-local, keep-last ``depth``: the QoS of every topic of a run.
+
+    Transient local because a publisher's matched-subscriber count cannot tell who matched: an
+    outside subscriber (``ros2 topic echo``, a test's probe) can make the count complete while an
+    in-neighbour's reader has not matched yet, and a volatile writer's first samples would then never
+    reach it. With transient local the late reader gets the writer's history (``depth`` samples,
+    more than the run-ahead window). The run-ahead window bounds every queue in lockstep.
+    """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def qos_as_dict(qos) -> dict:
-    """The offered QoS as the recorder writes it into the bag's channel metadata."""
-    return {"history": "keep_last", "depth": int(qos.depth), "reliability": "reliable", "durability": "volatile"}
+def subscription_qos_for(offered, depth: int):
+    """The QoS to record a topic with, adapted to its publishers' offered QoS (as rosbag2 does):
+    reliable if every publisher is, transient local if every publisher is, keep-last ``depth``."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    local = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if local else DurabilityPolicy.VOLATILE)
 
 
 def resolve_scenario(path: str) -> str:

@@ -2,7 +2,10 @@
 
   ros2 run multiagent_ptc recorder --ros-args -p scenario:=paper.yaml -p bag:=bags/run1
 
-It subscribes to the leader's, every follower's and (lockstep) the clock topic, writes each message
+It subscribes to the leader's, every follower's and (lockstep) the clock topic, each as soon as a
+publisher of it appears, with the QoS adapted to what the publishers offer (transient local for the
+team's nodes, so nothing published before the match is missed; volatile for a replayed old bag) and
+records their offered QoS in the bag, as rosbag2 does. It writes each message
 with its receive time, flushes small chunks every ``flush_period`` seconds (so a SIGKILL loses at
 most that much; ``multiagent-ptc bag recover`` completes such a file), and stops by itself once the
 leader and every follower have reported the last step (``stop_when_done``), or on SIGINT/SIGTERM,
@@ -16,8 +19,7 @@ import sys
 import time
 
 from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, declare, diagnostics_topic,
-                     message_class, qos_as_dict, qos_profile, resolve_scenario, stamp_of_cdr, state_topic,
-                     tau_topic)
+                     message_class, resolve_scenario, stamp_of_cdr, state_topic, subscription_qos_for, tau_topic)
 
 def run_topics(scenario, mode: str) -> list[tuple[str, str]]:
     """(topic, type) of every topic a run publishes."""
@@ -56,8 +58,7 @@ class Recorder(ProcessNode):
             raise ScenarioError("bag", "folder exists and is not empty", bag)
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.bag_dir = bag
-        qos = qos_profile(max(10000, 40 * window))
-        offered = [qos_as_dict(qos_profile(max(1000, 4 * window)))]
+        self.depth = max(10000, 40 * window)
         import json
 
         from ..ros_io import CUSTOM_KEY, run_constants
@@ -71,14 +72,28 @@ class Recorder(ProcessNode):
         self.counts = {}
         self.last_stamp = {}
         self.subs = []
-        for topic, type_name in run_topics(sc, self.mode):
-            self.writer.add_topic(topic, type_name, offered)
+        self.pending = run_topics(sc, self.mode)  # subscribed once a publisher appears
+        for topic, _ in self.pending:
             self.counts[topic] = 0
-            self.subs.append(node.create_subscription(message_class(type_name), topic, self._on_raw(topic), qos, raw=True))
         self.end_ns = int(round(sc.steps * sc.dt * 1e9))
         self.done_topics = [LEADER_TOPIC] + [diagnostics_topic(i) for i in range(1, sc.agents + 1)]
         self.start_executor()
         self._last_rx = time.monotonic()
+
+    def subscribe_discovered(self) -> None:
+        """Subscribe to every pending topic that has publishers now, with QoS adapted to theirs."""
+        still = []
+        for topic, type_name in self.pending:
+            offered = [info.qos_profile for info in self.node.get_publishers_info_by_topic(topic)]
+            if not offered:
+                still.append((topic, type_name))
+                continue
+            self.writer.add_topic(topic, type_name, offered)
+            sub = self.node.create_subscription(message_class(type_name), topic, self._on_raw(topic),
+                                                subscription_qos_for(offered, self.depth), raw=True)
+            self.subs.append(sub)
+            self.executor.add_node(self.node)  # no-op if present; new entities are picked up on the next spin
+        self.pending = still
 
     def _on_raw(self, topic: str):
         write = self.writer.write
@@ -97,10 +112,12 @@ class Recorder(ProcessNode):
 
     def run(self) -> None:
         next_flush = time.monotonic() + self.flush_period
-        self.node.get_logger().info(f"recording {len(self.subs)} topics to {self.bag_dir}")
+        self.node.get_logger().info(f"recording {len(self.pending)} topics to {self.bag_dir}")
         quiet_since = None
         while True:
             self.stop.check()
+            if self.pending:
+                self.subscribe_discovered()
             self.executor.spin_once(timeout_sec=0.02)
             now = time.monotonic()
             if now >= next_flush:
