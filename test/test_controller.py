@@ -100,7 +100,7 @@ def test_controller_matches_the_paper_transcription(paper, graph):
             batch.theta = [theta]
             states = {j: (Q[j], V[j]) for j in range(3)}
             leader = np.stack((yd, ydr)) if sc.graph.pinning[i] > 0 else np.zeros((2, 2))
-            _, out = batch.control(batch.neighbour_array(states), leader)
+            out = batch.control(batch.neighbour_array(states), leader)
             with np.errstate(invalid="ignore", divide="ignore"):
                 omega, rate = oracle(sc, i, Q[i], V[i], Q, V, yd, ydr, theta)
             if not np.all(np.isfinite(omega)):  # 0/0 of the literal z/s at z = 0: the limit is finite

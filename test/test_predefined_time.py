@@ -72,5 +72,5 @@ def test_rbf_squared_norm_matches_eq10():
             math.exp(-float((v - c * np.ones(m)) @ (v - c * np.ones(m))) / 4.0) ** 2 for c in np.linspace(-2, 2, 11))
         S = rbf.basis(v)
         assert float(S @ S) == pytest.approx(direct, rel=1e-12)
-        fast = rbf.squared_norm(np.array([v @ v]), np.array([v.sum()]), rbf.offsets([m]))
-        assert fast[0] == pytest.approx(direct, rel=1e-10)
+        fast = rbf.squared_norm(v @ v, v.sum(), m)
+        assert fast == pytest.approx(direct, rel=1e-10)

@@ -88,3 +88,16 @@ def test_time_triggered_and_periodic():
 def test_first_sample_always_transmits(trig):
     flags, held = run(trig, [[[0.0, 0.0]], [[0.0, 0.0]]])
     assert flags[0] == [True] and flags[1] == [False]
+
+
+@pytest.mark.parametrize("make", [lambda: SwitchingThreshold(0.2, 0.5, 1.0, 10.0), lambda: Periodic(1)])
+def test_a_non_finite_omega_is_never_transmitted(make):
+    trig = make()
+    trig.reset(2, 2)
+    assert trig.update(0, [[1.0, 2.0], [3.0, 4.0]]) == [True, True]
+    flags = trig.update(1, [[float("nan"), 50.0], [30.0, 40.0]])
+    assert flags == [False, True]
+    assert trig.held.tolist() == [[1.0, 2.0], [30.0, 40.0]] and trig.refused == [1, 0]
+    flags = trig.update(2, [[float("inf"), 1.0], [30.0, 40.0]])
+    assert flags[0] is False and trig.refused[0] == 2 and trig.held[0].tolist() == [1.0, 2.0]
+    assert trig.last_event[0] == 0

@@ -22,7 +22,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .arm import Integrator, Team, load_arm
-from .controller import Controller, consensus_error
+from .controller import Controller, ControlOutput
 from .rbf import RBFBasis
 from .scenario import Scenario
 from .triggers import make_trigger
@@ -35,11 +35,11 @@ class StepResult:
     applied and events); the arrays are not modified afterwards.
     """
 
-    __slots__ = ("_x", "_z1", "_omega", "theta", "tau", "applied", "events")
+    __slots__ = ("_x", "_out", "theta", "tau", "applied", "events")
 
-    def __init__(self, x, z1, omega, theta, tau, applied, events):
-        self._x, self._z1, self._omega = x, z1, omega
-        self.theta = theta  # theta_hat_i(t_k), N floats
+    def __init__(self, x, out: ControlOutput, theta, tau, applied, events):
+        self._x, self._out = x, out
+        self.theta = theta  # theta_hat_i(t_k), (N,)
         self.tau = tau  # held input tau_i(t_k) before saturation, (N, n)
         self.applied = applied  # input applied to the arm over [t_k, t_k+1), (N, n)
         self.events = events  # transmitted at t_k, N bools
@@ -57,12 +57,12 @@ class StepResult:
     @property
     def z1(self) -> np.ndarray:
         """z_{i,1}(t_k), (N, n)."""
-        return self._z1[:, 0]
+        return self._out.z1
 
     @property
     def omega(self) -> np.ndarray:
         """omega_i(t_k), (N, n)."""
-        return self._omega
+        return self._out.omega
 
 
 class AgentBatch:
@@ -78,52 +78,25 @@ class AgentBatch:
         # the controller's model of M_i (eq. 46): the same URDF as the plant unless a study changes it
         self.model = Team([load_arm(sc.urdf, sc.gravity) for _ in self.ids])
         self.integrator = Integrator(self.plant, sc.disturbance, sc.dt, sc.integrator)
-        self.controller = Controller(sc.controller)
+        self.controller = Controller(sc.controller, sc.dt)
         self.rbf = RBFBasis.evenly_spaced(sc.rbf_nodes, sc.rbf_low, sc.rbf_high, sc.rbf_width)
         self.trigger = make_trigger(sc.trigger)
         self.trigger.reset(N, n)
         b = graph.pinning[self.ids]
         self.pinned = [1.0 if x > 0 else 0.0 for x in b]
-        self.b_col = b[:, None].copy()
-        self.db = (graph.in_degree + graph.pinning)[self.ids].tolist()
-        self.db_col = np.array(self.db).reshape(N, 1, 1)
         # in-neighbour slots, S = max in-degree of the whole graph (so every process pads alike)
         self.neighbours = [graph.in_neighbours[i] for i in self.ids]
         S = max((len(x) for x in graph.in_neighbours), default=0)
         self.slots = S
         self.slot_sources = np.array([[x[s] if s < len(x) else i for s in range(S)] for x, i in zip(self.neighbours, self.ids)], dtype=int).reshape(N, S)
-        self.slot_weights = np.array([[graph.adjacency[i, x[s]] if s < len(x) else 0.0 for s in range(S)] for x, i in zip(self.neighbours, self.ids)]).reshape(N, S, 1)
-        self.slot_mask = np.array([[1.0 if s < len(x) else 0.0 for s in range(S)] for x in self.neighbours]).reshape(N, S, 1, 1)
-        # eq. (16) over the slots and then the leader: weights a_ij (0 on padding), then b_i
-        self.z1_weights = np.concatenate((self.slot_weights, b.reshape(N, 1, 1)), axis=1)
-        # RBF inputs (eqs. 25, 38): v_{i,1} = [q_i, q_j (j in N_i), y_d if b_i > 0], v_{i,2} = v_{i,1} and the
-        # matching velocities. The buffer holds their parts and squares: [agent, value/square, position/velocity,
-        # part, joint] with part 0 = own, 1..S = in-neighbours (masked), S+1 = leader (pinned agents only).
+        weights = [[graph.adjacency[i, x[s]] if s < len(x) else 0.0 for s in range(S)] for x, i in zip(self.neighbours, self.ids)]
+        masks = [[1.0 if s < len(x) else 0.0 for s in range(S)] for x in self.neighbours]
+        # dim v_{i,1} (eq. 25): own position, the in-neighbours', the leader's if pinned
         m1 = [n * (1 + len(x) + (1 if p else 0)) for x, p in zip(self.neighbours, self.pinned)]
-        # statistics per agent: (sum of positions, sum of velocities, squares of both, 1); v_{i,1} is made
-        # of the position parts, v_{i,2} of both
-        self.rbf_weights = self.rbf.exponent_weights([[m, 2 * m] for m in m1], [[[1.0, 0.0], [1.0, 1.0]]] * N)
-        self._buf = buf = np.zeros((N, 2, 2, S + 2, n))
-        self._parts = buf[:, 0]
-        self._squares = buf[:, 1]
-        self._flat = buf.reshape(N, 2, 2, (S + 2) * n)
-        self._own = buf[:, 0, :, 0]
-        self._own_q = buf[:, 0, 0, :1]
-        self._slots_in = buf[:, 0, :, 1:S + 1]
-        self._leader_in = buf[:, 0, :, S + 1]
-        self._others = buf[:, 0, 0, 1:]
-        self._part_mask = self.slot_mask.reshape(N, 1, S, 1)
-        # rows of the pinned agents (the leader slot of the others stays zero)
-        rows_p = [a for a, p in enumerate(self.pinned) if p]
-        if not rows_p:
-            self._leader_rows = None
-        elif rows_p == list(range(rows_p[0], rows_p[-1] + 1)):
-            self._leader_rows = slice(rows_p[0], rows_p[-1] + 1)
-        else:
-            self._leader_rows = rows_p
-        self._stats = np.ones((N, 5))
-        self._stats_sums = self._stats[:, :4].reshape(N, 2, 2)
-        self._stats_b = self._stats[:, None, None, :]
+        db = (graph.in_degree + graph.pinning)[self.ids]
+        # one row per agent: slot weights a_ij, slot masks, b_i, d_i + b_i, m (see controller.control_batch)
+        self.graph_rows = np.array([w + mk + [float(bi), float(d), float(m)]
+                                    for w, mk, bi, d, m in zip(weights, masks, b, db, m1)]).reshape(N, 2 * S + 3)
         # flat indices into x of the (N, S, 2, n) slot array when every in-neighbour is in this batch
         rows = {i: a for a, i in enumerate(self.ids)}
         self._team_slots = None
@@ -134,7 +107,7 @@ class AgentBatch:
         self.limit = sc.torque_limit
         # the state x = [q; q'] of every arm of the batch, flat (see Integrator)
         self.x = np.concatenate((sc.q0[self.ids].reshape(-1), sc.dq0[self.ids].reshape(-1))).astype(float)
-        self.theta = [float(sc.theta0)] * N
+        self.theta = np.full(N, float(sc.theta0))
         self.step_index = 0
 
     @property
@@ -167,35 +140,21 @@ class AgentBatch:
             raise ValueError("some in-neighbour is not in this batch")
         return self.x.take(self._team_slots)
 
-    def _load_inputs(self, nbr, leader) -> None:
-        """Copy own state, in-neighbour slots (masked) and the leader (pinned agents only) into the parts buffer."""
-        N, n = self.size, self.dof
-        np.copyto(self._own, self.x.reshape(2, N, n).transpose(1, 0, 2))
-        if self.slots:
-            np.multiply(nbr.transpose(0, 2, 1, 3), self._part_mask, out=self._slots_in)
-        if self._leader_rows is not None:
-            self._leader_in[self._leader_rows] = leader
+    @property
+    def theta(self) -> np.ndarray:
+        """theta_hat_i of every agent, (N,) (a fresh array each step, never modified in place)."""
+        return self._theta
 
-    def _rbf_norms(self) -> list:
-        """[||S_{i,1}||^2, ||S_{i,2}||^2] per agent from the parts buffer (eqs. 10, 25, 38)."""
-        np.multiply(self._parts, self._parts, out=self._squares)
-        np.add.reduce(self._flat, axis=-1, out=self._stats_sums)
-        return self.rbf.squared_norm_of_stats(self._stats_b, self.rbf_weights).tolist()
+    @theta.setter
+    def theta(self, value) -> None:
+        self._theta = np.array(value, dtype=float).reshape(self.size)
 
-    def rbf_norms(self, nbr, leader) -> list:
-        """[||S_{i,1}||^2, ||S_{i,2}||^2] per agent from the parts of v_{i,1} and v_{i,2} (eqs. 10, 25, 38)."""
-        self._load_inputs(nbr, leader)
-        return self._rbf_norms()
-
-    def control(self, nbr, leader):
-        """(z_{i,1} (N, 1, n), the controller's output) at the current state: steps 1-2 of :meth:`step`."""
-        N, n = self.size, self.dof
-        self._load_inputs(nbr, leader)
-        z1 = consensus_error(self._own_q, self.z1_weights, self._others)
-        S = self._rbf_norms()
-        M, Minv = self.model.mass_and_inverse_blocks(self.x[: N * n])
-        v = self.x[N * n:].reshape(N, 1, n)
-        return z1, self.controller.compute(v, z1, self.db, self.db_col, self.theta, S, M, Minv)
+    def control(self, nbr, leader) -> ControlOutput:
+        """The controller's output at the current state: steps 1-2 of :meth:`step` (eqs. 16, 10, 27, 46,
+        40, 51; :func:`~.controller.control_batch`)."""
+        M, Minv = self.model.mass_and_inverse(self.x[: self.size * self.dof])
+        return self.controller.compute(self.x, nbr, leader, self.graph_rows, self.rbf.centres, self.rbf.inv_w2,
+                                       self._theta, M, Minv)
 
     def step(self, k: int, nbr: np.ndarray, leader: np.ndarray) -> StepResult:
         """Advance every agent from t_k to t_{k+1}; return what was computed at t_k.
@@ -203,14 +162,14 @@ class AgentBatch:
         ``nbr`` (N, S, 2, n): slot s of agent i holds (q_j, v_j) of its s-th in-neighbour at t_k.
         ``leader`` (2, n): (y_d, y_d') at t_k (only read by pinned agents; may be zeros elsewhere).
         """
-        z1, out = self.control(nbr, leader)
+        out = self.control(nbr, leader)
         trigger = self.trigger
         events = trigger.update(k, out.omega)
         tau = trigger.held
         applied = tau if self.limit is None else np.clip(tau, -self.limit, self.limit)
-        x, theta, dt = self.x, self.theta, self.dt
-        result = StepResult(x, z1, out.omega, theta, tau, applied, events)
-        self.theta = [th + dt * r for th, r in zip(theta, out.theta_rate)]
+        x = self.x
+        result = StepResult(x, out, self._theta, tau, applied, events)
+        self._theta = out.theta_next
         self.x = self.integrator.step(x, applied.reshape(-1), k)
         self.step_index = k + 1
         return result
@@ -219,9 +178,9 @@ class AgentBatch:
         """(batch index, what) of the first agent whose state is non-finite or runaway, else None."""
         lim = self.scenario.max_state
         # fast path: ||x||^2 < lim^2 implies every |x_j| < lim; NaN and inf fail the comparison
-        if float(self.x @ self.x) < lim * lim and max(map(abs, self.theta)) < lim:
+        if float(self.x @ self.x) < lim * lim and float(self._theta @ self._theta) < lim * lim:
             return None
-        x = np.concatenate([self.state().reshape(self.size, -1), np.array(self.theta)[:, None]], axis=1)
+        x = np.concatenate([self.state().reshape(self.size, -1), self._theta[:, None]], axis=1)
         bad = ~np.isfinite(x).all(axis=1)
         if bad.any():
             return int(np.flatnonzero(bad)[0]), "non-finite state"

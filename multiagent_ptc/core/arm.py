@@ -15,6 +15,7 @@ import sys
 import tempfile
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from .errors import ScenarioError
 from .signals import Sinusoid
@@ -120,8 +121,12 @@ class Team:
 
     def mass_and_inverse_blocks(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M_i, M_i^-1) for every arm, each (N, n, n), both from Pinocchio."""
-        return (pin.crba(self.model, self.data, q).take(self._blocks),
-                pin.computeMinverse(self.model, self.data, q).take(self._blocks))
+        M, Minv = self.mass_and_inverse(q)
+        return M.take(self._blocks), Minv.take(self._blocks)
+
+    def mass_and_inverse(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M(q), M(q)^-1) of the team, (N n, N n) block diagonal, from Pinocchio (fresh arrays)."""
+        return pin.crba(self.model, self.data, q), pin.computeMinverse(self.model, self.data, q)
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, q') q' + G(q), flat."""
@@ -154,19 +159,9 @@ class Integrator:
         self._m = team.size * team.dof
         self._table_start = 0
         self._table = np.zeros((0, self._m))
-        m = self._m
-        # stage scratch: column s = [q_s; q'_s; q''_s], so that the stage state x_s = [q_s; q'_s] and its
-        # derivative k_s = [q'_s; q''_s] are overlapping views of one column
-        self._Z = Z = np.zeros((3 * m, 4))
-        self._x = [Z[: 2 * m, s] for s in range(4)]
-        self._q = [Z[:m, s] for s in range(4)]
-        self._v = [Z[m: 2 * m, s] for s in range(4)]
-        self._a = [Z[2 * m:, s] for s in range(4)]
-        self._k = [Z[m:, s] for s in range(4)]
-        self._K = Z[m:]  # (2m, 4): k_1..k_4 side by side
-        self._weights = np.array([dt / 6.0, dt / 3.0, dt / 3.0, dt / 6.0])  # classic RK4
-        # stage steps dt/2, dt/2, dt as arrays (a Python float operand costs a scalar conversion per call)
-        self._stages = [(s, np.full(2 * m, h)) for s, h in ((1, 0.5 * dt), (2, 0.5 * dt), (3, dt))]
+        # stage steps dt/2, dt/2, dt and the RK4 weights
+        self._stages = (0.5 * dt, 0.5 * dt, dt)
+        self._weights = (dt / 6.0, dt / 3.0, dt / 3.0, dt / 6.0)
 
     def disturbance_rows(self, j: int, count: int = 3) -> np.ndarray:
         """f_dis at the half-step times (j + r) dt/2, r < count, for every arm: shape (count, N n).
@@ -185,22 +180,65 @@ class Integrator:
     def step(self, x: np.ndarray, u: np.ndarray, k: int) -> np.ndarray:
         """x at t_{k+1} from x at t_k = k dt with the input u (flat, N n) held; f_dis enters as u - f_dis.
 
-        RK4: x_{k+1} = x + dt/6 k_1 + dt/3 k_2 + dt/3 k_3 + dt/6 k_4, the weighted sum taken as one
-        reduction over the four stages (the same length for every batch size).
+        RK4: x_{k+1} = x + dt/6 k_1 + dt/3 k_2 + dt/3 k_3 + dt/6 k_4 with k_s = [q'_s; q''_s], q''_s from
+        Pinocchio's ABA at the stage state; the stage states and the weighted sum are elementwise
+        (:func:`_stage`, :func:`_rk4_sum`), so a batch of arms integrates bit-identically to the arms one by one.
         """
         model, data, aba, m = self.team.model, self.team.data, pin.aba, self._m
         if self.method == "euler":
-            U = u - self.disturbance_rows(2 * k, 1)
-            self._v[0][:] = x[m:]
-            self._a[0][:] = aba(model, data, x[:m], x[m:], U[0])
-            return x + self.dt * self._k[0]
-        U0, U1, U2 = u - self.disturbance_rows(2 * k, 3)  # inputs at t_k, t_k + dt/2, t_k+1
-        xs, qs, vs, acc, ks = self._x, self._q, self._v, self._a, self._k
-        vs[0][:] = x[m:]
-        acc[0][:] = aba(model, data, x[:m], x[m:], U0)
-        for (s, h), U in zip(self._stages, (U1, U1, U2)):
-            xn = xs[s]
-            np.multiply(ks[s - 1], h, xn)
-            np.add(x, xn, xn)
-            acc[s][:] = aba(model, data, qs[s], vs[s], U)
-        return x + np.add.reduce(self._K * self._weights, axis=-1)
+            U = _inputs(u, self.disturbance_rows(2 * k, 1))
+            return _euler(x, aba(model, data, x[:m], x[m:], U[0]), self.dt)
+        U = _inputs(u, self.disturbance_rows(2 * k, 3))  # inputs at t_k, t_k + dt/2, t_k+1
+        h1, h2, h3 = self._stages
+        a1 = aba(model, data, x[:m], x[m:], U[0])
+        x2 = _stage(x, x[m:], a1, h1)
+        a2 = aba(model, data, x2[:m], x2[m:], U[1])
+        x3 = _stage(x, x2[m:], a2, h2)
+        a3 = aba(model, data, x3[:m], x3[m:], U[1])
+        x4 = _stage(x, x3[m:], a3, h3)
+        a4 = aba(model, data, x4[:m], x4[m:], U[2])
+        return _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, self._weights)
+
+
+@njit(cache=True)
+def _inputs(u, fdis):
+    """u - f_dis(t) for each row of tabulated disturbances (eq. 2: the input the arm sees)."""
+    out = np.empty(fdis.shape)
+    for r in range(fdis.shape[0]):
+        for j in range(u.shape[0]):
+            out[r, j] = u[j] - fdis[r, j]
+    return out
+
+
+@njit(cache=True)
+def _stage(x, v, a, h):
+    """The RK4 stage state x + h k with k = [v; a] (the previous stage's q' and q'')."""
+    m = v.shape[0]
+    out = np.empty(2 * m)
+    for j in range(m):
+        out[j] = x[j] + h * v[j]
+        out[m + j] = x[m + j] + h * a[j]
+    return out
+
+
+@njit(cache=True)
+def _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, w):
+    """x + w1 k1 + w2 k2 + w3 k3 + w4 k4, k_s = [q'_s; q''_s] (q'_1 = x's velocities)."""
+    m = a1.shape[0]
+    w1, w2, w3, w4 = w
+    out = np.empty(2 * m)
+    for j in range(m):
+        out[j] = x[j] + (w1 * x[m + j] + w2 * x2[m + j] + w3 * x3[m + j] + w4 * x4[m + j])
+        out[m + j] = x[m + j] + (w1 * a1[j] + w2 * a2[j] + w3 * a3[j] + w4 * a4[j])
+    return out
+
+
+@njit(cache=True)
+def _euler(x, a, dt):
+    """x + dt [q'; q'']."""
+    m = a.shape[0]
+    out = np.empty(2 * m)
+    for j in range(m):
+        out[j] = x[j] + dt * x[m + j]
+        out[m + j] = x[m + j] + dt * a[j]
+    return out

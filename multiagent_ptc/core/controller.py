@@ -1,11 +1,10 @@
 """The adaptive predefined-time controller of Section III, for a batch of agents.
 
-Vector quantities (z_{i,1}, z_{i,2}, alpha_{i,1}, alpha_{i,2}, omega_i) are NumPy arrays with
-a leading agent axis and use only elementwise operations and reductions over the joint axis
-(eq. 16 also sums over the S + 1 neighbour/leader slots, the same count in every process);
-per-agent scalars (z^T z, the predefined-time gains, tanh arguments, theta_hat_i) are
-Python floats. A batch of one (a follower node) and a batch of N (the simulator) therefore
-give bit-identical numbers per agent.
+The control law is one compiled function (:func:`control_batch`, numba) that loops over the agents
+of a batch and, per agent, over joints and neighbour slots with scalar arithmetic: eqs. (16), (10)
+with (25)/(38), (27)-(29), (46)-(47), (40) and (51) in that order. Each agent's numbers depend only on
+its own inputs and are computed by the same operations in the same order whatever the batch size, so
+a batch of one (a follower node) and a batch of N (the simulator) give bit-identical results.
 """
 
 from __future__ import annotations
@@ -14,18 +13,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from .predefined_time import VarpiTerm, gamma_algorithm1, gamma_lemma7, sigs
+from .predefined_time import VarpiTerm, gamma_algorithm1, gamma_lemma7, sig, varpi_ratio
+from .rbf import squared_norm_diagonal
 
-
-def consensus_error(q, weights, others):
-    """z_{i,1} = sum_j a_ij (y_i - y_j) + b_i (y_i - y_d)   (eq. 16), as (N, 1, n).
-
-    ``q`` (N, 1, n) own positions; ``others`` (N, S + 1, n): the S in-neighbour slots of each agent,
-    then the leader y_d; ``weights`` (N, S + 1, 1): a_ij per slot (0 on padding slots), then b_i.
-    The leader is the last term of the sum, weighted by b_i (0 for an agent that is not pinned).
-    """
-    return np.add.reduce(weights * (q - others), axis=1, keepdims=True)
+# columns of the per-agent graph row G (see Controller.graph_rows): S slot weights a_ij, S slot masks,
+# then b_i, d_i + b_i, m = dim v_{i,1}
+G_B, G_DB, G_M = 0, 1, 2
+# the output block W (N, 5 n + 3): z1, z2, alpha1, alpha2, omega (n each), d theta/dt, ||S_1||^2, ||S_2||^2
 
 
 @dataclass(frozen=True)
@@ -53,107 +49,168 @@ class ControllerParams:
         return gamma_algorithm1(self.alpha, self.beta)
 
 
-@dataclass
 class ControlOutput:
-    """The controller's quantities at one sample, for every agent of the batch."""
+    """The controller's quantities at one sample, for every agent of the batch: views of the block
+    that :func:`control_batch` fills, made on access."""
 
-    z2: np.ndarray  # (N, 1, n)
-    alpha1: np.ndarray  # (N, 1, n)
-    alpha2: np.ndarray  # (N, n)
-    omega: np.ndarray  # (N, n)
-    theta_rate: list  # (N,) floats
+    __slots__ = ("W", "theta_next", "n")
+
+    def __init__(self, N: int, n: int):
+        self.W = np.empty((N, 5 * n + 3))
+        self.theta_next = np.empty(N)  # theta_hat_i(t_k+1) = theta_hat_i(t_k) + dt * theta_rate
+        self.n = n
+
+    def _cols(self, j: int) -> np.ndarray:
+        return self.W[:, j * self.n:(j + 1) * self.n]
+
+    z1 = property(lambda self: self._cols(0), doc="z_{i,1} (N, n), eq. (16)")
+    z2 = property(lambda self: self._cols(1), doc="z_{i,2} (N, n), eq. (16)")
+    alpha1 = property(lambda self: self._cols(2), doc="alpha_{i,1} (N, n), eq. (27)")
+    alpha2 = property(lambda self: self._cols(3), doc="alpha_{i,2} (N, n), eq. (46)")
+    omega = property(lambda self: self._cols(4), doc="omega_i (N, n), eq. (40)")
+    theta_rate = property(lambda self: self.W[:, 5 * self.n], doc="d theta_hat_i / dt (N,), eq. (51)")
+    S1_sq = property(lambda self: self.W[:, 5 * self.n + 1], doc="||S_{i,1}||^2 (N,), eqs. (10), (25)")
+    S2_sq = property(lambda self: self.W[:, 5 * self.n + 2], doc="||S_{i,2}||^2 (N,), eqs. (10), (38)")
 
 
 class Controller:
     """alpha_{i,1} (eq. 27), alpha_{i,2} (eq. 46), omega_i (eq. 40) and the adaptive law (eq. 51)."""
 
-    def __init__(self, params: ControllerParams):
+    def __init__(self, params: ControllerParams, dt: float = 0.0):
         self.p = p = params
         self.gamma = g = p.gamma
         c = g / (math.sqrt(2.0) * p.T_rho)
-        self._ca = c * 2.0 ** (-p.alpha / 2.0)  # multiplies z/s varpi(s)
-        self._cb = c * 2.0 ** (-p.beta / 2.0)  # multiplies z/s s^((1+beta)/2) = z s^((beta-1)/2)
-        self._pb = (p.beta - 1.0) / 2.0
         self.varpi1 = VarpiTerm(p.alpha, p.lambda10)
         self.varpi2 = VarpiTerm(p.alpha, p.lambda20)
-        self._leak_a = 2.0 ** ((1.0 + p.alpha) / 2.0) * g / p.T_rho
-        self._leak_b = 2.0 ** ((1.0 + p.beta) / 2.0) * g / p.T_rho
-        self._k0 = -(1.0 + p.sigma) / 2.0  # -(1+sigma)/2 in eq. (27); -1/2 - sigma/2 in eq. (46)
-        self._h1 = 1.0 / (2.0 * p.l1 * p.l1)
-        self._h2 = 1.0 / (2.0 * p.l2 * p.l2)
-        self._om = -(1.0 + p.rho)
-        self._inv_eps = 1.0 / p.epsilon
-        self._work: dict = {}
+        # the constants of control_batch, in its order
+        self.constants = np.array([
+            c * 2.0 ** (-p.alpha / 2.0),  # ca: multiplies z/s varpi(s)
+            c * 2.0 ** (-p.beta / 2.0),  # cb: multiplies z/s s^((1+beta)/2) = z s^((beta-1)/2)
+            (p.beta - 1.0) / 2.0,  # pb
+            -(1.0 + p.sigma) / 2.0,  # k0: -(1+sigma)/2 in eq. (27); -1/2 - sigma/2 in eq. (46)
+            1.0 / (2.0 * p.l1 * p.l1), 1.0 / (2.0 * p.l2 * p.l2),  # h1, h2
+            2.0 ** ((1.0 + p.alpha) / 2.0) * g / p.T_rho, 2.0 ** ((1.0 + p.beta) / 2.0) * g / p.T_rho,  # leaks of (51)
+            p.alpha, p.beta,
+            *self.varpi1.constants(), *self.varpi2.constants(),
+            p.n_bar, 1.0 / p.epsilon, -(1.0 + p.rho), float(dt)])
 
     def predefined_time_gain(self, s: float, varpi: VarpiTerm) -> float:
         """-gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)), s = z^T z:
         the scalar that multiplies z in eqs. (27) and (46)."""
-        return self.predefined_time_gains([s], varpi)[0]
-
-    def predefined_time_gains(self, s_list, varpi: VarpiTerm) -> list:
-        """:meth:`predefined_time_gain` for a list of s."""
-        ca, cb, pb = self._ca, self._cb, self._pb
-        return [-(ca * r + cb * s**pb) for s, r in zip(s_list, varpi.ratios(s_list))]
+        ca, cb, pb = self.constants[:3]
+        return float(predefined_time_gain(s, float(ca), float(cb), float(pb), *varpi.constants()))
 
     def adaptive_rate(self, theta: float, s1: float, S1_sq: float, s2: float, S2_sq: float) -> float:
         """d theta_hat_i / dt of eq. (51)."""
-        return self.adaptive_rates([theta], [s1], [(S1_sq, S2_sq)], [s2])[0]
+        c = self.constants
+        return float(adaptive_rate(theta, s1, S1_sq, s2, S2_sq, c[4], c[5], c[6], c[7], c[8], c[9]))
 
-    def adaptive_rates(self, theta, s1, S_sq, s2) -> list:
-        """d theta_hat_i / dt of eq. (51) per agent: ``theta``, ``s1`` = z1^T z1, ``s2`` = z2^T z2 as floats,
-        ``S_sq`` = (||S_{i,1}||^2, ||S_{i,2}||^2) pairs."""
-        h1, h2, la, lb = self._h1, self._h2, self._leak_a, self._leak_b
-        return [x * S1 * h1 + y * S2 * h2 - th - la * sa - lb * sb
-                for th, x, (S1, S2), y, sa, sb in zip(theta, s1, S_sq, s2, sigs(theta, self.p.alpha), sigs(theta, self.p.beta))]
+    def compute(self, x, nbr, leader, G, centres, inv_w2, theta, M, Minv) -> ControlOutput:
+        """One evaluation of the control law for a batch (see :func:`control_batch`)."""
+        out = ControlOutput(nbr.shape[0], nbr.shape[3])
+        control_batch(x, nbr, leader, G, centres, inv_w2, self.constants, theta, M, Minv, out.W, out.theta_next)
+        return out
 
-    def _scratch(self, N: int, n: int):
-        """Work buffers of one batch shape: the stacked factors of the products of eqs. (40), (46)
-        and two (N, 1, 1) columns for per-agent gains (see :meth:`compute`)."""
-        w = self._work.get((N, n))
-        if w is None:
-            left = np.zeros((N, n + 2, n))
-            right = np.zeros((N, n + 2, n))
-            k1, k2, coef = np.zeros((N, 1, 1)), np.zeros((N, 1, 1)), np.zeros((N, 2))
-            w = self._work[(N, n)] = (left, right, left[:, :n], left[:, n:], right[:, :n + 1], right[:, n + 1],
-                                      k1, k1.reshape(N), k2, k2.reshape(N), coef.reshape(2 * N), coef[:, :1], coef[:, 1:])
-        return w
 
-    def compute(self, v, z1, db, db_col, theta, S_sq, M, Minv) -> ControlOutput:
-        """One evaluation of the control law for a batch.
+@njit(cache=True)
+def predefined_time_gain(s, ca, cb, pb, lam, power, c0, c1):
+    """-gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)) of eqs. (27) and (46)
+    (ca, cb and pb from :class:`Controller`, the varpi constants from :class:`VarpiTerm`)."""
+    return -(ca * varpi_ratio(s, lam, power, c0, c1) + cb * s**pb)
 
-        ``v`` = x_{i,2} (N, 1, n); ``z1`` (N, 1, n) from :func:`consensus_error`; ``db`` = d_i + b_i as floats
-        and ``db_col`` the same as an (N, 1, 1) array; ``theta``: theta_hat_i as floats; ``S_sq``: the pairs
-        (||S_{i,1}||^2, ||S_{i,2}||^2) as floats; ``M``, ``Minv`` (N, n, n) from the controller's arm model.
 
-        The three products of z_{i,2} and a_i that follow (M_i a_i, z2^T a_i, z2^T M_i^-1 1) are one
-        elementwise product of stacked factors and one reduction over the joints:
-        [M_i; z2; z2] * [a_i; a_i; M_i^-1 1] summed over the last axis.
-        """
-        N, n = M.shape[0], M.shape[-1]
-        left, right, left_M, left_z2, right_a, right_m, k1c, k1f, k2c, k2f, cf, c1, c2 = self._scratch(N, n)
-        k0, h1, h2 = self._k0, self._h1, self._h2
-        s1 = np.add.reduce(z1 * z1, axis=(1, 2)).tolist()  # z1^T z1 per agent
-        g1 = self.predefined_time_gains(s1, self.varpi1)
-        # eq. (27): alpha_{i,1} = k1 z_{i,1}
-        k1f[:] = [(k0 + g - th * S * h1) / d for g, th, (S, _), d in zip(g1, theta, S_sq, db)]
-        alpha1 = k1c * z1
+@njit(cache=True)
+def adaptive_rate(theta, s1, S1_sq, s2, S2_sq, h1, h2, leak_a, leak_b, alpha, beta):
+    """d theta_hat_i / dt of eq. (51): z1^T z1 ||S1||^2/(2 l1^2) + z2^T z2 ||S2||^2/(2 l2^2) - theta
+    - 2^((1+alpha)/2) gamma/T_rho sig^alpha(theta) - 2^((1+beta)/2) gamma/T_rho sig^beta(theta)."""
+    return s1 * S1_sq * h1 + s2 * S2_sq * h2 - theta - leak_a * sig(theta, alpha) - leak_b * sig(theta, beta)
+
+
+@njit(cache=True)
+def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, theta_next):
+    """The control law for every agent of a batch, written into ``W`` and ``theta_next`` (see
+    :class:`ControlOutput`).
+
+    ``x`` = [q; q'] of the batch, flat (N n q's, then N n q''s); ``nbr`` (N, S, 2, n): (q_j, q_j') of
+    each agent's S in-neighbour slots; ``leader`` (2, n): (y_d, y_d'); ``G`` (N, 2 S + 3): slot weights
+    a_ij (0 on padding), slot masks, b_i, d_i + b_i, m = dim v_{i,1}; ``centres``, ``inv_w2``: the RBF
+    basis (:class:`~.rbf.RBFBasis`); ``c``: :attr:`Controller.constants`; ``theta`` (N,); ``M``,
+    ``Minv`` (N n, N n): the controller model's mass matrix and its inverse (block diagonal).
+    """
+    ca, cb, pb, k0, h1, h2, la, lb = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    alpha, beta = c[8], c[9]
+    lam1, pw1, c01, c11, lam2, pw2, c02, c12 = c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17]
+    nbar, inv_eps, omf, dt = c[18], c[19], c[20], c[21]
+    N, S, n = nbr.shape[0], nbr.shape[1], nbr.shape[3]
+    off = N * n
+    for i in range(N):
+        b, db, m = G[i, 2 * S + G_B], G[i, 2 * S + G_DB], G[i, 2 * S + G_M]
+        base = i * n
+        # eq. (16): z_{i,1} = sum_j a_ij (y_i - y_j) + b_i (y_i - y_d)
+        for j in range(n):
+            e = 0.0
+            for s in range(S):
+                e += G[i, s] * (x[base + j] - nbr[i, s, 0, j])
+            W[i, j] = e + b * (x[base + j] - leader[0, j])
+        # RBF inputs (eqs. 25, 38): v_{i,1} = [q_i, q_j (j in N_i), y_d if b_i > 0]; v_{i,2} = [v_{i,1},
+        # the matching velocities]. ||S||^2 needs ||v||^2 and sum(v) (rbf.squared_norm_diagonal).
+        sq, tq, sv, tv = 0.0, 0.0, 0.0, 0.0
+        for j in range(n):
+            p, r = x[base + j], x[off + base + j]
+            sq += p * p
+            tq += p
+            sv += r * r
+            tv += r
+        for s in range(S):
+            if G[i, S + s] != 0.0:
+                for j in range(n):
+                    p, r = nbr[i, s, 0, j], nbr[i, s, 1, j]
+                    sq += p * p
+                    tq += p
+                    sv += r * r
+                    tv += r
+        if b > 0.0:
+            for j in range(n):
+                p, r = leader[0, j], leader[1, j]
+                sq += p * p
+                tq += p
+                sv += r * r
+                tv += r
+        S1 = squared_norm_diagonal(sq, tq, m, centres, inv_w2)
+        S2 = squared_norm_diagonal(sq + sv, tq + tv, 2.0 * m, centres, inv_w2)
+        th = theta[i]
+        s1 = 0.0
+        for j in range(n):
+            s1 += W[i, j] * W[i, j]
+        # eq. (27): alpha_{i,1} = ((-(1+sigma)/2 + gain(s1)) z_{i,1} - theta r1 z_{i,1}) / (d_i + b_i)
+        k1 = (k0 + predefined_time_gain(s1, ca, cb, pb, lam1, pw1, c01, c11) - th * S1 * h1) / db
         # eq. (16): z_{i,2} = x_{i,2} - alpha_{i,1}
-        z2 = np.subtract(v, alpha1)
-        s2 = np.add.reduce(z2 * z2, axis=(1, 2)).tolist()
-        g2 = self.predefined_time_gains(s2, self.varpi2)
-        # eq. (46): alpha_{i,2} = M_i a_i with a_i = (-(1+sigma)/2 + gain - theta r2) z_{i,2} - (d_i + b_i) z_{i,1}
-        k2f[:] = [k0 + g - th * S * h2 for g, th, (_, S) in zip(g2, theta, S_sq)]
-        np.subtract(k2c * z2, db_col * z1, out=right_a)
-        left_M[...] = M
-        left_z2[...] = z2
-        np.add.reduce(Minv, axis=-1, out=right_m)
-        # rows [alpha_{i,2}, z2^T a_i, z2^T M^-1 1]; eq. (40): z2^T M^-1 alpha2 = z2^T a_i
-        prod = np.add.reduce(left * right, axis=-1)
+        s2 = 0.0
+        for j in range(n):
+            a1 = k1 * W[i, j]
+            W[i, 2 * n + j] = a1
+            z2 = x[off + base + j] - a1
+            W[i, n + j] = z2
+            s2 += z2 * z2
+        # eq. (46): alpha_{i,2} = M_i a_i, a_i = (-(1+sigma)/2 + gain(s2) - theta r2) z_{i,2} - (d_i + b_i) z_{i,1};
+        # eq. (40) needs z2^T M^-1 alpha2 = z2^T a_i and z2^T M^-1 1
+        k2 = k0 + predefined_time_gain(s2, ca, cb, pb, lam2, pw2, c02, c12) - th * S2 * h2
+        za, zm = 0.0, 0.0
+        for r in range(n):
+            acc, row = 0.0, 0.0
+            for col in range(n):
+                acc += M[base + r, base + col] * (k2 * W[i, n + col] - db * W[i, col])
+                row += Minv[base + r, base + col]
+            W[i, 3 * n + r] = acc
+            za += W[i, n + r] * (k2 * W[i, n + r] - db * W[i, r])
+            zm += W[i, n + r] * row
         # eq. (40): omega_i = -(1+rho) (tanh(z2^T M^-1 alpha2 / eps) alpha2 + n_bar tanh(n_bar z2^T M^-1 1 / eps) 1)
-        nb, ie, om = self.p.n_bar, self._inv_eps, self._om
-        omb, tanh = om * nb, math.tanh
-        cf[:] = [c for x, y in prod[:, n:].tolist() for c in (om * tanh(x * ie), omb * tanh(nb * y * ie))]
-        alpha2 = prod[:, :n]
-        omega = alpha2 * c1 + c2
-        rate = self.adaptive_rates(theta, s1, S_sq, s2)
-        return ControlOutput(z2, alpha1, alpha2, omega, rate)
+        f1 = omf * math.tanh(za * inv_eps)
+        f2 = omf * nbar * math.tanh(nbar * zm * inv_eps)
+        for j in range(n):
+            W[i, 4 * n + j] = W[i, 3 * n + j] * f1 + f2
+        rate = adaptive_rate(th, s1, S1, s2, S2, h1, h2, la, lb, alpha, beta)  # eq. (51)
+        W[i, 5 * n] = rate
+        W[i, 5 * n + 1] = S1
+        W[i, 5 * n + 2] = S2
+        theta_next[i] = th + dt * rate  # forward Euler: the update of a digital controller

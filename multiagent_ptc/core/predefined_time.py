@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from numba import njit
 
 
 def gamma_lemma7(alpha: float, beta: float) -> float:
@@ -61,24 +62,38 @@ class VarpiTerm:
 
     def ratio(self, s: float) -> float:
         """varpi(s) / s for s >= 0."""
-        return self.ratios([s])[0]
+        return varpi_ratio(s, self.lam, self.power, self.c0, self.c1)
 
     def ratios(self, s_list) -> list:
         """varpi(s) / s for each s >= 0 of a list."""
-        p, lam, c0, c1 = self.power, self.lam, self.c0, self.c1
-        return [s**p if s >= lam else c0 + c1 * s for s in s_list]
+        return [varpi_ratio(s, self.lam, self.power, self.c0, self.c1) for s in s_list]
+
+    def constants(self) -> tuple[float, float, float, float]:
+        """(lam, power, c0, c1): the arguments of :func:`varpi_ratio` after s."""
+        return self.lam, self.power, self.c0, self.c1
 
     def __call__(self, s: float) -> float:
         """varpi(s) itself (eq. 28)."""
         return s * self.ratio(s)
 
 
-def sig(x: float, a: float) -> float:
+@njit(cache=True)
+def varpi_ratio(s, lam, power, c0, c1):
+    """varpi(s) / s of eq. (28) (corrected, see :class:`VarpiTerm`): s^((alpha-1)/2) for s >= lam,
+    c0 + c1 s below. Compiled: the control law (:func:`~.controller.control_batch`) calls it."""
+    if s >= lam:
+        return s**power
+    return c0 + c1 * s
+
+
+@njit(cache=True)
+def sig(x, a):
     """sig^a(x) = |x|^a sgn(x) (Section III, with sgn of eq. 15)."""
-    return sigs([x], a)[0]
+    if x == 0.0:
+        return 0.0
+    return math.copysign(abs(x) ** a, x)
 
 
 def sigs(xs, a: float) -> list:
     """:func:`sig` for each float of a list."""
-    cs = math.copysign
-    return [cs(abs(x) ** a, x) if x != 0.0 else 0.0 for x in xs]
+    return [sig(float(x), a) for x in xs]

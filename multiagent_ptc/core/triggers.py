@@ -37,6 +37,7 @@ class Trigger:
         self._held_array = None
         self._limits = [None] * agents  # limits(held) per agent, set at each event
         self.last_event = [-1] * agents
+        self.refused = [0] * agents  # events not sent because omega_i was not finite
 
     @property
     def held(self) -> np.ndarray:
@@ -79,6 +80,9 @@ class Trigger:
     def update(self, step: int, omega) -> list[bool]:
         """Decide this step's events for every agent, update the held input, return the event flags.
 
+        An event whose omega_i has a NaN or inf is refused: no transmission, the held tau_i stays the
+        last finite one, and ``refused[i]`` counts it.
+
         ``omega``: (N, n) array or N lists of n floats."""
         if isinstance(omega, np.ndarray):
             omega = omega.tolist()
@@ -86,7 +90,11 @@ class Trigger:
         flags = self.fires_rows(step, last, omega, held, lim)
         if True in flags:
             for i, fire in enumerate(flags):
-                if fire:
+                if fire and not all(map(math.isfinite, omega[i])):
+                    # never transmit a non-finite input: keep the last finite one, count the refusal
+                    flags[i] = False
+                    self.refused[i] += 1
+                elif fire:
                     held[i] = omega[i]
                     lim[i] = self.limits(omega[i])
                     last[i] = step
