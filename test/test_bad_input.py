@@ -35,6 +35,7 @@ REPLACE = {
     ("f1", 100): "non_finite", ("leader", 110): "non_finite",
     ("f1", 150): "joint_count", ("leader", 160): "joint_count",
     ("f1", 200): "joint_names", ("leader", 210): "joint_names",
+    ("f1", 250): "out_of_range", ("leader", 260): "out_of_range",
 }
 # after the good message of that step (the follower ignores them)
 EXTRA = {
@@ -43,7 +44,7 @@ EXTRA = {
     350: [("f1", "future_stamp", "steps"), ("leader", "future_stamp", "seconds")],
     400: [("f1", "sender", "follower_2"), ("f1", "sender", "leader"), ("leader", "sender", "follower_1")],
 }
-EXPECTED = {"non_finite": 2, "joint_count": 2, "joint_names": 2, "stale_stamp": 4, "future_stamp": 2, "sender": 3}
+EXPECTED = {"non_finite": 2, "out_of_range": 2, "joint_count": 2, "joint_names": 2, "stale_stamp": 4, "future_stamp": 2, "sender": 3}
 
 
 def _scenario(tmp, dt, steps) -> str:
@@ -115,6 +116,10 @@ def _bad(rogue, who, reason, how, k, good_q, good_v):
     if reason == "non_finite":
         q, v = list(good_q), list(good_v)
         (q if who == "f1" else v)[0] = math.nan if who == "f1" else math.inf
+        return rogue.msg(ns, frame, q, v)
+    if reason == "out_of_range":  # finite, but it would overflow the control law (tau non-finite)
+        q, v = list(good_q), list(good_v)
+        (q if who == "f1" else v)[1] = 1e200
         return rogue.msg(ns, frame, q, v)
     if reason == "joint_count":
         return rogue.msg(ns, frame, list(good_q) + [0.0], list(good_v) + [0.0], list(names) + ["joint3"])
@@ -221,6 +226,7 @@ def test_every_rejection_is_counted_by_reason_in_the_diagnostics(bad_input_run):
     values = _values(final)
     assert {reason: int(values[f"rejected_{reason}"]) for reason in REASONS} == EXPECTED
     assert int(values["held_inputs"]) == len(REPLACE)
+    assert values["refused_tau"] == "0"  # every bad input was caught before it reached the control law
     status = final.status[0]
     assert status.level == status.WARN and f"{sum(EXPECTED.values())} inputs rejected" in status.message
 
@@ -229,7 +235,7 @@ def test_counters_grow_as_the_bad_messages_arrive(bad_input_run):
     by_step = {int(_values(d)["step"]): _values(d) for d in bad_input_run["diags"]}
     if 100 in by_step:  # diagnostics every 100 steps; the first may precede our subscription's match
         assert all(by_step[100][f"rejected_{r}"] == "0" for r in REASONS)
-    assert int(by_step[300]["rejected_joint_names"]) == 2 and int(by_step[300]["held_inputs"]) == 6
+    assert int(by_step[300]["rejected_joint_names"]) == 2 and int(by_step[300]["held_inputs"]) == 8
     assert int(by_step[300]["rejected_sender"]) == 0
     assert int(by_step[500]["rejected_sender"]) == 3
 

@@ -131,7 +131,8 @@ def test_checks_run_in_a_fixed_order_and_content_rejections_name_their_step_only
 
 
 def test_the_reasons_are_a_fixed_set():
-    assert REASONS == ("non_finite", "joint_count", "joint_names", "stale_stamp", "future_stamp", "sender")
+    assert REASONS == ("non_finite", "out_of_range", "joint_count", "joint_names", "stale_stamp", "future_stamp",
+                       "sender")
     assert set(CONTENT_REASONS) < set(REASONS)
 
 
@@ -152,3 +153,12 @@ def test_the_module_does_not_import_rclpy():
     from conftest import REPO, child_env
 
     assert subprocess.run([sys.executable, "-c", code], cwd=REPO, env=child_env(), timeout=60).returncode == 0
+
+
+def test_finite_values_beyond_the_limit_are_out_of_range_and_name_the_step():
+    chk = InputCheck(["j1", "j2"], dt=0.001, window=10, sender="follower_1", limit=1000.0)
+    r = chk.check(5_000_000, "follower_1", ["j1", "j2"], [0.0, 1e200], [0.0, 0.0], now=5)
+    assert isinstance(r, Rejected) and r.reason == "out_of_range" and r.step == 5 and "position[1]" in r.detail
+    r = chk.check(5_000_000, "follower_1", ["j1", "j2"], [0.0, 0.0], [-2e3, 0.0], now=5)
+    assert r.reason == "out_of_range" and "velocity[0]" in r.detail
+    assert isinstance(chk.check(5_000_000, "follower_1", ["j1", "j2"], [1000.0, 0.0], [0.0, 0.0], now=5), Accepted)

@@ -18,6 +18,10 @@ is the one counted):
     ``name`` is not the scenario's joint names in the scenario's order (no reordering by name).
 ``non_finite``
     a position or velocity is NaN or +-inf (``effort`` is not checked: the follower does not use it).
+``out_of_range``
+    a position or velocity is finite but larger in magnitude than ``limit`` (the follower passes the
+    scenario's ``simulation.max_state``, the bound it holds its own state to): such a value would
+    overflow the control law (z^T z to inf) and make tau non-finite.
 ``stale_stamp``
     the stamp is not on the step grid (more than 1 us away from a multiple of dt, or negative), or
     its step k = round(t / dt) is too old: in lockstep, a step the follower has already consumed
@@ -33,7 +37,7 @@ is the one counted):
 So a stamp is accepted iff it is on the grid and ``now - behind <= k <= now + ahead``, with
 (behind, ahead) = (0, 4 window + agents) in lockstep and (horizon/dt, horizon/dt) in realtime.
 
-A content rejection (``joint_count``, ``joint_names``, ``non_finite``) of a message whose frame_id
+A content rejection (``joint_count``, ``joint_names``, ``non_finite``, ``out_of_range``) of a message whose frame_id
 and stamp are fine still names the step it was meant for (:attr:`Rejected.step`): in lockstep the
 follower then uses the sender's last good sample for that step instead of waiting for a message
 that will not come (see the follower node). A ``sender`` or stamp rejection says nothing about the
@@ -48,10 +52,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-REASONS = ("non_finite", "joint_count", "joint_names", "stale_stamp", "future_stamp", "sender")
+REASONS = ("non_finite", "out_of_range", "joint_count", "joint_names", "stale_stamp", "future_stamp", "sender")
 """Every reason a message can be rejected for (the diagnostics report one counter per reason)."""
 
-CONTENT_REASONS = ("joint_count", "joint_names", "non_finite")
+CONTENT_REASONS = ("joint_count", "joint_names", "non_finite", "out_of_range")
 GRID_TOLERANCE_NS = 1000  # a stamp within 1 us of k * dt is on the grid
 
 
@@ -83,7 +87,7 @@ class InputCheck:
     """
 
     def __init__(self, joint_names, dt: float, window: int, sender: str, mode: str = "lockstep", agents: int = 1,
-                 horizon: float = 5.0):
+                 horizon: float = 5.0, limit: float = math.inf):
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be 'lockstep' or 'realtime', not {mode!r}")
         if not dt > 0 or window < 1 or not horizon > 0:
@@ -94,6 +98,7 @@ class InputCheck:
         self.step_ns = self.dt * 1e9
         self.sender = sender
         self.mode = mode
+        self.limit = float(limit)
         if mode == "lockstep":
             self.behind, self.ahead = 0, 4 * int(window) + int(agents)
         else:
@@ -133,11 +138,17 @@ class InputCheck:
         else:
             q = np.array(position, dtype=float)
             v = np.array(velocity, dtype=float)
-            if np.isfinite(q).all() and np.isfinite(v).all():
+            finite = np.isfinite(q).all() and np.isfinite(v).all()
+            if finite and np.abs(q).max(initial=0.0) <= self.limit and np.abs(v).max(initial=0.0) <= self.limit:
                 k, bad = self._stamp(stamp_ns, now)
                 return bad if bad is not None else Accepted(k, q, v)
-            field, arr = ("position", q) if not np.isfinite(q).all() else ("velocity", v)
-            idx = int(np.flatnonzero(~np.isfinite(arr))[0])
-            why = Rejected("non_finite", f"{field}[{idx}] = {float(arr[idx])}")
+            if not finite:
+                field, arr = ("position", q) if not np.isfinite(q).all() else ("velocity", v)
+                idx = int(np.flatnonzero(~np.isfinite(arr))[0])
+                why = Rejected("non_finite", f"{field}[{idx}] = {float(arr[idx])}")
+            else:
+                field, arr = ("position", q) if np.abs(q).max(initial=0.0) > self.limit else ("velocity", v)
+                idx = int(np.argmax(np.abs(arr)))
+                why = Rejected("out_of_range", f"{field}[{idx}] = {float(arr[idx]):.3g} exceeds {self.limit:g}")
         k, bad = self._stamp(stamp_ns, now)
         return why if bad is not None else Rejected(why.reason, why.detail, k)

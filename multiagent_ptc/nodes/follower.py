@@ -81,7 +81,8 @@ class Follower(ProcessNode):
         self.leader_buf = {}
         # input validation (core.inputs): one check per stream; steps whose message was rejected for its
         # content (lockstep: hold the last good sample there); the last good sample of each stream
-        checks = dict(dt=sc.dt, window=self.window, mode=self.mode, agents=sc.agents, horizon=horizon)
+        checks = dict(dt=sc.dt, window=self.window, mode=self.mode, agents=sc.agents, horizon=horizon,
+                      limit=sc.max_state)
         self.checks = {j: InputCheck(self.joint_names, sender=f"follower_{j + 1}", **checks) for j in self.neighbours}
         self.leader_check = InputCheck(self.joint_names, sender="leader", **checks)
         self.bad_steps = {j: set() for j in self.neighbours}
@@ -91,6 +92,7 @@ class Follower(ProcessNode):
         self.last_good_leader = np.array([sc.leader.value(0.0), sc.leader.rate(0.0)], dtype=float)
         self.rejected = dict.fromkeys(REASONS, 0)
         self.held_inputs = 0
+        self._refused_seen = 0  # trigger refusals (non-finite tau) already reported
         self.now = 0  # lockstep: the step being waited for / computed
         self.rt_start = self.start_at if self.mode == "realtime" and self.start_at > 0 else None
         self.subs = []
@@ -188,20 +190,29 @@ class Follower(ProcessNode):
         msg = self.DiagnosticArray()
         set_stamp(msg.header.stamp, stamp_ns(k, self.dt))
         n_bad = sum(self.rejected.values())
-        st = DiagnosticStatus(level=DiagnosticStatus.WARN if n_bad or self.held_inputs else DiagnosticStatus.OK,
+        refused = self.batch.trigger.refused[0]
+        st = DiagnosticStatus(level=DiagnosticStatus.WARN if n_bad or self.held_inputs or refused else DiagnosticStatus.OK,
                               name=f"follower_{self.i}", hardware_id=f"arm_{self.i}",
                               message=f"step {k}/{self.K}" + (f", {n_bad} inputs rejected" if n_bad else ""))
-        st.values = [KeyValue(key="step", value=str(k)), KeyValue(key="theta_hat", value=repr(self.batch.theta[0])),
+        st.values = [KeyValue(key="step", value=str(k)), KeyValue(key="theta_hat", value=repr(float(self.batch.theta[0]))),
                      KeyValue(key="events", value=str(self.events)),
                      KeyValue(key="last_inter_event_s", value=repr(self.last_gap)),
                      KeyValue(key="late_inputs", value=str(self.late_inputs)),
                      KeyValue(key="overruns", value=str(self.overruns)), KeyValue(key="mode", value=self.mode)]
         st.values += [KeyValue(key=f"rejected_{reason}", value=str(n)) for reason, n in self.rejected.items()]
-        st.values += [KeyValue(key="held_inputs", value=str(self.held_inputs))]
+        st.values += [KeyValue(key="held_inputs", value=str(self.held_inputs)),
+                      KeyValue(key="refused_tau", value=str(refused))]
         msg.status = [st]
         self.diag_pub.publish(msg)
 
     def after_step(self, k: int, r) -> None:
+        refused = self.batch.trigger.refused[0]
+        if refused != self._refused_seen:
+            if self._refused_seen == 0:
+                self.node.get_logger().warning(
+                    f"step {k}: the control law gave a non-finite tau; not sent, the last finite tau is held "
+                    "(further refusals are only counted: diagnostics refused_tau)")
+            self._refused_seen = refused
         if r.events[0]:
             self.events += 1
             if self.last_event_step is not None:
