@@ -41,7 +41,7 @@ def _parse_value(text: str):
 
     try:
         return yaml.safe_load(text)
-    except yaml.YAMLError:
+    except Exception:  # not YAML (PyYAML raises more than YAMLError, e.g. on "!!float abc"): the text itself
         return text
 
 

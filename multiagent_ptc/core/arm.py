@@ -69,6 +69,8 @@ def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
             failure = str(exc).strip()
         err.seek(0)
         printed = err.read().decode("utf-8", "replace").strip()
+    if failure is None and "Error:" in printed:  # urdfdom drops some bad values (a mass "abc") and goes on
+        failure = ""
     if failure is not None:
         lines = [ln.strip() for ln in (printed + "\n" + failure).splitlines() if ln.strip()]
         detail = lines[0] if lines else "unknown error"

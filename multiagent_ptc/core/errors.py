@@ -1,5 +1,20 @@
 """Errors the core raises: each carries a one-line message meant for the user."""
 
+import reprlib
+
+# the value as it may appear in a message: bounded however large or deep (YAML aliases of aliases
+# can make a list of a billion entries from a few lines, or one that holds itself)
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict, _REPR.maxset = 3, 8, 8, 4, 4
+_REPR.maxstring, _REPR.maxlong, _REPR.maxother = 80, 40, 80
+
+_LINE_BREAKS = {c: repr(c)[1:-1] for c in "\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029"}
+
+
+def _one_line(text: str) -> str:
+    """``text`` with every character that would break the line (str.splitlines) escaped."""
+    return text.translate(str.maketrans(_LINE_BREAKS))
+
 
 class ScenarioError(ValueError):
     """A scenario value breaks a rule. ``str()`` is one line: ``field: rule (got value)``."""
@@ -11,13 +26,13 @@ class ScenarioError(ValueError):
         self.source = source
         msg = f"{field}: {rule}"
         if got is not None:
-            text = repr(got)
+            text = _REPR.repr(got)
             if len(text) > 80:
                 text = text[:77] + "..."
             msg += f" (got {text})"
         if source:
             msg = f"{source}: {msg}"
-        super().__init__(msg)
+        super().__init__(_one_line(msg))
 
     def with_source(self, source: str) -> "ScenarioError":
         return ScenarioError(self.field, self.rule, self.got, source)

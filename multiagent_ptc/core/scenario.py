@@ -65,9 +65,61 @@ def _num(sec: dict, key: str, path: str, rule: str, check, default=None, integer
 
 
 def _key(k) -> str:
-    """A key as it may appear in a one-line message (repr if it holds a newline or other control)."""
+    """A key as it may appear in a one-line message (repr if it holds a newline or other control,
+    or is empty or starts or ends with a space, so that it can be seen)."""
     text = str(k)
-    return text if text.isprintable() else repr(text)
+    return text if text and text.isprintable() and text.strip() == text else repr(text)
+
+
+def _finite(value) -> bool:
+    """Whether ``value()`` gives a finite float (False if the arithmetic itself fails)."""
+    try:
+        return math.isfinite(value())
+    except (OverflowError, ValueError, ZeroDivisionError):
+        return False
+
+
+def _check_gains(p: ControllerParams) -> None:
+    """Constants each in range can still overflow the gains the controller derives from them."""
+    if not _finite(lambda: 2.0 ** ((1.0 + p.beta) / 2.0) * p.gamma):
+        raise ScenarioError("controller.beta", "too large (gamma and 2^((1+beta)/2) gamma of eqs. 14, 51 must be finite)",
+                            p.beta)
+    if not _finite(lambda: 2.0 ** ((1.0 + p.beta) / 2.0) * p.gamma / p.T_rho):
+        raise ScenarioError("controller.T_rho", "too small for beta (2^((1+beta)/2) gamma / T_rho of eq. 51 must be finite)",
+                            p.T_rho)
+    for key, lam in (("lambda10", p.lambda10), ("lambda20", p.lambda20)):
+        if not (_finite(lambda: lam ** ((p.alpha - 1.0) / 2.0)) and _finite(lambda: lam ** ((p.alpha - 3.0) / 2.0))):
+            raise ScenarioError(f"controller.{key}", f"too small for alpha ({key}^((alpha-3)/2) of eq. 28 must be finite)", lam)
+    for key, l in (("l1", p.l1), ("l2", p.l2)):
+        if not _finite(lambda: 1.0 / (2.0 * l * l)):
+            raise ScenarioError(f"controller.{key}", f"too small (1/(2 {key}^2) of eq. 51 must be finite)", l)
+    if not _finite(lambda: 1.0 / p.epsilon):
+        raise ScenarioError("controller.epsilon", "too small (1/epsilon of eq. 40 must be finite)", p.epsilon)
+
+
+def _check_arm(arm, urdf: str) -> None:
+    """A URDF Pinocchio accepted can still describe no physical arm: bad masses, or a joint that moves nothing."""
+    import pinocchio as pin
+
+    for j in range(1, arm.njoints):
+        inertia = arm.inertias[j]
+        rot = np.asarray(inertia.inertia)
+        if not (math.isfinite(inertia.mass) and inertia.mass >= 0 and np.all(np.isfinite(inertia.lever))
+                and np.all(np.isfinite(rot))):
+            raise ScenarioError("arm.urdf", f"not a valid URDF (the body of joint {_key(arm.names[j])} needs a finite mass >= 0)",
+                                urdf)
+        if np.linalg.eigvalsh(rot).min() < -1e-9 * max(1.0, float(np.abs(rot).max())):
+            raise ScenarioError("arm.urdf", f"not a valid URDF (the inertia of the body of joint {_key(arm.names[j])} "
+                                            "is not positive semi-definite)", urdf)
+    M = pin.crba(arm, arm.createData(), pin.neutral(arm))
+    M = np.triu(M) + np.triu(M, 1).T
+    try:
+        ok = np.all(np.isfinite(M)) and np.linalg.cholesky(M) is not None
+    except np.linalg.LinAlgError:
+        ok = False
+    if not ok:
+        raise ScenarioError("arm.urdf", "not a valid URDF (the mass matrix M(q) at q = 0 is not positive definite: "
+                                        "some joint moves no mass)", urdf)
 
 
 def _check_xml(path: str) -> None:
@@ -85,17 +137,36 @@ def _check_xml(path: str) -> None:
         raise ScenarioError("arm.urdf", f"not a valid URDF (root element <{_key(root.tag)}>, expected <robot>)", path)
 
 
+MAX_ENTRIES = 10**7  # of one vector or matrix (N = 3162 followers); YAML aliases can make far more from a short file
+
+
 def _matrix(x, where: str, shape_rule: str) -> np.ndarray:
+    """A vector or matrix of numbers: a list, or a list of equally long lists, of numbers (nothing deeper)."""
     if not isinstance(x, list):
         raise ScenarioError(where, shape_rule, x)
+    # checked by hand before NumPy sees it: NumPy would turn "1.5" or None into a float, a self-referencing
+    # YAML list (&a [*a]) has no end, and aliases of aliases can stand for billions of entries
+    if any(isinstance(item, list) for item in x):
+        if not all(isinstance(item, list) and len(item) == len(x[0]) for item in x):
+            raise ScenarioError(where, shape_rule, x)  # rows of different lengths, or numbers mixed with rows
+        size = len(x) * len(x[0])
+    else:
+        size = len(x)
+    if size > MAX_ENTRIES:
+        raise ScenarioError(where, f"too large (more than {MAX_ENTRIES} entries)")
+    leaves = [v for item in x for v in item] if size and isinstance(x[0], list) else x
+    if any(isinstance(v, (list, dict)) for v in leaves):
+        raise ScenarioError(where, shape_rule, x)
+    if any(isinstance(v, bool) for v in leaves):
+        raise ScenarioError(where, "entries must be numbers, not booleans", x)
+    if not all(_is_number(v) for v in leaves):
+        raise ScenarioError(where, "entries must be numbers", x)
     try:
         arr = np.array(x, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        raise ScenarioError(where, shape_rule + " of numbers", x) from None
-    if arr.dtype == object or not np.all(np.isfinite(arr)):
+    except OverflowError:  # an integer too large for a float
+        raise ScenarioError(where, "entries must be finite numbers", x) from None
+    if not np.all(np.isfinite(arr)):
         raise ScenarioError(where, "entries must be finite numbers", x)
-    if any(isinstance(v, bool) for v in np.array(x, dtype=object).ravel().tolist()):
-        raise ScenarioError(where, "entries must be numbers, not booleans", x)
     return arr
 
 
@@ -190,6 +261,10 @@ def load(path: str) -> Scenario:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ScenarioError("scenario", f"not valid YAML{where}", source=path) from None
+    except (ValueError, TypeError, AttributeError, KeyError, IndexError, OverflowError, RecursionError) as exc:
+        # PyYAML's own constructors fail this way on some tagged values (!!float abc, !!timestamp x,
+        # !!bool maybe) and its composer recurses once per level of nesting
+        raise ScenarioError("scenario", f"not valid YAML ({type(exc).__name__})", source=path) from None
     try:
         return from_dict(data, source=path)
     except ScenarioError as exc:
@@ -220,8 +295,8 @@ def from_dict(data, source: str | None = None) -> Scenario:
                 raise ScenarioError(f"{key}.{_key(k)}", "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
         secs[key] = sec
     name = data.get("name", os.path.splitext(os.path.basename(source))[0] if source else "scenario")
-    if not isinstance(name, str) or not name or any(c in name for c in "/\\ \t\n"):
-        raise ScenarioError("name", "must be a non-empty string without spaces or slashes", name)
+    if not isinstance(name, str) or not name or not name.isprintable() or any(c in name for c in "/\\ "):
+        raise ScenarioError("name", "must be a non-empty printable string without spaces or slashes", name)
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ScenarioError("description", "must be a string", description)
@@ -237,6 +312,13 @@ def from_dict(data, source: str | None = None) -> Scenario:
     b = _matrix(g["pinning"], "graph.pinning", "must be a list of N weights")
     graph = CommunicationGraph(A, b)
     N = graph.size
+    with np.errstate(over="ignore", invalid="ignore"):  # weights each finite may still overflow these sums
+        if not np.all(np.isfinite(graph.in_degree)):
+            raise ScenarioError("graph.adjacency", "weights too large (the in-degrees d_i must be finite)")
+        if not np.all(np.isfinite(graph.in_degree + graph.pinning)):
+            raise ScenarioError("graph.pinning", "weights too large (d_i + b_i must be finite)")
+        if not math.isfinite(graph.min_singular_value()):
+            raise ScenarioError("graph", "weights too large (sigma(L + B) of eq. 4 must be finite)")
 
     # arm
     from .arm import joint_names, load_arm, resolve_urdf  # Pinocchio only once the rest is valid
@@ -282,12 +364,16 @@ def from_dict(data, source: str | None = None) -> Scenario:
             "period_steps": _num(t, "period_steps", "trigger", "must be an integer >= 1", lambda x: x >= 1, default=1, integer=True)}
 
     n_bar_min = max(n1, n2) / (1.0 - rho)
+    if not math.isfinite(n_bar_min):
+        raise ScenarioError("controller.n_bar", "needs a finite max(n1, n2)/(1 - rho) (trigger.n1, n2, rho)", n_bar_min)
     nb = c.get("n_bar", "auto")
     if nb == "auto":
         n_bar = n_bar_min
     else:
         n_bar = _num(c, "n_bar", "controller", f"must be 'auto' or a number >= max(n1, n2)/(1 - rho) = {n_bar_min:.6g}",
                      lambda x: x >= n_bar_min * (1 - 1e-12))
+    params = ControllerParams(T_rho, sigma, l1, l2, alpha, beta, lambda10, lambda20, epsilon, rho, n_bar, gamma_rule)
+    _check_gains(params)
 
     # rbf
     r = secs["rbf"]
@@ -295,11 +381,24 @@ def from_dict(data, source: str | None = None) -> Scenario:
     rbf_low = _num(r, "low", "rbf", "must be a finite number", lambda x: True, default=-2.0)
     rbf_high = _num(r, "high", "rbf", "must be greater than rbf.low", lambda x: x > rbf_low, default=2.0)
     rbf_width = _num(r, "width", "rbf", "must be > 0", pos, default=2.0)
+    if not math.isfinite(rbf_high - rbf_low):
+        raise ScenarioError("rbf.high", "high - low must be finite", rbf_high)
+    if not _finite(lambda: 1.0 / rbf_width**2):
+        raise ScenarioError("rbf.width", "too small (1/width^2 of eq. 10 must be finite)", rbf_width)
+    # the exponents of eq. (10) hold m c_k^2 / width^2 for an input of dimension m: finite up to m = 1e6
+    c_key, c = max((("rbf.low", rbf_low), ("rbf.high", rbf_high)), key=lambda kv: abs(kv[1]))
+    c_max = abs(c)
+    if not _finite(lambda: 1e6 * c_max**2):
+        raise ScenarioError(c_key, "too large (the centres' c_k^2 of eq. 10 must be finite)", c)
+    if not _finite(lambda: 1e6 * (c_max / rbf_width) ** 2):
+        raise ScenarioError("rbf.width", "too small for the centre range (c_k^2 / width^2 of eq. 10 must be finite)", rbf_width)
 
     # simulation
     s = secs["simulation"]
     dt = _num(s, "dt", "simulation", "must be > 0 (seconds)", pos)
     horizon = _num(s, "horizon", "simulation", "must be > 0 and at least one step dt", lambda x: x >= dt)
+    if not math.isfinite(horizon / dt):
+        raise ScenarioError("simulation.dt", "too small for the horizon (horizon / dt steps must be finite)", dt)
     integrator = s.get("integrator", "rk4")
     if integrator not in ("rk4", "euler"):
         raise ScenarioError("simulation.integrator", "must be 'rk4' or 'euler'", integrator)
@@ -312,6 +411,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
     urdf = resolve_urdf(arm_sec["urdf"], os.path.dirname(os.path.abspath(source)) if source else None)
     _check_xml(urdf)
     arm = load_arm(urdf, gravity)
+    _check_arm(arm, urdf)
     n = arm.nv
 
     def sinusoid(sec: dict, path: str, required: bool) -> Sinusoid:
@@ -347,8 +447,6 @@ def from_dict(data, source: str | None = None) -> Scenario:
     else:
         torque_limit = _vector(s, "torque_limit", "simulation", n, check=lambda a: a > 0,
                                rule="must be > 0, a list of n values > 0, or null")
-
-    params = ControllerParams(T_rho, sigma, l1, l2, alpha, beta, lambda10, lambda20, epsilon, rho, n_bar, gamma_rule)
 
     return Scenario(
         name=name, description=description, source=source, graph=graph, urdf=urdf, gravity=gravity, dof=n,
