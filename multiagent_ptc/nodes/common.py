@@ -12,6 +12,7 @@ Stamps carry simulated time t_k = k dt (in both modes), so a message's step is r
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import struct
@@ -160,14 +161,31 @@ class Stopped(Exception):
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM; the nodes' wait loops check it every few tens of milliseconds."""
+    """Set by SIGINT/SIGTERM; the nodes' wait loops check it every few tens of milliseconds.
+
+    While ``immediate`` is true (start-up: imports, the scenario, the arms, compiling the control law
+    on a cold cache) a signal also raises :class:`Stopped` at once, so a stop never waits for a slow
+    start-up; the run loops set it false and poll the flag instead.
+    """
 
     def __init__(self):
         self.event = threading.Event()
+        self.immediate = True
+
+    STUCK_AFTER = 10.0  # seconds after a signal: if the process still runs, print where it is
+
+    def _handler(self, *_):
+        if not self.event.is_set():
+            # a stop that hangs (a node that ignores the flag, DDS teardown) says where, on stderr
+            faulthandler.dump_traceback_later(self.STUCK_AFTER, exit=False)
+        self.event.set()
+        if self.immediate:
+            self.immediate = False  # once: the clean-up that follows must not be interrupted
+            raise Stopped()
 
     def install(self) -> None:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: self.event.set())
+            signal.signal(sig, self._handler)
 
     def check(self) -> None:
         if self.event.is_set():
@@ -181,16 +199,21 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
     """
     stop = StopFlag()
     stop.install()  # first: a signal during start-up is a clean stop too
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    argv = sys.argv if argv is None else argv
     try:
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # malformed --ros-args
-        print(f"{name}: error: bad ROS arguments ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})",
-              file=sys.stderr)
-        return 2
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+
+        argv = sys.argv if argv is None else argv
+        try:
+            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        except Stopped:
+            raise
+        except Exception as exc:  # malformed --ros-args
+            print(f"{name}: error: bad ROS arguments ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})",
+                  file=sys.stderr)
+            return 2
+    except Stopped:  # before rclpy was up: nothing to shut down
+        return 0
     code = 0
     try:
         stop.check()
@@ -302,6 +325,8 @@ class ProcessNode:
 
         def body(_argv, stop):
             node = cls(stop)
+            stop.immediate = False  # from here the loops poll the flag (and stop cleanly)
+            stop.check()
             try:
                 node.run()
             finally:

@@ -443,6 +443,8 @@ def cmd_replay(args, ros_args: list[str] | None = None) -> int:
         result["replayer"] = replayer
 
     def body(_argv, stop):
+        stop.immediate = False  # the replay loop polls the flag (and reports what it sent)
+        stop.check()
         result["counts"] = _run_plan(plan, stop, wait, args.startup_timeout, report)
 
     code = run_process(body, "replay", ["replay", *(ros_args or [])])
