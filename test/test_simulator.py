@@ -84,3 +84,15 @@ def test_torque_limit_saturates_and_is_counted(paper):
     rows = result_metrics(r)
     assert sum(row.saturated_steps for row in rows) > 0
     assert all(row.max_tau <= 50.0 + 1e-12 for row in rows)
+
+
+def test_warm_up_changes_nothing(paper):
+    from multiagent_ptc.core.agent import AgentBatch
+
+    a, b = AgentBatch(paper, [1]), AgentBatch(paper, [1])
+    b.warm_up()
+    nbr = a.neighbour_array({0: (np.array([0.1, -0.2]), np.array([0.3, 0.0]))})
+    for k in range(5):
+        ra, rb = a.step(k, nbr, np.zeros((2, 2))), b.step(k, nbr, np.zeros((2, 2)))
+        assert np.array_equal(ra.tau, rb.tau) and ra.events == rb.events
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.theta, b.theta)

@@ -156,6 +156,13 @@ class AgentBatch:
         return self.controller.compute(self.x, nbr, leader, self.graph_rows, self.rbf.centres, self.rbf.inv_w2,
                                        self._theta, M, Minv)
 
+    def warm_up(self) -> None:
+        """Load (or compile) the control law and the integrator once, without changing any state:
+        a realtime node calls it at start-up so that its first step is not 0.2 s late."""
+        nbr = np.zeros((self.size, self.slots, 2, self.dof))
+        self.control(nbr, np.zeros((2, self.dof)))
+        self.integrator.step(self.x, np.zeros(self.size * self.dof), 0)
+
     def step(self, k: int, nbr: np.ndarray, leader: np.ndarray) -> StepResult:
         """Advance every agent from t_k to t_{k+1}; return what was computed at t_k.
 

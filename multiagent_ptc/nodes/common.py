@@ -199,6 +199,10 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
     """
     stop = StopFlag()
     stop.install()  # first: a signal during start-up is a clean stop too
+    # Fast DDS publishes synchronously by default in Jazzy (the publishing thread delivers to every
+    # matched reader); asynchronous publication measured 1.4x faster for the lockstep team here
+    # (benchmarks/lockstep_speed.py). Reliable delivery is the same; a user's setting wins.
+    os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
     try:
         import rclpy
         from rclpy.signals import SignalHandlerOptions

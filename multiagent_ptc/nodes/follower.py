@@ -68,6 +68,7 @@ class Follower(ProcessNode):
         self.i = agent_id
         self.index = agent_id - 1
         self.batch = AgentBatch(sc, [self.index])
+        self.batch.warm_up()  # the compiled control law is loaded now, not at the first (timed) step
         self.dt = sc.dt
         self.K = sc.steps
         self.diag_every = max(1, int(round(diag_period / sc.dt)))
