@@ -108,3 +108,29 @@ def test_controller_matches_the_paper_transcription(paper, graph):
                 continue
             np.testing.assert_allclose(out.omega[0], omega, rtol=1e-9, atol=1e-9)
             assert out.theta_rate[0] == pytest.approx(rate, rel=1e-9, abs=1e-9)
+
+
+def test_beta_region_keeps_the_law_inside_and_freezes_the_beta_term_outside(paper):
+    from dataclasses import replace
+
+    from multiagent_ptc.core.controller import Controller
+
+    plain = Controller(paper.controller)
+    bounded = Controller(replace(paper.controller, beta_region=0.5))
+    p = paper.controller
+    c = plain.gamma / (math.sqrt(2) * p.T_rho)
+    for s in (0.0, 1e-6, 0.1, 0.5):  # inside: exactly the paper's gain
+        assert bounded.predefined_time_gain(s, bounded.varpi1) == plain.predefined_time_gain(s, plain.varpi1)
+    for s in (0.8, 4.0, 100.0):  # outside: the alpha-term as before, the beta-term at s = R
+        alpha_term = c * 2 ** (-p.alpha / 2) * plain.varpi1.ratio(s)
+        beta_at_R = c * 2 ** (-p.beta / 2) * 0.5 ** ((p.beta - 1) / 2)
+        assert bounded.predefined_time_gain(s, bounded.varpi1) == pytest.approx(-(alpha_term + beta_at_R), rel=1e-12)
+        assert abs(plain.predefined_time_gain(s, plain.varpi1)) > abs(bounded.predefined_time_gain(s, bounded.varpi1))
+
+
+def test_beta_region_is_validated(paper):
+    from multiagent_ptc.core.errors import ScenarioError
+
+    assert paper.with_changes({"controller": {"beta_region": 2.0}}).controller.beta_region == 2.0
+    with pytest.raises(ScenarioError, match="controller.beta_region"):
+        paper.with_changes({"controller": {"beta_region": -1.0}})

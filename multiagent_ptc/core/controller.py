@@ -40,6 +40,10 @@ class ControllerParams:
     rho: float
     n_bar: float
     gamma_rule: str = "lemma7"  # or "algorithm1"
+    # Not in the paper (issue 4's study): with a bound R, the beta-term of eqs. (27)/(46) uses
+    # min(z^T z, R) in s^((beta-1)/2), so the law is the paper's inside z^T z <= R and its gain stops
+    # growing outside (beta = 3: linear instead of cubic in z there). None: the paper's law everywhere.
+    beta_region: float | None = None
 
     @property
     def gamma(self) -> float:
@@ -92,13 +96,15 @@ class Controller:
             2.0 ** ((1.0 + p.alpha) / 2.0) * g / p.T_rho, 2.0 ** ((1.0 + p.beta) / 2.0) * g / p.T_rho,  # leaks of (51)
             p.alpha, p.beta,
             *self.varpi1.constants(), *self.varpi2.constants(),
-            p.n_bar, 1.0 / p.epsilon, -(1.0 + p.rho), float(dt)])
+            p.n_bar, 1.0 / p.epsilon, -(1.0 + p.rho), float(dt),
+            math.inf if p.beta_region is None else float(p.beta_region)])
 
     def predefined_time_gain(self, s: float, varpi: VarpiTerm) -> float:
         """-gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)), s = z^T z:
         the scalar that multiplies z in eqs. (27) and (46)."""
         ca, cb, pb = self.constants[:3]
-        return float(predefined_time_gain(s, float(ca), float(cb), float(pb), *varpi.constants()))
+        return float(predefined_time_gain(s, float(ca), float(cb), float(pb), *varpi.constants(),
+                                          float(self.constants[22])))
 
     def adaptive_rate(self, theta: float, s1: float, S1_sq: float, s2: float, S2_sq: float) -> float:
         """d theta_hat_i / dt of eq. (51)."""
@@ -113,10 +119,11 @@ class Controller:
 
 
 @njit(cache=True)
-def predefined_time_gain(s, ca, cb, pb, lam, power, c0, c1):
+def predefined_time_gain(s, ca, cb, pb, lam, power, c0, c1, region):
     """-gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)) of eqs. (27) and (46)
-    (ca, cb and pb from :class:`Controller`, the varpi constants from :class:`VarpiTerm`)."""
-    return -(ca * varpi_ratio(s, lam, power, c0, c1) + cb * s**pb)
+    (ca, cb and pb from :class:`Controller`, the varpi constants from :class:`VarpiTerm`); ``region``
+    (``ControllerParams.beta_region``, inf for the paper's law) bounds s in the beta-term."""
+    return -(ca * varpi_ratio(s, lam, power, c0, c1) + cb * min(s, region) ** pb)
 
 
 @njit(cache=True)
@@ -140,7 +147,7 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
     ca, cb, pb, k0, h1, h2, la, lb = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
     alpha, beta = c[8], c[9]
     lam1, pw1, c01, c11, lam2, pw2, c02, c12 = c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17]
-    nbar, inv_eps, omf, dt = c[18], c[19], c[20], c[21]
+    nbar, inv_eps, omf, dt, region = c[18], c[19], c[20], c[21], c[22]
     N, S, n = nbr.shape[0], nbr.shape[1], nbr.shape[3]
     off = N * n
     for i in range(N):
@@ -183,7 +190,7 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
         for j in range(n):
             s1 += W[i, j] * W[i, j]
         # eq. (27): alpha_{i,1} = ((-(1+sigma)/2 + gain(s1)) z_{i,1} - theta r1 z_{i,1}) / (d_i + b_i)
-        k1 = (k0 + predefined_time_gain(s1, ca, cb, pb, lam1, pw1, c01, c11) - th * S1 * h1) / db
+        k1 = (k0 + predefined_time_gain(s1, ca, cb, pb, lam1, pw1, c01, c11, region) - th * S1 * h1) / db
         # eq. (16): z_{i,2} = x_{i,2} - alpha_{i,1}
         s2 = 0.0
         for j in range(n):
@@ -194,7 +201,7 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
             s2 += z2 * z2
         # eq. (46): alpha_{i,2} = M_i a_i, a_i = (-(1+sigma)/2 + gain(s2) - theta r2) z_{i,2} - (d_i + b_i) z_{i,1};
         # eq. (40) needs z2^T M^-1 alpha2 = z2^T a_i and z2^T M^-1 1
-        k2 = k0 + predefined_time_gain(s2, ca, cb, pb, lam2, pw2, c02, c12) - th * S2 * h2
+        k2 = k0 + predefined_time_gain(s2, ca, cb, pb, lam2, pw2, c02, c12, region) - th * S2 * h2
         za, zm = 0.0, 0.0
         for r in range(n):
             acc, row = 0.0, 0.0

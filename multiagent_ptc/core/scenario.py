@@ -24,7 +24,8 @@ SECTIONS = {
     "description": None,
     "graph": {"adjacency", "pinning"},
     "arm": {"urdf", "gravity"},
-    "controller": {"T_rho", "sigma", "l1", "l2", "alpha", "beta", "gamma", "epsilon", "lambda10", "lambda20", "n_bar", "theta0"},
+    "controller": {"T_rho", "sigma", "l1", "l2", "alpha", "beta", "gamma", "epsilon", "lambda10", "lambda20", "n_bar", "theta0",
+                   "beta_region"},
     "rbf": {"nodes", "low", "high", "width"},
     "trigger": {"type", "rule", "rho", "n1", "n2", "D", "fixed_threshold", "relative_delta", "relative_offset", "period_steps"},
     "leader": {"amplitude", "frequency", "phase", "offset"},
@@ -344,6 +345,9 @@ def from_dict(data, source: str | None = None) -> Scenario:
     lambda10 = _num(c, "lambda10", "controller", "must be > 0", pos)
     lambda20 = _num(c, "lambda20", "controller", "must be > 0", pos)
     theta0 = _num(c, "theta0", "controller", "must be a finite number", lambda x: True, default=0.0)
+    beta_region = None  # not in the paper: see ControllerParams.beta_region
+    if c.get("beta_region") is not None:
+        beta_region = _num(c, "beta_region", "controller", "must be null or a number > 0 (a bound on z^T z)", pos)
 
     # trigger
     t = dict(secs["trigger"])
@@ -372,7 +376,8 @@ def from_dict(data, source: str | None = None) -> Scenario:
     else:
         n_bar = _num(c, "n_bar", "controller", f"must be 'auto' or a number >= max(n1, n2)/(1 - rho) = {n_bar_min:.6g}",
                      lambda x: x >= n_bar_min * (1 - 1e-12))
-    params = ControllerParams(T_rho, sigma, l1, l2, alpha, beta, lambda10, lambda20, epsilon, rho, n_bar, gamma_rule)
+    params = ControllerParams(T_rho, sigma, l1, l2, alpha, beta, lambda10, lambda20, epsilon, rho, n_bar, gamma_rule,
+                              beta_region)
     _check_gains(params)
 
     # rbf

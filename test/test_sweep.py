@@ -1,0 +1,62 @@
+"""multiagent-ptc sweep: the predefined-time study over random initial states."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from conftest import PAPER, REPO, child_env
+
+
+def test_initial_states_are_seeded_and_in_range(paper):
+    from multiagent_ptc.sweep import initial_states
+
+    a = initial_states(paper, 4, 2, 1.5, 2.0, 5.0, seed=3)
+    b = initial_states(paper, 4, 2, 1.5, 2.0, 5.0, seed=3)
+    assert [k for k, *_ in a] == ["random"] * 4 + ["large"] * 2
+    for (_, _, q, dq), (_, _, q2, dq2) in zip(a, b):
+        assert np.array_equal(q, q2) and np.array_equal(dq, dq2)
+    for kind, _, q, dq in a:
+        if kind == "random":
+            assert np.abs(q).max() <= 1.5 and np.abs(dq).max() <= 2.0
+        else:  # the initial tracking error is exactly the large error, at rest
+            err = np.linalg.norm(q - np.asarray(paper.leader.value(0.0)), axis=1)
+            np.testing.assert_allclose(err, 5.0)
+            assert not dq.any()
+
+
+def test_sweep_scores_each_run_and_the_torque_limit_holds(paper):
+    from multiagent_ptc.sweep import summarize, sweep
+
+    runs = sweep(paper, [0.5], [None, 100.0], [0.001], runs=3, large=1, horizon=0.6, nu=0.1, seed=1, jobs=1)
+    assert len(runs) == 2 * 4
+    for r in runs:
+        if r.diverged:
+            assert r.diverged_at is not None and r.max_tau is None
+        elif r.limit is not None:
+            assert r.max_tau <= r.limit + 1e-12 and 0.0 <= r.saturated_share <= 1.0
+    row = summarize([r for r in runs if r.limit == 100.0])
+    assert row["runs"] == 4 and 0.0 <= row["diverged_share"] <= 1.0 and row["limit"] == "100"
+    # the same sweep again gives the same runs (seeded states, deterministic simulation)
+    again = sweep(paper, [0.5], [None, 100.0], [0.001], runs=3, large=1, horizon=0.6, nu=0.1, seed=1, jobs=2)
+    assert again == runs
+
+
+def test_sweep_command_writes_table_json_and_figure(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "sweep", PAPER, "--runs", "2", "--large", "1",
+                          "--horizon", "0.3", "--T-rho", "0.2", "--torque-limit", "none,200", "--nu", "0.1",
+                          "--jobs", "1", "--out", str(tmp_path)], cwd=REPO, env=child_env(), capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "diverged" in res.stdout and "by T_rho" in res.stdout and "6 runs in" in res.stdout
+    data = json.loads((tmp_path / "sweep.json").read_text())
+    assert len(data["runs"]) == 6 and len(data["table"]) == 2
+    assert (tmp_path / "sweep_settling.png").stat().st_size > 1000
+
+
+def test_sweep_rejects_bad_lists_with_one_line(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "sweep", PAPER, "--T-rho", "0.2,abc"], cwd=REPO,
+                         env=child_env(), capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 2 and len(lines) == 1 and "--T-rho" in lines[0]
