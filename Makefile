@@ -40,6 +40,7 @@ test: venv
 bench: venv
 	$(PY) benchmarks/core_speed.py
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lockstep_speed.py
+	$(PY) benchmarks/trigger_study.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

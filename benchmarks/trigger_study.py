@@ -1,0 +1,109 @@
+"""Event-triggering study (issue 4, item 4): can the paper's switching trigger save >= 90 % of the
+transmissions at a steady-state error no worse than 1.2x the time-triggered controller's?
+
+Runs the paper scenario in process over a grid of the values the paper leaves open (epsilon of
+eq. (40), rho) with the paper's n1, n2, D (Table 1), then over a wider grid that also changes n1,
+n2 and D. Each configuration is compared with the time-triggered controller *with the same
+epsilon* (epsilon changes omega itself). Prints the best configurations of each grid, writes every
+run to benchmarks/results/trigger_study.json.
+
+Usage: python benchmarks/trigger_study.py [--quick] [--jobs J]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from multiagent_ptc.core import scenario as scenario_mod  # noqa: E402
+from multiagent_ptc.core.errors import SimulationDiverged  # noqa: E402
+from multiagent_ptc.core.metrics import format_table  # noqa: E402
+
+PAPER = os.path.join(REPO, "config", "paper.yaml")
+
+
+def score(changes: dict) -> dict:
+    """Team steady-state max error after T_rho and the share of transmissions saved."""
+    from multiagent_ptc.core.simulator import simulate
+
+    sc = scenario_mod.load(PAPER).with_changes(changes)
+    try:
+        r = simulate(sc)
+    except SimulationDiverged as exc:
+        return {**_flat(changes), "diverged": f"t = {exc.time:.3f} s"}
+    after = r.times >= sc.controller.T_rho
+    err = float(np.linalg.norm(r.q - r.yd[:, None, :], axis=-1)[after].max())
+    return {**_flat(changes), "events": int(r.events.sum()), "saved": 1.0 - float(r.events.mean()), "error": err,
+            "max_tau": float(np.abs(r.applied).max())}
+
+
+def _flat(changes: dict) -> dict:
+    return {f"{sec}.{k}": v for sec, vals in changes.items() for k, v in vals.items()}
+
+
+def grid(eps_values, rho_values, n1_values, n2_values, D_values):
+    for eps, rho, n1, n2, D in itertools.product(eps_values, rho_values, n1_values, n2_values, D_values):
+        yield {"controller": {"epsilon": eps}, "trigger": {"type": "switching", "rho": rho, "n1": n1, "n2": n2, "D": D}}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="a small grid (smoke run)")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    args = ap.parse_args()
+    if args.quick:
+        eps, rho, wide = (0.1, 20.0), (0.2,), ((0.5,), (0.7, 3.0), (10.0, 30.0))
+    else:
+        eps, rho, wide = (0.1, 1.0, 5.0, 20.0, 50.0), (0.1, 0.2, 0.5), ((0.5, 2.0), (0.7, 3.0, 5.0), (10.0, 30.0))
+    base = [{"controller": {"epsilon": e}, "trigger": {"type": "time"}} for e in eps]
+    paper_grid = list(grid(eps, rho, (0.5,), (0.7,), (10.0,)))
+    wide_grid = [g for g in grid(eps, rho, *wide) if g not in paper_grid]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        base_rows = list(pool.map(score, base))
+        paper_rows = list(pool.map(score, paper_grid, chunksize=2))
+        wide_rows = list(pool.map(score, wide_grid, chunksize=2))
+    reference = {row["controller.epsilon"]: row["error"] for row in base_rows if "error" in row}
+    for row in paper_rows + wide_rows:
+        ref = reference.get(row["controller.epsilon"])
+        row["error_ratio"] = row["error"] / ref if "error" in row and ref else None
+        row["meets_target"] = bool(row.get("error_ratio") is not None and row["saved"] >= 0.9
+                                   and row["error_ratio"] <= 1.2)
+    cols = [("epsilon", "controller.epsilon", "g"), ("rho", "trigger.rho", "g"), ("n1", "trigger.n1", "g"),
+            ("n2", "trigger.n2", "g"), ("D", "trigger.D", "g"), ("events", "events", "d"), ("saved", "saved", "%"),
+            ("ss max err", "error", ".4f"), ("x time-trig.", "error_ratio", ".3f"), ("max|tau|", "max_tau", ".1f"),
+            ("target", "meets_target", "s")]
+
+    def best(rows, k=8):
+        ok = [r for r in rows if r.get("error_ratio") is not None and r["error_ratio"] <= 1.2]
+        return sorted(ok, key=lambda r: -r["saved"])[:k]
+
+    print("time-triggered reference (same epsilon): " + ", ".join(f"eps {e:g}: {v:.4f}" for e, v in reference.items()))
+    print("\nthe paper's n1 = 0.5, n2 = 0.7, D = 10 (Table 1); epsilon and rho tuned (the paper gives neither):")
+    print(format_table(best(paper_rows), cols))
+    print("\nwider: n1, n2 and D changed too:")
+    print(format_table(best(wide_rows), cols))
+    met = [r for r in paper_rows + wide_rows if r["meets_target"]]
+    print(f"\n{len(paper_rows) + len(wide_rows)} configurations in {time.perf_counter() - t0:.0f} s; "
+          f"target (>= 90 % saved at <= 1.2x the time-triggered error) met by {len(met)}")
+    os.makedirs(os.path.join(REPO, "benchmarks", "results"), exist_ok=True)
+    out = os.path.join(REPO, "benchmarks", "results", "trigger_study.json")
+    with open(out, "w", encoding="utf-8") as f:
+        json.dump({"measured": time.strftime("%Y-%m-%d %H:%M:%S"), "time_triggered": base_rows,
+                   "paper_thresholds": paper_rows, "wider": wide_rows}, f, indent=1)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
