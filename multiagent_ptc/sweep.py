@@ -9,6 +9,11 @@ every follower stays inside, eq. (66)), whether it settles by T_rho, whether it 
 stops at a non-finite or runaway state), and the torque it costs (max |tau| applied to the arm, and
 the share of agent-steps in which the torque limit saturated a joint).
 
+With ``--mismatch m`` every run's plant also differs from the model the controller assumes for M_i
+(eq. 46): each follower's masses and lengths are scaled by factors drawn uniformly in [1 - m, 1 + m]
+(``plant`` section of the scenario); ``--paper-initial`` keeps the scenario's own initial state for
+every run, so that only the plant varies (the robustness study).
+
 Each run is one ``simulate`` of the same core as every other command; runs are spread over the
 machine's cores (``--jobs``). The random states come from one seeded generator, so a sweep is
 repeatable. Results: a table per configuration on stdout, ``sweep.json`` (every run) and
@@ -43,7 +48,7 @@ class Run:
     T_rho: float
     limit: float | None
     dt: float
-    kind: str  # "random" or "large"
+    kind: str  # "random", "large" or "paper" (the scenario's own initial state)
     index: int
     diverged: bool
     diverged_at: float | None  # simulated time of the divergence
@@ -87,7 +92,7 @@ def initial_states(scen, runs: int, large: int, q_range: float, dq_range: float,
 
 def _one(args) -> Run:
     """Run one configuration from one initial state (in a worker process)."""
-    raw, source, T_rho, limit, dt, horizon, nu, kind, index, q0, dq0 = args
+    raw, source, T_rho, limit, dt, horizon, nu, kind, index, q0, dq0, scales = args
     from .core.metrics import result_metrics
     from .core.scenario import from_dict
     from .core.simulator import simulate
@@ -97,7 +102,10 @@ def _one(args) -> Run:
     raw["simulation"] = {**raw["simulation"], "dt": dt, "horizon": horizon,
                          "torque_limit": None if limit is None else float(limit)}
     raw["metrics"] = {**(raw.get("metrics") or {}), "nu": nu}
-    raw["initial"] = {"q": q0.tolist(), "dq": dq0.tolist()}
+    if q0 is not None:
+        raw["initial"] = {"q": q0.tolist(), "dq": dq0.tolist()}
+    if scales is not None:
+        raw["plant"] = {"mass_scale": scales[0].tolist(), "length_scale": scales[1].tolist()}
     scen = from_dict(raw, source=source)
     try:
         result = simulate(scen)
@@ -133,11 +141,17 @@ def summarize(runs: list[Run]) -> dict:
 
 def sweep(scen, T_rhos, limits, dts, runs: int, large: int, horizon: float, nu: float, q_range: float = 1.5,
           dq_range: float = 2.0, large_error: float = 5.0, seed: int = 0, jobs: int | None = None,
-          progress=None) -> list[Run]:
+          progress=None, mismatch: float = 0.0, paper_initial: bool = False) -> list[Run]:
     """Every run of the sweep (see the module doc)."""
-    states = initial_states(scen, runs, large, q_range, dq_range, large_error, seed)
-    tasks = [(scen.raw, scen.source, T, lim, dt, horizon, nu, kind, i, q0, dq0)
-             for T in T_rhos for lim in limits for dt in dts for kind, i, q0, dq0 in states]
+    if paper_initial:
+        states = [("paper", r, None, None) for r in range(runs)]
+    else:
+        states = initial_states(scen, runs, large, q_range, dq_range, large_error, seed)
+    rng = np.random.default_rng(seed + 1)  # its own stream: the same initial states with or without it
+    scales = [(rng.uniform(1 - mismatch, 1 + mismatch, scen.agents), rng.uniform(1 - mismatch, 1 + mismatch, scen.agents))
+              if mismatch > 0 else None for _ in states]
+    tasks = [(scen.raw, scen.source, T, lim, dt, horizon, nu, kind, i, q0, dq0, sc)
+             for T in T_rhos for lim in limits for dt in dts for (kind, i, q0, dq0), sc in zip(states, scales)]
     jobs = max(1, jobs or os.cpu_count() or 1)
     out = []
     if jobs == 1:
@@ -198,6 +212,10 @@ def cmd_sweep(args) -> int:
     for name, value in (("--runs", args.runs), ("--large", args.large)):
         if value < 0:
             raise ScenarioError(name, "must be >= 0", value)
+    if not (math.isfinite(args.mismatch) and 0 <= args.mismatch < 1):
+        raise ScenarioError("--mismatch", "must be in [0, 1) (a relative change of masses and lengths)", args.mismatch)
+    if args.paper_initial:
+        args.large = 0
     if args.runs + args.large == 0:
         raise ScenarioError("--runs", "at least one run is needed (--runs or --large)", 0)
     for name, value in (("--horizon", horizon), ("--nu", nu), ("--q-range", args.q_range), ("--dq-range", args.dq_range),
@@ -207,12 +225,15 @@ def cmd_sweep(args) -> int:
     if any(horizon < T for T in T_rhos):
         raise ScenarioError("--horizon", "must be at least the largest T_rho (the claim is about t >= T_rho)", horizon)
     total = len(T_rhos) * len(limits) * len(dts) * (args.runs + args.large)
+    states = (f"the scenario's initial state x {args.runs}" if args.paper_initial
+              else f"{args.runs} random + {args.large} large initial states")
+    plant = f", plant masses and lengths x U[{1 - args.mismatch:g}, {1 + args.mismatch:g}]" if args.mismatch else ""
     print(f"sweep {scen.name}: {len(T_rhos)} T_rho x {len(limits)} torque limits x {len(dts)} dt, "
-          f"{args.runs} random + {args.large} large initial states = {total} runs of {horizon:g} s, nu = {nu:g}",
-          flush=True)
+          f"{states}{plant} = {total} runs of {horizon:g} s, nu = {nu:g}", flush=True)
     t0 = time.perf_counter()
     runs = sweep(scen, T_rhos, limits, dts, args.runs, args.large, horizon, nu, args.q_range, args.dq_range,
-                 args.large_error, args.seed, args.jobs, progress=_progress("sweep"))
+                 args.large_error, args.seed, args.jobs, progress=_progress("sweep"), mismatch=args.mismatch,
+                 paper_initial=args.paper_initial)
     wall = time.perf_counter() - t0
     table = []
     for T in T_rhos:
@@ -231,6 +252,7 @@ def cmd_sweep(args) -> int:
         path = os.path.join(args.out, "sweep.json")
         _write_json(path, {"scenario": scenario_summary(scen), "horizon": horizon, "nu": nu, "seed": args.seed,
                            "q_range": args.q_range, "dq_range": args.dq_range, "large_error": args.large_error,
+                           "mismatch": args.mismatch, "paper_initial": args.paper_initial,
                            "table": table, "runs": [asdict(r) for r in runs]})
         fig = settling_figure(args.out, table, runs)
         print(f"wrote {path} and {fig}")
@@ -252,6 +274,10 @@ def register(sub, scenario_args) -> None:
     sp.add_argument("--dt", help="comma-separated control periods in s (default: the scenario's)")
     sp.add_argument("--horizon", type=float, help="simulated seconds per run (default: the scenario's)")
     sp.add_argument("--nu", type=float, help="settling tolerance [rad] (default: the scenario's metrics.nu)")
+    sp.add_argument("--mismatch", type=float, default=0.0,
+                    help="plant masses and lengths x U[1-m, 1+m] per follower and run (default 0: the model's)")
+    sp.add_argument("--paper-initial", action="store_true",
+                    help="every run from the scenario's own initial state (only the plant varies; no large runs)")
     sp.add_argument("--seed", type=int, default=0, help="seed of the initial states (default 0)")
     sp.add_argument("--jobs", type=int, help="worker processes (default: all cores)")
     sp.add_argument("--out", help="output folder for sweep.json and sweep_settling.png")

@@ -60,3 +60,22 @@ def test_sweep_rejects_bad_lists_with_one_line(tmp_path):
                          env=child_env(), capture_output=True, text=True, timeout=120)
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 2 and len(lines) == 1 and "--T-rho" in lines[0]
+
+
+def test_mismatched_plant_differs_from_the_model_and_sweeps(paper):
+    from multiagent_ptc.core.agent import AgentBatch
+    from multiagent_ptc.sweep import sweep
+
+    sc = paper.with_changes({"plant": {"mass_scale": [1.2, 1.0, 0.8], "length_scale": 0.9}})
+    batch = AgentBatch(sc, [0, 2])
+    q = np.array([0.3, -0.5, 0.1, 0.4])
+    Mp = batch.plant.mass_and_inverse_blocks(q)[0]
+    Mm = batch.model.mass_and_inverse_blocks(q)[0]
+    m, d1, d2 = 1.2, 0.8 * 0.9, 0.7 * 0.9  # eq. (74) with agent 1's scaled masses and lengths
+    c2 = np.cos(q[1])
+    np.testing.assert_allclose(Mp[0], [[2 * m * d1**2 + m * d2**2 + 2 * m * d1 * d2 * c2, m * (d2**2 + d1 * d2 * c2)],
+                                       [m * (d2**2 + d1 * d2 * c2), m * d2**2]], rtol=1e-12)
+    assert not np.allclose(Mp, Mm)
+    runs = sweep(paper, [0.2], [None], [0.001], runs=2, large=0, horizon=0.3, nu=0.1, jobs=1, mismatch=0.2,
+                 paper_initial=True)
+    assert [r.kind for r in runs] == ["paper", "paper"] and not any(r.diverged for r in runs)

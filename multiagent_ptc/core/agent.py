@@ -21,7 +21,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .arm import Integrator, Team, load_arm
+from .arm import Integrator, Team, load_arm, scaled_arm
 from .controller import Controller, ControlOutput
 from .rbf import RBFBasis
 from .scenario import Scenario
@@ -74,8 +74,10 @@ class AgentBatch:
         graph = sc.graph
         N, n = len(self.ids), sc.dof
         self.size, self.dof, self.dt = N, n, sc.dt
-        self.plant = Team([load_arm(sc.urdf, sc.gravity) for _ in self.ids])
-        # the controller's model of M_i (eq. 46): the same URDF as the plant unless a study changes it
+        # the arms (eq. 2), with the masses and lengths of the scenario's plant section (1: the URDF's)
+        self.plant = Team([scaled_arm(load_arm(sc.urdf, sc.gravity), float(sc.plant_mass_scale[i]),
+                                      float(sc.plant_length_scale[i])) for i in self.ids])
+        # the controller's model of M_i (eq. 46): always the URDF's arm
         self.model = Team([load_arm(sc.urdf, sc.gravity) for _ in self.ids])
         self.integrator = Integrator(self.plant, sc.disturbance, sc.dt, sc.integrator)
         self.controller = Controller(sc.controller, sc.dt)

@@ -83,6 +83,20 @@ def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
     return model
 
 
+def scaled_arm(model: pin.Model, mass_scale: float = 1.0, length_scale: float = 1.0) -> pin.Model:
+    """A copy of ``model`` with every link's mass scaled by ``mass_scale`` and every length (joint
+    placements, centres of mass) by ``length_scale``; rotational inertia about the COM scales with
+    mass x length^2. The plant of a robustness study: the controller keeps the nominal model for M_i."""
+    arm = pin.Model(model)
+    for j in range(1, arm.njoints):
+        placement = arm.jointPlacements[j]
+        arm.jointPlacements[j] = pin.SE3(placement.rotation, placement.translation * length_scale)
+        inertia = arm.inertias[j]
+        arm.inertias[j] = pin.Inertia(inertia.mass * mass_scale, inertia.lever * length_scale,
+                                      inertia.inertia * (mass_scale * length_scale**2))
+    return arm
+
+
 def joint_names(model: pin.Model) -> list[str]:
     return [model.names[j] for j in range(1, model.njoints)]
 

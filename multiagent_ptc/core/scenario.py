@@ -33,6 +33,7 @@ SECTIONS = {
     "initial": {"q", "dq"},
     "simulation": {"dt", "horizon", "integrator", "torque_limit", "max_state"},
     "metrics": {"nu"},
+    "plant": {"mass_scale", "length_scale"},
 }
 REQUIRED = ("graph", "arm", "controller", "trigger", "leader", "simulation")
 TRIGGER_TYPES = ("switching", "fixed", "relative", "time", "periodic")
@@ -214,6 +215,10 @@ class Scenario:
     torque_limit: np.ndarray | None
     max_state: float
     nu: float
+    # the plant's masses and lengths relative to the URDF the controller assumes for M_i (eq. 46), per
+    # follower (a robustness study; 1 = the same arm)
+    plant_mass_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
+    plant_length_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
     raw: dict = field(repr=False, compare=False, default_factory=dict)
 
     @property
@@ -444,6 +449,20 @@ def from_dict(data, source: str | None = None) -> Scenario:
         return arr
 
     q0, dq0 = initial("q"), initial("dq")
+
+    def plant_scale(key: str) -> np.ndarray:
+        sec = secs.get("plant") or {}
+        rule = f"must be a number > 0 or a list of {N} numbers > 0 (one per follower)"
+        if key not in sec:
+            return np.ones(N)
+        if _is_number(sec[key]):
+            return np.full(N, _num(sec, key, "plant", rule, lambda x: 0 < x < 1e3))
+        arr = _matrix(sec[key], f"plant.{key}", rule)
+        if arr.shape != (N,) or not (arr > 0).all() or not (arr < 1e3).all():
+            raise ScenarioError(f"plant.{key}", rule, sec[key])
+        return arr
+
+    plant_mass_scale, plant_length_scale = plant_scale("mass_scale"), plant_scale("length_scale")
     limit = s.get("torque_limit")
     if limit is None:
         torque_limit = None
@@ -458,5 +477,5 @@ def from_dict(data, source: str | None = None) -> Scenario:
         joint_names=tuple(joint_names(arm)), controller=params, theta0=theta0, rbf_nodes=rbf_nodes, rbf_low=rbf_low,
         rbf_high=rbf_high, rbf_width=rbf_width, trigger=trig, leader=leader, disturbance=disturbance, q0=q0, dq0=dq0,
         dt=dt, horizon=horizon, integrator=integrator, torque_limit=torque_limit, max_state=max_state, nu=nu,
-        raw=copy.deepcopy(data),
+        plant_mass_scale=plant_mass_scale, plant_length_scale=plant_length_scale, raw=copy.deepcopy(data),
     )
