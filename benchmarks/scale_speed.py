@@ -1,0 +1,170 @@
+"""Distributed lockstep at scale (issue 4, item 2): 10 and 30 followers on a chain, a star and a random
+directed graph with a spanning tree, one process per follower plus the leader and the recorder.
+
+For each team it reports the stepping speed (simulated seconds per wall second, from the bag's
+receive times, as ``multiagent-ptc analyze`` prints it), the start-up time (from launching the
+processes to the leader's first reference sample in the bag: imports, discovery, matching), the
+peak resident memory per follower process and of the whole team, and the CPU time per follower step
+(median over the followers, start-up excluded; sampled from /proc every 0.25 s).
+Target (issue 4): 30 followers at >= 0.5x real time; per-follower cost independent of team size.
+
+Usage: python benchmarks/scale_speed.py [--sizes 10,30] [--horizon 2] [--graphs chain,star,random]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+import yaml
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from multiagent_ptc.core.metrics import format_table  # noqa: E402
+
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def graph(kind: str, N: int, seed: int = 0) -> dict:
+    """Adjacency and pinning: ``chain`` (i hears i-1), ``star`` (every follower hears follower 1),
+    ``random`` (a random spanning tree from follower 1 plus N/2 extra random edges)."""
+    A = np.zeros((N, N))
+    if kind == "chain":
+        for i in range(1, N):
+            A[i, i - 1] = 1.0
+    elif kind == "star":
+        A[1:, 0] = 1.0
+    elif kind == "random":
+        rng = np.random.default_rng(seed)
+        order = [0] + list(rng.permutation(np.arange(1, N)))
+        for pos in range(1, N):
+            A[order[pos], order[rng.integers(0, pos)]] = 1.0
+        for _ in range(N // 2):
+            i, j = rng.choice(N, 2, replace=False)
+            A[i, j] = 1.0
+    else:
+        raise ValueError(kind)
+    b = [1.0] + [0.0] * (N - 1)
+    return {"adjacency": A.tolist(), "pinning": b}
+
+
+class Sampler(threading.Thread):
+    """Peak RSS and last CPU time of every node process of one run (from /proc)."""
+
+    def __init__(self, marker: str):
+        super().__init__(daemon=True)
+        self.marker = marker
+        self.rss: dict[str, int] = {}
+        self.cpu: dict[str, list[tuple[float, float]]] = {}  # (wall time, CPU seconds) samples
+        self.stop = threading.Event()
+
+    def run(self):
+        while not self.stop.is_set():
+            for pid in os.listdir("/proc"):
+                if not pid.isdigit():
+                    continue
+                try:
+                    cmd = open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode()
+                    if self.marker not in cmd:
+                        continue
+                    m = re.search(r"__node:=(\w+)", cmd)
+                    if not m:
+                        continue
+                    name = m.group(1)
+                    st = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+                    self.cpu.setdefault(name, []).append((time.time(), (int(st[11]) + int(st[12])) / TICK))
+                    self.rss[name] = max(self.rss.get(name, 0), int(st[21]) * os.sysconf("SC_PAGE_SIZE"))
+                except (OSError, IndexError, ValueError):
+                    continue
+            time.sleep(0.25)
+
+
+def run_team(kind: str, N: int, horizon: float, work: str, domain: int) -> dict:
+    with open(os.path.join(REPO, "config", "paper.yaml"), encoding="utf-8") as f:
+        data = yaml.safe_load(f)
+    data["graph"] = graph(kind, N)
+    data["simulation"]["horizon"] = horizon
+    data["name"] = f"{kind}{N}"
+    scen = os.path.join(work, f"{kind}{N}.yaml")
+    with open(scen, "w", encoding="utf-8") as f:
+        yaml.safe_dump(data, f)
+    env = dict(os.environ)
+    env.pop("LD_LIBRARY_PATH", None)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
+               VIRTUAL_ENV=os.path.dirname(os.path.dirname(sys.executable)))
+    name = f"scale_{kind}{N}_{int(time.time())}"
+    sampler = Sampler(scen)
+    sampler.start()
+    t_launch = time.time()
+    res = subprocess.run(["bash", os.path.join(REPO, "scripts", "launch_team.sh"), scen, "--name", name, "--bags", work,
+                          "--timeout", "60"], cwd=REPO, env=env, capture_output=True, text=True, timeout=1800)
+    sampler.stop.set()
+    sampler.join()
+    if res.returncode != 0:
+        raise RuntimeError(f"{kind}{N}: launch_team failed ({res.returncode}):\n{res.stderr[-2000:]}")
+    m = re.search(r"\(([0-9.]+)x real time over ([0-9.]+) s of wall time\)", res.stdout)
+    from multiagent_ptc.bag import read_bag
+
+    first_ref = min(t for topic, _, t, _ in read_bag(os.path.join(work, name), ["/leader/reference"])) / 1e9
+    followers = [n for n in sampler.rss if n.startswith("follower_")]
+    steps = int(round(horizon / data["simulation"]["dt"]))
+
+    def stepping_cpu(name: str) -> float:  # CPU seconds after the first reference sample (start-up excluded)
+        series = sampler.cpu[name]
+        before = [c for t, c in series if t <= first_ref]
+        return series[-1][1] - (before[-1] if before else 0.0)
+    shutil.rmtree(os.path.join(work, name), ignore_errors=True)
+    return {"team": f"{kind}, {N} followers", "processes": len(sampler.rss),
+            "speed": float(m.group(1)) if m else None, "stepping_s": float(m.group(2)) if m else None,
+            "startup_s": first_ref - t_launch,
+            "rss_follower_mb": max(sampler.rss[n] for n in followers) / 2**20,
+            "rss_team_mb": sum(sampler.rss.values()) / 2**20,
+            "cpu_per_follower_step_us": 1e6 * float(np.median([stepping_cpu(n) for n in followers])) / steps}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", default="10,30")
+    ap.add_argument("--graphs", default="chain,star,random")
+    ap.add_argument("--horizon", type=float, default=2.0)
+    args = ap.parse_args()
+    work = tempfile.mkdtemp(prefix="scale_bench_")
+    rows = []
+    try:
+        for i, N in enumerate(int(x) for x in args.sizes.split(",")):
+            for j, kind in enumerate(args.graphs.split(",")):
+                print(f"running {kind} with {N} followers ...", file=sys.stderr, flush=True)
+                try:
+                    rows.append(run_team(kind, N, args.horizon, work, 60 + 3 * i + j))
+                except (RuntimeError, subprocess.TimeoutExpired) as exc:  # report it, go on with the others
+                    print(str(exc).splitlines()[0], file=sys.stderr)
+                    rows.append({"team": f"{kind}, {N} followers", "note": "failed"})
+                print(f"  {rows[-1]}", file=sys.stderr, flush=True)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    print(f"distributed lockstep at scale: {args.horizon:g} s simulated at dt = 1 ms, one process per follower + "
+          "leader + recorder, this 2-core machine")
+    print(format_table(rows, [("team", "team", "s"), ("processes", "processes", "d"), ("sim s / wall s", "speed", ".3f"),
+                              ("stepping [s]", "stepping_s", ".1f"), ("start-up [s]", "startup_s", ".1f"),
+                              ("RSS / follower [MB]", "rss_follower_mb", ".0f"), ("RSS team [MB]", "rss_team_mb", ".0f"),
+                              ("CPU / follower-step [us]", "cpu_per_follower_step_us", ".0f")]))
+    print("target: 30 followers >= 0.5x real time")
+    os.makedirs(os.path.join(REPO, "benchmarks", "results"), exist_ok=True)
+    with open(os.path.join(REPO, "benchmarks", "results", "scale_speed.json"), "w", encoding="utf-8") as f:
+        json.dump({"measured": time.strftime("%Y-%m-%d %H:%M:%S"), "horizon_s": args.horizon, "rows": rows}, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
