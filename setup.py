@@ -14,7 +14,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml")) + sorted(glob("config/*.xml"))),
         ("share/" + package_name + "/urdf", sorted(glob(package_name + "/urdf/*.urdf"))),
     ],
     # Runtime dependencies are declared in package.xml (rosdep) and requirements.txt (pip);

@@ -6,6 +6,8 @@
 #                               [--no-record] [--window STEPS] [--timeout SECONDS] [--no-analyze]
 #                               [--out DIR]   (metrics.json and figures of the recorded run)
 #                               [--grace SECONDS]  (after a stop: SIGKILL what still runs, default 20)
+#                               [--fastdds-profile FILE]  (Fast DDS XML for every node, e.g.
+#                                config/fastdds_fast_recovery.xml: quick reliable repair on lossy links)
 #
 # Runs localhost-only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in a ROS domain of its own
 # (ROS_DOMAIN_ID, random in 10..99) unless those variables are already set. Uses `ros2 run
@@ -16,8 +18,8 @@
 set -uo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 
-usage() { sed -n '2,15p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
-scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1 out="" grace=20
+usage() { sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1 out="" grace=20 profile=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode=${2:-}; shift 2 ;;
@@ -29,6 +31,7 @@ while [ $# -gt 0 ]; do
     --no-analyze) analyze=0; shift ;;
     --out) out=${2:-}; shift 2 ;;
     --grace) grace=${2:-}; shift 2 ;;
+    --fastdds-profile) profile=${2:-}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     -*) echo "launch_team: unknown option $1" >&2; exit 2 ;;
     *) if [ -z "$scenario" ]; then scenario=$1; shift; else echo "launch_team: one scenario only" >&2; exit 2; fi ;;
@@ -39,6 +42,12 @@ done
 case "$mode" in lockstep|realtime) ;; *) echo "launch_team: --mode must be lockstep or realtime" >&2; exit 2 ;; esac
 case "$grace" in ''|*[!0-9]*) echo "launch_team: --grace must be a whole number of seconds" >&2; exit 2 ;; esac
 scenario=$(cd "$(dirname "$scenario")" && pwd)/$(basename "$scenario")
+if [ -n "$profile" ]; then
+  [ -f "$profile" ] || { echo "launch_team: --fastdds-profile: file not found: $profile" >&2; exit 2; }
+  profile=$(cd "$(dirname "$profile")" && pwd)/$(basename "$profile")
+  # Fast DDS 2.x (Jazzy) reads the first, Fast DDS 3.x (Kilted on) the second
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$profile" FASTDDS_DEFAULT_PROFILES_FILE="$profile"
+fi
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 10 + RANDOM % 90 ))}"
@@ -96,7 +105,7 @@ stop_all() {
 on_signal() { interrupted=1; stop_all; }
 trap on_signal INT TERM
 
-echo "launch_team: $N followers, mode $mode, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, discovery $ROS_AUTOMATIC_DISCOVERY_RANGE"
+echo "launch_team: $N followers, mode $mode, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, discovery $ROS_AUTOMATIC_DISCOVERY_RANGE${profile:+, Fast DDS profile $profile}"
 if [ "$record" = true ]; then
   start recorder $(node_cmd recorder) --ros-args -r __node:=recorder -p "bag:=$bag" "${params[@]}"
 fi

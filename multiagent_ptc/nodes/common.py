@@ -308,12 +308,15 @@ class ProcessNode:
             self.spin(0.02)
 
     def wait_acked(self, publishers, seconds: float = 5.0) -> None:
-        """Before exiting: until every subscriber has every message (reliable delivery done)."""
+        """Before exiting: until every subscriber has every message (reliable delivery done); says so
+        when that did not happen in time (unrepaired losses leave with this process)."""
         from rclpy.duration import Duration
 
         for pub in publishers:
-            if pub is not None:
-                pub.wait_for_all_acked(Duration(seconds=seconds))
+            if pub is not None and not pub.wait_for_all_acked(Duration(seconds=seconds)):
+                self.node.get_logger().warning(
+                    f"{pub.topic_name}: not acknowledged by every subscriber within {seconds:g} s; messages lost on the "
+                    "way may never arrive (lossy link? see config/fastdds_fast_recovery.xml)")
 
     def run(self) -> None:
         raise NotImplementedError

@@ -10,7 +10,15 @@ Parameters: scenario (path or name under config/), agent_id (1..N), mode (lockst
 window (steps the leader may run ahead of the slowest follower; sets queue depths), record (a
 recorder will subscribe: wait for it), startup_timeout and timeout (seconds), diagnostics_period
 (simulated seconds), start_at (realtime: wall-clock epoch seconds to start, 0 = when matched),
-stamp_horizon (realtime: seconds an input's stamp may be behind or ahead of this follower's clock).
+stamp_horizon (realtime: seconds an input's stamp may be behind or ahead of this follower's clock),
+and for tests and fault injection drop_rate / drop_seed (below).
+
+Lossy links (fault injection, realtime only): with ``drop_rate`` p in (0, 1) each received neighbour
+state and leader reference is dropped with probability p, independently per link and seeded by
+``drop_seed`` (:class:`multiagent_ptc.core.loss.Dropper`), before anything else sees it: as if it
+never arrived. Drops are counted in the diagnostics (``dropped_inputs``). Lockstep waits for every
+message, so there it is refused (exit code 2); for loss that reliable DDS repairs, drop packets in a
+network namespace instead (test/lossy_net.py).
 
 Bad input: every received message goes through :class:`multiagent_ptc.core.inputs.InputCheck`
 (its docstring has the rules). A rejected message is dropped, counted per reason in the diagnostics
@@ -51,6 +59,7 @@ class Follower(ProcessNode):
         from ..core.agent import AgentBatch
         from ..core.errors import ScenarioError
         from ..core.inputs import REASONS, InputCheck
+        from ..core.loss import Dropper, check_drop_parameters
 
         ident = peek_int_parameter(sys.argv, "agent_id")
         super().__init__(stop, f"follower_{ident}" if ident and ident > 0 else "follower")
@@ -60,6 +69,13 @@ class Follower(ProcessNode):
         diag_period = declare(node, "diagnostics_period", 0.1, "simulated seconds between diagnostics")
         horizon = declare(node, "stamp_horizon", 5.0, "realtime: seconds an input's stamp may be behind or ahead "
                           "of this follower's clock")
+        drop_rate = declare(node, "drop_rate", 0.0, "fault injection (realtime): share of received neighbour and "
+                            "leader messages to drop, in [0, 1)")
+        drop_seed = declare(node, "drop_seed", 0, "fault injection: seed of the drops (an integer >= 0)")
+        check_drop_parameters(drop_rate, drop_seed)
+        if drop_rate > 0 and self.mode != "realtime":
+            raise ScenarioError("drop_rate", "is for realtime mode only (lockstep waits for every message; drop "
+                                "packets in a network namespace instead)", drop_rate)
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         if not isinstance(agent_id, int) or not 1 <= agent_id <= sc.agents:
             raise ScenarioError("agent_id", f"must be an integer in 1..{sc.agents} (the scenario's followers)", agent_id)
@@ -92,6 +108,15 @@ class Follower(ProcessNode):
                           for j in self.neighbours}
         self.last_good_leader = np.array([sc.leader.value(0.0), sc.leader.rate(0.0)], dtype=float)
         self.rejected = dict.fromkeys(REASONS, 0)
+        # injected loss (drop_rate): one seeded stream per link, applied before the checks
+        self.droppers = {j: Dropper(drop_rate, drop_seed, f"follower_{agent_id}<-follower_{j + 1}")
+                         for j in self.neighbours}
+        self.leader_dropper = Dropper(drop_rate, drop_seed, f"follower_{agent_id}<-leader")
+        self.dropped_inputs = 0
+        if drop_rate > 0:
+            node.get_logger().warning(f"fault injection: dropping {100 * drop_rate:g} % of the received neighbour and "
+                                      f"leader messages (drop_rate {drop_rate:g}, drop_seed {drop_seed}; "
+                                      "diagnostics dropped_inputs)")
         self.held_inputs = 0
         self._refused_seen = 0  # trigger refusals (non-finite tau) already reported
         self.now = 0  # lockstep: the step being waited for / computed
@@ -140,8 +165,12 @@ class Follower(ProcessNode):
 
     def _on_state(self, j):
         check, topic, buf, bad = self.checks[j], state_topic(j + 1), self.buffers[j], self.bad_steps[j]
+        dropper = self.droppers[j]
 
         def cb(msg):
+            if dropper.drop():  # injected loss: as if it never arrived
+                self.dropped_inputs += 1
+                return
             r = self._check(check, msg)
             if r.ok:
                 buf[r.k] = (r.q, r.v)
@@ -151,6 +180,9 @@ class Follower(ProcessNode):
         return cb
 
     def _on_leader(self, msg):
+        if self.leader_dropper.drop():  # injected loss: as if it never arrived
+            self.dropped_inputs += 1
+            return
         r = self._check(self.leader_check, msg)
         if r.ok:
             self.leader_buf[r.k] = np.array((r.q, r.v), dtype=float)
@@ -202,7 +234,8 @@ class Follower(ProcessNode):
                      KeyValue(key="overruns", value=str(self.overruns)), KeyValue(key="mode", value=self.mode)]
         st.values += [KeyValue(key=f"rejected_{reason}", value=str(n)) for reason, n in self.rejected.items()]
         st.values += [KeyValue(key="held_inputs", value=str(self.held_inputs)),
-                      KeyValue(key="refused_tau", value=str(refused))]
+                      KeyValue(key="refused_tau", value=str(refused)),
+                      KeyValue(key="dropped_inputs", value=str(self.dropped_inputs))]
         msg.status = [st]
         self.diag_pub.publish(msg)
 
@@ -291,15 +324,19 @@ class Follower(ProcessNode):
             self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
 
     def run(self) -> None:
-        self.wait_matched(self.subs, [(self.state_pub, self.expect_state_subs), (self.tau_pub, self.expect_tau_subs)],
-                          self.startup_timeout)
+        # the recorder's diagnostics subscription too: a follower that finished before the recorder had
+        # matched it would take its diagnostics with it (seen under 20 % packet loss, where discovery is slow)
+        self.wait_matched(self.subs, [(self.state_pub, self.expect_state_subs), (self.tau_pub, self.expect_tau_subs),
+                                      (self.diag_pub, self.expect_tau_subs)], self.startup_timeout)
         (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)()
         self.publish_diagnostics(self.K)
         self.wait_acked((self.state_pub, self.tau_pub, self.diag_pub))
         n_bad = sum(self.rejected.values())
         self.node.get_logger().info(f"done: {self.K} steps, {self.events} events"
                                     + (f"; {n_bad} inputs rejected ({self._rejected_summary()}), "
-                                       f"{self.held_inputs} held" if n_bad else ""))
+                                       f"{self.held_inputs} held" if n_bad else "")
+                                    + (f"; {self.dropped_inputs} inputs dropped (drop_rate)"
+                                       if self.dropped_inputs else ""))
 
     def _rejected_summary(self) -> str:
         return ", ".join(f"{reason} {n}" for reason, n in self.rejected.items() if n)
