@@ -25,6 +25,8 @@ import signal
 import subprocess
 import sys
 
+from netns import pid_alive
+
 PREFIX = "mptc-lossy-"
 _count = itertools.count()
 
@@ -33,23 +35,13 @@ def _run(args, check=True, input=None) -> subprocess.CompletedProcess:
     return subprocess.run(args, check=check, capture_output=True, text=True, input=input, timeout=30)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def _remove_stale() -> None:
     """Namespaces of this helper left behind by a process that died (SIGKILL) before its clean-up."""
     res = _run(["ip", "netns", "list"], check=False)
     for line in res.stdout.splitlines():
         name = line.split()[0] if line.split() else ""
         m = re.fullmatch(re.escape(PREFIX) + r"(\d+)-\d+", name)
-        if m and not _alive(int(m.group(1))):
+        if m and not pid_alive(int(m.group(1))):
             _run(["ip", "netns", "del", name], check=False)
 
 

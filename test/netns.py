@@ -70,7 +70,8 @@ def _running(pid: int) -> bool:
         return False
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this pid exists (also when it belongs to someone else)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -85,7 +86,7 @@ def clean_leftovers() -> list[str]:
     gone = []
     for ns in list_namespaces():
         m = _NAME.match(ns)
-        if m and int(m.group(1)) != os.getpid() and not _alive(int(m.group(1))):
+        if m and int(m.group(1)) != os.getpid() and not pid_alive(int(m.group(1))):
             _kill_and_delete(ns)
             gone.append(ns)
     return gone

@@ -114,3 +114,13 @@ def test_params_file_with_a_wildcard_section_and_sigterm_exit_0(tmp_path):
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
+
+
+def test_a_hanging_teardown_is_cut_short_with_the_nodes_exit_code():
+    code = ("import time\nfrom multiagent_ptc.nodes.common import Teardown\n"
+            "t = Teardown('follower'); t.LIMIT = 0.5; t.code = 3; t.arm()\ntime.sleep(30)\n")
+    t0 = time.monotonic()
+    res = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=child_env(ROS_DOMAIN_ID=fresh_domain()),
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 3 and time.monotonic() - t0 < 20
+    assert "follower: ROS teardown still running after 0.5 s; exiting (exit code 3)" in res.stderr

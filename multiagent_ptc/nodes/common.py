@@ -160,6 +160,39 @@ class Stopped(Exception):
     """SIGINT/SIGTERM arrived: shut down cleanly, exit code 0."""
 
 
+class Teardown:
+    """A deadline on a node's teardown (executor, node, rclpy shutdown).
+
+    Everything the node owns (the bag, the last messages, acknowledged) is done before teardown
+    starts; what is left is rclpy's and Fast DDS's own clean-up, which was seen to hang in
+    ``destroy_node`` on a loaded machine. If it takes longer than ``LIMIT`` seconds the process says so
+    on stderr and exits with the exit code it would have had.
+    """
+
+    LIMIT = 5.0
+
+    def __init__(self, name: str):
+        self.name = name
+        self.code = 0
+        self._timer = None
+
+    def arm(self) -> None:
+        if self._timer is None:
+            self._timer = threading.Timer(self.LIMIT, self._expire)
+            self._timer.daemon = True
+            self._timer.start()
+
+    def _expire(self) -> None:
+        print(f"{self.name}: ROS teardown still running after {self.LIMIT:g} s; exiting (exit code {self.code})",
+              file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(self.code)
+
+    def cancel(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+
+
 class StopFlag:
     """Set by SIGINT/SIGTERM; the nodes' wait loops check it every few tens of milliseconds.
 
@@ -199,6 +232,7 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
     """
     stop = StopFlag()
     stop.install()  # first: a signal during start-up is a clean stop too
+    teardown = stop.teardown = Teardown(name)
     # Fast DDS publishes synchronously by default in Jazzy (the publishing thread delivers to every
     # matched reader); asynchronous publication measured 1.4x faster for the lockstep team here
     # (benchmarks/lockstep_speed.py). Reliable delivery is the same; a user's setting wins.
@@ -231,10 +265,13 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
         print(f"{name}: error: {exc}", file=sys.stderr)
         code = 1
     finally:
+        teardown.code = code
+        teardown.arm()
         try:
             rclpy.shutdown()
         except Exception:  # already shut down
             pass
+        teardown.cancel()
     sys.stderr.flush()
     return code
 
@@ -322,6 +359,10 @@ class ProcessNode:
         raise NotImplementedError
 
     def close(self) -> None:
+        """Shut the executor and the node down (subclasses finish their own work first)."""
+        teardown = getattr(self.stop, "teardown", None)
+        if teardown is not None:
+            teardown.arm()  # rclpy/DDS clean-up was seen to hang in destroy_node: bounded
         if self.executor is not None:
             self.executor.shutdown()
         self.node.destroy_node()
@@ -336,6 +377,12 @@ class ProcessNode:
             stop.check()
             try:
                 node.run()
+            except NodeFailure:
+                stop.teardown.code = 1
+                raise
+            except ScenarioError:
+                stop.teardown.code = 2
+                raise
             finally:
                 node.close()
 
