@@ -14,8 +14,6 @@ import yaml
 from conftest import PAPER, REPO, child_env
 from launching import Team
 
-from multiagent_ptc.core.simulator import simulate
-
 
 def short_scenario(tmp_path, horizon: float, **sections) -> str:
     with open(PAPER, encoding="utf-8") as f:
@@ -94,22 +92,9 @@ def test_bag_opens_with_rosbags_and_counts_match(lockstep_team):
 
 
 def test_lockstep_run_equals_the_in_process_simulation(lockstep_team):
-    from multiagent_ptc.ros_io import load_run
+    from launching import assert_equals_simulation
 
-    team = lockstep_team["team"]
-    ref = simulate(team.sc)
-    run = load_run(team.bag)
-    assert run.complete
-    np.testing.assert_allclose(run.q, ref.q, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(run.dq, ref.dq, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(run.yd, ref.yd, rtol=0, atol=1e-12)
-    assert np.array_equal(run.events, ref.events)
-    np.testing.assert_allclose(run.tau, ref.tau, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(run.applied, ref.applied, rtol=0, atol=1e-9)
-    for i, samples in enumerate(run.theta_samples):
-        assert samples
-        for step, value in samples:
-            assert abs(value - ref.theta[step, i]) <= 1e-9
+    assert_equals_simulation(lockstep_team["team"])
 
 
 def test_realtime_run_tracks_the_leader(tmp_path):

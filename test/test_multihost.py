@@ -17,7 +17,6 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
 import yaml
 
@@ -26,7 +25,6 @@ from conftest import PAPER, REPO, child_env
 from launching import Team
 
 from multiagent_ptc.bag import read_bag
-from multiagent_ptc.core.simulator import simulate
 
 SERVER_PORT = 11811
 HORIZON = 2.0  # simulated seconds, lockstep (dt 1 ms: 2000 steps)
@@ -168,23 +166,9 @@ def test_every_node_ran_in_its_own_namespace_and_exited_0(multihost):
 
 
 def test_the_bag_is_complete_and_the_run_equals_the_in_process_simulation(multihost):
-    from multiagent_ptc.ros_io import load_run
+    from launching import assert_equals_simulation
 
-    team = multihost["team"]
-    ref = simulate(team.sc)
-    run = load_run(team.bag)
-    assert run.complete
-    assert run.q.shape == ref.q.shape and len(run.times) == team.sc.steps + 1
-    np.testing.assert_allclose(run.q, ref.q, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(run.dq, ref.dq, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(run.yd, ref.yd, rtol=0, atol=1e-12)
-    assert np.array_equal(run.events, ref.events)
-    np.testing.assert_allclose(run.tau, ref.tau, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(run.applied, ref.applied, rtol=0, atol=1e-9)
-    for i, samples in enumerate(run.theta_samples):
-        assert samples
-        for step, value in samples:
-            assert abs(value - ref.theta[step, i]) <= 1e-9
+    assert_equals_simulation(multihost["team"])
 
 
 def test_the_samples_crossed_the_bridge(multihost):
