@@ -14,12 +14,10 @@ Usage: python benchmarks/core_speed.py [--quick]
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
 import sys
-import time
 import timeit
 
 import numpy as np
@@ -28,6 +26,7 @@ import pinocchio as pin
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
+from _common import write_result  # noqa: E402
 from multiagent_ptc.core import scenario as scenario_mod  # noqa: E402
 from multiagent_ptc.core.agent import AgentBatch  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
@@ -104,12 +103,8 @@ def main() -> int:
                               ("target", "target", "s")]))
     met = rtf >= 20
     print(f"paper scenario: {rtf:.1f}x real time -> target 20x {'met' if met else 'NOT met'}")
-    os.makedirs(os.path.join(REPO, "benchmarks", "results"), exist_ok=True)
-    out = os.path.join(REPO, "benchmarks", "results", "core_speed.json")
-    with open(out, "w", encoding="utf-8") as f:
-        json.dump({"measured": time.strftime("%Y-%m-%d %H:%M:%S"), "python": platform.python_version(),
-                   "numpy": np.__version__, "pinocchio": pin.__version__, "rows": rows,
-                   "paper_real_time_factor": rtf}, f, indent=2)
+    out = write_result("core_speed", {"python": platform.python_version(), "numpy": np.__version__,
+                                      "pinocchio": pin.__version__, "rows": rows, "paper_real_time_factor": rtf})
     print(f"wrote {out}")
     return 0
 

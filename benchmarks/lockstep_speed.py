@@ -12,7 +12,6 @@ Usage: python benchmarks/lockstep_speed.py [--repeat R] [--horizon SECONDS]
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import shutil
@@ -27,15 +26,12 @@ import yaml
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
+from _common import team_env, write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 
 
 def run_once(scenario: str, workdir: str, record: bool, domain: int) -> dict:
-    env = dict(os.environ)
-    env.pop("LD_LIBRARY_PATH", None)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
-               VIRTUAL_ENV=os.path.dirname(os.path.dirname(sys.executable)))
+    env = team_env(domain)
     name = f"bench_{domain}_{int(time.time() * 1000) % 100000}"
     args = ["bash", os.path.join(REPO, "scripts", "launch_team.sh"), scenario, "--name", name, "--bags", workdir]
     if not record:
@@ -89,9 +85,7 @@ def main() -> int:
                               ("whole run incl. start-up [s]", "team_s", ".1f"), ("messages", "messages", "d"),
                               ("tau msgs / agent-steps", "tau", "s")]))
     print("target: >= 2x real time including control and recording")
-    os.makedirs(os.path.join(REPO, "benchmarks", "results"), exist_ok=True)
-    with open(os.path.join(REPO, "benchmarks", "results", "lockstep_speed.json"), "w", encoding="utf-8") as f:
-        json.dump({"measured": time.strftime("%Y-%m-%d %H:%M:%S"), "horizon_s": args.horizon, "rows": rows}, f, indent=2)
+    write_result("lockstep_speed", {"horizon_s": args.horizon, "rows": rows})
     return 0
 
 

@@ -14,7 +14,6 @@ Usage: python benchmarks/scale_speed.py [--sizes 10,30] [--horizon 2] [--graphs 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import shutil
@@ -30,6 +29,7 @@ import yaml
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
+from _common import team_env, write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 
 TICK = os.sysconf("SC_CLK_TCK")
@@ -98,11 +98,7 @@ def run_team(kind: str, N: int, horizon: float, work: str, domain: int) -> dict:
     scen = os.path.join(work, f"{kind}{N}.yaml")
     with open(scen, "w", encoding="utf-8") as f:
         yaml.safe_dump(data, f)
-    env = dict(os.environ)
-    env.pop("LD_LIBRARY_PATH", None)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
-               VIRTUAL_ENV=os.path.dirname(os.path.dirname(sys.executable)))
+    env = team_env(domain)
     name = f"scale_{kind}{N}_{int(time.time())}"
     sampler = Sampler(scen)
     sampler.start()
@@ -160,9 +156,7 @@ def main() -> int:
                               ("RSS / follower [MB]", "rss_follower_mb", ".0f"), ("RSS team [MB]", "rss_team_mb", ".0f"),
                               ("CPU / follower-step [us]", "cpu_per_follower_step_us", ".0f")]))
     print("target: 30 followers >= 0.5x real time")
-    os.makedirs(os.path.join(REPO, "benchmarks", "results"), exist_ok=True)
-    with open(os.path.join(REPO, "benchmarks", "results", "scale_speed.json"), "w", encoding="utf-8") as f:
-        json.dump({"measured": time.strftime("%Y-%m-%d %H:%M:%S"), "horizon_s": args.horizon, "rows": rows}, f, indent=2)
+    write_result("scale_speed", {"horizon_s": args.horizon, "rows": rows})
     return 0
 
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import os
 import sys
 import time
@@ -25,6 +24,7 @@ import numpy as np
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
+from _common import write_result  # noqa: E402
 from multiagent_ptc.core import scenario as scenario_mod  # noqa: E402
 from multiagent_ptc.core.errors import SimulationDiverged  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
@@ -96,11 +96,8 @@ def main() -> int:
     met = [r for r in paper_rows + wide_rows if r["meets_target"]]
     print(f"\n{len(paper_rows) + len(wide_rows)} configurations in {time.perf_counter() - t0:.0f} s; "
           f"target (>= 90 % saved at <= 1.2x the time-triggered error) met by {len(met)}")
-    os.makedirs(os.path.join(REPO, "benchmarks", "results"), exist_ok=True)
-    out = os.path.join(REPO, "benchmarks", "results", "trigger_study.json")
-    with open(out, "w", encoding="utf-8") as f:
-        json.dump({"measured": time.strftime("%Y-%m-%d %H:%M:%S"), "time_triggered": base_rows,
-                   "paper_thresholds": paper_rows, "wider": wide_rows}, f, indent=1)
+    out = write_result("trigger_study", {"time_triggered": base_rows, "paper_thresholds": paper_rows,
+                                         "wider": wide_rows})
     print(f"wrote {out}")
     return 0
 
