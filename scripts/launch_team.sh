@@ -8,6 +8,8 @@
 #                               [--grace SECONDS]  (after a stop: SIGKILL what still runs, default 20)
 #                               [--fastdds-profile FILE]  (Fast DDS XML for every node, e.g.
 #                                config/fastdds_fast_recovery.xml: quick reliable repair on lossy links)
+#                               [--respawn N]  (restart a follower killed by a signal, up to N times
+#                                each; it resumes from its checkpoint: see the follower's docstring)
 #
 # Runs localhost-only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in a ROS domain of its own
 # (ROS_DOMAIN_ID, random in 10..99) unless those variables are already set. Uses `ros2 run
@@ -18,8 +20,8 @@
 set -uo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 
-usage() { sed -n '2,17p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
-scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1 out="" grace=20 profile=""
+usage() { sed -n '2,19p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1 out="" grace=20 profile="" respawn=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode=${2:-}; shift 2 ;;
@@ -32,6 +34,7 @@ while [ $# -gt 0 ]; do
     --out) out=${2:-}; shift 2 ;;
     --grace) grace=${2:-}; shift 2 ;;
     --fastdds-profile) profile=${2:-}; shift 2 ;;
+    --respawn) respawn=${2:-}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     -*) echo "launch_team: unknown option $1" >&2; exit 2 ;;
     *) if [ -z "$scenario" ]; then scenario=$1; shift; else echo "launch_team: one scenario only" >&2; exit 2; fi ;;
@@ -41,6 +44,7 @@ done
 [ -f "$scenario" ] || { echo "launch_team: scenario file not found: $scenario" >&2; exit 2; }
 case "$mode" in lockstep|realtime) ;; *) echo "launch_team: --mode must be lockstep or realtime" >&2; exit 2 ;; esac
 case "$grace" in ''|*[!0-9]*) echo "launch_team: --grace must be a whole number of seconds" >&2; exit 2 ;; esac
+case "$respawn" in ''|*[!0-9]*) echo "launch_team: --respawn must be a whole number (restarts per follower)" >&2; exit 2 ;; esac
 scenario=$(cd "$(dirname "$scenario")" && pwd)/$(basename "$scenario")
 if [ -n "$profile" ]; then
   [ -f "$profile" ] || { echo "launch_team: --fastdds-profile: file not found: $profile" >&2; exit 2; }
@@ -77,12 +81,19 @@ if [ "$mode" = realtime ]; then
   params+=(-p "start_at:=$(( $(date +%s) + 5 )).0")  # everyone starts together once discovery is done
 fi
 
-pids=() names=()
+ckpt_dir=""
+if [ "$respawn" -gt 0 ]; then  # every follower keeps a checkpoint and resumes from it when restarted
+  ckpt_dir=$(mktemp -d "${TMPDIR:-/tmp}/multiagent_ptc_${run_name}_XXXXXX")
+  params+=(-p "checkpoint_dir:=$ckpt_dir" -p "resume:=true")
+fi
+
+pids=() names=() cmds=()
+declare -A respawned=()
 start() {  # start NAME CMD...: output prefixed with [NAME]
   local label=$1; shift
   # the prefix filters ignore Ctrl-C: they must outlive the nodes to carry their last lines
   "$@" > >(trap '' INT TERM; exec sed -u "s/^/[$label] /") 2> >(trap '' INT TERM; exec sed -u "s/^/[$label] /" >&2) &
-  pids+=($!) names+=("$label")
+  pids+=($!) names+=("$label") cmds+=("$(printf '%q ' "$@")")
 }
 interrupted=0 watchdog=""
 stop_all() {
@@ -123,7 +134,18 @@ while [ "$remaining" -gt 0 ]; do
   [ -n "${done_pid:-}" ] || continue
   for j in "${!pids[@]}"; do
     if [ "${pids[$j]}" = "$done_pid" ]; then
-      rc_of[${names[$j]}]=$rc
+      label=${names[$j]}
+      if [ "$rc" -gt 128 ] && [[ "$label" == follower_* ]] && [ "${respawned[$label]:-0}" -lt "$respawn" ] \
+         && [ "$stopping" -eq 0 ] && [ "$interrupted" -eq 0 ]; then
+        respawned[$label]=$(( ${respawned[$label]:-0} + 1 ))
+        echo "launch_team: $label died (exit code $rc); restarting it (respawn ${respawned[$label]}/$respawn)" >&2
+        eval "set -- ${cmds[$j]}"  # the same command line: it resumes from its checkpoint
+        "$@" > >(trap '' INT TERM; exec sed -u "s/^/[$label] /") 2> >(trap '' INT TERM; exec sed -u "s/^/[$label] /" >&2) &
+        pids[$j]=$!
+        remaining=$((remaining + 1))
+        continue
+      fi
+      rc_of[$label]=$rc
       if [ "$rc" -ne 0 ]; then
         failed+=("${names[$j]} (exit code $rc)")
         if [ "$stopping" -eq 0 ] && [ "$interrupted" -eq 0 ]; then stopping=1; stop_all; fi
@@ -135,6 +157,7 @@ done
 t1=$(date +%s.%N)
 [ -n "$watchdog" ] && kill "$watchdog" 2>/dev/null
 wait 2>/dev/null  # the output filters
+[ -n "$ckpt_dir" ] && rm -rf "$ckpt_dir"
 if [ ${#failed[@]} -gt 0 ]; then
   echo "launch_team: failed: ${failed[*]}" >&2
   exit 1

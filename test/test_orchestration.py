@@ -124,3 +124,34 @@ def test_a_hanging_teardown_is_cut_short_with_the_nodes_exit_code():
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 3 and time.monotonic() - t0 < 20
     assert "follower: ROS teardown still running after 0.5 s; exiting (exit code 3)" in res.stderr
+
+
+def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exact(tmp_path):
+    """--respawn: a follower killed with SIGKILL is started again, resumes from its checkpoint, and the
+    lockstep run still equals the in-process simulation (the checkpoints live under TMPDIR)."""
+    import glob
+    import types
+
+    from launching import assert_equals_simulation
+    from multiagent_ptc.core import scenario
+
+    needs_entry_points()
+    path = short(tmp_path, 8.0)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    proc = subprocess.Popen(["bash", SCRIPT, path, "--name", "resp", "--bags", str(tmp_path / "bags"), "--respawn", "1",
+                             "--timeout", "60", "--no-analyze"], cwd=REPO, env=script_env(TMPDIR=str(tmp)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not glob.glob(str(tmp / "multiagent_ptc_resp_*" / "follower_2.ckpt")):  # stepping
+        assert time.monotonic() < deadline and proc.poll() is None, "the team did not start"
+        time.sleep(0.2)
+    time.sleep(1.0)
+    pattern = f"__node:=follower_2 -p agent_id:=2 -p scenario:={path}"
+    assert subprocess.run(["pkill", "-KILL", "-f", pattern]).returncode == 0  # killed one process
+    out, err = communicate(proc, 240)
+    assert proc.returncode == 0, out[-2000:] + err[-3000:]
+    assert "follower_2 died (exit code 137); restarting it (respawn 1/1)" in err
+    assert "resumed from" in out + err and "all 5 nodes exited 0" in out
+    assert not glob.glob(str(tmp / "multiagent_ptc_resp_*"))  # checkpoints removed at the end
+    assert_equals_simulation(types.SimpleNamespace(sc=scenario.load(path), bag=str(tmp_path / "bags" / "resp")))

@@ -11,7 +11,33 @@ window (steps the leader may run ahead of the slowest follower; sets queue depth
 recorder will subscribe: wait for it), startup_timeout and timeout (seconds), diagnostics_period
 (simulated seconds), start_at (realtime: wall-clock epoch seconds to start, 0 = when matched),
 stamp_horizon (realtime: seconds an input's stamp may be behind or ahead of this follower's clock),
-and for tests and fault injection drop_rate / drop_seed (below).
+stale_after (realtime: seconds without a new sample before an input is reported stale),
+checkpoint_dir / checkpoint_every / resume (crash and restart, below), and for tests and fault
+injection drop_rate / drop_seed (below).
+
+Crash and restart: with ``checkpoint_dir`` set, the follower keeps its state (arm, theta_hat,
+trigger, event count; :mod:`multiagent_ptc.core.checkpoint`) in ``<checkpoint_dir>/follower_<i>.ckpt``:
+a snapshot every ``checkpoint_every`` steps (default 1, at most ``window``); the file holds the
+newest snapshot (realtime) or the newest one at least window + agents + 2 steps old (lockstep:
+published is not delivered, the last messages of a killed process may never have left it; see
+``save_checkpoint``). A follower started with ``resume:=true`` restores the file if it exists (and
+starts at step 0 if there is none yet), so the same command line serves the first start and every
+restart.
+- lockstep: the team waits for a silent follower up to ``timeout`` seconds (each node: no input for
+  that long), then stops with an error naming it. A follower restarted within that time restores
+  its checkpoint of step c and recomputes (and sends again) steps c, c+1, ... from its
+  in-neighbours' and the leader's history (the topics are transient local with a history of
+  max(1000, 4 window) samples, more than the steps a node may run ahead), so the run goes on
+  exactly as if nothing had happened: the bag equals the in-process simulation
+  (test/test_restart.py). States it sends again for steps its out-neighbours have already used are
+  recognised by value and counted (``repeated_inputs``), not rejected; history from before its
+  checkpoint is skipped (``history_skipped``).
+- realtime: an input with no new sample for ``stale_after`` seconds is reported stale (a WARN line,
+  diagnostics ``stale_inputs`` and ``stale_events``); its last sample is held; when samples arrive
+  again the follower says so and uses them. A restarted follower restores its checkpoint (and the
+  team's start time from it) and steps on from the current wall-clock step: this process simulates
+  the arm, so the arm's state is the checkpoint's (as if it had stood still while the process was
+  down).
 
 Lossy links (fault injection, realtime only): with ``drop_rate`` p in (0, 1) each received neighbour
 state and leader reference is dropped with probability p, independently per link and seeded by
@@ -36,11 +62,14 @@ of the real sender, so the follower waits for that as usual. Rejected messages d
 
 from __future__ import annotations
 
+import collections
+import os
 import sys
 import time
 
 import numpy as np
 
+from ..core import checkpoint
 from .common import (LEADER_TOPIC, NodeFailure, ProcessNode, declare, declare_run_parameters, diagnostics_topic,
                      peek_int_parameter, qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic,
                      tau_topic)
@@ -73,6 +102,11 @@ class Follower(ProcessNode):
                             "leader messages to drop, in [0, 1)")
         drop_seed = declare(node, "drop_seed", 0, "fault injection: seed of the drops (an integer >= 0)")
         check_drop_parameters(drop_rate, drop_seed)
+        stale_after = declare(node, "stale_after", 0.5, "realtime: seconds without a new sample before an input is "
+                              "reported stale")
+        ckpt_dir = declare(node, "checkpoint_dir", "", "directory of the crash-restart checkpoints (empty: none)")
+        ckpt_every = declare(node, "checkpoint_every", 1, "steps between checkpoints (1..window)")
+        resume = declare(node, "resume", False, "start from this follower's checkpoint if there is one")
         if drop_rate > 0 and self.mode != "realtime":
             raise ScenarioError("drop_rate", "is for realtime mode only (lockstep waits for every message; drop "
                                 "packets in a network namespace instead)", drop_rate)
@@ -81,10 +115,36 @@ class Follower(ProcessNode):
             raise ScenarioError("agent_id", f"must be an integer in 1..{sc.agents} (the scenario's followers)", agent_id)
         if not horizon > 0:
             raise ScenarioError("stamp_horizon", "must be > 0 (seconds)", horizon)
+        if not stale_after > 0:
+            raise ScenarioError("stale_after", "must be > 0 (seconds)", stale_after)
+        if not 1 <= ckpt_every <= self.window:
+            raise ScenarioError("checkpoint_every", f"must be in 1..window ({self.window}): a restarted follower "
+                                "recomputes from its in-neighbours' history, which covers a few windows", ckpt_every)
+        if resume and not ckpt_dir:
+            raise ScenarioError("resume", "needs checkpoint_dir (where the checkpoint to resume from is)", resume)
+        if ckpt_dir and not os.path.isdir(ckpt_dir):
+            raise ScenarioError("checkpoint_dir", "must be an existing directory", ckpt_dir)
         self.i = agent_id
         self.index = agent_id - 1
         self.batch = AgentBatch(sc, [self.index])
         self.batch.warm_up()  # the compiled control law is loaded now, not at the first (timed) step
+        self.stale_after = stale_after
+        self.ckpt_every = ckpt_every
+        # see save_checkpoint; realtime does not recompute (the wall clock went on): the newest snapshot
+        self.ckpt_lag = self.window + sc.agents + 2 if self.mode == "lockstep" else 0
+        self._snaps = collections.deque()
+        self._ckpt_file = None
+        self.ckpt_path = os.path.join(ckpt_dir, f"follower_{agent_id}.ckpt") if ckpt_dir else ""
+        self.digest = checkpoint.file_digest(resolve_scenario(path)) if ckpt_dir else ""
+        self.start_step = 0  # the first step this process computes (> 0 when resumed)
+        self.effort0 = np.zeros(self.batch.dof)  # the effort of the first state it publishes
+        self.resumed = None  # the step restored from a checkpoint
+        self.events = 0
+        self.last_event_step = None
+        self.last_gap = 0.0
+        self.ckpt_start = None  # realtime: the team's start (epoch seconds) from the checkpoint
+        if resume:
+            self._resume()
         self.dt = sc.dt
         self.K = sc.steps
         self.diag_every = max(1, int(round(diag_period / sc.dt)))
@@ -119,8 +179,20 @@ class Follower(ProcessNode):
                                       "diagnostics dropped_inputs)")
         self.held_inputs = 0
         self._refused_seen = 0  # trigger refusals (non-finite tau) already reported
-        self.now = 0  # lockstep: the step being waited for / computed
+        self.now = self.start_step  # lockstep: the step being waited for / computed
         self.rt_start = self.start_at if self.mode == "realtime" and self.start_at > 0 else None
+        if self.ckpt_start is not None:
+            self.rt_start = self.ckpt_start
+        # lockstep: the samples used at the last steps, to recognise a restarted neighbour's repeats
+        self.consumed = {j: {} for j in self.neighbours}
+        self.repeated_inputs = 0
+        self.history_skipped = 0
+        # realtime: newest accepted step per input, and the inputs reported stale (with the step they went stale)
+        self.newest = {j: -1 for j in self.neighbours}
+        if self.pinned:
+            self.newest["leader"] = -1
+        self.stale: dict = {}
+        self.stale_events = 0
         self.subs = []
         for j in self.neighbours:
             self.subs.append(node.create_subscription(JointState, state_topic(j + 1), self._on_state(j), qos))
@@ -133,12 +205,64 @@ class Follower(ProcessNode):
         self.expect_state_subs = out + (1 if self.mode == "lockstep" else 0) + (1 if self.record else 0)
         self.expect_tau_subs = 1 if self.record else 0
         self.start_executor()
-        self.events = 0
-        self.last_event_step = None
-        self.last_gap = 0.0
         self.late_inputs = 0
         self.overruns = 0
         self._last_rx = time.monotonic()
+
+    # -- crash and restart
+    def _resume(self) -> None:
+        log = self.node.get_logger()
+        if not os.path.exists(self.ckpt_path):
+            log.info(f"resume: no checkpoint at {self.ckpt_path} yet; starting at step 0")
+            return
+        snap = checkpoint.load(self.ckpt_path, self.digest, self.i)
+        self.start_step = self.resumed = checkpoint.restore(self.batch, snap)
+        extra = snap["extra"]
+        self.events = int(extra.get("events", 0))
+        self.last_event_step = extra.get("last_event_step")
+        self.last_gap = float(extra.get("last_gap", 0.0))
+        self.effort0 = np.array(extra.get("effort", self.effort0), dtype=float)
+        if extra.get("start") is not None:
+            self.ckpt_start = float(extra["start"])
+        log.info(f"resumed from {self.ckpt_path}: step {self.start_step}, {self.events} events so far")
+
+    def save_checkpoint(self, step: int, effort) -> None:
+        """Take a snapshot of step ``step``; the file holds the newest one that is at least ``ckpt_lag``
+        steps old. Published is not delivered: Fast DDS sends asynchronously, and the last messages of a
+        killed process may never have left it. A follower can be at most window + agents steps ahead of
+        any out-neighbour (the leader's run-ahead bound), so everything older than that was delivered,
+        and a restart that recomputes from there sends again whatever may have been lost."""
+        extra = {"events": self.events, "last_event_step": self.last_event_step, "last_gap": self.last_gap,
+                 "effort": [float(e) for e in effort], "start": self.rt_start}
+        snaps = self._snaps
+        snaps.append(checkpoint.snapshot(self.batch, step, self.digest, self.i, extra))
+        changed = len(snaps) == 1
+        while len(snaps) > 1 and snaps[1]["step"] <= step - self.ckpt_lag:
+            snaps.popleft()
+            changed = True
+        if changed:
+            if self._ckpt_file is None:
+                self._ckpt_file = checkpoint.CheckpointFile(self.ckpt_path)
+            self._ckpt_file.write(snaps[0])
+
+    def _repeat(self, j, check, r, msg) -> bool:
+        """Whether a message rejected as stale is a harmless old one (counted, not rejected): history from
+        before this process's first step (a resumed follower), or a restarted neighbour sending again a
+        sample this follower has already used (lockstep; recognised by its values)."""
+        if r.reason != "stale_stamp":
+            return False
+        st = msg.header.stamp
+        k = check.step_of(st.sec * 1_000_000_000 + st.nanosec)
+        if k is None:
+            return False
+        if k < self.start_step:
+            self.history_skipped += 1
+            return True
+        seen = self.consumed[j].get(k) if j is not None else None
+        if seen is not None and np.array_equal(seen[0], msg.position) and np.array_equal(seen[1], msg.velocity):
+            self.repeated_inputs += 1
+            return True
+        return False
 
     # -- receiving
     def _step_now(self) -> int:
@@ -165,7 +289,7 @@ class Follower(ProcessNode):
 
     def _on_state(self, j):
         check, topic, buf, bad = self.checks[j], state_topic(j + 1), self.buffers[j], self.bad_steps[j]
-        dropper = self.droppers[j]
+        dropper, newest = self.droppers[j], self.newest
 
         def cb(msg):
             if dropper.drop():  # injected loss: as if it never arrived
@@ -175,7 +299,9 @@ class Follower(ProcessNode):
             if r.ok:
                 buf[r.k] = (r.q, r.v)
                 self._last_rx = time.monotonic()
-            else:
+                if r.k > newest[j]:
+                    newest[j] = r.k
+            elif not self._repeat(j, check, r, msg):
                 self._reject(r, topic, bad)
         return cb
 
@@ -187,7 +313,9 @@ class Follower(ProcessNode):
         if r.ok:
             self.leader_buf[r.k] = np.array((r.q, r.v), dtype=float)
             self._last_rx = time.monotonic()
-        else:
+            if r.k > self.newest["leader"]:
+                self.newest["leader"] = r.k
+        elif not self._repeat(None, self.leader_check, r, msg):
             self._reject(r, LEADER_TOPIC, self.leader_bad)
 
     def _take(self, buf: dict, bad: set, k: int, last, who: str):
@@ -224,7 +352,8 @@ class Follower(ProcessNode):
         set_stamp(msg.header.stamp, stamp_ns(k, self.dt))
         n_bad = sum(self.rejected.values())
         refused = self.batch.trigger.refused[0]
-        st = DiagnosticStatus(level=DiagnosticStatus.WARN if n_bad or self.held_inputs or refused else DiagnosticStatus.OK,
+        warn = n_bad or self.held_inputs or refused or self.stale
+        st = DiagnosticStatus(level=DiagnosticStatus.WARN if warn else DiagnosticStatus.OK,
                               name=f"follower_{self.i}", hardware_id=f"arm_{self.i}",
                               message=f"step {k}/{self.K}" + (f", {n_bad} inputs rejected" if n_bad else ""))
         st.values = [KeyValue(key="step", value=str(k)), KeyValue(key="theta_hat", value=repr(float(self.batch.theta[0]))),
@@ -235,7 +364,13 @@ class Follower(ProcessNode):
         st.values += [KeyValue(key=f"rejected_{reason}", value=str(n)) for reason, n in self.rejected.items()]
         st.values += [KeyValue(key="held_inputs", value=str(self.held_inputs)),
                       KeyValue(key="refused_tau", value=str(refused)),
-                      KeyValue(key="dropped_inputs", value=str(self.dropped_inputs))]
+                      KeyValue(key="dropped_inputs", value=str(self.dropped_inputs)),
+                      KeyValue(key="stale_inputs", value=",".join("leader" if key == "leader" else f"follower_{key + 1}"
+                                                                  for key in self.stale)),
+                      KeyValue(key="stale_events", value=str(self.stale_events)),
+                      KeyValue(key="repeated_inputs", value=str(self.repeated_inputs)),
+                      KeyValue(key="history_skipped", value=str(self.history_skipped)),
+                      KeyValue(key="resumed_from", value=str(-1 if self.resumed is None else self.resumed))]
         msg.status = [st]
         self.diag_pub.publish(msg)
 
@@ -257,17 +392,24 @@ class Follower(ProcessNode):
         if bad is not None:
             raise NodeFailure(f"follower_{self.i}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} s): {bad[1]}; "
                               "hint: use a smaller simulation.dt or set simulation.torque_limit")
+        if self.ckpt_path and (k + 1) % self.ckpt_every == 0:
+            self.save_checkpoint(k + 1, r.applied[0])  # before the state goes out: a restart never skips a step
         self.publish_state(k + 1, r.applied[0])
         if (k + 1) % self.diag_every == 0:
             self.publish_diagnostics(k + 1)
 
     # -- the two time modes
     def run_lockstep(self) -> None:
-        zeros = np.zeros(self.batch.dof)
-        self.publish_state(0, zeros)
+        k0 = self.start_step
+        if self.ckpt_path and self.resumed is None:
+            self.save_checkpoint(k0, self.effort0)  # a crash before the first step resumes from here
+        self.publish_state(k0, self.effort0)
         no_leader = np.zeros((2, self.batch.dof))
-        buffers, bad, lbuf, lbad = self.buffers, self.bad_steps, self.leader_buf, self.leader_bad
-        for k in range(self.K):
+        buffers, bad, lbuf, lbad, consumed = self.buffers, self.bad_steps, self.leader_buf, self.leader_bad, self.consumed
+        # steps of used samples kept to recognise a restarted neighbour's repeats (it recomputes from a
+        # checkpoint up to ckpt_lag + checkpoint_every <= 2 window + agents + 2 steps back)
+        keep = 2 * self.window + self.scenario.agents + 4
+        for k in range(k0, self.K):
             self.now = k
             self._last_rx = time.monotonic()
             while not (all(k in buffers[j] or k in bad[j] for j in self.neighbours)
@@ -284,6 +426,9 @@ class Follower(ProcessNode):
             states = {}
             for j in self.neighbours:
                 states[j] = self.last_good[j] = self._take(buffers[j], bad[j], k, self.last_good[j], f"follower_{j + 1}")
+                used = consumed[j]
+                used[k] = states[j]
+                used.pop(k - keep, None)
             if self.pinned:
                 leader = self.last_good_leader = self._take(lbuf, lbad, k, self.last_good_leader, "leader")
             else:
@@ -291,27 +436,57 @@ class Follower(ProcessNode):
             self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
 
     def _newest(self, buf: dict, k: int, default):
-        """The newest sample of step <= k (what existed at t_k); counts it late if it is not step k."""
+        """The newest sample of step <= k (what existed at t_k); counts it late if it is not step k.
+        Older samples are dropped (bounded memory), but the newest is always kept: a silent input holds it."""
         if k in buf:
             item = buf[k]
         else:
             self.late_inputs += 1
             older = [s for s in buf if s < k]
             item = buf[max(older)] if older else default
-        for s in [s for s in buf if s < k - 2 * self.window]:  # bounded memory
-            del buf[s]
+        if len(buf) > 2 * self.window:
+            newest = max(buf)
+            for s in [s for s in buf if s < k - 2 * self.window and s != newest]:
+                del buf[s]
         return item
+
+    def _watch(self, k: int) -> None:
+        """Realtime: report an input stale when it has had no new sample for ``stale_after`` seconds, and
+        back when it has one again (the held last sample is used meanwhile)."""
+        for key, newest in self.newest.items():
+            name = "leader" if key == "leader" else f"follower_{key + 1}"
+            if (k - newest) * self.dt > self.stale_after:
+                if key not in self.stale:
+                    self.stale[key] = k
+                    self.stale_events += 1
+                    held = "its last sample (step %d)" % newest if newest >= 0 else "the initial value"
+                    self.node.get_logger().warning(f"step {k}: {name} is stale (no new sample for "
+                                                   f"{self.stale_after:g} s); holding {held}")
+            elif key in self.stale:
+                since = self.stale.pop(key)
+                self.node.get_logger().info(f"step {k}: {name} is back after {(k - since) * self.dt + self.stale_after:.2f} s "
+                                            f"without samples")
 
     def run_realtime(self) -> None:
         """Step on the wall clock at dt from ``start_at``, with the newest inputs of step <= k."""
-        zeros = np.zeros(self.batch.dof)
         no_leader = np.zeros((2, self.batch.dof))
         sc = self.scenario
         lead0 = np.array([sc.leader.value(0.0), sc.leader.rate(0.0)])
-        start = self.start_at if self.start_at > 0 else time.time()
+        start = self.rt_start if self.rt_start is not None else time.time()
         self.rt_start = start
-        self.publish_state(0, zeros)
-        for k in range(self.K):
+        k0 = self.start_step
+        if self.resumed is not None:  # the wall clock went on while this follower was down
+            late = int((time.time() - start) / self.dt) + 1
+            if late > k0:
+                self.node.get_logger().info(f"resuming at step {late} (checkpoint of step {k0}; the arm's state is "
+                                            "the checkpoint's)")
+                k0 = self.start_step = late
+        elif self.ckpt_path:
+            self.save_checkpoint(k0, self.effort0)
+        for key in self.newest:  # an input is stale after stale_after seconds of this process's run, not before
+            self.newest[key] = max(self.newest[key], k0)
+        self.publish_state(k0, self.effort0)
+        for k in range(k0, self.K):
             target = start + k * self.dt
             while (now := time.time()) < target:
                 self.spin(min(0.05, target - now))
@@ -319,6 +494,7 @@ class Follower(ProcessNode):
                 self.overruns += 1
             for _ in range(len(self.neighbours) + 2):  # take what has just arrived, without blocking
                 self.executor.spin_once(timeout_sec=0)
+            self._watch(k)
             states = {j: self._newest(self.buffers[j], k, (sc.q0[j], sc.dq0[j])) for j in self.neighbours}
             leader = self._newest(self.leader_buf, k, lead0) if self.pinned else no_leader
             self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))

@@ -1,0 +1,139 @@
+"""A follower's state on disk, so that a restarted process goes on where the crashed one stopped.
+
+Pure (no rclpy). A checkpoint holds everything :meth:`AgentBatch.step` reads besides its inputs:
+the arm state x = [q; q'], theta_hat, the trigger's held input, last event step and refusal count,
+and the step index. The step is a pure function of (that state, the inputs, k) — the disturbance
+and the leader are functions of t_k, the controller keeps nothing between steps — so a batch
+restored from the checkpoint of step c and fed the same inputs computes bit for bit what the
+original would have from step c on (test/test_checkpoint.py checks it).
+
+The file has two slots of ``SLOT`` bytes; each write goes to the older slot, in one ``pwrite``: a
+header (magic, length, sequence number, CRC-32) and the snapshot as JSON (Python writes floats with
+``repr``, which reads back to the same double). A reader takes the valid slot with the highest
+sequence number, so a write cut short leaves the previous checkpoint readable. A write costs a few
+microseconds (writing a new file and renaming it over the old one cost ~0.5 ms here, too much for
+every step of a 1 kHz loop). There is no fsync: the file must survive the process (SIGKILL, a
+crash), not the machine (the page cache outlives a killed process); a power cut may lose the last
+checkpoints.
+
+It names its scenario (a SHA-256 of the scenario file's bytes) and follower, so a checkpoint of
+another run is refused with a clear error rather than silently resumed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import struct
+import zlib
+
+from .errors import ScenarioError
+
+FORMAT = 1
+MAGIC = b"MPTC"
+SLOT = 1 << 16  # bytes per slot (a snapshot of a 7-joint arm is ~1 kB)
+_HEAD = struct.Struct("<4sIQI")  # magic, payload length, sequence number, CRC-32 of the payload
+
+
+def file_digest(path: str) -> str:
+    """SHA-256 of a file's bytes (the scenario's identity in a checkpoint)."""
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def snapshot(batch, step: int, scenario_digest: str, agent_id: int, extra: dict | None = None) -> dict:
+    """The state of a batch of ONE follower at step ``step`` (before computing it), as plain data.
+
+    ``extra``: the node's own bookkeeping (event counts, the team's start time, ...), stored as given."""
+    if batch.size != 1:
+        raise ValueError("a checkpoint holds one follower")
+    trig = batch.trigger
+    return {"format": FORMAT, "scenario_sha256": scenario_digest, "agent_id": int(agent_id), "step": int(step),
+            "x": batch.x.tolist(), "theta": [float(t) for t in batch.theta],
+            "held": [list(map(float, h)) for h in trig._held], "last_event": list(trig.last_event),
+            "refused": list(trig.refused), "extra": dict(extra or {})}
+
+
+class CheckpointFile:
+    """The writer: two slots, each write to the older one (see the module docstring)."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.seq = max((seq for seq, _ in _slots(path)), default=0)  # go on after a restored file
+        self.fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+
+    def write(self, snap: dict) -> None:
+        data = json.dumps(snap, separators=(",", ":")).encode()
+        if len(data) > SLOT - _HEAD.size:
+            raise ValueError(f"checkpoint of {len(data)} bytes does not fit a slot of {SLOT}")
+        self.seq += 1
+        os.pwrite(self.fd, _HEAD.pack(MAGIC, len(data), self.seq, zlib.crc32(data)) + data, (self.seq % 2) * SLOT)
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
+def _slots(path: str) -> list[tuple[int, bytes]]:
+    """(sequence number, payload) of every valid slot of a checkpoint file; none if it does not exist."""
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(2 * SLOT)
+    except FileNotFoundError:
+        return []
+    out = []
+    for off in (0, SLOT):
+        head = raw[off:off + _HEAD.size]
+        if len(head) < _HEAD.size:
+            continue
+        magic, length, seq, crc = _HEAD.unpack(head)
+        data = raw[off + _HEAD.size:off + _HEAD.size + length]
+        if magic == MAGIC and len(data) == length and zlib.crc32(data) == crc:
+            out.append((seq, data))
+    return out
+
+
+def load(path: str, scenario_digest: str, agent_id: int) -> dict:
+    """Read and check a checkpoint; a wrong or broken file is a ScenarioError naming ``checkpoint``."""
+    try:
+        slots = _slots(path)
+    except OSError as exc:
+        raise ScenarioError("checkpoint", f"cannot be read ({exc.strerror})", path) from None
+    if not slots:
+        raise ScenarioError("checkpoint", "holds no valid checkpoint (not a checkpoint file, or broken)", path)
+    try:
+        snap = json.loads(max(slots)[1])
+    except ValueError:
+        raise ScenarioError("checkpoint", "is not a checkpoint file (broken JSON)", path) from None
+    if not isinstance(snap, dict) or snap.get("format") != FORMAT:
+        raise ScenarioError("checkpoint", f"is not a checkpoint of format {FORMAT}", path)
+    if snap.get("agent_id") != agent_id:
+        raise ScenarioError("checkpoint", f"belongs to follower_{snap.get('agent_id')}, not follower_{agent_id}", path)
+    if snap.get("scenario_sha256") != scenario_digest:
+        raise ScenarioError("checkpoint", "was written for another scenario file (SHA-256 differs)", path)
+    return snap
+
+
+def restore(batch, snap: dict) -> int:
+    """Put a checkpoint's state into a fresh batch of one follower; returns the step to compute next."""
+    x = [float(v) for v in snap["x"]]
+    if len(x) != batch.x.size or len(snap["held"]) != 1 or len(snap["held"][0]) != batch.dof:
+        raise ScenarioError("checkpoint", "does not fit this follower's arm (wrong number of joints)")
+    import numpy as np
+
+    batch.x = np.array(x, dtype=float)
+    batch.theta = snap["theta"]
+    trig = batch.trigger
+    trig._held = [[float(v) for v in snap["held"][0]]]
+    trig._held_array = None
+    trig.last_event = [int(snap["last_event"][0])]
+    trig.refused = [int(snap["refused"][0])]
+    trig._limits = [trig.limits(trig._held[0]) if trig.last_event[0] >= 0 else None]
+    step = int(snap["step"])
+    batch.step_index = step
+    if not all(map(math.isfinite, x)):
+        raise ScenarioError("checkpoint", "holds a non-finite state")
+    return step
