@@ -370,7 +370,7 @@ class Follower(ProcessNode):
                       KeyValue(key="stale_events", value=str(self.stale_events)),
                       KeyValue(key="repeated_inputs", value=str(self.repeated_inputs)),
                       KeyValue(key="history_skipped", value=str(self.history_skipped)),
-                      KeyValue(key="resumed_from", value=str(-1 if self.resumed is None else self.resumed))]
+                      KeyValue(key="resumed_from", value=str(-1 if self.resumed is None else self.start_step))]
         msg.status = [st]
         self.diag_pub.publish(msg)
 
