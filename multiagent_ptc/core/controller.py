@@ -114,6 +114,8 @@ class Controller:
     def compute(self, x, nbr, leader, G, centres, inv_w2, theta, M, Minv) -> ControlOutput:
         """One evaluation of the control law for a batch (see :func:`control_batch`)."""
         out = ControlOutput(nbr.shape[0], nbr.shape[3])
+        if leader.ndim == 2:  # one sample shared by the batch: a (1, 2, n) view
+            leader = leader.reshape(1, leader.shape[0], leader.shape[1])
         control_batch(x, nbr, leader, G, centres, inv_w2, self.constants, theta, M, Minv, out.W, out.theta_next)
         return out
 
@@ -139,7 +141,8 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
     :class:`ControlOutput`).
 
     ``x`` = [q; q'] of the batch, flat (N n q's, then N n q''s); ``nbr`` (N, S, 2, n): (q_j, q_j') of
-    each agent's S in-neighbour slots; ``leader`` (2, n): (y_d, y_d'); ``G`` (N, 2 S + 3): slot weights
+    each agent's S in-neighbour slots; ``leader`` (L, 2, n): (y_d, y_d') as agent i received it, row i
+    if L = N, row 0 for every agent if L = 1 (one sample shared by the batch); ``G`` (N, 2 S + 3): slot weights
     a_ij (0 on padding), slot masks, b_i, d_i + b_i, m = dim v_{i,1}; ``centres``, ``inv_w2``: the RBF
     basis (:class:`~.rbf.RBFBasis`); ``c``: :attr:`Controller.constants`; ``theta`` (N,); ``M``,
     ``Minv`` (N n, N n): the controller model's mass matrix and its inverse (block diagonal).
@@ -150,7 +153,9 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
     nbar, inv_eps, omf, dt, region = c[18], c[19], c[20], c[21], c[22]
     N, S, n = nbr.shape[0], nbr.shape[1], nbr.shape[3]
     off = N * n
+    per_agent = leader.shape[0] > 1
     for i in range(N):
+        li = i if per_agent else 0
         b, db, m = G[i, 2 * S + G_B], G[i, 2 * S + G_DB], G[i, 2 * S + G_M]
         base = i * n
         # eq. (16): z_{i,1} = sum_j a_ij (y_i - y_j) + b_i (y_i - y_d)
@@ -158,7 +163,7 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
             e = 0.0
             for s in range(S):
                 e += G[i, s] * (x[base + j] - nbr[i, s, 0, j])
-            W[i, j] = e + b * (x[base + j] - leader[0, j])
+            W[i, j] = e + b * (x[base + j] - leader[li, 0, j])
         # RBF inputs (eqs. 25, 38): v_{i,1} = [q_i, q_j (j in N_i), y_d if b_i > 0]; v_{i,2} = [v_{i,1},
         # the matching velocities]. ||S||^2 needs ||v||^2 and sum(v) (rbf.squared_norm_diagonal).
         sq, tq, sv, tv = 0.0, 0.0, 0.0, 0.0
@@ -178,7 +183,7 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
                     tv += r
         if b > 0.0:
             for j in range(n):
-                p, r = leader[0, j], leader[1, j]
+                p, r = leader[li, 0, j], leader[li, 1, j]
                 sq += p * p
                 tq += p
                 sv += r * r

@@ -17,6 +17,7 @@ import yaml
 from .controller import ControllerParams
 from .errors import ScenarioError
 from .graph import CommunicationGraph
+from .outage import Outages, parse_outages
 from .signals import Sinusoid
 
 SECTIONS = {
@@ -34,6 +35,7 @@ SECTIONS = {
     "simulation": {"dt", "horizon", "integrator", "torque_limit", "max_state"},
     "metrics": {"nu"},
     "plant": {"mass_scale", "length_scale"},
+    "outages": None,  # a list, not a mapping: see core/outage.py
 }
 REQUIRED = ("graph", "arm", "controller", "trigger", "leader", "simulation")
 TRIGGER_TYPES = ("switching", "fixed", "relative", "time", "periodic")
@@ -219,6 +221,8 @@ class Scenario:
     # follower (a robustness study; 1 = the same arm)
     plant_mass_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
     plant_length_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
+    # communication outages (core/outage.py); empty: none
+    outages: Outages = field(default_factory=Outages)
     raw: dict = field(repr=False, compare=False, default_factory=dict)
 
     @property
@@ -234,6 +238,9 @@ class Scenario:
         """The same scenario with ``{section: {key: value}}`` changed, validated again like a file."""
         raw = copy.deepcopy(self.raw)
         for section, values in changes.items():
+            if section == "outages":  # a list: replaced as a whole
+                raw[section] = copy.deepcopy(values)
+                continue
             if raw.get(section) is None:
                 raw[section] = {}
             if not isinstance(raw[section], dict):
@@ -414,6 +421,8 @@ def from_dict(data, source: str | None = None) -> Scenario:
         raise ScenarioError("simulation.integrator", "must be 'rk4' or 'euler'", integrator)
     max_state = _num(s, "max_state", "simulation", "must be > 0", pos, default=1e3)
 
+    outages = parse_outages(data.get("outages"), graph, horizon, dt)
+
     m = secs["metrics"]
     nu = _num(m, "nu", "metrics", "must be > 0 (radians)", pos, default=0.05)
 
@@ -477,5 +486,6 @@ def from_dict(data, source: str | None = None) -> Scenario:
         joint_names=tuple(joint_names(arm)), controller=params, theta0=theta0, rbf_nodes=rbf_nodes, rbf_low=rbf_low,
         rbf_high=rbf_high, rbf_width=rbf_width, trigger=trig, leader=leader, disturbance=disturbance, q0=q0, dq0=dq0,
         dt=dt, horizon=horizon, integrator=integrator, torque_limit=torque_limit, max_state=max_state, nu=nu,
-        plant_mass_scale=plant_mass_scale, plant_length_scale=plant_length_scale, raw=copy.deepcopy(data),
+        plant_mass_scale=plant_mass_scale, plant_length_scale=plant_length_scale, outages=outages,
+        raw=copy.deepcopy(data),
     )

@@ -10,6 +10,7 @@ import numpy as np
 
 from .agent import AgentBatch
 from .errors import SimulationDiverged
+from .outage import HeldInputs
 from .scenario import Scenario
 
 
@@ -49,6 +50,8 @@ def simulate(scenario: Scenario, progress: Callable[[int, int], None] | None = N
     xs, theta, tau, applied, events = [], [], [], [], []
     leader = np.stack((yd, ydr), axis=1)  # (K+1, 2, n)
     step, check, nbrs = batch.step, batch.check, batch.team_neighbour_array
+    if scenario.outages:  # cut links hold their last received sample (core/outage.py); else the plain loop
+        step = _held_step(batch, scenario, leader[0])
     limited = batch.limit is not None
     start = time.perf_counter()
     for k in range(K):
@@ -74,3 +77,17 @@ def simulate(scenario: Scenario, progress: Callable[[int, int], None] | None = N
     events = np.array(events, dtype=bool).reshape(K, N)
     wall = time.perf_counter() - start
     return Result(scenario, times, q, dq, yd, ydr, tau, applied, events, theta, wall, batch.trigger.name)
+
+
+def _held_step(batch: AgentBatch, scenario: Scenario, leader0: np.ndarray):
+    """``batch.step`` with the inputs of cut links replaced by their held samples (core/outage.py)."""
+    slot_masks = batch.graph_rows[:, batch.slots:2 * batch.slots]
+    hold = HeldInputs(scenario.outages, batch.ids, batch.slot_sources, slot_masks, scenario.steps,
+                      batch.team_neighbour_array(), leader0)
+    step = batch.step
+
+    def held_step(k, nbr, leader):
+        return step(k, *hold(k, nbr, leader))
+
+    held_step.hold = hold
+    return held_step
