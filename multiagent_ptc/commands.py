@@ -6,6 +6,7 @@ import json
 import os
 import sys
 
+from .core import metrics as metrics_mod
 from .core.errors import SimulationDiverged
 from .core.metrics import AGENT_COLUMNS, format_table, result_metrics, team_summary
 
@@ -33,19 +34,27 @@ def _run(scen, label: str):
     return simulate(scen, progress=_progress(label), progress_every=max(1, scen.steps // 50))
 
 
-def _report(args, rows, payload: dict, samples: tuple, title: str) -> None:
+def _report(args, rows, payload: dict, samples: tuple, title: str, outages=None, outage_rows=()) -> None:
     """The per-agent table; with ``--out``, metrics.json (``payload`` + the scores) and, unless
-    ``--no-figures``, the paper's figures from ``samples`` (the arguments of plots.run_figures)."""
+    ``--no-figures``, the paper's figures from ``samples`` (the arguments of plots.run_figures).
+    With outages (core/outage.py): their table too, ``outages`` in metrics.json, shaded figures."""
     print(format_table([r.as_dict() for r in rows], AGENT_COLUMNS))
+    if outage_rows:
+        print("communication outages (tracking error ||y_i - y_d||, recovery into nu and staying there):")
+        print(format_table(metrics_mod.outage_rows(outage_rows), metrics_mod.OUTAGE_COLUMNS))
     if not args.out:
         return
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "metrics.json")
-    _write_json(path, {**payload, "agents": [r.as_dict() for r in rows], "team": team_summary(rows)})
+    extra = {}
+    if outages:
+        extra = {"outages": [e.as_dict() for e in outages], "outage_metrics": [r.as_dict() for r in outage_rows]}
+    _write_json(path, {**payload, "agents": [r.as_dict() for r in rows], "team": team_summary(rows), **extra})
     if not args.no_figures:
         from . import plots
 
-        figs = plots.run_figures(args.out, *samples, title=title)
+        spans = [(e.start, e.end) for e in outages] if outages else None
+        figs = plots.run_figures(args.out, *samples, title=title, outages=spans)
         print(f"wrote {path} and {len(figs)} figures to {args.out}")
 
 
@@ -69,7 +78,8 @@ def cmd_simulate(args) -> int:
     _report(args, rows, {"scenario": scenario_summary(scen), "wall_time_s": result.wall_time,
                          "real_time_factor": rtf},
             (result.times, result.q, result.yd, result.applied, result.events, result.theta, scen.controller.T_rho,
-             scen.nu, list(scen.joint_names)), scen.name)
+             scen.nu, list(scen.joint_names)), scen.name,
+            outages=scen.outages, outage_rows=metrics_mod.result_outage_metrics(result))
     return 0
 
 

@@ -49,12 +49,48 @@ def _check(**arrays) -> None:
             raise ValueError(f"refusing to plot non-finite data: {name}")
 
 
+def shade_outages(ax, outages, t0: float = -np.inf, t1: float = np.inf) -> int:
+    """Shade the (start, end) outage intervals that overlap [t0, t1] (one legend entry); return how many."""
+    shown = 0
+    for a, b in outages or ():
+        if b < t0 or a > t1:
+            continue
+        ax.axvspan(max(a, t0), min(b, t1), color="r", alpha=0.15, lw=0, label="communication outage" if not shown else None)
+        shown += 1
+    return shown
+
+
+def outage_figure(out_dir: str, times, q, yd, outages, nu: float, title: str = "",
+                  name: str = "outage_error.png") -> str:
+    """||y_i - y_d|| of every follower against time (log scale), the (start, end) outage intervals
+    shaded and the band nu marked; return the PNG's path."""
+    times, q, yd = (np.asarray(a, dtype=float) for a in (times, q, yd))
+    _check(times=times, q=q, yd=yd, nu=nu)
+    os.makedirs(out_dir, exist_ok=True)
+    s = _stride(len(times))
+    err = np.linalg.norm(q - yd[:, None, :], axis=-1)
+    fig, axes = _fig(1)
+    ax = axes[0, 0]
+    for i in range(err.shape[1]):
+        ax.plot(times[s], np.maximum(err[s, i], 1e-6), color=f"C{i}", lw=1, label=f"agent {i + 1}")
+    ax.axhline(nu, color="g", ls=":", lw=1.2, label=f"nu = {nu:g} rad")
+    shade_outages(ax, outages, times[0], times[-1])
+    ax.set_yscale("log")
+    ax.set_xlim(times[0], times[-1])
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("||y_i - y_d|| (rad)")
+    ax.legend(loc="upper right", fontsize=8)
+    return _save(fig, out_dir, name, title, "tracking error with the communication outages shaded")
+
+
 def run_figures(out_dir: str, times, q, yd, tau, events, theta, T_rho: float, nu: float,
-                joint_names=None, title: str = "") -> list[str]:
+                joint_names=None, title: str = "", outages=None) -> list[str]:
     """Write the PNG figures that reproduce the paper's Figs. 3-13 for any team size N and joint count n; return their paths.
 
     trajectory_agent{i}.png (Figs. 3-5), tracking_error.png (Fig. 6), theta.png (Fig. 7),
     tau_agent{i}.png (Figs. 8-10), inter_event_agent{i}.png (Figs. 11-13); i is 1-based.
+    ``outages``: (start, end) intervals [s] of communication outages (core/outage.py), shaded in the
+    tracking error figure.
     """
     times, q, yd, tau = (np.asarray(a, dtype=float) for a in (times, q, yd, tau))
     events, theta = np.asarray(events, dtype=bool), np.asarray(theta, dtype=float)
@@ -95,12 +131,16 @@ def run_figures(out_dir: str, times, q, yd, tau, events, theta, T_rho: float, nu
             ax.axhline(nu, color="g", ls=":", lw=1)
             ax.axhline(-nu, color="g", ls=":", lw=1)
             _t_rho(ax, T_rho)
+            shade_outages(ax, outages, ts[0], ts[-1])
             ax.set_ylabel(f"{names[j]} error (rad)")
             ax.set_title("whole run" if c == 0 else f"zoom: first 3 T_rho = {3 * T_rho:g} s", fontsize=9)
             ax.legend(loc="upper right", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     paths.append(_save(fig, out_dir, "tracking_error.png", title, "Fig. 6: tracking error y_i - y_d"))
+
+    if outages:  # not in the paper: ||y_i - y_d|| (the metric's norm) with the outages shaded
+        paths.append(outage_figure(out_dir, times, q, yd, outages, nu, title))
 
     fig, axes = _fig(1)  # Fig. 7
     ax = axes[0, 0]

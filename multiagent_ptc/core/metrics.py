@@ -97,6 +97,103 @@ def result_metrics(result) -> list[AgentMetrics]:
                          sc.controller.T_rho, sc.nu, result.saturated)
 
 
+@dataclass
+class OutageMetrics:
+    """One follower's tracking around one outage entry (core/outage.py). Times in s, errors in rad.
+
+    *During*: the samples t_k with start <= t_k < end. *After*: end <= t_k < the start of the next
+    outage entry that starts at or after ``end`` (or up to the last sample). ``recovery_time``: from
+    ``end`` to the first sample after which ||y_i - y_d|| <= nu at every sample of the after-window
+    (0 if it is within nu throughout); None ("not recovered") if the window's last sample is outside
+    nu, or the after-window is empty (the outage lasts to the end of the run).
+    """
+
+    outage: int  # 1-based position in the scenario's outages list
+    agent: int  # 1-based
+    start: float
+    end: float
+    links: str
+    peak_error_before: float | None  # max ||y_i - y_d|| over the window of the outage's length just before it
+    peak_error_during: float | None
+    peak_error_after: float | None
+    recovery_time: float | None
+    after_window: float  # length of the after-window (s): a recovery is only seen within it
+    events_during: int  # transmissions of tau_i at steps t_k in [start, end)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def outage_metrics(times, q, yd, events, outages, nu: float) -> list[OutageMetrics]:
+    """:class:`OutageMetrics` of every follower for every entry of ``outages`` (a
+    :class:`~.outage.Outages`), from the samples alone: ``times`` (K+1,), ``q`` (K+1, N, n),
+    ``yd`` (K+1, n), ``events`` (K, N)."""
+    times = np.asarray(times)
+    err = tracking_error(np.asarray(q), np.asarray(yd))
+    events = np.asarray(events)
+    starts = [e.start for e in outages]
+    out = []
+    for m, e in enumerate(outages):
+        later = [s for s in starts if s >= e.end]
+        stop = min(later) if later else math.inf
+        during = (times >= e.start) & (times < e.end)
+        before = (times >= e.start - (e.end - e.start)) & (times < e.start)
+        after = (times >= e.end) & (times < stop)
+        if not later:
+            after |= (times >= e.end)  # the last sample included
+        idx_after = np.flatnonzero(after)
+        window = float(times[idx_after[-1]] - e.end) if idx_after.size else 0.0
+        ev_during = during[: events.shape[0]]  # event k is sent at t_k
+        for i in range(err.shape[1]):
+            ei = err[:, i]
+            recovery = None
+            if idx_after.size:
+                outside = np.flatnonzero(ei[idx_after] > nu)
+                if outside.size == 0:
+                    recovery = 0.0
+                elif outside[-1] < idx_after.size - 1:
+                    recovery = float(times[idx_after[outside[-1] + 1]] - e.end)
+            out.append(OutageMetrics(
+                outage=m + 1, agent=i + 1, start=e.start, end=e.end, links=e.label().split(": ", 1)[1],
+                peak_error_before=float(ei[before].max()) if before.any() else None,
+                peak_error_during=float(ei[during].max()) if during.any() else None,
+                peak_error_after=float(ei[idx_after].max()) if idx_after.size else None,
+                recovery_time=recovery, after_window=window,
+                events_during=int(events[ev_during, i].sum()),
+            ))
+    return out
+
+
+def result_outage_metrics(result) -> list[OutageMetrics]:
+    """:func:`outage_metrics` of a simulation :class:`~multiagent_ptc.core.simulator.Result` (empty
+    without outages)."""
+    sc = result.scenario
+    if not sc.outages:
+        return []
+    return outage_metrics(result.times, result.q, result.yd, result.events, sc.outages, sc.nu)
+
+
+OUTAGE_COLUMNS = [
+    ("outage", "outage", "d"), ("interval [s]", "interval", "s"), ("links", "links", "s"), ("agent", "agent", "d"),
+    ("peak before", "peak_error_before", ".4f"), ("peak during", "peak_error_during", ".4f"),
+    ("peak after", "peak_error_after", ".4f"), ("recovery [s]", "recovery", "s"), ("events during", "events_during", "d"),
+]
+
+
+def outage_rows(rows: list[OutageMetrics]) -> list[dict]:
+    """Rows for :func:`format_table` with :data:`OUTAGE_COLUMNS` ("not recovered" spelled out)."""
+    out = []
+    for r in rows:
+        d = r.as_dict()
+        d["interval"] = f"[{r.start:g}, {r.end:g})"
+        if r.recovery_time is not None:
+            d["recovery"] = f"{r.recovery_time:.3f}"
+        else:
+            d["recovery"] = "not recovered" if r.after_window > 0 else "(run ends)"
+        out.append(d)
+    return out
+
+
 def team_summary(rows: list[AgentMetrics]) -> dict:
     """The team's worst case (errors, torque, settling) and totals (events)."""
     settle = [r.settling_time for r in rows]
