@@ -84,21 +84,21 @@ DEPENDS = {
     "trigger.n1": {"controller.n_bar", "trigger.relative_offset"},
     "trigger.n2": {"controller.n_bar", "trigger.fixed_threshold"},
     "simulation.dt": {"simulation.horizon"},
-    "simulation.horizon": {"simulation.dt"},
     "rbf.low": {"rbf.high", "rbf.width"},
     "rbf.high": {"rbf.low", "rbf.width"},
     "rbf.width": {"rbf.low", "rbf.high"},
-    "graph.adjacency": {"graph", "initial"},
-    "graph.pinning": {"graph"},
-    "graph": {"initial"},
+    "graph.adjacency": {"graph", "initial", "outages"},
+    "graph.pinning": {"graph", "outages"},
+    "graph": {"initial", "outages"},
+    "simulation.horizon": {"simulation.dt", "outages"},
     "arm.urdf": {"leader", "disturbance", "initial", "simulation.torque_limit"},
     "arm": {"leader", "disturbance", "initial", "simulation.torque_limit"},
 }
 
 
 def _covers(a: str, b: str) -> bool:
-    """Field b is a or lies inside a (``graph`` covers ``graph.pinning``)."""
-    return b == a or b.startswith(a + ".")
+    """Field b is a or lies inside a (``graph`` covers ``graph.pinning``, ``outages`` covers ``outages[0].end``)."""
+    return b == a or b.startswith(a + ".") or b.startswith(a + "[")
 
 
 def _overlap(a: str, b: str) -> bool:
@@ -514,6 +514,11 @@ def section_edit(draw, case):
         return
     x = draw(st.one_of(st.none(), st.just({}), _text(), st.booleans(), junk_lists, any_number))
     case.data[path] = x
+    if path == "outages":  # a list, not a mapping: absent, null or [] is no outage; list items must be mappings
+        ok = x is None or x == []
+        case.add(Edit(path, f"= {x!r}", invalid=not ok, valid=ok,
+                      exact=None if ok else ("outages[0]" if isinstance(x, list) else "outages")))
+        return
     empty = x is None or x == {}
     needed = path in scenario.REQUIRED and bool(REQUIRED_KEYS.get(path))
     case.add(Edit(path, f"section = {x!r}", invalid=not empty or needed, valid=empty and not needed,
@@ -628,8 +633,95 @@ def urdf_edit(draw, case):
         case.add(Edit("arm.urdf", "a copy next to the scenario", valid=True))
 
 
+def _edges(base):
+    """Every edge of a base scenario's graph as [sender, receiver], 1-based ('leader' for b_i > 0)."""
+    g = BASES[base]["graph"]
+    A, b = g["adjacency"], g["pinning"]
+    N = len(A)
+    return [["leader", i + 1] for i in range(N) if b[i] > 0] + \
+        [[j + 1, i + 1] for i in range(N) for j in range(N) if A[i][j] > 0]
+
+
+def outage_edit(draw, case):
+    """A random ``outages`` list: valid entries (on the base graph, inside the horizon) with at most one bad
+    entry, whose error must name its field (``outages[m].start``, ``outages[m].links[p]``, ...)."""
+    if not case.free("outages"):
+        return
+    base = BASES[case.base]
+    horizon = base["simulation"]["horizon"]
+    edges = _edges(case.base)
+    N = len(base["graph"]["adjacency"])
+
+    def good():
+        start = draw(st.floats(0.0, horizon * 0.99))
+        end = start + draw(st.floats(1e-3, 5.0))
+        links = "all" if draw(st.booleans()) else draw(st.lists(st.sampled_from(edges), min_size=1, max_size=4))
+        return {"start": start, "end": end, "links": links}
+
+    entries = [good() for _ in range(draw(st.integers(0, 3)))]
+    kind = draw(st.sampled_from(["valid", "valid", "end <= start", "start < 0", "start >= horizon", "not an edge",
+                                 "receiver", "sender", "start junk", "end not finite", "links junk", "pair junk",
+                                 "unknown key", "missing"]))
+    assumes = ("graph", "simulation.horizon")
+    if kind == "valid":
+        case.data["outages"] = entries
+        case.add(Edit("outages", f"valid {entries!r}", valid=True))
+        return
+    m = draw(st.integers(0, len(entries)))
+    e = good()
+    where = f"outages[{m}]"
+    if kind == "end <= start":
+        e["end"] = e["start"] - draw(st.floats(0.0, 10.0))
+        field = f"{where}.end"
+    elif kind == "start < 0":
+        e["start"] = -draw(st.floats(1e-9, 10.0))
+        field = f"{where}.start"
+    elif kind == "start >= horizon":
+        e["start"] = horizon + draw(st.floats(0.0, 100.0))
+        e["end"] = e["start"] + 1.0
+        field = f"{where}.start"
+    elif kind in ("not an edge", "receiver", "sender", "pair junk"):
+        if kind == "not an edge":
+            non_edges = [[s, r] for s in ["leader"] + list(range(1, N + 1)) for r in range(1, N + 1)
+                         if [s, r] not in edges]
+            bad = draw(st.sampled_from(non_edges))
+        elif kind == "receiver":
+            bad = [draw(st.sampled_from(edges))[0], draw(st.one_of(st.integers(max_value=0), st.integers(min_value=N + 1),
+                                                                   junk, st.floats()))]
+        elif kind == "sender":
+            bad = [draw(st.one_of(st.integers(max_value=0), st.integers(min_value=N + 1), st.floats(), st.booleans(),
+                                  _text().filter(lambda t: t != "leader"))), draw(st.sampled_from(edges))[1]]
+        else:
+            bad = draw(st.one_of(junk, any_number, st.lists(st.integers(1, N), max_size=4)).filter(
+                lambda x: not (isinstance(x, list) and len(x) == 2)))  # a pair of numbers may be an edge
+        links = draw(st.lists(st.sampled_from(edges), max_size=3))
+        p = draw(st.integers(0, len(links)))
+        e["links"] = links[:p] + [bad] + links[p:]
+        field = f"{where}.links[{p}]"
+    elif kind == "start junk":
+        e["start"] = draw(st.one_of(junk, not_finite, st.just(BIG)))
+        field = f"{where}.start"
+    elif kind == "end not finite":
+        e["end"] = draw(st.one_of(not_finite, st.just(BIG)))
+        field = f"{where}.end"
+    elif kind == "links junk":
+        e["links"] = draw(st.one_of(junk, any_number).filter(
+            lambda x: x != "all" and (not isinstance(x, list) or x == [])))  # items of a list are named links[p]
+        field = f"{where}.links"
+    elif kind == "unknown key":
+        key = draw(st.one_of(_text(), st.integers(), st.booleans()).filter(lambda k: k not in ("start", "end", "links")))
+        e[key] = draw(st.one_of(junk, any_number))
+        field = f"{where}.{scenario._key(key)}"
+    else:
+        key = draw(st.sampled_from(["start", "end", "links"]))
+        del e[key]
+        field = f"{where}.{key}"
+    case.data["outages"] = entries[:m] + [e] + entries[m:]
+    case.add(Edit("outages", f"{kind}: {case.data['outages']!r}", invalid=True, assumes=assumes, exact=field))
+
+
 EDITS = [scalar_edit, scalar_edit, scalar_edit, matrix_edit, matrix_edit, extreme_edit, graph_edit, unknown_key_edit,
-         missing_edit, section_edit, urdf_edit]
+         missing_edit, section_edit, urdf_edit, outage_edit]
 
 
 @st.composite
@@ -826,6 +918,17 @@ def test_graph_loads_exactly_when_the_leader_reaches_every_follower(workdir, cas
         s = _load_case(case, folder)  # must_fail / must_load: the edit knows which
         if s is not None:
             assert s.agents == len(case.data["graph"]["pinning"])
+
+
+@settings(max_examples=_examples(100), **SETTINGS)
+@given(case=corrupted(edits=(outage_edit,), most=1))
+def test_outages_load_exactly_when_every_entry_is_valid(workdir, case):
+    with _folder(workdir) as folder:
+        s = _load_case(case, folder)  # must_fail / must_load, and the exact field of a bad entry
+        if s is not None:
+            assert len(s.outages) == len(case.data["outages"])
+            for entry, o in zip(case.data["outages"], s.outages):
+                assert o.start == entry["start"] and o.end == entry["end"] and o.everything == (entry["links"] == "all")
 
 
 @settings(max_examples=_examples(150), **SETTINGS)

@@ -220,7 +220,8 @@ def parse_outages(data, graph, horizon: float, dt: float, key=None) -> Outages:
             raise ScenarioError(where, "must be a mapping with start, end, links", entry)
         for k in entry:
             if k not in ENTRY_KEYS:
-                name = str(k) if isinstance(k, str) and k.isprintable() and k.strip() == k and k else repr(k)
+                text = str(k)  # as scenario._key shows a key
+                name = text if text and text.isprintable() and text.strip() == text else repr(text)
                 raise ScenarioError(f"{where}.{name}", "unknown key (allowed: " + ", ".join(ENTRY_KEYS) + ")")
         start = _time(entry, "start", where)
         end = _time(entry, "end", where)
