@@ -204,11 +204,13 @@ def cmd_rerun(args) -> int:
 def register(sub, scenario_args) -> None:
     from .bag.commands import register as register_bag
     from .nodes.replay import register as register_replay
+    from .outage_study import register as register_outage_study
     from .sweep import register as register_sweep
 
     register_bag(sub)
     register_replay(sub)
     register_sweep(sub, scenario_args)
+    register_outage_study(sub, scenario_args)
     sp = sub.add_parser("analyze", help="metrics and figures of a recorded run, from its bag alone")
     sp.add_argument("bag", help="bag folder (rosbag2 layout) recorded by scripts/launch_team.sh")
     sp.add_argument("--out", help="output folder for metrics.json and the figures")

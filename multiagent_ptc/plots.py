@@ -62,24 +62,35 @@ def shade_outages(ax, outages, t0: float = -np.inf, t1: float = np.inf) -> int:
 
 def outage_figure(out_dir: str, times, q, yd, outages, nu: float, title: str = "",
                   name: str = "outage_error.png") -> str:
-    """||y_i - y_d|| of every follower against time (log scale), the (start, end) outage intervals
-    shaded and the band nu marked; return the PNG's path."""
+    """||y_i - y_d|| of every follower against time, the (start, end) outage intervals shaded and the band
+    nu marked: the whole run (log scale, left) and a zoom on the first outage and the 1.5 s after it
+    (linear, right). Return the PNG's path."""
     times, q, yd = (np.asarray(a, dtype=float) for a in (times, q, yd))
     _check(times=times, q=q, yd=yd, nu=nu)
     os.makedirs(out_dir, exist_ok=True)
-    s = _stride(len(times))
     err = np.linalg.norm(q - yd[:, None, :], axis=-1)
-    fig, axes = _fig(1)
-    ax = axes[0, 0]
-    for i in range(err.shape[1]):
-        ax.plot(times[s], np.maximum(err[s, i], 1e-6), color=f"C{i}", lw=1, label=f"agent {i + 1}")
-    ax.axhline(nu, color="g", ls=":", lw=1.2, label=f"nu = {nu:g} rad")
-    shade_outages(ax, outages, times[0], times[-1])
-    ax.set_yscale("log")
-    ax.set_xlim(times[0], times[-1])
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("||y_i - y_d|| (rad)")
-    ax.legend(loc="upper right", fontsize=8)
+    fig, axes = _fig(1, 2, sharex=False)
+    spans = list(outages or ())
+    a, b = (spans[0] if spans else (times[0], times[-1]))
+    zoom = np.flatnonzero((times >= a - 0.5) & (times <= b + 1.5))
+    for c, idx in enumerate((_stride(len(times)), zoom[_stride(len(zoom))] if len(zoom) else _stride(len(times)))):
+        ax = axes[0, c]
+        for i in range(err.shape[1]):
+            ax.plot(times[idx], err[idx, i], color=f"C{i}", lw=1, label=f"agent {i + 1}")
+        ax.axhline(nu, color="g", ls=":", lw=1.2, label=f"nu = {nu:g} rad")
+        shade_outages(ax, spans, times[idx[0]], times[idx[-1]])
+        ax.set_xlim(times[idx[0]], times[idx[-1]])
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("||y_i - y_d|| (rad)")
+        ax.legend(loc="upper right", fontsize=8)
+        if c == 0:
+            ax.set_yscale("log")
+            positive = err[err > 0]
+            if positive.size:
+                ax.set_ylim(bottom=10.0 ** np.floor(np.log10(np.percentile(positive, 1))))
+            ax.set_title("whole run (log scale)", fontsize=9)
+        else:
+            ax.set_title(f"zoom: the outage [{a:g}, {b:g}) s and 1.5 s after it", fontsize=9)
     return _save(fig, out_dir, name, title, "tracking error with the communication outages shaded")
 
 

@@ -363,3 +363,56 @@ def test_shade_outages_marks_only_overlapping_intervals():
     labels = [h.get_label() for h in ax.get_legend_handles_labels()[0]]
     assert labels.count("communication outage") == 1
     plt.close(fig)
+
+
+# --------------------------------------------------------------------------- the study command
+
+def test_parse_links():
+    from multiagent_ptc.outage_study import parse_links
+
+    assert parse_links("all") == "all"
+    assert parse_links("leader-1") == [["leader", 1]]
+    assert parse_links("1-2+1-3") == [[1, 2], [1, 3]]
+    for bad in ("1", "leader", "a-b", "1-2+", "1-2-3"):
+        with pytest.raises(ScenarioError, match="--links"):
+            parse_links(bad)
+
+
+def test_outage_study_command_table_json_and_figures(tmp_path, capsys):
+    from multiagent_ptc import cli
+
+    out = tmp_path / "study"
+    code = cli.main(["outage-study", os.path.join(REPO, "config", "paper.yaml"), "--set", "simulation.horizon=2.0",
+                     "--start", "0.5", "--lengths", "0.1,0.3", "--links", "all,1-2+1-3", "--out", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "5 runs" in text and "peak during [rad]" in text and "1-2+1-3" in text
+    data = json.loads((out / "outage_study.json").read_text())
+    runs = data["runs"]
+    assert [(r["links"], r["length"]) for r in runs] == [("all", 0.1), ("all", 0.3), ("1-2+1-3", 0.1), ("1-2+1-3", 0.3)]
+    for r in runs:
+        assert r["outage"]["end"] == pytest.approx(0.5 + r["length"]) and len(r["agents"]) == 3
+        # the outage changed the run: worse than the baseline in the same window, for the receivers
+        receivers = (1, 2, 3) if r["links"] == "all" else (2, 3)
+        for a, n in zip(r["agents"], r["nominal"]):
+            if a["agent"] in receivers:
+                assert a["peak_error_during"] > n["peak_error_during"]
+            else:  # follower 1 hears the leader on an uncut link: bit for bit the baseline until t = 2
+                assert a["peak_error_during"] == n["peak_error_during"]
+    longer = {r["links"]: r for r in runs if r["length"] == 0.3}
+    shorter = {r["links"]: r for r in runs if r["length"] == 0.1}
+    for k in longer:
+        assert max(a["peak_error_during"] for a in longer[k]["agents"]) > max(a["peak_error_during"] for a in shorter[k]["agents"])
+    assert (out / "outage_peak.png").stat().st_size > 10000 and (out / "outage_error.png").stat().st_size > 10000
+
+
+def test_outage_study_rejects_bad_arguments_with_one_line(capsys):
+    from multiagent_ptc import cli
+
+    paper = os.path.join(REPO, "config", "paper.yaml")
+    assert cli.main(["outage-study", paper, "--lengths", "0.1,x"]) == 2
+    assert cli.main(["outage-study", paper, "--links", "2-1"]) == 2  # not an edge: the loader's message
+    assert cli.main(["outage-study", paper, "--start", "20"]) == 2  # after the horizon
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3 and "--lengths" in err[0] and "outages[0].links[0]: not an edge" in err[1] \
+        and "outages[0].start" in err[2], err
