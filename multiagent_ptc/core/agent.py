@@ -169,7 +169,7 @@ class AgentBatch:
         """Advance every agent from t_k to t_{k+1}; return what was computed at t_k.
 
         ``nbr`` (N, S, 2, n): slot s of agent i holds (q_j, v_j) of its s-th in-neighbour at t_k.
-        ``leader`` (2, n): (y_d, y_d') at t_k, shared by the batch; or (N, 2, n): the sample each agent
+        ``leader`` (2, n) or (1, 2, n): (y_d, y_d') at t_k, shared by the batch; or (N, 2, n): the sample each agent
         received (row a for batch agent a: with a communication outage, core/outage.py, one pinned
         agent may hold an older y_d than another). Only read by pinned agents; may be zeros elsewhere.
         """

@@ -48,7 +48,7 @@ def simulate(scenario: Scenario, progress: Callable[[int, int], None] | None = N
     # per step: x = [q; q'] (see Integrator), theta_hat, held and applied input, events. Every array the
     # batch hands out is fresh or never modified afterwards, so the loop keeps references and stacks once.
     xs, theta, tau, applied, events = [], [], [], [], []
-    leader = np.stack((yd, ydr), axis=1)  # (K+1, 2, n)
+    leader = np.stack((yd, ydr), axis=1)[:, None]  # (K+1, 1, 2, n): one sample shared by the batch
     step, check, nbrs = batch.step, batch.check, batch.team_neighbour_array
     if scenario.outages:  # cut links hold their last received sample (core/outage.py); else the plain loop
         step = _held_step(batch, scenario, leader[0])
