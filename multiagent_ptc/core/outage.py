@@ -297,3 +297,31 @@ class HeldInputs:
         leader = np.where(self.leader_cut[k][:, None, None], self.held_leader, leader)
         self.held_nbr, self.held_leader = nbr, leader
         return nbr, leader
+
+
+class HeldLink:
+    """The hold rule on one link of one receiver, step by step: what a follower node (a batch of one)
+    and ``multiagent-ptc rerun`` use as the sender's sample of step k.
+
+    ``HeldLink(outages, receiver, sender, initial)``: receiver 0-based, sender 0-based or
+    :data:`LEADER`, ``initial`` the sample of step 0 (:func:`initial_sample`). :meth:`use` ``(k,
+    fresh)`` returns the held sample if the link is cut at step k (``fresh`` is then ignored and may be
+    None: a lockstep node need not wait for a cut step's message), else ``fresh``, which becomes the
+    held sample. Call it once per step, in step order.
+    """
+
+    __slots__ = ("outages", "receiver", "sender", "held", "spans")
+
+    def __init__(self, outages: Outages, receiver: int, sender: int, initial):
+        self.outages, self.receiver, self.sender = outages, int(receiver), int(sender)
+        self.held = initial
+        self.spans = outages.intervals(self.receiver, self.sender)
+
+    def cut(self, k: int) -> bool:
+        return bool(self.spans) and self.outages.cut(self.receiver, self.sender, k)
+
+    def use(self, k: int, fresh):
+        if self.spans and self.outages.cut(self.receiver, self.sender, k):
+            return self.held
+        self.held = fresh
+        return fresh
