@@ -6,7 +6,8 @@ with the leader's and its in-neighbours' messages from the bag, step by step, an
 published. For a lockstep bag the two agree to 1e-9 (bit for bit when the code is unchanged); for a
 realtime bag the inputs of step k are the newest messages of step <= k, as the node used them, and
 the difference is reported. The first step where they part is the place to look when one robot
-misbehaves.
+misbehaves. With communication outages in the scenario (core/outage.py) a cut link's input is the
+last sample used before, as in the node (:class:`~.core.outage.HeldLink`).
 """
 
 from __future__ import annotations
@@ -102,6 +103,12 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
     diag = {step: value for step, value in run.theta_samples[i]}
     own = np.stack((run.q[:, i], run.dq[:, i]), axis=1)
 
+    # communication outages of the scenario (core/outage.py): a cut link holds its last sample, as the node does
+    from .core.outage import LEADER, HeldLink, initial_sample
+
+    held = {j: HeldLink(scenario.outages, i, j, tuple(initial_sample(scenario, j))) for j in nbrs}
+    held_leader = HeldLink(scenario.outages, i, LEADER, initial_sample(scenario, LEADER))
+
     def diverge(k, what):
         if rep.first is None:
             rep.first = Divergence(k, k * scenario.dt, what)
@@ -115,16 +122,23 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
                 diverge(k, f"state differs by {err:.3g}")
         states = {}
         for j in nbrs:
+            if held[j].cut(k):
+                states[j] = held[j].use(k, None)
+                continue
             s, exact = _newest(nbr_states[j], k)
             if s is None:
                 raise ScenarioError("bag", f"no state of follower {j + 1} at or before step {k}")
             rep.missing_inputs += 0 if exact else 1
-            states[j] = (s[0], s[1])
+            states[j] = held[j].use(k, (s[0], s[1]))
         if pinned:
-            ld, exact = _newest(lead, k)
-            if ld is None:
-                raise ScenarioError("bag", f"no leader reference at or before step {k}")
-            rep.missing_inputs += 0 if exact else 1
+            if held_leader.cut(k):
+                ld = held_leader.use(k, None)
+            else:
+                ld, exact = _newest(lead, k)
+                if ld is None:
+                    raise ScenarioError("bag", f"no leader reference at or before step {k}")
+                rep.missing_inputs += 0 if exact else 1
+                held_leader.use(k, ld)
         else:
             ld = zeros
         r = batch.step(k, batch.neighbour_array(states), ld)

@@ -443,3 +443,23 @@ def test_held_links_per_agent_equal_the_simulator_bit_for_bit():
     for i, b in enumerate(singles):
         assert np.array_equal(b.state()[0], np.stack((r.q[-1, i], r.dq[-1, i]))), i
     assert cuts > 100
+
+
+def test_rerun_applies_the_hold_rule():
+    """``multiagent-ptc rerun``'s core against a simulated outage run shaped like a lockstep bag: every
+    follower agrees bit for bit; without the hold rule (no outages in the re-run's scenario) it parts."""
+    from types import SimpleNamespace
+
+    from multiagent_ptc.rerun import rerun
+
+    sc = _with(scenario.load(os.path.join(REPO, "config", "paper.yaml")),
+               [{"start": 0.1, "end": 0.3, "links": "all"}], simulation={"horizon": 0.5})
+    r = simulate(sc)
+    run = SimpleNamespace(times=r.times, q=r.q, dq=r.dq, yd=r.yd, yd_rate=r.yd_rate, events=r.events, tau=r.tau,
+                          theta_samples=[[(k, float(r.theta[k, i])) for k in range(0, sc.steps + 1, 50)]
+                                         for i in range(sc.agents)], constants={"mode": "lockstep"})
+    for agent in (1, 2, 3):
+        rep = rerun(run, sc, agent, 0.0)
+        assert rep.agrees and rep.max_state_error == 0.0, rep.summary()
+    rep = rerun(run, sc.with_changes({"outages": []}), 1, 1e-9)
+    assert not rep.agrees and 0.1 <= rep.first.time <= 0.31, rep.summary()
