@@ -150,6 +150,18 @@ def _load_recorded(bag: str):
         raise ScenarioError("bag", str(exc).splitlines()[0] if str(exc) else type(exc).__name__, bag) from None
 
 
+def _bag_outages(bag: str):
+    """The communication outages of the scenario stored in the bag (core/outage.py); None when it has none
+    or the stored scenario does not load here (the scores and figures then go without them)."""
+    from .rerun import scenario_of_bag
+
+    try:
+        outages = scenario_of_bag(bag).outages
+    except Exception:  # best effort: a foreign, truncated or old bag is scored all the same
+        return None
+    return outages or None
+
+
 def cmd_analyze(args) -> int:
     """Metrics and figures of a recorded run, from the bag alone."""
     import numpy as np
@@ -177,9 +189,13 @@ def cmd_analyze(args) -> int:
     print(f"{args.bag}: {c['name']}, {c['mode']}, {c['agents']} followers, {last} steps of {c['dt']:g} s "
           f"({speed}); {total} messages; tau messages {sum(r.events for r in rows)} for {last * c['agents']} "
           f"agent-steps ({100 * (1 - sum(r.events for r in rows) / (last * c['agents'])):.1f}% saved)")
+    outages = _bag_outages(args.bag)
+    outage_rows = metrics_mod.outage_metrics(run.times[: last + 1], run.q[: last + 1], run.yd[: last + 1],
+                                             run.events[:last], outages, c["nu"]) if outages else []
     _report(args, rows, {"bag": args.bag, "run": c, "steps_scored": last, "wall_span_s": span, "messages": run.counts},
             (run.times[: last + 1], run.q[: last + 1], run.yd[: last + 1], applied, run.events[:last],
-             run.theta[: last + 1], c["T_rho"], c["nu"], c["joint_names"]), c["name"] + " (bag)")
+             run.theta[: last + 1], c["T_rho"], c["nu"], c["joint_names"]), c["name"] + " (bag)",
+            outages=outages, outage_rows=outage_rows)
     return 0
 
 

@@ -463,3 +463,30 @@ def test_rerun_applies_the_hold_rule():
         assert rep.agrees and rep.max_state_error == 0.0, rep.summary()
     rep = rerun(run, sc.with_changes({"outages": []}), 1, 1e-9)
     assert not rep.agrees and 0.1 <= rep.first.time <= 0.31, rep.summary()
+
+
+def test_analyze_scores_and_shades_the_outages_of_the_bags_scenario(tmp_path, capsys, monkeypatch):
+    """``analyze`` takes the outages from the scenario stored in the bag (here: a RecordedRun made from a
+    simulation, and the scenario handed over in place of the bag's attachment)."""
+    from multiagent_ptc import cli, commands
+    from multiagent_ptc.ros_io import RecordedRun
+
+    sc = scenario.load(os.path.join(REPO, "config", "paper_outage.yaml")).with_changes({"simulation": {"horizon": 4.5}})
+    r = simulate(sc)
+    c = {"name": sc.name, "mode": "lockstep", "agents": sc.agents, "dt": sc.dt, "T_rho": sc.controller.T_rho, "nu": sc.nu,
+         "joint_names": list(sc.joint_names)}
+    run = RecordedRun(c, r.times, r.q, r.dq, r.yd, r.yd_rate, r.applied, r.tau, r.events, r.theta, counts={"x": 1},
+                      wall_span_s=4.5)
+    monkeypatch.setattr(commands, "_load_recorded", lambda bag: run)
+    monkeypatch.setattr("multiagent_ptc.rerun.scenario_of_bag", lambda bag, override=None: sc)
+    out = tmp_path / "analysis"
+    assert cli.main(["analyze", "some_bag", "--out", str(out)]) == 0
+    assert "communication outages" in capsys.readouterr().out
+    data = json.loads((out / "metrics.json").read_text())
+    assert data["outage_metrics"] == [m.as_dict() for m in result_outage_metrics(r)]
+    assert (out / "outage_error.png").exists()
+    # a bag whose scenario does not load here: scored without outages, no error
+    monkeypatch.setattr("multiagent_ptc.rerun.scenario_of_bag",
+                        lambda bag, override=None: (_ for _ in ()).throw(ScenarioError("--scenario", "does not load")))
+    assert cli.main(["analyze", "some_bag", "--out", str(tmp_path / "plain"), "--no-figures"]) == 0
+    assert "outage_metrics" not in json.loads((tmp_path / "plain" / "metrics.json").read_text())
