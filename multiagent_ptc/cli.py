@@ -53,8 +53,11 @@ def _load(path: str, overrides: list[str]):
     scen = sc_mod.load(path)
     changes: dict = {}
     for item in overrides:
+        if item.startswith("outages="):  # a list, replaced as a whole: --set 'outages=[{start: 3, end: 4, links: all}]'
+            changes["outages"] = _parse_value(item.split("=", 1)[1])
+            continue
         if "=" not in item or "." not in item.split("=", 1)[0]:
-            raise ScenarioError("--set", "must look like section.key=value", item)
+            raise ScenarioError("--set", "must look like section.key=value (or outages=[...])", item)
         key, value = item.split("=", 1)
         section, name = key.split(".", 1)
         changes.setdefault(section, {})[name] = _parse_value(value)
@@ -68,7 +71,8 @@ def cmd_validate(args) -> int:
         return EXIT_OK
     g = scen.graph
     print(f"{args.scenario}: ok ({scen.agents} followers, {scen.dof} joints, {scen.steps} steps of {scen.dt:g} s, "
-          f"trigger {scen.trigger['type']}, gamma {scen.controller.gamma:.4f}, sigma(L+B) {g.min_singular_value():.4f})")
+          f"trigger {scen.trigger['type']}, gamma {scen.controller.gamma:.4f}, sigma(L+B) {g.min_singular_value():.4f}"
+          + (f"; outages: {'; '.join(e.label() for e in scen.outages)}" if scen.outages else "") + ")")
     return EXIT_OK
 
 
@@ -79,7 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
     def scenario_args(sp):
         sp.add_argument("scenario", help="scenario YAML file (e.g. config/paper.yaml)")
         sp.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                        help="override one scenario value (repeatable), e.g. --set simulation.horizon=2")
+                        help="override one scenario value (repeatable), e.g. --set simulation.horizon=2; "
+                             "the outages list as a whole: --set 'outages=[{start: 3, end: 4, links: all}]'")
 
     sp = sub.add_parser("validate", help="check a scenario file and print a summary")
     scenario_args(sp)

@@ -490,3 +490,16 @@ def test_analyze_scores_and_shades_the_outages_of_the_bags_scenario(tmp_path, ca
                         lambda bag, override=None: (_ for _ in ()).throw(ScenarioError("--scenario", "does not load")))
     assert cli.main(["analyze", "some_bag", "--out", str(tmp_path / "plain"), "--no-figures"]) == 0
     assert "outage_metrics" not in json.loads((tmp_path / "plain" / "metrics.json").read_text())
+
+
+def test_cli_set_replaces_the_outages_and_validate_names_them(capsys):
+    from multiagent_ptc import cli
+
+    paper = os.path.join(REPO, "config", "paper.yaml")
+    assert cli.main(["validate", paper, "--set", "outages=[{start: 1, end: 2, links: [[leader, 1]]}]"]) == 0
+    assert "outages: [1, 2) s: leader->1" in capsys.readouterr().out
+    assert cli.main(["validate", os.path.join(REPO, "config", "paper_outage.yaml"), "--set", "outages=[]"]) == 0
+    assert "outages" not in capsys.readouterr().out
+    assert cli.main(["validate", paper, "--set", "outages=[{start: 1, end: 2, links: [[leader, 2]]}]"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "outages[0].links[0]: not an edge" in err
