@@ -6,6 +6,7 @@ import json
 import os
 import sys
 
+from .core import metrics as metrics_mod
 from .core.errors import SimulationDiverged
 from .core.metrics import AGENT_COLUMNS, format_table, result_metrics, team_summary
 
@@ -33,19 +34,27 @@ def _run(scen, label: str):
     return simulate(scen, progress=_progress(label), progress_every=max(1, scen.steps // 50))
 
 
-def _report(args, rows, payload: dict, samples: tuple, title: str) -> None:
+def _report(args, rows, payload: dict, samples: tuple, title: str, outages=None, outage_rows=()) -> None:
     """The per-agent table; with ``--out``, metrics.json (``payload`` + the scores) and, unless
-    ``--no-figures``, the paper's figures from ``samples`` (the arguments of plots.run_figures)."""
+    ``--no-figures``, the paper's figures from ``samples`` (the arguments of plots.run_figures).
+    With outages (core/outage.py): their table too, ``outages`` in metrics.json, shaded figures."""
     print(format_table([r.as_dict() for r in rows], AGENT_COLUMNS))
+    if outage_rows:
+        print("communication outages (tracking error ||y_i - y_d||, recovery into nu and staying there):")
+        print(format_table(metrics_mod.outage_rows(outage_rows), metrics_mod.OUTAGE_COLUMNS))
     if not args.out:
         return
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "metrics.json")
-    _write_json(path, {**payload, "agents": [r.as_dict() for r in rows], "team": team_summary(rows)})
+    extra = {}
+    if outages:
+        extra = {"outages": [e.as_dict() for e in outages], "outage_metrics": [r.as_dict() for r in outage_rows]}
+    _write_json(path, {**payload, "agents": [r.as_dict() for r in rows], "team": team_summary(rows), **extra})
     if not args.no_figures:
         from . import plots
 
-        figs = plots.run_figures(args.out, *samples, title=title)
+        spans = [(e.start, e.end) for e in outages] if outages else None
+        figs = plots.run_figures(args.out, *samples, title=title, outages=spans)
         print(f"wrote {path} and {len(figs)} figures to {args.out}")
 
 
@@ -69,7 +78,8 @@ def cmd_simulate(args) -> int:
     _report(args, rows, {"scenario": scenario_summary(scen), "wall_time_s": result.wall_time,
                          "real_time_factor": rtf},
             (result.times, result.q, result.yd, result.applied, result.events, result.theta, scen.controller.T_rho,
-             scen.nu, list(scen.joint_names)), scen.name)
+             scen.nu, list(scen.joint_names)), scen.name,
+            outages=scen.outages, outage_rows=metrics_mod.result_outage_metrics(result))
     return 0
 
 
@@ -140,6 +150,18 @@ def _load_recorded(bag: str):
         raise ScenarioError("bag", str(exc).splitlines()[0] if str(exc) else type(exc).__name__, bag) from None
 
 
+def _bag_outages(bag: str):
+    """The communication outages of the scenario stored in the bag (core/outage.py); None when it has none
+    or the stored scenario does not load here (the scores and figures then go without them)."""
+    from .rerun import scenario_of_bag
+
+    try:
+        outages = scenario_of_bag(bag).outages
+    except Exception:  # best effort: a foreign, truncated or old bag is scored all the same
+        return None
+    return outages or None
+
+
 def cmd_analyze(args) -> int:
     """Metrics and figures of a recorded run, from the bag alone."""
     import numpy as np
@@ -167,9 +189,13 @@ def cmd_analyze(args) -> int:
     print(f"{args.bag}: {c['name']}, {c['mode']}, {c['agents']} followers, {last} steps of {c['dt']:g} s "
           f"({speed}); {total} messages; tau messages {sum(r.events for r in rows)} for {last * c['agents']} "
           f"agent-steps ({100 * (1 - sum(r.events for r in rows) / (last * c['agents'])):.1f}% saved)")
+    outages = _bag_outages(args.bag)
+    outage_rows = metrics_mod.outage_metrics(run.times[: last + 1], run.q[: last + 1], run.yd[: last + 1],
+                                             run.events[:last], outages, c["nu"]) if outages else []
     _report(args, rows, {"bag": args.bag, "run": c, "steps_scored": last, "wall_span_s": span, "messages": run.counts},
             (run.times[: last + 1], run.q[: last + 1], run.yd[: last + 1], applied, run.events[:last],
-             run.theta[: last + 1], c["T_rho"], c["nu"], c["joint_names"]), c["name"] + " (bag)")
+             run.theta[: last + 1], c["T_rho"], c["nu"], c["joint_names"]), c["name"] + " (bag)",
+            outages=outages, outage_rows=outage_rows)
     return 0
 
 
@@ -194,11 +220,13 @@ def cmd_rerun(args) -> int:
 def register(sub, scenario_args) -> None:
     from .bag.commands import register as register_bag
     from .nodes.replay import register as register_replay
+    from .outage_study import register as register_outage_study
     from .sweep import register as register_sweep
 
     register_bag(sub)
     register_replay(sub)
     register_sweep(sub, scenario_args)
+    register_outage_study(sub, scenario_args)
     sp = sub.add_parser("analyze", help="metrics and figures of a recorded run, from its bag alone")
     sp.add_argument("bag", help="bag folder (rosbag2 layout) recorded by scripts/launch_team.sh")
     sp.add_argument("--out", help="output folder for metrics.json and the figures")
