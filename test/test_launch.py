@@ -211,3 +211,26 @@ def test_rerun_and_replay_work_on_a_freshly_recorded_bag(lockstep_team):
     assert res.returncode == 0, res.stderr
     total = bag_info(team.bag)["message_count"]
     assert total > 0 and f"sent {total} messages" in res.stdout
+
+
+def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
+    """Scenario outages: the followers drop what a cut link carries and hold its last sample, as the
+    in-process simulator does, so the distributed run still equals it (and differs from the plain run)."""
+    from launching import assert_equals_simulation
+    from multiagent_ptc.ros_io import load_run
+
+    path = short_scenario(tmp_path, 4.0)
+    with open(path, encoding="utf-8") as f:
+        data = yaml.safe_load(f)
+    data["outages"] = [{"start": 1.0, "end": 1.3, "links": "all"}, {"start": 2.0, "end": 2.2, "links": [[1, 3]]}]
+    with open(path, "w", encoding="utf-8") as f:
+        yaml.safe_dump(data, f)
+    team = Team(path, str(tmp_path))
+    team.start()
+    codes = team.wait(timeout=120)
+    assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
+    assert_equals_simulation(team)
+    run = load_run(team.bag)
+    cut = [int(d["cut_inputs"]) for d in run.diagnostics]
+    # 300 cut steps on every link (the leader's, 1->2, 1->3), 200 more on 1->3
+    assert cut == [300, 300, 500], cut

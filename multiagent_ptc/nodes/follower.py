@@ -39,6 +39,12 @@ restart.
   the arm, so the arm's state is the checkpoint's (as if it had stood still while the process was
   down).
 
+Outages (the scenario's ``outages`` section, :mod:`multiagent_ptc.core.outage`): a message on a link
+that is cut at its step is dropped on arrival and counted (``cut_inputs``); lockstep does not wait
+for it and uses the link's last received sample (the hold rule of the in-process simulator, so the
+run equals it); realtime holds the newest sample it has (and reports the link stale after
+``stale_after``).
+
 Lossy links (fault injection, realtime only): with ``drop_rate`` p in (0, 1) each received neighbour
 state and leader reference is dropped with probability p, independently per link and seeded by
 ``drop_seed`` (:class:`multiagent_ptc.core.loss.Dropper`), before anything else sees it: as if it
@@ -89,6 +95,7 @@ class Follower(ProcessNode):
         from ..core.errors import ScenarioError
         from ..core.inputs import REASONS, InputCheck
         from ..core.loss import Dropper, check_drop_parameters
+        from ..core.outage import LEADER, HeldLink, initial_sample
 
         ident = peek_int_parameter(sys.argv, "agent_id")
         super().__init__(stop, f"follower_{ident}" if ident and ident > 0 else "follower")
@@ -177,6 +184,10 @@ class Follower(ProcessNode):
             node.get_logger().warning(f"fault injection: dropping {100 * drop_rate:g} % of the received neighbour and "
                                       f"leader messages (drop_rate {drop_rate:g}, drop_seed {drop_seed}; "
                                       "diagnostics dropped_inputs)")
+        # the scenario's outages (core.outage): a cut link carries nothing; the follower holds its last sample
+        self.links = {j: HeldLink(sc.outages, self.index, j, tuple(initial_sample(sc, j))) for j in self.neighbours}
+        self.leader_link = HeldLink(sc.outages, self.index, LEADER, initial_sample(sc, LEADER))
+        self.cut_inputs = 0
         self.held_inputs = 0
         self._refused_seen = 0  # trigger refusals (non-finite tau) already reported
         self.now = self.start_step  # lockstep: the step being waited for / computed
@@ -289,11 +300,13 @@ class Follower(ProcessNode):
 
     def _on_state(self, j):
         check, topic, buf, bad = self.checks[j], state_topic(j + 1), self.buffers[j], self.bad_steps[j]
-        dropper, newest = self.droppers[j], self.newest
+        dropper, newest, link = self.droppers[j], self.newest, self.links[j]
 
         def cb(msg):
             if dropper.drop():  # injected loss: as if it never arrived
                 self.dropped_inputs += 1
+                return
+            if link.spans and self._cut(link, check, msg):
                 return
             r = self._check(check, msg)
             if r.ok:
@@ -309,6 +322,8 @@ class Follower(ProcessNode):
         if self.leader_dropper.drop():  # injected loss: as if it never arrived
             self.dropped_inputs += 1
             return
+        if self.leader_link.spans and self._cut(self.leader_link, self.leader_check, msg):
+            return
         r = self._check(self.leader_check, msg)
         if r.ok:
             self.leader_buf[r.k] = np.array((r.q, r.v), dtype=float)
@@ -317,6 +332,16 @@ class Follower(ProcessNode):
                 self.newest["leader"] = r.k
         elif not self._repeat(None, self.leader_check, r, msg):
             self._reject(r, LEADER_TOPIC, self.leader_bad)
+
+    def _cut(self, link, check, msg) -> bool:
+        """Whether a message belongs to a step its link is cut at (scenario outages): then it is dropped
+        on arrival, counted (``cut_inputs``), as if the link had carried nothing."""
+        st = msg.header.stamp
+        k = check.step_of(st.sec * 1_000_000_000 + st.nanosec)
+        if k is not None and link.cut(k):
+            self.cut_inputs += 1
+            return True
+        return False
 
     def _take(self, buf: dict, bad: set, k: int, last, who: str):
         """Lockstep: the input of step k, or (its message rejected) the last good one, counted."""
@@ -365,6 +390,7 @@ class Follower(ProcessNode):
         st.values += [KeyValue(key="held_inputs", value=str(self.held_inputs)),
                       KeyValue(key="refused_tau", value=str(refused)),
                       KeyValue(key="dropped_inputs", value=str(self.dropped_inputs)),
+                      KeyValue(key="cut_inputs", value=str(self.cut_inputs)),
                       KeyValue(key="stale_inputs", value=",".join("leader" if key == "leader" else f"follower_{key + 1}"
                                                                   for key in self.stale)),
                       KeyValue(key="stale_events", value=str(self.stale_events)),
@@ -406,14 +432,16 @@ class Follower(ProcessNode):
         self.publish_state(k0, self.effort0)
         no_leader = np.zeros((2, self.batch.dof))
         buffers, bad, lbuf, lbad, consumed = self.buffers, self.bad_steps, self.leader_buf, self.leader_bad, self.consumed
+        links, llink = self.links, self.leader_link
+        cuts = any(link.spans for link in links.values()) or bool(self.pinned and llink.spans)
         # steps of used samples kept to recognise a restarted neighbour's repeats (it recomputes from a
         # checkpoint up to ckpt_lag + checkpoint_every <= 2 window + agents + 2 steps back)
         keep = 2 * self.window + self.scenario.agents + 4
         for k in range(k0, self.K):
             self.now = k
             self._last_rx = time.monotonic()
-            while not (all(k in buffers[j] or k in bad[j] for j in self.neighbours)
-                       and (not self.pinned or k in lbuf or k in lbad)):
+            while not (all(k in buffers[j] or k in bad[j] or (cuts and links[j].cut(k)) for j in self.neighbours)
+                       and (not self.pinned or k in lbuf or k in lbad or (cuts and llink.cut(k)))):
                 self.spin()
                 if time.monotonic() - self._last_rx > self.timeout:
                     missing = [f"follower_{j + 1}" for j in self.neighbours if k not in buffers[j] and k not in bad[j]]
@@ -425,12 +453,21 @@ class Follower(ProcessNode):
                                       + (f"; {n_bad} messages rejected: {self._rejected_summary()}" if n_bad else ""))
             states = {}
             for j in self.neighbours:
-                states[j] = self.last_good[j] = self._take(buffers[j], bad[j], k, self.last_good[j], f"follower_{j + 1}")
+                if cuts and links[j].cut(k):  # an outage: the last sample received on the link
+                    states[j] = self.last_good[j] = links[j].use(k, None)
+                else:
+                    states[j] = self.last_good[j] = self._take(buffers[j], bad[j], k, self.last_good[j], f"follower_{j + 1}")
+                    if cuts:
+                        links[j].use(k, states[j])
                 used = consumed[j]
                 used[k] = states[j]
                 used.pop(k - keep, None)
-            if self.pinned:
+            if self.pinned and cuts and llink.cut(k):
+                leader = self.last_good_leader = llink.use(k, None)
+            elif self.pinned:
                 leader = self.last_good_leader = self._take(lbuf, lbad, k, self.last_good_leader, "leader")
+                if cuts:
+                    llink.use(k, leader)
             else:
                 leader = no_leader
             self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
