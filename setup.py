@@ -32,6 +32,7 @@ setup(
             "multiagent-ptc = multiagent_ptc.cli:main",
             "leader = multiagent_ptc.nodes.leader:main",
             "follower = multiagent_ptc.nodes.follower:main",
+            "follower_host = multiagent_ptc.nodes.host:main",
             "recorder = multiagent_ptc.nodes.recorder:main",
         ],
     },

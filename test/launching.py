@@ -37,7 +37,9 @@ def fresh_domain() -> int:
 
 class Team:
     def __init__(self, scenario: str, workdir: str, mode: str = "lockstep", record: bool = True,
-                 domain: int | None = None, params: dict | None = None):
+                 domain: int | None = None, params: dict | None = None, hosts: list[list[int]] | None = None):
+        """``hosts``: run the followers in follower_host processes, one per group of follower numbers
+        (``host_<g>``, g = 1, 2, ...), instead of one process each."""
         self.scenario = scenario
         self.workdir = workdir
         self.mode = mode
@@ -45,6 +47,7 @@ class Team:
         self.domain = domain or fresh_domain()
         self.params = dict(params or {})
         self.bag = os.path.join(workdir, "bag")
+        self.hosts = hosts
         self.procs: dict[str, subprocess.Popen] = {}
         self.codes: dict[str, int] = {}
         from multiagent_ptc.core import scenario as scenario_mod
@@ -71,13 +74,20 @@ class Team:
     def start(self) -> "Team":
         if self.record:
             self.start_node("recorder", "recorder", {"bag": self.bag})
-        for i in range(1, self.sc.agents + 1):
-            self.start_node(f"follower_{i}", "follower", {"agent_id": i})
+        if self.hosts:
+            for g, group in enumerate(self.hosts, 1):
+                self.start_node(f"host_{g}", "host", {"agents": ",".join(map(str, group))})
+        else:
+            for i in range(1, self.sc.agents + 1):
+                self.start_node(f"follower_{i}", "follower", {"agent_id": i})
         self.start_node("leader", "leader")
         return self
 
     def node_names(self) -> list[str]:
-        return list(self.procs)
+        """The ROS node names of the team (a host's followers are nodes follower_<i>)."""
+        if not self.hosts:
+            return list(self.procs)
+        return [n for n in self.procs if not n.startswith("host_")] + [f"follower_{i}" for g in self.hosts for i in g]
 
     def start_ready(self, inspect=None, timeout: float = 60.0):
         """Start the team and wait until every node is visible in the ROS graph (ready).

@@ -117,15 +117,14 @@ def resolve_scenario(path: str) -> str:
     raise ScenarioError("scenario", "file not found (a path, or a name under the package's config/)", path)
 
 
-def peek_int_parameter(argv: list[str], name: str) -> int | None:
-    """The value of ``-p name:=N`` / ``--param name:=N`` after --ros-args, or in a --params-file (to name the node)."""
+def peek_parameter(argv: list[str], name: str):
+    """The value of ``-p name:=V`` / ``--param name:=V`` after --ros-args (a string, as given), or in a
+    --params-file (as parsed), before any node exists; None if it is not given."""
     import yaml
 
     value = None
     in_ros = False
-    it = iter(range(len(argv)))
-    for idx in it:
-        a = argv[idx]
+    for idx, a in enumerate(argv):
         if a == "--ros-args":
             in_ros = True
         elif a == "--":
@@ -144,6 +143,12 @@ def peek_int_parameter(argv: list[str], name: str) -> int | None:
                         value = params[name]
             except (OSError, yaml.YAMLError, AttributeError):
                 pass
+    return value
+
+
+def peek_int_parameter(argv: list[str], name: str) -> int | None:
+    """:func:`peek_parameter` as an integer (to name the node), None if absent or not an integer."""
+    value = peek_parameter(argv, name)
     if value is None:
         return None
     try:
@@ -312,18 +317,22 @@ class ProcessNode:
 
     process_name = "node"
 
-    def __init__(self, stop: StopFlag, node_name: str):
+    def __init__(self, stop: StopFlag, node_name: str, node=None, executor=None):
+        """``node``, ``executor``: given when several nodes share one process (nodes/host.py); the
+        executor is then the host's (spun by the host, shut down by it)."""
         import rclpy
 
         self.stop = stop
-        self.node = rclpy.create_node(node_name)
-        self.executor = None
+        self.node = node if node is not None else rclpy.create_node(node_name)
+        self.executor = executor
+        self._own_executor = executor is None
 
     def start_executor(self) -> None:
         """Call once every publisher and subscription exists."""
         from rclpy.experimental import EventsExecutor
 
-        self.executor = EventsExecutor(context=self.node.context)
+        if self.executor is None:
+            self.executor = EventsExecutor(context=self.node.context)
         self.executor.add_node(self.node)
 
     def spin(self, timeout: float = 0.05) -> None:
@@ -363,7 +372,7 @@ class ProcessNode:
         teardown = getattr(self.stop, "teardown", None)
         if teardown is not None:
             teardown.arm()  # rclpy/DDS clean-up was seen to hang in destroy_node: bounded
-        if self.executor is not None:
+        if self.executor is not None and self._own_executor:
             self.executor.shutdown()
         self.node.destroy_node()
 

@@ -86,7 +86,9 @@ class Follower(ProcessNode):
 
     process_name = "follower"
 
-    def __init__(self, stop):
+    def __init__(self, stop, node=None, executor=None):
+        """``node``, ``executor``: a node made by a host for this follower and the host's executor
+        (several followers in one process, nodes/host.py); by default its own."""
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
 
@@ -97,8 +99,8 @@ class Follower(ProcessNode):
         from ..core.loss import Dropper, check_drop_parameters
         from ..core.outage import LEADER, HeldLink, initial_sample
 
-        ident = peek_int_parameter(sys.argv, "agent_id")
-        super().__init__(stop, f"follower_{ident}" if ident and ident > 0 else "follower")
+        ident = peek_int_parameter(sys.argv, "agent_id") if node is None else None
+        super().__init__(stop, f"follower_{ident}" if ident and ident > 0 else "follower", node, executor)
         node = self.node
         path = declare_run_parameters(self, "seconds to wait for a neighbour before failing")
         agent_id = declare(node, "agent_id", 0, "this follower's number, 1..N")
@@ -424,53 +426,76 @@ class Follower(ProcessNode):
         if (k + 1) % self.diag_every == 0:
             self.publish_diagnostics(k + 1)
 
-    # -- the two time modes
-    def run_lockstep(self) -> None:
-        k0 = self.start_step
+    # -- the two time modes, each as begin / ready / step so that a host can run several followers
+    #    cooperatively in one process (nodes/host.py); run_lockstep and run_realtime run one
+    def lockstep_begin(self) -> None:
+        """Publish the first state (and the first checkpoint); ``self.now`` is the step to compute."""
+        k0 = self.now = self.start_step
         if self.ckpt_path and self.resumed is None:
             self.save_checkpoint(k0, self.effort0)  # a crash before the first step resumes from here
         self.publish_state(k0, self.effort0)
-        no_leader = np.zeros((2, self.batch.dof))
-        buffers, bad, lbuf, lbad, consumed = self.buffers, self.bad_steps, self.leader_buf, self.leader_bad, self.consumed
-        links, llink = self.links, self.leader_link
-        cuts = any(link.spans for link in links.values()) or bool(self.pinned and llink.spans)
+        self._no_leader = np.zeros((2, self.batch.dof))
+        self._cuts = any(link.spans for link in self.links.values()) or bool(self.pinned and self.leader_link.spans)
         # steps of used samples kept to recognise a restarted neighbour's repeats (it recomputes from a
         # checkpoint up to ckpt_lag + checkpoint_every <= 2 window + agents + 2 steps back)
-        keep = 2 * self.window + self.scenario.agents + 4
-        for k in range(k0, self.K):
-            self.now = k
-            self._last_rx = time.monotonic()
-            while not (all(k in buffers[j] or k in bad[j] or (cuts and links[j].cut(k)) for j in self.neighbours)
-                       and (not self.pinned or k in lbuf or k in lbad or (cuts and llink.cut(k)))):
-                self.spin()
-                if time.monotonic() - self._last_rx > self.timeout:
-                    missing = [f"follower_{j + 1}" for j in self.neighbours if k not in buffers[j] and k not in bad[j]]
-                    if self.pinned and k not in lbuf and k not in lbad:
-                        missing.append("leader")
-                    n_bad = sum(self.rejected.values())
-                    raise NodeFailure(f"follower_{self.i}: no input for step {k} from {', '.join(missing)} "
-                                      f"within {self.timeout:g} s (node gone?)"
-                                      + (f"; {n_bad} messages rejected: {self._rejected_summary()}" if n_bad else ""))
-            states = {}
-            for j in self.neighbours:
-                if cuts and links[j].cut(k):  # an outage: the last sample received on the link
-                    states[j] = self.last_good[j] = links[j].use(k, None)
-                else:
-                    states[j] = self.last_good[j] = self._take(buffers[j], bad[j], k, self.last_good[j], f"follower_{j + 1}")
-                    if cuts:
-                        links[j].use(k, states[j])
-                used = consumed[j]
-                used[k] = states[j]
-                used.pop(k - keep, None)
-            if self.pinned and cuts and llink.cut(k):
-                leader = self.last_good_leader = llink.use(k, None)
-            elif self.pinned:
-                leader = self.last_good_leader = self._take(lbuf, lbad, k, self.last_good_leader, "leader")
-                if cuts:
-                    llink.use(k, leader)
+        self._keep = 2 * self.window + self.scenario.agents + 4
+        self._last_rx = time.monotonic()
+
+    def lockstep_ready(self) -> bool:
+        """Whether every input of step ``self.now`` is here (or known not to come: rejected or cut)."""
+        k, buffers, bad, cuts, links = self.now, self.buffers, self.bad_steps, self._cuts, self.links
+        return (all(k in buffers[j] or k in bad[j] or (cuts and links[j].cut(k)) for j in self.neighbours)
+                and (not self.pinned or k in self.leader_buf or k in self.leader_bad
+                     or (cuts and self.leader_link.cut(k))))
+
+    def lockstep_check_timeout(self) -> None:
+        """Fail (NodeFailure naming who is missing) after ``timeout`` seconds without an input."""
+        if time.monotonic() - self._last_rx <= self.timeout:
+            return
+        k, buffers, bad = self.now, self.buffers, self.bad_steps
+        missing = [f"follower_{j + 1}" for j in self.neighbours if k not in buffers[j] and k not in bad[j]]
+        if self.pinned and k not in self.leader_buf and k not in self.leader_bad:
+            missing.append("leader")
+        n_bad = sum(self.rejected.values())
+        raise NodeFailure(f"follower_{self.i}: no input for step {k} from {', '.join(missing)} "
+                          f"within {self.timeout:g} s (node gone?)"
+                          + (f"; {n_bad} messages rejected: {self._rejected_summary()}" if n_bad else ""))
+
+    def lockstep_step(self) -> None:
+        """Compute step ``self.now`` from its inputs (lockstep_ready must be true), publish, go to the next."""
+        k, cuts, links, llink = self.now, self._cuts, self.links, self.leader_link
+        buffers, bad, consumed, keep = self.buffers, self.bad_steps, self.consumed, self._keep
+        states = {}
+        for j in self.neighbours:
+            if cuts and links[j].cut(k):  # an outage: the last sample received on the link
+                states[j] = self.last_good[j] = links[j].use(k, None)
             else:
-                leader = no_leader
-            self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
+                states[j] = self.last_good[j] = self._take(buffers[j], bad[j], k, self.last_good[j], f"follower_{j + 1}")
+                if cuts:
+                    links[j].use(k, states[j])
+            used = consumed[j]
+            used[k] = states[j]
+            used.pop(k - keep, None)
+        if self.pinned and cuts and llink.cut(k):
+            leader = self.last_good_leader = llink.use(k, None)
+        elif self.pinned:
+            leader = self.last_good_leader = self._take(self.leader_buf, self.leader_bad, k, self.last_good_leader,
+                                                        "leader")
+            if cuts:
+                llink.use(k, leader)
+        else:
+            leader = self._no_leader
+        self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
+        self.now = k + 1
+        self._last_rx = time.monotonic()
+
+    def run_lockstep(self) -> None:
+        self.lockstep_begin()
+        while self.now < self.K:
+            while not self.lockstep_ready():
+                self.spin()
+                self.lockstep_check_timeout()
+            self.lockstep_step()
 
     def _newest(self, buf: dict, k: int, default):
         """The newest sample of step <= k (what existed at t_k); counts it late if it is not step k.
@@ -504,11 +529,12 @@ class Follower(ProcessNode):
                 self.node.get_logger().info(f"step {k}: {name} is back after {(k - since) * self.dt + self.stale_after:.2f} s "
                                             f"without samples")
 
-    def run_realtime(self) -> None:
-        """Step on the wall clock at dt from ``start_at``, with the newest inputs of step <= k."""
-        no_leader = np.zeros((2, self.batch.dof))
+    def realtime_begin(self) -> int:
+        """Fix the team's start time and this follower's first step (later when resumed: the wall clock
+        went on meanwhile); publish the first state. Returns the wall-clock start (epoch seconds)."""
         sc = self.scenario
-        lead0 = np.array([sc.leader.value(0.0), sc.leader.rate(0.0)])
+        self._no_leader = np.zeros((2, self.batch.dof))
+        self._lead0 = np.array([sc.leader.value(0.0), sc.leader.rate(0.0)])
         start = self.rt_start if self.rt_start is not None else time.time()
         self.rt_start = start
         k0 = self.start_step
@@ -523,25 +549,38 @@ class Follower(ProcessNode):
         for key in self.newest:  # an input is stale after stale_after seconds of this process's run, not before
             self.newest[key] = max(self.newest[key], k0)
         self.publish_state(k0, self.effort0)
-        for k in range(k0, self.K):
+        return start
+
+    def realtime_step(self, k: int, now: float) -> None:
+        """Step k at wall-clock time ``now`` (>= its target), with the newest inputs of step <= k."""
+        sc = self.scenario
+        if now > self.rt_start + (k + 1) * self.dt:
+            self.overruns += 1
+        for _ in range(len(self.neighbours) + 2):  # take what has just arrived, without blocking
+            self.executor.spin_once(timeout_sec=0)
+        self._watch(k)
+        states = {j: self._newest(self.buffers[j], k, (sc.q0[j], sc.dq0[j])) for j in self.neighbours}
+        leader = self._newest(self.leader_buf, k, self._lead0) if self.pinned else self._no_leader
+        self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
+
+    def run_realtime(self) -> None:
+        """Step on the wall clock at dt from ``start_at``, with the newest inputs of step <= k."""
+        start = self.realtime_begin()
+        for k in range(self.start_step, self.K):
             target = start + k * self.dt
             while (now := time.time()) < target:
                 self.spin(min(0.05, target - now))
-            if now > target + self.dt:
-                self.overruns += 1
-            for _ in range(len(self.neighbours) + 2):  # take what has just arrived, without blocking
-                self.executor.spin_once(timeout_sec=0)
-            self._watch(k)
-            states = {j: self._newest(self.buffers[j], k, (sc.q0[j], sc.dq0[j])) for j in self.neighbours}
-            leader = self._newest(self.leader_buf, k, lead0) if self.pinned else no_leader
-            self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
+            self.realtime_step(k, now)
 
-    def run(self) -> None:
+    def prepare(self) -> None:
+        """Wait until every subscription and publisher of this follower has matched its peers."""
         # the recorder's diagnostics subscription too: a follower that finished before the recorder had
         # matched it would take its diagnostics with it (seen under 20 % packet loss, where discovery is slow)
         self.wait_matched(self.subs, [(self.state_pub, self.expect_state_subs), (self.tau_pub, self.expect_tau_subs),
                                       (self.diag_pub, self.expect_tau_subs)], self.startup_timeout)
-        (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)()
+
+    def finish(self) -> None:
+        """The last diagnostics, every message acknowledged, the summary line."""
         self.publish_diagnostics(self.K)
         self.wait_acked((self.state_pub, self.tau_pub, self.diag_pub))
         n_bad = sum(self.rejected.values())
@@ -550,6 +589,11 @@ class Follower(ProcessNode):
                                        f"{self.held_inputs} held" if n_bad else "")
                                     + (f"; {self.dropped_inputs} inputs dropped (drop_rate)"
                                        if self.dropped_inputs else ""))
+
+    def run(self) -> None:
+        self.prepare()
+        (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)()
+        self.finish()
 
     def _rejected_summary(self) -> str:
         return ", ".join(f"{reason} {n}" for reason, n in self.rejected.items() if n)

@@ -1,0 +1,160 @@
+"""Several followers in one process, like composable nodes in one container.
+
+  ros2 run multiagent_ptc follower_host --ros-args -p scenario:=paper.yaml -p agents:=1-3
+
+``agents``: the followers this process hosts, numbers and ranges separated by commas (``1,2,5-8``)
+or ``all``. Every other parameter is the follower's (nodes/follower.py) and applies to each hosted
+follower (a global ``-p`` reaches every node of a process); ``agent_id`` is set per node, and the
+checkpoint file, the log lines and the diagnostics stay per follower.
+
+Each hosted follower is its own node (``follower_<i>``) with exactly its own subscriptions and
+publishers, so the ROS graph, the topics and the bag are the same as with one process per follower,
+and a lockstep run still equals the in-process simulation. They share one EventsExecutor, spun by
+this process's loop: in lockstep every follower computes its next step as soon as its inputs are
+there (cooperatively, in the order given: along a chain, one pass computes one step of each); in
+realtime every hosted follower steps at each tick of the common clock. Messages between followers of
+one process are still DDS messages (Fast DDS hands them over within the process). What a host saves
+is a process per follower: the interpreter, rclpy, Pinocchio and numba are loaded once
+(benchmarks/host_speed.py measures speed and memory against one process per follower).
+
+A failure of any hosted follower (no input within ``timeout``, divergence) stops the host with exit
+code 1 naming it; a bad scenario, agent list or parameter, exit code 2.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from ..core.errors import ScenarioError
+from .common import NodeFailure, StopFlag, peek_parameter, resolve_scenario, run_process
+
+PROCESS_NAME = "follower_host"
+
+
+def parse_agents(text, agents: int) -> list[int]:
+    """The 1-based follower numbers of an ``agents`` parameter: ``all``, ``1,2,5-8``, or a list."""
+    if text is None or text == "":
+        raise ScenarioError("agents", "parameter is required: the followers to host, e.g. 1-3 or 1,4 or all")
+    if isinstance(text, (list, tuple)):
+        parts = [str(x) for x in text]
+    else:
+        body = str(text).strip()
+        if body == "all":
+            return list(range(1, agents + 1))
+        parts = [p.strip() for p in body.strip("[]").split(",")]
+    out = []
+    for part in parts:
+        lo, sep, hi = part.partition("-")
+        try:
+            a, b = (int(lo), int(hi)) if sep else (int(part), int(part))
+        except ValueError:
+            raise ScenarioError("agents", "must be follower numbers and ranges such as 1,2,5-8 (or all)", text) from None
+        if not 1 <= a <= b <= agents:
+            raise ScenarioError("agents", f"numbers must be in 1..{agents} (the scenario's followers), ranges low-high",
+                                text)
+        out += [i for i in range(a, b + 1) if i not in out]
+    return out
+
+
+class FollowerHost:
+    """The followers of one process and the loop that steps them."""
+
+    def __init__(self, stop: StopFlag, argv: list[str]):
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        from rclpy.parameter import Parameter
+
+        from ..core import scenario as scenario_mod
+        from .follower import Follower
+
+        self.stop = stop
+        path = peek_parameter(argv, "scenario")
+        sc = scenario_mod.load(resolve_scenario("" if path is None else str(path)))
+        ids = parse_agents(peek_parameter(argv, "agents"), sc.agents)
+        self.executor = EventsExecutor()
+        self.followers = []
+        for i in ids:
+            node = rclpy.create_node(f"follower_{i}", parameter_overrides=[Parameter("agent_id", value=i)])
+            self.followers.append(Follower(stop, node=node, executor=self.executor))
+        self.mode = self.followers[0].mode
+        self.K = sc.steps
+        self.dt = sc.dt
+
+    def spin(self, timeout: float = 0.05) -> None:
+        self.stop.check()
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def run(self) -> None:
+        for f in self.followers:
+            f.prepare()
+        (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)()
+        for f in self.followers:
+            f.finish()
+
+    def run_lockstep(self) -> None:
+        for f in self.followers:
+            f.lockstep_begin()
+        active = list(self.followers)
+        while active:
+            progressed = False
+            for f in active:
+                while f.now < f.K and f.lockstep_ready():
+                    f.lockstep_step()
+                    progressed = True
+            active = [f for f in active if f.now < f.K]
+            if progressed:
+                self.stop.check()
+                self.executor.spin_once(timeout_sec=0)  # hand over what was just published
+            elif active:
+                self.spin()
+                for f in active:
+                    f.lockstep_check_timeout()
+
+    def run_realtime(self) -> None:
+        first = self.followers[0]
+        start = first.rt_start if first.rt_start is not None else time.time()
+        for f in self.followers:
+            if f.rt_start is None:
+                f.rt_start = start  # one clock for the process (start_at = 0: now)
+            f.realtime_begin()
+        for k in range(min(f.start_step for f in self.followers), self.K):
+            target = start + k * self.dt
+            while (now := time.time()) < target:
+                self.spin(min(0.05, target - now))
+            for f in self.followers:
+                if k >= f.start_step:
+                    f.realtime_step(k, now)
+
+    def close(self) -> None:
+        teardown = getattr(self.stop, "teardown", None)
+        if teardown is not None:
+            teardown.arm()  # rclpy/DDS clean-up was seen to hang in destroy_node: bounded
+        for f in self.followers:
+            f.close()
+        self.executor.shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    def body(args, stop):
+        host = None
+        try:
+            host = FollowerHost(stop, args)
+            stop.immediate = False  # from here the loops poll the flag (and stop cleanly)
+            stop.check()
+            host.run()
+        except NodeFailure:
+            stop.teardown.code = 1
+            raise
+        except ScenarioError:
+            stop.teardown.code = 2
+            raise
+        finally:
+            if host is not None:
+                host.close()
+
+    return run_process(body, PROCESS_NAME, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
