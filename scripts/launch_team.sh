@@ -8,8 +8,10 @@
 #                               [--grace SECONDS]  (after a stop: SIGKILL what still runs, default 20)
 #                               [--fastdds-profile FILE]  (Fast DDS XML for every node, e.g.
 #                                config/fastdds_fast_recovery.xml: quick reliable repair on lossy links)
-#                               [--respawn N]  (restart a follower killed by a signal, up to N times
+#                               [--respawn N]  (restart a follower (or host) killed by a signal, up to N times
 #                                each; it resumes from its checkpoint: see the follower's docstring)
+#                               [--hosts H]  (run the followers in H follower_host processes, blocks
+#                                of consecutive numbers, instead of one process per follower)
 #
 # Runs localhost-only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in a ROS domain of its own
 # (ROS_DOMAIN_ID, random in 10..99) unless those variables are already set. Uses `ros2 run
@@ -20,8 +22,8 @@
 set -uo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 
-usage() { sed -n '2,19p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
-scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1 out="" grace=20 profile="" respawn=0
+usage() { sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+scenario="" mode=lockstep name="" bags="$here/bags" record=true window=50 timeout=10 analyze=1 out="" grace=20 profile="" respawn=0 hosts=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --mode) mode=${2:-}; shift 2 ;;
@@ -35,6 +37,7 @@ while [ $# -gt 0 ]; do
     --grace) grace=${2:-}; shift 2 ;;
     --fastdds-profile) profile=${2:-}; shift 2 ;;
     --respawn) respawn=${2:-}; shift 2 ;;
+    --hosts) hosts=${2:-}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
     -*) echo "launch_team: unknown option $1" >&2; exit 2 ;;
     *) if [ -z "$scenario" ]; then scenario=$1; shift; else echo "launch_team: one scenario only" >&2; exit 2; fi ;;
@@ -45,6 +48,7 @@ done
 case "$mode" in lockstep|realtime) ;; *) echo "launch_team: --mode must be lockstep or realtime" >&2; exit 2 ;; esac
 case "$grace" in ''|*[!0-9]*) echo "launch_team: --grace must be a whole number of seconds" >&2; exit 2 ;; esac
 case "$respawn" in ''|*[!0-9]*) echo "launch_team: --respawn must be a whole number (restarts per follower)" >&2; exit 2 ;; esac
+case "$hosts" in ''|*[!0-9]*) echo "launch_team: --hosts must be a whole number (processes for the followers)" >&2; exit 2 ;; esac
 scenario=$(cd "$(dirname "$scenario")" && pwd)/$(basename "$scenario")
 if [ -n "$profile" ]; then
   [ -f "$profile" ] || { echo "launch_team: --fastdds-profile: file not found: $profile" >&2; exit 2; }
@@ -72,6 +76,7 @@ else
 fi
 
 N=$(cli validate --agents "$scenario") || exit 2
+[ "$hosts" -le "$N" ] || { echo "launch_team: --hosts $hosts is more than the scenario's $N followers" >&2; exit 2; }
 run_name=${name:-$(basename "$scenario" .yaml)_$(date +%Y%m%d_%H%M%S)}
 bag="$bags/$run_name"
 if [ "$record" = true ] && [ -e "$bag" ]; then echo "launch_team: $bag exists already (choose --name)" >&2; exit 2; fi
@@ -120,9 +125,16 @@ echo "launch_team: $N followers, mode $mode, ROS_DOMAIN_ID=$ROS_DOMAIN_ID, disco
 if [ "$record" = true ]; then
   start recorder $(node_cmd recorder) --ros-args -r __node:=recorder -p "bag:=$bag" "${params[@]}"
 fi
-for i in $(seq 1 "$N"); do
-  start "follower_$i" $(node_cmd follower) --ros-args -r "__node:=follower_$i" -p "agent_id:=$i" "${params[@]}"
-done
+if [ "$hosts" -gt 0 ]; then  # blocks of consecutive followers, sizes differing by at most one
+  for g in $(seq 1 "$hosts"); do
+    lo=$(( (g - 1) * N / hosts + 1 )) hi=$(( g * N / hosts ))
+    start "host_$g" $(node_cmd follower_host) --ros-args -p "agents:=$lo-$hi" "${params[@]}"
+  done
+else
+  for i in $(seq 1 "$N"); do
+    start "follower_$i" $(node_cmd follower) --ros-args -r "__node:=follower_$i" -p "agent_id:=$i" "${params[@]}"
+  done
+fi
 t0=$(date +%s.%N)
 start leader $(node_cmd leader) --ros-args -r __node:=leader "${params[@]}"
 
@@ -135,7 +147,7 @@ while [ "$remaining" -gt 0 ]; do
   for j in "${!pids[@]}"; do
     if [ "${pids[$j]}" = "$done_pid" ]; then
       label=${names[$j]}
-      if [ "$rc" -gt 128 ] && [[ "$label" == follower_* ]] && [ "${respawned[$label]:-0}" -lt "$respawn" ] \
+      if [ "$rc" -gt 128 ] && [[ "$label" == follower_* || "$label" == host_* ]] && [ "${respawned[$label]:-0}" -lt "$respawn" ] \
          && [ "$stopping" -eq 0 ] && [ "$interrupted" -eq 0 ]; then
         respawned[$label]=$(( ${respawned[$label]:-0} + 1 ))
         echo "launch_team: $label died (exit code $rc); restarting it (respawn ${respawned[$label]}/$respawn)" >&2
