@@ -37,10 +37,17 @@ simulate: venv
 test: venv
 	$(PY) -m pytest -q test
 
+# every benchmark, each prints its table and writes benchmarks/results/<name>.json (~45 min on 2 cores;
+# the lossy ones need root and nftables and say so otherwise)
 bench: venv
 	$(PY) benchmarks/core_speed.py
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lockstep_speed.py
+	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lockstep_speed.py --hosts 1
+	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/scale_speed.py --hosts 0,2
 	$(PY) benchmarks/trigger_study.py
+	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/restart.py
+	-VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lossy_latency.py
+	-VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lossy_team.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -6,7 +6,10 @@ the whole wall time including start-up and discovery, the tau messages against t
 memory of each process. Target (issue 3): the paper team at >= 2x real time including control and
 recording, dt = 1 ms. Prints a table, writes benchmarks/results/lockstep_speed.json.
 
-Usage: python benchmarks/lockstep_speed.py [--repeat R] [--horizon SECONDS]
+With ``--hosts H`` the three followers run in H follower_host processes (nodes/host.py) instead of
+one process each; the result goes to benchmarks/results/lockstep_speed_hosts<H>.json.
+
+Usage: python benchmarks/lockstep_speed.py [--repeat R] [--horizon SECONDS] [--hosts H]
 """
 
 from __future__ import annotations
@@ -30,10 +33,11 @@ from _common import team_env, write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 
 
-def run_once(scenario: str, workdir: str, record: bool, domain: int) -> dict:
+def run_once(scenario: str, workdir: str, record: bool, domain: int, hosts: int = 0) -> dict:
     env = team_env(domain)
     name = f"bench_{domain}_{int(time.time() * 1000) % 100000}"
-    args = ["bash", os.path.join(REPO, "scripts", "launch_team.sh"), scenario, "--name", name, "--bags", workdir]
+    args = ["bash", os.path.join(REPO, "scripts", "launch_team.sh"), scenario, "--name", name, "--bags", workdir,
+            "--hosts", str(hosts)]
     if not record:
         args.append("--no-record")
     t0 = time.perf_counter()
@@ -56,7 +60,10 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--horizon", type=float, default=10.0)
+    ap.add_argument("--hosts", type=int, default=0, help="run the followers in H follower_host processes (0: one each)")
     args = ap.parse_args()
+    followers = f"{args.hosts} follower_host process{'es' if args.hosts > 1 else ''}" if args.hosts else "3 followers"
+    n_proc = 2 + (args.hosts or 3)
     work = tempfile.mkdtemp(prefix="lockstep_bench_")
     with open(os.path.join(REPO, "config", "paper.yaml"), encoding="utf-8") as f:
         data = yaml.safe_load(f)
@@ -67,8 +74,9 @@ def main() -> int:
     rows = []
     try:
         for record in (True, False):
-            runs = [run_once(scen, work, record, 40 + i + (10 if record else 0)) for i in range(args.repeat)]
-            row = {"what": "paper team, lockstep, " + ("with recorder (5 processes)" if record else "no recorder (4 processes)"),
+            runs = [run_once(scen, work, record, 40 + i + (10 if record else 0), args.hosts) for i in range(args.repeat)]
+            row = {"what": f"paper team ({followers}), lockstep, "
+                           + (f"with recorder ({n_proc} processes)" if record else f"no recorder ({n_proc - 1} processes)"),
                    "team_s": statistics.median(r["team_s"] for r in runs)}
             if record:
                 row["speed"] = statistics.median(r["speed"] for r in runs)
@@ -85,7 +93,8 @@ def main() -> int:
                               ("whole run incl. start-up [s]", "team_s", ".1f"), ("messages", "messages", "d"),
                               ("tau msgs / agent-steps", "tau", "s")]))
     print("target: >= 2x real time including control and recording")
-    write_result("lockstep_speed", {"horizon_s": args.horizon, "rows": rows})
+    write_result("lockstep_speed" + (f"_hosts{args.hosts}" if args.hosts else ""),
+                 {"horizon_s": args.horizon, "hosts": args.hosts, "rows": rows})
     return 0
 
 

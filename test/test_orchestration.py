@@ -155,3 +155,15 @@ def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exa
     assert "resumed from" in out + err and "all 5 nodes exited 0" in out
     assert not glob.glob(str(tmp / "multiagent_ptc_resp_*"))  # checkpoints removed at the end
     assert_equals_simulation(types.SimpleNamespace(sc=scenario.load(path), bag=str(tmp_path / "bags" / "resp")))
+
+
+def test_launch_team_hosts_the_followers_in_fewer_processes(tmp_path):
+    needs_entry_points()
+    res = subprocess.run(["bash", SCRIPT, short(tmp_path, 1.0), "--name", "hosted", "--bags", str(tmp_path / "bags"),
+                          "--hosts", "2"], cwd=REPO, env=script_env(), capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    assert "all 4 nodes exited 0" in res.stdout  # leader, recorder, host_1 (follower 1), host_2 (followers 2, 3)
+    assert "[host_2]" in res.stdout + res.stderr and "tau messages" in res.stdout
+    bad = subprocess.run(["bash", SCRIPT, short(tmp_path, 1.0), "--hosts", "4"], cwd=REPO, env=script_env(),
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "more than the scenario's 3 followers" in bad.stderr
