@@ -170,6 +170,20 @@ def assert_equals_simulation(team: "Team") -> None:
             assert abs(value - ref.theta[step, i]) <= 1e-9
 
 
+def assert_follower_topics_are_the_graph(team: "Team", graph: dict) -> None:
+    """``graph``: {node: (subscribed topics, published topics)} probed while ``team`` ran. Each follower
+    subscribes to exactly its in-neighbours' states (and the leader's reference if pinned) and
+    publishes its own state, tau and diagnostics."""
+    g = team.sc.graph
+    for i in range(g.size):
+        subs, pubs = graph[f"follower_{i + 1}"]
+        expected = {f"/follower_{j + 1}/joint_states" for j in g.in_neighbours[i]}
+        if g.pinning[i] > 0:
+            expected.add("/leader/reference")
+        assert {t for t in subs if not t.startswith("/parameter_events")} == expected
+        assert {f"/follower_{i + 1}/joint_states", f"/follower_{i + 1}/tau", f"/follower_{i + 1}/diagnostics"} <= pubs
+
+
 class GraphProbe:
     """An rclpy node of the test process, in the team's domain, to see the ROS graph (active checks).
 

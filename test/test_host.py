@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO, child_env
-from launching import Team, assert_equals_simulation
+from launching import Team, assert_equals_simulation, assert_follower_topics_are_the_graph
 from test_launch import short_scenario
 
 
@@ -26,14 +26,7 @@ def test_hosted_followers_have_the_graph_edges_and_the_run_equals_the_simulation
     codes = team.wait(timeout=120)
     assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
     assert len([n for n in codes if n.startswith("host_")]) == len(hosts)  # no follower process of its own
-    g = team.sc.graph
-    for i in range(g.size):  # each hosted follower is its own node with exactly its own topics
-        subs, pubs = graph[f"follower_{i + 1}"]
-        expected = {f"/follower_{j + 1}/joint_states" for j in g.in_neighbours[i]}
-        if g.pinning[i] > 0:
-            expected.add("/leader/reference")
-        assert {t for t in subs if not t.startswith("/parameter_events")} == expected
-        assert {f"/follower_{i + 1}/joint_states", f"/follower_{i + 1}/tau", f"/follower_{i + 1}/diagnostics"} <= pubs
+    assert_follower_topics_are_the_graph(team, graph)  # each hosted follower is its own node, its own topics
     assert_equals_simulation(team)
 
 

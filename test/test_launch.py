@@ -50,15 +50,11 @@ def test_every_node_was_ready_and_exited_0(lockstep_team):
 
 
 def test_subscriptions_are_exactly_the_graph_edges(lockstep_team):
+    from launching import assert_follower_topics_are_the_graph
+
     team, graph = lockstep_team["team"], lockstep_team["graph"]
     g = team.sc.graph
-    for i in range(g.size):
-        subs, pubs = graph[f"follower_{i + 1}"]
-        expected = {f"/follower_{j + 1}/joint_states" for j in g.in_neighbours[i]}
-        if g.pinning[i] > 0:
-            expected.add("/leader/reference")
-        assert {t for t in subs if not t.startswith("/parameter_events")} == expected
-        assert {f"/follower_{i + 1}/joint_states", f"/follower_{i + 1}/tau", f"/follower_{i + 1}/diagnostics"} <= pubs
+    assert_follower_topics_are_the_graph(team, graph)
     lsubs, lpubs = graph["leader"]
     assert {"/leader/reference", "/clock"} <= lpubs
     assert {t for t in lsubs if t.startswith("/follower_")} == {f"/follower_{i + 1}/joint_states" for i in range(g.size)}

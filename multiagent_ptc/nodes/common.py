@@ -379,20 +379,26 @@ class ProcessNode:
     @classmethod
     def main(cls, argv: list[str] | None = None) -> int:
         """Console-script entry point: construct, run, close; exit codes as :func:`run_process`."""
+        return run_node(lambda stop, _argv: cls(stop), cls.process_name, argv)
 
-        def body(_argv, stop):
-            node = cls(stop)
-            stop.immediate = False  # from here the loops poll the flag (and stop cleanly)
-            stop.check()
-            try:
-                node.run()
-            except NodeFailure:
-                stop.teardown.code = 1
-                raise
-            except ScenarioError:
-                stop.teardown.code = 2
-                raise
-            finally:
-                node.close()
 
-        return run_process(body, cls.process_name, argv)
+def run_node(make, name: str, argv: list[str] | None = None) -> int:
+    """Run ``make(stop, argv)`` (an object with ``run()`` and ``close()``: a node, or a host of several)
+    in an rclpy context: construct, run, close; exit codes as :func:`run_process`."""
+
+    def body(args, stop):
+        node = make(stop, args)
+        stop.immediate = False  # from here the loops poll the flag (and stop cleanly)
+        stop.check()
+        try:
+            node.run()
+        except NodeFailure:
+            stop.teardown.code = 1
+            raise
+        except ScenarioError:
+            stop.teardown.code = 2
+            raise
+        finally:
+            node.close()
+
+    return run_process(body, name, argv)

@@ -27,7 +27,7 @@ import sys
 import time
 
 from ..core.errors import ScenarioError
-from .common import NodeFailure, StopFlag, peek_parameter, resolve_scenario, run_process
+from .common import StopFlag, peek_parameter, resolve_scenario, run_node
 
 PROCESS_NAME = "follower_host"
 
@@ -136,24 +136,7 @@ class FollowerHost:
 
 
 def main(argv: list[str] | None = None) -> int:
-    def body(args, stop):
-        host = None
-        try:
-            host = FollowerHost(stop, args)
-            stop.immediate = False  # from here the loops poll the flag (and stop cleanly)
-            stop.check()
-            host.run()
-        except NodeFailure:
-            stop.teardown.code = 1
-            raise
-        except ScenarioError:
-            stop.teardown.code = 2
-            raise
-        finally:
-            if host is not None:
-                host.close()
-
-    return run_process(body, PROCESS_NAME, argv)
+    return run_node(FollowerHost, PROCESS_NAME, argv)
 
 
 if __name__ == "__main__":
