@@ -126,9 +126,11 @@ def test_a_hanging_teardown_is_cut_short_with_the_nodes_exit_code():
     assert "follower: ROS teardown still running after 0.5 s; exiting (exit code 3)" in res.stderr
 
 
-def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exact(tmp_path):
-    """--respawn: a follower killed with SIGKILL is started again, resumes from its checkpoint, and the
-    lockstep run still equals the in-process simulation (the checkpoints live under TMPDIR)."""
+@pytest.mark.parametrize("hosts", [0, 2], ids=["one process per follower", "two hosts"])
+def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exact(tmp_path, hosts):
+    """--respawn: a follower (or the host of followers 2 and 3) killed with SIGKILL is started again,
+    resumes from its checkpoint(s), and the lockstep run still equals the in-process simulation (the
+    checkpoints live under TMPDIR)."""
     import glob
     import types
 
@@ -140,19 +142,24 @@ def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exa
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     proc = subprocess.Popen(["bash", SCRIPT, path, "--name", "resp", "--bags", str(tmp_path / "bags"), "--respawn", "1",
-                             "--timeout", "60", "--no-analyze"], cwd=REPO, env=script_env(TMPDIR=str(tmp)),
+                             "--timeout", "60", "--no-analyze", "--hosts", str(hosts)], cwd=REPO,
+                            env=script_env(TMPDIR=str(tmp)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not glob.glob(str(tmp / "multiagent_ptc_resp_*" / "follower_2.ckpt")):  # stepping
         assert time.monotonic() < deadline and proc.poll() is None, "the team did not start"
         time.sleep(0.2)
     time.sleep(1.0)
-    pattern = f"__node:=follower_2 -p agent_id:=2 -p scenario:={path}"
+    if hosts:
+        pattern, label, nodes = f"follower_host --ros-args -p agents:=2-3 -p scenario:={path}", "host_2", 4
+    else:
+        pattern, label, nodes = f"__node:=follower_2 -p agent_id:=2 -p scenario:={path}", "follower_2", 5
     assert subprocess.run(["pkill", "-KILL", "-f", pattern]).returncode == 0  # killed one process
     out, err = communicate(proc, 240)
     assert proc.returncode == 0, out[-2000:] + err[-3000:]
-    assert "follower_2 died (exit code 137); restarting it (respawn 1/1)" in err
-    assert "resumed from" in out + err and "all 5 nodes exited 0" in out
+    assert f"{label} died (exit code 137); restarting it (respawn 1/1)" in err
+    resumed = (out + err).count("resumed from")
+    assert resumed == (2 if hosts else 1) and f"all {nodes} nodes exited 0" in out
     assert not glob.glob(str(tmp / "multiagent_ptc_resp_*"))  # checkpoints removed at the end
     assert_equals_simulation(types.SimpleNamespace(sc=scenario.load(path), bag=str(tmp_path / "bags" / "resp")))
 
