@@ -230,3 +230,27 @@ def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
     cut = [int(d["cut_inputs"]) for d in run.diagnostics]
     # 300 cut steps on every link (the leader's, 1->2, 1->3), 200 more on 1->3
     assert cut == [300, 300, 500], cut
+
+
+def test_realtime_run_with_an_outage_holds_reports_stale_and_tracks_again(tmp_path):
+    from multiagent_ptc.ros_io import load_run
+
+    path = short_scenario(tmp_path, 3.0, simulation={"dt": 0.004, "torque_limit": 300.0})
+    with open(path, encoding="utf-8") as f:
+        data = yaml.safe_load(f)
+    data["outages"] = [{"start": 1.0, "end": 1.3, "links": [[1, 2], [1, 3]]}]  # a short cut: the rejoin jump is small
+    with open(path, "w", encoding="utf-8") as f:
+        yaml.safe_dump(data, f)
+    team = Team(path, str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 8.0:.3f}", "stale_after": 0.2})
+    team.start()
+    codes = team.wait(timeout=120)
+    assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
+    run = load_run(team.bag)
+    cut = [int(d["cut_inputs"]) for d in run.diagnostics]
+    assert cut[0] == 0 and 60 <= cut[1] <= 76 and 60 <= cut[2] <= 76, cut  # 75 steps of 4 ms, as they arrived
+    for i in (2, 3):
+        log = team.log(f"follower_{i}")
+        assert "follower_1 is stale" in log and "follower_1 is back" in log, log[-1500:]
+    err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
+    last = run.times >= run.times[-1] - 1.0
+    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.nu).all(), np.nanmedian(err[last], axis=0)
