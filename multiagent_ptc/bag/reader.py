@@ -116,27 +116,21 @@ def _file_info(path: str, bag_dir: str) -> dict[str, Any]:
                 "message_count": n, "start_ns": stats.message_start_time if n else None,
                 "end_ns": stats.message_end_time if n else None, "chunks": stats.chunk_count,
                 "stop_reason": None, "unreadable_bytes": 0}
-    from mcap.records import Channel, Message, Schema
+    from mcap.records import Message
 
     scan = McapScan(path)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
     counts: dict[int, int] = {}
     start = end = None
     n = 0
     for rec in scan.records():
-        if isinstance(rec, Schema):
-            schemas[rec.id] = rec
-        elif isinstance(rec, Channel):
-            channels[rec.id] = rec
-        elif isinstance(rec, Message):
+        if isinstance(rec, Message):
             n += 1
             counts[rec.channel_id] = counts.get(rec.channel_id, 0) + 1
             start = rec.log_time if start is None else min(start, rec.log_time)
             end = rec.log_time if end is None else max(end, rec.log_time)
     topics = []
-    for cid, ch in sorted(channels.items()):
-        schema = schemas.get(ch.schema_id)
+    for cid, ch in sorted(scan.channels.items()):
+        schema = scan.schemas.get(ch.schema_id)
         topics.append(_topic_entry(ch.topic, schema.name if schema else "", ch.message_encoding, dict(ch.metadata),
                                    counts.get(cid, 0)))
     header = scan.header

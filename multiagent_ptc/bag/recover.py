@@ -111,15 +111,10 @@ def recover(bag_dir: str, chunk_size: int = 256 * 1024, compression: str = "zstd
 
 def _copy(scan: McapScan, writer: BagWriter, dropped: dict) -> None:
     """Every readable record of ``scan`` into ``writer``, channels registered on first use."""
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
+    schemas, channels = scan.schemas, scan.channels  # filled as the scan goes
     topic_of: dict[int, str] = {}
     for rec in scan.records():
-        if isinstance(rec, Schema):
-            schemas[rec.id] = rec
-        elif isinstance(rec, Channel):
-            channels[rec.id] = rec
-        elif isinstance(rec, Message):
+        if isinstance(rec, Message):
             topic = topic_of.get(rec.channel_id)
             if topic is None:
                 topic = _add_channel(writer, channels.get(rec.channel_id), schemas, dropped)

@@ -50,7 +50,10 @@ def mcap_is_complete(path: str) -> bool:
 
 
 class McapScan:
-    """Iterate with :meth:`records`; then read ``good_bytes``, ``stop_reason``, ``complete``."""
+    """Iterate with :meth:`records`; then read ``good_bytes``, ``stop_reason``, ``complete``.
+
+    ``schemas`` and ``channels`` (by id) hold every schema and channel seen so far: a message's
+    channel is known by the time the message is yielded (MCAP writes a channel before its messages)."""
 
     def __init__(self, path: str):
         self.path = path
@@ -61,6 +64,8 @@ class McapScan:
         self.header: Header | None = None
         self.chunks = 0
         self.messages = 0
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
 
     @property
     def dropped_bytes(self) -> int:
@@ -100,6 +105,10 @@ class McapScan:
                     self.stop_reason = f"{name} record at offset {pos} is corrupt ({type(exc).__name__}: {exc})"
                     return
                 for item in items:
+                    if isinstance(item, Schema):
+                        self.schemas[item.id] = item
+                    elif isinstance(item, Channel):
+                        self.channels[item.id] = item
                     yield item
                 pos += 9 + length
                 self.good_bytes = pos
