@@ -21,6 +21,7 @@ import numpy as np
 from .core import scenario as scenario_mod
 from .core.agent import AgentBatch
 from .core.errors import ScenarioError
+from .core.inputs import newest_step
 
 
 @dataclass
@@ -78,11 +79,12 @@ def scenario_of_bag(bag_dir: str, override: str | None = None):
 
 
 def _newest(samples: np.ndarray, k: int):
-    """Row of the newest finite sample of step <= k (samples: (K+1, ...)), and whether it is step k."""
+    """Row of the sample a realtime follower used at step k (:func:`~.core.inputs.newest_step` over the
+    steps with a finite sample; samples: (K+1, ...)), and whether it is step k's own."""
     if np.isfinite(samples[k]).all():
         return samples[k], True
-    ok = np.flatnonzero(np.isfinite(samples[: k + 1].reshape(k + 1, -1)).all(axis=1))
-    return (samples[ok[-1]] if ok.size else None), False
+    s = newest_step(np.flatnonzero(np.isfinite(samples[: k + 1].reshape(k + 1, -1)).all(axis=1)).tolist(), k)
+    return (None if s is None else samples[s]), False
 
 
 def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:

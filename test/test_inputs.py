@@ -162,3 +162,11 @@ def test_finite_values_beyond_the_limit_are_out_of_range_and_name_the_step():
     r = chk.check(5_000_000, "follower_1", ["j1", "j2"], [0.0, 0.0], [-2e3, 0.0], now=5)
     assert r.reason == "out_of_range" and "velocity[0]" in r.detail
     assert isinstance(chk.check(5_000_000, "follower_1", ["j1", "j2"], [1000.0, 0.0], [0.0, 0.0], now=5), Accepted)
+
+
+def test_newest_step_is_the_newest_at_or_before_k():
+    from multiagent_ptc.core.inputs import newest_step
+
+    assert newest_step([3, 7, 5, 9], 8) == 7
+    assert newest_step({4: "a", 2: "b"}, 4) == 4
+    assert newest_step([5, 6], 4) is None and newest_step([], 0) is None

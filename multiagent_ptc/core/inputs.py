@@ -152,3 +152,14 @@ class InputCheck:
                 why = Rejected("out_of_range", f"{field}[{idx}] = {float(arr[idx]):.3g} exceeds {self.limit:g}")
         k, bad = self._stamp(stamp_ns, now)
         return why if bad is not None else Rejected(why.reason, why.detail, k)
+
+
+def newest_step(steps, k: int) -> int | None:
+    """The input a realtime follower uses at step k: the newest of the steps it has that is <= k (what
+    existed at t_k), or None if it has none. ``steps``: the steps of the samples at hand (any order).
+    The follower node applies it to its received samples, ``multiagent-ptc rerun`` to a bag's."""
+    best = None
+    for s in steps:
+        if s <= k and (best is None or s > best):
+            best = s
+    return best

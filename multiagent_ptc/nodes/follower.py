@@ -76,6 +76,7 @@ import time
 import numpy as np
 
 from ..core import checkpoint
+from ..core.inputs import newest_step
 from .common import (LEADER_TOPIC, NodeFailure, ProcessNode, declare, declare_run_parameters, diagnostics_topic,
                      peek_int_parameter, qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic,
                      tau_topic)
@@ -504,8 +505,8 @@ class Follower(ProcessNode):
             item = buf[k]
         else:
             self.late_inputs += 1
-            older = [s for s in buf if s < k]
-            item = buf[max(older)] if older else default
+            s = newest_step(buf, k)
+            item = default if s is None else buf[s]
         if len(buf) > 2 * self.window:
             newest = max(buf)
             for s in [s for s in buf if s < k - 2 * self.window and s != newest]:
