@@ -37,7 +37,7 @@ simulate: venv
 test: venv
 	$(PY) -m pytest -q test
 
-# every benchmark, each prints its table and writes benchmarks/results/<name>.json (~45 min on 2 cores;
+# every benchmark, each prints its table and writes benchmarks/results/<name>.json (~17 min on 2 cores;
 # the lossy ones need root and nftables and say so otherwise)
 bench: venv
 	$(PY) benchmarks/core_speed.py
