@@ -66,8 +66,13 @@ def set_stamp(stamp, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
+def ns_of(stamp) -> int:
+    """A builtin_interfaces/Time in nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def step_of(stamp, dt: float) -> int:
-    return int(round((stamp.sec * 1_000_000_000 + stamp.nanosec) / (dt * 1e9)))
+    return int(round(ns_of(stamp) / (dt * 1e9)))
 
 
 def qos_profile(depth: int):

@@ -78,7 +78,7 @@ import numpy as np
 from ..core import checkpoint
 from ..core.inputs import newest_step
 from .common import (LEADER_TOPIC, NodeFailure, ProcessNode, declare, declare_run_parameters, diagnostics_topic,
-                     peek_int_parameter, qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic,
+                     ns_of, peek_int_parameter, qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic,
                      tau_topic)
 
 
@@ -265,8 +265,7 @@ class Follower(ProcessNode):
         sample this follower has already used (lockstep; recognised by its values)."""
         if r.reason != "stale_stamp":
             return False
-        st = msg.header.stamp
-        k = check.step_of(st.sec * 1_000_000_000 + st.nanosec)
+        k = check.step_of(ns_of(msg.header.stamp))
         if k is None:
             return False
         if k < self.start_step:
@@ -288,8 +287,7 @@ class Follower(ProcessNode):
         return max(0, int((time.time() - self.rt_start) / self.dt))
 
     def _check(self, check, msg):
-        st = msg.header.stamp
-        return check.check(st.sec * 1_000_000_000 + st.nanosec, msg.header.frame_id, msg.name, msg.position,
+        return check.check(ns_of(msg.header.stamp), msg.header.frame_id, msg.name, msg.position,
                            msg.velocity, self._step_now())
 
     def _reject(self, r, topic: str, bad_steps: set) -> None:
@@ -339,8 +337,7 @@ class Follower(ProcessNode):
     def _cut(self, link, check, msg) -> bool:
         """Whether a message belongs to a step its link is cut at (scenario outages): then it is dropped
         on arrival, counted (``cut_inputs``), as if the link had carried nothing."""
-        st = msg.header.stamp
-        k = check.step_of(st.sec * 1_000_000_000 + st.nanosec)
+        k = check.step_of(ns_of(msg.header.stamp))
         if k is not None and link.cut(k):
             self.cut_inputs += 1
             return True

@@ -127,10 +127,7 @@ class FollowerHost:
                     f.realtime_step(k, now)
 
     def close(self) -> None:
-        teardown = getattr(self.stop, "teardown", None)
-        if teardown is not None:
-            teardown.arm()  # rclpy/DDS clean-up was seen to hang in destroy_node: bounded
-        for f in self.followers:
+        for f in self.followers:  # each close arms the teardown deadline (common.Teardown) first
             f.close()
         self.executor.shutdown()
 
