@@ -165,6 +165,11 @@ def test_a_vanished_follower_stops_the_run_with_a_clear_error_not_a_hang(tmp_pat
     for name in ("follower_2", "follower_3", "leader"):
         assert codes[name] == 1, team.log(name)[-1500:]
         assert "follower_1" in team.log(name)
+    # the leader tells the dead follower (its liveliness lapsed) from the ones blocked waiting for it
+    leader = team.log("leader")
+    assert "gone (no liveliness for 1 s): follower_1 (last at step" in leader, leader
+    gone = leader.split("gone (no liveliness for 1 s): ")[1].split(";")[0]
+    assert "follower_2" not in gone and "follower_3" not in gone, leader
 
 
 def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):

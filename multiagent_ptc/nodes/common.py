@@ -75,8 +75,18 @@ def step_of(stamp, dt: float) -> int:
     return int(round(ns_of(stamp) / (dt * 1e9)))
 
 
-def qos_profile(depth: int):
-    """Reliable, transient-local, keep-last ``depth``: the QoS of every topic of a run.
+#: Liveliness lease (seconds) offered by the followers' joint-state publishers, automatic liveliness.
+#: A process killed without a goodbye (SIGKILL, power loss) is known to be gone this long after its
+#: last assertion; DDS discovery alone notices only when its participant lease (20 s in Fast DDS by
+#: default) runs out. The leader asks for it to tell a dead follower from one that is blocked waiting
+#: for it. A subscription that does not ask keeps the infinite lease, which matches any offer.
+LIVELINESS_LEASE = 1.0
+
+
+def qos_profile(depth: int, lease: float | None = None):
+    """Reliable, transient-local, keep-last ``depth``: the QoS of every topic of a run. ``lease``:
+    automatic liveliness with this lease in seconds (offered by a publisher, asked for by a
+    subscription, which needs lease >= the offered one to match); None keeps the infinite default.
 
     Transient local because a publisher's matched-subscriber count cannot tell who matched: an
     outside subscriber (``ros2 topic echo``, a test's probe) can make the count complete while an
@@ -84,10 +94,16 @@ def qos_profile(depth: int):
     reach it. With transient local the late reader gets the writer's history (``depth`` samples,
     more than the run-ahead window). The run-ahead window bounds every queue in lockstep.
     """
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    if lease is not None:
+        from rclpy.duration import Duration
+
+        qos.liveliness = LivelinessPolicy.AUTOMATIC
+        qos.liveliness_lease_duration = Duration(nanoseconds=int(round(lease * 1e9)))
+    return qos
 
 
 def subscription_qos_for(offered, depth: int):

@@ -77,7 +77,7 @@ import numpy as np
 
 from ..core import checkpoint
 from ..core.inputs import newest_step
-from .common import (LEADER_TOPIC, NodeFailure, ProcessNode, declare, declare_run_parameters, diagnostics_topic,
+from .common import (LEADER_TOPIC, LIVELINESS_LEASE, NodeFailure, ProcessNode, declare, declare_run_parameters, diagnostics_topic,
                      ns_of, peek_int_parameter, qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic,
                      tau_topic)
 
@@ -212,7 +212,9 @@ class Follower(ProcessNode):
             self.subs.append(node.create_subscription(JointState, state_topic(j + 1), self._on_state(j), qos))
         if self.pinned:
             self.subs.append(node.create_subscription(JointState, LEADER_TOPIC, self._on_leader, qos))
-        self.state_pub = node.create_publisher(JointState, state_topic(self.i), qos)
+        # the state offers a liveliness lease: the leader tells a dead follower from a blocked one by it
+        self.state_pub = node.create_publisher(JointState, state_topic(self.i),
+                                               qos_profile(max(1000, 4 * self.window), LIVELINESS_LEASE))
         self.tau_pub = node.create_publisher(JointState, tau_topic(self.i), qos)
         self.diag_pub = node.create_publisher(DiagnosticArray, diagnostics_topic(self.i), qos)
         out = len(sc.graph.out_neighbours(self.index))

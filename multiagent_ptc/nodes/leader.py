@@ -5,7 +5,9 @@
 lockstep: publishes step k, and /clock = t_k, only when every follower has reported step k - window
 or later (it hears their joint states), so no node runs more than ``window`` steps ahead and every
 queue stays bounded; it ends when every follower has reached the last step. realtime: publishes at
-wall-clock pace from ``start_at``.
+wall-clock pace from ``start_at``. When no follower moves for ``timeout`` seconds it stops with one
+line naming the followers that are gone (their state's liveliness lease lapsed: killed) apart from
+those merely waiting.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from __future__ import annotations
 import sys
 import time
 
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, NodeFailure, ProcessNode, declare_run_parameters, qos_profile,
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, LIVELINESS_LEASE, NodeFailure, ProcessNode, declare_run_parameters, qos_profile,
                      resolve_scenario, set_stamp, stamp_ns, stamp_of_cdr, state_topic)
 
 
@@ -36,12 +38,17 @@ class Leader(ProcessNode):
         self.pub = node.create_publisher(JointState, LEADER_TOPIC, qos)
         self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == "lockstep" else None
         self.progress = [-1] * self.N
+        self.gone = [False] * self.N  # the follower's liveliness lapsed (killed, or starved for a lease)
         self.subs = []
         if self.mode == "lockstep":
+            from rclpy.event_handler import SubscriptionEventCallbacks
+
+            state_qos = qos_profile(max(1000, 4 * self.window), LIVELINESS_LEASE)
             for i in range(self.N):
                 # raw: only the stamp is read, straight from the CDR bytes (no Python message per step)
-                self.subs.append(node.create_subscription(JointState, state_topic(i + 1), self._on_state(i), qos,
-                                                          raw=True))
+                events = SubscriptionEventCallbacks(liveliness=self._on_liveliness(i))
+                self.subs.append(node.create_subscription(JointState, state_topic(i + 1), self._on_state(i),
+                                                          state_qos, raw=True, event_callbacks=events))
         self.expect_subs = int((sc.graph.pinning > 0).sum()) + (1 if self.record else 0)
         self.start_executor()
         self.values, self.rates = sc.leader.sample([k * self.dt for k in range(self.K + 1)])
@@ -56,6 +63,11 @@ class Leader(ProcessNode):
             if k > self.progress[i]:
                 self.progress[i] = k
                 self._last_rx = time.monotonic()
+        return cb
+
+    def _on_liveliness(self, i):
+        def cb(info) -> None:
+            self.gone[i] = info.alive_count == 0 and info.not_alive_count > 0
         return cb
 
     def publish(self, k: int) -> None:
@@ -73,13 +85,20 @@ class Leader(ProcessNode):
         self.pub.publish(msg)
 
     def wait_progress(self, k: int, what: str) -> None:
-        """Until every follower has reported step >= k; fail if none moves for ``timeout`` seconds."""
+        """Until every follower has reported step >= k; fail if none moves for ``timeout`` seconds,
+        naming first the followers that are gone (liveliness lapsed), then those it waits for. A
+        follower blocked by a dead in-neighbour is slow but alive; the dead one may well be ahead."""
         self._last_rx = time.monotonic()
         while min(self.progress) < k:
             self.spin()
             if time.monotonic() - self._last_rx > self.timeout:
-                slow = [f"follower_{i + 1} (at step {p})" for i, p in enumerate(self.progress) if p < k]
-                raise NodeFailure(f"leader: no progress for {self.timeout:g} s {what}: waiting for {', '.join(slow)}")
+                raise NodeFailure(f"leader: no progress for {self.timeout:g} s {what}: {self.stall_report(k)}")
+
+    def stall_report(self, k: int) -> str:
+        gone = [f"follower_{i + 1} (last at step {p})" for i, p in enumerate(self.progress) if self.gone[i]]
+        slow = [f"follower_{i + 1} (at step {p})" for i, p in enumerate(self.progress) if p < k and not self.gone[i]]
+        parts = [f"gone (no liveliness for {LIVELINESS_LEASE:g} s): {', '.join(gone)}"] if gone else []
+        return "; ".join(parts + ([f"waiting for {', '.join(slow)}"] if slow else []))
 
     def run(self) -> None:
         pubs = [(self.pub, self.expect_subs)] + ([(self.clock_pub, 1)] if self.clock_pub is not None and self.record else [])
