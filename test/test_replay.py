@@ -282,7 +282,9 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
               f"arrival vs recorded pace: median {1e3 * np.median(dev):.2f} ms, p90 {1e3 * np.percentile(dev, 90):.2f} ms, p95 {1e3 * np.percentile(dev, 95):.2f} ms, "
               f"max {1e3 * dev.max():.2f} ms")
         assert abs(span_got - span_want) <= 0.1 * span_want + 0.05, (name, span_got, span_want)
-        assert np.median(dev) < 0.005 and np.percentile(dev, 75) < 0.025, name
+        # a replay that ignores the pace fails the span, one that sends in bursts the median; the 75th
+        # percentile bounds the stragglers (36 ms measured with a busy loop competing for the 2 cores)
+        assert np.median(dev) < 0.005 and np.percentile(dev, 75) < 0.05, name
 
 
 # --- 2b. --clock on a bag without /clock -----------------------------------------------------------
