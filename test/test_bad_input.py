@@ -67,13 +67,13 @@ class Rogue:
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
 
-        from multiagent_ptc.nodes.common import LEADER_TOPIC, diagnostics_topic, qos_profile, state_topic
+        from multiagent_ptc.nodes.common import LEADER_TOPIC, diagnostics_topic, history_depth, qos_profile, state_topic
 
         self.sc = sc
         self.JointState = JointState
         self.probe = GraphProbe(domain)
         node = self.probe.node
-        qos = qos_profile(max(1000, 4 * WINDOW))
+        qos = qos_profile(history_depth(WINDOW))
         self.pubs = {"f1": node.create_publisher(JointState, state_topic(1), qos),
                      "leader": node.create_publisher(JointState, LEADER_TOPIC, qos)}
         self.states = {}  # follower 2's published states by step: (q, v, effort)

@@ -83,6 +83,12 @@ def step_of(stamp, dt: float) -> int:
 LIVELINESS_LEASE = 1.0
 
 
+def history_depth(window: int) -> int:
+    """The keep-last depth of a run's topics: max(1000, 4 window), more than the steps a node may run
+    ahead (the leader's window plus the team), so a late or restarted reader gets all it needs."""
+    return max(1000, 4 * window)
+
+
 def qos_profile(depth: int, lease: float | None = None):
     """Reliable, transient-local, keep-last ``depth``: the QoS of every topic of a run. ``lease``:
     automatic liveliness with this lease in seconds (offered by a publisher, asked for by a

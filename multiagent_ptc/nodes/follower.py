@@ -77,9 +77,9 @@ import numpy as np
 
 from ..core import checkpoint
 from ..core.inputs import newest_step
-from .common import (LEADER_TOPIC, LIVELINESS_LEASE, NodeFailure, ProcessNode, declare, declare_run_parameters, diagnostics_topic,
-                     ns_of, peek_int_parameter, qos_profile, resolve_scenario, set_stamp, stamp_ns, state_topic,
-                     tau_topic)
+from .common import (LEADER_TOPIC, LIVELINESS_LEASE, NodeFailure, ProcessNode, declare, declare_run_parameters,
+                     diagnostics_topic, history_depth, ns_of, peek_int_parameter, qos_profile, resolve_scenario,
+                     set_stamp, stamp_ns, state_topic, tau_topic)
 
 
 class Follower(ProcessNode):
@@ -163,7 +163,8 @@ class Follower(ProcessNode):
         self.pinned = sc.graph.pinning[self.index] > 0
         self.JointState = JointState
         self.DiagnosticArray = DiagnosticArray
-        qos = qos_profile(max(1000, 4 * self.window))
+        depth = history_depth(self.window)
+        qos = qos_profile(depth)
         self.buffers = {j: {} for j in self.neighbours}
         self.leader_buf = {}
         # input validation (core.inputs): one check per stream; steps whose message was rejected for its
@@ -213,8 +214,7 @@ class Follower(ProcessNode):
         if self.pinned:
             self.subs.append(node.create_subscription(JointState, LEADER_TOPIC, self._on_leader, qos))
         # the state offers a liveliness lease: the leader tells a dead follower from a blocked one by it
-        self.state_pub = node.create_publisher(JointState, state_topic(self.i),
-                                               qos_profile(max(1000, 4 * self.window), LIVELINESS_LEASE))
+        self.state_pub = node.create_publisher(JointState, state_topic(self.i), qos_profile(depth, LIVELINESS_LEASE))
         self.tau_pub = node.create_publisher(JointState, tau_topic(self.i), qos)
         self.diag_pub = node.create_publisher(DiagnosticArray, diagnostics_topic(self.i), qos)
         out = len(sc.graph.out_neighbours(self.index))
@@ -529,7 +529,7 @@ class Follower(ProcessNode):
                 self.node.get_logger().info(f"step {k}: {name} is back after {(k - since) * self.dt + self.stale_after:.2f} s "
                                             f"without samples")
 
-    def realtime_begin(self) -> int:
+    def realtime_begin(self) -> float:
         """Fix the team's start time and this follower's first step (later when resumed: the wall clock
         went on meanwhile); publish the first state. Returns the wall-clock start (epoch seconds)."""
         sc = self.scenario

@@ -15,7 +15,8 @@ there (cooperatively, in the order given: along a chain, one pass computes one s
 realtime every hosted follower steps at each tick of the common clock. Messages between followers of
 one process are still DDS messages (Fast DDS hands them over within the process). What a host saves
 is a process per follower: the interpreter, rclpy, Pinocchio and numba are loaded once
-(benchmarks/host_speed.py measures speed and memory against one process per follower).
+(``benchmarks/scale_speed.py --hosts`` and ``benchmarks/lockstep_speed.py --hosts`` measure speed and
+memory against one process per follower).
 
 A failure of any hosted follower (no input within ``timeout``, divergence) stops the host with exit
 code 1 naming it; a bad scenario, agent list or parameter, exit code 2.

@@ -15,8 +15,8 @@ from __future__ import annotations
 import sys
 import time
 
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, LIVELINESS_LEASE, NodeFailure, ProcessNode, declare_run_parameters, qos_profile,
-                     resolve_scenario, set_stamp, stamp_ns, stamp_of_cdr, state_topic)
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, LIVELINESS_LEASE, NodeFailure, ProcessNode, declare_run_parameters,
+                     history_depth, qos_profile, resolve_scenario, set_stamp, stamp_ns, stamp_of_cdr, state_topic)
 
 
 class Leader(ProcessNode):
@@ -34,7 +34,8 @@ class Leader(ProcessNode):
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.dt, self.K, self.N = sc.dt, sc.steps, sc.agents
         self.JointState, self.Clock = JointState, Clock
-        qos = qos_profile(max(1000, 4 * self.window))
+        depth = history_depth(self.window)
+        qos = qos_profile(depth)
         self.pub = node.create_publisher(JointState, LEADER_TOPIC, qos)
         self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == "lockstep" else None
         self.progress = [-1] * self.N
@@ -43,7 +44,7 @@ class Leader(ProcessNode):
         if self.mode == "lockstep":
             from rclpy.event_handler import SubscriptionEventCallbacks
 
-            state_qos = qos_profile(max(1000, 4 * self.window), LIVELINESS_LEASE)
+            state_qos = qos_profile(depth, LIVELINESS_LEASE)
             for i in range(self.N):
                 # raw: only the stamp is read, straight from the CDR bytes (no Python message per step)
                 events = SubscriptionEventCallbacks(liveliness=self._on_liveliness(i))
