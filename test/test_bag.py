@@ -26,6 +26,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from multiagent_ptc.bag import (BagError, BagWriter, bag_info, message_definition, qos_profile_yaml, read_bag,
                                 recover, type_description_hash)
 from multiagent_ptc.bag import commands as bag_commands
+from multiagent_ptc.bag.metadata import read_metadata, write_metadata
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TS = get_typestore(Stores.ROS2_JAZZY)
@@ -497,8 +498,9 @@ def test_recover_truncated_file(tmp_path):
         next(read_bag(str(bag)))
     res = recover(str(bag))
     kept = sum(1 for c in chunks if c.chunk_start_offset + c.chunk_length <= cut_chunk.chunk_start_offset)
-    assert res["action"] == "rewritten" and res["original"] == "cut_0.mcap.orig"
-    assert (bag / "cut_0.mcap.orig").read_bytes() == raw[:cut]
+    assert res["action"] == "rewritten" and res["original"] == str(tmp_path / "cut.orig")
+    assert (tmp_path / "cut.orig" / "cut_0.mcap").read_bytes() == raw[:cut]
+    assert sorted(os.listdir(bag)) == ["cut_0.mcap", "metadata.yaml"]  # exactly the bag
     assert res["dropped"]["bytes"] == cut - cut_chunk.chunk_start_offset and "cut short" in res["dropped"]["reason"]
     # every message of the chunks before the cut (log times grow monotonically in this bag)
     with open(src / "src_0.mcap", "rb") as f:
@@ -543,6 +545,97 @@ def test_recover_complete_file_without_metadata(tmp_path):
     assert res["action"] == "metadata" and res["message_count"] == 10 and res["original"] is None
     with Rosbag2Reader(str(bag)) as reader:
         assert reader.message_count == 10
+
+
+def _custom_bag(path, messages=300, chunk_size=1024):
+    """A complete bag with custom_data, a metadata record and an attachment; returns its MCAP bytes."""
+    with BagWriter(str(path), chunk_size=chunk_size, custom_data={"run": '{"agents": 3}'}) as w:
+        w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+        w.add_metadata("scenario", {"name": "paper"})
+        for k in range(messages):
+            w.write("/clock", ser_rosbags("rosgraph_msgs/msg/Clock", _clock_values(T0 + k)), T0 + k)
+    return (path / f"{path.name}_0.mcap").read_bytes()
+
+
+def test_recover_truncated_file_with_its_metadata_yaml(tmp_path):
+    """A bag cut short whose metadata.yaml is still there (it describes more than the file holds): the
+    repaired bag replaces both, custom_data comes back, the originals are kept outside the bag."""
+    bag = tmp_path / "t"
+    raw = _custom_bag(bag)
+    meta = (bag / "metadata.yaml").read_bytes()
+    (bag / "t_0.mcap").write_bytes(raw[: len(raw) // 2])
+    res = recover(str(bag))
+    assert res["action"] == "rewritten" and 0 < res["message_count"] < 300
+    assert sorted(os.listdir(bag)) == ["metadata.yaml", "t_0.mcap"]
+    assert (tmp_path / "t.orig" / "t_0.mcap").read_bytes() == raw[: len(raw) // 2]
+    assert (tmp_path / "t.orig" / "metadata.yaml").read_bytes() == meta
+    info = read_metadata(str(bag))
+    assert info["custom_data"] == {"run": '{"agents": 3}'} and info["message_count"] == res["message_count"]
+    with Rosbag2Reader(str(bag)) as reader:
+        assert reader.message_count == res["message_count"]
+    assert recover(str(bag))["action"] == "none"
+    assert not [p for p in os.listdir(tmp_path) if ".recover-" in p]  # no work folder left
+
+
+def test_recover_restores_custom_data_of_a_bag_without_metadata_yaml(tmp_path):
+    """A killed writer leaves no metadata.yaml: custom_data comes from the record stored at open."""
+    bag = tmp_path / "k"
+    raw = _custom_bag(bag)
+    os.unlink(bag / "metadata.yaml")
+    (bag / "k_0.mcap").write_bytes(raw[: len(raw) * 2 // 3])
+    recover(str(bag))
+    assert read_metadata(str(bag))["custom_data"] == {"run": '{"agents": 3}'}
+    with open(bag / "k_0.mcap", "rb") as f:
+        records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert records["scenario"] == {"name": "paper"} and records["rosbag2.custom_data"] == {"run": '{"agents": 3}'}
+
+
+def test_a_failed_recovery_leaves_the_bag_as_it_was(tmp_path, monkeypatch):
+    bag = tmp_path / "f"
+    raw = _custom_bag(bag)
+    (bag / "f_0.mcap").write_bytes(raw[: len(raw) // 2])
+    before = {p: (bag / p).read_bytes() for p in os.listdir(bag)}
+
+    def broken(*_args, **_kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(BagWriter, "write", broken)
+    with pytest.raises(OSError, match="disk full"):
+        recover(str(bag))
+    assert {p: (bag / p).read_bytes() for p in os.listdir(bag)} == before
+    assert sorted(os.listdir(tmp_path)) == ["f"]  # no backup, no work folder
+    monkeypatch.undo()
+    assert recover(str(bag))["action"] == "rewritten"
+
+
+def test_recover_moves_an_earlier_versions_orig_file_out_of_the_bag(tmp_path):
+    """Earlier versions kept ``<name>.mcap.orig`` inside the bag (and may have been interrupted with only
+    that file there): it becomes the source, and the bag folder ends holding exactly the bag."""
+    bag = tmp_path / "o"
+    raw = _custom_bag(bag)
+    os.unlink(bag / "o_0.mcap")
+    os.unlink(bag / "metadata.yaml")
+    (bag / "o_0.mcap.orig").write_bytes(raw[: len(raw) // 2])
+    res = recover(str(bag))
+    assert res["action"] == "rewritten" and sorted(os.listdir(bag)) == ["metadata.yaml", "o_0.mcap"]
+    assert (tmp_path / "o.orig" / "o_0.mcap").read_bytes() == raw[: len(raw) // 2]
+    complete = tmp_path / "c"
+    _custom_bag(complete)
+    (complete / "c_0.mcap.orig").write_bytes(b"old")
+    res = recover(str(complete))
+    assert res["action"] == "none" and sorted(os.listdir(complete)) == ["c_0.mcap", "metadata.yaml"]
+    assert (tmp_path / "c.orig" / "c_0.mcap").read_bytes() == b"old"
+
+
+def test_recover_rewrites_a_metadata_yaml_that_does_not_match_a_complete_file(tmp_path):
+    bag = tmp_path / "m"
+    _custom_bag(bag, messages=20)
+    info = read_metadata(str(bag))
+    info["message_count"] = 999
+    write_metadata(str(bag), info)
+    res = recover(str(bag))
+    assert res["action"] == "metadata" and res["message_count"] == 20
+    assert read_metadata(str(bag))["custom_data"] == {"run": '{"agents": 3}'}
 
 
 WRITER_SCRIPT = """
@@ -606,7 +699,8 @@ def test_recover_after_sigkill(tmp_path):
     assert res["action"] == "rewritten"
     assert res["topics"]["/clock"]["count"] >= last_flushed
     assert res["topics"]["/pad"]["count"] >= last_flushed
-    assert (bag / "killed_0.mcap.orig").exists()
+    assert (tmp_path / "killed.orig" / "killed_0.mcap").exists()
+    assert sorted(os.listdir(bag)) == ["killed_0.mcap", "metadata.yaml"]
     with AnyReader([bag]) as reader:
         got = {}
         for conn, ts, raw in reader.messages():
@@ -654,7 +748,7 @@ def test_cli_info_and_recover(written_bag, tmp_path, capsys):
     assert "INCOMPLETE" in capsys.readouterr().out
     assert _run(["bag", "recover", str(broken)]) == 0
     out = capsys.readouterr().out
-    assert "recovered" in out and "broken_0.mcap.orig" in out and "dropped:" in out
+    assert "recovered" in out and str(tmp_path / "broken.orig") in out and "dropped:" in out
 
 
 @pytest.mark.parametrize("command", ["info", "recover"])

@@ -19,6 +19,11 @@ import yaml
 METADATA_FILE = "metadata.yaml"
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
+ROSBAG2_RECORD = "rosbag2"
+"""The MCAP metadata record in which rosbag2's MCAP plugin keeps the bag metadata (written at close)."""
+CUSTOM_DATA_RECORD = "rosbag2.custom_data"
+"""The MCAP metadata record holding the bag's ``custom_data``, written when the file is opened, so that
+a bag whose writer was killed before close still carries it (``bag recover`` restores it)."""
 
 
 class BagError(Exception):

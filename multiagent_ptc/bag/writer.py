@@ -24,7 +24,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from .cdr import CdrTrimmer
 from .definitions import message_definition, normalize_type_name, type_description_hash
-from .metadata import METADATA_FILE, BagError, TopicRecord, build_metadata, dump_yaml, fsync_dir, write_metadata
+from .metadata import CUSTOM_DATA_RECORD, METADATA_FILE, ROSBAG2_RECORD, BagError, TopicRecord, build_metadata, dump_yaml, fsync_dir, write_metadata
 from .qos import normalize_qos_list, parse_qos_yaml, qos_profile_yaml
 
 try:
@@ -99,6 +99,9 @@ class BagWriter:
                                 index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
                                 use_chunking=True, use_statistics=True, use_summary_offsets=True, enable_crcs=True)
             self._mcap.start(profile="ros2", library=library_string())
+            if self.custom_data:
+                # at the start of the file too: a killed writer's bag keeps it for ``bag recover``
+                self._mcap.add_metadata(CUSTOM_DATA_RECORD, {str(k): str(v) for k, v in self.custom_data.items()})
         except BaseException:
             self._file.close()
             os.unlink(self.path)
@@ -219,9 +222,9 @@ class BagWriter:
         finalize()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        """Store an MCAP metadata record (string key/values); "rosbag2" is reserved for the bag metadata."""
-        if name == "rosbag2":
-            raise ValueError("metadata name 'rosbag2' is reserved for the bag metadata written at close")
+        """Store an MCAP metadata record (string key/values); the writer's own record names are reserved."""
+        if name in (ROSBAG2_RECORD, CUSTOM_DATA_RECORD):
+            raise ValueError(f"metadata name {name!r} is reserved for the bag metadata the writer stores")
         with self._lock:
             self._check_open()
             self._mcap.add_metadata(name, {str(k): str(v) for k, v in data.items()})
@@ -250,7 +253,7 @@ class BagWriter:
             try:
                 self._finish_chunk()
                 # rosbag2's MCAP plugin stores the bag metadata in the file as well
-                self._mcap.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(info)})
+                self._mcap.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump_yaml(info)})
                 self._mcap.finish()
                 self._file.flush()
                 if self._fsync:
