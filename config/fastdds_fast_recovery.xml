@@ -7,7 +7,7 @@
   exists; Fast DDS sends one every 3 s by default, so a sample lost on the wire arrives up to ~3 s
   late, or a multiple of that when the repair is lost too. Here the heartbeat period is 50 ms and
   neither side waits before answering (nack response / heartbeat response delays 0 instead of 5 ms).
-  Measured with benchmarks/lossy_latency.py (README, "Reliability: lossy links").
+  Measured with benchmarks/lossy_latency.py (docs/reliability.md, "Lossy links").
 
   Use (Fast DDS 2.14, ROS 2 Jazzy's rmw_fastrtps_cpp):
     export FASTRTPS_DEFAULT_PROFILES_FILE=/path/to/fastdds_fast_recovery.xml

@@ -1,7 +1,7 @@
 # The paper's scenario: Yan et al., "Adaptive Predefined-Time Event-Triggered Consensus
 # Tracking Control for Robotic Multi-Agent System", IJICS 30(1), 2025, Section V, Table 1.
 # Every value the paper gives is marked "Table 1" or "Sec. V"; every value it leaves open
-# says why it was chosen (see also README.md, "Interpretation choices").
+# says why it was chosen (see also docs/paper.md, "Interpretation choices").
 name: paper
 description: Three two-link arms track y_d = [sin(pi t / 2), sin(pi t / 2)] (Sec. V, Table 1)
 
@@ -21,7 +21,7 @@ controller:
   l2: 1.0                 # Table 1: l_{i,2}
   alpha: 0.5              # Table 1
   beta: 3.0               # Table 1
-  gamma: lemma7           # Lemma 7 (eq. 14) gives gamma = 5.327; Algorithm 1 prints half (PAPER_NOTES.md)
+  gamma: lemma7           # Lemma 7 (eq. 14) gives gamma = 5.327; Algorithm 1 prints half (docs/paper.md)
   epsilon: 0.1            # not given; the tanh smoothing of eq. (40); 0.1 keeps 0.557 eps (eq. 45) small
                           # without making tanh a sign function at dt = 1 ms
   lambda10: 1.0e-4        # not given; switch of varpi (eq. 28) well below the steady error^2 (~1e-3)

@@ -26,7 +26,7 @@ controller:
   l2: 1.0                 # Table 1: l_{i,2}
   alpha: 0.5              # Table 1
   beta: 3.0               # Table 1
-  gamma: lemma7           # Lemma 7 (eq. 14) gives gamma = 5.327; Algorithm 1 prints half (PAPER_NOTES.md)
+  gamma: lemma7           # Lemma 7 (eq. 14) gives gamma = 5.327; Algorithm 1 prints half (docs/paper.md)
   epsilon: 0.1            # not given; the tanh smoothing of eq. (40); 0.1 keeps 0.557 eps (eq. 45) small
                           # without making tanh a sign function at dt = 1 ms
   lambda10: 1.0e-4        # not given; switch of varpi (eq. 28) well below the steady error^2 (~1e-3)

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Run a Fast DDS discovery server, for a team across machines without multicast (README: Running
-# across machines). Arguments go to the server; without any: server id 0 on every interface, UDP
+# Run a Fast DDS discovery server, for a team across machines without multicast
+# (docs/multi-machine.md). Arguments go to the server; without any: server id 0 on every interface, UDP
 # port 11811. Examples:
 #   scripts/discovery_server.sh                               # clients: ROS_DISCOVERY_SERVER=<this host>:11811
 #   scripts/discovery_server.sh -i 0 -l 192.168.1.10 -p 11811
