@@ -88,12 +88,12 @@ def main() -> int:
     K = paper.steps
     rows.append({"what": "agent-step (paper scenario, in situ)", "us": wall / (K * paper.agents) * 1e6, "target": ""})
     rows.append({"what": "paper scenario 10 s: wall time [s]", "us": wall, "target": "<= 0.5 (20x)"})
-    rtf = paper.horizon / wall
+    rtf = paper.simulation.horizon / wall
     rows.append({"what": "paper scenario: real-time factor", "us": rtf, "target": ">= 20 (aim 50)"})
 
     # larger teams on a chain (per agent-step)
     for N in (10, 30):
-        sc = chain_scenario(paper, N).with_overrides("simulation", horizon=1.0)
+        sc = chain_scenario(paper, N).with_changes({"simulation.horizon": 1.0})
         w = statistics.median(simulate(sc).wall_time for _ in range(max(1, reps - 2)))
         rows.append({"what": f"agent-step, chain of {N} (1 s)", "us": w / (sc.steps * N) * 1e6, "target": ""})
 

@@ -39,7 +39,7 @@ def run_case(loss: int, profile: str | None, horizon: float, domain: int) -> dic
     from multiagent_ptc.bag import bag_info, read_bag
     from multiagent_ptc.core.simulator import simulate
     from multiagent_ptc.nodes.common import diagnostics_topic, state_topic, tau_topic
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     work = tempfile.mkdtemp(prefix="lossy_team_")
     with open(os.path.join(REPO, "config", "paper.yaml"), encoding="utf-8") as f:
@@ -58,7 +58,7 @@ def run_case(loss: int, profile: str | None, horizon: float, domain: int) -> dic
     sc = team.sc
     K = sc.steps
     ref = simulate(sc)
-    diag_every = max(1, int(round(0.1 / sc.dt)))
+    diag_every = max(1, int(round(0.1 / sc.simulation.dt)))
     expected = {"/leader/reference": K + 1, "/clock": K + 1}
     for i in range(1, sc.agents + 1):
         expected[state_topic(i)] = K + 1

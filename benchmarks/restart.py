@@ -95,7 +95,7 @@ def run_lockstep(down: float) -> dict:
 
 def run_realtime(down: float, leader: str) -> dict:
     from launching import Team
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     work = tempfile.mkdtemp(prefix="restart_realtime_")
     os.mkdir(os.path.join(work, "ckpt"))
@@ -125,12 +125,12 @@ def run_realtime(down: float, leader: str) -> dict:
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)  # (K+1, N)
     after = np.arange(len(run.times)) >= resumed
     e_after = np.nan_to_num(err[after], nan=np.inf).max(axis=1)
-    outside = np.flatnonzero(e_after > sc.nu)
+    outside = np.flatnonzero(e_after > sc.metrics.nu)
     out["without_samples_s"] = max(backs) if backs else None
-    out["resumed_at_s"] = resumed * sc.dt
+    out["resumed_at_s"] = resumed * sc.simulation.dt
     out["peak_error_after_rad"] = float(np.nanmax(err[after]))
     out["recovery_s"] = None if len(outside) and outside[-1] == len(e_after) - 1 else \
-        float((outside[-1] + 1) * sc.dt if len(outside) else 0.0)
+        float((outside[-1] + 1) * sc.simulation.dt if len(outside) else 0.0)
     last = run.times >= run.times[-1] - 1.0
     out["last_second_median_rad"] = [float(x) for x in np.nanmedian(err[last], axis=0)]
     return out

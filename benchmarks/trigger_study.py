@@ -36,7 +36,7 @@ def score(changes: dict) -> dict:
     """Team steady-state max error after T_rho and the share of transmissions saved."""
     from multiagent_ptc.core.simulator import simulate
 
-    sc = scenario_mod.load(PAPER).with_changes(changes)
+    sc = scenario_mod.load(PAPER).with_changes(_flat(changes))
     try:
         r = simulate(sc)
     except SimulationDiverged as exc:

@@ -113,7 +113,7 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
 
     def diverge(k, what):
         if rep.first is None:
-            rep.first = Divergence(k, k * scenario.dt, what)
+            rep.first = Divergence(k, k * scenario.simulation.dt, what)
 
     for k in range(K):
         # the recorded state at t_k against ours

@@ -152,7 +152,7 @@ def assert_equals_simulation(team: "Team") -> None:
     import numpy as np
 
     from multiagent_ptc.core.simulator import simulate
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     ref = simulate(team.sc)
     run = load_run(team.bag)

@@ -84,7 +84,7 @@ class Rogue:
         self.executor.add_node(node)
 
     def _on_state(self, msg):
-        k = round((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) / (self.sc.dt * 1e9))
+        k = round((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) / (self.sc.simulation.dt * 1e9))
         self.states[k] = (list(msg.position), list(msg.velocity), list(msg.effort))
 
     def progress(self) -> int:
@@ -111,7 +111,7 @@ def _bad(rogue, who, reason, how, k, good_q, good_v):
     from multiagent_ptc.nodes.common import stamp_ns
 
     frame = "follower_1" if who == "f1" else "leader"
-    ns = stamp_ns(k, rogue.sc.dt)
+    ns = stamp_ns(k, rogue.sc.simulation.dt)
     names = rogue.sc.joint_names
     if reason == "non_finite":
         q, v = list(good_q), list(good_v)
@@ -147,7 +147,7 @@ def _run(tmp, mode: str) -> dict:
     sc = scenario_mod.load(path)
     assert sc.steps == steps
     ref = simulate(sc)  # follower 1's good states
-    yd, yd_rate = sc.leader.sample([k * sc.dt for k in range(steps + 1)])
+    yd, yd_rate = sc.leader.sample([k * sc.simulation.dt for k in range(steps + 1)])
     good = {"f1": (ref.q[:, 0], ref.dq[:, 0]), "leader": (yd, yd_rate)}
 
     params = {"window": WINDOW, "timeout": 30.0}
@@ -171,7 +171,7 @@ def _run(tmp, mode: str) -> dict:
             spin(0.05)
         for k in range(steps + 1):
             if realtime:  # on the wall clock, as the leader and the followers step in realtime
-                while (wait := start_at + k * sc.dt - time.time()) > 0:
+                while (wait := start_at + k * sc.simulation.dt - time.time()) > 0:
                     spin(min(wait, 0.05))
             else:  # lockstep: paced by follower 2, as the leader paces the team
                 while rogue.progress() < k - WINDOW:
@@ -181,7 +181,7 @@ def _run(tmp, mode: str) -> dict:
                 q, v = good[who][0][k], good[who][1][k]
                 reason = REPLACE.get((who, k))
                 if reason is None:
-                    pub.publish(rogue.msg(stamp_ns(k, sc.dt), "follower_1" if who == "f1" else "leader", q, v))
+                    pub.publish(rogue.msg(stamp_ns(k, sc.simulation.dt), "follower_1" if who == "f1" else "leader", q, v))
                 else:
                     pub.publish(_bad(rogue, who, reason, None, k, q, v))
             for who, reason, how in EXTRA.get(k, []):
@@ -256,7 +256,7 @@ def test_the_follower_held_its_last_good_input_and_ignored_every_bad_message(bad
 
     sc, good, states = bad_input_run["sc"], bad_input_run["good"], bad_input_run["states"]
     batch = AgentBatch(sc, [1])
-    last = {"f1": (sc.q0[0], sc.dq0[0]), "leader": (sc.leader.value(0.0), sc.leader.rate(0.0))}
+    last = {"f1": (sc.initial.q[0], sc.initial.dq[0]), "leader": (sc.leader.value(0.0), sc.leader.rate(0.0))}
     expected = {0: (batch.q.copy(), batch.v.copy())}
     for k in range(STEPS):
         for who in last:
@@ -294,8 +294,8 @@ def test_realtime_the_same_bad_messages_are_rejected_counted_and_the_follower_go
     assert int(final["late_inputs"]) >= len(REPLACE)
     # it still tracks the leader (the paper's band after T_rho, with a wide margin)
     yd = r["good"]["leader"][0]
-    err = max(np.abs(np.array(r["states"][k][0]) - yd[k]).max() for k in r["states"] if k * r["sc"].dt > 0.3)
-    assert err < 2 * r["sc"].nu
+    err = max(np.abs(np.array(r["states"][k][0]) - yd[k]).max() for k in r["states"] if k * r["sc"].simulation.dt > 0.3)
+    assert err < 2 * r["sc"].metrics.nu
 
 
 def test_lockstep_a_neighbour_that_sends_only_bad_stamps_stops_the_run_with_a_clear_error(tmp_path):
@@ -307,7 +307,7 @@ def test_lockstep_a_neighbour_that_sends_only_bad_stamps_stops_the_run_with_a_cl
 
     path = _scenario(tmp_path, None, STEPS)
     sc = scenario_mod.load(path)
-    yd, yd_rate = sc.leader.sample([k * sc.dt for k in range(STEPS + 1)])
+    yd, yd_rate = sc.leader.sample([k * sc.simulation.dt for k in range(STEPS + 1)])
     team = Team(path, str(tmp_path), record=False, params={"window": WINDOW, "timeout": 3.0})
     proc = team.start_node("follower_2", "follower", {"agent_id": 2})
     rogue = Rogue(team.domain, sc)
@@ -318,13 +318,13 @@ def test_lockstep_a_neighbour_that_sends_only_bad_stamps_stops_the_run_with_a_cl
             assert time.monotonic() < deadline and proc.poll() is None, team.log("follower_2")[-3000:]
             rogue.executor.spin_once(timeout_sec=0.05)
         for k in range(60):  # the leader is good up to step 59, follower 1 up to step 49
-            rogue.pubs["leader"].publish(rogue.msg(stamp_ns(k, sc.dt), "leader", yd[k], yd_rate[k]))
+            rogue.pubs["leader"].publish(rogue.msg(stamp_ns(k, sc.simulation.dt), "leader", yd[k], yd_rate[k]))
             if k < 50:
-                rogue.pubs["f1"].publish(rogue.msg(stamp_ns(k, sc.dt), "follower_1", zeros, zeros))
+                rogue.pubs["f1"].publish(rogue.msg(stamp_ns(k, sc.simulation.dt), "follower_1", zeros, zeros))
         n = 0
         while proc.poll() is None:  # then only bad stamps, every 50 ms, until the follower gives up
             assert time.monotonic() < deadline, team.log("follower_2")[-3000:]
-            ns = stamp_ns(50, sc.dt) + (MS // 2 if n % 2 else 10_000 * MS)
+            ns = stamp_ns(50, sc.simulation.dt) + (MS // 2 if n % 2 else 10_000 * MS)
             rogue.pubs["f1"].publish(rogue.msg(ns, "follower_1", zeros, zeros))
             n += 1
             rogue.executor.spin_once(timeout_sec=0.05)

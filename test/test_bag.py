@@ -25,7 +25,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from multiagent_ptc.bag import (BagError, BagWriter, bag_info, message_definition, qos_profile_yaml, read_bag,
                                 recover, type_description_hash)
-from multiagent_ptc.bag import commands as bag_commands
+from multiagent_ptc.cli import bag as bag_commands
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TS = get_typestore(Stores.ROS2_JAZZY)

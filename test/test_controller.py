@@ -40,10 +40,10 @@ def oracle(sc, i, q, v, nbr_q, nbr_v, yd, ydr, theta):
             return s ** ((1 + al) / 2)
         return a1c * s * lam ** (-1 + (1 + al) / 2) + a2c * s**2 * lam ** (-2 + (1 + al) / 2)
 
-    centres = np.linspace(sc.rbf_low, sc.rbf_high, sc.rbf_nodes)
+    centres = np.linspace(sc.rbf.low, sc.rbf.high, sc.rbf.nodes)
 
     def S_sq(vec):  # eq. (10), node by node
-        S = np.array([math.exp(-float((vec - c) @ (vec - c)) / sc.rbf_width**2) for c in centres])
+        S = np.array([math.exp(-float((vec - c) @ (vec - c)) / sc.rbf.width**2) for c in centres])
         return float(S @ S)
 
     js = g.in_neighbours[i]
@@ -131,6 +131,6 @@ def test_beta_region_keeps_the_law_inside_and_freezes_the_beta_term_outside(pape
 def test_beta_region_is_validated(paper):
     from multiagent_ptc.core.errors import ScenarioError
 
-    assert paper.with_changes({"controller": {"beta_region": 2.0}}).controller.beta_region == 2.0
+    assert paper.with_changes({"controller.beta_region": 2.0}).controller.beta_region == 2.0
     with pytest.raises(ScenarioError, match="controller.beta_region"):
-        paper.with_changes({"controller": {"beta_region": -1.0}})
+        paper.with_changes({"controller.beta_region": -1.0})

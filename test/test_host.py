@@ -31,7 +31,7 @@ def test_hosted_followers_have_the_graph_edges_and_the_run_equals_the_simulation
 
 
 def test_a_realtime_host_tracks_the_leader(tmp_path):
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     path = short_scenario(tmp_path, 3.0, simulation={"dt": 0.004, "torque_limit": 300.0})
     team = Team(path, str(tmp_path), mode="realtime", hosts=[[1, 2, 3]],
@@ -42,7 +42,7 @@ def test_a_realtime_host_tracks_the_leader(tmp_path):
     run = load_run(team.bag)
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     last = run.times >= run.times[-1] - 1.0
-    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.nu).all(), np.nanmedian(err[last], axis=0)
+    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), np.nanmedian(err[last], axis=0)
 
 
 @pytest.mark.parametrize("agents, needle", [(None, "agents"), ("1-4", "1..3"), ("x", "follower numbers")])

@@ -102,7 +102,7 @@ def test_realtime_run_tracks_the_leader(tmp_path):
     team.start()
     codes = team.wait(timeout=120)
     assert all(c == 0 for c in codes.values()), {n: team.log(n)[-1500:] for n, c in codes.items() if c}
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     run = load_run(team.bag)
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
@@ -112,10 +112,10 @@ def test_realtime_run_tracks_the_leader(tmp_path):
     assert ok.mean() > 0.95, late
     # close to the simulator's band, not equal: on a loaded machine overruns and late inputs perturb it
     # for a while (counted in the diagnostics), so most of the time and the median of the last second
-    inside = (err[after][ok] < 2 * team.sc.nu).all(axis=1)
+    inside = (err[after][ok] < 2 * team.sc.metrics.nu).all(axis=1)
     assert inside.mean() > 0.8, late
     last = run.times >= run.times[-1] - 1.0
-    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.nu).all(), late  # the last second, per agent
+    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), late  # the last second, per agent
 
 
 def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):
@@ -174,7 +174,7 @@ def test_a_vanished_follower_stops_the_run_with_a_clear_error_not_a_hang(tmp_pat
 
 def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
     from multiagent_ptc.bag import recover
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     path = short_scenario(tmp_path, 60.0)
     team = Team(path, str(tmp_path), params={"timeout": 3.0})
@@ -199,7 +199,7 @@ def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
 def test_rerun_and_replay_work_on_a_freshly_recorded_bag(lockstep_team):
     from multiagent_ptc.bag import bag_info
     from multiagent_ptc.rerun import rerun, scenario_of_bag
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     from launching import fresh_domain
 
@@ -218,7 +218,7 @@ def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
     """Scenario outages: the followers drop what a cut link carries and hold its last sample, as the
     in-process simulator does, so the distributed run still equals it (and differs from the plain run)."""
     from launching import assert_equals_simulation
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     path = short_scenario(tmp_path, 4.0)
     with open(path, encoding="utf-8") as f:
@@ -238,7 +238,7 @@ def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
 
 
 def test_realtime_run_with_an_outage_holds_reports_stale_and_tracks_again(tmp_path):
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     path = short_scenario(tmp_path, 3.0, simulation={"dt": 0.004, "torque_limit": 300.0})
     with open(path, encoding="utf-8") as f:
@@ -258,4 +258,4 @@ def test_realtime_run_with_an_outage_holds_reports_stale_and_tracks_again(tmp_pa
         assert "follower_1 is stale" in log and "follower_1 is back" in log, log[-1500:]
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     last = run.times >= run.times[-1] - 1.0
-    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.nu).all(), np.nanmedian(err[last], axis=0)
+    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), np.nanmedian(err[last], axis=0)

@@ -99,7 +99,7 @@ def _ss_error(q, yd, times, t0):
 
 
 def _realtime_run(tmp_path, path, params):
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     tmp_path.mkdir(parents=True, exist_ok=True)
     team = Team(path, str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 10.0:.3f}", **params})
@@ -123,7 +123,7 @@ def test_realtime_team_with_20_percent_loss_on_every_link_tracks_within_2x_nomin
     team, lossy = _realtime_run(tmp_path / "lossy", path, {"drop_rate": 0.2, "drop_seed": 5})
     sc = team.sc
     sim = simulate(sc)
-    e_sim = _ss_error(sim.q, sim.yd, np.arange(sc.steps + 1) * sc.dt, SS_FROM)
+    e_sim = _ss_error(sim.q, sim.yd, np.arange(sc.steps + 1) * sc.simulation.dt, SS_FROM)
     e_nominal = _ss_error(nominal.q, nominal.yd, nominal.times, SS_FROM)
     e_lossy = _ss_error(lossy.q, lossy.yd, lossy.times, SS_FROM)
     diag = {i + 1: {k: d.get(k) for k in ("dropped_inputs", "late_inputs", "overruns")}
@@ -159,7 +159,7 @@ LOCKSTEP_HORIZON = 1.0  # 1000 steps at dt = 1 ms
 def test_lockstep_with_20_percent_packet_loss_loses_nothing(tmp_path):
     import lossy_net
 
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     why = lossy_net.unavailable()
     if why:

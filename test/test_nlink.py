@@ -55,7 +55,7 @@ def test_pinocchio_equals_the_point_mass_oracle(urdf):
 
 
 def test_three_link_team_tracks_the_leader():
-    sc = scenario_mod.load(TEAM).with_overrides("simulation", horizon=2.0)
+    sc = scenario_mod.load(TEAM).with_changes({"simulation.horizon": 2.0})
     assert sc.dof == 3 and sc.agents == 5 and sc.graph.in_neighbours[4] == (1, 2)
     r = simulate(sc)
     err = np.linalg.norm(r.q - r.yd[:, None, :], axis=-1)
@@ -65,10 +65,10 @@ def test_three_link_team_tracks_the_leader():
 
 
 def test_three_link_batches_of_one_equal_the_team_bit_for_bit():
-    sc = scenario_mod.load(TEAM).with_overrides("simulation", horizon=0.2)
+    sc = scenario_mod.load(TEAM).with_changes({"simulation.horizon": 0.2})
     team = AgentBatch(sc, range(sc.agents))
     singles = [AgentBatch(sc, [i]) for i in range(sc.agents)]
-    yd, ydr = sc.leader.sample(np.arange(sc.steps + 1) * sc.dt)
+    yd, ydr = sc.leader.sample(np.arange(sc.steps + 1) * sc.simulation.dt)
     for k in range(sc.steps):
         leader = np.stack((yd[k], ydr[k]))
         states = {i: (b.q.copy(), b.v.copy()) for i, b in enumerate(singles)}

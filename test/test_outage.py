@@ -104,7 +104,7 @@ def test_absent_or_empty_section_is_no_outage(paper, empty):
 def test_links_all_and_pairs_stored_zero_based(paper):
     s = _with(paper, [ALL, {"start": 6.0, "end": 6.5, "links": [["leader", 1], [1, 3]]}])
     o = s.outages
-    assert len(o) == 2 and o.dt == paper.dt
+    assert len(o) == 2 and o.dt == paper.simulation.dt
     # paper graph: b = (1, 0, 0); a_21 = 1, a_31 = 2 -> links leader->0, 0->1, 0->2 (0-based)
     assert o.entries[0].everything and set(o.entries[0].links) == {(LEADER, 0), (0, 1), (0, 2)}
     assert o.entries[1].links == ((LEADER, 0), (0, 2)) and not o.entries[1].everything
@@ -175,7 +175,7 @@ def test_no_outage_section_runs_the_plain_loop_bit_for_bit(paper, paper_run):
 
 
 def test_cut_at_step_0_only_changes_nothing(paper):
-    sc = paper.with_overrides("simulation", horizon=0.5)
+    sc = paper.with_changes({"simulation.horizon": 0.5})
     base = simulate(sc)
     r = simulate(_with(sc, [{"start": 0.0, "end": 0.0005, "links": "all"}]))
     assert r.scenario.outages.cut(0, LEADER, 0) and not r.scenario.outages.cut(0, LEADER, 1)
@@ -216,7 +216,7 @@ def test_simulator_equals_a_loop_reference_of_the_hold_rule():
                {"start": 0.35, "end": 0.4, "links": "all"}]
     sc = _with(base, entries, simulation={"horizon": 0.5})
     r = simulate(sc)
-    dt, K = sc.dt, sc.steps
+    dt, K = sc.simulation.dt, sc.steps
     singles = [AgentBatch(sc, [i]) for i in range(N)]
     held_any = 0
     for k in range(K):
@@ -244,9 +244,9 @@ def test_initial_sample_is_step_0(paper, paper_run):
 
 
 def test_per_agent_leader_rows_equal_the_shared_sample_bit_for_bit(paper):
-    sc = paper.with_overrides("initial", q=[[0.05, -0.05], [0.02, 0.03], [-0.04, 0.01]])
+    sc = paper.with_changes({"initial.q": [[0.05, -0.05], [0.02, 0.03], [-0.04, 0.01]]})
     a, b = AgentBatch(sc, range(3)), AgentBatch(sc, range(3))
-    times = np.arange(sc.steps + 1) * sc.dt
+    times = np.arange(sc.steps + 1) * sc.simulation.dt
     yd, ydr = sc.leader.sample(times)
     for k in range(200):
         lead = np.stack((yd[k], ydr[k]))
@@ -265,9 +265,9 @@ def outage_run(paper):
 def test_outage_degrades_tracking_and_the_team_recovers(outage_run, paper_run):
     rows = result_outage_metrics(outage_run)
     nominal = outage_metrics(paper_run.times, paper_run.q, paper_run.yd, paper_run.events,
-                             outage_run.scenario.outages, paper_run.scenario.nu)
+                             outage_run.scenario.outages, paper_run.scenario.metrics.nu)
     assert len(rows) == 3 and [r.agent for r in rows] == [1, 2, 3]
-    nu = outage_run.scenario.nu
+    nu = outage_run.scenario.metrics.nu
     for r, n in zip(rows, nominal):
         assert n.peak_error_during < nu and n.recovery_time == 0.0  # without the outage: inside nu throughout
         assert r.peak_error_during > 5 * n.peak_error_during and r.peak_error_during > 2 * nu
@@ -276,7 +276,7 @@ def test_outage_degrades_tracking_and_the_team_recovers(outage_run, paper_run):
         assert r.after_window == pytest.approx(6.5)
     err = tracking_error(outage_run.q, outage_run.yd)
     for r in rows:  # the recovery time is the last exit from nu after the outage
-        k = int(round((3.5 + r.recovery_time) / outage_run.scenario.dt))
+        k = int(round((3.5 + r.recovery_time) / outage_run.scenario.simulation.dt))
         assert (err[k:, r.agent - 1] <= nu).all() and err[k - 1, r.agent - 1] > nu
 
 
@@ -319,7 +319,7 @@ def test_paper_outage_config_loads_and_simulates_without_diverging():
     assert np.all(np.isfinite(r.q)) and np.all(np.isfinite(r.tau))
     rows = result_outage_metrics(r)
     assert all(x.recovery_time is not None for x in rows)
-    assert tracking_error(r.q, r.yd)[-1].max() < sc.nu
+    assert tracking_error(r.q, r.yd)[-1].max() < sc.metrics.nu
 
 
 # --------------------------------------------------------------------------- the command line and the figure
@@ -368,7 +368,7 @@ def test_shade_outages_marks_only_overlapping_intervals():
 # --------------------------------------------------------------------------- the study command
 
 def test_parse_links():
-    from multiagent_ptc.outage_study import parse_links
+    from multiagent_ptc.cli.outage_study import parse_links
 
     assert parse_links("all") == "all"
     assert parse_links("leader-1") == [["leader", 1]]
@@ -468,16 +468,17 @@ def test_rerun_applies_the_hold_rule():
 def test_analyze_scores_and_shades_the_outages_of_the_bags_scenario(tmp_path, capsys, monkeypatch):
     """``analyze`` takes the outages from the scenario stored in the bag (here: a RecordedRun made from a
     simulation, and the scenario handed over in place of the bag's attachment)."""
-    from multiagent_ptc import cli, commands
-    from multiagent_ptc.ros_io import RecordedRun
+    from multiagent_ptc import cli
+    from multiagent_ptc.cli import analyze
+    from multiagent_ptc.recorded_run import RecordedRun
 
-    sc = scenario.load(os.path.join(REPO, "config", "paper_outage.yaml")).with_changes({"simulation": {"horizon": 4.5}})
+    sc = scenario.load(os.path.join(REPO, "config", "paper_outage.yaml")).with_changes({"simulation.horizon": 4.5})
     r = simulate(sc)
-    c = {"name": sc.name, "mode": "lockstep", "agents": sc.agents, "dt": sc.dt, "T_rho": sc.controller.T_rho, "nu": sc.nu,
-         "joint_names": list(sc.joint_names)}
+    c = {"name": sc.name, "mode": "lockstep", "agents": sc.agents, "dt": sc.simulation.dt, "T_rho": sc.controller.T_rho,
+         "nu": sc.metrics.nu, "joint_names": list(sc.joint_names)}
     run = RecordedRun(c, r.times, r.q, r.dq, r.yd, r.yd_rate, r.applied, r.tau, r.events, r.theta, counts={"x": 1},
                       wall_span_s=4.5)
-    monkeypatch.setattr(commands, "_load_recorded", lambda bag: run)
+    monkeypatch.setattr(analyze, "load_recorded", lambda bag: run)
     monkeypatch.setattr("multiagent_ptc.rerun.scenario_of_bag", lambda bag, override=None: sc)
     out = tmp_path / "analysis"
     assert cli.main(["analyze", "some_bag", "--out", str(out)]) == 0

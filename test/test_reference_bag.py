@@ -30,7 +30,7 @@ def test_reference_bag_is_complete_and_rosbags_reads_it():
 
 
 def test_analyze_scores_the_reference_bag(tmp_path):
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     run = load_run(BAG)
     assert run.complete and run.constants["mode"] == "lockstep"

@@ -25,9 +25,9 @@ from multiagent_ptc.bag import bag_info, read_bag
 BAG = os.path.join(REPO, "bags", "reference")
 DISCOVERY = 3.5  # seconds: localhost-unicast discovery takes up to that long here
 
-# the `register(sub)` entry point, through a tiny argparse harness (as multiagent_ptc.commands will call it)
+# the `register(sub)` entry point, through a tiny argparse harness (as multiagent_ptc.cli calls it)
 HARNESS = ("import argparse, sys\n"
-           "from multiagent_ptc.nodes.replay import register\n"
+           "from multiagent_ptc.cli.replay import register\n"
            "p = argparse.ArgumentParser(prog='multiagent-ptc')\n"
            "register(p.add_subparsers(dest='command', required=True))\n"
            "a = p.parse_args(sys.argv[1:])\n"

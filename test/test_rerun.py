@@ -15,7 +15,7 @@ REFERENCE = os.path.join(REPO, "bags", "reference")
 
 @pytest.fixture(scope="module")
 def reference_run():
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     return load_run(REFERENCE)
 
@@ -94,7 +94,7 @@ def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
 
     from launching import Team
     from multiagent_ptc.rerun import rerun
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     data = yaml.safe_load(open(os.path.join(REPO, "config", "paper.yaml"), encoding="utf-8"))
     data["simulation"].update(horizon=1.0, dt=0.005, torque_limit=300.0)  # 200 Hz: slack for a loaded machine

@@ -15,7 +15,7 @@ def _final_diagnostics(run, i):
 
 
 def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(tmp_path):
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     path = short_scenario(tmp_path, 8.0)
     ckpt = tmp_path / "checkpoints"
@@ -36,7 +36,7 @@ def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(t
     assert "resumed from" in log, log[-1500:]
     resumed = int(log.split("resumed from")[1].split("step ")[1].split(",")[0])
     # it went on from where it was (at most window + agents + 2 + checkpoint_every steps back), not from the start
-    assert resumed >= int(1.0 / team.sc.dt) - (50 + 3 + 2 + 20)
+    assert resumed >= int(1.0 / team.sc.simulation.dt) - (50 + 3 + 2 + 20)
     # nothing was lost or rejected: the run is the in-process simulation's, to 1e-9
     assert_equals_simulation(team)
     run = load_run(team.bag)
@@ -49,7 +49,7 @@ def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(t
 
 
 def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_again(tmp_path):
-    from multiagent_ptc.ros_io import load_run
+    from multiagent_ptc.recorded_run import load_run
 
     # 250 Hz (five processes at 1 kHz overrun this machine) and a slow leader: the restarted follower's arm
     # stood still for the seconds its process was down, and at 250 Hz the law diverges for a large share of
@@ -78,15 +78,15 @@ def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_
         assert int(_final_diagnostics(run, i)["stale_events"]) >= 1
         assert _final_diagnostics(run, i)["stale_inputs"] == ""  # back at the end
     d1 = _final_diagnostics(run, 1)
-    back = int(d1["resumed_from"]) * team.sc.dt
-    assert t_kill < back < team.sc.horizon - 3.0, (t_kill, back)  # resumed at the wall-clock step, mid-run
+    back = int(d1["resumed_from"]) * team.sc.simulation.dt
+    assert t_kill < back < team.sc.simulation.horizon - 3.0, (t_kill, back)  # resumed at the wall-clock step, mid-run
     # the gap: follower_1 published nothing while it was down
     k_states = np.flatnonzero(np.isfinite(run.q[:, 0, 0]))
-    assert np.diff(k_states).max() * team.sc.dt > 0.5
+    assert np.diff(k_states).max() * team.sc.simulation.dt > 0.5
     # and the team tracks again: the median error of the last second is within the tolerance band
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     last = run.times >= run.times[-1] - 1.0
-    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.nu).all(), np.nanmedian(err[last], axis=0)
+    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), np.nanmedian(err[last], axis=0)
 
 
 def test_a_follower_resuming_from_a_checkpoint_of_another_run_fails_with_one_line_and_exit_2(tmp_path):

@@ -40,25 +40,25 @@ def test_paper_table1_controller(paper):
 
 def test_paper_table1_trigger(paper):
     t = paper.trigger
-    assert t["type"] == "switching"
-    assert t["n1"] == 0.5
-    assert t["n2"] == 0.7
-    assert t["D"] == 10.0
-    assert 0 < t["rho"] < 1
+    assert t.type == "switching"
+    assert t.n1 == 0.5
+    assert t.n2 == 0.7
+    assert t.D == 10.0
+    assert 0 < t.rho < 1
 
 
 def test_paper_n_bar_auto(paper):
     t = paper.trigger
     assert PAPER_DICT["controller"]["n_bar"] == "auto"
-    assert paper.controller.n_bar == pytest.approx(max(t["n1"], t["n2"]) / (1 - t["rho"]), rel=1e-15)
+    assert paper.controller.n_bar == pytest.approx(max(t.n1, t.n2) / (1 - t.rho), rel=1e-15)
     assert paper.controller.n_bar == pytest.approx(0.875)
 
 
 def test_paper_arm(paper):
     assert paper.dof == 2
     assert paper.joint_names == ("joint1", "joint2")
-    assert paper.gravity == 9.8
-    assert os.path.isfile(paper.urdf) and os.path.isabs(paper.urdf)
+    assert paper.arm.gravity == 9.8
+    assert os.path.isfile(paper.arm.urdf) and os.path.isabs(paper.arm.urdf)
 
 
 def test_paper_graph_and_signals(paper):
@@ -67,10 +67,10 @@ def test_paper_graph_and_signals(paper):
     np.testing.assert_array_equal(paper.graph.pinning, [1, 0, 0])
     assert paper.leader.amplitude == (1.0, 1.0)
     assert paper.leader.frequency == (math.pi / 2, math.pi / 2)
-    np.testing.assert_array_equal(paper.q0, np.zeros((3, 2)))
-    np.testing.assert_array_equal(paper.dq0, np.zeros((3, 2)))
-    assert paper.dt == 0.001 and paper.horizon == 10.0 and paper.steps == 10000
-    assert paper.torque_limit is None
+    np.testing.assert_array_equal(paper.initial.q, np.zeros((3, 2)))
+    np.testing.assert_array_equal(paper.initial.dq, np.zeros((3, 2)))
+    assert paper.simulation.dt == 0.001 and paper.simulation.horizon == 10.0 and paper.steps == 10000
+    assert paper.simulation.torque_limit is None
     assert paper.name == "paper" and paper.source == PAPER
 
 
@@ -107,15 +107,15 @@ def test_n_bar_auto_follows_rho(tmp_path):
 def test_torque_limit_scalar_and_list(tmp_path):
     d = copy.deepcopy(PAPER_DICT)
     d["simulation"]["torque_limit"] = 50
-    np.testing.assert_array_equal(scenario.load(str(_write(tmp_path, d))).torque_limit, [50.0, 50.0])
+    np.testing.assert_array_equal(scenario.load(str(_write(tmp_path, d))).simulation.torque_limit, [50.0, 50.0])
     d["simulation"]["torque_limit"] = [10, 20]
-    np.testing.assert_array_equal(scenario.load(str(_write(tmp_path, d))).torque_limit, [10.0, 20.0])
+    np.testing.assert_array_equal(scenario.load(str(_write(tmp_path, d))).simulation.torque_limit, [10.0, 20.0])
 
 
 def test_initial_q_per_agent_matrix(tmp_path):
     d = copy.deepcopy(PAPER_DICT)
     d["initial"]["q"] = [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]]
-    np.testing.assert_array_equal(scenario.load(str(_write(tmp_path, d))).q0, d["initial"]["q"])
+    np.testing.assert_array_equal(scenario.load(str(_write(tmp_path, d))).initial.q, d["initial"]["q"])
 
 
 # --------------------------------------------------------------------------- bad edits

@@ -860,7 +860,7 @@ def _load_case(case: Case, folder: str):
 
 def _builds(s):
     """What the loader accepted, the core can build (the first thing simulate and every follower do)."""
-    if s.rbf_nodes > 1000:
+    if s.rbf.nodes > 1000:
         return  # only memory bounds that
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -25,7 +25,7 @@ def test_paper_run_tracks_the_leader(paper, paper_run):
 def test_paper_run_theta_bounded(paper, paper_run):
     th = paper_run.theta
     assert np.all(np.isfinite(th))
-    assert np.abs(th).max() <= abs(paper.theta0) + 1e-12  # the leakage of eq. (51) pulls it to ~0
+    assert np.abs(th).max() <= abs(paper.controller.theta0) + 1e-12  # the leakage of eq. (51) pulls it to ~0
     assert np.abs(th[paper_run.times > 0.1]).max() < 1e-2
 
 
@@ -35,7 +35,7 @@ def test_paper_run_events_sparse_and_no_zeno(paper, paper_run):
     rows = result_metrics(r)
     for row in rows:
         assert row.events < 0.5 * K  # well below the number of steps
-        assert row.min_inter_event >= paper.dt - 1e-15  # at most one event per step (no Zeno)
+        assert row.min_inter_event >= paper.simulation.dt - 1e-15  # at most one event per step (no Zeno)
     # tau changes only at events: between events the held input is constant
     for i in range(paper.agents):
         changes = np.flatnonzero(np.any(np.diff(r.tau[:, i, :], axis=0) != 0, axis=1)) + 1
@@ -44,11 +44,11 @@ def test_paper_run_events_sparse_and_no_zeno(paper, paper_run):
 
 def test_batches_of_one_equal_the_team_batch_bit_for_bit(paper):
     """The in-process team and N separate single-agent batches (what the nodes run) agree exactly."""
-    sc = paper.with_overrides("simulation", horizon=0.3).with_overrides(
-        "initial", q=[[0.05, -0.05], [0.02, 0.03], [-0.04, 0.01]], dq=[[0.1, 0.0], [0.0, -0.1], [0.05, 0.05]])
+    sc = paper.with_changes({"simulation.horizon": 0.3, "initial.q": [[0.05, -0.05], [0.02, 0.03], [-0.04, 0.01]],
+                             "initial.dq": [[0.1, 0.0], [0.0, -0.1], [0.05, 0.05]]})
     team = AgentBatch(sc, range(3))
     singles = [AgentBatch(sc, [i]) for i in range(3)]
-    times = np.arange(sc.steps + 1) * sc.dt
+    times = np.arange(sc.steps + 1) * sc.simulation.dt
     yd, ydr = sc.leader.sample(times)
     for k in range(sc.steps):
         leader = np.stack((yd[k], ydr[k]))
@@ -66,7 +66,7 @@ def test_batches_of_one_equal_the_team_batch_bit_for_bit(paper):
 
 def test_divergence_is_detected_with_step_and_agent(paper):
     # random-like initial state at a coarse step: the beta = 3 cubic term makes the sampled loop blow up
-    sc = paper.with_overrides("simulation", dt=0.01, horizon=2.0).with_overrides("initial", q=[[1.5, -1.5], [0, 0], [0, 0]])
+    sc = paper.with_changes({"simulation.dt": 0.01, "simulation.horizon": 2.0, "initial.q": [[1.5, -1.5], [0, 0], [0, 0]]})
     with pytest.raises(SimulationDiverged) as exc:
         simulate(sc)
     e = exc.value
@@ -77,7 +77,7 @@ def test_divergence_is_detected_with_step_and_agent(paper):
 
 
 def test_torque_limit_saturates_and_is_counted(paper):
-    sc = paper.with_overrides("simulation", horizon=0.5, torque_limit=50.0)
+    sc = paper.with_changes({"simulation.horizon": 0.5, "simulation.torque_limit": 50.0})
     r = simulate(sc)
     assert np.abs(r.applied).max() <= 50.0 + 1e-12
     assert np.abs(r.tau).max() > 50.0

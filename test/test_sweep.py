@@ -66,7 +66,7 @@ def test_mismatched_plant_differs_from_the_model_and_sweeps(paper):
     from multiagent_ptc.core.agent import AgentBatch
     from multiagent_ptc.sweep import sweep
 
-    sc = paper.with_changes({"plant": {"mass_scale": [1.2, 1.0, 0.8], "length_scale": 0.9}})
+    sc = paper.with_changes({"plant.mass_scale": [1.2, 1.0, 0.8], "plant.length_scale": 0.9})
     batch = AgentBatch(sc, [0, 2])
     q = np.array([0.3, -0.5, 0.1, 0.4])
     Mp = batch.plant.mass_and_inverse_blocks(q)[0]

@@ -73,15 +73,16 @@ class AgentBatch:
         self.ids = [int(i) for i in agents]
         graph = sc.graph
         N, n = len(self.ids), sc.dof
-        self.size, self.dof, self.dt = N, n, sc.dt
+        sim, arm, rbf = sc.simulation, sc.arm, sc.rbf
+        self.size, self.dof, self.dt = N, n, sim.dt
         # the arms (eq. 2), with the masses and lengths of the scenario's plant section (1: the URDF's)
-        self.plant = Team([scaled_arm(load_arm(sc.urdf, sc.gravity), float(sc.plant_mass_scale[i]),
-                                      float(sc.plant_length_scale[i])) for i in self.ids])
+        self.plant = Team([scaled_arm(load_arm(arm.urdf, arm.gravity), float(sc.plant.mass_scale[i]),
+                                      float(sc.plant.length_scale[i])) for i in self.ids])
         # the controller's model of M_i (eq. 46): always the URDF's arm
-        self.model = Team([load_arm(sc.urdf, sc.gravity) for _ in self.ids])
-        self.integrator = Integrator(self.plant, sc.disturbance, sc.dt, sc.integrator)
-        self.controller = Controller(sc.controller, sc.dt)
-        self.rbf = RBFBasis.evenly_spaced(sc.rbf_nodes, sc.rbf_low, sc.rbf_high, sc.rbf_width)
+        self.model = Team([load_arm(arm.urdf, arm.gravity) for _ in self.ids])
+        self.integrator = Integrator(self.plant, sc.disturbance, sim.dt, sim.integrator)
+        self.controller = Controller(sc.controller, sim.dt)
+        self.rbf = RBFBasis.evenly_spaced(rbf.nodes, rbf.low, rbf.high, rbf.width)
         self.trigger = make_trigger(sc.trigger)
         self.trigger.reset(N, n)
         b = graph.pinning[self.ids]
@@ -106,10 +107,10 @@ class AgentBatch:
             src = np.array([[rows.get(int(j), a) for j in r] for a, r in enumerate(self.slot_sources)], dtype=int).reshape(N, S)
             self._team_slots = (np.arange(2)[None, None, :, None] * (N * n) + src[:, :, None, None] * n
                                 + np.arange(n)[None, None, None, :])
-        self.limit = sc.torque_limit
+        self.limit = sim.torque_limit
         # the state x = [q; q'] of every arm of the batch, flat (see Integrator)
-        self.x = np.concatenate((sc.q0[self.ids].reshape(-1), sc.dq0[self.ids].reshape(-1))).astype(float)
-        self.theta = np.full(N, float(sc.theta0))
+        self.x = np.concatenate((sc.initial.q[self.ids].reshape(-1), sc.initial.dq[self.ids].reshape(-1))).astype(float)
+        self.theta = np.full(N, float(sc.controller.theta0))
         self.step_index = 0
 
     @property
@@ -187,7 +188,7 @@ class AgentBatch:
 
     def check(self) -> tuple[int, str] | None:
         """(batch index, what) of the first agent whose state is non-finite or runaway, else None."""
-        lim = self.scenario.max_state
+        lim = self.scenario.simulation.max_state
         # fast path: ||x||^2 < lim^2 implies every |x_j| < lim; NaN and inf fail the comparison
         if float(self.x @ self.x) < lim * lim and float(self._theta @ self._theta) < lim * lim:
             return None

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -44,6 +45,7 @@ class ControllerParams:
     # min(z^T z, R) in s^((beta-1)/2), so the law is the paper's inside z^T z <= R and its gain stops
     # growing outside (beta = 3: linear instead of cubic in z there). None: the paper's law everywhere.
     beta_region: float | None = None
+    theta0: float = 0.0  # theta_hat_i(0), the adaptive estimate's start (eq. 51)
 
     @property
     def gamma(self) -> float:
@@ -77,6 +79,38 @@ class ControlOutput:
     S2_sq = property(lambda self: self.W[:, 5 * self.n + 2], doc="||S_{i,2}||^2 (N,), eqs. (10), (38)")
 
 
+class Constants(NamedTuple):
+    """The constant vector of :func:`control_batch`, slot by slot (numba reads it as a flat float
+    array; :data:`C` names each slot's index)."""
+
+    ca: float  # gamma/(sqrt2 T_rho) 2^(-alpha/2): multiplies z/s varpi(s)
+    cb: float  # gamma/(sqrt2 T_rho) 2^(-beta/2): multiplies z/s s^((1+beta)/2) = z s^((beta-1)/2)
+    pb: float  # (beta-1)/2
+    k0: float  # -(1+sigma)/2 in eq. (27); -1/2 - sigma/2 in eq. (46)
+    h1: float  # 1/(2 l1^2) of eq. (51)
+    h2: float  # 1/(2 l2^2) of eq. (51)
+    leak_a: float  # 2^((1+alpha)/2) gamma/T_rho, a leak of eq. (51)
+    leak_b: float  # 2^((1+beta)/2) gamma/T_rho, a leak of eq. (51)
+    alpha: float
+    beta: float
+    lam1: float  # VarpiTerm.constants() of lambda10
+    pw1: float
+    c01: float
+    c11: float
+    lam2: float  # VarpiTerm.constants() of lambda20
+    pw2: float
+    c02: float
+    c12: float
+    n_bar: float
+    inv_eps: float  # 1/epsilon of eq. (40)
+    omf: float  # -(1+rho) of eq. (40)
+    dt: float
+    region: float  # ControllerParams.beta_region, inf for the paper's law
+
+
+C = Constants(*range(len(Constants._fields)))  # the index of each slot, by name (numba folds them in)
+
+
 class Controller:
     """alpha_{i,1} (eq. 27), alpha_{i,2} (eq. 46), omega_i (eq. 40) and the adaptive law (eq. 51)."""
 
@@ -86,30 +120,28 @@ class Controller:
         c = g / (math.sqrt(2.0) * p.T_rho)
         self.varpi1 = VarpiTerm(p.alpha, p.lambda10)
         self.varpi2 = VarpiTerm(p.alpha, p.lambda20)
-        # the constants of control_batch, in its order
-        self.constants = np.array([
-            c * 2.0 ** (-p.alpha / 2.0),  # ca: multiplies z/s varpi(s)
-            c * 2.0 ** (-p.beta / 2.0),  # cb: multiplies z/s s^((1+beta)/2) = z s^((beta-1)/2)
-            (p.beta - 1.0) / 2.0,  # pb
-            -(1.0 + p.sigma) / 2.0,  # k0: -(1+sigma)/2 in eq. (27); -1/2 - sigma/2 in eq. (46)
-            1.0 / (2.0 * p.l1 * p.l1), 1.0 / (2.0 * p.l2 * p.l2),  # h1, h2
-            2.0 ** ((1.0 + p.alpha) / 2.0) * g / p.T_rho, 2.0 ** ((1.0 + p.beta) / 2.0) * g / p.T_rho,  # leaks of (51)
-            p.alpha, p.beta,
-            *self.varpi1.constants(), *self.varpi2.constants(),
-            p.n_bar, 1.0 / p.epsilon, -(1.0 + p.rho), float(dt),
-            math.inf if p.beta_region is None else float(p.beta_region)])
+        lam1, pw1, c01, c11 = self.varpi1.constants()
+        lam2, pw2, c02, c12 = self.varpi2.constants()
+        self.constants = np.array(Constants(
+            ca=c * 2.0 ** (-p.alpha / 2.0), cb=c * 2.0 ** (-p.beta / 2.0), pb=(p.beta - 1.0) / 2.0,
+            k0=-(1.0 + p.sigma) / 2.0, h1=1.0 / (2.0 * p.l1 * p.l1), h2=1.0 / (2.0 * p.l2 * p.l2),
+            leak_a=2.0 ** ((1.0 + p.alpha) / 2.0) * g / p.T_rho, leak_b=2.0 ** ((1.0 + p.beta) / 2.0) * g / p.T_rho,
+            alpha=p.alpha, beta=p.beta, lam1=lam1, pw1=pw1, c01=c01, c11=c11, lam2=lam2, pw2=pw2, c02=c02, c12=c12,
+            n_bar=p.n_bar, inv_eps=1.0 / p.epsilon, omf=-(1.0 + p.rho), dt=float(dt),
+            region=math.inf if p.beta_region is None else float(p.beta_region)))
 
     def predefined_time_gain(self, s: float, varpi: VarpiTerm) -> float:
         """-gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)), s = z^T z:
         the scalar that multiplies z in eqs. (27) and (46)."""
-        ca, cb, pb = self.constants[:3]
-        return float(predefined_time_gain(s, float(ca), float(cb), float(pb), *varpi.constants(),
-                                          float(self.constants[22])))
+        c = self.constants
+        return float(predefined_time_gain(s, float(c[C.ca]), float(c[C.cb]), float(c[C.pb]), *varpi.constants(),
+                                          float(c[C.region])))
 
     def adaptive_rate(self, theta: float, s1: float, S1_sq: float, s2: float, S2_sq: float) -> float:
         """d theta_hat_i / dt of eq. (51)."""
         c = self.constants
-        return float(adaptive_rate(theta, s1, S1_sq, s2, S2_sq, c[4], c[5], c[6], c[7], c[8], c[9]))
+        return float(adaptive_rate(theta, s1, S1_sq, s2, S2_sq, c[C.h1], c[C.h2], c[C.leak_a], c[C.leak_b],
+                                   c[C.alpha], c[C.beta]))
 
     def compute(self, x, nbr, leader, G, centres, inv_w2, theta, M, Minv) -> ControlOutput:
         """One evaluation of the control law for a batch (see :func:`control_batch`)."""
@@ -144,13 +176,14 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
     each agent's S in-neighbour slots; ``leader`` (L, 2, n): (y_d, y_d') as agent i received it, row i
     if L = N, row 0 for every agent if L = 1 (one sample shared by the batch); ``G`` (N, 2 S + 3): slot weights
     a_ij (0 on padding), slot masks, b_i, d_i + b_i, m = dim v_{i,1}; ``centres``, ``inv_w2``: the RBF
-    basis (:class:`~.rbf.RBFBasis`); ``c``: :attr:`Controller.constants`; ``theta`` (N,); ``M``,
-    ``Minv`` (N n, N n): the controller model's mass matrix and its inverse (block diagonal).
+    basis (:class:`~.rbf.RBFBasis`); ``c``: :attr:`Controller.constants` (slots :class:`Constants`);
+    ``theta`` (N,); ``M``, ``Minv`` (N n, N n): the controller model's mass matrix and its inverse (block diagonal).
     """
-    ca, cb, pb, k0, h1, h2, la, lb = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
-    alpha, beta = c[8], c[9]
-    lam1, pw1, c01, c11, lam2, pw2, c02, c12 = c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17]
-    nbar, inv_eps, omf, dt, region = c[18], c[19], c[20], c[21], c[22]
+    ca, cb, pb, k0, h1, h2, la, lb = c[C.ca], c[C.cb], c[C.pb], c[C.k0], c[C.h1], c[C.h2], c[C.leak_a], c[C.leak_b]
+    alpha, beta = c[C.alpha], c[C.beta]
+    lam1, pw1, c01, c11 = c[C.lam1], c[C.pw1], c[C.c01], c[C.c11]
+    lam2, pw2, c02, c12 = c[C.lam2], c[C.pw2], c[C.c02], c[C.c12]
+    nbar, inv_eps, omf, dt, region = c[C.n_bar], c[C.inv_eps], c[C.omf], c[C.dt], c[C.region]
     N, S, n = nbr.shape[0], nbr.shape[1], nbr.shape[3]
     off = N * n
     per_agent = leader.shape[0] > 1

@@ -94,7 +94,7 @@ def result_metrics(result) -> list[AgentMetrics]:
     """:func:`agent_metrics` of a :class:`~multiagent_ptc.core.simulator.Result`."""
     sc = result.scenario
     return agent_metrics(result.times, result.q, result.yd, result.applied, result.events, result.theta,
-                         sc.controller.T_rho, sc.nu, result.saturated)
+                         sc.controller.T_rho, sc.metrics.nu, result.saturated)
 
 
 @dataclass
@@ -170,7 +170,7 @@ def result_outage_metrics(result) -> list[OutageMetrics]:
     sc = result.scenario
     if not sc.outages:
         return []
-    return outage_metrics(result.times, result.q, result.yd, result.events, sc.outages, sc.nu)
+    return outage_metrics(result.times, result.q, result.yd, result.events, sc.outages, sc.metrics.nu)
 
 
 OUTAGE_COLUMNS = [

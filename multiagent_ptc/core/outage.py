@@ -268,7 +268,7 @@ def initial_sample(scenario, sender: int) -> np.ndarray:
     (y_d(0), y_d'(0)) for :data:`LEADER` (the same scalar arithmetic as the simulator's samples)."""
     if sender == LEADER:
         return np.array([scenario.leader.value(0.0), scenario.leader.rate(0.0)], dtype=float)
-    return np.array([scenario.q0[sender], scenario.dq0[sender]], dtype=float)
+    return np.array([scenario.initial.q[sender], scenario.initial.dq[sender]], dtype=float)
 
 
 class HeldInputs:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import copy
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import yaml
@@ -19,6 +19,7 @@ from .errors import ScenarioError
 from .graph import CommunicationGraph
 from .outage import Outages, parse_outages
 from .signals import Sinusoid
+from .triggers import TriggerParams
 
 SECTIONS = {
     "name": None,
@@ -189,38 +190,79 @@ def _vector(sec: dict, key: str, path: str, n: int, default=None, check=None, ru
 
 
 @dataclass(frozen=True)
+class ArmParams:
+    """The ``arm`` section: the URDF every follower's arm is built from, and gravity."""
+
+    urdf: str  # absolute path of the file (resolved against the scenario's folder)
+    gravity: float
+
+
+@dataclass(frozen=True)
+class RBFParams:
+    """The ``rbf`` section: q evenly spaced centres in [low, high] and their width (eq. 10)."""
+
+    nodes: int
+    low: float
+    high: float
+    width: float
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """The ``initial`` section: q_i(0) and q_i'(0) of every follower, (N, n) each."""
+
+    q: np.ndarray
+    dq: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimulationParams:
+    """The ``simulation`` section: the control period dt, the horizon and the plant's integration."""
+
+    dt: float
+    horizon: float
+    integrator: str  # rk4 or euler
+    torque_limit: np.ndarray | None  # per joint, (n,); None: no saturation
+    max_state: float  # a state component beyond it is a divergence
+
+
+@dataclass(frozen=True)
+class MetricsParams:
+    """The ``metrics`` section: the tracking tolerance nu the settling time is measured into."""
+
+    nu: float
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """The ``plant`` section: the plant's masses and lengths relative to the URDF the controller assumes
+    for M_i (eq. 46), per follower, (N,) each (a robustness study; 1 = the same arm)."""
+
+    mass_scale: np.ndarray
+    length_scale: np.ndarray
+
+
+@dataclass(frozen=True)
 class Scenario:
-    """A validated scenario; every field has been checked against its rule."""
+    """A validated scenario, one typed section per section of the file; every value has been checked
+    against its rule."""
 
     name: str
     description: str
     source: str | None
     graph: CommunicationGraph
-    urdf: str
-    gravity: float
-    dof: int
+    arm: ArmParams
+    dof: int  # n, the URDF's movable joints
     joint_names: tuple[str, ...]
     controller: ControllerParams
-    theta0: float
-    rbf_nodes: int
-    rbf_low: float
-    rbf_high: float
-    rbf_width: float
-    trigger: dict
+    rbf: RBFParams
+    trigger: TriggerParams
     leader: Sinusoid
     disturbance: Sinusoid
-    q0: np.ndarray
-    dq0: np.ndarray
-    dt: float
-    horizon: float
-    integrator: str
-    torque_limit: np.ndarray | None
-    max_state: float
-    nu: float
-    # the plant's masses and lengths relative to the URDF the controller assumes for M_i (eq. 46), per
-    # follower (a robustness study; 1 = the same arm)
-    plant_mass_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
-    plant_length_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
+    initial: InitialState
+    simulation: SimulationParams
+    metrics: MetricsParams
+    plant: PlantParams
     # communication outages (core/outage.py); empty: none
     outages: Outages = field(default_factory=Outages)
     raw: dict = field(repr=False, compare=False, default_factory=dict)
@@ -232,31 +274,36 @@ class Scenario:
     @property
     def steps(self) -> int:
         """Number of control steps K: samples at t_k = k dt, k = 0..K."""
-        return int(round(self.horizon / self.dt))
+        return int(round(self.simulation.horizon / self.simulation.dt))
 
     def with_changes(self, changes: dict) -> "Scenario":
-        """The same scenario with ``{section: {key: value}}`` changed, validated again like a file."""
+        """The same scenario with ``{"section.key": value}`` changed (``"outages"``: the list replaced
+        as a whole), validated again like a file."""
         raw = copy.deepcopy(self.raw)
-        for section, values in changes.items():
-            if section == "outages":  # a list: replaced as a whole
-                raw[section] = copy.deepcopy(values)
+        for path, value in changes.items():
+            if path == "outages":  # a list: replaced as a whole
+                raw[path] = copy.deepcopy(value)
                 continue
+            section, _, key = path.partition(".")
             if raw.get(section) is None:
                 raw[section] = {}
             if not isinstance(raw[section], dict):
                 raise ScenarioError(section, "is not a section that takes keys", source=self.source)
-            raw[section].update(values)
+            raw[section][key] = copy.deepcopy(value)
         try:
             return from_dict(raw, source=self.source)
         except ScenarioError as exc:
             raise (exc.with_source(self.source) if self.source else exc) from None
 
-    def with_trigger(self, **changes) -> "Scenario":
-        """The same scenario with some trigger settings changed (for comparisons)."""
-        return self.with_changes({"trigger": changes})
-
-    def with_overrides(self, section: str, **changes) -> "Scenario":
-        return self.with_changes({section: changes})
+    def summary(self, mode: str | None = None) -> dict:
+        """What a report, or the analysis of a bag recorded in ``mode``, needs to know of the run
+        without the scenario file (JSON types)."""
+        sim, c = self.simulation, self.controller
+        return {"name": self.name, **({"mode": mode} if mode is not None else {}), "source": self.source,
+                "agents": self.agents, "dof": self.dof, "dt": sim.dt, "horizon": sim.horizon, "steps": self.steps,
+                "trigger": asdict(self.trigger), "T_rho": c.T_rho, "gamma": c.gamma, "nu": self.metrics.nu,
+                "theta0": c.theta0, "integrator": sim.integrator, "joint_names": list(self.joint_names),
+                "torque_limit": None if sim.torque_limit is None else sim.torque_limit.tolist()}
 
 
 def load(path: str) -> Scenario:
@@ -373,11 +420,12 @@ def from_dict(data, source: str | None = None) -> Scenario:
     n1 = _num(t, "n1", "trigger", "must be > 0", pos)
     n2 = _num(t, "n2", "trigger", "must be > 0", pos)
     D = _num(t, "D", "trigger", "must be > 0", pos)
-    trig = {"type": ttype, "rule": rule, "rho": rho, "n1": n1, "n2": n2, "D": D,
-            "fixed_threshold": _num(t, "fixed_threshold", "trigger", "must be > 0", pos, default=n2),
-            "relative_delta": _num(t, "relative_delta", "trigger", "must be in (0, 1)", lambda x: 0 < x < 1, default=rho),
-            "relative_offset": _num(t, "relative_offset", "trigger", "must be > 0", pos, default=n1),
-            "period_steps": _num(t, "period_steps", "trigger", "must be an integer >= 1", lambda x: x >= 1, default=1, integer=True)}
+    trig = TriggerParams(
+        ttype, rule, rho, n1, n2, D,
+        fixed_threshold=_num(t, "fixed_threshold", "trigger", "must be > 0", pos, default=n2),
+        relative_delta=_num(t, "relative_delta", "trigger", "must be in (0, 1)", lambda x: 0 < x < 1, default=rho),
+        relative_offset=_num(t, "relative_offset", "trigger", "must be > 0", pos, default=n1),
+        period_steps=_num(t, "period_steps", "trigger", "must be an integer >= 1", lambda x: x >= 1, default=1, integer=True))
 
     n_bar_min = max(n1, n2) / (1.0 - rho)
     if not math.isfinite(n_bar_min):
@@ -389,7 +437,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
         n_bar = _num(c, "n_bar", "controller", f"must be 'auto' or a number >= max(n1, n2)/(1 - rho) = {n_bar_min:.6g}",
                      lambda x: x >= n_bar_min * (1 - 1e-12))
     params = ControllerParams(T_rho, sigma, l1, l2, alpha, beta, lambda10, lambda20, epsilon, rho, n_bar, gamma_rule,
-                              beta_region)
+                              beta_region, theta0)
     _check_gains(params)
 
     # rbf
@@ -482,10 +530,9 @@ def from_dict(data, source: str | None = None) -> Scenario:
                                rule="must be > 0, a list of n values > 0, or null")
 
     return Scenario(
-        name=name, description=description, source=source, graph=graph, urdf=urdf, gravity=gravity, dof=n,
-        joint_names=tuple(joint_names(arm)), controller=params, theta0=theta0, rbf_nodes=rbf_nodes, rbf_low=rbf_low,
-        rbf_high=rbf_high, rbf_width=rbf_width, trigger=trig, leader=leader, disturbance=disturbance, q0=q0, dq0=dq0,
-        dt=dt, horizon=horizon, integrator=integrator, torque_limit=torque_limit, max_state=max_state, nu=nu,
-        plant_mass_scale=plant_mass_scale, plant_length_scale=plant_length_scale, outages=outages,
-        raw=copy.deepcopy(data),
+        name=name, description=description, source=source, graph=graph, arm=ArmParams(urdf, gravity), dof=n,
+        joint_names=tuple(joint_names(arm)), controller=params, rbf=RBFParams(rbf_nodes, rbf_low, rbf_high, rbf_width),
+        trigger=trig, leader=leader, disturbance=disturbance, initial=InitialState(q0, dq0),
+        simulation=SimulationParams(dt, horizon, integrator, torque_limit, max_state), metrics=MetricsParams(nu),
+        plant=PlantParams(plant_mass_scale, plant_length_scale), outages=outages, raw=copy.deepcopy(data),
     )

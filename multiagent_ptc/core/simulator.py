@@ -42,7 +42,7 @@ def simulate(scenario: Scenario, progress: Callable[[int, int], None] | None = N
              progress_every: int = 1000) -> Result:
     """Run the scenario in process; raise SimulationDiverged at the first bad step."""
     batch = AgentBatch(scenario, range(scenario.agents))
-    K, N, n, dt = scenario.steps, scenario.agents, scenario.dof, scenario.dt
+    K, N, n, dt = scenario.steps, scenario.agents, scenario.dof, scenario.simulation.dt
     times = np.arange(K + 1) * dt
     yd, ydr = scenario.leader.sample(times)
     # per step: x = [q; q'] (see Integrator), theta_hat, held and applied input, events. Every array the

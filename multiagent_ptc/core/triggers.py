@@ -16,8 +16,25 @@ from __future__ import annotations
 
 import math
 import operator
+from dataclasses import dataclass
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class TriggerParams:
+    """The ``trigger`` section of a scenario: which rule (``type``) and the constants of each."""
+
+    type: str  # switching, fixed, relative, time or periodic
+    rule: str  # per_joint or norm
+    rho: float  # the switching threshold of eq. (40)
+    n1: float
+    n2: float
+    D: float
+    fixed_threshold: float  # the fixed threshold's m (default n2)
+    relative_delta: float  # the relative threshold's delta (default rho)
+    relative_offset: float  # the relative threshold's m (default n1)
+    period_steps: int  # the periodic trigger's period (default 1)
 
 
 class Trigger:
@@ -159,18 +176,17 @@ class Periodic(Trigger):
         return [last < 0 or step - last >= self.period for last in last_events]
 
 
-def make_trigger(spec: dict) -> Trigger:
+def make_trigger(spec: TriggerParams) -> Trigger:
     """A trigger from a validated ``trigger`` section of a scenario."""
-    kind = spec["type"]
-    rule = spec.get("rule", "per_joint")
+    kind, rule = spec.type, spec.rule
     if kind == "switching":
-        return SwitchingThreshold(spec["rho"], spec["n1"], spec["n2"], spec["D"], rule)
+        return SwitchingThreshold(spec.rho, spec.n1, spec.n2, spec.D, rule)
     if kind == "fixed":
-        return FixedThreshold(spec["fixed_threshold"], rule)
+        return FixedThreshold(spec.fixed_threshold, rule)
     if kind == "relative":
-        return RelativeThreshold(spec["relative_delta"], spec["relative_offset"], rule)
+        return RelativeThreshold(spec.relative_delta, spec.relative_offset, rule)
     if kind == "time":
         return Periodic(1)
     if kind == "periodic":
-        return Periodic(spec["period_steps"])
+        return Periodic(spec.period_steps)
     raise ValueError(f"unknown trigger type {kind!r}")

@@ -155,9 +155,9 @@ class Follower(ProcessNode):
         self.ckpt_start = None  # realtime: the team's start (epoch seconds) from the checkpoint
         if resume:
             self._resume()
-        self.dt = sc.dt
+        self.dt = sc.simulation.dt
         self.K = sc.steps
-        self.diag_every = max(1, int(round(diag_period / sc.dt)))
+        self.diag_every = max(1, int(round(diag_period / sc.simulation.dt)))
         self.joint_names = list(sc.joint_names)
         self.neighbours = sc.graph.in_neighbours[self.index]  # 0-based ids
         self.pinned = sc.graph.pinning[self.index] > 0
@@ -169,13 +169,13 @@ class Follower(ProcessNode):
         self.leader_buf = {}
         # input validation (core.inputs): one check per stream; steps whose message was rejected for its
         # content (lockstep: hold the last good sample there); the last good sample of each stream
-        checks = dict(dt=sc.dt, window=self.window, mode=self.mode, agents=sc.agents, horizon=horizon,
-                      limit=sc.max_state)
+        checks = dict(dt=sc.simulation.dt, window=self.window, mode=self.mode, agents=sc.agents, horizon=horizon,
+                      limit=sc.simulation.max_state)
         self.checks = {j: InputCheck(self.joint_names, sender=f"follower_{j + 1}", **checks) for j in self.neighbours}
         self.leader_check = InputCheck(self.joint_names, sender="leader", **checks)
         self.bad_steps = {j: set() for j in self.neighbours}
         self.leader_bad = set()
-        self.last_good = {j: (np.array(sc.q0[j], dtype=float), np.array(sc.dq0[j], dtype=float))
+        self.last_good = {j: (np.array(sc.initial.q[j], dtype=float), np.array(sc.initial.dq[j], dtype=float))
                           for j in self.neighbours}
         self.last_good_leader = np.array([sc.leader.value(0.0), sc.leader.rate(0.0)], dtype=float)
         self.rejected = dict.fromkeys(REASONS, 0)
@@ -559,7 +559,7 @@ class Follower(ProcessNode):
         for _ in range(len(self.neighbours) + 2):  # take what has just arrived, without blocking
             self.executor.spin_once(timeout_sec=0)
         self._watch(k)
-        states = {j: self._newest(self.buffers[j], k, (sc.q0[j], sc.dq0[j])) for j in self.neighbours}
+        states = {j: self._newest(self.buffers[j], k, (sc.initial.q[j], sc.initial.dq[j])) for j in self.neighbours}
         leader = self._newest(self.leader_buf, k, self._lead0) if self.pinned else self._no_leader
         self.after_step(k, self.batch.step(k, self.batch.neighbour_array(states), leader))
 

@@ -80,7 +80,7 @@ class FollowerHost:
             self.followers.append(Follower(stop, node=node, executor=self.executor))
         self.mode = self.followers[0].mode
         self.K = sc.steps
-        self.dt = sc.dt
+        self.dt = sc.simulation.dt
 
     def spin(self, timeout: float = 0.05) -> None:
         self.stop.check()

@@ -32,7 +32,7 @@ class Leader(ProcessNode):
         node = self.node
         path = declare_run_parameters(self, "seconds without follower progress before failing")
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
-        self.dt, self.K, self.N = sc.dt, sc.steps, sc.agents
+        self.dt, self.K, self.N = sc.simulation.dt, sc.steps, sc.agents
         self.JointState, self.Clock = JointState, Clock
         depth = history_depth(self.window)
         qos = qos_profile(depth)

@@ -61,9 +61,9 @@ class Recorder(ProcessNode):
         self.depth = max(10000, 40 * window)
         import json
 
-        from ..ros_io import CUSTOM_KEY, run_constants
+        from ..recorded_run import CUSTOM_KEY
 
-        constants = {CUSTOM_KEY: json.dumps(run_constants(sc, self.mode))}
+        constants = {CUSTOM_KEY: json.dumps(sc.summary(self.mode))}
         self.writer = BagWriter(bag, custom_data=constants)
         # also inside the MCAP (written at once), so that a recovered bag still knows its run
         self.writer.add_metadata(CUSTOM_KEY, constants)
@@ -75,7 +75,7 @@ class Recorder(ProcessNode):
         self.pending = run_topics(sc, self.mode)  # subscribed once a publisher appears
         for topic, _ in self.pending:
             self.counts[topic] = 0
-        self.end_ns = int(round(sc.steps * sc.dt * 1e9))
+        self.end_ns = int(round(sc.steps * sc.simulation.dt * 1e9))
         self.done_topics = [LEADER_TOPIC] + [diagnostics_topic(i) for i in range(1, sc.agents + 1)]
         self.start_executor()
         self._last_rx = time.monotonic()

@@ -53,6 +53,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..cli.common import Parser
 from ..core.errors import ScenarioError
 from .common import CLOCK_TOPIC, ProcessNode, StopFlag, Stopped, run_process
 
@@ -430,7 +431,8 @@ def format_counts(counts: dict[str, int], replayer: Replayer | None = None, bag:
 
 
 def cmd_replay(args, ros_args: list[str] | None = None) -> int:
-    """The ``replay`` subcommand: runs in this process (rclpy initialised by :func:`run_process`)."""
+    """A replay of the flags of :func:`add_arguments` (``multiagent-ptc replay``, :func:`main`): runs in
+    this process (rclpy initialised by :func:`run_process`)."""
     try:
         plan = plan_replay(args.bag, args.rate, args.loop, args.topics, args.start, args.clock)
     except ScenarioError as exc:
@@ -453,21 +455,6 @@ def cmd_replay(args, ros_args: list[str] | None = None) -> int:
     return code
 
 
-def register(sub) -> None:
-    """Add ``replay BAG [--rate R] [--loop] [--topics T1,T2] [--start S] [--clock] [--wait-subscribers N]``
-    to an argparse subparsers object (its handler is ``args.func(args)``, returning the exit code)."""
-    sp = sub.add_parser("replay", help="republish a bag's messages at the recorded pace",
-                        description="Republish every message of a bag on its topic, with its type and QoS, "
-                                    "as recorded (raw CDR), paced by the recorded receive times.")
-    add_arguments(sp)
-    sp.set_defaults(func=cmd_replay)
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
     """(own arguments, ``--ros-args ...`` sections) of a command line."""
     own, ros = [], []
@@ -488,7 +475,7 @@ def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     own, ros = split_ros_args(argv)
-    parser = _Parser(prog="replay", description="Republish a bag at the recorded pace (see multiagent-ptc replay).")
+    parser = Parser(prog="replay", description="Republish a bag at the recorded pace (see multiagent-ptc replay).")
     add_arguments(parser)
     args = parser.parse_args(own)
     return cmd_replay(args, ros)

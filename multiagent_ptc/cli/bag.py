@@ -1,4 +1,4 @@
-"""``multiagent-ptc bag info|recover`` (register with :func:`register`).
+"""``multiagent-ptc bag info|recover``: inspect and repair MCAP bags (:mod:`multiagent_ptc.bag`).
 
 Exit codes: 0 success, 2 bad input (no such bag, unreadable file; one line on stderr).
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import sys
 
-EXIT_OK, EXIT_INPUT = 0, 2
+from .common import EXIT_INPUT, EXIT_OK
 
 
 def _error(exc: BaseException) -> int:
@@ -76,9 +76,9 @@ def format_recover(res: dict) -> str:
     return "\n".join(lines)
 
 
-def _run(args, action, formatter) -> int:
+def _show(args, action, formatter) -> int:
     """``action(bag_dir)``, printed as JSON or with ``formatter``; a bad bag is one line and exit 2."""
-    from .metadata import BagError
+    from ..bag.metadata import BagError
 
     try:
         result = action(args.bag_dir)
@@ -88,16 +88,15 @@ def _run(args, action, formatter) -> int:
     return EXIT_OK
 
 
-def cmd_bag_info(args) -> int:
-    from .reader import bag_info
+def run(args) -> int:
+    """``bag info`` or ``bag recover`` (``args.bag_command``)."""
+    if args.bag_command == "info":
+        from ..bag.reader import bag_info
 
-    return _run(args, bag_info, format_info)
+        return _show(args, bag_info, format_info)
+    from ..bag.recover import recover
 
-
-def cmd_bag_recover(args) -> int:
-    from .recover import recover
-
-    return _run(args, recover, format_recover)
+    return _show(args, recover, format_recover)
 
 
 def register(sub) -> None:
@@ -105,13 +104,12 @@ def register(sub) -> None:
     bag = sub.add_parser("bag", help="inspect and repair MCAP bags (rosbag2 layout)",
                          description="Inspect and repair rosbag2 MCAP bags.")
     bsub = bag.add_subparsers(dest="bag_command", required=True, metavar="{info,recover}")
+    bag.set_defaults(func=run)
 
     sp = bsub.add_parser("info", help="topics, types, message counts and duration of a bag")
     sp.add_argument("bag_dir", metavar="BAG_DIR", help="bag directory (metadata.yaml + .mcap) or an .mcap file")
     sp.add_argument("--json", action="store_true", help="print the information as JSON")
-    sp.set_defaults(func=cmd_bag_info)
 
     sp = bsub.add_parser("recover", help="rebuild a bag whose writer was killed (keeps the original as .orig)")
     sp.add_argument("bag_dir", metavar="BAG_DIR", help="bag directory")
     sp.add_argument("--json", action="store_true", help="print the result as JSON")
-    sp.set_defaults(func=cmd_bag_recover)

@@ -1,8 +1,8 @@
 """A recorded run as arrays: read a bag of the project's topics back into the samples the core scores.
 
 Uses rclpy's deserializer (the messages are CDR as received). The layout of a run is described in
-:mod:`multiagent_ptc.nodes.common`; the recorder stores the run's constants in the bag's custom data
-(``multiagent_ptc.*`` keys), so a bag is enough to score it.
+:mod:`multiagent_ptc.nodes.common`; the recorder stores the run's constants (``Scenario.summary``) in the bag's
+custom data (``multiagent_ptc.*`` keys), so a bag is enough to score it.
 """
 
 from __future__ import annotations
@@ -17,14 +17,6 @@ from .bag import read_bag
 from .bag.metadata import BagError, read_metadata
 
 CUSTOM_KEY = "multiagent_ptc.run"
-
-
-def run_constants(scenario, mode: str) -> dict:
-    """What analysis needs to score a bag without the scenario file (stored as custom data)."""
-    return {"name": scenario.name, "mode": mode, "dt": scenario.dt, "steps": scenario.steps,
-            "agents": scenario.agents, "dof": scenario.dof, "T_rho": scenario.controller.T_rho, "nu": scenario.nu,
-            "theta0": scenario.theta0, "joint_names": list(scenario.joint_names),
-            "torque_limit": None if scenario.torque_limit is None else scenario.torque_limit.tolist()}
 
 
 def run_constants_of(bag_dir: str) -> dict:

@@ -1,0 +1,80 @@
+"""``multiagent-ptc compare``: run the triggers side by side on one scenario and print one table."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from .common import EXIT_OK, load_scenario, scenario_args, simulate_with_progress, write_json
+
+COMPARE_COLUMNS = [
+    ("trigger", "trigger", "s"), ("events", "events", "d"), ("saved", "transmissions_saved", "%"),
+    ("ss max err", "steady_max_error", ".4f"), ("ss rms err", "steady_rms_error", ".4f"),
+    ("max|tau|", "max_tau", ".1f"), ("TV(tau)", "tau_total_variation", ".0f"),
+    ("min gap [s]", "min_inter_event", ".4f"), ("burst", "longest_burst", "d"), ("settle [s]", "settling_time", "t"),
+    ("note", "note", "s"),
+]
+DEFAULT_TRIGGERS = ["switching", "fixed", "relative", "time", "periodic:5", "periodic:10", "periodic:20"]
+
+
+def register(sub) -> None:
+    sp = sub.add_parser("compare", help="run the triggers side by side on one scenario and print one table")
+    scenario_args(sp)
+    sp.add_argument("--out", help="output folder for compare.json and compare_triggers.png")
+    sp.add_argument("--triggers", help="comma-separated: switching,fixed,relative,time,periodic:P (default: all, "
+                                       "periodic at 5, 10 and 20 steps)")
+    sp.set_defaults(func=run)
+
+
+def trigger_variants(scen, names: list[str]):
+    """(label, scenario) for each trigger name; ``periodic:P`` sets the period in steps."""
+    from ..core.errors import ScenarioError
+
+    out = []
+    for name in names:
+        if name.startswith("periodic"):
+            _, _, p = name.partition(":")
+            try:
+                period = int(p) if p else scen.trigger.period_steps
+            except ValueError:
+                raise ScenarioError("--triggers", "periodic takes a whole number of steps, e.g. periodic:10", name) from None
+            out.append((f"periodic {1.0 / (period * scen.simulation.dt):g} Hz",
+                        scen.with_changes({"trigger.type": "periodic", "trigger.period_steps": period})))
+        else:
+            if name not in ("switching", "fixed", "relative", "time"):
+                raise ScenarioError("--triggers", "names are switching, fixed, relative, time, periodic:P", name)
+            out.append((name, scen.with_changes({"trigger.type": name})))
+    return out
+
+
+def run(args) -> int:
+    from .. import plots
+    from ..core.errors import SimulationDiverged
+    from ..core.metrics import format_table, result_metrics, team_summary
+
+    scen = load_scenario(args.scenario, args.set)
+    names = args.triggers.split(",") if args.triggers else DEFAULT_TRIGGERS
+    table = []
+    for label, variant in trigger_variants(scen, names):
+        try:
+            result = simulate_with_progress(variant, f"compare {label}")
+        except SimulationDiverged as exc:  # one diverging baseline does not end the comparison
+            print(f"{label}: {exc}", file=sys.stderr)
+            table.append({"trigger": label, "note": f"diverged at t = {exc.time:.3f} s (step {exc.step})"})
+            continue
+        rows = result_metrics(result)
+        summary = team_summary(rows)
+        summary["trigger"] = label
+        summary["note"] = ""
+        summary["wall_time_s"] = result.wall_time
+        summary["agents"] = [r.as_dict() for r in rows]
+        table.append(summary)
+    print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.simulation.dt:g} s per run "
+          f"(time-triggered sends {scen.steps * scen.agents} messages)")
+    print(format_table(table, COMPARE_COLUMNS))
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        write_json(os.path.join(args.out, "compare.json"), {"scenario": scen.summary(), "triggers": table})
+        path = plots.compare_figure(args.out, [row for row in table if "events" in row])
+        print(f"wrote {os.path.join(args.out, 'compare.json')} and {path}")
+    return EXIT_OK

@@ -1,0 +1,129 @@
+"""``multiagent-ptc outage-study``: tracking under communication outages of several lengths and links
+(the runs and their figure: :mod:`multiagent_ptc.outage_study`).
+
+``--links`` takes comma-separated link sets: ``all`` (every edge), or ``+``-joined
+``SENDER-RECEIVER`` pairs, 1-based as in the scenario file: ``leader-1``, ``1-2+1-3``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import numpy as np
+
+from ..core.errors import ScenarioError
+from .common import EXIT_OK, load_scenario, scenario_args, write_json
+
+STUDY_COLUMNS = [
+    ("start [s]", "start", "g"), ("links", "links", "s"), ("length [s]", "length", "g"),
+    ("peak during [rad]", "peak_during", "s"), ("peak after [rad]", "peak_after", "s"),
+    ("recovery [s]", "recovery", "s"), ("events during", "events_during", "d"),
+    ("(no outage)", "nominal_events_during", "d"), ("events", "events", "d"),
+    ("max|tau|", "max_tau", ".0f"), ("note", "note", "s"),
+]
+
+
+def register(sub) -> None:
+    sp = sub.add_parser("outage-study", help="tracking under communication outages of several lengths and links: "
+                                             "peak error, recovery time, events")
+    scenario_args(sp)
+    sp.add_argument("--start", default="3.0", help="comma-separated outage start times [s] (default 3.0)")
+    sp.add_argument("--lengths", default="0.1,0.25,0.5,1,2", help="comma-separated outage lengths [s] "
+                                                                   "(default 0.1,0.25,0.5,1,2)")
+    sp.add_argument("--links", default="all", help="comma-separated link sets: all, or SENDER-RECEIVER pairs joined "
+                                                   "by '+' (1-based), e.g. all,leader-1,1-2+1-3 (default all)")
+    sp.add_argument("--figure", help="the run shown in outage_error.png: START:LINKS:LENGTH (e.g. 3:all:0.5)")
+    sp.add_argument("--out", help="output folder for outage_study.json, outage_peak.png, outage_error.png")
+    sp.set_defaults(func=run)
+
+
+def parse_links(text: str) -> list:
+    """``all`` or ``S-R+S-R...`` -> the ``links`` value of an outage entry (1-based, as in a scenario file)."""
+    text = text.strip()
+    if text == "all":
+        return "all"
+    pairs = []
+    for item in text.split("+"):
+        s, sep, r = item.strip().partition("-")
+        try:
+            pair = [s if s == "leader" else int(s), int(r)]
+        except ValueError:
+            pair = None
+        if not sep or pair is None:
+            raise ScenarioError("--links", "link sets are 'all' or SENDER-RECEIVER pairs joined by '+', "
+                                           "e.g. leader-1 or 1-2+1-3", text)
+        pairs.append(pair)
+    return pairs
+
+
+def _floats(text: str, what: str) -> list[float]:
+    try:
+        out = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ScenarioError(what, "must be comma-separated numbers (seconds)", text) from None
+    if not out or not all(np.isfinite(out)) or min(out) < 0:
+        raise ScenarioError(what, "must be comma-separated numbers >= 0 (seconds)", text)
+    return out
+
+
+def run(args) -> int:
+    from .. import plots
+    from ..core.metrics import format_table
+    from ..outage_study import peak_figure, per_agent, study
+
+    scen = load_scenario(args.scenario, args.set)
+    starts = _floats(args.start, "--start")
+    lengths = _floats(args.lengths, "--lengths")
+    link_sets = [(t.strip(), parse_links(t)) for t in args.links.split(",") if t.strip()]
+    # every entry checked by the loader before anything runs
+    for start in starts:
+        for _, links in link_sets:
+            for length in lengths:
+                scen.with_changes({"outages": [{"start": start, "end": start + length, "links": links}]})
+    t0 = time.perf_counter()
+    base, rows = study(scen, starts, link_sets, lengths)
+    wall = time.perf_counter() - t0
+    print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.simulation.dt:g} s per run, {len(rows) + 1} runs "
+          f"in {wall:.1f} s; nu = {scen.metrics.nu:g} rad; per follower 1/2/.../N; 'never': not back within nu for good")
+    bm = base.q - base.yd[:, None, :]
+    print(f"no outage: {int(base.events.sum())} events, peak ||y_i - y_d|| after T_rho "
+          f"{per_agent(np.linalg.norm(bm, axis=-1)[base.times >= scen.controller.T_rho].max(axis=0), '.3f')} rad")
+    print(format_table(rows, STUDY_COLUMNS))
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        data = {"scenario": scen.summary(), "command": " ".join(sys.argv[1:]) if sys.argv else "",
+                "baseline": {"events": int(base.events.sum())},
+                "runs": [{k: v for k, v in r.items() if k != "result"} for r in rows]}
+        write_json(os.path.join(args.out, "outage_study.json"), data)
+        paths = [peak_figure(args.out, rows, scen.metrics.nu, scen)]
+        pick = _pick(rows, args.figure)
+        if pick is not None:
+            r = pick["result"]
+            paths.append(plots.outage_figure(args.out, r.times, r.q, r.yd, [(e.start, e.end) for e in r.scenario.outages],
+                                             scen.metrics.nu, f"{scen.name}, outage of {pick['links']} at "
+                                             f"[{pick['start']:g}, {pick['start'] + pick['length']:g}) s"))
+        print(f"wrote {os.path.join(args.out, 'outage_study.json')} and {', '.join(os.path.basename(p) for p in paths)}")
+    return EXIT_OK
+
+
+def _pick(rows, spec):
+    """The run the figure shows: ``START:LINKS:LENGTH`` or the default (see the module docstring)."""
+    ok = [r for r in rows if r["result"] is not None]
+    if spec:
+        parts = spec.split(":")
+        if len(parts) != 3:
+            raise ScenarioError("--figure", "must look like START:LINKS:LENGTH, e.g. 3:all:0.5", spec)
+        try:
+            start, links, length = float(parts[0]), parts[1], float(parts[2])
+        except ValueError:
+            raise ScenarioError("--figure", "must look like START:LINKS:LENGTH, e.g. 3:all:0.5", spec) from None
+        match = [r for r in ok if r["start"] == start and r["links"] == links and r["length"] == length]
+        if not match:
+            raise ScenarioError("--figure", "names no run of the study that finished", spec)
+        return match[0]
+    if not ok:
+        return None
+    first = [r for r in ok if r["start"] == ok[0]["start"] and r["links"] == ok[0]["links"]]
+    return max(first, key=lambda r: r["length"])

@@ -1,0 +1,33 @@
+"""``multiagent-ptc rerun``: re-run one follower in process against a bag's inputs and compare."""
+
+from __future__ import annotations
+
+from .common import EXIT_OK, load_recorded, write_json
+
+
+def register(sub) -> None:
+    sp = sub.add_parser("rerun", help="re-run one follower in process against a bag's inputs and compare")
+    sp.add_argument("bag", help="bag folder recorded by scripts/launch_team.sh")
+    sp.add_argument("--agent", type=int, required=True, help="the follower to re-run, 1..N")
+    sp.add_argument("--scenario", help="scenario file (default: the copy stored in the bag)")
+    sp.add_argument("--tolerance", type=float, help="agreement tolerance (default 1e-9 lockstep, 1e-3 realtime)")
+    sp.add_argument("--json", help="write the report to this JSON file")
+    sp.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Re-run one follower against the bag's inputs; exit 0 if it agrees, 1 where it diverges."""
+    from ..rerun import rerun, scenario_of_bag
+
+    recorded = load_recorded(args.bag)
+    scen = scenario_of_bag(args.bag, args.scenario)
+    tol = args.tolerance if args.tolerance is not None else (1e-9 if recorded.constants.get("mode") == "lockstep" else 1e-3)
+    rep = rerun(recorded, scen, args.agent, tol)
+    print(rep.summary())
+    for note in rep.notes:
+        print(f"note: {note}")
+    if args.json:
+        from dataclasses import asdict
+
+        write_json(args.json, asdict(rep))
+    return EXIT_OK if rep.agrees else 1

@@ -1,0 +1,32 @@
+"""``multiagent-ptc simulate``: run a scenario in process; print metrics, write metrics.json and figures."""
+
+from __future__ import annotations
+
+from .common import EXIT_OK, load_scenario, report, scenario_args, simulate_with_progress
+
+
+def register(sub) -> None:
+    sp = sub.add_parser("simulate", help="run a scenario in process; print metrics, write metrics.json and figures")
+    scenario_args(sp)
+    sp.add_argument("--out", help="output folder for metrics.json and the figures")
+    sp.add_argument("--no-figures", action="store_true", help="write metrics.json only")
+    sp.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..core import metrics as metrics_mod
+    from ..core.metrics import result_metrics
+
+    scen = load_scenario(args.scenario, args.set)
+    result = simulate_with_progress(scen, f"simulate {scen.name}")
+    rows = result_metrics(result)
+    dt, horizon = scen.simulation.dt, scen.simulation.horizon
+    rtf = horizon / result.wall_time if result.wall_time > 0 else float("inf")
+    print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s, trigger {result.trigger_name}; "
+          f"{result.wall_time:.2f} s wall, {rtf:.1f}x real time, "
+          f"{1e6 * result.wall_time / (scen.steps * scen.agents):.1f} us per agent-step")
+    report(args, rows, {"scenario": scen.summary(), "wall_time_s": result.wall_time, "real_time_factor": rtf},
+           (result.times, result.q, result.yd, result.applied, result.events, result.theta, scen.controller.T_rho,
+            scen.metrics.nu, list(scen.joint_names)), scen.name,
+           outages=scen.outages, outage_rows=metrics_mod.result_outage_metrics(result))
+    return EXIT_OK

@@ -1,0 +1,122 @@
+"""``multiagent-ptc sweep``: the predefined-time claim over many random initial states, for several
+T_rho, torque limits and dt (the runs: :mod:`multiagent_ptc.sweep`)."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import asdict
+
+from ..core.errors import ScenarioError
+from .common import EXIT_OK, load_scenario, progress, scenario_args, write_json
+
+SWEEP_COLUMNS = [
+    ("T_rho", "T_rho", "g"), ("limit", "limit", "s"), ("dt", "dt", "g"), ("runs", "runs", "d"),
+    ("diverged", "diverged_share", "%"), ("settled", "settled_share", "%"), ("by T_rho", "by_T_rho_share", "%"),
+    ("settle p50 [s]", "settle_p50", "t"), ("p90 [s]", "settle_p90", "t"), ("max [s]", "settle_max", "t"),
+    ("max|tau| p50", "max_tau_p50", ".0f"), ("max|tau| max", "max_tau_max", ".0f"), ("sat steps", "saturated_share", "%"),
+]
+
+
+def register(sub) -> None:
+    sp = sub.add_parser("sweep", help="the predefined-time claim over many random initial states, "
+                                      "for several T_rho, torque limits and dt")
+    scenario_args(sp)
+    sp.add_argument("--runs", type=int, default=100, help="random initial states per configuration (default 100)")
+    sp.add_argument("--large", type=int, default=5, help="large-error initial states per configuration (default 5)")
+    sp.add_argument("--large-error", type=float, default=5.0, help="initial tracking error of those [rad] (default 5)")
+    sp.add_argument("--q-range", type=float, default=1.5, help="q0 uniform in [-R, R]^n (default 1.5)")
+    sp.add_argument("--dq-range", type=float, default=2.0, help="q0' uniform in [-R, R]^n (default 2)")
+    sp.add_argument("--T-rho", dest="T_rho", help="comma-separated T_rho values (default: the scenario's)")
+    sp.add_argument("--torque-limit", help="comma-separated per-joint limits in N m, 'none' for no limit "
+                                           "(default: none)")
+    sp.add_argument("--dt", help="comma-separated control periods in s (default: the scenario's)")
+    sp.add_argument("--horizon", type=float, help="simulated seconds per run (default: the scenario's)")
+    sp.add_argument("--nu", type=float, help="settling tolerance [rad] (default: the scenario's metrics.nu)")
+    sp.add_argument("--mismatch", type=float, default=0.0,
+                    help="plant masses and lengths x U[1-m, 1+m] per follower and run (default 0: the model's)")
+    sp.add_argument("--paper-initial", action="store_true",
+                    help="every run from the scenario's own initial state (only the plant varies; no large runs)")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the initial states (default 0)")
+    sp.add_argument("--jobs", type=int, help="worker processes (default: all cores)")
+    sp.add_argument("--out", help="output folder for sweep.json and sweep_settling.png")
+    sp.set_defaults(func=run)
+
+
+def _parse_list(text: str, what: str, allow_none: bool = False) -> list:
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        if allow_none and part.lower() in ("none", "off", "no"):
+            out.append(None)
+            continue
+        try:
+            value = float(part)
+        except ValueError:
+            raise ScenarioError(what, "must be a comma-separated list of numbers" + (" or none" if allow_none else ""),
+                                text) from None
+        if not math.isfinite(value) or value <= 0:
+            raise ScenarioError(what, "values must be finite and > 0", text)
+        out.append(value)
+    return out
+
+
+def run(args) -> int:
+    from ..core.metrics import format_table
+    from ..sweep import settling_figure, summarize, sweep
+
+    scen = load_scenario(args.scenario, args.set)
+    T_rhos = _parse_list(args.T_rho, "--T-rho") if args.T_rho else [scen.controller.T_rho]
+    limits = _parse_list(args.torque_limit, "--torque-limit", allow_none=True) if args.torque_limit else [None]
+    dts = _parse_list(args.dt, "--dt") if args.dt else [scen.simulation.dt]
+    horizon = args.horizon if args.horizon is not None else scen.simulation.horizon
+    nu = args.nu if args.nu is not None else scen.metrics.nu
+    for name, value in (("--runs", args.runs), ("--large", args.large)):
+        if value < 0:
+            raise ScenarioError(name, "must be >= 0", value)
+    if not (math.isfinite(args.mismatch) and 0 <= args.mismatch < 1):
+        raise ScenarioError("--mismatch", "must be in [0, 1) (a relative change of masses and lengths)", args.mismatch)
+    if args.paper_initial:
+        args.large = 0
+    if args.runs + args.large == 0:
+        raise ScenarioError("--runs", "at least one run is needed (--runs or --large)", 0)
+    for name, value in (("--horizon", horizon), ("--nu", nu), ("--q-range", args.q_range), ("--dq-range", args.dq_range),
+                        ("--large-error", args.large_error)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ScenarioError(name, "must be a finite number > 0", value)
+    if any(horizon < T for T in T_rhos):
+        raise ScenarioError("--horizon", "must be at least the largest T_rho (the claim is about t >= T_rho)", horizon)
+    total = len(T_rhos) * len(limits) * len(dts) * (args.runs + args.large)
+    states = (f"the scenario's initial state x {args.runs}" if args.paper_initial
+              else f"{args.runs} random + {args.large} large initial states")
+    plant = f", plant masses and lengths x U[{1 - args.mismatch:g}, {1 + args.mismatch:g}]" if args.mismatch else ""
+    print(f"sweep {scen.name}: {len(T_rhos)} T_rho x {len(limits)} torque limits x {len(dts)} dt, "
+          f"{states}{plant} = {total} runs of {horizon:g} s, nu = {nu:g}", flush=True)
+    t0 = time.perf_counter()
+    runs = sweep(scen, T_rhos, limits, dts, args.runs, args.large, horizon, nu, args.q_range, args.dq_range,
+                 args.large_error, args.seed, args.jobs, progress=progress("sweep"), mismatch=args.mismatch,
+                 paper_initial=args.paper_initial)
+    wall = time.perf_counter() - t0
+    table = []
+    for T in T_rhos:
+        for lim in limits:
+            for dt in dts:
+                group = [r for r in runs if r.T_rho == T and r.limit == lim and r.dt == dt]
+                table.append(summarize(group))
+    print(format_table(table, SWEEP_COLUMNS))
+    large = [r for r in runs if r.kind == "large"]
+    if large:
+        print(f"large initial errors ({args.large_error:g} rad): {sum(r.diverged for r in large)} of {len(large)} diverged, "
+              f"{sum(r.settling_time is not None and r.settling_time <= r.T_rho for r in large)} settled by T_rho")
+    print(f"{len(runs)} runs in {wall:.1f} s")
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        path = os.path.join(args.out, "sweep.json")
+        write_json(path, {"scenario": scen.summary(), "horizon": horizon, "nu": nu, "seed": args.seed,
+                          "q_range": args.q_range, "dq_range": args.dq_range, "large_error": args.large_error,
+                          "mismatch": args.mismatch, "paper_initial": args.paper_initial,
+                          "table": table, "runs": [asdict(r) for r in runs]})
+        fig = settling_figure(args.out, table, runs)
+        print(f"wrote {path} and {fig}")
+    return EXIT_OK

@@ -1,0 +1,24 @@
+"""``multiagent-ptc validate``: check a scenario file and print a summary."""
+
+from __future__ import annotations
+
+from .common import EXIT_OK, load_scenario, scenario_args
+
+
+def register(sub) -> None:
+    sp = sub.add_parser("validate", help="check a scenario file and print a summary")
+    scenario_args(sp)
+    sp.add_argument("--agents", action="store_true", help="print only the number of followers")
+    sp.set_defaults(func=run)
+
+
+def run(args) -> int:
+    scen = load_scenario(args.scenario, args.set)
+    if args.agents:  # for scripts: just the number of followers
+        print(scen.agents)
+        return EXIT_OK
+    g = scen.graph
+    print(f"{args.scenario}: ok ({scen.agents} followers, {scen.dof} joints, {scen.steps} steps of {scen.simulation.dt:g} s, "
+          f"trigger {scen.trigger.type}, gamma {scen.controller.gamma:.4f}, sigma(L+B) {g.min_singular_value():.4f}"
+          + (f"; outages: {'; '.join(e.label() for e in scen.outages)}" if scen.outages else "") + ")")
+    return EXIT_OK
