@@ -342,8 +342,6 @@ def _env():
 
 @pytest.fixture
 def cli():
-    pytest.importorskip("multiagent_ptc.commands")
-
     def run(*args):
         return subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", *args], cwd=REPO, env=_env(),
                               capture_output=True, text=True, timeout=120)
