@@ -181,7 +181,8 @@ def _run(tmp, mode: str) -> dict:
                 q, v = good[who][0][k], good[who][1][k]
                 reason = REPLACE.get((who, k))
                 if reason is None:
-                    pub.publish(rogue.msg(stamp_ns(k, sc.simulation.dt), "follower_1" if who == "f1" else "leader", q, v))
+                    frame = "follower_1" if who == "f1" else "leader"
+                    pub.publish(rogue.msg(stamp_ns(k, sc.simulation.dt), frame, q, v))
                 else:
                     pub.publish(_bad(rogue, who, reason, None, k, q, v))
             for who, reason, how in EXTRA.get(k, []):

@@ -66,7 +66,8 @@ def test_batches_of_one_equal_the_team_batch_bit_for_bit(paper):
 
 def test_divergence_is_detected_with_step_and_agent(paper):
     # random-like initial state at a coarse step: the beta = 3 cubic term makes the sampled loop blow up
-    sc = paper.with_changes({"simulation.dt": 0.01, "simulation.horizon": 2.0, "initial.q": [[1.5, -1.5], [0, 0], [0, 0]]})
+    sc = paper.with_changes({"simulation.dt": 0.01, "simulation.horizon": 2.0,
+                             "initial.q": [[1.5, -1.5], [0, 0], [0, 0]]})
     with pytest.raises(SimulationDiverged) as exc:
         simulate(sc)
     e = exc.value

@@ -85,8 +85,9 @@ def run(args) -> int:
     t0 = time.perf_counter()
     base, rows = study(scen, starts, link_sets, lengths)
     wall = time.perf_counter() - t0
-    print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.simulation.dt:g} s per run, {len(rows) + 1} runs "
-          f"in {wall:.1f} s; nu = {scen.metrics.nu:g} rad; per follower 1/2/.../N; 'never': not back within nu for good")
+    dt, nu = scen.simulation.dt, scen.metrics.nu
+    print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s per run, {len(rows) + 1} runs "
+          f"in {wall:.1f} s; nu = {nu:g} rad; per follower 1/2/.../N; 'never': not back within nu for good")
     bm = base.q - base.yd[:, None, :]
     print(f"no outage: {int(base.events.sum())} events, peak ||y_i - y_d|| after T_rho "
           f"{per_agent(np.linalg.norm(bm, axis=-1)[base.times >= scen.controller.T_rho].max(axis=0), '.3f')} rad")
@@ -97,12 +98,12 @@ def run(args) -> int:
                 "baseline": {"events": int(base.events.sum())},
                 "runs": [{k: v for k, v in r.items() if k != "result"} for r in rows]}
         write_json(os.path.join(args.out, "outage_study.json"), data)
-        paths = [peak_figure(args.out, rows, scen.metrics.nu, scen)]
+        paths = [peak_figure(args.out, rows, nu, scen)]
         pick = _pick(rows, args.figure)
         if pick is not None:
             r = pick["result"]
             paths.append(plots.outage_figure(args.out, r.times, r.q, r.yd, [(e.start, e.end) for e in r.scenario.outages],
-                                             scen.metrics.nu, f"{scen.name}, outage of {pick['links']} at "
+                                             nu, f"{scen.name}, outage of {pick['links']} at "
                                              f"[{pick['start']:g}, {pick['start'] + pick['length']:g}) s"))
         print(f"wrote {os.path.join(args.out, 'outage_study.json')} and {', '.join(os.path.basename(p) for p in paths)}")
     return EXIT_OK

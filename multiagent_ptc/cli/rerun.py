@@ -21,7 +21,8 @@ def run(args) -> int:
 
     recorded = load_recorded(args.bag)
     scen = scenario_of_bag(args.bag, args.scenario)
-    tol = args.tolerance if args.tolerance is not None else (1e-9 if recorded.constants.get("mode") == "lockstep" else 1e-3)
+    lockstep = recorded.constants.get("mode") == "lockstep"
+    tol = args.tolerance if args.tolerance is not None else (1e-9 if lockstep else 1e-3)
     rep = rerun(recorded, scen, args.agent, tol)
     print(rep.summary())
     for note in rep.notes:

@@ -17,8 +17,8 @@ def run(args) -> int:
     if args.agents:  # for scripts: just the number of followers
         print(scen.agents)
         return EXIT_OK
-    g = scen.graph
-    print(f"{args.scenario}: ok ({scen.agents} followers, {scen.dof} joints, {scen.steps} steps of {scen.simulation.dt:g} s, "
+    g, dt = scen.graph, scen.simulation.dt
+    print(f"{args.scenario}: ok ({scen.agents} followers, {scen.dof} joints, {scen.steps} steps of {dt:g} s, "
           f"trigger {scen.trigger.type}, gamma {scen.controller.gamma:.4f}, sigma(L+B) {g.min_singular_value():.4f}"
           + (f"; outages: {'; '.join(e.label() for e in scen.outages)}" if scen.outages else "") + ")")
     return EXIT_OK

@@ -425,7 +425,8 @@ def from_dict(data, source: str | None = None) -> Scenario:
         fixed_threshold=_num(t, "fixed_threshold", "trigger", "must be > 0", pos, default=n2),
         relative_delta=_num(t, "relative_delta", "trigger", "must be in (0, 1)", lambda x: 0 < x < 1, default=rho),
         relative_offset=_num(t, "relative_offset", "trigger", "must be > 0", pos, default=n1),
-        period_steps=_num(t, "period_steps", "trigger", "must be an integer >= 1", lambda x: x >= 1, default=1, integer=True))
+        period_steps=_num(t, "period_steps", "trigger", "must be an integer >= 1", lambda x: x >= 1, default=1,
+                          integer=True))
 
     n_bar_min = max(n1, n2) / (1.0 - rho)
     if not math.isfinite(n_bar_min):
