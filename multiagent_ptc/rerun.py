@@ -6,8 +6,10 @@ with the leader's and its in-neighbours' messages from the bag, step by step, an
 published. For a lockstep bag the two agree to 1e-9 (bit for bit when the code is unchanged); for a
 realtime bag the inputs of step k are the newest messages of step <= k, as the node used them, and
 the difference is reported. The first step where they part is the place to look when one robot
-misbehaves. With communication outages in the scenario (core/outage.py) a cut link's input is the
-last sample used before, as in the node (:class:`~.core.outage.HeldLink`).
+misbehaves. The bag's samples go through the node's rule for the input of step k
+(:class:`~.core.inbox.Inbox`, mode ``bag``): with communication outages in the scenario
+(core/outage.py) a cut link's input is the last sample used before; else step k's own sample, or
+the newest one before it, or (none at all) the sender's initial sample.
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ import numpy as np
 from .core import scenario as scenario_mod
 from .core.agent import AgentBatch
 from .core.errors import ScenarioError
-from .core.inputs import newest_step
+from .core.inbox import BAG, Inbox
+from .core.outage import LEADER
 
 
 @dataclass
@@ -78,15 +81,6 @@ def scenario_of_bag(bag_dir: str, override: str | None = None):
     raise ScenarioError("--scenario", "the bag holds no scenario.yaml attachment; give the file with --scenario")
 
 
-def _newest(samples: np.ndarray, k: int):
-    """Row of the sample a realtime follower used at step k (:func:`~.core.inputs.newest_step` over the
-    steps with a finite sample; samples: (K+1, ...)), and whether it is step k's own."""
-    if np.isfinite(samples[k]).all():
-        return samples[k], True
-    s = newest_step(np.flatnonzero(np.isfinite(samples[: k + 1].reshape(k + 1, -1)).all(axis=1)).tolist(), k)
-    return (None if s is None else samples[s]), False
-
-
 def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
     """Step follower ``agent`` (1-based) of ``scenario`` against the RecordedRun ``run``."""
     N, K = scenario.agents, len(run.times) - 1
@@ -101,15 +95,10 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
     rep = RerunReport(agent, mode, K, tolerance)
     lead = np.stack((run.yd, run.yd_rate), axis=1)  # (K+1, 2, n)
     nbr_states = {j: np.stack((run.q[:, j], run.dq[:, j]), axis=1) for j in nbrs}  # (K+1, 2, n)
-    zeros = np.zeros((2, scenario.dof))
     diag = {step: value for step, value in run.theta_samples[i]}
     own = np.stack((run.q[:, i], run.dq[:, i]), axis=1)
-
-    # communication outages of the scenario (core/outage.py): a cut link holds its last sample, as the node does
-    from .core.outage import LEADER, HeldLink, initial_sample
-
-    held = {j: HeldLink(scenario.outages, i, j, tuple(initial_sample(scenario, j))) for j in nbrs}
-    held_leader = HeldLink(scenario.outages, i, LEADER, initial_sample(scenario, LEADER))
+    inbox = Inbox(batch, BAG)
+    recorded = [(j, nbr_states[j]) for j in nbrs] + ([(LEADER, lead)] if pinned else [])
 
     def diverge(k, what):
         if rep.first is None:
@@ -122,28 +111,10 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
             rep.max_state_error = max(rep.max_state_error, err)
             if err > tolerance:
                 diverge(k, f"state differs by {err:.3g}")
-        states = {}
-        for j in nbrs:
-            if held[j].cut(k):
-                states[j] = held[j].use(k, None)
-                continue
-            s, exact = _newest(nbr_states[j], k)
-            if s is None:
-                raise ScenarioError("bag", f"no state of follower {j + 1} at or before step {k}")
-            rep.missing_inputs += 0 if exact else 1
-            states[j] = held[j].use(k, (s[0], s[1]))
-        if pinned:
-            if held_leader.cut(k):
-                ld = held_leader.use(k, None)
-            else:
-                ld, exact = _newest(lead, k)
-                if ld is None:
-                    raise ScenarioError("bag", f"no leader reference at or before step {k}")
-                rep.missing_inputs += 0 if exact else 1
-                held_leader.use(k, ld)
-        else:
-            ld = zeros
-        r = batch.step(k, batch.neighbour_array(states), ld)
+        for sender, samples in recorded:
+            if np.isfinite(samples[k]).all():  # a sample the bag does not hold is NaN (ros_io)
+                inbox.put(sender, k, samples[k])
+        r = batch.step(k, *inbox.inputs(k))
         recorded_event = bool(run.events[k, i])
         if bool(r.events[0]) != recorded_event:
             rep.event_mismatches += 1
@@ -164,6 +135,7 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
         rep.max_state_error = max(rep.max_state_error, err)
         if err > tolerance:
             diverge(K, f"final state differs by {err:.3g}")
+    rep.missing_inputs = inbox.total("late")
     if rep.missing_inputs:
-        rep.notes.append(f"{rep.missing_inputs} inputs were not there for their own step (newest older one used)")
+        rep.notes.append(f"{rep.missing_inputs} inputs were not there for their own step (newest older one, or the initial one, used)")
     return rep

@@ -67,13 +67,14 @@ class Rogue:
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
 
-        from multiagent_ptc.nodes.common import LEADER_TOPIC, diagnostics_topic, history_depth, qos_profile, state_topic
+        from multiagent_ptc.core.runahead import topic_depth
+        from multiagent_ptc.nodes.common import LEADER_TOPIC, diagnostics_topic, qos_profile, state_topic
 
         self.sc = sc
         self.JointState = JointState
         self.probe = GraphProbe(domain)
         node = self.probe.node
-        qos = qos_profile(history_depth(WINDOW))
+        qos = qos_profile(topic_depth(WINDOW))
         self.pubs = {"f1": node.create_publisher(JointState, state_topic(1), qos),
                      "leader": node.create_publisher(JointState, LEADER_TOPIC, qos)}
         self.states = {}  # follower 2's published states by step: (q, v, effort)
@@ -108,7 +109,7 @@ class Rogue:
 
 def _bad(rogue, who, reason, how, k, good_q, good_v):
     """The bad message of a kind, for stream ``who`` (``f1`` or ``leader``) around step k."""
-    from multiagent_ptc.nodes.common import stamp_ns
+    from multiagent_ptc.core.stamps import stamp_ns
 
     frame = "follower_1" if who == "f1" else "leader"
     ns = stamp_ns(k, rogue.sc.dt)
@@ -139,7 +140,7 @@ def _run(tmp, mode: str) -> dict:
     """Follower 2 alone against the rogue, in ``mode``; everything the tests below look at."""
     from multiagent_ptc.core import scenario as scenario_mod
     from multiagent_ptc.core.simulator import simulate
-    from multiagent_ptc.nodes.common import stamp_ns
+    from multiagent_ptc.core.stamps import stamp_ns
 
     realtime = mode == "realtime"
     steps = STEPS_RT if realtime else STEPS
@@ -303,7 +304,7 @@ def test_lockstep_a_neighbour_that_sends_only_bad_stamps_stops_the_run_with_a_cl
     stamp (nothing names its step 50) makes the follower fail after ``timeout``, naming it and the
     rejections, not hang and not go on with invented input."""
     from multiagent_ptc.core import scenario as scenario_mod
-    from multiagent_ptc.nodes.common import stamp_ns
+    from multiagent_ptc.core.stamps import stamp_ns
 
     path = _scenario(tmp_path, None, STEPS)
     sc = scenario_mod.load(path)

@@ -93,7 +93,7 @@ def test_stamps_within_a_microsecond_of_the_grid_are_on_it():
     assert c.check(10 * MS + 999, "follower_1", NAMES, (0.0, 0.0), (0.0, 0.0), 10).k == 10
     assert c.check(10 * MS - 999, "follower_1", NAMES, (0.0, 0.0), (0.0, 0.0), 10).k == 10
     # the nodes' own stamps, for a dt that is not a round number of ns steps
-    from multiagent_ptc.nodes.common import stamp_ns
+    from multiagent_ptc.core.stamps import stamp_ns
 
     c3 = InputCheck(NAMES, 1 / 3000, 50, "leader")
     for k in (0, 1, 2, 2999, 30001):
@@ -165,7 +165,7 @@ def test_finite_values_beyond_the_limit_are_out_of_range_and_name_the_step():
 
 
 def test_newest_step_is_the_newest_at_or_before_k():
-    from multiagent_ptc.core.inputs import newest_step
+    from multiagent_ptc.core.inbox import newest_step
 
     assert newest_step([3, 7, 5, 9], 8) == 7
     assert newest_step({4: "a", 2: "b"}, 4) == 4

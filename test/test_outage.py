@@ -419,8 +419,9 @@ def test_outage_study_rejects_bad_arguments_with_one_line(capsys):
 
 
 def test_held_links_per_agent_equal_the_simulator_bit_for_bit():
-    """The node's view: one HeldLink per in-neighbour and leader link of a batch of one."""
-    from multiagent_ptc.core.outage import HeldLink
+    """The node's view: one inbox Link per in-neighbour and leader link of a batch of one."""
+    from multiagent_ptc.core.inbox import LOCKSTEP, Link
+    from multiagent_ptc.core.runahead import RunAhead
 
     base = scenario.load(os.path.join(REPO, "config", "three_link_team.yaml"))
     sc = _with(base, [{"start": 0.0, "end": 0.03, "links": "all"}, {"start": 0.1, "end": 0.2, "links": "all"},
@@ -428,16 +429,24 @@ def test_held_links_per_agent_equal_the_simulator_bit_for_bit():
     r = simulate(sc)
     N = sc.agents
     singles = [AgentBatch(sc, [i]) for i in range(N)]
-    links = [{j: HeldLink(sc.outages, i, j, initial_sample(sc, j)) for j in sc.graph.in_neighbours[i]} for i in range(N)]
-    leaders = [HeldLink(sc.outages, i, LEADER, initial_sample(sc, LEADER)) for i in range(N)]
+    ahead = RunAhead(50, N)
+
+    def link(i, j):
+        return Link(j, initial_sample(sc, j), LOCKSTEP, ahead, outages=sc.outages, receiver=i)
+
+    links = [{j: link(i, j) for j in sc.graph.in_neighbours[i]} for i in range(N)]
+    leaders = [link(i, LEADER) for i in range(N)]
     cuts = 0
     for k in range(sc.steps):
         states = {i: np.stack((b.q.copy(), b.v.copy())) for i, b in enumerate(singles)}  # what each publishes at k
         lead = np.stack((r.yd[k], r.yd_rate[k]))
         for i, b in enumerate(singles):
-            got = {j: link.use(k, None if link.cut(k) else states[j]) for j, link in links[i].items()}
-            cuts += sum(link.cut(k) for link in links[i].values())
-            ld = leaders[i].use(k, lead) if sc.graph.pinning[i] > 0 else np.zeros((2, sc.dof))
+            for j, held in links[i].items():
+                held.put(k, states[j])  # dropped on arrival if the link is cut at k
+            got = {j: held.input(k) for j, held in links[i].items()}
+            cuts += sum(held.cut_at(k) for held in links[i].values())
+            leaders[i].put(k, lead)
+            ld = leaders[i].input(k) if sc.graph.pinning[i] > 0 else np.zeros((2, sc.dof))
             rs = b.step(k, b.neighbour_array(got), ld)
             assert np.array_equal(rs.tau[0], r.tau[k, i]) and rs.events[0] == r.events[k, i], (k, i)
     for i, b in enumerate(singles):

@@ -1,7 +1,7 @@
 """Validation of the inputs a follower receives: a neighbour's joint state or the leader's reference.
 
-Pure (no rclpy): the follower node hands each received ``sensor_msgs/JointState`` to
-:meth:`InputCheck.check` as plain values and gets back either :class:`Accepted` ``(k, q, v)`` or
+Pure (no rclpy): each received ``sensor_msgs/JointState`` goes to :meth:`InputCheck.check` as plain
+values (from the follower's inbox, :class:`~.inbox.Link`), which gives back either :class:`Accepted` ``(k, q, v)`` or
 :class:`Rejected` with one reason out of a fixed set, checked in this order (the first that applies
 is the one counted):
 
@@ -23,24 +23,23 @@ is the one counted):
     scenario's ``simulation.max_state``, the bound it holds its own state to): such a value would
     overflow the control law (z^T z to inf) and make tau non-finite.
 ``stale_stamp``
-    the stamp is not on the step grid (more than 1 us away from a multiple of dt, or negative), or
-    its step k = round(t / dt) is too old: in lockstep, a step the follower has already consumed
-    (k < the step it is at); in realtime, more than ``horizon`` seconds behind the follower's clock.
+    the stamp is not on the step grid (:func:`~.stamps.step_of`: more than 1 us away from a multiple
+    of dt, or negative), or its step k = round(t / dt) is too old: in lockstep, a step the follower
+    has already consumed (k < the step it is at); in realtime, more than ``horizon`` seconds behind the follower's clock.
 ``future_stamp``
-    the step is too far ahead: in lockstep more than ``4 * window + agents`` steps ahead of the step
-    the follower is at (a legitimate in-neighbour is never more than ``window + agents`` steps ahead:
-    the leader publishes step k only when every follower has reported step k - window, and a follower
-    that is d hops from the leader is at most d steps ahead of it); in realtime more than ``horizon``
-    seconds ahead of the follower's clock (the nodes' clocks may start a few seconds apart when
-    ``start_at`` is 0, so the step bound of lockstep does not apply there).
+    the step is too far ahead: in lockstep more than :attr:`~.runahead.RunAhead.future` steps ahead
+    of the step the follower is at (a legitimate in-neighbour is never more than
+    :attr:`~.runahead.RunAhead.lead` steps ahead; core/runahead.py has both and their reasons); in
+    realtime more than ``horizon`` seconds ahead of the follower's clock (the nodes' clocks may start
+    a few seconds apart when ``start_at`` is 0, so the step bound of lockstep does not apply there).
 
 So a stamp is accepted iff it is on the grid and ``now - behind <= k <= now + ahead``, with
-(behind, ahead) = (0, 4 window + agents) in lockstep and (horizon/dt, horizon/dt) in realtime.
+(behind, ahead) = (0, RunAhead.future) in lockstep and (horizon/dt, horizon/dt) in realtime.
 
 A content rejection (``joint_count``, ``joint_names``, ``non_finite``, ``out_of_range``) of a message whose frame_id
 and stamp are fine still names the step it was meant for (:attr:`Rejected.step`): in lockstep the
 follower then uses the sender's last good sample for that step instead of waiting for a message
-that will not come (see the follower node). A ``sender`` or stamp rejection says nothing about the
+that will not come (:class:`~.inbox.Link`). A ``sender`` or stamp rejection says nothing about the
 real sender's step, so the follower goes on waiting for it (and fails with a clear error after its
 ``timeout`` if it never comes).
 """
@@ -52,11 +51,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .runahead import RunAhead
+from .stamps import step_of
+
 REASONS = ("non_finite", "out_of_range", "joint_count", "joint_names", "stale_stamp", "future_stamp", "sender")
 """Every reason a message can be rejected for (the diagnostics report one counter per reason)."""
 
 CONTENT_REASONS = ("joint_count", "joint_names", "non_finite", "out_of_range")
-GRID_TOLERANCE_NS = 1000  # a stamp within 1 us of k * dt is on the grid
 
 
 @dataclass(frozen=True)
@@ -95,26 +96,16 @@ class InputCheck:
         self.names = list(joint_names)
         self.n = len(self.names)
         self.dt = float(dt)
-        self.step_ns = self.dt * 1e9
         self.sender = sender
         self.mode = mode
         self.limit = float(limit)
         if mode == "lockstep":
-            self.behind, self.ahead = 0, 4 * int(window) + int(agents)
+            self.behind, self.ahead = 0, RunAhead(int(window), int(agents)).future
         else:
             self.behind = self.ahead = max(1, int(math.ceil(horizon / self.dt)))
 
-    def step_of(self, stamp_ns: int) -> int | None:
-        """The step of a stamp, or None if it is negative or not on the grid."""
-        if stamp_ns < 0:
-            return None
-        k = int(round(stamp_ns / self.step_ns))
-        if abs(stamp_ns - int(round(k * self.step_ns))) > GRID_TOLERANCE_NS:
-            return None
-        return k
-
     def _stamp(self, stamp_ns: int, now: int) -> tuple[int | None, Rejected | None]:
-        k = self.step_of(stamp_ns)
+        k = step_of(stamp_ns, self.dt)
         if k is None:
             return None, Rejected("stale_stamp", f"stamp {stamp_ns} ns is not on the {self.dt:g} s step grid")
         if k < now - self.behind:
@@ -153,13 +144,3 @@ class InputCheck:
         k, bad = self._stamp(stamp_ns, now)
         return why if bad is not None else Rejected(why.reason, why.detail, k)
 
-
-def newest_step(steps, k: int) -> int | None:
-    """The input a realtime follower uses at step k: the newest of the steps it has that is <= k (what
-    existed at t_k), or None if it has none. ``steps``: the steps of the samples at hand (any order).
-    The follower node applies it to its received samples, ``multiagent-ptc rerun`` to a bag's."""
-    best = None
-    for s in steps:
-        if s <= k and (best is None or s > best):
-            best = s
-    return best

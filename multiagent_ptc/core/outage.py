@@ -271,15 +271,25 @@ def initial_sample(scenario, sender: int) -> np.ndarray:
     return np.array([scenario.q0[sender], scenario.dq0[sender]], dtype=float)
 
 
+def hold(cut, held, fresh):
+    """The hold rule (module docstring), the one implementation for one link and for a batch: the
+    sample a receiver uses at a step is ``held`` (the one it used at the step before) where its link is
+    cut, else ``fresh``; what it uses becomes its next ``held``. ``cut``: a bool (one link; ``fresh``
+    may then be None: a lockstep node does not wait for a cut step's message) or a bool mask that
+    broadcasts against the samples (a batch of slots or agents)."""
+    return np.where(cut, held, held if fresh is None else fresh)
+
+
 class HeldInputs:
     """The hold rule for a batch whose inputs all come from one process (the simulator).
 
     Built once from the :class:`Outages`, the batch's slots (:class:`~.agent.AgentBatch`
     ``ids``, ``slot_sources``, ``graph_rows`` masks) and the inputs of step 0; then called once per
     step with the fresh inputs of step k (every sender's sample of step k) and returns what the
-    agents received: on an uncut step the fresh arrays themselves (the same objects, so such a step
-    executes exactly what a run without outages does), on a cut step a (N, S, 2, n) slot array and a
-    (N, 2, n) leader array in which every cut slot holds its last received sample.
+    agents received (:func:`hold`): on an uncut step the fresh arrays themselves (the same objects, so
+    such a step executes exactly what a run without outages does), on a cut step a (N, S, 2, n) slot
+    array and a (N, 2, n) leader array in which every cut slot holds its last received sample. A
+    follower node (a batch of one) applies the same rule per link (:class:`~.inbox.Link`).
     """
 
     def __init__(self, outages: Outages, receivers, slot_sources, slot_masks, steps: int, nbr0, leader0):
@@ -293,35 +303,7 @@ class HeldInputs:
         if not self.any_cut[k]:
             self.held_nbr, self.held_leader = nbr, leader
             return nbr, leader
-        nbr = np.where(self.neighbour_cut[k][:, :, None, None], self.held_nbr, nbr)
-        leader = np.where(self.leader_cut[k][:, None, None], self.held_leader, leader)
+        nbr = hold(self.neighbour_cut[k][:, :, None, None], self.held_nbr, nbr)
+        leader = hold(self.leader_cut[k][:, None, None], self.held_leader, leader)
         self.held_nbr, self.held_leader = nbr, leader
         return nbr, leader
-
-
-class HeldLink:
-    """The hold rule on one link of one receiver, step by step: what a follower node (a batch of one)
-    and ``multiagent-ptc rerun`` use as the sender's sample of step k.
-
-    ``HeldLink(outages, receiver, sender, initial)``: receiver 0-based, sender 0-based or
-    :data:`LEADER`, ``initial`` the sample of step 0 (:func:`initial_sample`). :meth:`use` ``(k,
-    fresh)`` returns the held sample if the link is cut at step k (``fresh`` is then ignored and may be
-    None: a lockstep node need not wait for a cut step's message), else ``fresh``, which becomes the
-    held sample. Call it once per step, in step order.
-    """
-
-    __slots__ = ("outages", "receiver", "sender", "held", "spans")
-
-    def __init__(self, outages: Outages, receiver: int, sender: int, initial):
-        self.outages, self.receiver, self.sender = outages, int(receiver), int(sender)
-        self.held = initial
-        self.spans = outages.intervals(self.receiver, self.sender)
-
-    def cut(self, k: int) -> bool:
-        return bool(self.spans) and self.outages.cut(self.receiver, self.sender, k)
-
-    def use(self, k: int, fresh):
-        if self.spans and self.outages.cut(self.receiver, self.sender, k):
-            return self.held
-        self.held = fresh
-        return fresh

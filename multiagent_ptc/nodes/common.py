@@ -7,7 +7,7 @@ Topic names (users and tools rely on them; followers are numbered 1..N as in the
                                                        [t_{k-1}, t_k) (zeros at k = 0), every step
   /follower_<i>/tau            sensor_msgs/JointState  effort = tau_i transmitted at t_k, only at events
   /follower_<i>/diagnostics    diagnostic_msgs/DiagnosticArray  theta_hat_i, events, last inter-event time
-Stamps carry simulated time t_k = k dt (in both modes), so a message's step is round(t / dt).
+Stamps carry simulated time t_k = k dt (in both modes; core/stamps.py converts each way).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import threading
 import time
 
 from ..core.errors import ScenarioError
+from ..core.stamps import nearest_step
 
 LEADER_TOPIC = "/leader/reference"
 CLOCK_TOPIC = "/clock"
@@ -57,11 +58,6 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
-def stamp_ns(k: int, dt: float) -> int:
-    """Simulated time of step k in nanoseconds."""
-    return int(round(k * dt * 1e9))
-
-
 def set_stamp(stamp, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
@@ -72,7 +68,9 @@ def ns_of(stamp) -> int:
 
 
 def step_of(stamp, dt: float) -> int:
-    return int(round(ns_of(stamp) / (dt * 1e9)))
+    """The step of a builtin_interfaces/Time in a bag the team wrote (the nearest step, no grid check:
+    :func:`~multiagent_ptc.core.stamps.nearest_step`)."""
+    return nearest_step(ns_of(stamp), dt)
 
 
 #: Liveliness lease (seconds) offered by the followers' joint-state publishers, automatic liveliness.
@@ -81,12 +79,6 @@ def step_of(stamp, dt: float) -> int:
 #: default) runs out. The leader asks for it to tell a dead follower from one that is blocked waiting
 #: for it. A subscription that does not ask keeps the infinite lease, which matches any offer.
 LIVELINESS_LEASE = 1.0
-
-
-def history_depth(window: int) -> int:
-    """The keep-last depth of a run's topics: max(1000, 4 window), more than the steps a node may run
-    ahead (the leader's window plus the team), so a late or restarted reader gets all it needs."""
-    return max(1000, 4 * window)
 
 
 def qos_profile(depth: int, lease: float | None = None):
@@ -98,7 +90,7 @@ def qos_profile(depth: int, lease: float | None = None):
     outside subscriber (``ros2 topic echo``, a test's probe) can make the count complete while an
     in-neighbour's reader has not matched yet, and a volatile writer's first samples would then never
     reach it. With transient local the late reader gets the writer's history (``depth`` samples,
-    more than the run-ahead window). The run-ahead window bounds every queue in lockstep.
+    :attr:`~multiagent_ptc.core.runahead.RunAhead.topic_depth`). The run-ahead window bounds every queue in lockstep.
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 

@@ -15,8 +15,9 @@ from __future__ import annotations
 import sys
 import time
 
+from ..core.stamps import stamp_ns, step_of
 from .common import (CLOCK_TOPIC, LEADER_TOPIC, LIVELINESS_LEASE, NodeFailure, ProcessNode, declare_run_parameters,
-                     history_depth, qos_profile, resolve_scenario, set_stamp, stamp_ns, stamp_of_cdr, state_topic)
+                     qos_profile, resolve_scenario, set_stamp, stamp_of_cdr, state_topic)
 
 
 class Leader(ProcessNode):
@@ -27,6 +28,7 @@ class Leader(ProcessNode):
         from sensor_msgs.msg import JointState
 
         from ..core import scenario as scenario_mod
+        from ..core.runahead import RunAhead
 
         super().__init__(stop, "leader")
         node = self.node
@@ -34,7 +36,7 @@ class Leader(ProcessNode):
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.dt, self.K, self.N = sc.dt, sc.steps, sc.agents
         self.JointState, self.Clock = JointState, Clock
-        depth = history_depth(self.window)
+        depth = RunAhead(self.window, sc.agents).topic_depth
         qos = qos_profile(depth)
         self.pub = node.create_publisher(JointState, LEADER_TOPIC, qos)
         self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == "lockstep" else None
@@ -57,11 +59,11 @@ class Leader(ProcessNode):
         self._last_rx = time.monotonic()
 
     def _on_state(self, i):
-        step_ns = self.dt * 1e9
+        dt = self.dt
 
         def cb(data: bytes):
-            k = int(round(stamp_of_cdr(data) / step_ns))
-            if k > self.progress[i]:
+            k = step_of(stamp_of_cdr(data), dt)  # None (off the grid): not a follower's step
+            if k is not None and k > self.progress[i]:
                 self.progress[i] = k
                 self._last_rx = time.monotonic()
         return cb

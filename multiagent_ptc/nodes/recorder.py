@@ -39,6 +39,8 @@ class Recorder(ProcessNode):
         from ..bag import BagWriter
         from ..core import scenario as scenario_mod
         from ..core.errors import ScenarioError
+        from ..core.runahead import RunAhead
+        from ..core.stamps import stamp_ns
 
         super().__init__(stop, "recorder")
         node = self.node
@@ -58,7 +60,7 @@ class Recorder(ProcessNode):
             raise ScenarioError("bag", "folder exists and is not empty", bag)
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.bag_dir = bag
-        self.depth = max(10000, 40 * window)
+        self.depth = RunAhead(window, sc.agents).recorder_depth
         import json
 
         from ..ros_io import CUSTOM_KEY, run_constants
@@ -75,7 +77,7 @@ class Recorder(ProcessNode):
         self.pending = run_topics(sc, self.mode)  # subscribed once a publisher appears
         for topic, _ in self.pending:
             self.counts[topic] = 0
-        self.end_ns = int(round(sc.steps * sc.dt * 1e9))
+        self.end_ns = stamp_ns(sc.steps, sc.dt)
         self.done_topics = [LEADER_TOPIC] + [diagnostics_topic(i) for i in range(1, sc.agents + 1)]
         self.start_executor()
         self._last_rx = time.monotonic()

@@ -1,0 +1,82 @@
+"""The run-ahead rules: how far apart in steps the nodes of a lockstep run can be, and every bound
+derived from that (queue depths, the checkpoint lag, the samples a follower keeps). Pure.
+
+The one bound is :attr:`RunAhead.lead` = window + agents: how many steps a legitimate in-neighbour
+(or the leader) can be ahead of a follower: the leader publishes step k only when every follower
+has reported step k - window, and a follower that is d <= agents hops from the leader is at most d
+steps ahead of it (each follower waits for its in-neighbours' states). Everything else here is
+that bound plus a margin whose reason is written next to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+MIN_TOPIC_DEPTH = 1000
+"""The least keep-last depth of a run's topics, whatever the window (cheap; generous for small windows)."""
+
+
+def topic_depth(window: int) -> int:
+    """The keep-last depth of a run's topics (transient local): 4 windows, the window part of the
+    future bound (:attr:`RunAhead.future`), at least :data:`MIN_TOPIC_DEPTH`; so a late or restarted
+    reader gets the history it recomputes from (:attr:`RunAhead.restart_reach` steps back, as long as
+    that is below this depth: agents <= 2 window - 2, or agents <= 1000 - 2 window - 2)."""
+    return max(MIN_TOPIC_DEPTH, 4 * int(window))
+
+
+@dataclass(frozen=True)
+class RunAhead:
+    """The run-ahead bounds of a run with ``window`` (the leader's run-ahead window, steps) and
+    ``agents`` followers."""
+
+    window: int
+    agents: int
+
+    @property
+    def lead(self) -> int:
+        """Steps a legitimate in-neighbour or the leader can be ahead of a follower (module docstring)."""
+        return self.window + self.agents
+
+    @property
+    def future(self) -> int:
+        """Lockstep: a received stamp more than this many steps ahead of the follower's step is
+        rejected (``future_stamp``, core/inputs.py): the lead plus three windows of slack, so that only
+        a sender that is not playing by the rules is ever rejected, never a legitimate one."""
+        return self.lead + 3 * self.window
+
+    @property
+    def checkpoint_lag(self) -> int:
+        """Lockstep: a follower's checkpoint file holds its newest snapshot at least this many steps old.
+        Published is not delivered (the last messages of a killed process may never have left it); an
+        out-neighbour is at most ``lead`` steps behind and has used every state before its own step,
+        so everything older than ``lead`` + 1 steps was delivered; + 1 step of margin."""
+        return self.lead + 2
+
+    @property
+    def restart_reach(self) -> int:
+        """How far back a restarted follower recomputes (and sends again): its checkpoint is up to
+        ``checkpoint_lag`` plus ``checkpoint_every`` (<= window) steps old."""
+        return self.checkpoint_lag + self.window
+
+    @property
+    def consumed_keep(self) -> int:
+        """Lockstep: the steps of used samples a follower keeps to recognise a restarted in-neighbour's
+        repeats by value: ``restart_reach`` plus 2 steps of margin."""
+        return self.restart_reach + 2
+
+    @property
+    def prune(self) -> int:
+        """Realtime: a follower keeps the received samples of the last 2 windows of steps (bounded
+        memory; the newest sample is always kept, a silent input holds it)."""
+        return 2 * self.window
+
+    @property
+    def topic_depth(self) -> int:
+        """The keep-last depth of the run's topics (:func:`topic_depth`)."""
+        return topic_depth(self.window)
+
+    @property
+    def recorder_depth(self) -> int:
+        """The recorder's keep-last depth: 10 times the topics' (it writes every message to disk while
+        it receives; a slow write must not cost it a message)."""
+        return 10 * self.topic_depth

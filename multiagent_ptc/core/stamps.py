@@ -1,0 +1,31 @@
+"""Stamps and steps: every message of a run is stamped with simulated time t_k = k dt (both modes).
+
+The one conversion each way, used by the nodes, the input checks and the bag readers.
+"""
+
+from __future__ import annotations
+
+GRID_TOLERANCE_NS = 1000
+"""A stamp within 1 us of k dt is on the step grid (float products of k and dt differ by far less)."""
+
+
+def stamp_ns(k: int, dt: float) -> int:
+    """Simulated time of step k in nanoseconds."""
+    return int(round(k * dt * 1e9))
+
+
+def nearest_step(ns: int, dt: float) -> int:
+    """The step nearest a stamp, round(t / dt), without the grid check (reading a bag that the
+    team's nodes wrote: their stamps are on the grid)."""
+    return int(round(ns / (dt * 1e9)))
+
+
+def step_of(ns: int, dt: float) -> int | None:
+    """The step of a stamp, or None if it is negative or more than :data:`GRID_TOLERANCE_NS` away
+    from the grid (a received message: it may come from anywhere)."""
+    if ns < 0:
+        return None
+    k = nearest_step(ns, dt)
+    if abs(ns - int(round(k * (dt * 1e9)))) > GRID_TOLERANCE_NS:
+        return None
+    return k
