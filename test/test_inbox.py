@@ -200,6 +200,17 @@ def test_realtime_link_uses_the_newest_sample_at_or_before_k(arrivals, spans, se
     assert link.newest == max(received, default=-1)
 
 
+def test_a_silent_realtime_link_holds_its_newest_sample_also_beside_a_future_one():
+    """Old samples are pruned (bounded memory), never the one in use: here samples 0..9 and one of a
+    sender whose clock is ahead (step 60), then silence."""
+    link = make_link(REALTIME)
+    for s in list(range(10)) + [60]:
+        send(link, s, sample(s), 0)
+    for k in range(10, 40):
+        assert np.array_equal(link.input(k), sample(9)), k
+    assert len(link.buf) <= 3 and link.late == 30
+
+
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.booleans(), min_size=1, max_size=60), spans_st)
 def test_bag_link_holds_cut_steps_else_the_newest_sample(present, spans):
