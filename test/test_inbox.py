@@ -208,7 +208,7 @@ def test_a_silent_realtime_link_holds_its_newest_sample_also_beside_a_future_one
         send(link, s, sample(s), 0)
     for k in range(10, 40):
         assert np.array_equal(link.input(k), sample(9)), k
-    assert len(link.buf) <= 3 and link.late == 30
+    assert len(link.buf) <= RunAhead(WINDOW, AGENTS).prune and link.late == 30
 
 
 @settings(max_examples=100, deadline=None)
