@@ -89,8 +89,8 @@ class Outage:
 class Outages:
     """The cut steps of every link of a scenario.
 
-    ``entries``: :class:`Outage` (0-based links); ``dt``: the step [s]. The follower node asks
-    :meth:`cut` per received sample (receiver = its own 0-based index, sender = the in-neighbour's
+    ``entries``: :class:`Outage` (0-based links); ``dt``: the step [s]. A follower's inbox asks
+    (core/inbox.py) :meth:`cut` per received sample (receiver = its own 0-based index, sender = the in-neighbour's
     0-based index or :data:`LEADER`); the simulator asks :meth:`neighbour_masks` and
     :meth:`leader_masks` once. Falsy when there is no entry (then nothing is ever cut).
     """
