@@ -14,7 +14,7 @@ unexport LD_LIBRARY_PATH _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
 SOURCES := $(shell find multiagent_ptc config -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.urdf' \)) setup.py setup.cfg package.xml
 
-.PHONY: demo simulate test bench venv clean
+.PHONY: demo simulate test test-fast bench venv clean
 
 venv: $(VENV)/.installed
 
@@ -36,6 +36,10 @@ simulate: venv
 
 test: venv
 	$(PY) -m pytest -q test
+
+# the unit tests only (under a minute): no node processes, no root, nothing slower than ~1 s
+test-fast: venv
+	$(PY) -m pytest -q -m "not slow" test
 
 # every benchmark, each prints its table and writes benchmarks/results/<name>.json (~17 min on 2 cores;
 # the lossy ones need root and nftables and say so otherwise)

@@ -30,6 +30,8 @@ STEPS = 600  # lockstep: 0.6 s at dt = 1 ms
 STEPS_RT, DT_RT, HORIZON_RT = 500, 0.002, 0.5  # realtime: 1 s at 500 Hz; stamps may be 0.5 s off the clock
 MS = 1_000_000
 
+pytestmark = pytest.mark.slow  # every test starts ROS node processes
+
 # instead of the good message of that step (content rejections: the follower holds the last good input)
 REPLACE = {
     ("f1", 100): "non_finite", ("leader", 110): "non_finite",

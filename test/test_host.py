@@ -14,6 +14,7 @@ from launching import Team, assert_equals_simulation, assert_follower_topics_are
 from test_launch import short_scenario
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("hosts", [[[1, 2, 3]], [[2], [3, 1]]], ids=["one host", "two hosts"])
 def test_hosted_followers_have_the_graph_edges_and_the_run_equals_the_simulation(tmp_path, hosts):
     path = short_scenario(tmp_path, 5.0)
@@ -30,6 +31,7 @@ def test_hosted_followers_have_the_graph_edges_and_the_run_equals_the_simulation
     assert_equals_simulation(team)
 
 
+@pytest.mark.slow
 def test_a_realtime_host_tracks_the_leader(tmp_path):
     from multiagent_ptc.ros_io import load_run
 
@@ -45,6 +47,7 @@ def test_a_realtime_host_tracks_the_leader(tmp_path):
     assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.nu).all(), np.nanmedian(err[last], axis=0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("agents, needle", [(None, "agents"), ("1-4", "1..3"), ("x", "follower numbers")])
 def test_a_bad_agent_list_fails_with_one_line_and_exit_2(tmp_path, agents, needle):
     path = short_scenario(tmp_path, 1.0)

@@ -14,6 +14,8 @@ import yaml
 from conftest import PAPER, REPO, child_env
 from launching import Team
 
+pytestmark = pytest.mark.slow  # every test starts ROS node processes
+
 
 def short_scenario(tmp_path, horizon: float, **sections) -> str:
     with open(PAPER, encoding="utf-8") as f:

@@ -69,6 +69,7 @@ def test_bad_drop_parameters_are_one_line_errors(rate, seed, field):
     assert exc.value.field == field and "\n" not in str(exc.value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("params,needle", [({"mode": "realtime", "drop_rate": 1.5}, "drop_rate: must be"),
                                            ({"mode": "realtime", "drop_rate": 0.2, "drop_seed": -3}, "drop_seed"),
                                            ({"drop_rate": 0.2}, "realtime mode only")])
@@ -109,6 +110,7 @@ def _realtime_run(tmp_path, path, params):
     return team, load_run(team.bag)
 
 
+@pytest.mark.slow
 def test_realtime_team_with_20_percent_loss_on_every_link_tracks_within_2x_nominal(tmp_path):
     """Nominal: a lossless realtime run of the same scenario, measured here just before.
 
@@ -156,6 +158,7 @@ def _read_rosbags(bag):
 LOCKSTEP_HORIZON = 1.0  # 1000 steps at dt = 1 ms
 
 
+@pytest.mark.slow
 def test_lockstep_with_20_percent_packet_loss_loses_nothing(tmp_path):
     import lossy_net
 

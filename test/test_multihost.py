@@ -29,6 +29,8 @@ from multiagent_ptc.bag import read_bag
 SERVER_PORT = 11811
 HORIZON = 2.0  # simulated seconds, lockstep (dt 1 ms: 2000 steps)
 
+pytestmark = pytest.mark.slow  # root, network namespaces and ROS node processes
+
 # per variant: can the links carry multicast, is there a discovery server (environments: discovery_env)
 VARIANTS = {
     "multicast": dict(multicast=True, server=False),

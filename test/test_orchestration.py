@@ -15,6 +15,8 @@ from launching import fresh_domain
 SCRIPT = os.path.join(REPO, "scripts", "launch_team.sh")
 VENV_BIN = os.path.dirname(sys.executable)
 
+pytestmark = pytest.mark.slow  # every test starts launch_team.sh or a node process
+
 
 def script_env(**extra):
     # the script runs the venv's entry points (or `ros2 run` on a ROS install)

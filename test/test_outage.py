@@ -324,6 +324,7 @@ def test_paper_outage_config_loads_and_simulates_without_diverging():
 
 # --------------------------------------------------------------------------- the command line and the figure
 
+@pytest.mark.slow
 def test_simulate_prints_and_writes_the_outage_metrics(tmp_path, capsys):
     from multiagent_ptc import cli
 
@@ -378,6 +379,7 @@ def test_parse_links():
             parse_links(bad)
 
 
+@pytest.mark.slow
 def test_outage_study_command_table_json_and_figures(tmp_path, capsys):
     from multiagent_ptc import cli
 
@@ -465,6 +467,7 @@ def test_rerun_applies_the_hold_rule():
     assert not rep.agrees and 0.1 <= rep.first.time <= 0.31, rep.summary()
 
 
+@pytest.mark.slow
 def test_analyze_scores_and_shades_the_outages_of_the_bags_scenario(tmp_path, capsys, monkeypatch):
     """``analyze`` takes the outages from the scenario stored in the bag (here: a RecordedRun made from a
     simulation, and the scenario handed over in place of the bag's attachment)."""

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from conftest import REPO, child_env
 
@@ -29,6 +30,7 @@ def test_reference_bag_is_complete_and_rosbags_reads_it():
         assert 0 < counts[f"/follower_{i}/tau"] < 5000
 
 
+@pytest.mark.slow
 def test_analyze_scores_the_reference_bag(tmp_path):
     from multiagent_ptc.ros_io import load_run
 

@@ -164,6 +164,7 @@ def round_trip(tmp_path_factory):
     return {"replay": res, "recorder": (rec.returncode, rec_err), "bag": str(again), "wall": time.monotonic() - t0}
 
 
+@pytest.mark.slow
 def test_reference_replay_exits_0_and_sends_every_message(round_trip):
     res = round_trip["replay"]
     assert res.returncode == 0, res.stderr
@@ -174,6 +175,7 @@ def test_reference_replay_exits_0_and_sends_every_message(round_trip):
     assert "sent 56741 messages on 11 topics" in res.stdout
 
 
+@pytest.mark.slow
 def test_recording_the_replay_gives_the_same_messages_by_value(round_trip):
     code, err = round_trip["recorder"]
     assert code == 0, err[-2000:]
@@ -186,6 +188,7 @@ def test_recording_the_replay_gives_the_same_messages_by_value(round_trip):
     assert not same(original["/follower_1/joint_states"][1], original["/follower_1/joint_states"][2])
 
 
+@pytest.mark.slow
 def test_the_replay_of_the_reference_bag_took_the_recorded_duration_over_the_rate(round_trip):
     m = re.search(r"in ([0-9.]+) s \(1 pass, rate 2", round_trip["replay"].stdout)
     assert m, round_trip["replay"].stdout
@@ -208,6 +211,7 @@ def pacing_errors(arrivals: list[tuple[float, int]], log_of: dict[int, int], rat
     return got[-1], want[-1], np.abs(diff - np.median(diff))
 
 
+@pytest.mark.slow
 def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_the_chosen_topics():
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
     from rclpy.serialization import deserialize_message
@@ -318,6 +322,7 @@ def small_bag(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_clock_publishes_the_recorded_times_and_qos_follows_the_bag(small_bag):
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
     from rclpy.serialization import deserialize_message
@@ -385,6 +390,7 @@ def test_qos_from_mixed_profiles_follows_rosbag2_rules():
 
 # --- 3. --topics, --start, --loop, SIGINT ----------------------------------------------------------
 
+@pytest.mark.slow
 def test_topics_and_start_select_what_is_sent():
     info = bag_info(BAG)
     topics = ["/follower_1/tau", "/leader/reference"]
@@ -395,6 +401,7 @@ def test_topics_and_start_select_what_is_sent():
     assert 0 < want["/leader/reference"] < 10001 / 5
 
 
+@pytest.mark.slow
 def test_library_call_with_clock_replays_the_recorded_clock_instead_of_making_one():
     """``replay()`` initialises rclpy itself; --clock on a bag with /clock adds the recorded /clock."""
     code = ("import json, sys\n"
@@ -409,6 +416,7 @@ def test_library_call_with_clock_replays_the_recorded_clock_instead_of_making_on
     assert json.loads(res.stdout.strip().splitlines()[-1]) == want and len(want) == 2
 
 
+@pytest.mark.slow
 def test_loop_repeats_until_sigterm():
     one_pass = bag_counts(BAG, bag_info(BAG)["start_ns"] + 9_900_000_000, ["/leader/reference"])["/leader/reference"]
     with running(replay_cmd(BAG, "--loop", "--start", 9.9, "--topics", "/leader/reference"), fresh_domain()) as proc:
@@ -422,6 +430,7 @@ def test_loop_repeats_until_sigterm():
     assert int(re.search(r"\((\d+) passes", out).group(1)) >= 3
 
 
+@pytest.mark.slow
 def test_sigint_mid_replay_exits_0_promptly_with_the_counts_so_far():
     with running(replay_cmd(BAG), fresh_domain()) as proc:
         time.sleep(3.5)  # start-up, then a few seconds into the 10 s bag
@@ -439,6 +448,7 @@ def test_sigint_mid_replay_exits_0_promptly_with_the_counts_so_far():
 
 # --- 4. bad input: one line on stderr, exit 2 --------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["missing", "broken", "topic", "rate", "start"])
 def test_bad_input_exits_2_with_one_line(tmp_path, case):
     bag, extra = BAG, []

@@ -12,6 +12,8 @@ from conftest import REPO, child_env
 
 REFERENCE = os.path.join(REPO, "bags", "reference")
 
+pytestmark = pytest.mark.slow  # the whole reference bag re-run, and CLI subprocesses
+
 
 @pytest.fixture(scope="module")
 def reference_run():

@@ -5,9 +5,12 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pytest
 
 from launching import Team, assert_equals_simulation
 from test_launch import short_scenario
+
+pytestmark = pytest.mark.slow  # every test starts ROS node processes
 
 
 def _final_diagnostics(run, i):

@@ -359,6 +359,7 @@ def _assert_one_line_error(proc, field):
     assert field in lines[0]
 
 
+@pytest.mark.slow
 def test_cli_validate_good_file(cli):
     proc = cli("validate", "config/paper.yaml")
     assert proc.returncode == 0, proc.stderr
@@ -370,6 +371,7 @@ CLI_CASES = ["alpha-1.5", "follower-without-path", "urdf-garbage-xml", "unknown-
              "initial-q-length", "alpha-huge-int"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", CLI_CASES)
 def test_cli_validate_bad_file(cli, tmp_path, case):
     (_, edit, field), = [c for c in BAD if c[0] == case]
@@ -377,14 +379,17 @@ def test_cli_validate_bad_file(cli, tmp_path, case):
     _assert_one_line_error(proc, field)
 
 
+@pytest.mark.slow
 def test_cli_validate_missing_file(cli, tmp_path):
     _assert_one_line_error(cli("validate", str(tmp_path / "nope.yaml")), "scenario")
 
 
+@pytest.mark.slow
 def test_cli_validate_bad_override(cli):
     _assert_one_line_error(cli("validate", "config/paper.yaml", "--set", "controller.alpha=2"), "controller.alpha")
 
 
+@pytest.mark.slow
 def test_cli_validate_semantically_bad_urdf(cli, tmp_path):
     edit = _urdf_file("<robot name='x'><link name='a'/><joint name='j' type='revolute'>"
                       "<parent link='a'/><child link='missing'/></joint></robot>")

@@ -893,6 +893,7 @@ def test_the_bases_load_and_build(workdir):
             _builds(s)
 
 
+@pytest.mark.slow
 @settings(max_examples=_examples(350), **SETTINGS)
 @given(case=corrupted())
 def test_corrupted_scenario_is_rejected_in_one_line_or_loads(workdir, case):
@@ -902,6 +903,7 @@ def test_corrupted_scenario_is_rejected_in_one_line_or_loads(workdir, case):
             _builds(s)
 
 
+@pytest.mark.slow
 @settings(max_examples=_examples(120), **SETTINGS)
 @given(case=corrupted(edits=(urdf_edit,), most=1))
 def test_missing_or_broken_urdf_is_rejected_in_one_line(workdir, case):
@@ -911,6 +913,7 @@ def test_missing_or_broken_urdf_is_rejected_in_one_line(workdir, case):
             _builds(s)
 
 
+@pytest.mark.slow
 @settings(max_examples=_examples(60), **SETTINGS)
 @given(case=corrupted(edits=(graph_edit,), most=1))
 def test_graph_loads_exactly_when_the_leader_reaches_every_follower(workdir, case):
@@ -920,6 +923,7 @@ def test_graph_loads_exactly_when_the_leader_reaches_every_follower(workdir, cas
             assert s.agents == len(case.data["graph"]["pinning"])
 
 
+@pytest.mark.slow
 @settings(max_examples=_examples(100), **SETTINGS)
 @given(case=corrupted(edits=(outage_edit,), most=1))
 def test_outages_load_exactly_when_every_entry_is_valid(workdir, case):
@@ -931,6 +935,7 @@ def test_outages_load_exactly_when_every_entry_is_valid(workdir, case):
                 assert o.start == entry["start"] and o.end == entry["end"] and o.everything == (entry["links"] == "all")
 
 
+@pytest.mark.slow
 @settings(max_examples=_examples(150), **SETTINGS)
 @given(case=broken_file())
 def test_broken_file_is_rejected_in_one_line(workdir, case):
@@ -938,6 +943,7 @@ def test_broken_file_is_rejected_in_one_line(workdir, case):
         _load_case(case, folder)
 
 
+@pytest.mark.slow
 @settings(max_examples=_examples(150), **SETTINGS)
 @given(case=corrupted(edits=(extreme_edit,)))
 def test_extreme_numbers_are_rejected_or_the_core_builds(workdir, case):
@@ -1062,6 +1068,7 @@ CLI_CASES = {
 }
 
 
+@pytest.mark.slow
 def test_cli_validate_fixed_bad_files(workdir):
     """One file of each kind through `multiagent-ptc validate` (two at a time: each is a Python start, ~0.6 s)."""
     jobs = {}
@@ -1081,6 +1088,7 @@ def test_cli_validate_fixed_bad_files(workdir):
     assert not failures, failures
 
 
+@pytest.mark.slow
 @settings(max_examples=4, **SETTINGS)
 @given(case=st.one_of(corrupted(), broken_file()).filter(lambda c: c.must_fail))
 def test_cli_validate_random_bad_file(workdir, case):

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from conftest import PAPER, REPO, child_env
 
@@ -43,6 +44,7 @@ def test_sweep_scores_each_run_and_the_torque_limit_holds(paper):
     assert again == runs
 
 
+@pytest.mark.slow
 def test_sweep_command_writes_table_json_and_figure(tmp_path):
     res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "sweep", PAPER, "--runs", "2", "--large", "1",
                           "--horizon", "0.3", "--T-rho", "0.2", "--torque-limit", "none,200", "--nu", "0.1",
@@ -55,6 +57,7 @@ def test_sweep_command_writes_table_json_and_figure(tmp_path):
     assert (tmp_path / "sweep_settling.png").stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_sweep_rejects_bad_lists_with_one_line(tmp_path):
     res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "sweep", PAPER, "--T-rho", "0.2,abc"], cwd=REPO,
                          env=child_env(), capture_output=True, text=True, timeout=120)
