@@ -110,4 +110,7 @@ def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
     run = load_run(team.bag)
     rep = rerun(run, team.sc, 2, tolerance=1e-3)
     assert np.isfinite(rep.max_state_error)
-    assert "re-run against" in rep.summary() and ("agrees" in rep.summary() or "diverges" in rep.summary())
+    assert rep.mode == "realtime" and rep.steps == team.sc.steps == len(run.times) - 1
+    verdict = "agrees within 0.001" if rep.agrees else f"diverges at step {rep.first.step} "
+    head = f"follower 2 re-run against {team.sc.steps} recorded steps (realtime): "
+    assert rep.summary().startswith(head) and verdict in rep.summary(), rep.summary()

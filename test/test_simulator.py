@@ -33,9 +33,11 @@ def test_paper_run_events_sparse_and_no_zeno(paper, paper_run):
     r = paper_run
     K = paper.steps
     rows = result_metrics(r)
-    for row in rows:
+    for i, row in enumerate(rows):
         assert row.events < 0.5 * K  # well below the number of steps
-        assert row.min_inter_event >= paper.dt - 1e-15  # at most one event per step (no Zeno)
+        steps = np.flatnonzero(r.events[:, i])  # at most one event per step (no Zeno)
+        assert row.events == steps.size
+        assert row.min_inter_event == pytest.approx(np.diff(steps).min() * paper.dt)
     # tau changes only at events: between events the held input is constant
     for i in range(paper.agents):
         changes = np.flatnonzero(np.any(np.diff(r.tau[:, i, :], axis=0) != 0, axis=1)) + 1

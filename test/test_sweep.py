@@ -28,17 +28,33 @@ def test_initial_states_are_seeded_and_in_range(paper):
 
 
 def test_sweep_scores_each_run_and_the_torque_limit_holds(paper):
-    from multiagent_ptc.sweep import summarize, sweep
+    from multiagent_ptc.core.simulator import simulate
+    from multiagent_ptc.sweep import initial_states, summarize, sweep
 
     runs = sweep(paper, [0.5], [None, 100.0], [0.001], runs=3, large=1, horizon=0.6, nu=0.1, seed=1, jobs=1)
     assert len(runs) == 2 * 4
     for r in runs:
         if r.diverged:
             assert r.diverged_at is not None and r.max_tau is None
-        elif r.limit is not None:
-            assert r.max_tau <= r.limit + 1e-12 and 0.0 <= r.saturated_share <= 1.0
-    row = summarize([r for r in runs if r.limit == 100.0])
-    assert row["runs"] == 4 and 0.0 <= row["diverged_share"] <= 1.0 and row["limit"] == "100"
+        elif r.limit is not None:  # a saturated joint is applied at the limit exactly
+            assert r.max_tau <= r.limit + 1e-12
+            assert (r.saturated_share > 0) == (r.max_tau == r.limit)
+    # the share of saturated agent-steps of one run, counted here from the held input |tau| > limit
+    kind, index, q0, dq0 = initial_states(paper, 3, 1, 1.5, 2.0, 5.0, seed=1)[0]
+    first = next(r for r in runs if (r.limit, r.kind, r.index) == (100.0, kind, index))
+    res = simulate(paper.with_changes({
+        "controller": {"T_rho": 0.5}, "metrics": {"nu": 0.1}, "initial": {"q": q0.tolist(), "dq": dq0.tolist()},
+        "simulation": {"dt": 0.001, "horizon": 0.6, "torque_limit": 100.0}}))
+    share = np.mean(np.any(np.abs(res.tau) > 100.0, axis=-1))
+    assert 0 < share < 1 and first.saturated_share == pytest.approx(share, rel=1e-12)
+    limited = [r for r in runs if r.limit == 100.0]
+    row = summarize(limited)
+    assert row["runs"] == 4 and row["limit"] == "100"
+    assert row["diverged_share"] == sum(r.diverged for r in limited) / 4
+    shares = [r.saturated_share for r in limited if not r.diverged]
+    assert row["saturated_share"] == pytest.approx(np.mean(shares))
+    unlimited = [r for r in runs if r.limit is None]
+    assert summarize(unlimited)["diverged_share"] == sum(r.diverged for r in unlimited) / 4
     # the same sweep again gives the same runs (seeded states, deterministic simulation)
     again = sweep(paper, [0.5], [None, 100.0], [0.001], runs=3, large=1, horizon=0.6, nu=0.1, seed=1, jobs=2)
     assert again == runs

@@ -59,8 +59,8 @@ def test_switching_per_joint_and_norm_rules():
 def test_one_decision_per_agent_per_step_and_agents_independent():
     trig = SwitchingThreshold(0.2, 0.5, 0.7, 10.0)
     flags, held = run(trig, [[[0.0], [0.0]], [[5.0], [0.1]], [[5.0], [0.2]]], agents=2)
+    # exactly one decision per agent per step
     assert flags == [[True, True], [True, False], [False, False]]
-    assert all(len(f) == 2 for f in flags)  # exactly one decision per agent per step
     assert trig.last_event == [1, 0]
 
 
