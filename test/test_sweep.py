@@ -43,7 +43,8 @@ def test_sweep_scores_each_run_and_the_torque_limit_holds(paper):
     kind, index, q0, dq0 = initial_states(paper, 3, 1, 1.5, 2.0, 5.0, seed=1)[0]
     first = next(r for r in runs if (r.limit, r.kind, r.index) == (100.0, kind, index))
     res = simulate(paper.with_changes({
-        "controller": {"T_rho": 0.5}, "metrics": {"nu": 0.1}, "initial": {"q": q0.tolist(), "dq": dq0.tolist()},
+        "controller": {"T_rho": 0.5}, "metrics": {"nu": 0.1},
+        "initial": {"q": q0.tolist(), "dq": dq0.tolist()},
         "simulation": {"dt": 0.001, "horizon": 0.6, "torque_limit": 100.0}}))
     share = np.mean(np.any(np.abs(res.tau) > 100.0, axis=-1))
     assert 0 < share < 1 and first.saturated_share == pytest.approx(share, rel=1e-12)
