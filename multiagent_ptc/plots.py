@@ -30,9 +30,14 @@ def _fig(rows: int, cols: int = 1, sharex: bool = True):
     return fig, axes
 
 
-def _save(fig, out_dir: str, name: str, title: str, what: str) -> str:
+def _finish(fig, title: str, what: str):
     fig.suptitle(f"{title} — {what}" if title else what)
     fig.tight_layout()
+    return fig
+
+
+def _save(fig, out_dir: str, name: str) -> str:
+    os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, name)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
@@ -65,9 +70,13 @@ def outage_figure(out_dir: str, times, q, yd, outages, nu: float, title: str = "
     """||y_i - y_d|| of every follower against time, the (start, end) outage intervals shaded and the band
     nu marked: the whole run (log scale, left) and a zoom on the first outage and the 1.5 s after it
     (linear, right). Return the PNG's path."""
+    return _save(build_outage_figure(times, q, yd, outages, nu, title), out_dir, name)
+
+
+def build_outage_figure(times, q, yd, outages, nu: float, title: str = ""):
+    """The Figure that :func:`outage_figure` saves."""
     times, q, yd = (np.asarray(a, dtype=float) for a in (times, q, yd))
     _check(times=times, q=q, yd=yd, nu=nu)
-    os.makedirs(out_dir, exist_ok=True)
     err = np.linalg.norm(q - yd[:, None, :], axis=-1)
     fig, axes = _fig(1, 2, sharex=False)
     spans = list(outages or ())
@@ -91,7 +100,7 @@ def outage_figure(out_dir: str, times, q, yd, outages, nu: float, title: str = "
             ax.set_title("whole run (log scale)", fontsize=9)
         else:
             ax.set_title(f"zoom: the outage [{a:g}, {b:g}) s and 1.5 s after it", fontsize=9)
-    return _save(fig, out_dir, name, title, "tracking error with the communication outages shaded")
+    return _finish(fig, title, "tracking error with the communication outages shaded")
 
 
 def run_figures(out_dir: str, times, q, yd, tau, events, theta, T_rho: float, nu: float,
@@ -103,6 +112,14 @@ def run_figures(out_dir: str, times, q, yd, tau, events, theta, T_rho: float, nu
     ``outages``: (start, end) intervals [s] of communication outages (core/outage.py), shaded in the
     tracking error figure.
     """
+    return [_save(fig, out_dir, name) for name, fig in build_run_figures(
+        times, q, yd, tau, events, theta, T_rho, nu, joint_names, title, outages)]
+
+
+def build_run_figures(times, q, yd, tau, events, theta, T_rho: float, nu: float, joint_names=None,
+                      title: str = "", outages=None):
+    """The (file name, Figure) pairs that :func:`run_figures` saves, in its order. Each is built
+    when the one before has been taken (one open figure at a time); the data are checked first."""
     times, q, yd, tau = (np.asarray(a, dtype=float) for a in (times, q, yd, tau))
     events, theta = np.asarray(events, dtype=bool), np.asarray(theta, dtype=float)
     _check(times=times, q=q, yd=yd, tau=tau, theta=theta, T_rho=T_rho, nu=nu)
@@ -111,11 +128,9 @@ def run_figures(out_dir: str, times, q, yd, tau, events, theta, T_rho: float, nu
             or events.shape != (K1 - 1, N) or theta.shape != (K1, N):
         raise ValueError("inconsistent shapes of times, q, yd, tau, events, theta")
     names = list(joint_names) if joint_names is not None else [f"q{j + 1}" for j in range(n)]
-    os.makedirs(out_dir, exist_ok=True)
     s = _stride(K1)
     t = times[s]
     err = q - yd[:, None, :]
-    paths = []
 
     for i in range(N):  # Figs. 3-5
         fig, axes = _fig(n)
@@ -126,8 +141,8 @@ def run_figures(out_dir: str, times, q, yd, tau, events, theta, T_rho: float, nu
             ax.set_ylabel(f"{names[j]} (rad)")
             ax.legend(loc="upper right", fontsize=8)
         axes[-1, 0].set_xlabel("time (s)")
-        paths.append(_save(fig, out_dir, f"trajectory_agent{i + 1}.png", title,
-                           f"Fig. {3 + i}: trajectory of agent {i + 1} and the leader"))
+        what = f"Fig. {3 + i}: trajectory of agent {i + 1} and the leader"
+        yield f"trajectory_agent{i + 1}.png", _finish(fig, title, what)
 
     # Fig. 6: full run (left) and the first 3 T_rho (right), band +-nu.
     fig, axes = _fig(n, 2, sharex=False)
@@ -148,10 +163,10 @@ def run_figures(out_dir: str, times, q, yd, tau, events, theta, T_rho: float, nu
             ax.legend(loc="upper right", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
-    paths.append(_save(fig, out_dir, "tracking_error.png", title, "Fig. 6: tracking error y_i - y_d"))
+    yield "tracking_error.png", _finish(fig, title, "Fig. 6: tracking error y_i - y_d")
 
     if outages:  # not in the paper: ||y_i - y_d|| (the metric's norm) with the outages shaded
-        paths.append(outage_figure(out_dir, times, q, yd, outages, nu, title))
+        yield "outage_error.png", build_outage_figure(times, q, yd, outages, nu, title)
 
     fig, axes = _fig(1)  # Fig. 7
     ax = axes[0, 0]
@@ -166,7 +181,7 @@ def run_figures(out_dir: str, times, q, yd, tau, events, theta, T_rho: float, nu
     ax.set_xlabel("time (s)")
     ax.set_ylabel("theta_hat_i (dimensionless)")
     ax.legend(loc="upper right", fontsize=8)
-    paths.append(_save(fig, out_dir, "theta.png", title, "Fig. 7: adaptive parameter theta_hat_i"))
+    yield "theta.png", _finish(fig, title, "Fig. 7: adaptive parameter theta_hat_i")
 
     for i in range(N):  # Figs. 8-10: exact step plot from the change points only.
         ev = np.flatnonzero(events[:, i])
@@ -183,8 +198,8 @@ def run_figures(out_dir: str, times, q, yd, tau, events, theta, T_rho: float, nu
             ax.set_ylabel(f"tau {names[j]} (N·m)")
             ax.legend(loc="best", fontsize=8)
         axes[-1, 0].set_xlabel("time (s)")
-        paths.append(_save(fig, out_dir, f"tau_agent{i + 1}.png", title,
-                           f"Fig. {8 + i}: event-triggered control input of agent {i + 1} ({len(ev)} events)"))
+        what = f"Fig. {8 + i}: event-triggered control input of agent {i + 1} ({len(ev)} events)"
+        yield f"tau_agent{i + 1}.png", _finish(fig, title, what)
 
     for i in range(N):  # Figs. 11-13
         te = times[:-1][events[:, i]]
@@ -207,9 +222,8 @@ def run_figures(out_dir: str, times, q, yd, tau, events, theta, T_rho: float, nu
         ax.set_xlabel("time (s)")
         ax.set_ylabel("inter-event time (s)")
         ax.legend(loc="best", fontsize=8)
-        paths.append(_save(fig, out_dir, f"inter_event_agent{i + 1}.png", title,
-                           f"Fig. {11 + i}: inter-event time of agent {i + 1}\n{stats}"))
-    return paths
+        what = f"Fig. {11 + i}: inter-event time of agent {i + 1}\n{stats}"
+        yield f"inter_event_agent{i + 1}.png", _finish(fig, title, what)
 
 
 def compare_figure(out_dir: str, rows: list[dict]) -> str:
@@ -218,9 +232,13 @@ def compare_figure(out_dir: str, rows: list[dict]) -> str:
     Each row: trigger, events, transmissions_saved, steady_max_error, steady_rms_error,
     max_tau, tau_total_variation. Writes compare_triggers.png (2x2 bar charts).
     """
+    return _save(build_compare_figure(rows), out_dir, "compare_triggers.png")
+
+
+def build_compare_figure(rows: list[dict]):
+    """The Figure that :func:`compare_figure` saves."""
     keys = ("events", "transmissions_saved", "steady_max_error", "steady_rms_error", "max_tau", "tau_total_variation")
     _check(**{k: [float(r[k]) for r in rows] for k in keys})
-    os.makedirs(out_dir, exist_ok=True)
     names = [str(r["trigger"]) for r in rows]
     x = np.arange(len(rows))
     col = lambda k: np.array([float(r[k]) for r in rows])  # noqa: E731
@@ -244,9 +262,4 @@ def compare_figure(out_dir: str, rows: list[dict]) -> str:
         ax.set_xlabel("trigger")
         ax.margins(y=0.3)
         ax.legend(loc="upper right", fontsize=8)
-    fig.suptitle("Trigger comparison")
-    fig.tight_layout()
-    path = os.path.join(out_dir, "compare_triggers.png")
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return _finish(fig, "", "Trigger comparison")
