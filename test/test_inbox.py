@@ -248,7 +248,7 @@ def test_the_hold_rule_is_one_function_for_a_link_and_a_batch():
 def paper():
     """The paper's team with follower 2 pinned as well: a follower that hears a neighbour and the leader."""
     sc = scenario.load(os.path.join(REPO, "config", "paper.yaml"))
-    return sc.with_changes({"graph": {"pinning": [1, 1, 0]}})
+    return sc.with_changes({"graph.pinning": [1, 1, 0]})
 
 
 class Log:
@@ -264,8 +264,8 @@ class Log:
 
 def message(sc, sender, k, q=None):
     name = "leader" if sender == LEADER else f"follower_{sender + 1}"
-    q = list(sc.q0[0]) if q is None else q
-    return (stamp_ns(k, sc.dt), name, sc.joint_names, q, [0.0] * sc.dof)
+    q = list(sc.initial.q[0]) if q is None else q
+    return (stamp_ns(k, sc.simulation.dt), name, sc.joint_names, q, [0.0] * sc.dof)
 
 
 def test_the_leader_is_one_more_link_of_the_inbox(paper):
@@ -300,7 +300,7 @@ def test_inbox_counts_and_tells_each_kind_once(paper):
             bad = s == LEADER and k > 0
             heard = inbox.receive(s, *message(sc, s, k, nan if bad else None), now=k)
             assert heard  # a content rejection with a good stamp: its step is held, not waited for
-        inbox.receive(j, *message(sc, j, k)[:1], "follower_9", sc.joint_names, list(sc.q0[0]), [0.0] * sc.dof, k)
+        inbox.receive(j, *message(sc, j, k)[:1], "follower_9", sc.joint_names, list(sc.initial.q[0]), [0.0] * sc.dof, k)
         assert inbox.ready(k)
         inbox.inputs(k)
     assert inbox.rejected["non_finite"] == 2 and inbox.rejected["sender"] == 3
@@ -310,7 +310,7 @@ def test_inbox_counts_and_tells_each_kind_once(paper):
     assert sum(f"rejected a message on {inbox.links[j].name} (sender:" in w for w in warnings) == 1
     assert sum("the message of leader for this step was rejected" in w for w in warnings) == 1
     # the leader's last good sample is the one of step 0, y_d(0)
-    assert np.array_equal(inbox.links[LEADER].last, np.array([sc.q0[0], np.zeros(sc.dof)]))
+    assert np.array_equal(inbox.links[LEADER].last, np.array([sc.initial.q[0], np.zeros(sc.dof)]))
 
 
 def test_inbox_reports_a_silent_link_stale_and_back_in_order(paper):
@@ -320,7 +320,7 @@ def test_inbox_reports_a_silent_link_stale_and_back_in_order(paper):
     inbox = Inbox(AgentBatch(sc, [i]), REALTIME, 50, stale_after=0.01, log=log)
     inbox.begin(0)
     senders = list(inbox.links)
-    silent = int(0.01 / sc.dt) + 1
+    silent = int(0.01 / sc.simulation.dt) + 1
     names = ["leader"] + [inbox.links[s].name for s in senders if s != LEADER]
     for k in range(4 * silent):
         for s in senders:
