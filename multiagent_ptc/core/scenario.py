@@ -285,6 +285,8 @@ class Scenario:
                 raw[path] = copy.deepcopy(value)
                 continue
             section, _, key = path.partition(".")
+            if not section or not key:
+                raise ScenarioError(path, "must name a key as section.key (or 'outages')", source=self.source)
             if raw.get(section) is None:
                 raw[section] = {}
             if not isinstance(raw[section], dict):
