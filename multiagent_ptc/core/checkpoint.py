@@ -22,6 +22,7 @@ another run is refused with a clear error rather than silently resumed.
 
 from __future__ import annotations
 
+import collections
 import hashlib
 import json
 import math
@@ -137,3 +138,56 @@ def restore(batch, snap: dict) -> int:
     if not all(map(math.isfinite, x)):
         raise ScenarioError("checkpoint", "holds a non-finite state")
     return step
+
+
+class Checkpointer:
+    """One follower's checkpoints: a snapshot every ``every`` steps, and a file that holds the newest
+    snapshot at least ``lag`` steps old (:attr:`~.runahead.RunAhead.checkpoint_lag` in lockstep:
+    published is not delivered, so a restart recomputes and sends again whatever may have been
+    lost; 0 in realtime, which does not recompute because the wall clock went on).
+
+    ``directory``: where ``follower_<number>.ckpt`` lives; ``scenario_path``: the scenario file (its
+    digest names the run); ``batch``: the follower's batch of one.
+    """
+
+    def __init__(self, directory: str, number: int, scenario_path: str, batch, every: int, lag: int, window: int):
+        if not os.path.isdir(directory):
+            raise ScenarioError("checkpoint_dir", "must be an existing directory", directory)
+        self.check_every(every, window)
+        self.path = os.path.join(directory, f"follower_{number}.ckpt")
+        self.number, self.batch, self.every, self.lag = number, batch, every, lag
+        self.digest = file_digest(scenario_path)
+        self._snaps: collections.deque = collections.deque()
+        self._file: CheckpointFile | None = None
+
+    @staticmethod
+    def check_every(every: int, window: int) -> None:
+        """``checkpoint_every`` must be in 1..window (checked whether or not checkpoints are kept)."""
+        if not 1 <= every <= window:
+            raise ScenarioError("checkpoint_every", f"must be in 1..window ({window}): a restarted follower "
+                                "recomputes from its in-neighbours' history, which covers a few windows", every)
+
+    def resume(self) -> dict | None:
+        """Restore the file's snapshot into the batch; returns it (``step``: the step to compute next,
+        ``extra``: the node's bookkeeping), or None if there is no file yet."""
+        if not os.path.exists(self.path):
+            return None
+        snap = load(self.path, self.digest, self.number)
+        restore(self.batch, snap)
+        return snap
+
+    def due(self, step: int) -> bool:
+        return step % self.every == 0
+
+    def save(self, step: int, extra: dict) -> None:
+        """Take a snapshot of step ``step`` (before computing it); write the file when its snapshot changes."""
+        snaps = self._snaps
+        snaps.append(snapshot(self.batch, step, self.digest, self.number, extra))
+        changed = len(snaps) == 1
+        while len(snaps) > 1 and snaps[1]["step"] <= step - self.lag:
+            snaps.popleft()
+            changed = True
+        if changed:
+            if self._file is None:
+                self._file = CheckpointFile(self.path)
+            self._file.write(snaps[0])

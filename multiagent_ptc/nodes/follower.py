@@ -12,8 +12,6 @@ outages, lossy links and bad input are described in docs/nodes.md.
 
 from __future__ import annotations
 
-import collections
-import os
 import sys
 import time
 
@@ -72,25 +70,17 @@ class Follower(ProcessNode):
             raise ScenarioError("stamp_horizon", "must be > 0 (seconds)", horizon)
         if not stale_after > 0:
             raise ScenarioError("stale_after", "must be > 0 (seconds)", stale_after)
-        if not 1 <= ckpt_every <= self.window:
-            raise ScenarioError("checkpoint_every", f"must be in 1..window ({self.window}): a restarted follower "
-                                "recomputes from its in-neighbours' history, which covers a few windows", ckpt_every)
+        checkpoint.Checkpointer.check_every(ckpt_every, self.window)
         if resume and not ckpt_dir:
             raise ScenarioError("resume", "needs checkpoint_dir (where the checkpoint to resume from is)", resume)
-        if ckpt_dir and not os.path.isdir(ckpt_dir):
-            raise ScenarioError("checkpoint_dir", "must be an existing directory", ckpt_dir)
         self.number = agent_id  # 1-based, as in names and topics
         self.index = agent_id - 1  # 0-based, as in the scenario's arrays
         self.runahead = ahead = RunAhead(self.window, sc.agents)
         self.batch = AgentBatch(sc, [self.index])
         self.batch.warm_up()  # the compiled control law is loaded now, not at the first (timed) step
-        self.ckpt_every = ckpt_every
-        # realtime does not recompute (the wall clock went on): its file holds the newest snapshot
-        self.ckpt_lag = ahead.checkpoint_lag if self.mode == "lockstep" else 0
-        self._snaps = collections.deque()
-        self._ckpt_file = None
-        self.ckpt_path = os.path.join(ckpt_dir, f"follower_{agent_id}.ckpt") if ckpt_dir else ""
-        self.digest = checkpoint.file_digest(resolve_scenario(path)) if ckpt_dir else ""
+        self.ckpt = checkpoint.Checkpointer(ckpt_dir, agent_id, resolve_scenario(path), self.batch, ckpt_every,
+                                            ahead.checkpoint_lag if self.mode == "lockstep" else 0,
+                                            self.window) if ckpt_dir else None
         self.start_step = 0  # the first step this process computes (> 0 when resumed)
         self.effort0 = np.zeros(self.batch.dof)  # the effort of the first state it publishes
         self.resumed = None  # the step restored from a checkpoint
@@ -132,11 +122,11 @@ class Follower(ProcessNode):
     # -- crash and restart
     def _resume(self) -> None:
         log = self.node.get_logger()
-        if not os.path.exists(self.ckpt_path):
-            log.info(f"resume: no checkpoint at {self.ckpt_path} yet; starting at step 0")
+        snap = self.ckpt.resume()
+        if snap is None:
+            log.info(f"resume: no checkpoint at {self.ckpt.path} yet; starting at step 0")
             return
-        snap = checkpoint.load(self.ckpt_path, self.digest, self.number)
-        self.start_step = self.resumed = checkpoint.restore(self.batch, snap)
+        self.start_step = self.resumed = int(snap["step"])
         extra = snap["extra"]
         self.events = int(extra.get("events", 0))
         self.last_event_step = extra.get("last_event_step")
@@ -144,24 +134,12 @@ class Follower(ProcessNode):
         self.effort0 = np.array(extra.get("effort", self.effort0), dtype=float)
         if extra.get("start") is not None:
             self.ckpt_start = float(extra["start"])
-        log.info(f"resumed from {self.ckpt_path}: step {self.start_step}, {self.events} events so far")
+        log.info(f"resumed from {self.ckpt.path}: step {self.start_step}, {self.events} events so far")
 
     def save_checkpoint(self, step: int, effort) -> None:
-        """Take a snapshot of step ``step``; the file holds the newest one that is at least ``ckpt_lag``
-        steps old (RunAhead.checkpoint_lag: published is not delivered), so that a restart recomputes
-        and sends again whatever may have been lost."""
-        extra = {"events": self.events, "last_event_step": self.last_event_step, "last_gap": self.last_gap,
-                 "effort": [float(e) for e in effort], "start": self.rt_start}
-        snaps = self._snaps
-        snaps.append(checkpoint.snapshot(self.batch, step, self.digest, self.number, extra))
-        changed = len(snaps) == 1
-        while len(snaps) > 1 and snaps[1]["step"] <= step - self.ckpt_lag:
-            snaps.popleft()
-            changed = True
-        if changed:
-            if self._ckpt_file is None:
-                self._ckpt_file = checkpoint.CheckpointFile(self.ckpt_path)
-            self._ckpt_file.write(snaps[0])
+        """A snapshot of step ``step`` with this node's bookkeeping (core.checkpoint.Checkpointer)."""
+        self.ckpt.save(step, {"events": self.events, "last_event_step": self.last_event_step,
+                              "last_gap": self.last_gap, "effort": [float(e) for e in effort], "start": self.rt_start})
 
     # -- receiving
     def _step_now(self) -> int:
@@ -239,7 +217,7 @@ class Follower(ProcessNode):
         if bad is not None:
             raise NodeFailure(f"follower_{self.number}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} s): "
                               f"{bad[1]}; hint: use a smaller simulation.dt or set simulation.torque_limit")
-        if self.ckpt_path and (k + 1) % self.ckpt_every == 0:
+        if self.ckpt is not None and self.ckpt.due(k + 1):
             self.save_checkpoint(k + 1, r.applied[0])  # before the state goes out: a restart never skips a step
         self.publish_state(k + 1, r.applied[0])
         if (k + 1) % self.diag_every == 0:
@@ -251,7 +229,7 @@ class Follower(ProcessNode):
         """Publish the first state (and the first checkpoint); ``self.now`` is the step to compute."""
         k0 = self.now = self.start_step
         self.inbox.begin(k0)
-        if self.ckpt_path and self.resumed is None:
+        if self.ckpt is not None and self.resumed is None:
             self.save_checkpoint(k0, self.effort0)  # a crash before the first step resumes from here
         self.publish_state(k0, self.effort0)
         self._last_rx = time.monotonic()
@@ -296,7 +274,7 @@ class Follower(ProcessNode):
                 self.node.get_logger().info(f"resuming at step {late} (checkpoint of step {k0}; the arm's state is "
                                             "the checkpoint's)")
                 k0 = self.start_step = late
-        elif self.ckpt_path:
+        elif self.ckpt is not None:
             self.save_checkpoint(k0, self.effort0)
         self.inbox.begin(k0)  # an input is stale after stale_after seconds of this process's run, not before
         self.publish_state(k0, self.effort0)
