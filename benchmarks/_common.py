@@ -9,18 +9,15 @@ import sys
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from multiagent_ptc.team.domain import node_env  # noqa: E402
 
 
 def team_env(domain: int, **extra) -> dict:
-    """The environment for scripts/launch_team.sh and the nodes: localhost-only discovery in ``domain``,
-    this venv's entry points, no inherited LD_LIBRARY_PATH (the ROS wheels bootstrap their own)."""
-    env = dict(os.environ)
-    env.pop("LD_LIBRARY_PATH", None)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
-               VIRTUAL_ENV=os.path.dirname(os.path.dirname(sys.executable)))
-    env.update({k: str(v) for k, v in extra.items()})
-    return env
+    """The environment for scripts/launch_team.sh: the domain policy's (localhost-only discovery in
+    ``domain``, this repo's package first) with this venv's entry points."""
+    return node_env(domain, pythonpath=REPO, VIRTUAL_ENV=os.path.dirname(os.path.dirname(sys.executable)), **extra)
 
 
 def write_result(name: str, payload: dict) -> str:

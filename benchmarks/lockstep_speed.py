@@ -30,6 +30,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 from _common import team_env, write_result  # noqa: E402
+from multiagent_ptc.team import fresh_domain  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 
 
@@ -74,7 +75,7 @@ def main() -> int:
     rows = []
     try:
         for record in (True, False):
-            runs = [run_once(scen, work, record, 40 + i + (10 if record else 0), args.hosts) for i in range(args.repeat)]
+            runs = [run_once(scen, work, record, fresh_domain(), args.hosts) for i in range(args.repeat)]
             row = {"what": f"paper team ({followers}), lockstep, "
                            + (f"with recorder ({n_proc} processes)" if record else f"no recorder ({n_proc - 1} processes)"),
                    "team_s": statistics.median(r["team_s"] for r in runs)}

@@ -3,7 +3,7 @@ config/fastdds_fast_recovery.xml.
 
 A publisher and a subscriber process (rclpy, the team's QoS: reliable, transient local, keep-last
 1000; sensor_msgs/JointState of a two-link arm) run inside a network namespace of their own where
-nftables drops a share of all UDP packets (test/lossy_net.py; Fast DDS on UDPv4 only, since shared
+nftables drops a share of all UDP packets (multiagent_ptc/team/lossy_net.py; Fast DDS on UDPv4 only, since shared
 memory would bypass the filter). The publisher sends ``--count`` messages at ``--rate`` Hz, each
 stamped with the wall clock just before publish; the subscriber notes the wall clock on receipt.
 Latency = receive - send time (one clock: same host). Every case reports how many messages arrived
@@ -29,7 +29,6 @@ import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
-sys.path.insert(0, os.path.join(REPO, "test"))
 
 PROFILE = os.path.join(REPO, "config", "fastdds_fast_recovery.xml")
 TOPIC = "/bench/lossy"
@@ -129,15 +128,11 @@ def percentile(values, p):
 
 
 def run_case(loss: int, profile: str | None, rate: float, count: int, domain: int, shm: bool = False) -> dict:
-    from lossy_net import LossyNamespace
+    from multiagent_ptc.team.domain import node_env
+    from multiagent_ptc.team.lossy_net import LossyNamespace
 
-    env = dict(os.environ)
-    env.pop("LD_LIBRARY_PATH", None)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["PYTHONPATH"] = REPO
+    env = node_env(domain, pythonpath=REPO, SKIP_DEFAULT_XML_FILE=1)
     env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-    env["SKIP_DEFAULT_XML_FILE"] = "1"
     if profile:
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = profile
     work = tempfile.mkdtemp(prefix="lossy_bench_")
@@ -190,7 +185,8 @@ def main() -> int:
     if args.role == "sub":
         return role_sub(args.count, args.out, args.ready)
 
-    from lossy_net import unavailable
+    from multiagent_ptc.team import fresh_domain
+    from multiagent_ptc.team.lossy_net import unavailable
 
     from multiagent_ptc.core.metrics import format_table
 
@@ -206,12 +202,10 @@ def main() -> int:
     if args.shm:
         cases.append((args.loss, None, True))
     rows = []
-    domain = 60
     for loss, profile, shm in cases:
         runs = []
         for _ in range(args.repeat):
-            domain += 1
-            runs.append(run_case(loss, profile, args.rate, args.count, domain, shm))
+            runs.append(run_case(loss, profile, args.rate, args.count, fresh_domain(), shm))
         row = dict(runs[0])
         for key in ("p50_s", "p99_s", "max_s", "dropped_share", "wall_s"):
             row[key] = statistics.median(r[key] for r in runs)

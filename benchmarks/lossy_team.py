@@ -2,7 +2,7 @@
 Fast DDS's default timing and with config/fastdds_fast_recovery.xml.
 
 Every process of the team (leader, 3 followers, recorder) runs inside one network namespace where
-nftables drops a share of all UDP packets (test/lossy_net.py; Fast DDS on UDPv4 only). Per case:
+nftables drops a share of all UDP packets (multiagent_ptc/team/lossy_net.py; Fast DDS on UDPv4 only). Per case:
 the team's exit codes, the wall time from start to the last exit, the stepping time (the recorder's
 first to last receive of a joint state), the messages missing from the bag against what the run
 published (every step's states, references and clock; every tau event of the in-process simulation,
@@ -28,13 +28,12 @@ import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
-sys.path.insert(0, os.path.join(REPO, "test"))
 
 PROFILE = os.path.join(REPO, "config", "fastdds_fast_recovery.xml")
 
 
 def run_case(loss: int, profile: str | None, horizon: float, domain: int) -> dict:
-    import lossy_net
+    from multiagent_ptc.team import lossy_net
 
     from multiagent_ptc.bag import bag_info, read_bag
     from multiagent_ptc.core.simulator import simulate
@@ -88,7 +87,8 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=2)
     args = ap.parse_args()
 
-    from lossy_net import unavailable
+    from multiagent_ptc.team import fresh_domain
+    from multiagent_ptc.team.lossy_net import unavailable
 
     from multiagent_ptc.core.metrics import format_table
 
@@ -97,12 +97,10 @@ def main() -> int:
         print(f"lossy_team: cannot run here: {why}", file=sys.stderr)
         return 2
     rows = []
-    domain = 80
     for loss, profile in ((0, None), (args.loss, None), (args.loss, PROFILE)):
         runs = []
         for _ in range(args.repeat):
-            domain += 1
-            runs.append(run_case(loss, profile, args.horizon, domain))
+            runs.append(run_case(loss, profile, args.horizon, fresh_domain()))
             r = runs[-1]
             print(f"  {r['profile']}, {loss} %: wall {r['wall_s']:.1f} s, stepping {r['stepping_s']}, "
                   f"missing {r['missing']}, codes {r['codes']}", file=sys.stderr)

@@ -35,8 +35,6 @@ import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
-sys.path.insert(0, os.path.join(REPO, "test"))
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 from _common import write_result  # noqa: E402
 
@@ -60,7 +58,8 @@ def receive_times(bag: str, topic: str) -> np.ndarray:
 
 
 def run_lockstep(down: float) -> dict:
-    from launching import Team, assert_equals_simulation
+    from multiagent_ptc.team import Team
+    from multiagent_ptc.team.checks import assert_equals_simulation
 
     work = tempfile.mkdtemp(prefix="restart_lockstep_")
     os.mkdir(os.path.join(work, "ckpt"))
@@ -94,7 +93,7 @@ def run_lockstep(down: float) -> dict:
 
 
 def run_realtime(down: float, leader: str) -> dict:
-    from launching import Team
+    from multiagent_ptc.team import Team
     from multiagent_ptc.ros_io import load_run
 
     work = tempfile.mkdtemp(prefix="restart_realtime_")

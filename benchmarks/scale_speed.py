@@ -33,6 +33,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 from _common import team_env, write_result  # noqa: E402
+from multiagent_ptc.team import fresh_domain  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 
 TICK = os.sysconf("SC_CLK_TCK")
@@ -156,7 +157,7 @@ def main() -> int:
                     how = f"{h} host processes" if h else "one process per follower"
                     print(f"running {kind} with {N} followers, {how} ...", file=sys.stderr, flush=True)
                     try:
-                        rows.append(run_team(kind, N, args.horizon, work, 60 + 3 * i + j, h))
+                        rows.append(run_team(kind, N, args.horizon, work, fresh_domain(), h))
                     except (RuntimeError, subprocess.TimeoutExpired) as exc:  # report it, go on with the others
                         print(str(exc).splitlines()[0], file=sys.stderr)
                         rows.append({"team": f"{kind}, {N} followers", "hosts": h or "-", "note": "failed"})

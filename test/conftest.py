@@ -1,28 +1,24 @@
-"""Shared fixtures. Every process a test starts runs localhost-only in a ROS domain of its own."""
+"""Shared fixtures. Every process a test starts runs localhost-only in a ROS domain of its own
+(the package's policy: multiagent_ptc/team/domain.py)."""
 
 import os
 import sys
 
 import pytest
 
+from multiagent_ptc.team.domain import DISCOVERY_RANGE, fresh_domain, node_env
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PAPER = os.path.join(REPO, "config", "paper.yaml")
 
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", "73")
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DISCOVERY_RANGE
+os.environ.setdefault("ROS_DOMAIN_ID", str(fresh_domain()))
 
 
 def child_env(**extra) -> dict:
-    """Environment for a subprocess: the repo importable, DDS isolated, no inherited LD_LIBRARY_PATH."""
-    env = dict(os.environ)
-    # the ROS wheels' bootstrap re-execs Python with its own LD_LIBRARY_PATH and a guard variable;
-    # drop both so that the child bootstraps itself (whichever venv it belongs to)
-    env.pop("LD_LIBRARY_PATH", None)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    env["PYTHONPATH"] = REPO + os.pathsep + env.get("PYTHONPATH", "")
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.update({k: str(v) for k, v in extra.items()})
-    return env
+    """Environment for a subprocess: the repo importable, DDS isolated (localhost-only discovery),
+    none of the ROS wheels' bootstrap variables (see multiagent_ptc.team.domain)."""
+    return node_env(pythonpath=REPO, **extra)
 
 
 @pytest.fixture(scope="session")

@@ -3,7 +3,7 @@
 * realtime, loss injected in the followers' receive path (``drop_rate``): the team still tracks
   within 2x the nominal steady-state error;
 * lockstep with reliable QoS, 20 % of all UDP packets dropped by nftables in a network namespace of
-  our own (test/lossy_net.py): DDS repairs every loss, the bag holds every message and the run equals
+  our own (multiagent_ptc/team/lossy_net.py): DDS repairs every loss, the bag holds every message and the run equals
   the in-process simulation bit for bit.
 """
 
@@ -157,7 +157,7 @@ LOCKSTEP_HORIZON = 1.0  # 1000 steps at dt = 1 ms
 
 
 def test_lockstep_with_20_percent_packet_loss_loses_nothing(tmp_path):
-    import lossy_net
+    from multiagent_ptc.team import lossy_net
 
     from multiagent_ptc.ros_io import load_run
 

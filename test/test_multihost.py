@@ -1,5 +1,5 @@
 """Many hosts (issue 5): the paper team with every node in its own network namespace, so that DDS
-really crosses a network (veth pairs on a private bridge, see test/netns.py), with each discovery
+really crosses a network (veth pairs on a private bridge, see multiagent_ptc/team/netns.py), with each discovery
 mode: multicast (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET), static peers without multicast
 (ROS_STATIC_PEERS) and the Fast DDS discovery server without multicast (ROS_DISCOVERY_SERVER).
 
@@ -20,11 +20,11 @@ import time
 import pytest
 import yaml
 
-import netns
 from conftest import PAPER, REPO, child_env
 from launching import Team
 
 from multiagent_ptc.bag import read_bag
+from multiagent_ptc.team import netns
 
 SERVER_PORT = 11811
 HORIZON = 2.0  # simulated seconds, lockstep (dt 1 ms: 2000 steps)
@@ -78,14 +78,8 @@ class NamespacedTeam(Team):
         env.update(self.env_of(name))
         return env
 
-    def start_node(self, name: str, module: str, extra: dict | None = None) -> subprocess.Popen:
-        log = open(os.path.join(self.workdir, f"{name}.log"), "wb")
-        argv = self.net.exec_argv(self.host_of[name],
-                                  [sys.executable, "-m", f"multiagent_ptc.nodes.{module}", *self._args(extra or {})],
-                                  self.node_env(name))
-        proc = subprocess.Popen(argv, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
-        self.procs[name] = proc
-        return proc
+    def wrap(self, name: str, argv: list[str], env: dict) -> list[str]:
+        return self.net.exec_argv(self.host_of[name], argv, env)
 
 
 def host_state() -> dict:

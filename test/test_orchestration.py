@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from conftest import PAPER, REPO, child_env
-from launching import fresh_domain
+from multiagent_ptc.team import fresh_domain
 
 SCRIPT = os.path.join(REPO, "scripts", "launch_team.sh")
 VENV_BIN = os.path.dirname(sys.executable)

@@ -10,7 +10,7 @@ DDS packet between two processes — discovery, data, heartbeats, acknacks — c
 and nothing can leave the machine: the namespace has no other interface and no route out.
 
 Needs root (CAP_NET_ADMIN), ``ip`` (iproute2) and ``nft`` (Debian: ``apt-get install nftables``);
-:func:`unavailable` says why not, for a clean skip. :class:`NamespacedTeam` is test/launching's Team
+:func:`unavailable` says why not, for a clean skip. :class:`NamespacedTeam` is the launcher's Team
 with every process inside a namespace. Used by test/test_lossy_links.py, benchmarks/lossy_latency.py
 and benchmarks/lossy_team.py; it touches only the namespaces it creates (``mptc-lossy-<pid>-<n>``).
 """
@@ -23,9 +23,9 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
 
-from netns import pid_alive
+from .launcher import Team
+from .netns import pid_alive
 
 PREFIX = "mptc-lossy-"
 _count = itertools.count()
@@ -140,34 +140,21 @@ class LossyNamespace:
         return {"udp_packets": counts[0], "dropped": counts[1]}
 
 
-def _team_class():
-    from conftest import REPO, child_env
-    from launching import Team
+class NamespacedTeam(Team):
+    """A Team with every process inside ``ns`` (a LossyNamespace), on UDP only, with the Fast DDS
+    XML ``profile`` (None: Fast DDS's defaults)."""
 
-    class NamespacedTeam(Team):
-        """test/launching.Team with every process inside ``ns`` (a LossyNamespace), on UDP only, with
-        the Fast DDS XML ``profile`` (None: Fast DDS's defaults)."""
+    def __init__(self, *args, ns: LossyNamespace, profile: str | None = None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.ns = ns
+        self.profile = profile
 
-        def __init__(self, *args, ns: LossyNamespace, profile: str | None = None, **kwargs):
-            super().__init__(*args, **kwargs)
-            self.ns = ns
-            self.profile = profile
+    def env(self) -> dict:
+        env = self.ns.env({**super().env(), "SKIP_DEFAULT_XML_FILE": "1"})
+        env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+        if self.profile:
+            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = self.profile
+        return env
 
-        def env(self) -> dict:
-            env = self.ns.env(child_env(ROS_DOMAIN_ID=self.domain, SKIP_DEFAULT_XML_FILE=1))
-            env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-            if self.profile:
-                env["FASTRTPS_DEFAULT_PROFILES_FILE"] = self.profile
-            return env
-
-        def start_node(self, name, module, extra=None):
-            log = open(os.path.join(self.workdir, f"{name}.log"), "wb")
-            cmd = self.ns.command([sys.executable, "-m", f"multiagent_ptc.nodes.{module}", *self._args(extra or {})])
-            proc = subprocess.Popen(cmd, cwd=REPO, env=self.env(), stdout=log, stderr=subprocess.STDOUT)
-            self.procs[name] = proc
-            return proc
-
-    return NamespacedTeam
-
-
-NamespacedTeam = _team_class()
+    def wrap(self, name: str, argv: list[str], env: dict) -> list[str]:
+        return self.ns.command(argv)

@@ -1,0 +1,28 @@
+"""Post-run checks of a team's bag shared by the tests and the benchmarks."""
+
+from __future__ import annotations
+
+
+def assert_equals_simulation(team: "Team") -> None:
+    """The recorded lockstep run of ``team`` equals the in-process simulation of its scenario to 1e-9:
+    states, reference, events, tau (held and applied) and every theta_hat sample of the diagnostics."""
+    import numpy as np
+
+    from multiagent_ptc.core.simulator import simulate
+    from multiagent_ptc.ros_io import load_run
+
+    ref = simulate(team.sc)
+    run = load_run(team.bag)
+    assert run.complete
+    assert run.q.shape == ref.q.shape and len(run.times) == team.sc.steps + 1
+    np.testing.assert_allclose(run.q, ref.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.dq, ref.dq, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.yd, ref.yd, rtol=0, atol=1e-12)
+    assert np.array_equal(run.events, ref.events)
+    np.testing.assert_allclose(run.tau, ref.tau, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.applied, ref.applied, rtol=0, atol=1e-9)
+    for i, samples in enumerate(run.theta_samples):
+        assert samples
+        for step, value in samples:
+            assert abs(value - ref.theta[step, i]) <= 1e-9
+

@@ -1,0 +1,205 @@
+"""The ``team`` command (``ros2 run multiagent_ptc team``, ``python -m multiagent_ptc.team``,
+scripts/launch_team.sh): a whole team from one scenario as separate processes — the recorder, one
+follower per agent (or follower hosts) and the leader; wait for the run to end; stop everything on
+Ctrl-C; print the bag and the metrics.
+
+Runs in the domain and with the discovery range of :mod:`multiagent_ptc.team.domain`: the user's
+ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE if set, else a free domain and LOCALHOST.
+Exit code: 0 if every node exited 0; 1 naming the node(s) that failed; 2 for bad arguments (one
+line, before any node starts); 130 after Ctrl-C (SIGINT/SIGTERM), once every node has stopped
+cleanly and the bag is closed. A node still running --grace seconds after the stop is killed and
+reported (exit code 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from .domain import discovery_range, node_env, resolve_domain
+from .launcher import Team, find_executables, host_blocks, own_pythonpath
+
+PROG = "launch_team"
+EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+START_DELAY = 5  # realtime: every node starts at the same wall-clock second, this long after the launch
+
+
+class InputError(Exception):
+    """Bad user input: one line on stderr, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, like every other input error
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _whole(what: str):
+    def parse(text: str) -> int:
+        if not text.isdigit():
+            raise argparse.ArgumentTypeError(f"must be a whole number {what} (got {text!r})")
+        return int(text)
+
+    return parse
+
+
+def _positive(kind):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            value = None
+        if value is None or not value > 0:
+            raise argparse.ArgumentTypeError(f"must be a number > 0 (got {text!r})")
+        return value
+
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog=PROG, allow_abbrev=False,
+                 description="Start a whole team from one scenario as separate processes (recorder, followers, "
+                             "leader), wait for the run to end, print the bag and the metrics.")
+    ap.add_argument("scenario", help="scenario YAML file")
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--name", help="run name: the bag is BAGS/NAME (default: <scenario>_<date>_<time>)")
+    ap.add_argument("--bags", help="directory of the bags (default: ./bags)")
+    ap.add_argument("--no-record", dest="record", action="store_false", help="no recorder, no bag")
+    ap.add_argument("--window", type=_positive(int), default=50, help="steps the leader may run ahead (lockstep)")
+    ap.add_argument("--timeout", type=_positive(float), default=10.0, help="seconds a node waits for a peer")
+    ap.add_argument("--no-analyze", dest="analyze", action="store_false", help="do not score the recorded run")
+    ap.add_argument("--out", help="directory of metrics.json and the figures of the recorded run")
+    ap.add_argument("--grace", type=_whole("of seconds"), default=20,
+                    help="after a stop: SIGKILL what still runs after this many seconds (default 20)")
+    ap.add_argument("--fastdds-profile", metavar="FILE",
+                    help="Fast DDS XML for every node, e.g. config/fastdds_fast_recovery.xml")
+    ap.add_argument("--respawn", type=_whole("(restarts per follower)"), default=0, metavar="N",
+                    help="restart a follower (or host) killed by a signal, up to N times each; it resumes "
+                         "from its checkpoint")
+    ap.add_argument("--hosts", type=_whole("(processes for the followers)"), default=0, metavar="H",
+                    help="run the followers in H follower_host processes, blocks of consecutive numbers")
+    return ap
+
+
+def _directory(option: str, path: str) -> str:
+    """``path`` made (if missing) and writable, else InputError naming ``option``."""
+    path = os.path.abspath(path)
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{option}: cannot create the directory {path}: {exc.strerror}") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise InputError(f"{option}: the directory {path} is not writable")
+    return path
+
+
+def prepare(args) -> dict:
+    """Everything checked and settled before any node starts (InputError otherwise)."""
+    from multiagent_ptc.core import scenario as scenario_mod
+    from multiagent_ptc.core.errors import ScenarioError
+
+    if not os.path.isfile(args.scenario):
+        raise InputError(f"scenario file not found: {args.scenario}")
+    scenario = os.path.abspath(args.scenario)
+    env = {}
+    if args.fastdds_profile:
+        if not os.path.isfile(args.fastdds_profile):
+            raise InputError(f"--fastdds-profile: file not found: {args.fastdds_profile}")
+        profile = os.path.abspath(args.fastdds_profile)
+        # Fast DDS 2.x (Jazzy) reads the first, Fast DDS 3.x (Kilted on) the second
+        env = {"FASTRTPS_DEFAULT_PROFILES_FILE": profile, "FASTDDS_DEFAULT_PROFILES_FILE": profile}
+    try:
+        domain = resolve_domain()
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    try:
+        sc = scenario_mod.load(scenario)
+    except ScenarioError as exc:
+        raise InputError(str(exc)) from None
+    if args.hosts > sc.agents:
+        raise InputError(f"--hosts {args.hosts} is more than the scenario's {sc.agents} followers")
+    name = args.name or f"{os.path.splitext(os.path.basename(scenario))[0]}_{time.strftime('%Y%m%d_%H%M%S')}"
+    bags = _directory("--bags", args.bags or "bags")
+    bag = os.path.join(bags, name)
+    if args.record and os.path.exists(bag):
+        raise InputError(f"{bag} exists already (choose --name)")
+    out = _directory("--out", args.out) if args.out and args.record and args.analyze else None
+    return {"scenario": scenario, "agents": sc.agents, "domain": domain, "env": env, "name": name, "bag": bag,
+            "out": out, "profile": env.get("FASTRTPS_DEFAULT_PROFILES_FILE")}
+
+
+def _say(text: str) -> None:
+    sys.stdout.flush()
+    print(f"{PROG}: {text}", file=sys.stderr, flush=True)
+
+
+def analyze(bag: str, out: str | None, domain: int) -> int:
+    """``multiagent-ptc analyze BAG [--out OUT]`` with this interpreter; its exit code."""
+    sys.stdout.flush()
+    argv = [sys.executable, "-m", "multiagent_ptc.cli", "analyze", bag, *(["--out", out] if out else [])]
+    return subprocess.run(argv, env=node_env(domain, pythonpath=own_pythonpath())).returncode
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        run = prepare(args)
+    except InputError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    discovery = discovery_range()
+    params = {"window": args.window, "timeout": args.timeout}
+    if args.mode == "realtime":  # everyone starts together once discovery is done
+        params["start_at"] = f"{int(time.time()) + START_DELAY}.0"
+    ckpt_dir = None
+    if args.respawn > 0:  # every follower keeps a checkpoint and resumes from it when restarted
+        ckpt_dir = tempfile.mkdtemp(prefix=f"multiagent_ptc_{run['name']}_")
+        params.update(checkpoint_dir=ckpt_dir, resume="true")
+    team = Team(run["scenario"], mode=args.mode, record=args.record, domain=run["domain"], params=params,
+                hosts=host_blocks(run["agents"], args.hosts) if args.hosts else None, bag=run["bag"],
+                output="prefix", executables=find_executables(), discovery=discovery, env=run["env"])
+
+    interrupted = []
+
+    def on_signal(signum, frame):  # the first Ctrl-C stops the team cleanly, a second one ends us
+        interrupted.append(signum)
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        team.request_stop()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    profile = f", Fast DDS profile {run['profile']}" if run["profile"] else ""
+    print(f"{PROG}: {run['agents']} followers, mode {args.mode}, ROS_DOMAIN_ID={run['domain']}, "
+          f"discovery {discovery}{profile}", flush=True)
+    try:
+        team.start_recorder()
+        team.start_followers()
+        t0 = time.monotonic()
+        team.start_leader()
+        failed = team.supervise(respawn=args.respawn, grace=args.grace, report=_say)
+        t1 = time.monotonic()
+    finally:
+        if ckpt_dir:
+            shutil.rmtree(ckpt_dir, ignore_errors=True)
+    if failed:
+        _say(f"failed: {' '.join(failed)}")
+        return EXIT_FAILED
+    if interrupted:
+        _say(f"interrupted; every node stopped cleanly (bag, if recording: {run['bag']})")
+        return EXIT_INTERRUPTED
+    print(f"{PROG}: all {len(team.procs)} nodes exited 0 in {t1 - t0:.1f} s", flush=True)
+    if args.record:
+        print(f"{PROG}: bag {run['bag']}", flush=True)
+        if args.analyze and analyze(run["bag"], run["out"], run["domain"]) != 0:
+            return EXIT_FAILED
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

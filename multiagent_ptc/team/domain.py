@@ -1,0 +1,122 @@
+"""The ROS-domain policy of everything this package starts: which domain, which discovery range,
+which environment a node process gets.
+
+- Discovery stays on this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, unless the user set
+  a range explicitly (:func:`discovery_range`).
+- The domain is the user's ``ROS_DOMAIN_ID`` if given (:func:`resolve_domain`), else a free one
+  from :data:`SAFE_DOMAINS` (:func:`fresh_domain`).
+- A node's environment (:func:`node_env`) has neither ``LD_LIBRARY_PATH`` nor
+  ``_ROS_WHEELS_BOOTSTRAP_COMPLETE``: the ROS wheels' ``.pth`` re-execs Python with its own library
+  path and sets the guard variable, so a child handed both would skip its own bootstrap and load
+  the parent's libraries (wrong ones if it belongs to another venv).
+
+No rclpy here: the launcher and the tests use this before any ROS library is loaded.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import sys
+import time
+
+DISCOVERY_RANGE = "LOCALHOST"
+
+# Fast DDS's (and the RTPS standard's) port mapping: domain d owns the UDP ports
+# PORT_BASE + DOMAIN_GAIN * d ... + DOMAIN_GAIN - 1 (discovery and user traffic of its participants)
+PORT_BASE, DOMAIN_GAIN = 7400, 250
+
+# Only 1..101 and 215..232: the ports of domains 102..214 fall in Linux's ephemeral port range
+# (32768..60999), where another program's socket can take a discovery port and discovery fails
+# (seen with domains 120..230). Not 0: the domain of every ROS process started without one.
+SAFE_DOMAINS = tuple(range(1, 102)) + tuple(range(215, 233))
+
+# the variables a child must not inherit (see the module docstring)
+BOOTSTRAP_VARIABLES = ("LD_LIBRARY_PATH", "_ROS_WHEELS_BOOTSTRAP_COMPLETE")
+
+_used: set[int] = set()
+
+
+def bound_udp_ports() -> set[int]:
+    """The local UDP ports with a socket bound on this machine (this network namespace)."""
+    ports = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            with open(table, encoding="ascii") as f:
+                next(f, None)
+                for line in f:
+                    fields = line.split()
+                    if len(fields) > 1 and ":" in fields[1]:
+                        ports.add(int(fields[1].rsplit(":", 1)[1], 16))
+        except OSError:
+            continue
+    return ports
+
+
+def domain_in_use(domain: int, ports: set[int] | None = None) -> bool:
+    """Whether a DDS participant (or anything else) holds one of ``domain``'s ports here."""
+    ports = bound_udp_ports() if ports is None else ports
+    low = PORT_BASE + DOMAIN_GAIN * domain
+    return any(low <= p < low + DOMAIN_GAIN for p in ports)
+
+
+def fresh_domain() -> int:
+    """A free domain of :data:`SAFE_DOMAINS`: not the session's ``ROS_DOMAIN_ID``, not one this
+    process handed out before, no socket on its ports; random among those (so that processes
+    choosing at the same moment rarely collide)."""
+    rng = random.Random(os.getpid() * 1000 + time.time_ns() % 1000)
+    taken = set(_used)
+    session = os.environ.get("ROS_DOMAIN_ID", "")
+    if session.strip().isdigit():
+        taken.add(int(session))
+    ports = bound_udp_ports()
+    choices = [d for d in SAFE_DOMAINS if d not in taken and not domain_in_use(d, ports)]
+    d = rng.choice(choices or [d for d in SAFE_DOMAINS if d not in taken])
+    _used.add(d)
+    return d
+
+
+def resolve_domain(environ=None) -> int:
+    """The user's ``ROS_DOMAIN_ID`` if set (ValueError if it is no domain), else :func:`fresh_domain`."""
+    text = (os.environ if environ is None else environ).get("ROS_DOMAIN_ID", "").strip()
+    if not text:
+        return fresh_domain()
+    if not text.isdigit() or not 0 <= int(text) <= SAFE_DOMAINS[-1]:
+        raise ValueError(f"ROS_DOMAIN_ID must be a whole number in 0..{SAFE_DOMAINS[-1]} (got {text!r})")
+    return int(text)
+
+
+def discovery_range(environ=None) -> str:
+    """The user's ``ROS_AUTOMATIC_DISCOVERY_RANGE`` if set, else LOCALHOST."""
+    return (os.environ if environ is None else environ).get("ROS_AUTOMATIC_DISCOVERY_RANGE") or DISCOVERY_RANGE
+
+
+def node_env(domain: int | None = None, base: dict | None = None, discovery: str = DISCOVERY_RANGE,
+             pythonpath: str | None = None, **extra) -> dict:
+    """The environment of a process started here: ``base`` (default: ours) without the bootstrap
+    variables, in ``domain`` (default: as in ``base``) with the ``discovery`` range, ``pythonpath``
+    (a directory holding this package) first on PYTHONPATH, then ``extra``."""
+    env = dict(os.environ if base is None else base)
+    for var in BOOTSTRAP_VARIABLES:
+        env.pop(var, None)
+    if pythonpath:
+        env["PYTHONPATH"] = pythonpath + os.pathsep + env.get("PYTHONPATH", "")
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
+    env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+def main() -> int:
+    """``python -m multiagent_ptc.team.domain``: print the domain a run started now would use."""
+    try:
+        print(resolve_domain())
+    except ValueError as exc:
+        print(f"ros domain: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,354 @@
+"""Start a team's real node processes from one scenario, watch them, stop them.
+
+A :class:`Team` starts the recorder, the followers (one process each, or blocks of them in
+follower_host processes) and the leader as separate processes, in one ROS domain (the policy:
+:mod:`multiagent_ptc.team.domain`); waits until every node is visible in the ROS graph (ready) or
+stepping; supervises the run (:meth:`Team.supervise`: respawn of killed followers, stop of the
+team when a node fails, SIGKILL of what still runs ``grace`` seconds after a stop); and keeps the
+exit codes, the logs and the bag.
+
+Every node process dies with its launcher: it gets SIGTERM (a clean stop: the bag is closed) when
+the thread that started it ends, even by SIGKILL (Linux ``PR_SET_PDEATHSIG``). So start a team from
+a thread that lives as long as the team, the main thread as a rule.
+
+No ROS library is loaded here; only the ready checks (:meth:`Team.start_ready`,
+:meth:`Team.start_stepping`) use rclpy, through :mod:`multiagent_ptc.team.graph`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from .domain import DISCOVERY_RANGE, fresh_domain, node_env
+
+# node module (multiagent_ptc.nodes.<module>) -> its console script (setup.py)
+NODE_EXECUTABLES = {"leader": "leader", "follower": "follower", "host": "follower_host", "recorder": "recorder"}
+
+# the directory that holds this copy of the package: first on the nodes' PYTHONPATH (unless it is
+# the interpreter's own site-packages), so that the nodes run the launcher's code
+PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def own_pythonpath() -> str | None:
+    return None if os.path.basename(PACKAGE_ROOT) in ("site-packages", "dist-packages") else PACKAGE_ROOT
+
+
+def exit_code(returncode: int) -> int:
+    """A Popen return code as a shell shows it: 128 + N for a death by signal N."""
+    return 128 - returncode if returncode < 0 else returncode
+
+
+def die_with_parent(sig: int = signal.SIGTERM):
+    """A ``preexec_fn`` that makes the child receive ``sig`` when the thread that started it ends
+    (Linux; None elsewhere). libc's prctl is looked up here, before the fork: the child only calls it."""
+    if not sys.platform.startswith("linux"):
+        return None
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    parent = os.getpid()
+
+    def hook():
+        prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+        if os.getppid() != parent:  # the parent died before the prctl took effect
+            os._exit(128 + int(sig))
+
+    return hook
+
+
+def find_executables() -> str | None:
+    """The directory of the package's node console scripts that belong to this launcher: next to the
+    running ``team`` script (an install space's lib/multiagent_ptc, a venv's bin) or in the running
+    venv's bin. None: run the nodes as modules of this interpreter."""
+    candidates = []
+    if sys.argv and sys.argv[0]:
+        candidates.append(os.path.dirname(os.path.abspath(sys.argv[0])))
+    if sys.prefix != sys.base_prefix:
+        candidates.append(os.path.join(sys.prefix, "bin"))
+    for d in candidates:
+        if all(os.access(os.path.join(d, exe), os.X_OK) for exe in NODE_EXECUTABLES.values()):
+            return d
+    return None
+
+
+def host_blocks(agents: int, hosts: int) -> list[list[int]]:
+    """Followers 1..agents in ``hosts`` blocks of consecutive numbers, sizes differing by at most one."""
+    return [list(range((g - 1) * agents // hosts + 1, g * agents // hosts + 1)) for g in range(1, hosts + 1)]
+
+
+def agents_parameter(group: list[int]) -> str:
+    """A follower_host's ``agents`` parameter for ``group``: ``lo-hi`` for consecutive numbers."""
+    if len(group) > 1 and group == list(range(group[0], group[-1] + 1)):
+        return f"{group[0]}-{group[-1]}"
+    return ",".join(map(str, group))
+
+
+class _Prefixer:
+    """Copies a node's output to ours line by line, each line prefixed with ``[name] ``."""
+
+    lock = threading.Lock()
+
+    def __init__(self, name: str, stream, sink):
+        self.prefix = f"[{name}] ".encode()
+        self.thread = threading.Thread(target=self._pump, args=(stream, sink), daemon=True)
+        self.thread.start()
+
+    def _pump(self, stream, sink) -> None:
+        with stream:
+            for line in iter(stream.readline, b""):
+                with self.lock:
+                    sink.write(self.prefix + line)
+                    sink.flush()
+
+
+class Team:
+    """One team of node processes from ``scenario``.
+
+    ``workdir``: where the logs (``<name>.log``) and, unless ``bag`` is given, the bag (``bag``) go.
+    ``output``: ``"logs"`` (each node's stdout and stderr to its log) or ``"prefix"`` (to ours, each
+    line prefixed with ``[name] ``). ``hosts``: run the followers in follower_host processes, one per
+    group of follower numbers (``host_<g>``, g = 1, 2, ...), instead of one process each.
+    ``params``: ROS parameters of every node. ``executables``: the directory of the node console
+    scripts (:func:`find_executables`); None runs ``python -m multiagent_ptc.nodes.<module>``.
+    ``discovery``: the ROS discovery range; ``env``: more environment variables for every node.
+    """
+
+    def __init__(self, scenario: str, workdir: str | None = None, mode: str = "lockstep", record: bool = True,
+                 domain: int | None = None, params: dict | None = None, hosts: list[list[int]] | None = None,
+                 bag: str | None = None, output: str = "logs", executables: str | None = None,
+                 discovery: str = DISCOVERY_RANGE, env: dict | None = None):
+        from multiagent_ptc.core import scenario as scenario_mod
+
+        if output not in ("logs", "prefix") or (output == "logs" and workdir is None):
+            raise ValueError("output must be 'prefix', or 'logs' with a workdir")
+        self.scenario = scenario
+        self.workdir = workdir
+        self.mode = mode
+        self.record = record
+        self.domain = domain or fresh_domain()
+        self.params = dict(params or {})
+        self.bag = bag or os.path.join(workdir, "bag")
+        self.hosts = hosts
+        self.output = output
+        self.executables = executables
+        self.discovery = discovery
+        self.extra_env = dict(env or {})
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.codes: dict[str, int] = {}
+        self.launches: dict[str, tuple[list[str], dict]] = {}  # name -> (argv, env), to start it again
+        self._prefixers: list[_Prefixer] = []
+        self.stop_requested = False
+        self.sc = scenario_mod.load(scenario)
+
+    # -- what a node process runs -------------------------------------------------------------
+
+    def env(self) -> dict:
+        """The environment of every node (the domain policy's, plus ``env``)."""
+        return node_env(self.domain, discovery=self.discovery, pythonpath=own_pythonpath(), **self.extra_env)
+
+    def node_env(self, name: str) -> dict:
+        """The environment of node process ``name`` (subclasses: per node)."""
+        return self.env()
+
+    def wrap(self, name: str, argv: list[str], env: dict) -> list[str]:
+        """The command line that runs ``argv`` for node process ``name`` (subclasses: in a namespace)."""
+        return argv
+
+    def _args(self, extra: dict) -> list[str]:
+        p = {**extra, "scenario": self.scenario, "mode": self.mode, **self.params,
+             "record": "true" if self.record else "false"}
+        out = ["--ros-args"]
+        for k, v in p.items():
+            out += ["-p", f"{k}:={v}"]
+        return out
+
+    def command(self, module: str, extra: dict) -> list[str]:
+        if self.executables:
+            return [os.path.join(self.executables, NODE_EXECUTABLES[module]), *self._args(extra)]
+        return [sys.executable, "-m", f"multiagent_ptc.nodes.{module}", *self._args(extra)]
+
+    # -- starting -------------------------------------------------------------------------------
+
+    def start_node(self, name: str, module: str, extra: dict | None = None) -> subprocess.Popen:
+        env = self.node_env(name)
+        self.launches[name] = (self.wrap(name, self.command(module, extra or {}), env), env)
+        return self._spawn(name)
+
+    def _spawn(self, name: str, again: bool = False) -> subprocess.Popen:
+        argv, env = self.launches[name]
+        hook = die_with_parent()
+        if self.output == "logs":
+            with open(os.path.join(self.workdir, f"{name}.log"), "ab" if again else "wb") as log:
+                proc = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT, preexec_fn=hook)
+        else:
+            proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=hook)
+            self._prefixers += [_Prefixer(name, proc.stdout, sys.stdout.buffer),
+                                _Prefixer(name, proc.stderr, sys.stderr.buffer)]
+        self.procs[name] = proc
+        return proc
+
+    def start_recorder(self) -> None:
+        if self.record:
+            self.start_node("recorder", "recorder", {"bag": self.bag})
+
+    def start_followers(self) -> None:
+        if self.hosts:
+            for g, group in enumerate(self.hosts, 1):
+                self.start_node(f"host_{g}", "host", {"agents": agents_parameter(group)})
+        else:
+            for i in range(1, self.sc.agents + 1):
+                self.start_node(f"follower_{i}", "follower", {"agent_id": i})
+
+    def start_leader(self) -> None:
+        self.start_node("leader", "leader")
+
+    def start(self) -> "Team":
+        self.start_recorder()
+        self.start_followers()
+        self.start_leader()
+        return self
+
+    def node_names(self) -> list[str]:
+        """The ROS node names of the team (a host's followers are nodes follower_<i>)."""
+        if not self.hosts:
+            return list(self.procs)
+        return [n for n in self.procs if not n.startswith("host_")] + [f"follower_{i}" for g in self.hosts for i in g]
+
+    # -- ready checks (rclpy) -----------------------------------------------------------------
+
+    def start_ready(self, inspect=None, timeout: float = 60.0):
+        """Start the team and wait until every node is visible in the ROS graph (ready).
+
+        ``inspect(probe)`` runs while the team runs and the probe is open (active checks); its
+        result is returned.
+        """
+        from .graph import GraphProbe
+
+        self.start()
+        probe = GraphProbe(self.domain)
+        try:
+            probe.wait_for_nodes(self.node_names(), timeout=timeout)
+            return inspect(probe) if inspect is not None else None
+        finally:
+            probe.close()
+
+    def start_stepping(self, sim_time: float = 0.2, timeout: float = 120.0) -> None:
+        """Start the team and wait until it runs: every follower has published a state of simulated
+        time >= ``sim_time`` (discovery and matching are over; on a loaded machine that takes a while)."""
+        from .graph import GraphProbe
+
+        self.start()
+        probe = GraphProbe(self.domain)
+        try:
+            for i in range(1, self.sc.agents + 1):
+                probe.wait_for_stamp(f"/follower_{i}/joint_states", sim_time, timeout)
+        finally:
+            probe.close()
+
+    # -- watching and stopping ----------------------------------------------------------------
+
+    def log(self, name: str) -> str:
+        with open(os.path.join(self.workdir, f"{name}.log"), encoding="utf-8", errors="replace") as f:
+            return f.read()
+
+    def wait(self, timeout: float) -> dict[str, int]:
+        """Wait for every process to exit by itself; kill the rest after ``timeout``; return exit codes."""
+        deadline = time.monotonic() + timeout
+        for name, proc in self.procs.items():
+            try:
+                self.codes[name] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        hung = [n for n in self.procs if n not in self.codes]
+        if hung:
+            self.stop()
+        return self.codes
+
+    def signal_all(self, sig=signal.SIGINT) -> None:
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(sig)
+
+    def stop(self, sig=signal.SIGINT, grace: float = 15.0) -> dict[str, int]:
+        """``sig`` to every live process, wait, then SIGKILL what still hangs (exit code -9 recorded)."""
+        self.signal_all(sig)
+        deadline = time.monotonic() + grace
+        for name, proc in self.procs.items():
+            try:
+                self.codes[name] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                self.codes[name] = proc.wait()
+        return self.codes
+
+    def request_stop(self) -> None:
+        """Ask :meth:`supervise` to stop the team (safe in a signal handler: it only sets a flag)."""
+        self.stop_requested = True
+
+    def supervise(self, respawn: int = 0, grace: float = 20.0, report=None) -> list[str]:
+        """Watch the started team until every process has exited; return the failures
+        (``"<name> (exit code <c>)"``).
+
+        A follower or host killed by a signal is started again with the same command line, up to
+        ``respawn`` times each (it resumes from its checkpoint), unless the team is stopping. The
+        first failure (an exit code other than 0) and :meth:`request_stop` stop the team: SIGINT to
+        every live process, and SIGKILL to what still runs ``grace`` seconds later. ``report(text)``
+        hears of every restart, stop and kill.
+        """
+        say = report or (lambda text: None)
+        respawned: dict[str, int] = {}
+        failed: list[str] = []
+        kill_at = None
+
+        def stop_all():
+            nonlocal kill_at
+            say("stopping the team")
+            self.signal_all(signal.SIGINT)
+            kill_at = time.monotonic() + grace
+
+        while True:
+            if self.stop_requested and kill_at is None:
+                stop_all()
+            live = 0
+            for name, proc in list(self.procs.items()):
+                rc = proc.poll()
+                if rc is None:
+                    live += 1
+                    continue
+                if name in self.codes:
+                    continue
+                if (rc < 0 and name.startswith(("follower_", "host_")) and respawned.get(name, 0) < respawn
+                        and kill_at is None and not self.stop_requested):
+                    respawned[name] = respawned.get(name, 0) + 1
+                    say(f"{name} died (exit code {exit_code(rc)}); restarting it (respawn {respawned[name]}/{respawn})")
+                    self._spawn(name, again=True)  # the same command line: it resumes from its checkpoint
+                    live += 1
+                    continue
+                self.codes[name] = rc
+                if rc != 0:
+                    failed.append(f"{name} (exit code {exit_code(rc)})")
+                    if kill_at is None:
+                        stop_all()
+            if not live:
+                break
+            if kill_at is not None and time.monotonic() > kill_at:
+                for name, proc in self.procs.items():
+                    if proc.poll() is None:
+                        say(f"{name} still running {grace:g} s after the stop: killed")
+                        proc.kill()
+                kill_at = float("inf")
+            time.sleep(0.05)
+        self.close()
+        return failed
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Wait until the prefixed output of the exited nodes is copied (their last lines)."""
+        deadline = time.monotonic() + timeout
+        for p in self._prefixers:
+            p.thread.join(max(0.0, deadline - time.monotonic()))
