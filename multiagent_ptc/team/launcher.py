@@ -11,6 +11,14 @@ Every node process dies with its launcher: it gets SIGTERM (a clean stop: the ba
 the thread that started it ends, even by SIGKILL (Linux ``PR_SET_PDEATHSIG``). So start a team from
 a thread that lives as long as the team, the main thread as a rule.
 
+The launcher is the only source of a node's stop signal: each node runs in a process group of its
+own (a terminal's Ctrl-C reaches the launcher alone, which stops the team) and gets SIGINT once,
+never twice: Python restores the default action (death) as it exits, so a second SIGINT during a
+clean exit would turn exit code 0 into 130. A node starts with SIGINT ignored, as a shell's
+background job does, until it installs its own handler; the launcher sends its SIGINT only once
+the node no longer ignores it (:func:`ignores`), so a stop in the first seconds of a node's
+start-up (interpreter, imports) is heard too.
+
 No ROS library is loaded here; only the ready checks (:meth:`Team.start_ready`,
 :meth:`Team.start_stepping`) use rclpy, through :mod:`multiagent_ptc.team.graph`.
 """
@@ -35,6 +43,7 @@ NODE_EXECUTABLES = {"leader": "leader", "follower": "follower", "host": "followe
 PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
+POLL = 0.05  # seconds between two looks at the processes
 
 
 def own_pythonpath() -> str | None:
@@ -46,20 +55,39 @@ def exit_code(returncode: int) -> int:
     return 128 - returncode if returncode < 0 else returncode
 
 
-def die_with_parent(sig: int = signal.SIGTERM):
+def die_with_parent(sig: int = signal.SIGTERM, node: bool = False):
     """A ``preexec_fn`` that makes the child receive ``sig`` when the thread that started it ends
-    (Linux; None elsewhere). libc's prctl is looked up here, before the fork: the child only calls it."""
+    (Linux; None elsewhere); for a ``node`` also a process group of its own and SIGINT ignored
+    (see the module docstring). libc's functions are looked up here, before the fork: the child
+    only calls them."""
     if not sys.platform.startswith("linux"):
         return None
-    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    libc = ctypes.CDLL(None, use_errno=True)
+    prctl, set_handler, setpgid = libc.prctl, libc.signal, libc.setpgid
+    set_handler.restype, set_handler.argtypes = ctypes.c_void_p, (ctypes.c_int, ctypes.c_void_p)
     parent = os.getpid()
 
     def hook():
+        if node:
+            setpgid(0, 0)
+            set_handler(int(signal.SIGINT), int(signal.SIG_IGN))
         prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
         if os.getppid() != parent:  # the parent died before the prctl took effect
             os._exit(128 + int(sig))
 
     return hook
+
+
+def ignores(pid: int, sig: int) -> bool:
+    """Whether process ``pid`` ignores ``sig`` now (Linux: /proc; False where unknown)."""
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("SigIgn:"):
+                    return bool(int(line.split()[1], 16) >> (int(sig) - 1) & 1)
+    except (OSError, ValueError):
+        pass
+    return False
 
 
 def find_executables() -> str | None:
@@ -144,6 +172,7 @@ class Team:
         self.launches: dict[str, tuple[list[str], dict]] = {}  # name -> (argv, env), to start it again
         self._prefixers: list[_Prefixer] = []
         self.stop_requested = False
+        self._signalled: set[tuple[int, int]] = set()  # (pid, signal) delivered
         self.sc = scenario_mod.load(scenario)
 
     # -- what a node process runs -------------------------------------------------------------
@@ -160,18 +189,20 @@ class Team:
         """The command line that runs ``argv`` for node process ``name`` (subclasses: in a namespace)."""
         return argv
 
-    def _args(self, extra: dict) -> list[str]:
+    def _args(self, module: str, extra: dict) -> list[str]:
         p = {**extra, "scenario": self.scenario, "mode": self.mode, **self.params,
              "record": "true" if self.record else "false"}
         out = ["--ros-args"]
+        if module != "host":  # one node: its name on the command line (a host's are follower_<i>)
+            out += ["-r", "__node:=" + (f"follower_{extra['agent_id']}" if module == "follower" else module)]
         for k, v in p.items():
             out += ["-p", f"{k}:={v}"]
         return out
 
     def command(self, module: str, extra: dict) -> list[str]:
         if self.executables:
-            return [os.path.join(self.executables, NODE_EXECUTABLES[module]), *self._args(extra)]
-        return [sys.executable, "-m", f"multiagent_ptc.nodes.{module}", *self._args(extra)]
+            return [os.path.join(self.executables, NODE_EXECUTABLES[module]), *self._args(module, extra)]
+        return [sys.executable, "-m", f"multiagent_ptc.nodes.{module}", *self._args(module, extra)]
 
     # -- starting -------------------------------------------------------------------------------
 
@@ -182,12 +213,12 @@ class Team:
 
     def _spawn(self, name: str, again: bool = False) -> subprocess.Popen:
         argv, env = self.launches[name]
-        hook = die_with_parent()
+        common = dict(env=env, stdin=subprocess.DEVNULL, preexec_fn=die_with_parent(node=True))
         if self.output == "logs":
             with open(os.path.join(self.workdir, f"{name}.log"), "ab" if again else "wb") as log:
-                proc = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT, preexec_fn=hook)
+                proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, **common)
         else:
-            proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=hook)
+            proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **common)
             self._prefixers += [_Prefixer(name, proc.stdout, sys.stdout.buffer),
                                 _Prefixer(name, proc.stderr, sys.stderr.buffer)]
         self.procs[name] = proc
@@ -271,20 +302,24 @@ class Team:
         return self.codes
 
     def signal_all(self, sig=signal.SIGINT) -> None:
+        """``sig`` to every live process that has not had it and does not ignore it now (a node
+        still starting up: see the module docstring); call again for the others."""
         for proc in self.procs.values():
-            if proc.poll() is None:
+            if proc.poll() is None and (proc.pid, sig) not in self._signalled and not ignores(proc.pid, sig):
                 proc.send_signal(sig)
+                self._signalled.add((proc.pid, sig))
 
     def stop(self, sig=signal.SIGINT, grace: float = 15.0) -> dict[str, int]:
-        """``sig`` to every live process, wait, then SIGKILL what still hangs (exit code -9 recorded)."""
-        self.signal_all(sig)
+        """``sig`` to every live process (:meth:`signal_all`), wait, then SIGKILL what still hangs
+        after ``grace`` seconds (exit code -9 recorded)."""
         deadline = time.monotonic() + grace
+        while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
+            self.signal_all(sig)
+            time.sleep(POLL)
         for name, proc in self.procs.items():
-            try:
-                self.codes[name] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
+            if proc.poll() is None:
                 proc.kill()
-                self.codes[name] = proc.wait()
+            self.codes[name] = proc.wait()
         return self.codes
 
     def request_stop(self) -> None:
@@ -298,7 +333,8 @@ class Team:
         A follower or host killed by a signal is started again with the same command line, up to
         ``respawn`` times each (it resumes from its checkpoint), unless the team is stopping. The
         first failure (an exit code other than 0) and :meth:`request_stop` stop the team: SIGINT to
-        every live process, and SIGKILL to what still runs ``grace`` seconds later. ``report(text)``
+        every live process (:meth:`signal_all`), and SIGKILL to what still runs ``grace`` seconds
+        later. ``report(text)``
         hears of every restart, stop and kill.
         """
         say = report or (lambda text: None)
@@ -309,7 +345,6 @@ class Team:
         def stop_all():
             nonlocal kill_at
             say("stopping the team")
-            self.signal_all(signal.SIGINT)
             kill_at = time.monotonic() + grace
 
         while True:
@@ -337,13 +372,15 @@ class Team:
                         stop_all()
             if not live:
                 break
+            if kill_at is not None:
+                self.signal_all(signal.SIGINT)
             if kill_at is not None and time.monotonic() > kill_at:
                 for name, proc in self.procs.items():
                     if proc.poll() is None:
                         say(f"{name} still running {grace:g} s after the stop: killed")
                         proc.kill()
                 kill_at = float("inf")
-            time.sleep(0.05)
+            time.sleep(POLL)
         self.close()
         return failed
 
