@@ -6,9 +6,9 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 OUT ?= out/paper
-# DDS isolation: localhost-only discovery and a domain of our own for everything started here
+# DDS isolation: localhost-only discovery for everything started here, in ROS_DOMAIN_ID if set, else
+# in free domains the package chooses (multiagent_ptc/team/domain.py: launcher, tests, benchmarks)
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
-export ROS_DOMAIN_ID ?= 73
 # the ROS wheels' .pth sets LD_LIBRARY_PATH; never hand it on to another interpreter
 unexport LD_LIBRARY_PATH _ROS_WHEELS_BOOTSTRAP_COMPLETE
 

@@ -34,6 +34,7 @@ setup(
             "follower = multiagent_ptc.nodes.follower:main",
             "follower_host = multiagent_ptc.nodes.host:main",
             "recorder = multiagent_ptc.nodes.recorder:main",
+            "team = multiagent_ptc.team.command:main",
         ],
     },
 )

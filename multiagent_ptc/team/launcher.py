@@ -361,7 +361,8 @@ class Team:
                 if (rc < 0 and name.startswith(("follower_", "host_")) and respawned.get(name, 0) < respawn
                         and kill_at is None and not self.stop_requested):
                     respawned[name] = respawned.get(name, 0) + 1
-                    say(f"{name} died (exit code {exit_code(rc)}); restarting it (respawn {respawned[name]}/{respawn})")
+                    say(f"{name} died (exit code {exit_code(rc)}); "
+                        f"restarting it (respawn {respawned[name]}/{respawn})")
                     self._spawn(name, again=True)  # the same command line: it resumes from its checkpoint
                     live += 1
                     continue
