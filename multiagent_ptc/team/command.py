@@ -152,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except KeyboardInterrupt:  # before any node started
+        return EXIT_INTERRUPTED
     discovery = discovery_range()
     params = {"window": args.window, "timeout": args.timeout}
     if args.mode == "realtime":  # everyone starts together once discovery is done
