@@ -10,12 +10,12 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
+    # the URDFs live in one place, inside the Python package: scenarios name them relative to it
     package_data={package_name: ["urdf/*.urdf"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", sorted(glob("config/*.yaml")) + sorted(glob("config/*.xml"))),
-        ("share/" + package_name + "/urdf", sorted(glob(package_name + "/urdf/*.urdf"))),
     ],
     # Runtime dependencies are declared in package.xml (rosdep) and requirements.txt (pip);
     # listing them here would break console scripts on a ROS install, where they are not pip

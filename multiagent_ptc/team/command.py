@@ -25,7 +25,7 @@ import time
 from .domain import discovery_range, node_env, resolve_domain
 from .launcher import Team, find_executables, host_blocks, own_pythonpath
 
-PROG = "launch_team"
+PROG = "team"
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 START_DELAY = 5  # realtime: every node starts at the same wall-clock second, this long after the launch
 
@@ -65,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog=PROG, allow_abbrev=False,
                  description="Start a whole team from one scenario as separate processes (recorder, followers, "
                              "leader), wait for the run to end, print the bag and the metrics.")
-    ap.add_argument("scenario", help="scenario YAML file")
+    ap.add_argument("scenario", help="scenario YAML file (a path, or a name under the package's config/)")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--name", help="run name: the bag is BAGS/NAME (default: <scenario>_<date>_<time>)")
     ap.add_argument("--bags", help="directory of the bags (default: ./bags)")
@@ -103,9 +103,13 @@ def prepare(args) -> dict:
     from multiagent_ptc.core import scenario as scenario_mod
     from multiagent_ptc.core.errors import ScenarioError
 
-    if not os.path.isfile(args.scenario):
-        raise InputError(f"scenario file not found: {args.scenario}")
-    scenario = os.path.abspath(args.scenario)
+    from multiagent_ptc.nodes.common import resolve_scenario
+
+    try:  # a path, or a name under the installed share/multiagent_ptc/config (as the nodes take it)
+        scenario = os.path.abspath(resolve_scenario(args.scenario))
+    except ScenarioError:
+        raise InputError(f"scenario file not found: {args.scenario} (a path, or a name under the package's "
+                         "config/)") from None
     env = {}
     if args.fastdds_profile:
         if not os.path.isfile(args.fastdds_profile):
