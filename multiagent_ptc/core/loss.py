@@ -5,7 +5,7 @@ leader reference with probability 0.2, independently, before anything looks at i
 is as if it never arrived (not checked, not buffered, not "heard from"). Each link (follower i
 hearing neighbour j, or the leader) has its own seeded stream, so a run's drop pattern depends only
 on (drop_seed, i, sender, order of arrival) and a second run with the same seed drops the same
-arrivals. For loss that reliable DDS can repair, drop packets instead (test/lossy_net.py).
+arrivals. For loss that reliable DDS can repair, drop packets instead (multiagent_ptc/team/lossy_net.py).
 """
 
 from __future__ import annotations
