@@ -6,7 +6,7 @@ Prints a table and writes benchmarks/results/core_speed.json:
   * us per agent-step (controller + trigger + adaptive law + RK4 of the arm),
   * the in-process paper scenario (3 followers, 10 s, dt 1 ms, RK4): wall time and real-time factor,
   * per agent-step cost for larger teams on a chain (the batch vectorises across agents).
-Medians of repeated runs. Target (issue 2): paper scenario >= 20x real time, aim 50x.
+Medians of repeated runs. Target: paper scenario >= 20x real time, aim 50x.
 
 Usage: python benchmarks/core_speed.py [--quick]
 """

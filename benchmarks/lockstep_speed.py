@@ -3,7 +3,7 @@
 Runs scripts/launch_team.sh (leader, one process per follower, recorder) on config/paper.yaml and
 reports simulated seconds per wall second over the stepping phase (from the recorder's receive times),
 the whole wall time including start-up and discovery, the tau messages against the steps, and the
-memory of each process. Target (issue 3): the paper team at >= 2x real time including control and
+memory of each process. Target: the paper team at >= 2x real time including control and
 recording, dt = 1 ms. Prints a table, writes benchmarks/results/lockstep_speed.json.
 
 With ``--hosts H`` the three followers run in H follower_host processes (nodes/host.py) instead of

@@ -1,4 +1,4 @@
-"""Distributed lockstep at scale (issue 4, items 2 and 3): 10 and 30 followers on a chain, a star and a
+"""Distributed lockstep at scale: 10 and 30 followers on a chain, a star and a
 random directed graph with a spanning tree, one process per follower (``--hosts 0``) or the followers
 in H follower_host processes (``--hosts H``, several followers per process), plus the leader and the
 recorder.
@@ -9,7 +9,7 @@ processes to the leader's first reference sample in the bag: imports, discovery,
 peak resident memory per follower (or host) process and of the whole team, and the CPU time per
 follower step (median over the follower processes, a host's divided by its followers; start-up
 excluded; sampled from /proc every 0.25 s).
-Target (issue 4): 30 followers at >= 0.5x real time; per-follower cost independent of team size.
+Target: 30 followers at >= 0.5x real time; per-follower cost independent of team size.
 
 Usage: python benchmarks/scale_speed.py [--sizes 10,30] [--horizon 2] [--graphs chain,star,random] [--hosts 0,2]
 """

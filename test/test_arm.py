@@ -1,7 +1,7 @@
 """Pinocchio's dynamics of the packaged two-link arm against the paper's closed form (eq. 74).
 
 The closed forms here are oracles only; the project computes M, C q', G with Pinocchio.
-Two misprints of eq. (74) are corrected in the oracle (PAPER_NOTES.md):
+Two misprints of eq. (74) are corrected in the oracle (docs/paper.md, "Misprints and ambiguities"):
   * C21 = +m2 d1 d2 q1' sin q2 (the printed minus sign breaks the skew symmetry of M' - 2C);
   * G11 = (m1 + m2) d1 g cos q1 + m2 d2 g cos(q1 + q2), the gravity of point masses at the tips
     (the printed (m1 d2 + m2 d1) is not).

@@ -1,4 +1,4 @@
-"""Lossy links (issue 5): 20 % of the messages lost on every link.
+"""Lossy links: 20 % of the messages lost on every link.
 
 * realtime, loss injected in the followers' receive path (``drop_rate``): the team still tracks
   within 2x the nominal steady-state error;

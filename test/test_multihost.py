@@ -1,4 +1,4 @@
-"""Many hosts (issue 5): the paper team with every node in its own network namespace, so that DDS
+"""Many hosts: the paper team with every node in its own network namespace, so that DDS
 really crosses a network (veth pairs on a private bridge, see multiagent_ptc/team/netns.py), with each discovery
 mode: multicast (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET), static peers without multicast
 (ROS_STATIC_PEERS) and the Fast DDS discovery server without multicast (ROS_DISCOVERY_SERVER).

@@ -1,4 +1,4 @@
-"""Communication outages (issue 5, "Communication outage"): the ``outages`` scenario section, the hold
+"""Communication outages: the ``outages`` scenario section, the hold
 rule of core/outage.py in the simulator, the outage metrics, the CLI output and the figure."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""A follower killed with SIGKILL mid-run and started again (real processes; issue 5, faults)."""
+"""A follower killed with SIGKILL mid-run and started again (real processes)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Scenario files, property-based (issue 5, "Bad input"): hypothesis throws random wrong files at the loader.
+"""Scenario files, property-based: hypothesis throws random wrong files at the loader.
 
 Every case starts from a valid scenario (config/paper.yaml or config/three_link_team.yaml) and
 corrupts one to three parts of it: wrong types (strings, lists, mappings, null, booleans where

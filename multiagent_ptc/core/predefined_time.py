@@ -1,6 +1,6 @@
 """The predefined-time pieces: gamma (Lemma 7, eq. 14), varpi (eqs. 28-29, 47), sig^a.
 
-See PAPER_NOTES.md for the two misprints corrected here: eq. (28) uses
+See docs/paper.md ("Misprints and ambiguities") for the two misprints corrected here: eq. (28) uses
 ``lambda10^(-j+(1+alpha)/2)`` (not ``(lambda10^2)^...``), and gamma follows Lemma 7
 (Algorithm 1 prints half of it; offered as ``gamma: algorithm1``).
 """
@@ -49,7 +49,7 @@ class VarpiTerm:
     varpi(s) = s^((1+alpha)/2) for s >= lam, and a1 s lam^((alpha-1)/2) + a2 s^2 lam^((alpha-3)/2)
     below (s = z^T z, corrected eq. 28), which matches value and slope at s = lam.
     The controller needs only ``z / s * varpi(s) = z * ratio(s)``, which is finite at s = 0.
-    The same form serves z_{i,2} (eq. 47 corrected to the eq. 28 form, see PAPER_NOTES.md).
+    The same form serves z_{i,2} (eq. 47 corrected to the eq. 28 form, see docs/paper.md).
     """
 
     def __init__(self, alpha: float, lam: float):
