@@ -19,23 +19,50 @@ from .bag.metadata import BagError, read_metadata
 CUSTOM_KEY = "multiagent_ptc.run"
 
 
+def check_files(bag_dir: str) -> list[str]:
+    """The bag's MCAP files, each checked to be a whole MCAP: an empty file, one that is no MCAP, and one a
+    killed recorder left without its summary are each a one-line BagError (the last: run ``bag recover``,
+    which keeps the original and rebuilds the summary from the complete chunks)."""
+    from .bag.reader import _recover_hint, bag_files
+    from .bag.scan import MAGIC, mcap_is_complete
+
+    directory, files = bag_files(bag_dir)
+    for path in files:
+        try:
+            with open(path, "rb") as f:
+                head = f.read(len(MAGIC))
+        except OSError as exc:
+            raise BagError(f"{path}: cannot read ({exc.strerror})") from None
+        if not head:
+            raise BagError(f"{path} is empty (0 bytes), not an MCAP file")
+        if head != MAGIC[:len(head)]:
+            raise BagError(f"{path} is not an MCAP file (no MCAP magic at its start)")
+        if not mcap_is_complete(path):
+            raise BagError(f"{path} is incomplete (no summary: its writer did not close it); "
+                           f"{_recover_hint(directory)}")
+    return files
+
+
 def run_constants_of(bag_dir: str) -> dict:
     """The run constants from metadata.yaml's custom data, or from the MCAP's metadata record."""
-    import glob
-
+    from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
     if not os.path.isdir(bag_dir):
         raise BagError(f"{bag_dir}: no such bag folder")
+    files = check_files(bag_dir)
     meta = read_metadata(bag_dir)
     custom = (meta or {}).get("custom_data") or {}
     if CUSTOM_KEY in custom:
         return json.loads(custom[CUSTOM_KEY])
-    for path in sorted(glob.glob(os.path.join(bag_dir, "*.mcap"))):
-        with open(path, "rb") as f:
-            for record in make_reader(f).iter_metadata():
-                if record.name == CUSTOM_KEY and CUSTOM_KEY in record.metadata:
-                    return json.loads(record.metadata[CUSTOM_KEY])
+    for path in files:
+        try:
+            with open(path, "rb") as f:
+                for record in make_reader(f).iter_metadata():
+                    if record.name == CUSTOM_KEY and CUSTOM_KEY in record.metadata:
+                        return json.loads(record.metadata[CUSTOM_KEY])
+        except (McapError, ValueError, EOFError) as exc:
+            raise BagError(f"{path}: cannot read the MCAP summary ({type(exc).__name__})") from None
     raise BagError(f"{bag_dir}: not a multiagent_ptc run (no {CUSTOM_KEY} in the bag's custom data)")
 
 

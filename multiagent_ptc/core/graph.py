@@ -29,7 +29,7 @@ class CommunicationGraph:
             raise ScenarioError("graph.adjacency", "must be a square N x N matrix", A.shape)
         N = A.shape[0]
         if b.shape != (N,):
-            raise ScenarioError("graph.pinning", f"must be a list of {N} weights (one per follower)", list(b.shape))
+            raise ScenarioError("graph.pinning", f"must be a list of {N} weights (one per follower)", b.tolist())
         if not np.all(np.isfinite(A)) or np.any(A < 0):
             raise ScenarioError("graph.adjacency", "weights must be finite and >= 0", A.tolist())
         if not np.all(np.isfinite(b)) or np.any(b < 0):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import re
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -306,6 +307,61 @@ class Scenario:
                 "torque_limit": None if sim.torque_limit is None else sim.torque_limit.tolist()}
 
 
+# YAML 1.2 floats (1e-3, 1E+7, -2e5, 1.0e5): PyYAML's YAML 1.1 rule needs a dot and a signed exponent
+# and would read them as strings. Added after PyYAML's own resolvers, so that an integer stays an int.
+_FLOAT_12 = re.compile(r"^[-+]?(?:[0-9]+[eE][-+]?[0-9]+|[0-9]*\.[0-9]+(?:[eE][-+]?[0-9]+)?"
+                       r"|[0-9]+\.[0-9]*(?:[eE][-+]?[0-9]+)?)$")
+
+
+def _with_floats(base):
+    loader = type(f"Scenario{base.__name__}", (base,), {})
+    loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+.0123456789"))
+    return loader
+
+
+PyLoader = _with_floats(yaml.SafeLoader)
+# the C parser (libyaml) where PyYAML was built with it: the same resolvers and checks, far faster on large files
+Loader = _with_floats(yaml.CSafeLoader) if getattr(yaml, "__with_libyaml__", False) else PyLoader
+
+
+def _check_duplicates(root) -> None:
+    """Refuse a mapping that holds one key twice (PyYAML keeps the last silently): the key's path and lines.
+    Walks the node graph once per node, so that aliases (also of themselves) cost nothing."""
+    seen, stack = set(), [(root, "")]
+    while stack:
+        node, path = stack.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            first = {}
+            for key, value in node.value:
+                name = key.value if isinstance(key, yaml.ScalarNode) else None
+                where = f"{path}.{_key(name)}" if path else _key(name)
+                if name is not None and key.tag != "tag:yaml.org,2002:merge":
+                    if (key.tag, name) in first:
+                        raise ScenarioError(where, f"duplicate key (lines {first[key.tag, name] + 1} and "
+                                                   f"{key.start_mark.line + 1}; a key may appear once)")
+                    first[key.tag, name] = key.start_mark.line
+                stack.append((value, where if name is not None else path))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((item, f"{path}[{i}]") for i, item in enumerate(node.value))
+
+
+def parse_yaml(text: str, loader=None):
+    """``text`` as YAML, read the way every scenario and user YAML file is read: safe tags only, YAML 1.2
+    floats, no duplicate keys (ScenarioError naming the key). YAML errors are PyYAML's."""
+    reader = (loader or Loader)(text)
+    try:
+        node = reader.get_single_node()
+        if node is None:
+            return None
+        _check_duplicates(node)
+        return reader.construct_document(node)
+    finally:
+        reader.dispose()
+
+
 def load(path: str) -> Scenario:
     """Read and validate a scenario file. Raises ScenarioError (one line, names the field)."""
     try:
@@ -316,7 +372,9 @@ def load(path: str) -> Scenario:
     except UnicodeDecodeError:
         raise ScenarioError("scenario", "not a UTF-8 text file", path) from None
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
+    except ScenarioError as exc:
+        raise exc.with_source(path) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
