@@ -30,7 +30,10 @@ def main(argv: list[str] | None = None) -> int:
     from ..core.errors import ScenarioError, SimulationDiverged
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, or a bad flag (one line on stderr): its exit code, returned
+        return exc.code if isinstance(exc.code, int) else EXIT_INPUT
     try:
         return int(args.func(args) or 0)
     except ScenarioError as exc:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from .common import EXIT_OK, load_recorded, report
+from .common import EXIT_OK, load_recorded, out_folder, report
 
 
 def register(sub) -> None:
@@ -29,13 +29,18 @@ def _bag_outages(bag: str):
 
 def run(args) -> int:
     """Metrics and figures of a recorded run, from the bag alone."""
+    rec = load_recorded(args.bag)
+    with out_folder(args.out) as out:
+        return _run(args, rec, out)
+
+
+def _run(args, rec, out) -> int:
     import numpy as np
 
     from ..core import metrics as metrics_mod
     from ..core.errors import ScenarioError
     from ..core.metrics import agent_metrics
 
-    rec = load_recorded(args.bag)
     c = rec.constants
     K = len(rec.times) - 1
     # score the longest prefix where every sample is present (a recovered bag may end early)
@@ -58,7 +63,7 @@ def run(args) -> int:
     outages = _bag_outages(args.bag)
     outage_rows = metrics_mod.outage_metrics(rec.times[: last + 1], rec.q[: last + 1], rec.yd[: last + 1],
                                              rec.events[:last], outages, c["nu"]) if outages else []
-    report(args, rows, {"bag": args.bag, "run": c, "steps_scored": last, "wall_span_s": span, "messages": rec.counts},
+    report(args, out, rows, {"bag": args.bag, "run": c, "steps_scored": last, "wall_span_s": span, "messages": rec.counts},
            (rec.times[: last + 1], rec.q[: last + 1], rec.yd[: last + 1], applied, rec.events[:last],
             rec.theta[: last + 1], c["T_rho"], c["nu"], c["joint_names"]), c["name"] + " (bag)",
            outages=outages, outage_rows=outage_rows)

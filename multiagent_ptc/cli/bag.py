@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import sys
 
-from .common import EXIT_INPUT, EXIT_OK
+from .common import EXIT_INPUT, EXIT_OK, size_text
 
 
 def _error(exc: BaseException) -> int:
@@ -19,14 +19,6 @@ def _error(exc: BaseException) -> int:
 
 def _seconds(ns: int | None) -> str:
     return "-" if ns is None else f"{ns / 1e9:.9f}"
-
-
-def _size(n: int) -> str:
-    for unit in ("B", "KiB", "MiB", "GiB"):
-        if n < 1024 or unit == "GiB":
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
-        n /= 1024
-    return f"{n} B"  # pragma: no cover
 
 
 def _table(rows: list[tuple[str, ...]], indent: str = "  ") -> list[str]:
@@ -41,7 +33,7 @@ def format_info(info: dict) -> str:
     state = "complete" if info["complete"] else "INCOMPLETE (no summary; run 'bag recover')"
     meta = f"metadata.yaml v{info['version']}" if info["metadata"] else "no metadata.yaml"
     lines = [f"bag:      {info['path']} ({state}; {meta})",
-             f"files:    {', '.join(info['files'])} ({_size(info['size_bytes'])}, {info['chunks']} chunks)",
+             f"files:    {', '.join(info['files'])} ({size_text(info['size_bytes'])}, {info['chunks']} chunks)",
              f"messages: {info['message_count']}",
              f"duration: {info['duration_ns'] / 1e9:.3f} s (start {_seconds(info['start_ns'])}, "
              f"end {_seconds(info['end_ns'])})",

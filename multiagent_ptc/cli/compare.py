@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .common import EXIT_OK, load_scenario, scenario_args, simulate_with_progress, write_json
+from .common import EXIT_OK, check_memory, load_scenario, out_folder, scenario_args, simulate_with_progress, write_json
 
 COMPARE_COLUMNS = [
     ("trigger", "trigger", "s"), ("events", "events", "d"), ("saved", "transmissions_saved", "%"),
@@ -37,7 +37,9 @@ def trigger_variants(scen, names: list[str]):
             try:
                 period = int(p) if p else scen.trigger.period_steps
             except ValueError:
-                raise ScenarioError("--triggers", "periodic takes a whole number of steps, e.g. periodic:10", name) from None
+                period = 0
+            if period < 1:
+                raise ScenarioError("--triggers", "periodic takes a whole number of steps >= 1, e.g. periodic:10", name)
             out.append((f"periodic {1.0 / (period * scen.simulation.dt):g} Hz",
                         scen.with_changes({"trigger.type": "periodic", "trigger.period_steps": period})))
         else:
@@ -48,14 +50,22 @@ def trigger_variants(scen, names: list[str]):
 
 
 def run(args) -> int:
+    scen = load_scenario(args.scenario, args.set)
+    names = args.triggers.split(",") if args.triggers else DEFAULT_TRIGGERS
+    variants = trigger_variants(scen, names)
+    for _, variant in variants:  # one at a time: each must fit
+        check_memory(variant)
+    with out_folder(args.out) as out:
+        return _run(scen, variants, out)
+
+
+def _run(scen, variants, out) -> int:
     from .. import plots
     from ..core.errors import SimulationDiverged
     from ..core.metrics import format_table, result_metrics, team_summary
 
-    scen = load_scenario(args.scenario, args.set)
-    names = args.triggers.split(",") if args.triggers else DEFAULT_TRIGGERS
     table = []
-    for label, variant in trigger_variants(scen, names):
+    for label, variant in variants:
         try:
             result = simulate_with_progress(variant, f"compare {label}")
         except SimulationDiverged as exc:  # one diverging baseline does not end the comparison
@@ -72,9 +82,9 @@ def run(args) -> int:
     print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.simulation.dt:g} s per run "
           f"(time-triggered sends {scen.steps * scen.agents} messages)")
     print(format_table(table, COMPARE_COLUMNS))
-    if args.out:
-        os.makedirs(args.out, exist_ok=True)
-        write_json(os.path.join(args.out, "compare.json"), {"scenario": scen.summary(), "triggers": table})
-        path = plots.compare_figure(args.out, [row for row in table if "events" in row])
-        print(f"wrote {os.path.join(args.out, 'compare.json')} and {path}")
+    if out is not None:
+        write_json(out.file("compare.json"), {"scenario": scen.summary(), "triggers": table})
+        path = plots.compare_figure(out.path, [row for row in table if "events" in row])
+        out.commit()
+        print(f"wrote {os.path.join(out.target, 'compare.json')} and {os.path.join(out.target, os.path.basename(path))}")
     return EXIT_OK

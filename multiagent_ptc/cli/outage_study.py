@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from ..core.errors import ScenarioError
-from .common import EXIT_OK, load_scenario, scenario_args, write_json
+from .common import EXIT_OK, check_memory, load_scenario, out_folder, scenario_args, write_json
 
 STUDY_COLUMNS = [
     ("start [s]", "start", "g"), ("links", "links", "s"), ("length [s]", "length", "g"),
@@ -69,19 +69,24 @@ def _floats(text: str, what: str) -> list[float]:
 
 
 def run(args) -> int:
-    from .. import plots
-    from ..core.metrics import format_table
-    from ..outage_study import peak_figure, per_agent, study
-
     scen = load_scenario(args.scenario, args.set)
     starts = _floats(args.start, "--start")
     lengths = _floats(args.lengths, "--lengths")
     link_sets = [(t.strip(), parse_links(t)) for t in args.links.split(",") if t.strip()]
-    # every entry checked by the loader before anything runs
-    for start in starts:
-        for _, links in link_sets:
-            for length in lengths:
-                scen.with_changes({"outages": [{"start": start, "end": start + length, "links": links}]})
+    figure = _figure(args.figure, starts, [text for text, _ in link_sets], lengths)
+    # every entry checked by the loader before anything runs; every run's result is kept (the figure's pick)
+    variants = [scen.with_changes({"outages": [{"start": start, "end": start + length, "links": links}]})
+                for start in starts for _, links in link_sets for length in lengths]
+    check_memory(variants[0], 1 + len(variants), f"the study ({1 + len(variants)} runs kept)")
+    with out_folder(args.out) as out:
+        return _run(args, scen, starts, link_sets, lengths, figure, out)
+
+
+def _run(args, scen, starts, link_sets, lengths, figure, out) -> int:
+    from .. import plots
+    from ..core.metrics import format_table
+    from ..outage_study import peak_figure, per_agent, study
+
     t0 = time.perf_counter()
     base, rows = study(scen, starts, link_sets, lengths)
     wall = time.perf_counter() - t0
@@ -92,37 +97,50 @@ def run(args) -> int:
     print(f"no outage: {int(base.events.sum())} events, peak ||y_i - y_d|| after T_rho "
           f"{per_agent(np.linalg.norm(bm, axis=-1)[base.times >= scen.controller.T_rho].max(axis=0), '.3f')} rad")
     print(format_table(rows, STUDY_COLUMNS))
-    if args.out:
-        os.makedirs(args.out, exist_ok=True)
+    if out is not None:
         data = {"scenario": scen.summary(), "command": " ".join(sys.argv[1:]) if sys.argv else "",
                 "baseline": {"events": int(base.events.sum())},
                 "runs": [{k: v for k, v in r.items() if k != "result"} for r in rows]}
-        write_json(os.path.join(args.out, "outage_study.json"), data)
-        paths = [peak_figure(args.out, rows, nu, scen)]
-        pick = _pick(rows, args.figure)
+        write_json(out.file("outage_study.json"), data)
+        paths = [peak_figure(out.path, rows, nu, scen)]
+        pick = _pick(rows, figure, args.figure)
         if pick is not None:
             r = pick["result"]
-            paths.append(plots.outage_figure(args.out, r.times, r.q, r.yd, [(e.start, e.end) for e in r.scenario.outages],
+            paths.append(plots.outage_figure(out.path, r.times, r.q, r.yd, [(e.start, e.end) for e in r.scenario.outages],
                                              nu, f"{scen.name}, outage of {pick['links']} at "
                                              f"[{pick['start']:g}, {pick['start'] + pick['length']:g}) s"))
-        print(f"wrote {os.path.join(args.out, 'outage_study.json')} and {', '.join(os.path.basename(p) for p in paths)}")
+        out.commit()
+        print(f"wrote {os.path.join(out.target, 'outage_study.json')} and {', '.join(os.path.basename(p) for p in paths)}")
     return EXIT_OK
 
 
-def _pick(rows, spec):
-    """The run the figure shows: ``START:LINKS:LENGTH`` or the default (see the module docstring)."""
-    ok = [r for r in rows if r["result"] is not None]
-    if spec:
-        parts = spec.split(":")
+def _figure(spec, starts, links, lengths):
+    """``--figure START:LINKS:LENGTH`` as (start, links, length), checked against the study's runs before
+    anything runs; None without the flag."""
+    if not spec:
+        return None
+    parts = spec.split(":")
+    try:
+        start, link, length = float(parts[0]), parts[1], float(parts[2])
         if len(parts) != 3:
-            raise ScenarioError("--figure", "must look like START:LINKS:LENGTH, e.g. 3:all:0.5", spec)
-        try:
-            start, links, length = float(parts[0]), parts[1], float(parts[2])
-        except ValueError:
-            raise ScenarioError("--figure", "must look like START:LINKS:LENGTH, e.g. 3:all:0.5", spec) from None
-        match = [r for r in ok if r["start"] == start and r["links"] == links and r["length"] == length]
+            raise ValueError(spec)
+    except (ValueError, IndexError):
+        raise ScenarioError("--figure", "must look like START:LINKS:LENGTH, e.g. 3:all:0.5", spec) from None
+    if start not in starts or link not in links or length not in lengths:
+        raise ScenarioError("--figure", "names no run of the study (its START, LINKS and LENGTH must be among "
+                                        "--start, --links and --lengths)", spec)
+    return start, link, length
+
+
+def _pick(rows, figure, spec):
+    """The run the figure shows: ``figure`` (from :func:`_figure`) or the default (see the module docstring);
+    None when there is none that finished (the figure is then left out, with a warning for ``--figure``)."""
+    ok = [r for r in rows if r["result"] is not None]
+    if figure is not None:
+        match = [r for r in ok if (r["start"], r["links"], r["length"]) == figure]
         if not match:
-            raise ScenarioError("--figure", "names no run of the study that finished", spec)
+            print(f"warning: --figure {spec}: that run diverged; no outage_error.png", file=sys.stderr)
+            return None
         return match[0]
     if not ok:
         return None

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import EXIT_OK, load_scenario, report, scenario_args, simulate_with_progress
+from .common import EXIT_OK, check_memory, load_scenario, out_folder, report, scenario_args, simulate_with_progress
 
 
 def register(sub) -> None:
@@ -14,10 +14,16 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    scen = load_scenario(args.scenario, args.set)
+    check_memory(scen)
+    with out_folder(args.out) as out:
+        return _run(args, scen, out)
+
+
+def _run(args, scen, out) -> int:
     from ..core import metrics as metrics_mod
     from ..core.metrics import result_metrics
 
-    scen = load_scenario(args.scenario, args.set)
     result = simulate_with_progress(scen, f"simulate {scen.name}")
     rows = result_metrics(result)
     dt, horizon = scen.simulation.dt, scen.simulation.horizon
@@ -25,7 +31,7 @@ def run(args) -> int:
     print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s, trigger {result.trigger_name}; "
           f"{result.wall_time:.2f} s wall, {rtf:.1f}x real time, "
           f"{1e6 * result.wall_time / (scen.steps * scen.agents):.1f} us per agent-step")
-    report(args, rows, {"scenario": scen.summary(), "wall_time_s": result.wall_time, "real_time_factor": rtf},
+    report(args, out, rows, {"scenario": scen.summary(), "wall_time_s": result.wall_time, "real_time_factor": rtf},
            (result.times, result.q, result.yd, result.applied, result.events, result.theta, scen.controller.T_rho,
             scen.metrics.nu, list(scen.joint_names)), scen.name,
            outages=scen.outages, outage_rows=metrics_mod.result_outage_metrics(result))

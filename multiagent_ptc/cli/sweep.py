@@ -9,7 +9,8 @@ import time
 from dataclasses import asdict
 
 from ..core.errors import ScenarioError
-from .common import EXIT_OK, load_scenario, progress, scenario_args, write_json
+from .common import (COUNT, EXIT_OK, POSITIVE, POSITIVE_INT, check_memory, flag_value, load_scenario, out_folder,
+                     progress, scenario_args, write_json)
 
 SWEEP_COLUMNS = [
     ("T_rho", "T_rho", "g"), ("limit", "limit", "s"), ("dt", "dt", "g"), ("runs", "runs", "d"),
@@ -19,27 +20,30 @@ SWEEP_COLUMNS = [
 ]
 
 
+MISMATCH = flag_value(float, "must be in [0, 1) (a relative change of masses and lengths)", lambda x: 0 <= x < 1)
+
+
 def register(sub) -> None:
     sp = sub.add_parser("sweep", help="the predefined-time claim over many random initial states, "
                                       "for several T_rho, torque limits and dt")
     scenario_args(sp)
-    sp.add_argument("--runs", type=int, default=100, help="random initial states per configuration (default 100)")
-    sp.add_argument("--large", type=int, default=5, help="large-error initial states per configuration (default 5)")
-    sp.add_argument("--large-error", type=float, default=5.0, help="initial tracking error of those [rad] (default 5)")
-    sp.add_argument("--q-range", type=float, default=1.5, help="q0 uniform in [-R, R]^n (default 1.5)")
-    sp.add_argument("--dq-range", type=float, default=2.0, help="q0' uniform in [-R, R]^n (default 2)")
+    sp.add_argument("--runs", type=COUNT, default=100, help="random initial states per configuration (default 100)")
+    sp.add_argument("--large", type=COUNT, default=5, help="large-error initial states per configuration (default 5)")
+    sp.add_argument("--large-error", type=POSITIVE, default=5.0, help="initial tracking error of those [rad] (default 5)")
+    sp.add_argument("--q-range", type=POSITIVE, default=1.5, help="q0 uniform in [-R, R]^n (default 1.5)")
+    sp.add_argument("--dq-range", type=POSITIVE, default=2.0, help="q0' uniform in [-R, R]^n (default 2)")
     sp.add_argument("--T-rho", dest="T_rho", help="comma-separated T_rho values (default: the scenario's)")
     sp.add_argument("--torque-limit", help="comma-separated per-joint limits in N m, 'none' for no limit "
                                            "(default: none)")
     sp.add_argument("--dt", help="comma-separated control periods in s (default: the scenario's)")
-    sp.add_argument("--horizon", type=float, help="simulated seconds per run (default: the scenario's)")
-    sp.add_argument("--nu", type=float, help="settling tolerance [rad] (default: the scenario's metrics.nu)")
-    sp.add_argument("--mismatch", type=float, default=0.0,
+    sp.add_argument("--horizon", type=POSITIVE, help="simulated seconds per run (default: the scenario's)")
+    sp.add_argument("--nu", type=POSITIVE, help="settling tolerance [rad] (default: the scenario's metrics.nu)")
+    sp.add_argument("--mismatch", type=MISMATCH, default=0.0,
                     help="plant masses and lengths x U[1-m, 1+m] per follower and run (default 0: the model's)")
     sp.add_argument("--paper-initial", action="store_true",
                     help="every run from the scenario's own initial state (only the plant varies; no large runs)")
-    sp.add_argument("--seed", type=int, default=0, help="seed of the initial states (default 0)")
-    sp.add_argument("--jobs", type=int, help="worker processes (default: all cores)")
+    sp.add_argument("--seed", type=COUNT, default=0, help="seed of the initial states (default 0)")
+    sp.add_argument("--jobs", type=POSITIVE_INT, help="worker processes (default: all cores)")
     sp.add_argument("--out", help="output folder for sweep.json and sweep_settling.png")
     sp.set_defaults(func=run)
 
@@ -63,31 +67,35 @@ def _parse_list(text: str, what: str, allow_none: bool = False) -> list:
 
 
 def run(args) -> int:
-    from ..core.metrics import format_table
-    from ..sweep import settling_figure, summarize, sweep
-
     scen = load_scenario(args.scenario, args.set)
     T_rhos = _parse_list(args.T_rho, "--T-rho") if args.T_rho else [scen.controller.T_rho]
     limits = _parse_list(args.torque_limit, "--torque-limit", allow_none=True) if args.torque_limit else [None]
     dts = _parse_list(args.dt, "--dt") if args.dt else [scen.simulation.dt]
     horizon = args.horizon if args.horizon is not None else scen.simulation.horizon
     nu = args.nu if args.nu is not None else scen.metrics.nu
-    for name, value in (("--runs", args.runs), ("--large", args.large)):
-        if value < 0:
-            raise ScenarioError(name, "must be >= 0", value)
-    if not (math.isfinite(args.mismatch) and 0 <= args.mismatch < 1):
-        raise ScenarioError("--mismatch", "must be in [0, 1) (a relative change of masses and lengths)", args.mismatch)
     if args.paper_initial:
         args.large = 0
     if args.runs + args.large == 0:
         raise ScenarioError("--runs", "at least one run is needed (--runs or --large)", 0)
-    for name, value in (("--horizon", horizon), ("--nu", nu), ("--q-range", args.q_range), ("--dq-range", args.dq_range),
-                        ("--large-error", args.large_error)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ScenarioError(name, "must be a finite number > 0", value)
     if any(horizon < T for T in T_rhos):
         raise ScenarioError("--horizon", "must be at least the largest T_rho (the claim is about t >= T_rho)", horizon)
     total = len(T_rhos) * len(limits) * len(dts) * (args.runs + args.large)
+    # every configuration checked by the loader, and its runs' memory, before anything runs
+    jobs = min(total, args.jobs or os.cpu_count() or 1)
+    for T in T_rhos:
+        for lim in limits:
+            for dt in dts:
+                config = scen.with_changes({"controller.T_rho": T, "simulation.dt": dt, "simulation.horizon": horizon,
+                                            "simulation.torque_limit": lim, "metrics.nu": nu})
+                check_memory(config, jobs, f"the sweep ({jobs} runs at once)" if jobs > 1 else "the sweep")
+    with out_folder(args.out) as out:
+        return _run(args, scen, T_rhos, limits, dts, horizon, nu, total, out)
+
+
+def _run(args, scen, T_rhos, limits, dts, horizon, nu, total, out) -> int:
+    from ..core.metrics import format_table
+    from ..sweep import settling_figure, summarize, sweep
+
     states = (f"the scenario's initial state x {args.runs}" if args.paper_initial
               else f"{args.runs} random + {args.large} large initial states")
     plant = f", plant masses and lengths x U[{1 - args.mismatch:g}, {1 + args.mismatch:g}]" if args.mismatch else ""
@@ -110,13 +118,13 @@ def run(args) -> int:
         print(f"large initial errors ({args.large_error:g} rad): {sum(r.diverged for r in large)} of {len(large)} diverged, "
               f"{sum(r.settling_time is not None and r.settling_time <= r.T_rho for r in large)} settled by T_rho")
     print(f"{len(runs)} runs in {wall:.1f} s")
-    if args.out:
-        os.makedirs(args.out, exist_ok=True)
-        path = os.path.join(args.out, "sweep.json")
-        write_json(path, {"scenario": scen.summary(), "horizon": horizon, "nu": nu, "seed": args.seed,
+    if out is not None:
+        path = os.path.join(out.target, "sweep.json")
+        write_json(out.file("sweep.json"), {"scenario": scen.summary(), "horizon": horizon, "nu": nu, "seed": args.seed,
                           "q_range": args.q_range, "dq_range": args.dq_range, "large_error": args.large_error,
                           "mismatch": args.mismatch, "paper_initial": args.paper_initial,
                           "table": table, "runs": [asdict(r) for r in runs]})
-        fig = settling_figure(args.out, table, runs)
-        print(f"wrote {path} and {fig}")
+        fig = settling_figure(out.path, table, runs)
+        out.commit()
+        print(f"wrote {path} and {os.path.join(out.target, os.path.basename(fig))}")
     return EXIT_OK
