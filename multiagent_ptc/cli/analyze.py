@@ -63,7 +63,8 @@ def _run(args, rec, out) -> int:
     outages = _bag_outages(args.bag)
     outage_rows = metrics_mod.outage_metrics(rec.times[: last + 1], rec.q[: last + 1], rec.yd[: last + 1],
                                              rec.events[:last], outages, c["nu"]) if outages else []
-    report(args, out, rows, {"bag": args.bag, "run": c, "steps_scored": last, "wall_span_s": span, "messages": rec.counts},
+    report(args, out, rows,
+           {"bag": args.bag, "run": c, "steps_scored": last, "wall_span_s": span, "messages": rec.counts},
            (rec.times[: last + 1], rec.q[: last + 1], rec.yd[: last + 1], applied, rec.events[:last],
             rec.theta[: last + 1], c["T_rho"], c["nu"], c["joint_names"]), c["name"] + " (bag)",
            outages=outages, outage_rows=outage_rows)

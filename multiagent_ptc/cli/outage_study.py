@@ -110,7 +110,8 @@ def _run(args, scen, starts, link_sets, lengths, figure, out) -> int:
                                              nu, f"{scen.name}, outage of {pick['links']} at "
                                              f"[{pick['start']:g}, {pick['start'] + pick['length']:g}) s"))
         out.commit()
-        print(f"wrote {os.path.join(out.target, 'outage_study.json')} and {', '.join(os.path.basename(p) for p in paths)}")
+        names = ", ".join(os.path.basename(p) for p in paths)
+        print(f"wrote {os.path.join(out.target, 'outage_study.json')} and {names}")
     return EXIT_OK
 
 

@@ -10,7 +10,8 @@ def register(sub) -> None:
     sp.add_argument("bag", help="bag folder recorded by scripts/launch_team.sh")
     sp.add_argument("--agent", type=POSITIVE_INT, required=True, help="the follower to re-run, 1..N")
     sp.add_argument("--scenario", help="scenario file (default: the copy stored in the bag)")
-    sp.add_argument("--tolerance", type=NONNEG, help="agreement tolerance (default 1e-9 lockstep, 1e-3 realtime)")
+    sp.add_argument("--tolerance", type=NONNEG,
+                    help="agreement tolerance (default 1e-9 lockstep, 1e-3 realtime)")
     sp.add_argument("--json", help="write the report to this JSON file")
     sp.set_defaults(func=run)
 

@@ -99,10 +99,11 @@ ARRAY_OVERHEAD = 160
 
 
 def memory_estimate(scenario: Scenario) -> int:
-    """Bytes :func:`simulate` holds at its peak for ``scenario`` (some 5-15 % above what it measures): per step the arrays the
-    loop keeps (x, theta, tau, events, applied with a torque limit, a list slot each), the stacked result
-    (q, dq, theta, tau, applied, events), the leader's samples and times, and with outages the cut masks
-    of core/outage.py (K x N x slots, bool). Lets a caller refuse a run that cannot fit before it starts."""
+    """Bytes :func:`simulate` holds at its peak for ``scenario`` (some 5-15 % above what it
+    measures): per step the arrays the loop keeps (x, theta, tau, events, applied with a torque
+    limit, a list slot each), the stacked result (q, dq, theta, tau, applied, events), the leader's
+    samples and times, and with outages the cut masks of core/outage.py (K x N x slots, bool).
+    Lets a caller refuse a run that cannot fit before it starts."""
     K, N, n = scenario.steps, scenario.agents, scenario.dof
     f, o = 8, ARRAY_OVERHEAD
     limited = scenario.simulation.torque_limit is not None
