@@ -95,8 +95,8 @@ def load_run(bag_dir: str) -> RecordedRun:
     """Read a bag recorded by the project's recorder into a :class:`RecordedRun`."""
     from rclpy.serialization import deserialize_message
 
-    from .nodes.common import LEADER_TOPIC, diagnostics_topic, state_topic, step_of, tau_topic
-    from .nodes.common import message_class
+    from .core.stamps import step_of
+    from .nodes.common import LEADER_TOPIC, diagnostics_topic, message_class, ns_of, state_topic, tau_topic
 
     c = run_constants_of(bag_dir)
     K, N, n, dt = c["steps"], c["agents"], c["dof"], c["dt"]
@@ -116,22 +116,28 @@ def load_run(bag_dir: str) -> RecordedRun:
     counts: dict = {}
     classes: dict = {}
     first_rx = last_rx = None
+
+    def step(msg) -> int:
+        """The message's step; -1 (outside every range below) for a stamp off the step grid."""
+        k = step_of(ns_of(msg.header.stamp), dt)
+        return -1 if k is None else k
+
     for topic, type_name, log_time, data in read_bag(bag_dir):
         counts[topic] = counts.get(topic, 0) + 1
         cls = classes.get(type_name) or classes.setdefault(type_name, message_class(type_name))
         msg = deserialize_message(data, cls)
         if topic in state_idx:
-            k, i = step_of(msg.header.stamp, dt), state_idx[topic]
+            k, i = step(msg), state_idx[topic]
             if 0 <= k <= K:
                 q[k, i], dq[k, i], effort[k, i] = msg.position, msg.velocity, msg.effort
                 first_rx = log_time if first_rx is None else min(first_rx, log_time)
                 last_rx = log_time if last_rx is None else max(last_rx, log_time)
         elif topic == LEADER_TOPIC:
-            k = step_of(msg.header.stamp, dt)
+            k = step(msg)
             if 0 <= k <= K:
                 yd[k], ydr[k] = msg.position, msg.velocity
         elif topic in tau_idx:
-            k, i = step_of(msg.header.stamp, dt), tau_idx[topic]
+            k, i = step(msg), tau_idx[topic]
             if 0 <= k < K:
                 events[k, i] = True
                 event_tau[(k, i)] = np.array(msg.effort)

@@ -20,7 +20,7 @@ from multiagent_ptc.core.inputs import REASONS, InputCheck
 from multiagent_ptc.core.loss import Dropper
 from multiagent_ptc.core.outage import LEADER, Outage, Outages, hold
 from multiagent_ptc.core.runahead import RunAhead, topic_depth
-from multiagent_ptc.core.stamps import nearest_step, stamp_ns, step_of
+from multiagent_ptc.core.stamps import stamp_ns, step_of
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NAMES = ("j1", "j2")
@@ -353,7 +353,7 @@ def test_run_ahead_bounds_keep_their_values():
 @given(st.integers(0, 10**7), st.sampled_from([0.001, 1 / 3000, 0.005, 0.0007]), st.integers(-2000, 2000))
 def test_a_stamp_is_a_step_on_the_grid_within_a_microsecond(k, dt, offset):
     ns = stamp_ns(k, dt) + offset
-    assert nearest_step(stamp_ns(k, dt), dt) == step_of(stamp_ns(k, dt), dt) == k
+    assert step_of(stamp_ns(k, dt), dt) == k
     want = k if abs(offset) <= 999 else None
     if abs(offset) <= 999 or abs(offset) > 1001:  # 1 ns of float rounding at the edge
         assert step_of(ns, dt) == (want if ns >= 0 else None)

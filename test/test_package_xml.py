@@ -25,6 +25,7 @@ KEYS = {
     "mcap": "mcap-ros2-support",  # no key of its own: mcap-ros2-support (pip) depends on it
     "pytest": "python3-pytest", "hypothesis": "python3-hypothesis", "rosbags": "python3-rosbags-pip",
     "catkin_pkg": "python3-catkin-pkg",
+    "colcon_core": "python3-colcon-common-extensions", "colcon_ros": "python3-colcon-common-extensions",
 }
 RUNTIME_DIRS = ("multiagent_ptc",)
 TEST_DIRS = ("test",)

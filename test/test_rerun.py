@@ -40,7 +40,8 @@ def doctor(src: str, dst: str, topic: str, step: int, delta: float) -> None:
 
     from multiagent_ptc.bag import BagWriter, read_bag
     from multiagent_ptc.bag.metadata import read_metadata
-    from multiagent_ptc.nodes.common import step_of
+    from multiagent_ptc.core.stamps import step_of
+    from multiagent_ptc.nodes.common import ns_of
     from multiagent_ptc.nodes.common import message_class
 
     custom = read_metadata(src)["custom_data"]
@@ -55,7 +56,7 @@ def doctor(src: str, dst: str, topic: str, step: int, delta: float) -> None:
         w.add_topic(t, type_name)
         if t == topic:
             msg = deserialize_message(data, message_class(type_name))
-            if step_of(msg.header.stamp, dt) == step:
+            if step_of(ns_of(msg.header.stamp), dt) == step:
                 msg.position[0] += delta
                 data = serialize_message(msg)
                 changed += 1

@@ -50,7 +50,7 @@ def session_pids(sid: int) -> list[int]:
     (["--name"], "argument --name: expected one argument"),
     (["--window"], "argument --window: expected one argument"),
     (["--bogus"], "unrecognized arguments: --bogus"),
-    (["--grace", "soon"], "--grace: must be a whole number of seconds"),
+    (["--grace", "soon"], "--grace: must be an integer >= 0"),
     (["--respawn", "-1"], "--respawn"),
     (["--mode", "fast"], "--mode: invalid choice"),
     (["--hosts", "4"], "--hosts 4 is more than the scenario's 3 followers"),

@@ -14,18 +14,12 @@ def stamp_ns(k: int, dt: float) -> int:
     return int(round(k * dt * 1e9))
 
 
-def nearest_step(ns: int, dt: float) -> int:
-    """The step nearest a stamp, round(t / dt), without the grid check (reading a bag that the
-    team's nodes wrote: their stamps are on the grid)."""
-    return int(round(ns / (dt * 1e9)))
-
-
 def step_of(ns: int, dt: float) -> int | None:
     """The step of a stamp, or None if it is negative or more than :data:`GRID_TOLERANCE_NS` away
     from the grid (a received message: it may come from anywhere)."""
     if ns < 0:
         return None
-    k = nearest_step(ns, dt)
+    k = int(round(ns / (dt * 1e9)))
     if abs(ns - int(round(k * (dt * 1e9)))) > GRID_TOLERANCE_NS:
         return None
     return k

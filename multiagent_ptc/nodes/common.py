@@ -21,7 +21,6 @@ import threading
 import time
 
 from ..core.errors import ScenarioError
-from ..core.stamps import nearest_step
 
 LEADER_TOPIC = "/leader/reference"
 CLOCK_TOPIC = "/clock"
@@ -65,12 +64,6 @@ def set_stamp(stamp, ns: int) -> None:
 def ns_of(stamp) -> int:
     """A builtin_interfaces/Time in nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def step_of(stamp, dt: float) -> int:
-    """The step of a builtin_interfaces/Time in a bag the team wrote (the nearest step, no grid check:
-    :func:`~multiagent_ptc.core.stamps.nearest_step`)."""
-    return nearest_step(ns_of(stamp), dt)
 
 
 #: Liveliness lease (seconds) offered by the followers' joint-state publishers, automatic liveliness.

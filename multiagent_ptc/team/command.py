@@ -22,11 +22,12 @@ import sys
 import tempfile
 import time
 
+from ..cli.common import COUNT, EXIT_INPUT, POSITIVE, POSITIVE_INT, Parser
 from .domain import discovery_range, node_env, resolve_domain
 from .launcher import Team, find_executables, host_blocks, own_pythonpath
 
 PROG = "team"
-EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130  # and EXIT_INPUT (2), as every command of the package
 START_DELAY = 5  # realtime: every node starts at the same wall-clock second, this long after the launch
 
 
@@ -34,35 +35,8 @@ class InputError(Exception):
     """Bad user input: one line on stderr, exit code 2."""
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2, like every other input error
-        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
-
-
-def _whole(what: str):
-    def parse(text: str) -> int:
-        if not text.isdigit():
-            raise argparse.ArgumentTypeError(f"must be a whole number {what} (got {text!r})")
-        return int(text)
-
-    return parse
-
-
-def _positive(kind):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            value = None
-        if value is None or not value > 0:
-            raise argparse.ArgumentTypeError(f"must be a number > 0 (got {text!r})")
-        return value
-
-    return parse
-
-
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog=PROG, allow_abbrev=False,
+    ap = Parser(prog=PROG, allow_abbrev=False,
                  description="Start a whole team from one scenario as separate processes (recorder, followers, "
                              "leader), wait for the run to end, print the bag and the metrics.")
     ap.add_argument("scenario", help="scenario YAML file (a path, or a name under the package's config/)")
@@ -70,18 +44,18 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--name", help="run name: the bag is BAGS/NAME (default: <scenario>_<date>_<time>)")
     ap.add_argument("--bags", help="directory of the bags (default: ./bags)")
     ap.add_argument("--no-record", dest="record", action="store_false", help="no recorder, no bag")
-    ap.add_argument("--window", type=_positive(int), default=50, help="steps the leader may run ahead (lockstep)")
-    ap.add_argument("--timeout", type=_positive(float), default=10.0, help="seconds a node waits for a peer")
+    ap.add_argument("--window", type=POSITIVE_INT, default=50, help="steps the leader may run ahead (lockstep)")
+    ap.add_argument("--timeout", type=POSITIVE, default=10.0, help="seconds a node waits for a peer")
     ap.add_argument("--no-analyze", dest="analyze", action="store_false", help="do not score the recorded run")
     ap.add_argument("--out", help="directory of metrics.json and the figures of the recorded run")
-    ap.add_argument("--grace", type=_whole("of seconds"), default=20,
+    ap.add_argument("--grace", type=COUNT, default=20,
                     help="after a stop: SIGKILL what still runs after this many seconds (default 20)")
     ap.add_argument("--fastdds-profile", metavar="FILE",
                     help="Fast DDS XML for every node, e.g. config/fastdds_fast_recovery.xml")
-    ap.add_argument("--respawn", type=_whole("(restarts per follower)"), default=0, metavar="N",
+    ap.add_argument("--respawn", type=COUNT, default=0, metavar="N",
                     help="restart a follower (or host) killed by a signal, up to N times each; it resumes "
                          "from its checkpoint")
-    ap.add_argument("--hosts", type=_whole("(processes for the followers)"), default=0, metavar="H",
+    ap.add_argument("--hosts", type=COUNT, default=0, metavar="H",
                     help="run the followers in H follower_host processes, blocks of consecutive numbers")
     return ap
 
