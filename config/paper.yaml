@@ -28,6 +28,8 @@ controller:
   lambda20: 1.0e-4        # not given; same reasoning for eq. (47)
   n_bar: auto             # not given; the garbled condition read as n_bar >= max(n1, n2)/(1 - rho) = 0.875
   theta0: 0.1             # not given; a small positive initial estimate
+  theta_update: implicit  # not given; eq. (51) stepped with its leakage at t_k+1 (one scalar root): theta_hat
+                          # stays >= 0 as in continuous time ('euler' reproduces runs made before)
 
 rbf:                      # not given (eq. 10): 11 nodes with centres c*(1,...,1), c evenly on [-2, 2],
   nodes: 11               # width 2: covers the leader's range |y_d| <= 1 and the velocities of the run

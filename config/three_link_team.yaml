@@ -14,7 +14,8 @@ graph:
   pinning: [1, 0, 0, 0, 0]
 arm: {urdf: three_link.urdf, gravity: 9.8}
 controller: {T_rho: 0.2, sigma: 1.0, l1: 1.0, l2: 1.0, alpha: 0.5, beta: 3.0, gamma: lemma7, epsilon: 0.1, lambda10: 0.0001,
-  lambda20: 0.0001, n_bar: auto, theta0: 0.1}
+  lambda20: 0.0001, n_bar: auto, theta0: 0.1,
+  theta_update: implicit}
 rbf: {nodes: 11, low: -2.0, high: 2.0, width: 2.0}
 trigger: {type: switching, rule: per_joint, rho: 0.2, n1: 0.5, n2: 0.7, D: 10.0, fixed_threshold: 0.7, relative_delta: 0.2,
   relative_offset: 0.5, period_steps: 10}

@@ -23,7 +23,8 @@ def M_eq74(q, m1=1.0, m2=1.0, d1=0.8, d2=0.7):
 
 
 def oracle(sc, i, q, v, nbr_q, nbr_v, yd, ydr, theta):
-    """omega_i and d theta_i/dt, transcribed from the paper for follower i (0-based)."""
+    """omega_i and d theta_i/dt, transcribed from the paper for follower i (0-based); with the
+    options of the scenario's controller section that change them (nbar_term, velocity_feedforward)."""
     p = sc.controller
     g = sc.graph
     A, b = g.adjacency, g.pinning
@@ -57,6 +58,8 @@ def oracle(sc, i, q, v, nbr_q, nbr_v, yd, ydr, theta):
                                  - c * (2 ** (-al / 2) * z1 / s1 * varpi(s1, p.lambda10)
                                         + 2 ** (-be / 2) * z1 / s1 * s1 ** ((1 + be) / 2))
                                  - theta * z1 * S1 / (2 * p.l1**2))  # eq. (27)
+    if p.velocity_feedforward:  # not in the paper: the heard velocities, (sum_j a_ij q_j' + b_i y_d')/(d_i + b_i)
+        alpha1 = alpha1 + (b[i] * ydr + sum(A[i, j] * nbr_v[j] for j in js)) / (d + b[i])
     z2 = v - alpha1  # eq. (16)
     s2 = float(z2 @ z2)
     M = M_eq74(q)
@@ -65,7 +68,11 @@ def oracle(sc, i, q, v, nbr_q, nbr_v, yd, ydr, theta):
               - c * M @ (2 ** (-al / 2) * z2 / s2 * varpi(s2, p.lambda20) + 2 ** (-be / 2) * z2 / s2 * s2 ** ((1 + be) / 2))
               - theta * M @ z2 * S2 / (2 * p.l2**2))  # eq. (46)
     nvec = nb * np.ones(2)
-    omega = -(1 + rho) * (alpha2 * math.tanh(z2 @ Minv @ alpha2 / eps) + nvec * math.tanh(z2 @ Minv @ nvec / eps))  # (40)
+    if p.nbar_term == "per_joint":  # eq. (40) as printed with scalar n_bar: one tanh per joint
+        nterm = nb * np.tanh(nb * (Minv @ z2) / eps)
+    else:
+        nterm = nvec * math.tanh(z2 @ Minv @ nvec / eps)
+    omega = -(1 + rho) * (alpha2 * math.tanh(z2 @ Minv @ alpha2 / eps) + nterm)  # (40)
 
     def sg(x, a):
         return abs(x) ** a * np.sign(x)
@@ -81,10 +88,16 @@ GRAPHS = {
 }
 
 
+OPTIONS = {"paper": {}, "per-joint n_bar term": {"nbar_term": "per_joint"},
+           "velocity feed-forward": {"velocity_feedforward": True}}
+
+
 @pytest.mark.parametrize("graph", list(GRAPHS))
-def test_controller_matches_the_paper_transcription(paper, graph):
+@pytest.mark.parametrize("option", list(OPTIONS))
+def test_controller_matches_the_paper_transcription(paper, graph, option):
     raw = dict(paper.raw)
     raw["graph"] = GRAPHS[graph]
+    raw["controller"] = {**raw["controller"], **OPTIONS[option]}
     sc = from_dict(raw, source=paper.source)
     rng = np.random.default_rng(7)
     for trial in range(20):
@@ -134,3 +147,74 @@ def test_beta_region_is_validated(paper):
     assert paper.with_changes({"controller.beta_region": 2.0}).controller.beta_region == 2.0
     with pytest.raises(ScenarioError, match="controller.beta_region"):
         paper.with_changes({"controller.beta_region": -1.0})
+
+
+def test_nbar_term_readings_differ_and_the_default_is_the_scalar_one(paper):
+    assert paper.controller.nbar_term == "scalar"
+    joint = paper.with_changes({"controller.nbar_term": "per_joint"})
+    b1, b2 = AgentBatch(paper, [0]), AgentBatch(joint, [0])
+    for b in (b1, b2):
+        b.x[:] = [0.3, -0.2, 0.5, 0.1]
+    lead = np.array([[0.0, 0.0], [1.0, 1.0]])
+    nbr = np.zeros((1, b1.slots, 2, 2))
+    w1, w2 = b1.control(nbr, lead).omega[0], b2.control(nbr, lead).omega[0]
+    assert np.all(np.isfinite(w2)) and not np.array_equal(w1, w2)
+    from multiagent_ptc.core.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match="controller.nbar_term"):
+        paper.with_changes({"controller.nbar_term": "vector"})
+
+
+def _implicit_residual(ctl, theta, drive, x):
+    """x - theta - dt (drive - x - leak_a sig^alpha(x) - leak_b sig^beta(x)): zero at the implicit step."""
+    from multiagent_ptc.core.controller import C
+    from multiagent_ptc.core.predefined_time import sig
+
+    c = ctl.constants
+    dt, la, lb, al, be = c[C.dt], c[C.leak_a], c[C.leak_b], c[C.alpha], c[C.beta]
+    return x - theta - dt * (drive - x - la * sig(x, al) - lb * sig(x, be))
+
+
+@pytest.mark.parametrize("dt", [1e-4, 1e-3, 4e-3, 0.05])
+def test_implicit_theta_step_solves_eq51_and_keeps_theta_nonnegative(paper, dt):
+    from multiagent_ptc.core.controller import Controller
+
+    ctl = Controller(paper.controller, dt)
+    rng = np.random.default_rng(3)
+    for theta in [0.0, 1e-12, 5e-4, 0.1, 5.9, 379.0, 1e6] + list(rng.uniform(0, 50, 20)):
+        for drive in (0.0, 1e-6, 0.3, 40.0, 1e4):
+            x = ctl.theta_step(theta, drive)
+            assert x >= 0.0 and math.isfinite(x)
+            assert x <= (theta + dt * drive) / (1 + dt) + 1e-300  # the leakage only pulls towards 0
+            assert abs(_implicit_residual(ctl, theta, drive, x)) <= 1e-12 * max(1.0, theta + dt * drive)
+    assert ctl.theta_step(0.0, 0.0) == 0.0
+    assert ctl.theta_step(-0.2, 0.0) < 0.0  # odd: a negative start decays from below, it does not flip
+
+
+def test_euler_theta_step_is_what_the_implicit_one_fixes(paper):
+    """Forward Euler of eq. (51) flips the sign of a small theta_hat and blows up a large one; the
+    implicit step does neither (the same rate, the same dt)."""
+    from dataclasses import replace
+
+    from multiagent_ptc.core.controller import Controller
+
+    euler = Controller(replace(paper.controller, theta_update="euler"), 1e-3)
+    implicit = Controller(replace(paper.controller, theta_update="implicit"), 1e-3)
+    th_e = th_i = 5.9
+    for _ in range(5):
+        th_e = th_e + 1e-3 * euler.adaptive_rate(th_e, 0.0, 0.0, 0.0, 0.0)
+        th_i = implicit.theta_step(th_i, 0.0)
+    assert abs(th_e) > 1e3 and 0.0 < th_i < 5.9
+    small = 1e-4
+    assert small + 1e-3 * euler.adaptive_rate(small, 0.0, 0.0, 0.0, 0.0) < 0.0 < implicit.theta_step(small, 0.0)
+
+
+def test_theta_update_is_validated_and_the_key_absent_keeps_euler(paper):
+    from multiagent_ptc.core.errors import ScenarioError
+
+    assert paper.controller.theta_update == "implicit"  # config/paper.yaml
+    raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in paper.raw.items()}
+    del raw["controller"]["theta_update"]
+    assert from_dict(raw, source=paper.source).controller.theta_update == "euler"  # runs recorded before
+    with pytest.raises(ScenarioError, match="controller.theta_update"):
+        paper.with_changes({"controller.theta_update": "rk4"})

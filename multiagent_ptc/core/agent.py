@@ -10,13 +10,14 @@ Per step k (t_k = k dt), for each follower i of the batch:
   1. inputs: own state x_i(t_k), in-neighbours' states x_j(t_k), leader y_d(t_k), y_d'(t_k);
   2. controller: z_{i,1}, alpha_{i,1}, z_{i,2}, alpha_{i,2}, omega_i (eqs. 16, 27, 46, 40);
   3. trigger: transmit omega_i or keep the held tau_i (eq. 40);
-  4. adaptive law: theta_hat_i(t_{k+1}) = theta_hat_i(t_k) + dt * eq. (51) (forward Euler, the
-     update of a digital controller);
+  4. adaptive law: theta_hat_i(t_{k+1}) from eq. (51) (``controller.theta_update``: implicit, the
+     leakage at t_{k+1}, or forward Euler);
   5. plant: integrate eq. (2) over [t_k, t_{k+1}) with tau_i held (saturated if a limit is set).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -112,6 +113,7 @@ class AgentBatch:
         self.x = np.concatenate((sc.initial.q[self.ids].reshape(-1), sc.initial.dq[self.ids].reshape(-1))).astype(float)
         self.theta = np.full(N, float(sc.controller.theta0))
         self.step_index = 0
+        self._last = None  # (omega, tau) of the last step
 
     @property
     def q(self) -> np.ndarray:
@@ -155,9 +157,19 @@ class AgentBatch:
     def control(self, nbr, leader) -> ControlOutput:
         """The controller's output at the current state: steps 1-2 of :meth:`step` (eqs. 16, 10, 27, 46,
         40, 51; :func:`~.controller.control_batch`)."""
-        M, Minv = self.model.mass_and_inverse(self.x[: self.size * self.dof])
-        return self.controller.compute(self.x, nbr, leader, self.graph_rows, self.rbf.centres, self.rbf.inv_w2,
-                                       self._theta, M, Minv)
+        q = self.x[: self.size * self.dof]
+        M, Minv = self.model.mass_and_inverse(q)
+        out = self.controller.compute(self.x, nbr, leader, self.graph_rows, self.rbf.centres, self.rbf.inv_w2,
+                                      self._theta, M, Minv)
+        p = self.controller.p
+        if p.gravity_compensation or p.torque_scaling:  # not in the paper: see ControllerParams
+            omega = out.omega
+            if p.gravity_compensation:
+                omega += self.model.gravity(q).reshape(self.size, self.dof)
+            if p.torque_scaling:  # the largest |omega_ij| / limit_j of each agent brought to <= 1
+                over = (np.abs(omega) / self.limit).max(axis=1)
+                omega *= np.where(over > 1.0, 1.0 / np.where(over > 1.0, over, 1.0), 1.0)[:, None]
+        return out
 
     def warm_up(self) -> None:
         """Load (or compile) the control law and the integrator once, without changing any state:
@@ -181,23 +193,44 @@ class AgentBatch:
         applied = tau if self.limit is None else np.clip(tau, -self.limit, self.limit)
         x = self.x
         result = StepResult(x, out, self._theta, tau, applied, events)
+        self._last = (out.omega, tau)  # for the divergence report of check()
         self._theta = out.theta_next
         self.x = self.integrator.step(x, applied.reshape(-1), k)
         self.step_index = k + 1
         return result
 
     def check(self) -> tuple[int, str] | None:
-        """(batch index, what) of the first agent whose state is non-finite or runaway, else None."""
+        """(batch index, what) of the first agent whose state is non-finite or runaway, else None.
+
+        ``what`` names the first bad quantity and its value (q, q' per joint, theta_hat), and the
+        agent's last omega_i and held tau_i beside it."""
         lim = self.scenario.simulation.max_state
         # fast path: ||x||^2 < lim^2 implies every |x_j| < lim; NaN and inf fail the comparison
         if float(self.x @ self.x) < lim * lim and float(self._theta @ self._theta) < lim * lim:
             return None
-        x = np.concatenate([self.state().reshape(self.size, -1), self._theta[:, None]], axis=1)
-        bad = ~np.isfinite(x).all(axis=1)
-        if bad.any():
-            return int(np.flatnonzero(bad)[0]), "non-finite state"
-        big = np.flatnonzero((np.abs(x) > lim).any(axis=1))
-        if big.size == 0:
+        N, n = self.size, self.dof
+        x = np.concatenate([self.state().reshape(N, -1), self._theta[:, None]], axis=1)
+        bad = (~np.isfinite(x) | (np.abs(x) > lim)).any(axis=1)
+        if not bad.any():
             return None  # large norm, but every component within the limit
-        i = int(big[0])
-        return i, f"state magnitude {np.abs(x[i]).max():.3g} exceeds simulation.max_state = {lim:g}"
+        i = int(np.flatnonzero(bad)[0])
+        j = int(np.flatnonzero(~np.isfinite(x[i]) | (np.abs(x[i]) > lim))[0])
+        name = ("q", "q'")[j // n] + f" of joint {j % n + 1}" if j < 2 * n else "theta_hat"
+        value = x[i, j]
+        what = (f"{name} = {value:.3g} is not finite" if not math.isfinite(value)
+                else f"{name} = {value:.3g} exceeds simulation.max_state = {lim:g}")
+        if self._last is not None:
+            omega, tau = self._last
+            what += f" (last max |omega| = {np.abs(omega[i]).max():.3g}, max |tau| = {np.abs(tau[i]).max():.3g})"
+        return i, what
+
+    def divergence_hint(self, what: str) -> str:
+        """The remedy that fits a divergence :meth:`check` reported as ``what``."""
+        p = self.controller.p
+        if what.startswith("theta_hat") and p.theta_update == "euler":
+            return "forward Euler of eq. (51) is unstable for a large theta_hat: set controller.theta_update: implicit"
+        if self.limit is None:
+            return "use a smaller simulation.dt or set simulation.torque_limit"
+        if p.beta_region is None:
+            return "use a smaller simulation.dt or bound the beta-term (controller.beta_region: torque_limit)"
+        return "use a smaller simulation.dt or a smaller controller.beta_region"

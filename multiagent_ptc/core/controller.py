@@ -46,6 +46,22 @@ class ControllerParams:
     # growing outside (beta = 3: linear instead of cubic in z there). None: the paper's law everywhere.
     beta_region: float | None = None
     theta0: float = 0.0  # theta_hat_i(0), the adaptive estimate's start (eq. 51)
+    # how eq. (51) is stepped from t_k to t_k+1: "implicit" (the leakage at t_k+1, one scalar root:
+    # theta_hat stays >= 0 and the step is stable for any dt) or "euler" (forward Euler, which
+    # oscillates about 0 and blows up for large theta_hat; kept to re-run recorded runs)
+    theta_update: str = "euler"
+    # the n_bar term of eq. (40): "scalar" tanh(n_bar z2^T M^-1 1 / eps) 1 (fits the 0.557 eps of
+    # eq. 45) or "per_joint" tanh(n_bar (M^-1 z2)_j / eps) (eq. 40 as printed, with scalar n_bar)
+    nbar_term: str = "scalar"
+    # not in the paper: alpha_{i,1} of eq. (27) plus (sum_j a_ij q_j' + b_i y_d')/(d_i + b_i), the
+    # velocity the consensus error needs from what follower i hears (its in-neighbours, y_d' if pinned)
+    velocity_feedforward: bool = False
+    # not in the paper: omega_i of eq. (40) plus G_i(q_i) of the controller's model of the arm (the URDF's,
+    # as M_i in eq. 46), so that the feedback terms need not hold the arm up with a tracking error
+    gravity_compensation: bool = False
+    # not in the paper: with a torque limit, omega_i is scaled as a vector into it (its direction kept)
+    # instead of each joint being clipped at the arm, which turns a coupled arm's input askew
+    torque_scaling: bool = False
 
     @property
     def gamma(self) -> float:
@@ -53,6 +69,27 @@ class ControllerParams:
         if self.gamma_rule == "lemma7":
             return gamma_lemma7(self.alpha, self.beta)
         return gamma_algorithm1(self.alpha, self.beta)
+
+
+def beta_region_for_torque(params: ControllerParams, limit: float, mass: float) -> float:
+    """The bound R of ``beta_region`` (not in the paper) at which eq. (46) asks for the torque limit:
+    the R with (1 + rho) mass |k(R)| sqrt(R) = limit, where k(s) = -(1+sigma)/2 + the predefined-time
+    gain (the scalar that multiplies z_{i,2} in eq. 46; eq. 40 multiplies by 1 + rho), ``mass`` the
+    largest eigenvalue of M_i and |z_{i,2}| = sqrt(R). Beyond it the cubic gain only drives the arm
+    harder into its limit, so it stops growing there. Found by bisection (|k(s)| sqrt(s) grows with s)."""
+    ctl = Controller(params)
+    varpi = ctl.varpi2
+
+    def torque(s):
+        return (1.0 + params.rho) * mass * ((1.0 + params.sigma) / 2.0 - ctl.predefined_time_gain(s, varpi)) * math.sqrt(s)
+
+    lo, hi = 0.0, 1.0
+    while torque(hi) < limit:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if torque(mid) < limit else (lo, mid)
+    return hi
 
 
 class ControlOutput:
@@ -63,7 +100,7 @@ class ControlOutput:
 
     def __init__(self, N: int, n: int):
         self.W = np.empty((N, 5 * n + 3))
-        self.theta_next = np.empty(N)  # theta_hat_i(t_k+1) = theta_hat_i(t_k) + dt * theta_rate
+        self.theta_next = np.empty(N)  # theta_hat_i(t_k+1), eq. (51) stepped (ControllerParams.theta_update)
         self.n = n
 
     def _cols(self, j: int) -> np.ndarray:
@@ -106,6 +143,9 @@ class Constants(NamedTuple):
     omf: float  # -(1+rho) of eq. (40)
     dt: float
     region: float  # ControllerParams.beta_region, inf for the paper's law
+    implicit: float  # 1: theta_update "implicit", 0: "euler"
+    nbar_joint: float  # 1: nbar_term "per_joint", 0: "scalar"
+    ff: float  # 1: velocity_feedforward
 
 
 C = Constants(*range(len(Constants._fields)))  # the index of each slot, by name (numba folds them in)
@@ -128,7 +168,9 @@ class Controller:
             leak_a=2.0 ** ((1.0 + p.alpha) / 2.0) * g / p.T_rho, leak_b=2.0 ** ((1.0 + p.beta) / 2.0) * g / p.T_rho,
             alpha=p.alpha, beta=p.beta, lam1=lam1, pw1=pw1, c01=c01, c11=c11, lam2=lam2, pw2=pw2, c02=c02, c12=c12,
             n_bar=p.n_bar, inv_eps=1.0 / p.epsilon, omf=-(1.0 + p.rho), dt=float(dt),
-            region=math.inf if p.beta_region is None else float(p.beta_region)))
+            region=math.inf if p.beta_region is None else float(p.beta_region),
+            implicit=float(p.theta_update == "implicit"), nbar_joint=float(p.nbar_term == "per_joint"),
+            ff=float(p.velocity_feedforward)))
 
     def predefined_time_gain(self, s: float, varpi: VarpiTerm) -> float:
         """-gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)), s = z^T z:
@@ -142,6 +184,11 @@ class Controller:
         c = self.constants
         return float(adaptive_rate(theta, s1, S1_sq, s2, S2_sq, c[C.h1], c[C.h2], c[C.leak_a], c[C.leak_b],
                                    c[C.alpha], c[C.beta]))
+
+    def theta_step(self, theta: float, drive: float) -> float:
+        """theta_hat_i(t_k+1) by the implicit update of eq. (51) (see :func:`theta_implicit`)."""
+        c = self.constants
+        return float(theta_implicit(theta, drive, c[C.dt], c[C.leak_a], c[C.leak_b], c[C.alpha], c[C.beta]))
 
     def compute(self, x, nbr, leader, G, centres, inv_w2, theta, M, Minv) -> ControlOutput:
         """One evaluation of the control law for a batch (see :func:`control_batch`)."""
@@ -168,6 +215,39 @@ def adaptive_rate(theta, s1, S1_sq, s2, S2_sq, h1, h2, leak_a, leak_b, alpha, be
 
 
 @njit(cache=True)
+def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
+    """theta_hat_i(t_k+1) = x solving x = theta + dt (drive - x - leak_a sig^alpha(x) - leak_b sig^beta(x)):
+    eq. (51) with its data term ``drive`` = z1^T z1 ||S1||^2/(2 l1^2) + z2^T z2 ||S2||^2/(2 l2^2) at t_k
+    and its leakage at t_k+1. The left side minus the right is odd and strictly increasing in x, so
+    the root is unique, has the sign of c = theta + dt drive and |x| <= |c|/(1 + dt): from
+    theta >= 0 (drive >= 0) it stays >= 0, and the step is stable for any dt. Found by Newton steps
+    kept inside a shrinking bracket (bisection when a step would leave it)."""
+    c = theta + dt * drive
+    u = abs(c)
+    if u == 0.0:
+        return 0.0
+    lo, hi = 0.0, u / (1.0 + dt)
+    x = hi
+    for _ in range(200):
+        f = x * (1.0 + dt) + dt * (leak_a * x**alpha + leak_b * x**beta) - u
+        if f > 0.0:
+            hi = x
+        elif f < 0.0:
+            lo = x
+        else:
+            break
+        d = (1.0 + dt) + dt * (leak_a * alpha * x ** (alpha - 1.0) + leak_b * beta * x ** (beta - 1.0))
+        xn = x - f / d
+        if not (lo < xn < hi):
+            xn = 0.5 * (lo + hi)
+        if xn == x or hi - lo <= 4e-16 * hi:
+            x = xn
+            break
+        x = xn
+    return math.copysign(x, c)
+
+
+@njit(cache=True)
 def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, theta_next):
     """The control law for every agent of a batch, written into ``W`` and ``theta_next`` (see
     :class:`ControlOutput`).
@@ -184,6 +264,7 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
     lam1, pw1, c01, c11 = c[C.lam1], c[C.pw1], c[C.c01], c[C.c11]
     lam2, pw2, c02, c12 = c[C.lam2], c[C.pw2], c[C.c02], c[C.c12]
     nbar, inv_eps, omf, dt, region = c[C.n_bar], c[C.inv_eps], c[C.omf], c[C.dt], c[C.region]
+    implicit, nbar_joint, ff = c[C.implicit] != 0.0, c[C.nbar_joint] != 0.0, c[C.ff] != 0.0
     N, S, n = nbr.shape[0], nbr.shape[1], nbr.shape[3]
     off = N * n
     per_agent = leader.shape[0] > 1
@@ -233,6 +314,11 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
         s2 = 0.0
         for j in range(n):
             a1 = k1 * W[i, j]
+            if ff:  # not in the paper: the heard velocities the consensus error needs (ControllerParams)
+                u = b * leader[li, 1, j]
+                for s in range(S):
+                    u += G[i, s] * nbr[i, s, 1, j]
+                a1 += u / db
             W[i, 2 * n + j] = a1
             z2 = x[off + base + j] - a1
             W[i, n + j] = z2
@@ -251,11 +337,21 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
             zm += W[i, n + r] * row
         # eq. (40): omega_i = -(1+rho) (tanh(z2^T M^-1 alpha2 / eps) alpha2 + n_bar tanh(n_bar z2^T M^-1 1 / eps) 1)
         f1 = omf * math.tanh(za * inv_eps)
-        f2 = omf * nbar * math.tanh(nbar * zm * inv_eps)
-        for j in range(n):
-            W[i, 4 * n + j] = W[i, 3 * n + j] * f1 + f2
+        if nbar_joint:  # the per-joint reading: tanh(n_bar (M^-1 z2)_j / eps) (ControllerParams.nbar_term)
+            for r in range(n):
+                mz = 0.0
+                for col in range(n):
+                    mz += Minv[base + r, base + col] * W[i, n + col]
+                W[i, 4 * n + r] = W[i, 3 * n + r] * f1 + omf * nbar * math.tanh(nbar * mz * inv_eps)
+        else:
+            f2 = omf * nbar * math.tanh(nbar * zm * inv_eps)
+            for j in range(n):
+                W[i, 4 * n + j] = W[i, 3 * n + j] * f1 + f2
         rate = adaptive_rate(th, s1, S1, s2, S2, h1, h2, la, lb, alpha, beta)  # eq. (51)
         W[i, 5 * n] = rate
         W[i, 5 * n + 1] = S1
         W[i, 5 * n + 2] = S2
-        theta_next[i] = th + dt * rate  # forward Euler: the update of a digital controller
+        if implicit:  # the leakage at t_k+1: theta_hat keeps the continuous law's sign (theta_implicit)
+            theta_next[i] = theta_implicit(th, s1 * S1 * h1 + s2 * S2 * h2, dt, la, lb, alpha, beta)
+        else:  # forward Euler (ControllerParams.theta_update "euler")
+            theta_next[i] = th + dt * rate

@@ -41,12 +41,11 @@ class ScenarioError(ValueError):
 class SimulationDiverged(RuntimeError):
     """The closed loop left the finite/bounded region; the run stopped there."""
 
-    def __init__(self, step: int, time: float, agent: int, what: str):
+    def __init__(self, step: int, time: float, agent: int, what: str,
+                 hint: str = "use a smaller simulation.dt or set simulation.torque_limit"):
         self.step = step
         self.time = time
         self.agent = agent
         self.what = what
-        super().__init__(
-            f"diverged at step {step} (t = {time:.4f} s), agent {agent + 1}: {what}; "
-            "hint: use a smaller simulation.dt or set simulation.torque_limit"
-        )
+        self.hint = hint
+        super().__init__(f"diverged at step {step} (t = {time:.4f} s), agent {agent + 1}: {what}; hint: {hint}")

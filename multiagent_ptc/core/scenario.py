@@ -9,12 +9,12 @@ from __future__ import annotations
 import copy
 import math
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import yaml
 
-from .controller import ControllerParams
+from .controller import ControllerParams, beta_region_for_torque
 from .errors import ScenarioError
 from .graph import CommunicationGraph
 from .outage import Outages, parse_outages
@@ -27,7 +27,8 @@ SECTIONS = {
     "graph": {"adjacency", "pinning"},
     "arm": {"urdf", "gravity"},
     "controller": {"T_rho", "sigma", "l1", "l2", "alpha", "beta", "gamma", "epsilon", "lambda10", "lambda20", "n_bar", "theta0",
-                   "beta_region"},
+                   "beta_region", "theta_update", "nbar_term", "velocity_feedforward", "gravity_compensation",
+                   "torque_scaling"},
     "rbf": {"nodes", "low", "high", "width"},
     "trigger": {"type", "rule", "rho", "n1", "n2", "D", "fixed_threshold", "relative_delta", "relative_offset", "period_steps"},
     "leader": {"amplitude", "frequency", "phase", "offset"},
@@ -125,6 +126,14 @@ def _check_arm(arm, urdf: str) -> None:
     if not ok:
         raise ScenarioError("arm.urdf", "not a valid URDF (the mass matrix M(q) at q = 0 is not positive definite: "
                                         "some joint moves no mass)", urdf)
+
+
+def _mass_max(arm) -> float:
+    """The largest eigenvalue of the arm's M(q) at q = 0 (for a chain of revolute joints: stretched out)."""
+    import pinocchio as pin
+
+    M = pin.crba(arm, arm.createData(), pin.neutral(arm))
+    return float(np.linalg.eigvalsh(np.triu(M) + np.triu(M, 1).T).max())
 
 
 def _check_xml(path: str) -> None:
@@ -406,9 +415,24 @@ def from_dict(data, source: str | None = None) -> Scenario:
     lambda10 = _num(c, "lambda10", "controller", "must be > 0", pos)
     lambda20 = _num(c, "lambda20", "controller", "must be > 0", pos)
     theta0 = _num(c, "theta0", "controller", "must be a finite number", lambda x: True, default=0.0)
-    beta_region = None  # not in the paper: see ControllerParams.beta_region
-    if c.get("beta_region") is not None:
-        beta_region = _num(c, "beta_region", "controller", "must be null or a number > 0 (a bound on z^T z)", pos)
+    beta_region = None  # not in the paper: see ControllerParams.beta_region; "torque_limit": set below
+    region_rule = "must be null, 'torque_limit' or a number > 0 (a bound on z^T z)"
+    region_from_limit = c.get("beta_region") == "torque_limit"
+    for key, on in (("beta_region", region_from_limit), ("torque_scaling", c.get("torque_scaling") is True)):
+        if on and secs["simulation"].get("torque_limit") is None:
+            raise ScenarioError(f"controller.{key}", "needs simulation.torque_limit", c[key])
+    if c.get("beta_region") is not None and not region_from_limit:
+        beta_region = _num(c, "beta_region", "controller", region_rule, pos)
+    choices = {}
+    for key, allowed, default in (("theta_update", ("euler", "implicit"), "euler"),
+                                  ("nbar_term", ("scalar", "per_joint"), "scalar")):
+        choices[key] = c.get(key, default)
+        if choices[key] not in allowed:
+            raise ScenarioError(f"controller.{key}", "must be " + " or ".join(f"'{a}'" for a in allowed), choices[key])
+    for key in ("velocity_feedforward", "gravity_compensation", "torque_scaling"):
+        choices[key] = c.get(key, False)
+        if not isinstance(choices[key], bool):
+            raise ScenarioError(f"controller.{key}", "must be true or false", choices[key])
 
     # trigger
     t = dict(secs["trigger"])
@@ -440,7 +464,9 @@ def from_dict(data, source: str | None = None) -> Scenario:
         n_bar = _num(c, "n_bar", "controller", f"must be 'auto' or a number >= max(n1, n2)/(1 - rho) = {n_bar_min:.6g}",
                      lambda x: x >= n_bar_min * (1 - 1e-12))
     params = ControllerParams(T_rho, sigma, l1, l2, alpha, beta, lambda10, lambda20, epsilon, rho, n_bar, gamma_rule,
-                              beta_region, theta0)
+                              beta_region, theta0, choices["theta_update"], choices["nbar_term"],
+                              choices["velocity_feedforward"], choices["gravity_compensation"],
+                              choices["torque_scaling"])
     _check_gains(params)
 
     # rbf
@@ -531,6 +557,8 @@ def from_dict(data, source: str | None = None) -> Scenario:
     else:
         torque_limit = _vector(s, "torque_limit", "simulation", n, check=lambda a: a > 0,
                                rule="must be > 0, a list of n values > 0, or null")
+    if region_from_limit:
+        params = replace(params, beta_region=beta_region_for_torque(params, float(torque_limit.min()), _mass_max(arm)))
 
     return Scenario(
         name=name, description=description, source=source, graph=graph, arm=ArmParams(urdf, gravity), dof=n,

@@ -64,7 +64,7 @@ def simulate(scenario: Scenario, progress: Callable[[int, int], None] | None = N
             applied.append(r.applied)
         bad = check()
         if bad is not None:
-            raise SimulationDiverged(k + 1, (k + 1) * dt, batch.ids[bad[0]], bad[1])
+            raise SimulationDiverged(k + 1, (k + 1) * dt, batch.ids[bad[0]], bad[1], batch.divergence_hint(bad[1]))
         if progress is not None and (k + 1) % progress_every == 0:
             progress(k + 1, K)
     xs.append(batch.x)
