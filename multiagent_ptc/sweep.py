@@ -31,6 +31,10 @@ import numpy as np
 from .core.errors import SimulationDiverged
 
 
+SETTLE_NU = (0.1, 0.05)  # the tolerances every sweep reports besides its own nu, so sweeps compare
+SETTLE_MARGIN = 2.0  # a run lasts at least --within + this, so that a later exit from nu is seen
+
+
 @dataclass
 class Run:
     """One run of a sweep."""
@@ -45,6 +49,8 @@ class Run:
     settling_time: float | None  # team: max over followers; None if some follower never settles
     max_tau: float | None  # max |tau| applied to the arm (after the torque limit)
     saturated_share: float | None  # share of agent-steps with a saturated joint
+    # per follower, the settling time into each tolerance of SETTLE_NU ("0.1", "0.05"; None: not settled)
+    agent_settling: dict | None = None
 
 
 def initial_states(scen, runs: int, large: int, q_range: float, dq_range: float, large_error: float, seed: int):
@@ -65,7 +71,7 @@ def initial_states(scen, runs: int, large: int, q_range: float, dq_range: float,
 def _one(args) -> Run:
     """Run one configuration from one initial state (in a worker process)."""
     scen, T_rho, limit, dt, horizon, nu, kind, index, q0, dq0, scales = args
-    from .core.metrics import result_metrics
+    from .core.metrics import result_metrics, settling_times, tracking_error
     from .core.simulator import simulate
 
     changes = {"controller.T_rho": T_rho, "simulation.dt": dt, "simulation.horizon": horizon,
@@ -81,14 +87,36 @@ def _one(args) -> Run:
         return Run(T_rho, limit, dt, kind, index, True, exc.time, None, None, None)
     rows = result_metrics(result)
     settle = [r.settling_time for r in rows]
+    err = tracking_error(result.q, result.yd)
     return Run(T_rho, limit, dt, kind, index, False, None, None if any(s is None for s in settle) else max(settle),
                float(np.abs(result.applied).max()),
-               float(result.saturated.mean()) if scen.simulation.torque_limit is not None else 0.0)
+               float(result.saturated.mean()) if scen.simulation.torque_limit is not None else 0.0,
+               {f"{v:g}": settling_times(result.times, err, v) for v in SETTLE_NU})
 
 
-def summarize(runs: list[Run]) -> dict:
-    """The row of the table for the runs of one configuration."""
+def settled_shares(runs: list[Run], within: float, agents: int) -> dict:
+    """For each tolerance of SETTLE_NU: the share of runs whose every follower settled within
+    ``within`` s (``within_<nu>``), of agent-runs (``agent_within_<nu>``) and per follower
+    (``agent_within_<nu>_by_agent``, agent 1 first); a diverged run's followers did not settle."""
+    from .core.metrics import settled_within
+
+    out = {}
+    for v in SETTLE_NU:
+        key = f"{v:g}"
+        ok = [[settled_within(s, within) for s in r.agent_settling[key]] if r.agent_settling else [False] * agents
+              for r in runs]
+        out[f"within_{key}"] = sum(all(row) for row in ok) / len(runs)
+        out[f"agent_within_{key}"] = sum(map(sum, ok)) / (len(runs) * agents)
+        out[f"agent_within_{key}_by_agent"] = [sum(row[a] for row in ok) / len(runs) for a in range(agents)]
+    return out
+
+
+def summarize(runs: list[Run], within: float | None = 1.0, agents: int | None = None) -> dict:
+    """The row of the table for the runs of one configuration (``within``: see :func:`settled_shares`;
+    None: a horizon too short for them, not reported)."""
     first = runs[0]
+    if agents is None:
+        agents = max((len(next(iter(r.agent_settling.values()))) for r in runs if r.agent_settling), default=1)
     ok = [r for r in runs if not r.diverged]
     settled = [r.settling_time for r in ok if r.settling_time is not None]
     taus = [r.max_tau for r in ok]
@@ -104,6 +132,7 @@ def summarize(runs: list[Run]) -> dict:
         "settle_p50": q(settled, 50), "settle_p90": q(settled, 90), "settle_max": max(settled) if settled else None,
         "max_tau_p50": q(taus, 50), "max_tau_max": max(taus) if taus else None,
         "saturated_share": float(np.mean([r.saturated_share for r in ok])) if ok else None,
+        "within": within, **(settled_shares(runs, within, agents) if within is not None else {}),
     }
 
 

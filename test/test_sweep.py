@@ -98,3 +98,40 @@ def test_mismatched_plant_differs_from_the_model_and_sweeps(paper):
     runs = sweep(paper, [0.2], [None], [0.001], runs=2, large=0, horizon=0.3, nu=0.1, jobs=1, mismatch=0.2,
                  paper_initial=True)
     assert [r.kind for r in runs] == ["paper", "paper"] and not any(r.diverged for r in runs)
+
+
+@pytest.mark.slow
+def test_settled_within_x_does_not_change_when_only_the_horizon_grows(paper):
+    """Settled within X = inside nu from some t <= X to the end of a run of >= X + 2 s: per follower and
+    per team, at nu = 0.1 and 0.05, the shares of a 3 s and a 5 s sweep of the same states agree
+    (the last exit from nu before the horizon, the old "settling time", does not: its median moves)."""
+    from multiagent_ptc.sweep import SETTLE_NU, summarize, sweep
+
+    args = dict(runs=4, large=0, nu=0.05, seed=0, jobs=2)
+    short = sweep(paper, [0.2], [200.0], [0.001], horizon=3.0, **args)
+    long = sweep(paper, [0.2], [200.0], [0.001], horizon=5.0, **args)
+    a, b = summarize(short, 1.0, 3), summarize(long, 1.0, 3)
+    for v in SETTLE_NU:
+        for key in (f"within_{v:g}", f"agent_within_{v:g}", f"agent_within_{v:g}_by_agent"):
+            assert a[key] == b[key], key
+    assert 0 < a["agent_within_0.1"] <= 1 and a["agent_within_0.05"] <= a["agent_within_0.1"]
+    # the shares count followers: agent k of run r settled within X iff its settling time is <= X
+    for r in short:
+        if not r.diverged:
+            for v in SETTLE_NU:
+                assert len(r.agent_settling[f"{v:g}"]) == 3
+    assert a["agent_within_0.05_by_agent"] == [
+        sum(1 for r in short if r.agent_settling and r.agent_settling["0.05"][k] is not None
+            and r.agent_settling["0.05"][k] <= 1.0) / 4 for k in range(3)]
+
+
+def test_summarize_counts_a_diverged_run_as_not_settled():
+    from multiagent_ptc.sweep import Run, summarize
+
+    ok = Run(0.2, 200.0, 0.001, "random", 0, False, None, 0.3, 200.0, 0.1,
+             {"0.1": [0.2, 0.4, 1.5], "0.05": [0.3, None, 2.0]})
+    bad = Run(0.2, 200.0, 0.001, "random", 1, True, 0.5, None, None, None)
+    row = summarize([ok, bad], 1.0, 3)
+    assert row["agent_within_0.1_by_agent"] == [0.5, 0.5, 0.0] and row["agent_within_0.1"] == pytest.approx(2 / 6)
+    assert row["within_0.1"] == 0.0 and row["agent_within_0.05"] == pytest.approx(1 / 6)
+    assert "within_0.1" not in summarize([ok, bad], None, 3)

@@ -9,6 +9,7 @@ import time
 from dataclasses import asdict
 
 from ..core.errors import ScenarioError
+from ..sweep import SETTLE_MARGIN
 from .common import EXIT_OK, load_scenario, progress, scenario_args, write_json
 
 SWEEP_COLUMNS = [
@@ -16,6 +17,8 @@ SWEEP_COLUMNS = [
     ("diverged", "diverged_share", "%"), ("settled", "settled_share", "%"), ("by T_rho", "by_T_rho_share", "%"),
     ("settle p50 [s]", "settle_p50", "t"), ("p90 [s]", "settle_p90", "t"), ("max [s]", "settle_max", "t"),
     ("max|tau| p50", "max_tau_p50", ".0f"), ("max|tau| max", "max_tau_max", ".0f"), ("sat steps", "saturated_share", "%"),
+    ("team<=X 0.1", "within_0.1", "%"), ("agents<=X 0.1", "agent_within_0.1", "%"),
+    ("team<=X 0.05", "within_0.05", "%"), ("agents<=X 0.05", "agent_within_0.05", "%"),
 ]
 
 
@@ -38,6 +41,9 @@ def register(sub) -> None:
                     help="plant masses and lengths x U[1-m, 1+m] per follower and run (default 0: the model's)")
     sp.add_argument("--paper-initial", action="store_true",
                     help="every run from the scenario's own initial state (only the plant varies; no large runs)")
+    sp.add_argument("--within", type=float, default=1.0,
+                    help="X of the settled-within-X shares at nu = 0.1 and 0.05 (default 1 s; the horizon must be "
+                         "at least X + 2 s)")
     sp.add_argument("--seed", type=int, default=0, help="seed of the initial states (default 0)")
     sp.add_argument("--jobs", type=int, help="worker processes (default: all cores)")
     sp.add_argument("--out", help="output folder for sweep.json and sweep_settling.png")
@@ -85,6 +91,9 @@ def run(args) -> int:
                         ("--large-error", args.large_error)):
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise ScenarioError(name, "must be a finite number > 0", value)
+    if not (math.isfinite(args.within) and args.within > 0):
+        raise ScenarioError("--within", "must be a finite number > 0 (seconds)", args.within)
+    within = args.within if horizon >= args.within + SETTLE_MARGIN else None  # a later exit from nu must be seen
     if any(horizon < T for T in T_rhos):
         raise ScenarioError("--horizon", "must be at least the largest T_rho (the claim is about t >= T_rho)", horizon)
     total = len(T_rhos) * len(limits) * len(dts) * (args.runs + args.large)
@@ -103,8 +112,16 @@ def run(args) -> int:
         for lim in limits:
             for dt in dts:
                 group = [r for r in runs if r.T_rho == T and r.limit == lim and r.dt == dt]
-                table.append(summarize(group))
+                table.append(summarize(group, within, scen.agents))
     print(format_table(table, SWEEP_COLUMNS))
+    if within is None:
+        print(f"settled within X = {args.within:g} s: not reported (needs --horizon >= X + {SETTLE_MARGIN:g} s)")
+    else:
+        print(f"X = {within:g} s; per follower (agent 1 first), settled within X at nu = 0.1 / 0.05:")
+    for row in table if within is not None else []:
+        by = zip(row["agent_within_0.1_by_agent"], row["agent_within_0.05_by_agent"])
+        print(f"  T_rho {row['T_rho']:g}, limit {row['limit']}, dt {row['dt']:g}: "
+              + ", ".join(f"{100 * a:.0f}% / {100 * b:.0f}%" for a, b in by))
     large = [r for r in runs if r.kind == "large"]
     if large:
         print(f"large initial errors ({args.large_error:g} rad): {sum(r.diverged for r in large)} of {len(large)} diverged, "
@@ -115,7 +132,7 @@ def run(args) -> int:
         path = os.path.join(args.out, "sweep.json")
         write_json(path, {"scenario": scen.summary(), "horizon": horizon, "nu": nu, "seed": args.seed,
                           "q_range": args.q_range, "dq_range": args.dq_range, "large_error": args.large_error,
-                          "mismatch": args.mismatch, "paper_initial": args.paper_initial,
+                          "mismatch": args.mismatch, "paper_initial": args.paper_initial, "within": within,
                           "table": table, "runs": [asdict(r) for r in runs]})
         fig = settling_figure(args.out, table, runs)
         print(f"wrote {path} and {fig}")

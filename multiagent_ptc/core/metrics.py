@@ -45,6 +45,28 @@ def _longest_run(flags: np.ndarray) -> int:
     return best
 
 
+def settling_times(times, err, nu: float) -> list[float | None]:
+    """Per follower, the first t after which ||y_i - y_d|| <= nu up to the last sample (None if the
+    last sample is outside): ``err`` (K+1, N) from :func:`tracking_error`."""
+    out = []
+    for i in range(err.shape[1]):
+        outside = np.flatnonzero(err[:, i] > nu)
+        if outside.size == 0:
+            out.append(float(times[0]))
+        elif outside[-1] == len(times) - 1:
+            out.append(None)
+        else:
+            out.append(float(times[outside[-1] + 1]))
+    return out
+
+
+def settled_within(settle: float | None, within: float) -> bool:
+    """Whether a follower with settling time ``settle`` (:func:`settling_times`) settled by ``within``
+    seconds: inside nu from some t <= within to the end of the run (the sweep asks for a run of at least
+    within + 2 s, so that a later exit is seen)."""
+    return settle is not None and settle <= within + 1e-12
+
+
 def agent_metrics(times, q, yd, tau, events, theta, T_rho: float, nu: float, saturated=None) -> list[AgentMetrics]:
     """Scores of every follower.
 
@@ -57,15 +79,8 @@ def agent_metrics(times, q, yd, tau, events, theta, T_rho: float, nu: float, sat
     dt = (times[-1] - times[0]) / K if K else 0.0
     steady = times >= T_rho - 1e-12
     out = []
-    for i in range(err.shape[1]):
+    for i, settle in enumerate(settling_times(times, err, nu)):
         e = err[:, i]
-        outside = np.flatnonzero(e > nu)
-        if outside.size == 0:
-            settle = float(times[0])
-        elif outside[-1] == len(e) - 1:
-            settle = None
-        else:
-            settle = float(times[outside[-1] + 1])
         es = e[steady] if steady.any() else e
         ev = np.flatnonzero(np.asarray(events)[:, i])
         gaps = np.diff(ev) * dt
