@@ -7,7 +7,12 @@ n2 and D. Each configuration is compared with the time-triggered controller *wit
 epsilon* (epsilon changes omega itself). Prints the best configurations of each grid, writes every
 run to benchmarks/results/trigger_study.json.
 
-Usage: python benchmarks/trigger_study.py [--quick] [--jobs J]
+With ``--dynamic``, only the dynamic trigger (``trigger.type: dynamic``, core/triggers.py) against
+the periodic rates, on the paper scenario and on config/practical.yaml: the target is >= 90 % saved
+at <= 1.2x the time-triggered error, with fewer messages than every periodic rate that meets the same
+error bound (benchmarks/results/trigger_study_dynamic.json).
+
+Usage: python benchmarks/trigger_study.py [--quick] [--dynamic] [--jobs J]
 """
 
 from __future__ import annotations
@@ -32,11 +37,14 @@ from multiagent_ptc.core.metrics import format_table  # noqa: E402
 PAPER = os.path.join(REPO, "config", "paper.yaml")
 
 
-def score(changes: dict) -> dict:
+PRACTICAL = os.path.join(REPO, "config", "practical.yaml")
+
+
+def score(changes: dict, path: str = PAPER) -> dict:
     """Team steady-state max error after T_rho and the share of transmissions saved."""
     from multiagent_ptc.core.simulator import simulate
 
-    sc = scenario_mod.load(PAPER).with_changes(_flat(changes))
+    sc = scenario_mod.load(path).with_changes(_flat(changes))
     try:
         r = simulate(sc)
     except SimulationDiverged as exc:
@@ -56,11 +64,59 @@ def grid(eps_values, rho_values, n1_values, n2_values, D_values):
         yield {"controller": {"epsilon": eps}, "trigger": {"type": "switching", "rho": rho, "n1": n1, "n2": n2, "D": D}}
 
 
+PERIODS = (10, 11, 12, 13, 14, 16, 20)  # steps: 100 down to 50 Hz at dt = 1 ms
+DYNAMIC = ((0.01, 10.0), (0.002, 10.0), (0.002, 1.0))  # (dynamic_theta, dynamic_lambda)
+
+
+def _score_in(args):
+    path, changes = args
+    return {"scenario": os.path.basename(path), **score(changes, path)}
+
+
+def dynamic_study(jobs: int) -> int:
+    """The dynamic trigger against time-triggered and every periodic rate, per scenario and epsilon."""
+    cases = []
+    for path in (PAPER, PRACTICAL):
+        for eps, thresholds in ((0.1, {}), (50.0, {"n1": 2.0, "n2": 3.0, "D": 30.0})):
+            base = {"controller": {"epsilon": eps}}
+            cases.append((path, {**base, "trigger": {"type": "time"}}))
+            cases += [(path, {**base, "trigger": {"type": "periodic", "period_steps": P}}) for P in PERIODS]
+            cases.append((path, {**base, "trigger": {"type": "switching", **thresholds}}))
+            cases += [(path, {**base, "trigger": {"type": "dynamic", **thresholds, "dynamic_theta": th,
+                                                  "dynamic_lambda": lam}}) for th, lam in DYNAMIC]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        rows = list(pool.map(_score_in, cases))
+    for row in rows:
+        ref = next(r for r in rows if r["scenario"] == row["scenario"] and r["trigger.type"] == "time"
+                   and r["controller.epsilon"] == row["controller.epsilon"])
+        row["error_ratio"] = row["error"] / ref["error"] if "error" in row else None
+    for row in rows:
+        same = [r for r in rows if r["scenario"] == row["scenario"] and r["controller.epsilon"] == row["controller.epsilon"]]
+        meeting = [r["events"] for r in same if r["trigger.type"] == "periodic" and r.get("error_ratio") is not None
+                   and r["error_ratio"] <= 1.2]
+        row["best_periodic_events"] = min(meeting) if meeting else None
+        row["meets_target"] = bool(row.get("error_ratio") is not None and row["error_ratio"] <= 1.2 and row["saved"] >= 0.9
+                                   and (not meeting or row["events"] < min(meeting)))
+    cols = [("scenario", "scenario", "s"), ("epsilon", "controller.epsilon", "g"), ("trigger", "trigger.type", "s"),
+            ("P", "trigger.period_steps", "g"), ("theta_d", "trigger.dynamic_theta", "g"),
+            ("lambda_d", "trigger.dynamic_lambda", "g"), ("events", "events", "d"), ("saved", "saved", "%"),
+            ("ss max err", "error", ".4f"), ("x time-trig.", "error_ratio", ".3f"), ("max|tau|", "max_tau", ".1f"),
+            ("best periodic", "best_periodic_events", "d"), ("target", "meets_target", "s"), ("diverged", "diverged", "s")]
+    print(format_table(rows, cols))
+    print(f"{len(rows)} runs in {time.perf_counter() - t0:.0f} s")
+    print(f"wrote {write_result('trigger_study_dynamic', {'rows': rows})}")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="a small grid (smoke run)")
+    ap.add_argument("--dynamic", action="store_true", help="only the dynamic trigger against the periodic rates")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
+    if args.dynamic:
+        return dynamic_study(args.jobs)
     if args.quick:
         eps, rho, wide = (0.1, 20.0), (0.2,), ((0.5,), (0.7, 3.0), (10.0, 30.0))
     else:

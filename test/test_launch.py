@@ -261,3 +261,22 @@ def test_realtime_run_with_an_outage_holds_reports_stale_and_tracks_again(tmp_pa
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     last = run.times >= run.times[-1] - 1.0
     assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), np.nanmedian(err[last], axis=0)
+
+
+def test_lockstep_run_with_the_dynamic_trigger_and_the_practical_options_equals_the_simulation(tmp_path):
+    """config/practical.yaml's options and the dynamic trigger (its filter state eta lives in the
+    trigger, inside AgentBatch.step): the distributed run equals the in-process simulation bit for bit."""
+    from launching import assert_equals_simulation
+
+    with open(f"{REPO}/config/practical.yaml", encoding="utf-8") as f:
+        data = yaml.safe_load(f)
+    data["simulation"]["horizon"] = 3.0
+    data["trigger"].update(type="dynamic", dynamic_theta=0.002, dynamic_lambda=10.0)
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml.safe_dump(data))
+    team = Team(str(path), str(tmp_path))
+    team.start()
+    codes = team.wait(timeout=120)
+    assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
+    assert team.sc.controller.velocity_feedforward and team.sc.trigger.type == "dynamic"
+    assert_equals_simulation(team)

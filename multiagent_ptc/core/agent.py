@@ -84,7 +84,7 @@ class AgentBatch:
         self.integrator = Integrator(self.plant, sc.disturbance, sim.dt, sim.integrator)
         self.controller = Controller(sc.controller, sim.dt)
         self.rbf = RBFBasis.evenly_spaced(rbf.nodes, rbf.low, rbf.high, rbf.width)
-        self.trigger = make_trigger(sc.trigger)
+        self.trigger = make_trigger(sc.trigger, sim.dt)
         self.trigger.reset(N, n)
         b = graph.pinning[self.ids]
         self.pinned = [1.0 if x > 0 else 0.0 for x in b]

@@ -30,7 +30,8 @@ SECTIONS = {
                    "beta_region", "theta_update", "nbar_term", "velocity_feedforward", "gravity_compensation",
                    "torque_scaling"},
     "rbf": {"nodes", "low", "high", "width"},
-    "trigger": {"type", "rule", "rho", "n1", "n2", "D", "fixed_threshold", "relative_delta", "relative_offset", "period_steps"},
+    "trigger": {"type", "rule", "rho", "n1", "n2", "D", "fixed_threshold", "relative_delta", "relative_offset", "period_steps",
+                "dynamic_lambda", "dynamic_theta"},
     "leader": {"amplitude", "frequency", "phase", "offset"},
     "disturbance": {"amplitude", "frequency", "phase", "offset"},
     "initial": {"q", "dq"},
@@ -40,7 +41,7 @@ SECTIONS = {
     "outages": None,  # a list, not a mapping: see core/outage.py
 }
 REQUIRED = ("graph", "arm", "controller", "trigger", "leader", "simulation")
-TRIGGER_TYPES = ("switching", "fixed", "relative", "time", "periodic")
+TRIGGER_TYPES = ("switching", "fixed", "relative", "time", "periodic", "dynamic")
 
 
 def _is_number(x) -> bool:
@@ -452,7 +453,10 @@ def from_dict(data, source: str | None = None) -> Scenario:
         relative_delta=_num(t, "relative_delta", "trigger", "must be in (0, 1)", lambda x: 0 < x < 1, default=rho),
         relative_offset=_num(t, "relative_offset", "trigger", "must be > 0", pos, default=n1),
         period_steps=_num(t, "period_steps", "trigger", "must be an integer >= 1", lambda x: x >= 1, default=1,
-                          integer=True))
+                          integer=True),
+        dynamic_lambda=_num(t, "dynamic_lambda", "trigger", "must be >= 0 (a decay rate, 1/s)", lambda x: x >= 0,
+                            default=10.0),
+        dynamic_theta=_num(t, "dynamic_theta", "trigger", "must be > 0 (seconds)", pos, default=0.01))
 
     n_bar_min = max(n1, n2) / (1.0 - rho)
     if not math.isfinite(n_bar_min):

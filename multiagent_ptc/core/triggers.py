@@ -35,6 +35,8 @@ class TriggerParams:
     relative_delta: float  # the relative threshold's delta (default rho)
     relative_offset: float  # the relative threshold's m (default n1)
     period_steps: int  # the periodic trigger's period (default 1)
+    dynamic_lambda: float = 10.0  # the dynamic trigger's decay rate of eta (1/s)
+    dynamic_theta: float = 0.01  # the dynamic trigger's weight of eta (s): fire when excess >= eta / theta
 
 
 class Trigger:
@@ -176,8 +178,59 @@ class Periodic(Trigger):
         return [last < 0 or step - last >= self.period for last in last_events]
 
 
-def make_trigger(spec: TriggerParams) -> Trigger:
-    """A trigger from a validated ``trigger`` section of a scenario."""
+class DynamicThreshold(SwitchingThreshold):
+    """A dynamic event trigger (not in the paper; the dynamic rule of Girard, IEEE TAC 60(7), 2015, on
+    the switching threshold of eq. (40)): agent i keeps an internal variable eta_i >= 0 and fires when
+
+        theta_d * x_k >= eta_k,   x_k = max_j (|e_j| - b_j)   (per_joint; ||e|| - b for ``norm``),
+
+    b_j the switching threshold of eq. (40) and e = omega - tau. Between samples
+
+        eta_k+1 = max(0, (1 - lambda_d dt) eta_k - dt x_k),
+
+    with x_k = -min_j b_j at an event (e is 0 after it). While |e| stays below the threshold eta
+    grows (a credit of ~ b / lambda_d), and an excess of e beyond it is spent from the credit before
+    an event is sent: the short excursions that a static threshold answers with a burst of events
+    are absorbed, a lasting one still fires once eta is spent (eta = 0 is the static rule). The
+    filter state eta lives in the trigger, so the nodes and the simulator run it alike."""
+
+    name = "dynamic"
+
+    def __init__(self, rho, n1, n2, D, lam: float, theta: float, dt: float, rule: str = "per_joint"):
+        super().__init__(rho, n1, n2, D, rule)
+        self.lam, self.theta_d, self.dt = lam, theta, dt
+
+    def reset(self, agents: int, dof: int) -> None:
+        super().reset(agents, dof)
+        self.eta = [0.0] * agents
+        self._excess = [0.0] * agents
+
+    def fires_rows(self, step, last_events, omegas, helds, limits) -> list[bool]:
+        out, excess, eta, th = [], self._excess, self.eta, self.theta_d
+        for a, (last, om, h, lim) in enumerate(zip(last_events, omegas, helds, limits)):
+            if last < 0:
+                out.append(True)
+                continue
+            if self.rule == "norm":
+                x = math.sqrt(sum((w - t) * (w - t) for w, t in zip(om, h))) - lim[0]
+            else:
+                x = max(abs(w - t) - b for w, t, b in zip(om, h, lim))
+            excess[a] = x
+            out.append(th * x >= eta[a])
+        return out
+
+    def update(self, step: int, omega) -> list[bool]:
+        flags = super().update(step, omega)
+        keep, dt = max(0.0, 1.0 - self.lam * self.dt), self.dt
+        for a, fired in enumerate(flags):
+            x = -min(self._limits[a]) if fired else self._excess[a]
+            self.eta[a] = max(0.0, keep * self.eta[a] - dt * x)
+        return flags
+
+
+def make_trigger(spec: TriggerParams, dt: float = 0.001) -> Trigger:
+    """A trigger from a validated ``trigger`` section of a scenario (``dt``: the control period, which
+    the dynamic trigger's filter steps with)."""
     kind, rule = spec.type, spec.rule
     if kind == "switching":
         return SwitchingThreshold(spec.rho, spec.n1, spec.n2, spec.D, rule)
@@ -189,4 +242,6 @@ def make_trigger(spec: TriggerParams) -> Trigger:
         return Periodic(1)
     if kind == "periodic":
         return Periodic(spec.period_steps)
+    if kind == "dynamic":
+        return DynamicThreshold(spec.rho, spec.n1, spec.n2, spec.D, spec.dynamic_lambda, spec.dynamic_theta, dt, rule)
     raise ValueError(f"unknown trigger type {kind!r}")
