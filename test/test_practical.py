@@ -86,22 +86,11 @@ def test_torque_scaling_keeps_the_direction_within_the_limit(paper):
 
 
 def test_batches_of_one_equal_the_team_with_every_option(paper):
-    sc = paper.with_changes({**OPTIONS, "controller.nbar_term": "per_joint", "simulation.horizon": 0.2,
-                             "initial.q": [[0.9, -0.5], [0.2, 0.3], [-1.0, 0.1]],
-                             "initial.dq": [[1.0, 0.0], [0.0, -1.0], [0.5, 0.5]]})
-    team = AgentBatch(sc, range(3))
-    singles = [AgentBatch(sc, [i]) for i in range(3)]
-    times = np.arange(sc.steps + 1) * sc.simulation.dt
-    yd, ydr = sc.leader.sample(times)
-    for k in range(sc.steps):
-        leader = np.stack((yd[k], ydr[k]))
-        states = {i: (b.q.copy(), b.v.copy()) for i, b in enumerate(singles)}
-        rt = team.step(k, team.state().take(team.slot_sources, axis=0), leader)
-        for i, b in enumerate(singles):
-            rs = b.step(k, b.neighbour_array(states), leader if sc.graph.pinning[i] > 0 else np.zeros_like(leader))
-            assert np.array_equal(rs.tau[0], rt.tau[i]) and rs.theta[0] == rt.theta[i]
-    for i, b in enumerate(singles):
-        assert np.array_equal(b.state()[0], team.state()[i])
+    from test_simulator import assert_batches_of_one_equal_the_team
+
+    assert_batches_of_one_equal_the_team(paper.with_changes({
+        **OPTIONS, "controller.nbar_term": "per_joint", "trigger.type": "dynamic", "simulation.horizon": 0.2,
+        "initial.q": [[0.9, -0.5], [0.2, 0.3], [-1.0, 0.1]], "initial.dq": [[1.0, 0.0], [0.0, -1.0], [0.5, 0.5]]}))
 
 
 @pytest.mark.slow

@@ -44,10 +44,8 @@ def test_paper_run_events_sparse_and_no_zeno(paper, paper_run):
         assert set(changes.tolist()) <= set(np.flatnonzero(r.events[:, i]).tolist())
 
 
-def test_batches_of_one_equal_the_team_batch_bit_for_bit(paper):
+def assert_batches_of_one_equal_the_team(sc) -> None:
     """The in-process team and N separate single-agent batches (what the nodes run) agree exactly."""
-    sc = paper.with_changes({"simulation.horizon": 0.3, "initial.q": [[0.05, -0.05], [0.02, 0.03], [-0.04, 0.01]],
-                             "initial.dq": [[0.1, 0.0], [0.0, -0.1], [0.05, 0.05]]})
     team = AgentBatch(sc, range(3))
     singles = [AgentBatch(sc, [i]) for i in range(3)]
     times = np.arange(sc.steps + 1) * sc.simulation.dt
@@ -64,6 +62,12 @@ def test_batches_of_one_equal_the_team_batch_bit_for_bit(paper):
     assert np.all(np.isfinite(team.x)) and team.check() is None
     for i, b in enumerate(singles):
         assert np.array_equal(b.state()[0], team.state()[i])
+
+
+def test_batches_of_one_equal_the_team_batch_bit_for_bit(paper):
+    assert_batches_of_one_equal_the_team(paper.with_changes({
+        "simulation.horizon": 0.3, "initial.q": [[0.05, -0.05], [0.02, 0.03], [-0.04, 0.01]],
+        "initial.dq": [[0.1, 0.0], [0.0, -0.1], [0.05, 0.05]]}))
 
 
 def test_divergence_is_detected_with_step_and_agent(paper):

@@ -101,3 +101,38 @@ def test_a_non_finite_omega_is_never_transmitted(make):
     flags = trig.update(2, [[float("inf"), 1.0], [30.0, 40.0]])
     assert flags[0] is False and trig.refused[0] == 2 and trig.held[0].tolist() == [1.0, 2.0]
     assert trig.last_event[0] == 0
+
+
+def test_dynamic_trigger_is_the_switching_rule_without_credit_and_spends_its_credit():
+    from multiagent_ptc.core.triggers import DynamicThreshold, SwitchingThreshold
+
+    dyn = DynamicThreshold(0.2, 0.5, 0.7, 10.0, lam=10.0, theta=0.01, dt=0.001)
+    sw = SwitchingThreshold(0.2, 0.5, 0.7, 10.0)
+    for t in (dyn, sw):
+        t.reset(1, 2)
+    assert dyn.update(0, [[1.0, 1.0]]) == sw.update(0, [[1.0, 1.0]]) == [True]  # the first sample always
+    # after the event, eta gained dt * min bound; e = 0 below the bound: eta grows, nothing fires
+    assert dyn.eta[0] == pytest.approx(0.001 * 0.7)
+    for k in range(1, 200):
+        assert dyn.update(k, [[1.1, 1.0]]) == [False]
+    eta = dyn.eta[0]
+    assert eta > 0.01  # credit built up: ~ (b - |e|) / lambda
+    # an excursion beyond the static bound: the switching rule fires at once, the dynamic one spends eta first
+    assert sw.update(200, [[1.0 + 0.8, 1.0]]) == [True]
+    assert dyn.update(200, [[1.0 + 0.8, 1.0]]) == [False] and dyn.eta[0] < eta
+    fired = next(k for k in range(201, 5000) if dyn.update(k, [[1.0 + 0.8, 1.0]])[0])
+    assert fired > 201  # a lasting excursion still fires once the credit is spent
+    # with no credit (eta = 0) the rule is the switching threshold's
+    dyn.eta[0] = 0.0
+    assert dyn.fires_rows(9999, [1], [[1.0 + 0.71, 1.0]], [[1.0, 1.0]], [sw.limits([1.0, 1.0])]) == [True]
+
+
+def test_dynamic_trigger_keys_are_validated(paper):
+    from multiagent_ptc.core.errors import ScenarioError
+
+    sc = paper.with_changes({"trigger.type": "dynamic", "trigger.dynamic_theta": 0.002})
+    assert sc.trigger.dynamic_theta == 0.002 and sc.trigger.dynamic_lambda == 10.0
+    with pytest.raises(ScenarioError, match="trigger.dynamic_theta"):
+        paper.with_changes({"trigger.dynamic_theta": 0.0})
+    with pytest.raises(ScenarioError, match="trigger.dynamic_lambda"):
+        paper.with_changes({"trigger.dynamic_lambda": -1.0})
