@@ -11,13 +11,16 @@ import yaml
 from conftest import PAPER
 
 
-@pytest.fixture(scope="module")
-def short(tmp_path_factory):
+@pytest.fixture(scope="module", params=["switching", "dynamic"])
+def short(tmp_path_factory, request):
+    """The paper scenario, 0.6 s, with the paper's trigger and with the dynamic trigger (whose filter
+    state the checkpoint must keep too)."""
     from multiagent_ptc.core import scenario
     from multiagent_ptc.core.simulator import simulate
 
     data = yaml.safe_load(open(PAPER, encoding="utf-8"))
     data["simulation"]["horizon"] = 0.6
+    data["trigger"]["type"] = request.param
     path = tmp_path_factory.mktemp("ckpt") / "short.yaml"
     path.write_text(yaml.safe_dump(data))
     sc = scenario.load(str(path))

@@ -54,7 +54,7 @@ def snapshot(batch, step: int, scenario_digest: str, agent_id: int, extra: dict 
     return {"format": FORMAT, "scenario_sha256": scenario_digest, "agent_id": int(agent_id), "step": int(step),
             "x": batch.x.tolist(), "theta": [float(t) for t in batch.theta],
             "held": [list(map(float, h)) for h in trig._held], "last_event": list(trig.last_event),
-            "refused": list(trig.refused), "extra": dict(extra or {})}
+            "refused": list(trig.refused), "trigger_state": trig.state(), "extra": dict(extra or {})}
 
 
 class CheckpointFile:
@@ -133,6 +133,11 @@ def restore(batch, snap: dict) -> int:
     trig.last_event = [int(snap["last_event"][0])]
     trig.refused = [int(snap["refused"][0])]
     trig._limits = [trig.limits(trig._held[0]) if trig.last_event[0] >= 0 else None]
+    try:  # a dynamic trigger's filter state (absent in a checkpoint of a static rule)
+        trig.load_state(snap.get("trigger_state") or trig.state())
+    except (KeyError, TypeError, ValueError):
+        raise ScenarioError("checkpoint", "does not fit this follower's trigger (its state is missing or wrong)") \
+            from None
     step = int(snap["step"])
     batch.step_index = step
     if not all(map(math.isfinite, x)):

@@ -44,6 +44,14 @@ class Trigger:
 
     name = "trigger"
 
+    def state(self) -> dict:
+        """The trigger's own state beyond the held input and the event steps (a checkpoint keeps it):
+        none for a static rule."""
+        return {}
+
+    def load_state(self, state: dict) -> None:
+        """Put back what :meth:`state` gave."""
+
     def __init__(self, rule: str = "per_joint"):
         if rule not in ("per_joint", "norm"):
             raise ValueError(f"unknown trigger rule {rule!r}")
@@ -204,6 +212,15 @@ class DynamicThreshold(SwitchingThreshold):
         super().reset(agents, dof)
         self.eta = [0.0] * agents
         self._excess = [0.0] * agents
+
+    def state(self) -> dict:
+        return {"eta": [float(e) for e in self.eta]}
+
+    def load_state(self, state: dict) -> None:
+        eta = [float(e) for e in state["eta"]]
+        if len(eta) != len(self.eta):
+            raise ValueError(f"{len(eta)} values of eta for {len(self.eta)} agents")
+        self.eta = eta
 
     def fires_rows(self, step, last_events, omegas, helds, limits) -> list[bool]:
         out, excess, eta, th = [], self._excess, self.eta, self.theta_d
