@@ -344,3 +344,78 @@ def test_lockstep_a_neighbour_that_sends_only_bad_stamps_stops_the_run_with_a_cl
     assert len(err) == 1 and "no input for step 50 from follower_1" in err[0], log[-3000:]
     assert "messages rejected" in err[0] and "stale_stamp" in err[0] and "future_stamp" in err[0]
     assert "Traceback" not in log
+
+
+def _nan_neighbour(tmp, mode: str, stale_after: float):
+    """Follower 2 alone against a follower 1 whose every message is NaN (good stamps and frame_id) and
+    a good leader, in ``mode``; returns (exit code, log, the diagnostics received)."""
+    from multiagent_ptc.core import scenario as scenario_mod
+    from multiagent_ptc.core.stamps import stamp_ns
+
+    realtime = mode == "realtime"
+    steps = STEPS_RT if realtime else STEPS
+    path = _scenario(tmp, DT_RT if realtime else None, steps)
+    sc = scenario_mod.load(path)
+    dt = sc.simulation.dt
+    yd, yd_rate = sc.leader.sample([k * dt for k in range(steps + 1)])
+    params = {"window": WINDOW, "timeout": 30.0, "stale_after": stale_after}
+    start_at = time.time() + 12.0
+    if realtime:
+        params.update(start_at=f"{start_at:.3f}", stamp_horizon=HORIZON_RT)
+    team = Team(path, str(tmp), mode=mode, record=False, params=params)
+    proc = team.start_node("follower_2", "follower", {"agent_id": 2})
+    rogue = Rogue(team.domain, sc)
+    nan = [math.nan] * sc.dof
+    try:
+        deadline = time.monotonic() + 120
+        while (not realtime and rogue.progress() < 0) or any(p.get_subscription_count() < 1 for p in rogue.pubs.values()):
+            assert time.monotonic() < deadline and proc.poll() is None, team.log("follower_2")[-3000:]
+            rogue.executor.spin_once(timeout_sec=0.05)
+        for k in range(steps + 1):
+            if proc.poll() is not None:
+                break
+            if realtime:
+                while (wait := start_at + k * dt - time.time()) > 0:
+                    rogue.executor.spin_once(timeout_sec=min(wait, 0.05))
+            else:
+                while rogue.progress() < k - WINDOW and proc.poll() is None:
+                    assert time.monotonic() < deadline, team.log("follower_2")[-3000:]
+                    rogue.executor.spin_once(timeout_sec=0.05)
+            ns = stamp_ns(k, dt)
+            rogue.pubs["leader"].publish(rogue.msg(ns, "leader", yd[k], yd_rate[k]))
+            rogue.pubs["f1"].publish(rogue.msg(ns, "follower_1", nan, nan))
+            rogue.executor.spin_once(timeout_sec=0)
+        while proc.poll() is None:
+            assert time.monotonic() < deadline, team.log("follower_2")[-3000:]
+            rogue.executor.spin_once(timeout_sec=0.05)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+        rogue.close()
+    return proc.returncode, team.log("follower_2"), rogue.diags
+
+
+def test_lockstep_a_neighbour_that_sends_only_nan_stops_the_run_after_stale_after(tmp_path):
+    """Content rejections are held, but not for ever: after stale_after seconds of steps without a
+    good message from follower 1 the follower stops with one line naming it and the rejections."""
+    code, log, _ = _nan_neighbour(tmp_path, "lockstep", 0.1)
+    assert code == 1, log[-3000:]
+    err = [ln for ln in log.splitlines() if "error:" in ln]
+    assert len(err) == 1, log[-3000:]
+    assert "step 100: no good input from follower_1 for 101 steps (more than stale_after = 0.1 s)" in err[0], err
+    assert "messages rejected (non_finite" in err[0]
+    assert "Traceback" not in log
+
+
+def test_realtime_a_neighbour_that_sends_only_nan_is_reported_stale(tmp_path):
+    """Realtime goes on (it holds a silent input too), and reports follower 1 stale with its
+    rejections: its rejected messages are no new samples."""
+    code, log, diags = _nan_neighbour(tmp_path, "realtime", 0.1)
+    assert code == 0, log[-3000:]
+    stale = [ln for ln in log.splitlines() if " is stale " in ln]
+    assert len(stale) == 1 and "follower_1 is stale (no new good sample for 0.1 s;" in stale[0], log[-3000:]
+    assert "messages rejected (non_finite" in stale[0]
+    final = _values([d for d in diags if _values(d).get("step") == str(STEPS_RT)][-1])
+    assert final["stale_inputs"] == "follower_1" and int(final["rejected_non_finite"]) > 0.9 * STEPS_RT
+    assert " is back after " not in log

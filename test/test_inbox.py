@@ -336,6 +336,79 @@ def test_inbox_reports_a_silent_link_stale_and_back_in_order(paper):
     assert sum(" is back after " in text for _, text in log.lines) == len(names)
 
 
+def test_lockstep_holding_a_rejected_input_is_bounded_by_stale_after(paper):
+    """A sender whose messages are all rejected for their content is held for at most stale_after
+    seconds of steps in a row; then :meth:`Inbox.starved` names it and its rejections. A good sample
+    starts the count again; the steps of a scenario's outage are not rejections and do not count."""
+    sc = paper
+    dt = sc.simulation.dt
+    i = next(i for i in range(sc.agents) if sc.graph.pinning[i] > 0 and sc.graph.in_neighbours[i])
+    j = sc.graph.in_neighbours[i][0]
+    inbox = Inbox(AgentBatch(sc, [i]), LOCKSTEP, 50, stale_after=10 * dt)
+    assert inbox.max_held == 10
+    nan = [math.nan] * sc.dof
+    good_steps = {5}  # one good message of j among the rejected ones
+    starved_at = None
+    for k in range(40):
+        for s in inbox.links:
+            bad = s == j and k not in good_steps
+            assert inbox.receive(s, *message(sc, s, k, nan if bad else None), now=k)
+        assert inbox.ready(k)
+        inbox.inputs(k)
+        if inbox.starved() is not None:
+            starved_at = k
+            break
+    # held at 0..4, good at 5, held again from 6: the 11th held step in a row (step 16) is one too many
+    assert starved_at == 16 and inbox.links[j].held_run == 11
+    why = inbox.starved()
+    assert f"no good input from {inbox.links[j].name} for 11 steps" in why and "stale_after = 0.01 s" in why
+    assert "16 messages rejected (non_finite 16)" in why
+    assert all(link.held_run == 0 for s, link in inbox.links.items() if s != j)
+    # without a bound (stale_after inf, the default of a bare Inbox) nothing is ever starved
+    free = Inbox(AgentBatch(sc, [i]), LOCKSTEP, 50)
+    for k in range(40):
+        for s in free.links:
+            free.receive(s, *message(sc, s, k, nan if s == j else None), now=k)
+        free.inputs(k)
+    assert free.starved() is None and free.links[j].held == 40
+
+
+def test_lockstep_cut_steps_are_not_rejections_and_do_not_count_as_held():
+    link = make_link(LOCKSTEP, spans=[(3, 8)])
+    for k in range(12):
+        if not link.cut_at(k):
+            send(link, k, sample(k), now=k, nan=k >= 1)
+        assert link.ready(k)
+        link.input(k)
+    # held at 1, 2 and 8..11 (6 rejected steps); the cut steps 3..7 are the outage's, not counted
+    assert link.held == 6 and link.held_run == 6 and link.cut == 0
+    assert link.rejections() == "6 messages rejected (non_finite 6)"
+
+
+def test_realtime_a_sender_of_only_rejected_messages_goes_stale_with_its_rejections(paper):
+    sc = paper
+    i = next(i for i in range(sc.agents) if sc.graph.pinning[i] > 0 and sc.graph.in_neighbours[i])
+    j = sc.graph.in_neighbours[i][0]
+    log = Log()
+    inbox = Inbox(AgentBatch(sc, [i]), REALTIME, 50, stale_after=0.01, log=log)
+    inbox.begin(0)
+    nan = [math.nan] * sc.dof
+    went_stale = None
+    for k in range(30):
+        for s in inbox.links:
+            inbox.receive(s, *message(sc, s, k, nan if s == j and k >= 3 else None), now=k)
+        inbox.watch(k)
+        if went_stale is None and inbox.stale:
+            went_stale = k
+        inbox.inputs(k)
+    name = inbox.links[j].name
+    assert inbox.stale == [name]  # the rejected messages are no samples: it stays stale
+    assert went_stale == 2 + int(round(0.01 / sc.simulation.dt)) + 1
+    warn = [text for level, text in log.lines if level == "WARN" and " is stale " in text]
+    assert len(warn) == 1 and name in warn[0] and "messages rejected (non_finite" in warn[0]
+    assert "holding its last sample (step 2)" in warn[0]
+
+
 # --------------------------------------------------------------------------- run-ahead and stamps
 
 def test_run_ahead_bounds_keep_their_values():

@@ -19,10 +19,12 @@ takes each message through the same pipeline, in this order:
   (the hold rule, :func:`~.outage.hold`, as the in-process simulator); step k's message rejected for
   its content and no good one arrived -> the last good sample, counted ``held`` (a rejection for the
   sender or the stamp names no step of the real sender: the follower waits for it as usual);
-  else step k's own sample.
+  else step k's own sample. Holding is bounded: after ``stale_after`` seconds of steps held in a row
+  (:attr:`Inbox.max_held`) :meth:`Inbox.starved` names the link, and the node stops.
 ``realtime`` (a follower node): the newest sample of step <= k (what existed at t_k), counted
-  ``late`` if it is not step k's own; the initial sample while there is none. A silent link holds its
-  newest sample; :meth:`Inbox.watch` reports it stale after ``stale_after`` seconds, and back.
+  ``late`` if it is not step k's own; the initial sample while there is none. A link without a new
+  good sample (silent, or sending only rejected messages) holds its newest one; :meth:`Inbox.watch`
+  reports it stale after ``stale_after`` seconds, with its rejections, and back.
 ``bag`` (``multiagent-ptc rerun``, samples given by :meth:`Link.put`): the link cut at step k ->
   the held sample, else the realtime rule (in a lockstep bag: step k's own sample).
 
@@ -90,6 +92,7 @@ class Link:
         self.consumed = {} if repeats and mode == LOCKSTEP else None  # step -> the sample used there
         self.newest = -1  # the newest step received
         self.stale_since = None  # realtime: the step it went stale at, while it is
+        self.held_run = 0  # lockstep: the steps held in a row since the last good sample used
         for name in COUNTERS:
             setattr(self, name, 0)
         self.rejected = dict.fromkeys(REASONS, 0)
@@ -169,6 +172,9 @@ class Link:
             fresh = None if cut else self.buf.pop(k, None)
             if fresh is None and not cut:
                 self.held += 1  # step k's message was rejected for its content
+                self.held_run += 1
+            elif fresh is not None:
+                self.held_run = 0
             value = hold(fresh is None, self.last, fresh)
             if self.consumed is not None:
                 self.consumed[k] = value
@@ -179,6 +185,12 @@ class Link:
             value = self._newest(k)
         self.last = value
         return value
+
+    def rejections(self) -> str:
+        """The rejections of this link so far, e.g. ``500 messages rejected (non_finite 500)``."""
+        n = sum(self.rejected.values())
+        per = ", ".join(f"{reason} {m}" for reason, m in self.rejected.items() if m)
+        return f"{n} messages rejected ({per})" if n else "no message rejected"
 
     def _newest(self, k: int) -> np.ndarray:
         """The newest sample of step <= k, counted late if it is not step k's; the initial one if none.
@@ -199,7 +211,8 @@ class Link:
 class Inbox:
     """Every incoming link of one follower: ``batch`` (its AgentBatch of one), ``mode`` (LOCKSTEP,
     REALTIME or BAG), the run's ``window``; ``horizon`` (realtime: the checks' stamp horizon, s),
-    ``stale_after`` (realtime, s), ``start_step``, ``drop_rate`` / ``drop_seed`` (injected loss);
+    ``stale_after`` (s of simulated time without a good sample: realtime reports the link stale,
+    lockstep stops holding it, :attr:`max_held`), ``start_step``, ``drop_rate`` / ``drop_seed`` (injected loss);
     ``log``: an object with ``warning`` and ``info`` (a node's logger) for the first rejection of each
     reason, the first held input and stale links, or None; ``topics``: {sender: the name to log for
     its link} (default the sender's name)."""
@@ -210,6 +223,10 @@ class Inbox:
         i = batch.ids[0]
         self.batch, self.mode, self.dt, self.log = batch, mode, sc.simulation.dt, log
         self.stale_after = stale_after
+        # Lockstep bounds the held steps by simulated time, not by the wall clock: the outcome of a
+        # lockstep run must not depend on the machine's speed (on a wall-clock bound a fast run could
+        # finish on invented input where a slow one fails); realtime's stale bound is the same time.
+        self.max_held = math.ceil(stale_after / self.dt - 1e-9) if math.isfinite(stale_after) else math.inf
         self.runahead = ahead = RunAhead(int(window), sc.agents)
         self.pinned = sc.graph.pinning[i] > 0
         senders = list(sc.graph.in_neighbours[i]) + ([LEADER] if self.pinned else [])
@@ -272,6 +289,15 @@ class Inbox:
                                      "held_inputs)")
         return self.batch.neighbour_array(states), leader
 
+    def starved(self) -> str | None:
+        """Lockstep: why the run cannot go on, when a link has been held for more than
+        :attr:`max_held` steps in a row (its sender sends only rejected messages), else None."""
+        for link in self.links.values():
+            if link.held_run > self.max_held:
+                return (f"no good input from {link.name} for {link.held_run} steps (more than stale_after = "
+                        f"{self.stale_after:g} s), its last good sample held meanwhile; {link.rejections()}")
+        return None
+
     def watch(self, k: int) -> None:
         """Realtime: report a link stale when it has had no new sample for ``stale_after`` seconds,
         and back when it has one again (its newest sample is held meanwhile)."""
@@ -282,8 +308,8 @@ class Inbox:
                     link.stale += 1
                     held = "its last sample (step %d)" % link.newest if link.newest >= 0 else "the initial value"
                     if self.log is not None:
-                        self.log.warning(f"step {k}: {link.name} is stale (no new sample for "
-                                         f"{self.stale_after:g} s); holding {held}")
+                        self.log.warning(f"step {k}: {link.name} is stale (no new good sample for "
+                                         f"{self.stale_after:g} s; {link.rejections()}); holding {held}")
             elif link.stale_since is not None:
                 since, link.stale_since = link.stale_since, None
                 if self.log is not None:

@@ -55,8 +55,8 @@ class Follower(ProcessNode):
                             "leader messages to drop, in [0, 1)")
         drop_seed = declare(node, "drop_seed", 0, "fault injection: seed of the drops (an integer >= 0)")
         check_drop_parameters(drop_rate, drop_seed)
-        stale_after = declare(node, "stale_after", 0.5, "realtime: seconds without a new sample before an input is "
-                              "reported stale")
+        stale_after = declare(node, "stale_after", 0.5, "simulated seconds without a new good sample before an input "
+                              "is stale: reported (realtime) or the run stops (lockstep)")
         ckpt_dir = declare(node, "checkpoint_dir", "", "directory of the crash-restart checkpoints (empty: none)")
         ckpt_every = declare(node, "checkpoint_every", 1, "steps between checkpoints (1..window)")
         resume = declare(node, "resume", False, "start from this follower's checkpoint if there is one")
@@ -250,7 +250,11 @@ class Follower(ProcessNode):
     def lockstep_step(self) -> None:
         """Compute step ``self.now`` from its inputs (lockstep_ready must be true), publish, go to the next."""
         k = self.now
-        self.after_step(k, self.batch.step(k, *self.inbox.inputs(k)))
+        inputs = self.inbox.inputs(k)
+        starved = self.inbox.starved()
+        if starved is not None:
+            raise NodeFailure(f"follower_{self.number}: step {k}: {starved}")
+        self.after_step(k, self.batch.step(k, *inputs))
         self.now = k + 1
         self._last_rx = time.monotonic()
 
