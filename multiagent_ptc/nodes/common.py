@@ -313,6 +313,17 @@ def declare(node, name, default, description=""):
     return value
 
 
+def declare_seconds(node, name, default: float, description="", zero: bool = False) -> float:
+    """Declare a duration or time parameter (a number): finite and > 0, or >= 0 when ``zero`` (then
+    0 means "not set"); anything else fails at once with one line (exit code 2)."""
+    import math
+
+    value = declare(node, name, float(default), description)
+    if not math.isfinite(value) or value < 0 or (value == 0 and not zero):
+        raise ScenarioError(name, f"must be a finite number of seconds {'>=' if zero else '>'} 0", value)
+    return value
+
+
 def declare_run_parameters(obj, timeout_help: str) -> str:
     """The parameters every team node shares, set on ``obj``; returns the scenario path given."""
     node = obj.node
@@ -320,9 +331,10 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
     obj.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
     obj.window = declare(node, "window", 50, "steps the leader may run ahead of the slowest follower")
     obj.record = declare(node, "record", False, "a recorder will subscribe: wait for it")
-    obj.startup_timeout = declare(node, "startup_timeout", 60.0, "seconds to wait for peers at start")
-    obj.timeout = declare(node, "timeout", 10.0, timeout_help)
-    obj.start_at = declare(node, "start_at", 0.0, "realtime: wall-clock epoch seconds to start (0: when matched)")
+    obj.startup_timeout = declare_seconds(node, "startup_timeout", 60.0, "seconds to wait for peers at start")
+    obj.timeout = declare_seconds(node, "timeout", 10.0, timeout_help)
+    obj.start_at = declare_seconds(node, "start_at", 0.0, "realtime: wall-clock epoch seconds to start (0: when "
+                                   "matched)", zero=True)
     if obj.mode not in MODES:
         raise ScenarioError("mode", "must be 'lockstep' or 'realtime'", obj.mode)
     if obj.window < 1:

@@ -21,8 +21,8 @@ from ..core import checkpoint
 from ..core.outage import LEADER
 from ..core.stamps import stamp_ns
 from .common import (LEADER_TOPIC, LIVELINESS_LEASE, NodeFailure, ProcessNode, declare, declare_run_parameters,
-                     diagnostics_topic, ns_of, peek_int_parameter, qos_profile, resolve_scenario, set_stamp,
-                     state_topic, tau_topic)
+                     declare_seconds, diagnostics_topic, ns_of, peek_int_parameter, qos_profile, resolve_scenario,
+                     set_stamp, state_topic, tau_topic)
 
 
 class Follower(ProcessNode):
@@ -48,14 +48,14 @@ class Follower(ProcessNode):
         node = self.node
         path = declare_run_parameters(self, "seconds to wait for a neighbour before failing")
         agent_id = declare(node, "agent_id", 0, "this follower's number, 1..N")
-        diag_period = declare(node, "diagnostics_period", 0.1, "simulated seconds between diagnostics")
-        horizon = declare(node, "stamp_horizon", 5.0, "realtime: seconds an input's stamp may be behind or ahead "
+        diag_period = declare_seconds(node, "diagnostics_period", 0.1, "simulated seconds between diagnostics")
+        horizon = declare_seconds(node, "stamp_horizon", 5.0, "realtime: seconds an input's stamp may be behind or ahead "
                           "of this follower's clock")
         drop_rate = declare(node, "drop_rate", 0.0, "fault injection (realtime): share of received neighbour and "
                             "leader messages to drop, in [0, 1)")
         drop_seed = declare(node, "drop_seed", 0, "fault injection: seed of the drops (an integer >= 0)")
         check_drop_parameters(drop_rate, drop_seed)
-        stale_after = declare(node, "stale_after", 0.5, "simulated seconds without a new good sample before an input "
+        stale_after = declare_seconds(node, "stale_after", 0.5, "simulated seconds without a new good sample before an input "
                               "is stale: reported (realtime) or the run stops (lockstep)")
         ckpt_dir = declare(node, "checkpoint_dir", "", "directory of the crash-restart checkpoints (empty: none)")
         ckpt_every = declare(node, "checkpoint_every", 1, "steps between checkpoints (1..window)")
@@ -66,10 +66,6 @@ class Follower(ProcessNode):
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         if not isinstance(agent_id, int) or not 1 <= agent_id <= sc.agents:
             raise ScenarioError("agent_id", f"must be an integer in 1..{sc.agents} (the scenario's followers)", agent_id)
-        if not horizon > 0:
-            raise ScenarioError("stamp_horizon", "must be > 0 (seconds)", horizon)
-        if not stale_after > 0:
-            raise ScenarioError("stale_after", "must be > 0 (seconds)", stale_after)
         checkpoint.Checkpointer.check_every(ckpt_every, self.window)
         if resume and not ckpt_dir:
             raise ScenarioError("resume", "needs checkpoint_dir (where the checkpoint to resume from is)", resume)

@@ -18,8 +18,9 @@ import os
 import sys
 import time
 
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, declare, diagnostics_topic,
-                     message_class, resolve_scenario, stamp_of_cdr, state_topic, subscription_qos_for, tau_topic)
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, declare, declare_seconds,
+                     diagnostics_topic, message_class, resolve_scenario, stamp_of_cdr, state_topic,
+                     subscription_qos_for, tau_topic)
 
 def run_topics(scenario, mode: str) -> list[tuple[str, str]]:
     """(topic, type) of every topic a run publishes."""
@@ -49,9 +50,9 @@ class Recorder(ProcessNode):
         bag = declare(node, "bag", "", "bag folder to create (rosbag2 layout)")
         self.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
         window = int(declare(node, "window", 50, "run-ahead window of the run (sets queue depths)"))
-        self.flush_period = float(declare(node, "flush_period", 0.1, "seconds between flushes of complete chunks"))
+        self.flush_period = declare_seconds(node, "flush_period", 0.1, "seconds between flushes of complete chunks")
         self.stop_when_done = bool(declare(node, "stop_when_done", True, "stop after the last step of the run"))
-        self.timeout = float(declare(node, "timeout", 120.0, "seconds without any message before failing"))
+        self.timeout = declare_seconds(node, "timeout", 120.0, "seconds without any message before failing")
         if self.mode not in MODES:
             raise ScenarioError("mode", "must be 'lockstep' or 'realtime'", self.mode)
         if not bag:
