@@ -10,6 +10,10 @@ misbehaves. The bag's samples go through the node's rule for the input of step k
 (:class:`~.core.inbox.Inbox`, mode ``bag``): with communication outages in the scenario
 (core/outage.py) a cut link's input is the last sample used before; else step k's own sample, or
 the newest one before it, or (none at all) the sender's initial sample.
+
+A bag that ends early (a run stopped with Ctrl-C, a recorder killed) is compared up to its end: the
+last step whose state of follower i is recorded with every input it was computed from before it
+(:func:`recorded_end`); the summary names that step.
 """
 
 from __future__ import annotations
@@ -47,17 +51,24 @@ class RerunReport:
     first: Divergence | None = None
     missing_inputs: int = 0
     notes: list = field(default_factory=list)
+    end: int | None = None  # the last step compared (the run's last, ``steps``, unless the bag ends early)
 
     @property
     def agrees(self) -> bool:
         return self.first is None
 
+    @property
+    def ends_early(self) -> bool:
+        return self.end is not None and self.end < self.steps
+
     def summary(self) -> str:
-        head = (f"follower {self.agent} re-run against {self.steps} recorded steps ({self.mode}): "
+        against = (f"steps 0..{self.end} of {self.steps} (the bag ends at step {self.end})" if self.ends_early
+                   else f"{self.steps} recorded steps")
+        head = (f"follower {self.agent} re-run against {against} ({self.mode}): "
                 f"max |state diff| {self.max_state_error:.3g}, max |tau diff| {self.max_tau_error:.3g}, "
                 f"max |theta diff| {self.max_theta_error:.3g}, event mismatches {self.event_mismatches}")
         if self.first is None:
-            return head + f"; agrees within {self.tolerance:g}"
+            return head + f"; agrees within {self.tolerance:g}" + (f" up to step {self.end}" if self.ends_early else "")
         return head + f"; diverges at step {self.first.step} (t = {self.first.time:.4f} s): {self.first.what}"
 
 
@@ -81,6 +92,22 @@ def scenario_of_bag(bag_dir: str, override: str | None = None):
     raise ScenarioError("--scenario", "the bag holds no scenario.yaml attachment; give the file with --scenario")
 
 
+def last_recorded(samples) -> int:
+    """The last step of a (K+1, ...) array of recorded samples that holds one (not NaN); -1 if none."""
+    held = np.flatnonzero(np.isfinite(samples.reshape(len(samples), -1)).all(axis=1))
+    return int(held[-1]) if held.size else -1
+
+
+def recorded_end(own, inputs) -> int:
+    """The last step a re-run can be compared up to: follower i's state of step k is computed from
+    the inputs of step k - 1, so the last recorded own state, at most one step after the last
+    recorded sample of any input; -1 when the bag holds no state of the follower."""
+    end = last_recorded(own)
+    for samples in inputs:
+        end = min(end, last_recorded(samples) + 1)
+    return end
+
+
 def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
     """Step follower ``agent`` (1-based) of ``scenario`` against the RecordedRun ``run``."""
     N, K = scenario.agents, len(run.times) - 1
@@ -99,12 +126,18 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
     own = np.stack((run.q[:, i], run.dq[:, i]), axis=1)
     inbox = Inbox(batch, BAG)
     recorded = [(j, nbr_states[j]) for j in nbrs] + ([(LEADER, lead)] if pinned else [])
+    end = rep.end = recorded_end(own, [samples for _, samples in recorded])
+    if end < 0:
+        raise ScenarioError("--agent", f"the bag holds no state of follower {agent}", agent)
+    if end < K:
+        rep.notes.append(f"the bag ends at step {end} of {K} (t = {end * scenario.simulation.dt:.4f} s): "
+                         "compared up to there")
 
     def diverge(k, what):
         if rep.first is None:
             rep.first = Divergence(k, k * scenario.simulation.dt, what)
 
-    for k in range(K):
+    for k in range(end):
         # the recorded state at t_k against ours
         if np.isfinite(own[k]).all():
             err = float(np.abs(batch.state()[0] - own[k]).max())
@@ -130,11 +163,10 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
             rep.max_theta_error = max(rep.max_theta_error, err)
             if err > tolerance:
                 diverge(k, f"theta_hat differs by {err:.3g} (diagnostics at step {k + 1})")
-    if np.isfinite(own[K]).all():
-        err = float(np.abs(batch.state()[0] - own[K]).max())
-        rep.max_state_error = max(rep.max_state_error, err)
-        if err > tolerance:
-            diverge(K, f"final state differs by {err:.3g}")
+    err = float(np.abs(batch.state()[0] - own[end]).max())
+    rep.max_state_error = max(rep.max_state_error, err)
+    if err > tolerance:
+        diverge(end, f"final state differs by {err:.3g}")
     rep.missing_inputs = inbox.total("late")
     if rep.missing_inputs:
         rep.notes.append(f"{rep.missing_inputs} inputs were not there for their own step (newest older one, or the initial one, used)")

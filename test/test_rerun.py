@@ -33,15 +33,16 @@ def test_rerun_of_a_lockstep_bag_agrees_to_1e9(reference_run):
         assert rep.missing_inputs == 0
 
 
-def doctor(src: str, dst: str, topic: str, step: int, delta: float) -> None:
-    """Copy a bag, adding ``delta`` to position[0] of the ``topic`` message of ``step``."""
+def copy_bag(src: str, dst: str, keep=None, change=None) -> int:
+    """Copy a bag message by message: only those with ``keep(topic, step)`` (default all), each
+    passed through ``change(topic, step, msg)`` (True: it was changed); returns the changes made."""
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message, serialize_message
 
     from multiagent_ptc.bag import BagWriter, read_bag
     from multiagent_ptc.bag.metadata import read_metadata
-    from multiagent_ptc.nodes.common import step_of
-    from multiagent_ptc.nodes.common import message_class
+    from multiagent_ptc.nodes.common import message_class, stamp_of_cdr
+    from multiagent_ptc.core.stamps import nearest_step
 
     custom = read_metadata(src)["custom_data"]
     dt = json.loads(custom["multiagent_ptc.run"])["dt"]
@@ -53,15 +54,28 @@ def doctor(src: str, dst: str, topic: str, step: int, delta: float) -> None:
     changed = 0
     for t, type_name, log_time, data in read_bag(src):
         w.add_topic(t, type_name)
-        if t == topic:
+        step = nearest_step(stamp_of_cdr(data), dt)
+        if keep is not None and not keep(t, step):
+            continue
+        if change is not None:
             msg = deserialize_message(data, message_class(type_name))
-            if step_of(msg.header.stamp, dt) == step:
-                msg.position[0] += delta
+            if change(t, step, msg):
                 data = serialize_message(msg)
                 changed += 1
         w.write(t, data, log_time)
     w.close()
-    assert changed == 1
+    return changed
+
+
+def doctor(src: str, dst: str, topic: str, step: int, delta: float, keep=None) -> None:
+    """Copy a bag, adding ``delta`` to position[0] of the ``topic`` message of ``step``."""
+    def change(t, k, msg):
+        if t == topic and k == step:
+            msg.position[0] += delta
+            return True
+        return False
+
+    assert copy_bag(src, dst, keep, change) == 1
 
 
 def test_rerun_reports_the_step_of_a_doctored_neighbour_message(tmp_path):
@@ -114,3 +128,47 @@ def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
     verdict = "agrees within 0.001" if rep.agrees else f"diverges at step {rep.first.step} "
     head = f"follower 2 re-run against {team.sc.steps} recorded steps (realtime): "
     assert rep.summary().startswith(head) and verdict in rep.summary(), rep.summary()
+
+
+def cut_short(topic: str, step: int, ends: dict) -> bool:
+    """A run stopped early: the messages of each node up to its own last step (``ends``: by node)."""
+    node = topic.split("/")[1] if topic.startswith("/follower_") else "leader"
+    return step <= ends[node]
+
+
+ENDS = {"leader": 1700, "follower_1": 1652, "follower_2": 1650, "follower_3": 1651}
+
+
+def test_rerun_of_a_bag_that_ends_early_compares_up_to_its_end(tmp_path):
+    """A bag of a run stopped at step ~1650 of 10000: each follower agrees up to the last step the bag
+    holds its state for (and the inputs it came from), and the summary says where the bag ends."""
+    short = str(tmp_path / "short")
+    copy_bag(REFERENCE, short, lambda t, k: cut_short(t, k, ENDS))
+    for agent in (1, 2, 3):
+        res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "rerun", short, "--agent", str(agent),
+                              "--json", str(tmp_path / f"r{agent}.json")], cwd=REPO, env=child_env(),
+                             capture_output=True, text=True, timeout=300)
+        end = ENDS[f"follower_{agent}"]
+        assert res.returncode == 0, res.stdout + res.stderr
+        head = res.stdout.splitlines()[0]
+        assert head.startswith(f"follower {agent} re-run against steps 0..{end} of 10000 (the bag ends at step {end})")
+        assert head.endswith(f"agrees within 1e-09 up to step {end}"), head
+        assert json.loads((tmp_path / f"r{agent}.json").read_text())["end"] == end
+
+
+def test_a_bag_that_ends_early_still_shows_a_divergence_before_its_end(tmp_path):
+    bad = str(tmp_path / "short_doctored")
+    doctor(REFERENCE, bad, "/follower_1/joint_states", 1000, 0.5, keep=lambda t, k: cut_short(t, k, ENDS))
+    from multiagent_ptc.recorded_run import load_run
+    from multiagent_ptc.rerun import rerun, scenario_of_bag
+
+    rep = rerun(load_run(bad), scenario_of_bag(bad), 2)
+    assert not rep.agrees and rep.first.step == 1000 and rep.end == 1650
+    assert "diverges at step 1000" in rep.summary() and "the bag ends at step 1650" in rep.summary()
+    # an input that ends before the follower's own state bounds the comparison: follower 3 hears
+    # follower 1 only, whose states end at 1600 here, so its state of 1601 is the last comparable
+    ends = dict(ENDS, follower_1=1600)
+    short = str(tmp_path / "short_inputs")
+    copy_bag(REFERENCE, short, lambda t, k: cut_short(t, k, ends))
+    rep = rerun(load_run(short), scenario_of_bag(short), 3)
+    assert rep.agrees and rep.end == 1601, rep.summary()
