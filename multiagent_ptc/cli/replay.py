@@ -5,7 +5,8 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
-    """Add ``replay BAG [--rate R] [--loop] [--topics T1,T2] [--start S] [--clock] [--wait-subscribers N]``
+    """Add ``replay BAG [--rate R] [--loop] [--topics T1,T2] [--start S] [--clock] [--wait-subscribers N]
+    [--qos-profile-overrides-path FILE]``
     to an argparse subparsers object (its handler is ``args.func(args)``, returning the exit code)."""
     from ..nodes.replay import add_arguments
 

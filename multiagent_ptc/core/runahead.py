@@ -10,7 +10,13 @@ that bound plus a margin whose reason is written next to it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+RECORDER_LAG = 0.25
+"""Lockstep, recorded: seconds of team time the recorder's newest flushed step may be behind the
+leader (:meth:`RunAhead.recorder_lead`). Half of the 0.5 s a SIGKILLed recorder may lose at most:
+the leader holds the team at this bound, so the loss is at most the bound itself."""
 
 MIN_TOPIC_DEPTH = 1000
 """The least keep-last depth of a run's topics, whatever the window (cheap; generous for small windows)."""
@@ -74,6 +80,13 @@ class RunAhead:
     def topic_depth(self) -> int:
         """The keep-last depth of the run's topics (:func:`topic_depth`)."""
         return topic_depth(self.window)
+
+    def recorder_lead(self, dt: float) -> int:
+        """Lockstep, recorded: the leader publishes step k only when the recorder has flushed every
+        state and reference up to step k - this (so a SIGKILLed recorder loses at most this many steps
+        of the team's time): :data:`RECORDER_LAG` seconds, and at least 2 windows (the followers' own
+        spread behind the leader, with a window of slack, so the recorder alone rarely holds the team)."""
+        return max(math.ceil(RECORDER_LAG / dt - 1e-9), 2 * self.window)
 
     @property
     def recorder_depth(self) -> int:

@@ -7,6 +7,8 @@ Topic names (users and tools rely on them; followers are numbered 1..N as in the
                                                        [t_{k-1}, t_k) (zeros at k = 0), every step
   /follower_<i>/tau            sensor_msgs/JointState  effort = tau_i transmitted at t_k, only at events
   /follower_<i>/diagnostics    diagnostic_msgs/DiagnosticArray  theta_hat_i, events, last inter-event time
+  /recorder/progress           rosgraph_msgs/Clock     t_p: every state and reference up to step p is
+                                                       flushed to the bag (lockstep; the leader paces by it)
 Stamps carry simulated time t_k = k dt (in both modes; core/stamps.py converts each way).
 """
 
@@ -25,6 +27,7 @@ from ..core.stamps import nearest_step
 
 LEADER_TOPIC = "/leader/reference"
 CLOCK_TOPIC = "/clock"
+RECORDER_PROGRESS_TOPIC = "/recorder/progress"
 MODES = ("lockstep", "realtime")
 
 

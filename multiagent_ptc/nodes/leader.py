@@ -4,7 +4,11 @@
 
 lockstep: publishes step k, and /clock = t_k, only when every follower has reported step k - window
 or later (it hears their joint states), so no node runs more than ``window`` steps ahead and every
-queue stays bounded; it ends when every follower has reached the last step. realtime: publishes at
+queue stays bounded; it ends when every follower has reached the last step. Recorded (``record``),
+it also waits for the recorder: step k only when the recorder has flushed every state and reference
+up to step k - ``RunAhead.recorder_lead`` (its /recorder/progress), so that a killed recorder loses a
+bounded part of the run; a recorder whose liveliness lapses (killed) is no longer waited for, and the
+run goes on unrecorded. It logs the recorder's largest lag at the end. realtime: publishes at
 wall-clock pace from ``start_at``. When no follower moves for ``timeout`` seconds it stops with one
 line naming the followers that are gone (their state's liveliness lease lapsed: killed) apart from
 those merely waiting.
@@ -16,8 +20,8 @@ import sys
 import time
 
 from ..core.stamps import stamp_ns, step_of
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, LIVELINESS_LEASE, NodeFailure, ProcessNode, declare_run_parameters,
-                     qos_profile, resolve_scenario, set_stamp, stamp_of_cdr, state_topic)
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, LIVELINESS_LEASE, RECORDER_PROGRESS_TOPIC, NodeFailure, ProcessNode,
+                     declare_run_parameters, qos_profile, resolve_scenario, set_stamp, stamp_of_cdr, state_topic)
 
 
 class Leader(ProcessNode):
@@ -36,7 +40,8 @@ class Leader(ProcessNode):
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.dt, self.K, self.N = sc.simulation.dt, sc.steps, sc.agents
         self.JointState, self.Clock = JointState, Clock
-        depth = RunAhead(self.window, sc.agents).topic_depth
+        ahead = RunAhead(self.window, sc.agents)
+        depth = ahead.topic_depth
         qos = qos_profile(depth)
         self.pub = node.create_publisher(JointState, LEADER_TOPIC, qos)
         self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == "lockstep" else None
@@ -52,6 +57,19 @@ class Leader(ProcessNode):
                 events = SubscriptionEventCallbacks(liveliness=self._on_liveliness(i))
                 self.subs.append(node.create_subscription(JointState, state_topic(i + 1), self._on_state(i),
                                                           state_qos, raw=True, event_callbacks=events))
+        # the recorder's flushed step: -1 before its first report; None when it is not waited for
+        self.recorder = -1 if self.mode == "lockstep" and self.record else None
+        self.recorder_lead = ahead.recorder_lead(self.dt)
+        self.recorder_lag = 0  # the largest (step published - recorder's flushed step) seen
+        if self.recorder is not None:
+            from rclpy.event_handler import SubscriptionEventCallbacks
+            from rosgraph_msgs.msg import Clock as ClockMsg
+
+            events = SubscriptionEventCallbacks(liveliness=self._on_recorder_liveliness)
+            self.recorder_sub = node.create_subscription(ClockMsg, RECORDER_PROGRESS_TOPIC, self._on_recorder,
+                                                         qos_profile(1, LIVELINESS_LEASE), raw=True,
+                                                         event_callbacks=events)
+            self.subs.append(self.recorder_sub)
         self.expect_subs = int((sc.graph.pinning > 0).sum()) + (1 if self.record else 0)
         self.start_executor()
         self.values, self.rates = sc.leader.sample([k * self.dt for k in range(self.K + 1)])
@@ -67,6 +85,24 @@ class Leader(ProcessNode):
                 self.progress[i] = k
                 self._last_rx = time.monotonic()
         return cb
+
+    def _on_recorder(self, data: bytes) -> None:
+        k = step_of(stamp_of_cdr(data), self.dt)
+        if self.recorder is not None and k is not None and k > self.recorder:
+            self.recorder = k
+            self._last_rx = time.monotonic()
+
+    def _on_recorder_liveliness(self, info) -> None:
+        if self.recorder is not None and info.alive_count == 0 and info.not_alive_count > 0:
+            self.node.get_logger().warning(
+                f"the recorder is gone (no liveliness for {LIVELINESS_LEASE:g} s; its bag is flushed up to step "
+                f"{self.recorder}): the run goes on unrecorded")
+            self.recorder = None
+
+    def recorder_behind(self, k: int) -> bool:
+        """Whether publishing step k would put the team more than recorder_lead steps ahead of the
+        recorder's flushed step."""
+        return self.recorder is not None and self.recorder < k - self.recorder_lead
 
     def _on_liveliness(self, i):
         def cb(info) -> None:
@@ -92,7 +128,7 @@ class Leader(ProcessNode):
         naming first the followers that are gone (liveliness lapsed), then those it waits for. A
         follower blocked by a dead in-neighbour is slow but alive; the dead one may well be ahead."""
         self._last_rx = time.monotonic()
-        while min(self.progress) < k:
+        while min(self.progress) < k or self.recorder_behind(k + self.window):
             self.spin()
             if time.monotonic() - self._last_rx > self.timeout:
                 raise NodeFailure(f"leader: no progress for {self.timeout:g} s {what}: {self.stall_report(k)}")
@@ -100,6 +136,8 @@ class Leader(ProcessNode):
     def stall_report(self, k: int) -> str:
         gone = [f"follower_{i + 1} (last at step {p})" for i, p in enumerate(self.progress) if self.gone[i]]
         slow = [f"follower_{i + 1} (at step {p})" for i, p in enumerate(self.progress) if p < k and not self.gone[i]]
+        if self.recorder_behind(k + self.window):
+            slow.append(f"the recorder (flushed up to step {self.recorder})")
         parts = [f"gone (no liveliness for {LIVELINESS_LEASE:g} s): {', '.join(gone)}"] if gone else []
         return "; ".join(parts + ([f"waiting for {', '.join(slow)}"] if slow else []))
 
@@ -108,8 +146,10 @@ class Leader(ProcessNode):
         self.wait_matched(self.subs, pubs, self.startup_timeout)
         if self.mode == "lockstep":
             for k in range(self.K + 1):
-                if min(self.progress) < k - self.window:
+                if min(self.progress) < k - self.window or self.recorder_behind(k):
                     self.wait_progress(k - self.window, f"before step {k}")
+                if self.recorder is not None:
+                    self.recorder_lag = max(self.recorder_lag, k - self.recorder)
                 self.publish(k)
                 if k % 64 == 0:
                     self.executor.spin_once(timeout_sec=0)  # keep up with the followers' progress
@@ -121,7 +161,11 @@ class Leader(ProcessNode):
                     self.spin(min(0.05, start + k * self.dt - now))
                 self.publish(k)
         self.wait_acked((self.pub, self.clock_pub))
-        self.node.get_logger().info(f"done: {self.K + 1} reference samples")
+        lag = ""
+        if self.mode == "lockstep" and self.record:
+            lag = (f"; the recorder's flushed step was at most {self.recorder_lag} steps "
+                   f"({self.recorder_lag * self.dt:.3f} s) behind (bound {self.recorder_lead})")
+        self.node.get_logger().info(f"done: {self.K + 1} reference samples" + lag)
 
 
 main = Leader.main

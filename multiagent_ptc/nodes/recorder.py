@@ -7,9 +7,14 @@ publisher of it appears, with the QoS adapted to what the publishers offer (tran
 team's nodes, so nothing published before the match is missed; volatile for a replayed old bag) and
 records their offered QoS in the bag, as rosbag2 does. It writes each message
 with its receive time, flushes small chunks every ``flush_period`` seconds (so a SIGKILL loses at
-most that much; ``multiagent-ptc bag recover`` completes such a file), and stops by itself once the
+most what it received since; ``multiagent-ptc bag recover`` completes such a file), and stops by itself once the
 leader and every follower have reported the last step (``stop_when_done``), or on SIGINT/SIGTERM,
 closing a complete bag either way.
+
+In lockstep, after each flush it publishes on /recorder/progress the newest step p up to which every
+state and reference is flushed; the leader holds the team when p falls more than
+:meth:`~multiagent_ptc.core.runahead.RunAhead.recorder_lead` steps behind it, so a SIGKILL loses at
+most that much of the team's time, however slowly this process keeps up (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -18,9 +23,9 @@ import os
 import sys
 import time
 
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode, declare, declare_seconds,
-                     diagnostics_topic, message_class, resolve_scenario, stamp_of_cdr, state_topic,
-                     subscription_qos_for, tau_topic)
+from .common import (CLOCK_TOPIC, LEADER_TOPIC, LIVELINESS_LEASE, MODES, RECORDER_PROGRESS_TOPIC, NodeFailure,
+                     ProcessNode, declare, declare_seconds, diagnostics_topic, message_class, qos_profile,
+                     resolve_scenario, set_stamp, stamp_of_cdr, state_topic, subscription_qos_for, tau_topic)
 
 def run_topics(scenario, mode: str) -> list[tuple[str, str]]:
     """(topic, type) of every topic a run publishes."""
@@ -80,6 +85,17 @@ class Recorder(ProcessNode):
             self.counts[topic] = 0
         self.end_ns = stamp_ns(sc.steps, sc.simulation.dt)
         self.done_topics = [LEADER_TOPIC] + [diagnostics_topic(i) for i in range(1, sc.agents + 1)]
+        self.paced_topics = [LEADER_TOPIC] + [state_topic(i) for i in range(1, sc.agents + 1)]
+        self.dt = sc.simulation.dt
+        self.progress_pub = None
+        if self.mode == "lockstep":
+            from rosgraph_msgs.msg import Clock
+
+            self.Clock = Clock
+            # liveliness: the leader stops waiting for a recorder that is gone (killed)
+            self.progress_pub = node.create_publisher(Clock, RECORDER_PROGRESS_TOPIC,
+                                                      qos_profile(1, LIVELINESS_LEASE))
+        self.progress = -1  # the newest step up to which every paced topic is flushed
         self.start_executor()
         self._last_rx = time.monotonic()
 
@@ -110,6 +126,20 @@ class Recorder(ProcessNode):
             self._last_rx = time.monotonic()
         return cb
 
+    def flush(self) -> None:
+        """Flush the bag; in lockstep then publish the step up to which every state and reference is
+        on disk (each topic arrives in step order: reliable, one writer)."""
+        newest = [self.last_stamp.get(t) for t in self.paced_topics]
+        self.writer.flush()
+        if self.progress_pub is None or None in newest:
+            return
+        from ..core.stamps import nearest_step
+
+        self.progress = max(self.progress, nearest_step(min(newest), self.dt))
+        msg = self.Clock()
+        set_stamp(msg.clock, min(newest))
+        self.progress_pub.publish(msg)
+
     def done(self) -> bool:
         return all(self.last_stamp.get(t, -1) >= self.end_ns for t in self.done_topics)
 
@@ -124,7 +154,7 @@ class Recorder(ProcessNode):
             self.executor.spin_once(timeout_sec=0.02)
             now = time.monotonic()
             if now >= next_flush:
-                self.writer.flush()
+                self.flush()
                 next_flush = now + self.flush_period
             if self.stop_when_done and self.done():
                 # the last messages of other topics may still be on their way: wait for 0.3 s of quiet

@@ -20,6 +20,10 @@ local only if every one did (else volatile), history keep_all if every one did, 
 the largest recorded depth (1000 if none); deadline, lifespan and liveliness lease are copied when
 every profile agrees on a finite value; liveliness is always automatic (the replayer asserts
 nothing by hand). A topic without profiles gets :data:`~multiagent_ptc.bag.DEFAULT_QOS`.
+Overrides (``qos_overrides``, the CLI's ``--qos-profile-overrides-path FILE``, the YAML of
+``ros2 bag play --qos-profile-overrides-path``: topic name -> policy keys as rosbag2 writes them,
+durations as ``{sec, nsec}``) replace the policies they name; the others stay as adapted. They let a
+bag recorded with older QoS (volatile) play into readers that ask for more (transient local).
 
 Clock (``clock=True``): if the bag has a /clock topic it is simply replayed (also when ``topics``
 leaves it out), no second clock is made. Otherwise the replayer publishes
@@ -83,12 +87,13 @@ def _agreed(profiles: list[dict], key: str):
     return None if ns >= INFINITE_NS or ns == 0 else ns
 
 
-def qos_from_profiles(profiles: list[dict[str, Any]]):
-    """An rclpy QoSProfile offering what the recorded publishers offered (see the module doc)."""
+def qos_from_profiles(profiles: list[dict[str, Any]], override: dict[str, Any] | None = None):
+    """An rclpy QoSProfile offering what the recorded publishers offered (see the module doc), with
+    the policies ``override`` names (:func:`load_qos_overrides`) replaced."""
     from rclpy.duration import Duration
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
-    from ..bag.qos import DEFAULT_QOS, normalize_qos
+    from ..bag.qos import DEFAULT_QOS, INFINITE_NS, normalize_qos
 
     profiles = [normalize_qos(p) for p in profiles] or [normalize_qos(DEFAULT_QOS)]
     reliable = all(p["reliability"] == "reliable" for p in profiles)
@@ -106,7 +111,66 @@ def qos_from_profiles(profiles: list[dict[str, Any]]):
         ns = _agreed(profiles, key)
         if ns is not None:
             kwargs[key] = Duration(nanoseconds=ns)
+    enums = {"history": HistoryPolicy, "reliability": ReliabilityPolicy, "durability": DurabilityPolicy,
+             "liveliness": LivelinessPolicy}
+    for key, value in (override or {}).items():
+        if key in enums:
+            kwargs[key] = enums[key][value.upper()]
+        elif isinstance(value, dict):  # a duration {sec, nsec}; infinite is rclpy's default
+            ns = value["sec"] * 1_000_000_000 + value["nsec"]
+            kwargs.pop(key, None)
+            if ns < INFINITE_NS:
+                kwargs[key] = Duration(nanoseconds=ns)
+        else:
+            kwargs[key] = value
     return QoSProfile(**kwargs)
+
+
+OVERRIDE_POLICIES = {"history": ("keep_last", "keep_all", "system_default"),
+                     "reliability": ("reliable", "best_effort", "system_default"),
+                     "durability": ("transient_local", "volatile", "system_default"),
+                     "liveliness": ("automatic", "manual_by_topic", "system_default")}
+"""The policy values an override may name (those rclpy can offer)."""
+
+
+def load_qos_overrides(source, topics) -> dict[str, dict[str, Any]]:
+    """The QoS overrides of a YAML file (a path) or a dict, for the bag's ``topics``: {topic: the
+    policies it names, in rosbag2's form}. A topic not in the bag, an unknown key or a bad value
+    raises ScenarioError naming it."""
+    import yaml
+
+    from ..bag.qos import KEYS, normalize_qos
+
+    field_name = "qos-profile-overrides-path"
+    data = source
+    if not isinstance(source, dict):
+        try:
+            with open(source, encoding="utf-8") as f:
+                data = yaml.safe_load(f)
+        except OSError as exc:
+            raise ScenarioError(field_name, f"cannot read it ({exc.strerror or exc})", source) from None
+        except yaml.YAMLError as exc:
+            raise ScenarioError(field_name, f"is not YAML ({' '.join(str(exc).split())})", source) from None
+    if not isinstance(data, dict) or not all(isinstance(p, dict) for p in data.values()):
+        raise ScenarioError(field_name, "must map topic names to QoS policies (topic: {reliability: ..., ...})",
+                            source)
+    out = {}
+    for topic, policies in data.items():
+        where = f"{field_name}: {topic}"
+        if topic not in topics:
+            raise ScenarioError(where, f"is not a topic of the bag (it has {', '.join(sorted(topics))})")
+        unknown = sorted(set(policies) - set(KEYS))
+        if unknown:
+            raise ScenarioError(where, f"unknown QoS key {unknown[0]!r} (keys: {', '.join(KEYS)})")
+        try:
+            full = normalize_qos(policies)
+        except ValueError as exc:
+            raise ScenarioError(where, str(exc)) from None
+        for key, allowed in OVERRIDE_POLICIES.items():
+            if key in policies and full[key] not in allowed:
+                raise ScenarioError(where, f"QoS {key} must be one of {', '.join(allowed)}", policies[key])
+        out[topic] = {key: full[key] for key in policies}
+    return out
 
 
 # --- what to replay -----------------------------------------------------------------------------
@@ -117,6 +181,11 @@ class ReplayTopic:
     type_name: str
     count: int
     qos_profiles: list[dict[str, Any]] = field(default_factory=list)
+    qos_override: dict[str, Any] = field(default_factory=dict)  # policies replaced (load_qos_overrides)
+
+    def qos(self):
+        """The QoS this topic is replayed with."""
+        return qos_from_profiles(self.qos_profiles, self.qos_override)
 
 
 @dataclass
@@ -142,8 +211,9 @@ class ReplayPlan:
 
 
 def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None, start_offset: float = 0.0,
-                clock: bool = False, clock_period: float = DEFAULT_CLOCK_PERIOD) -> ReplayPlan:
-    """Check the bag and the options without touching ROS; bad input raises ScenarioError (exit 2)."""
+                clock: bool = False, clock_period: float = DEFAULT_CLOCK_PERIOD, qos_overrides=None) -> ReplayPlan:
+    """Check the bag and the options without touching ROS; bad input raises ScenarioError (exit 2).
+    ``qos_overrides``: a YAML file or a dict (:func:`load_qos_overrides`), or None."""
     from ..bag import BagError, bag_info
     from .common import message_class
 
@@ -176,6 +246,7 @@ def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None
     else:
         names = sorted(in_bag)
     has_clock = CLOCK_TOPIC in in_bag
+    overrides = load_qos_overrides(qos_overrides, in_bag) if qos_overrides is not None else {}
     if clock and has_clock and CLOCK_TOPIC not in names:
         names.append(CLOCK_TOPIC)  # --clock with a recorded clock: replay it
     selected = []
@@ -187,7 +258,8 @@ def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None
             message_class(t["type"])
         except (ImportError, AttributeError, ValueError):
             raise ScenarioError("bag", f"{name}: message type {t['type']!r} is not installed") from None
-        selected.append(ReplayTopic(name, t["type"], int(t["count"]), list(t["offered_qos_profiles"])))
+        selected.append(ReplayTopic(name, t["type"], int(t["count"]), list(t["offered_qos_profiles"]),
+                                    overrides.get(name, {})))
     start = info["start_ns"]
     end = info["end_ns"]
     if start is None:  # an empty bag: nothing to send
@@ -218,8 +290,7 @@ class Replayer(ProcessNode):
         self.startup_timeout = float(startup_timeout)
         self.pubs = {}
         for t in plan.topics:
-            self.pubs[t.name] = self.node.create_publisher(message_class(t.type_name), t.name,
-                                                           qos_from_profiles(t.qos_profiles))
+            self.pubs[t.name] = self.node.create_publisher(message_class(t.type_name), t.name, t.qos())
         if plan.generate_clock:
             qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
@@ -352,7 +423,8 @@ def _run_plan(plan: ReplayPlan, stop: StopFlag, wait_for_subscribers, startup_ti
 
 def replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None, start_offset: float = 0.0,
            clock: bool = False, wait_for_subscribers: dict[str, int] | None = None, startup_timeout: float = 30.0,
-           stop: StopFlag | None = None, clock_period: float = DEFAULT_CLOCK_PERIOD) -> dict[str, int]:
+           stop: StopFlag | None = None, clock_period: float = DEFAULT_CLOCK_PERIOD,
+           qos_overrides=None) -> dict[str, int]:
     """Republish a bag (see the module doc); return the messages sent per topic.
 
     Uses rclpy's default context, initialising it (and shutting it down afterwards) if nobody did;
@@ -360,7 +432,7 @@ def replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None, sta
     ``stop`` (a :class:`~.common.StopFlag`) ends the replay early: the counts so far are returned.
     Bad input raises ScenarioError; subscribers missing after ``startup_timeout`` raise NodeFailure.
     """
-    plan = plan_replay(bag_dir, rate, loop, topics, start_offset, clock, clock_period)
+    plan = plan_replay(bag_dir, rate, loop, topics, start_offset, clock, clock_period, qos_overrides)
     stop = stop or StopFlag()
     import rclpy
 
@@ -395,6 +467,16 @@ def _nonneg_int(text: str) -> int:
     return n
 
 
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid number {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0 (got {text})")
+    return value
+
+
 def add_arguments(sp) -> None:
     sp.add_argument("bag", metavar="BAG", help="bag directory (metadata.yaml + .mcap) or an .mcap file")
     sp.add_argument("--rate", type=float, default=1.0, metavar="R",
@@ -409,8 +491,11 @@ def add_arguments(sp) -> None:
     sp.add_argument("--wait-subscribers", type=_nonneg_int, default=0, metavar="N",
                     help="send nothing until every replayed topic has N subscribers (default 0: start at once, "
                          "so the first messages may reach nobody while subscribers are still being discovered)")
-    sp.add_argument("--startup-timeout", type=float, default=30.0, metavar="S",
+    sp.add_argument("--startup-timeout", type=_seconds, default=30.0, metavar="S",
                     help="seconds to wait for --wait-subscribers before failing (exit 1)")
+    sp.add_argument("--qos-profile-overrides-path", metavar="FILE", default=None,
+                    help="YAML of QoS policies per topic that replace the recorded ones, as for ros2 bag play "
+                         "(e.g. '/leader/reference: {durability: transient_local}')")
 
 
 def format_counts(counts: dict[str, int], replayer: Replayer | None = None, bag: str = "") -> str:
@@ -434,7 +519,8 @@ def cmd_replay(args, ros_args: list[str] | None = None) -> int:
     """A replay of the flags of :func:`add_arguments` (``multiagent-ptc replay``, :func:`main`): runs in
     this process (rclpy initialised by :func:`run_process`)."""
     try:
-        plan = plan_replay(args.bag, args.rate, args.loop, args.topics, args.start, args.clock)
+        plan = plan_replay(args.bag, args.rate, args.loop, args.topics, args.start, args.clock,
+                           qos_overrides=args.qos_profile_overrides_path)
     except ScenarioError as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 2
