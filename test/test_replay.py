@@ -388,6 +388,93 @@ def test_qos_from_mixed_profiles_follows_rosbag2_rules():
     assert (q.reliability, q.durability, q.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 1000)
 
 
+def test_qos_overrides_replace_only_the_policies_they_name(tmp_path):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+
+    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.nodes.replay import load_qos_overrides, qos_from_profiles
+
+    f = tmp_path / "qos.yaml"
+    f.write_text("/leader/reference:\n  durability: transient_local\n  depth: 20\n"
+                 "/status:\n  reliability: best_effort\n  deadline:\n    sec: 2\n    nsec: 5\n")
+    over = load_qos_overrides(str(f), ["/leader/reference", "/status", "/other"])
+    assert over == {"/leader/reference": {"durability": "transient_local", "depth": 20},
+                    "/status": {"reliability": "best_effort", "deadline": {"sec": 2, "nsec": 5}}}
+    volatile = [{"reliability": "reliable", "durability": "volatile", "depth": 1000}]
+    q = qos_from_profiles(volatile, over["/leader/reference"])
+    assert (q.reliability, q.durability, q.history, q.depth) == (
+        ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL, HistoryPolicy.KEEP_LAST, 20)
+    q = qos_from_profiles(volatile, over["/status"])
+    assert (q.reliability, q.durability, q.deadline.nanoseconds) == (
+        ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE, 2_000_000_005)
+    for text, needle in [("/nope: {durability: volatile}", "/nope: is not a topic of the bag"),
+                         ("/status: {durability: sometimes}", "durability"),
+                         ("/status: {colour: red}", "unknown QoS key 'colour'"),
+                         ("/status: {liveliness: manual_by_node}", "liveliness must be one of"),
+                         ("- /status", "must map topic names")]:
+        f.write_text(text)
+        with pytest.raises(ScenarioError, match=needle):
+            load_qos_overrides(str(f), ["/status"])
+    with pytest.raises(ScenarioError, match="cannot read it"):
+        load_qos_overrides(str(tmp_path / "missing.yaml"), ["/status"])
+
+
+@pytest.mark.slow
+def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_path):
+    """A bag recorded before the state topics became transient local (its follower_1 states offered
+    volatile, as the first reference bag did) plays into followers 2 and 3 with
+    ``--qos-profile-overrides-path`` asking for transient local, their readers' durability; they run
+    the whole run on the replayed states and end where the recorded followers ended, to 1e-9."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    from launching import Team
+    from multiagent_ptc.bag import BagWriter
+    from multiagent_ptc.bag.qos import DEFAULT_QOS
+    from multiagent_ptc.core.runahead import topic_depth
+    from multiagent_ptc.nodes.common import qos_profile, state_topic
+
+    topic = state_topic(1)
+    old = str(tmp_path / "old")
+    w = BagWriter(old)
+    w.add_topic(topic, "sensor_msgs/msg/JointState", [dict(DEFAULT_QOS)])  # reliable, volatile, keep_last 1000
+    for t, _, log_time, data in read_bag(BAG, [topic]):
+        w.write(t, data, log_time)
+    w.close()
+    assert [p["durability"] for p in bag_info(old)["topics"][0]["offered_qos_profiles"]] == ["volatile"]
+    overrides = tmp_path / "qos.yaml"
+    overrides.write_text(f"{topic}:\n  durability: transient_local\n")
+    recorded = read_values(BAG)
+    final = {i: np.array(recorded[state_topic(i)][-1].position) for i in (2, 3)}
+    team = Team(PAPER, str(tmp_path), record=False, params={"window": 50, "timeout": 30.0})
+    procs = {i: team.start_node(f"follower_{i}", "follower", {"agent_id": i}) for i in (2, 3)}
+    probe = GraphProbe(team.domain)  # the followers' state reader (the leader's, in a team)
+    last = {}
+    probe.subs = [probe.node.create_subscription(JointState, state_topic(i), lambda m, i=i: last.__setitem__(i, m),
+                                           qos_profile(topic_depth(50))) for i in (2, 3)]
+    executor = SingleThreadedExecutor(context=probe.context)
+    executor.add_node(probe.node)
+    try:
+        with running(replay_cmd(old, "--wait-subscribers", 2, "--qos-profile-overrides-path", overrides,
+                                harness=True), team.domain) as rep:
+            deadline = time.monotonic() + 120
+            while any(p.poll() is None for p in procs.values()):
+                assert time.monotonic() < deadline, {i: team.log(f"follower_{i}")[-2000:] for i in procs}
+                executor.spin_once(timeout_sec=0.05)
+            out, err = rep.communicate(timeout=30)
+    finally:
+        executor.shutdown()
+        probe.close()
+        team.stop()
+    assert rep.returncode == 0, err
+    assert printed_counts(out) == {topic: 10001}
+    for i, proc in procs.items():
+        assert proc.returncode == 0, team.log(f"follower_{i}")[-2000:]
+        assert "done: 10000 steps" in team.log(f"follower_{i}")
+        np.testing.assert_allclose(np.array(last[i].position), final[i], rtol=0, atol=1e-9)
+
+
 # --- 3. --topics, --start, --loop, SIGINT ----------------------------------------------------------
 
 @pytest.mark.slow
@@ -449,7 +536,7 @@ def test_sigint_mid_replay_exits_0_promptly_with_the_counts_so_far():
 # --- 4. bad input: one line on stderr, exit 2 --------------------------------------------------------
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["missing", "broken", "topic", "rate", "start"])
+@pytest.mark.parametrize("case", ["missing", "broken", "topic", "rate", "start", "qos_topic", "startup_timeout"])
 def test_bad_input_exits_2_with_one_line(tmp_path, case):
     bag, extra = BAG, []
     if case == "missing":
@@ -462,6 +549,11 @@ def test_bad_input_exits_2_with_one_line(tmp_path, case):
         extra = ["--topics", "/nope"]
     elif case == "rate":
         extra = ["--rate", "-1"]
+    elif case == "qos_topic":
+        (tmp_path / "qos.yaml").write_text("/nope:\n  durability: transient_local\n")
+        extra = ["--qos-profile-overrides-path", tmp_path / "qos.yaml"]
+    elif case == "startup_timeout":
+        extra = ["--startup-timeout", "nan"]
     else:
         extra = ["--start", "99"]
     t0 = time.monotonic()
