@@ -426,7 +426,6 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
     ``--qos-profile-overrides-path`` asking for transient local, their readers' durability; they run
     the whole run on the replayed states and end where the recorded followers ended, to 1e-9."""
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
     from launching import Team
