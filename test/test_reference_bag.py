@@ -42,3 +42,17 @@ def test_analyze_scores_the_reference_bag(tmp_path):
                          cwd=REPO, env=child_env(), capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "metrics.json").is_file() and (tmp_path / "tracking_error.png").is_file()
+
+
+def test_reference_bag_offers_the_qos_the_team_reads_with():
+    """Replayed as it is, it matches the followers' readers: every state and reference topic offered
+    reliable and transient local (qos_profile), the QoS a replay restores (nodes/replay.py)."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from multiagent_ptc.bag import bag_info
+    from multiagent_ptc.nodes.replay import qos_from_profiles
+
+    topics = {t["name"]: t for t in bag_info(BAG)["topics"]}
+    for name in ["/leader/reference"] + [f"/follower_{i}/joint_states" for i in (1, 2, 3)]:
+        q = qos_from_profiles(topics[name]["offered_qos_profiles"])
+        assert (q.reliability, q.durability) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL), name
