@@ -67,6 +67,12 @@ def printed_counts(stdout: str) -> dict[str, int]:
     return {m.group(1): int(m.group(2)) for m in re.finditer(r"^  (/\S+)\s+(\d+)$", stdout, re.M)}
 
 
+def bag_seconds(bag=BAG) -> float:
+    """The bag's length in receive time (the recording's wall-clock span)."""
+    info = bag_info(bag)
+    return (info["end_ns"] - info["start_ns"]) / 1e9
+
+
 def bag_counts(bag, since_ns: int = 0, topics=None) -> dict[str, int]:
     out: dict[str, int] = {}
     for topic, _, t, _ in read_bag(bag, topics):
@@ -259,10 +265,10 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
     assert listener.got["/follower_2/joint_states"] == []
     assert len(listener.got["/follower_1/tau"]) > 0
     assert set(printed_counts(out)) == {"/leader/reference", "/follower_1/tau"}
-    # the offered QoS is the recorded one (reliable, volatile)
+    # the offered QoS is the recorded one (reliable, transient local: the team's)
     assert len(pubs) == 1
     assert pubs[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE
-    assert pubs[0].qos_profile.durability == DurabilityPolicy.VOLATILE
+    assert pubs[0].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
     # --start: every message received is from the window; split into passes where the stamps go back
     arrivals = [(a, stamp_ns(deserialize_message(d, JointState))) for a, d in leader]
     assert all(s in log_of for _, s in arrivals)
@@ -480,9 +486,11 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
 def test_topics_and_start_select_what_is_sent():
     info = bag_info(BAG)
     topics = ["/follower_1/tau", "/leader/reference"]
-    res = run(replay_cmd(BAG, "--rate", 0, "--topics", ",".join(topics), "--start", 9, harness=True), fresh_domain())
+    start = round(bag_seconds() - 1.0, 3)  # the last second of the bag
+    res = run(replay_cmd(BAG, "--rate", 0, "--topics", ",".join(topics), "--start", start, harness=True),
+              fresh_domain())
     assert res.returncode == 0, res.stderr
-    want = bag_counts(BAG, info["start_ns"] + 9_000_000_000, topics)
+    want = bag_counts(BAG, info["start_ns"] + int(start * 1e9), topics)
     assert printed_counts(res.stdout) == want
     assert 0 < want["/leader/reference"] < 10001 / 5
 
@@ -504,8 +512,9 @@ def test_library_call_with_clock_replays_the_recorded_clock_instead_of_making_on
 
 @pytest.mark.slow
 def test_loop_repeats_until_sigterm():
-    one_pass = bag_counts(BAG, bag_info(BAG)["start_ns"] + 9_900_000_000, ["/leader/reference"])["/leader/reference"]
-    with running(replay_cmd(BAG, "--loop", "--start", 9.9, "--topics", "/leader/reference"), fresh_domain()) as proc:
+    start = round(bag_seconds() - 0.24, 3)  # passes of the bag's last 0.24 s
+    one_pass = bag_counts(BAG, bag_info(BAG)["start_ns"] + int(start * 1e9), ["/leader/reference"])["/leader/reference"]
+    with running(replay_cmd(BAG, "--loop", "--start", start, "--topics", "/leader/reference"), fresh_domain()) as proc:
         time.sleep(4.0)  # start-up, then passes of 0.24 s
         assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)
