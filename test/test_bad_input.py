@@ -333,10 +333,7 @@ def test_lockstep_a_neighbour_that_sends_only_bad_stamps_stops_the_run_with_a_cl
             n += 1
             rogue.executor.spin_once(timeout_sec=0.05)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait()
-        rogue.close()
+        _stop(proc, rogue)
     log = team.log("follower_2")
     assert proc.returncode == 1, log[-3000:]
     assert n >= 20  # bad messages kept coming for more than the 3 s timeout
@@ -344,6 +341,14 @@ def test_lockstep_a_neighbour_that_sends_only_bad_stamps_stops_the_run_with_a_cl
     assert len(err) == 1 and "no input for step 50 from follower_1" in err[0], log[-3000:]
     assert "messages rejected" in err[0] and "stale_stamp" in err[0] and "future_stamp" in err[0]
     assert "Traceback" not in log
+
+
+def _stop(proc, rogue) -> None:
+    """The follower process killed if it still runs, and reaped; the rogue closed."""
+    if proc.poll() is None:
+        proc.kill()
+    proc.wait()
+    rogue.close()
 
 
 def _nan_neighbour(tmp, mode: str, stale_after: float):
@@ -389,10 +394,7 @@ def _nan_neighbour(tmp, mode: str, stale_after: float):
             assert time.monotonic() < deadline, team.log("follower_2")[-3000:]
             rogue.executor.spin_once(timeout_sec=0.05)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait()
-        rogue.close()
+        _stop(proc, rogue)
     return proc.returncode, team.log("follower_2"), rogue.diags
 
 
