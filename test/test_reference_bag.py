@@ -55,4 +55,5 @@ def test_reference_bag_offers_the_qos_the_team_reads_with():
     topics = {t["name"]: t for t in bag_info(BAG)["topics"]}
     for name in ["/leader/reference"] + [f"/follower_{i}/joint_states" for i in (1, 2, 3)]:
         q = qos_from_profiles(topics[name]["offered_qos_profiles"])
-        assert (q.reliability, q.durability) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL), name
+        want = (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
+        assert (q.reliability, q.durability) == want, name

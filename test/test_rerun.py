@@ -151,7 +151,8 @@ def test_rerun_of_a_bag_that_ends_early_compares_up_to_its_end(tmp_path):
         end = ENDS[f"follower_{agent}"]
         assert res.returncode == 0, res.stdout + res.stderr
         head = res.stdout.splitlines()[0]
-        assert head.startswith(f"follower {agent} re-run against steps 0..{end} of 10000 (the bag ends at step {end})")
+        assert head.startswith(f"follower {agent} re-run against steps 0..{end} of 10000 "
+                               f"(the bag ends at step {end})"), head
         assert head.endswith(f"agrees within 1e-09 up to step {end}"), head
         assert json.loads((tmp_path / f"r{agent}.json").read_text())["end"] == end
 

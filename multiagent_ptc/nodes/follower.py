@@ -49,14 +49,14 @@ class Follower(ProcessNode):
         path = declare_run_parameters(self, "seconds to wait for a neighbour before failing")
         agent_id = declare(node, "agent_id", 0, "this follower's number, 1..N")
         diag_period = declare_seconds(node, "diagnostics_period", 0.1, "simulated seconds between diagnostics")
-        horizon = declare_seconds(node, "stamp_horizon", 5.0, "realtime: seconds an input's stamp may be behind or ahead "
-                          "of this follower's clock")
+        horizon = declare_seconds(node, "stamp_horizon", 5.0, "realtime: seconds an input's stamp may be behind or "
+                                  "ahead of this follower's clock")
         drop_rate = declare(node, "drop_rate", 0.0, "fault injection (realtime): share of received neighbour and "
                             "leader messages to drop, in [0, 1)")
         drop_seed = declare(node, "drop_seed", 0, "fault injection: seed of the drops (an integer >= 0)")
         check_drop_parameters(drop_rate, drop_seed)
-        stale_after = declare_seconds(node, "stale_after", 0.5, "simulated seconds without a new good sample before an input "
-                              "is stale: reported (realtime) or the run stops (lockstep)")
+        stale_after = declare_seconds(node, "stale_after", 0.5, "simulated seconds without a new good sample "
+                                      "before an input is stale: reported (realtime) or the run stops (lockstep)")
         ckpt_dir = declare(node, "checkpoint_dir", "", "directory of the crash-restart checkpoints (empty: none)")
         ckpt_every = declare(node, "checkpoint_every", 1, "steps between checkpoints (1..window)")
         resume = declare(node, "resume", False, "start from this follower's checkpoint if there is one")
