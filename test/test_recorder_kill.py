@@ -10,7 +10,6 @@ against the team's clock is at most that, within the 0.5 s the recorder promises
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys

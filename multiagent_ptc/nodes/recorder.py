@@ -86,7 +86,6 @@ class Recorder(ProcessNode):
         self.end_ns = stamp_ns(sc.steps, sc.simulation.dt)
         self.done_topics = [LEADER_TOPIC] + [diagnostics_topic(i) for i in range(1, sc.agents + 1)]
         self.paced_topics = [LEADER_TOPIC] + [state_topic(i) for i in range(1, sc.agents + 1)]
-        self.dt = sc.simulation.dt
         self.progress_pub = None
         if self.mode == "lockstep":
             from rosgraph_msgs.msg import Clock
@@ -95,7 +94,6 @@ class Recorder(ProcessNode):
             # liveliness: the leader stops waiting for a recorder that is gone (killed)
             self.progress_pub = node.create_publisher(Clock, RECORDER_PROGRESS_TOPIC,
                                                       qos_profile(1, LIVELINESS_LEASE))
-        self.progress = -1  # the newest step up to which every paced topic is flushed
         self.start_executor()
         self._last_rx = time.monotonic()
 
@@ -133,9 +131,6 @@ class Recorder(ProcessNode):
         self.writer.flush()
         if self.progress_pub is None or None in newest:
             return
-        from ..core.stamps import nearest_step
-
-        self.progress = max(self.progress, nearest_step(min(newest), self.dt))
         msg = self.Clock()
         set_stamp(msg.clock, min(newest))
         self.progress_pub.publish(msg)
