@@ -67,6 +67,12 @@ def printed_counts(stdout: str) -> dict[str, int]:
     return {m.group(1): int(m.group(2)) for m in re.finditer(r"^  (/\S+)\s+(\d+)$", stdout, re.M)}
 
 
+def bag_seconds(bag=BAG) -> float:
+    """The bag's length in receive time (the recording's wall-clock span)."""
+    info = bag_info(bag)
+    return (info["end_ns"] - info["start_ns"]) / 1e9
+
+
 def bag_counts(bag, since_ns: int = 0, topics=None) -> dict[str, int]:
     out: dict[str, int] = {}
     for topic, _, t, _ in read_bag(bag, topics):
@@ -259,10 +265,10 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
     assert listener.got["/follower_2/joint_states"] == []
     assert len(listener.got["/follower_1/tau"]) > 0
     assert set(printed_counts(out)) == {"/leader/reference", "/follower_1/tau"}
-    # the offered QoS is the recorded one (reliable, volatile)
+    # the offered QoS is the recorded one (reliable, transient local: the team's)
     assert len(pubs) == 1
     assert pubs[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE
-    assert pubs[0].qos_profile.durability == DurabilityPolicy.VOLATILE
+    assert pubs[0].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
     # --start: every message received is from the window; split into passes where the stamps go back
     arrivals = [(a, stamp_ns(deserialize_message(d, JointState))) for a, d in leader]
     assert all(s in log_of for _, s in arrivals)
@@ -388,15 +394,103 @@ def test_qos_from_mixed_profiles_follows_rosbag2_rules():
     assert (q.reliability, q.durability, q.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, 1000)
 
 
+def test_qos_overrides_replace_only_the_policies_they_name(tmp_path):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+
+    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.nodes.replay import load_qos_overrides, qos_from_profiles
+
+    f = tmp_path / "qos.yaml"
+    f.write_text("/leader/reference:\n  durability: transient_local\n  depth: 20\n"
+                 "/status:\n  reliability: best_effort\n  deadline:\n    sec: 2\n    nsec: 5\n")
+    over = load_qos_overrides(str(f), ["/leader/reference", "/status", "/other"])
+    assert over == {"/leader/reference": {"durability": "transient_local", "depth": 20},
+                    "/status": {"reliability": "best_effort", "deadline": {"sec": 2, "nsec": 5}}}
+    volatile = [{"reliability": "reliable", "durability": "volatile", "depth": 1000}]
+    q = qos_from_profiles(volatile, over["/leader/reference"])
+    assert (q.reliability, q.durability, q.history, q.depth) == (
+        ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL, HistoryPolicy.KEEP_LAST, 20)
+    q = qos_from_profiles(volatile, over["/status"])
+    assert (q.reliability, q.durability, q.deadline.nanoseconds) == (
+        ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE, 2_000_000_005)
+    for text, needle in [("/nope: {durability: volatile}", "/nope: is not a topic of the bag"),
+                         ("/status: {durability: sometimes}", "durability"),
+                         ("/status: {colour: red}", "unknown QoS key 'colour'"),
+                         ("/status: {liveliness: manual_by_node}", "liveliness must be one of"),
+                         ("- /status", "must map topic names")]:
+        f.write_text(text)
+        with pytest.raises(ScenarioError, match=needle):
+            load_qos_overrides(str(f), ["/status"])
+    with pytest.raises(ScenarioError, match="cannot read it"):
+        load_qos_overrides(str(tmp_path / "missing.yaml"), ["/status"])
+
+
+@pytest.mark.slow
+def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_path):
+    """A bag recorded before the state topics became transient local (its follower_1 states offered
+    volatile, as the first reference bag did) plays into followers 2 and 3 with
+    ``--qos-profile-overrides-path`` asking for transient local, their readers' durability; they run
+    the whole run on the replayed states and end where the recorded followers ended, to 1e-9."""
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    from launching import Team
+    from multiagent_ptc.bag import BagWriter
+    from multiagent_ptc.bag.qos import DEFAULT_QOS
+    from multiagent_ptc.core.runahead import topic_depth
+    from multiagent_ptc.nodes.common import qos_profile, state_topic
+
+    topic = state_topic(1)
+    old = str(tmp_path / "old")
+    w = BagWriter(old)
+    w.add_topic(topic, "sensor_msgs/msg/JointState", [dict(DEFAULT_QOS)])  # reliable, volatile, keep_last 1000
+    for t, _, log_time, data in read_bag(BAG, [topic]):
+        w.write(t, data, log_time)
+    w.close()
+    assert [p["durability"] for p in bag_info(old)["topics"][0]["offered_qos_profiles"]] == ["volatile"]
+    overrides = tmp_path / "qos.yaml"
+    overrides.write_text(f"{topic}:\n  durability: transient_local\n")
+    recorded = read_values(BAG)
+    final = {i: np.array(recorded[state_topic(i)][-1].position) for i in (2, 3)}
+    team = Team(PAPER, str(tmp_path), record=False, params={"window": 50, "timeout": 30.0})
+    procs = {i: team.start_node(f"follower_{i}", "follower", {"agent_id": i}) for i in (2, 3)}
+    probe = GraphProbe(team.domain)  # the followers' state reader (the leader's, in a team)
+    last = {}
+    probe.subs = [probe.node.create_subscription(JointState, state_topic(i), lambda m, i=i: last.__setitem__(i, m),
+                                           qos_profile(topic_depth(50))) for i in (2, 3)]
+    executor = SingleThreadedExecutor(context=probe.context)
+    executor.add_node(probe.node)
+    try:
+        with running(replay_cmd(old, "--wait-subscribers", 2, "--qos-profile-overrides-path", overrides,
+                                harness=True), team.domain) as rep:
+            deadline = time.monotonic() + 120
+            while any(p.poll() is None for p in procs.values()):
+                assert time.monotonic() < deadline, {i: team.log(f"follower_{i}")[-2000:] for i in procs}
+                executor.spin_once(timeout_sec=0.05)
+            out, err = rep.communicate(timeout=30)
+    finally:
+        executor.shutdown()
+        probe.close()
+        team.stop()
+    assert rep.returncode == 0, err
+    assert printed_counts(out) == {topic: 10001}
+    for i, proc in procs.items():
+        assert proc.returncode == 0, team.log(f"follower_{i}")[-2000:]
+        assert "done: 10000 steps" in team.log(f"follower_{i}")
+        np.testing.assert_allclose(np.array(last[i].position), final[i], rtol=0, atol=1e-9)
+
+
 # --- 3. --topics, --start, --loop, SIGINT ----------------------------------------------------------
 
 @pytest.mark.slow
 def test_topics_and_start_select_what_is_sent():
     info = bag_info(BAG)
     topics = ["/follower_1/tau", "/leader/reference"]
-    res = run(replay_cmd(BAG, "--rate", 0, "--topics", ",".join(topics), "--start", 9, harness=True), fresh_domain())
+    start = round(bag_seconds() - 1.0, 3)  # the last second of the bag
+    res = run(replay_cmd(BAG, "--rate", 0, "--topics", ",".join(topics), "--start", start, harness=True),
+              fresh_domain())
     assert res.returncode == 0, res.stderr
-    want = bag_counts(BAG, info["start_ns"] + 9_000_000_000, topics)
+    want = bag_counts(BAG, info["start_ns"] + int(start * 1e9), topics)
     assert printed_counts(res.stdout) == want
     assert 0 < want["/leader/reference"] < 10001 / 5
 
@@ -418,8 +512,9 @@ def test_library_call_with_clock_replays_the_recorded_clock_instead_of_making_on
 
 @pytest.mark.slow
 def test_loop_repeats_until_sigterm():
-    one_pass = bag_counts(BAG, bag_info(BAG)["start_ns"] + 9_900_000_000, ["/leader/reference"])["/leader/reference"]
-    with running(replay_cmd(BAG, "--loop", "--start", 9.9, "--topics", "/leader/reference"), fresh_domain()) as proc:
+    start = round(bag_seconds() - 0.24, 3)  # passes of the bag's last 0.24 s
+    one_pass = bag_counts(BAG, bag_info(BAG)["start_ns"] + int(start * 1e9), ["/leader/reference"])["/leader/reference"]
+    with running(replay_cmd(BAG, "--loop", "--start", start, "--topics", "/leader/reference"), fresh_domain()) as proc:
         time.sleep(4.0)  # start-up, then passes of 0.24 s
         assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)
@@ -449,7 +544,7 @@ def test_sigint_mid_replay_exits_0_promptly_with_the_counts_so_far():
 # --- 4. bad input: one line on stderr, exit 2 --------------------------------------------------------
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["missing", "broken", "topic", "rate", "start"])
+@pytest.mark.parametrize("case", ["missing", "broken", "topic", "rate", "start", "qos_topic", "startup_timeout"])
 def test_bad_input_exits_2_with_one_line(tmp_path, case):
     bag, extra = BAG, []
     if case == "missing":
@@ -462,6 +557,11 @@ def test_bad_input_exits_2_with_one_line(tmp_path, case):
         extra = ["--topics", "/nope"]
     elif case == "rate":
         extra = ["--rate", "-1"]
+    elif case == "qos_topic":
+        (tmp_path / "qos.yaml").write_text("/nope:\n  durability: transient_local\n")
+        extra = ["--qos-profile-overrides-path", tmp_path / "qos.yaml"]
+    elif case == "startup_timeout":
+        extra = ["--startup-timeout", "nan"]
     else:
         extra = ["--start", "99"]
     t0 = time.monotonic()
