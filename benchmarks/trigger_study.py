@@ -1,4 +1,4 @@
-"""Event-triggering study (issue 4, item 4): can the paper's switching trigger save >= 90 % of the
+"""Event-triggering study: can the paper's switching trigger save >= 90 % of the
 transmissions at a steady-state error no worse than 1.2x the time-triggered controller's?
 
 Runs the paper scenario in process over a grid of the values the paper leaves open (epsilon of

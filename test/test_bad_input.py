@@ -1,5 +1,5 @@
 """Bad input with a real publisher: a follower process rejects, counts and reports every kind of bad
-neighbour or leader message, keeps its last good value and goes on (issue 5, "Messages").
+neighbour or leader message, keeps its last good value and goes on.
 
 One run, shared by every test here: a two-follower scenario where follower 2 hears follower 1 and
 the leader (adjacency [[0, 0], [1, 0]], pinning [1, 1]). Only follower 2 runs, as its own process,

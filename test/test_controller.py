@@ -1,6 +1,6 @@
 """The controller against a plain NumPy transcription of the paper (the oracle is written here only).
 
-Eqs. (16), (27)-(29) (corrected, PAPER_NOTES.md), (46)-(47), (40) and (51), with M from the closed form of
+Eqs. (16), (27)-(29) (corrected, docs/paper.md), (46)-(47), (40) and (51), with M from the closed form of
 eq. (74) and M^-1 by numpy.linalg.inv, the RBF basis of eq. (10) evaluated node by node, and gamma of
 Lemma 7. Random states, several agents of the paper graph (pinned and not), and a second graph where an
 agent has two in-neighbours.

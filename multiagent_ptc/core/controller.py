@@ -41,7 +41,7 @@ class ControllerParams:
     rho: float
     n_bar: float
     gamma_rule: str = "lemma7"  # or "algorithm1"
-    # Not in the paper (issue 4's study): with a bound R, the beta-term of eqs. (27)/(46) uses
+    # Not in the paper (the initial-state study, docs/studies): with a bound R, the beta-term of eqs. (27)/(46) uses
     # min(z^T z, R) in s^((beta-1)/2), so the law is the paper's inside z^T z <= R and its gain stops
     # growing outside (beta = 3: linear instead of cubic in z there). None: the paper's law everywhere.
     beta_region: float | None = None
@@ -49,7 +49,7 @@ class ControllerParams:
     # how eq. (51) is stepped from t_k to t_k+1: "implicit" (the leakage at t_k+1, one scalar root:
     # theta_hat stays >= 0 and the step is stable for any dt) or "euler" (forward Euler, which
     # oscillates about 0 and blows up for large theta_hat; kept to re-run recorded runs)
-    theta_update: str = "euler"
+    theta_update: str = "implicit"
     # the n_bar term of eq. (40): "scalar" tanh(n_bar z2^T M^-1 1 / eps) 1 (fits the 0.557 eps of
     # eq. 45) or "per_joint" tanh(n_bar (M^-1 z2)_j / eps) (eq. 40 as printed, with scalar n_bar)
     nbar_term: str = "scalar"
@@ -65,7 +65,7 @@ class ControllerParams:
 
     @property
     def gamma(self) -> float:
-        """gamma of eq. (14): Lemma 7 by default (PAPER_NOTES.md), Algorithm 1 on request."""
+        """gamma of eq. (14): Lemma 7 by default (docs/paper.md), Algorithm 1 on request."""
         if self.gamma_rule == "lemma7":
             return gamma_lemma7(self.alpha, self.beta)
         return gamma_algorithm1(self.alpha, self.beta)

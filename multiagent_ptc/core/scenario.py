@@ -483,7 +483,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
     if c.get("beta_region") is not None and not region_from_limit:
         beta_region = _num(c, "beta_region", "controller", region_rule, pos)
     choices = {}
-    for key, allowed, default in (("theta_update", ("euler", "implicit"), "euler"),
+    for key, allowed, default in (("theta_update", ("euler", "implicit"), "implicit"),
                                   ("nbar_term", ("scalar", "per_joint"), "scalar")):
         choices[key] = c.get(key, default)
         if choices[key] not in allowed:

@@ -212,7 +212,7 @@ class Follower(ProcessNode):
         bad = self.batch.check()
         if bad is not None:
             raise NodeFailure(f"follower_{self.number}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} s): "
-                              f"{bad[1]}; hint: use a smaller simulation.dt or set simulation.torque_limit")
+                              f"{bad[1]}; hint: {self.batch.divergence_hint(bad[1])}")
         if self.ckpt is not None and self.ckpt.due(k + 1):
             self.save_checkpoint(k + 1, r.applied[0])  # before the state goes out: a restart never skips a step
         self.publish_state(k + 1, r.applied[0])
