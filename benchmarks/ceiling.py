@@ -1,0 +1,411 @@
+"""The team's ceiling: a bare probe of the team's shape (benchmarks/_probe.py) against the project's
+own team, alternating, in one invocation.
+
+For a scenario's graph the probe runs a leader process (reference and /clock every step, paced by
+every follower's state with the window), one follower per graph node (a JointState with the
+scenario's joints every step, tau at the steps a real run sends it, diagnostics every
+diagnostics period, each waiting for its in-neighbours' step k) and a recorder taking every topic
+raw, with the project's QoS, depths, executor, process wrapper and environment, but no control law
+and no checks. Each shape variant (``VARIANTS``) runs once per repeat, and right after it the
+project's team (``multiagent_ptc.team.Team``, lockstep, recorded) in the matching hosting: the
+followers in one follower_host (``hosts=[[1..N]]``) or one process each.
+
+Speed is steps per wall second over the stepping phase, the same way for both: the span between
+the first and the last follower state the recorder received (the bag's, as ``multiagent-ptc
+analyze`` reports it); a probe without a recorder uses the same span as its leader receives them.
+The tau steps are each follower's event steps in an in-process simulation of the scenario
+(``--tau-share`` replaces them by an even pattern of that share). Absolute speeds on a shared VM
+drift between runs; the ratios within one run are the numbers to report.
+
+``--profile`` instead profiles the project's hosted team: ``py-spy record --native`` on the
+follower_host process while the team steps, plus the CPU time of each of its threads from /proc;
+the samples are sorted into where a follower step's CPU goes (``CATEGORIES``) and written to
+benchmarks/results/follower_profile.md.
+
+Usage: python benchmarks/ceiling.py [--scenario config/paper.yaml] [--steps 5000] [--repeat 2]
+                                    [--variants today,volatile,...] [--tau-share P]
+       python benchmarks/ceiling.py --profile [--steps 30000] [--profile-seconds 12]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import yaml
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from _common import write_result  # noqa: E402
+from multiagent_ptc.core.metrics import format_table  # noqa: E402
+from multiagent_ptc.nodes.common import state_topic  # noqa: E402
+from multiagent_ptc.team import Team, fresh_domain, node_env  # noqa: E402
+from multiagent_ptc.team.launcher import die_with_parent  # noqa: E402
+
+PROBE = os.path.join(REPO, "benchmarks", "_probe.py")
+DIAGNOSTICS_PERIOD_S = 0.1  # the follower's diagnostics_period default (nodes/follower.py)
+WINDOW = 50  # the nodes' window default (nodes/common.py declare_run_parameters)
+TIMEOUT = 300.0  # seconds one team may take, start-up included
+
+# name -> (what it is, shape); today's shape first, each other variant changes one thing
+BASE = {"durability": "transient_local", "recorder": "process", "hosted": True, "publish": "message", "take": "raw"}
+VARIANTS = {
+    "today": ("today's shape: transient local, recorder in its own process, followers in one process", {}),
+    "volatile": ("volatile durability", {"durability": "volatile"}),
+    "rec_in_host": ("recorder as a node in the followers' process", {"recorder": "host"}),
+    "no_recorder": ("no recorder", {"recorder": "none"}),
+    "one_each": ("one process per follower (the project: hosts none)", {"hosted": False}),
+    "bytes": ("state published as CDR bytes serialised once, stamp patched", {"publish": "bytes"}),
+    "typed": ("inputs taken as Python messages (not raw)", {"take": "message"}),
+}
+
+
+def loadavg() -> list[float]:
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+def scenario_file(path: str, steps: int, work: str) -> str:
+    """A copy of the scenario with the horizon of ``steps`` steps."""
+    with open(path, encoding="utf-8") as f:
+        data = yaml.safe_load(f)
+    data["simulation"]["horizon"] = steps * float(data["simulation"]["dt"])
+    out = os.path.join(work, os.path.basename(path))
+    with open(out, "w", encoding="utf-8") as f:
+        yaml.safe_dump(data, f)
+    return out
+
+
+def probe_config(path: str, tau_share: float | None) -> dict:
+    """The probe's view of the scenario: graph, joints, steps, and each follower's tau steps (its
+    events in an in-process simulation, or an even pattern of ``tau_share``)."""
+    from multiagent_ptc.core import scenario as scenario_mod
+
+    sc = scenario_mod.load(path)
+    K, N = sc.steps, sc.agents
+    if tau_share is None:
+        from multiagent_ptc.core.simulator import simulate
+
+        events = [[int(k) for k in (simulate(sc).events[:, i]).nonzero()[0]] for i in range(N)]
+    else:
+        events = [[k for k in range(K) if int((k + 1) * tau_share) > int(k * tau_share)] for _ in range(N)]
+    return {"steps": K, "dt": sc.simulation.dt, "window": WINDOW, "agents": N,
+            "in_neighbours": [list(sc.graph.in_neighbours[i]) for i in range(N)],
+            "pinned": [bool(sc.graph.pinning[i] > 0) for i in range(N)],
+            "out_degree": [len(sc.graph.out_neighbours(i)) for i in range(N)],
+            "joint_names": list(sc.joint_names), "events": events,
+            "diag_every": max(1, int(round(DIAGNOSTICS_PERIOD_S / sc.simulation.dt))),
+            "tau_share": sum(map(len, events)) / (K * N)}
+
+
+def run_probe(cfg: dict, shape: dict, work: str) -> dict:
+    """One probe team of ``shape``; its steps/s and spans."""
+    out = tempfile.mkdtemp(prefix="probe_", dir=work)
+    conf = {**cfg, **shape, "out": out}
+    conf_path = os.path.join(out, "config.json")
+    with open(conf_path, "w", encoding="utf-8") as f:
+        json.dump(conf, f)
+    env = node_env(fresh_domain(), pythonpath=REPO)
+    N = cfg["agents"]
+    roles = []
+    if shape["recorder"] == "process":
+        roles.append(("recorder", ["recorder"]))
+    extra = ["--recorder"] if shape["recorder"] == "host" else []
+    if shape["hosted"]:
+        roles.append(("followers", ["followers", ",".join(str(i) for i in range(1, N + 1)), *extra]))
+    else:
+        roles += [(f"follower_{i}", ["followers", str(i)]) for i in range(1, N + 1)]
+    roles.append(("leader", ["leader"]))
+    procs = {}
+    t0 = time.perf_counter()
+    for name, args in roles:
+        with open(os.path.join(out, f"{name}.log"), "wb") as log:
+            procs[name] = subprocess.Popen([sys.executable, PROBE, conf_path, *args], env=env, stdout=log,
+                                           stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                           preexec_fn=die_with_parent(node=True))
+    codes = {}
+    for name, p in procs.items():
+        try:
+            codes[name] = p.wait(timeout=max(1.0, TIMEOUT - (time.perf_counter() - t0)))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes[name] = p.wait()
+    wall = time.perf_counter() - t0
+    if any(codes.values()):
+        logs = {n: open(os.path.join(out, f"{n}.log"), errors="replace").read()[-800:] for n, c in codes.items() if c}
+        raise RuntimeError(f"probe failed: {codes}\n{logs}")
+
+    def span(role: str):
+        with open(os.path.join(out, f"{role}.json"), encoding="utf-8") as f:
+            r = json.load(f)
+        return (r["last_rx_ns"] - r["first_rx_ns"]) * 1e-9
+    leader_span = span("leader")
+    rec_span = span("recorder") if shape["recorder"] != "none" else None
+    used = rec_span if rec_span is not None else leader_span
+    shutil.rmtree(out, ignore_errors=True)
+    return {"steps_per_s": cfg["steps"] / used, "span_s": used, "span_from": "recorder" if rec_span else "leader",
+            "leader_span_s": leader_span, "recorder_span_s": rec_span, "wall_total_s": wall}
+
+
+def bag_span(bag: str, agents: int) -> float:
+    """First to last follower-state receive time in the bag (recorded_run.RecordedRun.wall_span_s)."""
+    from multiagent_ptc.bag import read_bag
+
+    times = [t for _, _, t, _ in read_bag(bag, [state_topic(i) for i in range(1, agents + 1)])]
+    return (max(times) - min(times)) * 1e-9
+
+
+def run_project(path: str, hosted: bool, work: str, steps: int, agents: int, team_cls=Team, on_start=None) -> dict:
+    """The project's team on ``path``: lockstep, recorded; its steps/s from the bag."""
+    out = tempfile.mkdtemp(prefix="team_", dir=work)
+    team = team_cls(path, out, hosts=[list(range(1, agents + 1))] if hosted else None)
+    t0 = time.perf_counter()
+    team.start()
+    if on_start is not None:
+        on_start(team)
+    codes = team.wait(timeout=TIMEOUT)
+    wall = time.perf_counter() - t0
+    if any(codes.values()):
+        raise RuntimeError(f"team failed: {codes}\n" + "\n".join(team.log(n)[-800:] for n, c in codes.items() if c))
+    s = bag_span(team.bag, agents)
+    shutil.rmtree(out, ignore_errors=True)
+    return {"steps_per_s": steps / s, "span_s": s, "wall_total_s": wall}
+
+
+def bench(args) -> int:
+    names = [v.strip() for v in args.variants.split(",") if v.strip()]
+    bad = [v for v in names if v not in VARIANTS]
+    if bad:
+        print(f"ceiling: error: --variants: unknown {', '.join(bad)} (known: {', '.join(VARIANTS)})", file=sys.stderr)
+        return 2
+    load_start = loadavg()
+    work = tempfile.mkdtemp(prefix="ceiling_")
+    try:
+        path = scenario_file(args.scenario, args.steps, work)
+        cfg = probe_config(path, args.tau_share)
+        print(f"ceiling: {args.scenario}, {cfg['agents']} followers, {cfg['steps']} steps, tau on "
+              f"{100 * cfg['tau_share']:.1f} % of the steps, {len(names)} variants x {args.repeat}; load {load_start}",
+              flush=True)
+        runs = []
+        total, done = len(names) * args.repeat, 0
+        for r in range(args.repeat):
+            for name in names:
+                shape = {**BASE, **VARIANTS[name][1]}
+                la = loadavg()
+                probe = run_probe(cfg, shape, work)
+                team = run_project(path, shape["hosted"], work, cfg["steps"], cfg["agents"])
+                done += 1
+                ratio = team["steps_per_s"] / probe["steps_per_s"]
+                print(f"[{done}/{total}] {name:12s} probe {probe['steps_per_s']:7.0f} steps/s, project "
+                      f"{team['steps_per_s']:6.0f} steps/s ({'hosted' if shape['hosted'] else 'one each'}): "
+                      f"project/ceiling {ratio:.2f}; load {la[0]:.2f}", flush=True)
+                runs.append({"variant": name, "repeat": r, "shape": shape, "load_before": la, "probe": probe,
+                             "project": team, "ratio": ratio})
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    load_end = loadavg()
+    rows = []
+    base_probe = {r["repeat"]: r["probe"]["steps_per_s"] for r in runs if r["variant"] == "today"}
+    for name in names:
+        mine = [r for r in runs if r["variant"] == name]
+        row = {"variant": name, "what": VARIANTS[name][0],
+               "probe": [round(r["probe"]["steps_per_s"]) for r in mine],
+               "project": [round(r["project"]["steps_per_s"]) for r in mine],
+               "ratio": statistics.median(r["ratio"] for r in mine)}
+        if base_probe and name != "today":
+            row["vs_today"] = statistics.median(r["probe"]["steps_per_s"] / base_probe[r["repeat"]] for r in mine
+                                                if r["repeat"] in base_probe)
+        rows.append(row)
+    table = [{**row, "probe_s": "-".join(map(str, (min(row["probe"]), max(row["probe"])))),
+              "project_s": "-".join(map(str, (min(row["project"]), max(row["project"]))))} for row in rows]
+    print(f"\nceiling of the team's shape, {cfg['steps']} steps, {args.repeat} runs each (min-max); "
+          f"load {load_start} -> {load_end}")
+    print(format_table(table, [("variant", "variant", "s"), ("shape", "what", "s"), ("probe steps/s", "probe_s", "s"),
+                               ("probe / today's probe", "vs_today", ".2f"), ("project steps/s", "project_s", "s"),
+                               ("project / ceiling (median)", "ratio", ".2f")]))
+    write_result("ceiling", {"command": " ".join([os.path.relpath(sys.argv[0], REPO), *sys.argv[1:]]),
+                             "scenario": args.scenario, "steps": cfg["steps"], "agents": cfg["agents"],
+                             "tau_share": cfg["tau_share"], "diag_every": cfg["diag_every"], "window": WINDOW,
+                             "speed": "steps / (last - first follower-state receive time at the recorder; the "
+                                      "leader's when the probe has no recorder)",
+                             "loadavg_start": load_start, "loadavg_end": load_end, "cpus": os.cpu_count(),
+                             "rows": rows, "runs": runs})
+    return 0
+
+
+# -- the profile of the project's follower_host ----------------------------------------------------
+
+# where a sample's CPU goes: the first rule that matches a frame, from the innermost frame outwards
+CATEGORIES = [
+    ("diagnostics", r"publish_diagnostics"),
+    ("checkpoint", r"checkpoint\.py"),
+    ("publish (message build + rclpy/DDS write)", r"publish_state|_joint_state|\bpublish \(rclpy/publisher"),
+    ("inbox checks (receive, ready, inputs)", r"core/inbox\.py|core/inputs\.py|core/outage\.py|core/loss\.py"),
+    ("control step (AgentBatch.step, check)", r"core/agent\.py|core/controller\.py|core/triggers\.py|core/arm\.py|"
+                                              r"core/rbf\.py|core/predefined_time\.py|pinocchio|numba"),
+    ("take/convert (callback, message to Python)", r"_on_input|convert_to_py|rmw_take|take_serialized|"
+                                                   r"deserialize|__getattr__|_sensor_msgs|_std_msgs|"
+                                                   r"_builtin_interfaces|convert_from_py"),
+    ("follower bookkeeping (after_step, lockstep_step)", r"after_step|lockstep_step|lockstep_ready|"
+                                                         r"lockstep_check_timeout"),
+    ("executor (spin_once, wait, dispatch)", r"spin_once|EventsExecutor|events_executor|run_lockstep"),
+]
+
+
+def categorise(stack: str) -> str:
+    frames = stack.split(";")
+    for frame in reversed(frames):
+        for name, pattern in CATEGORIES:
+            if re.search(pattern, frame):
+                return name
+    return "other (interpreter, start-up, threads)"
+
+
+def thread_cpu(pid: int) -> dict[str, float]:
+    """CPU seconds of each thread of ``pid`` by thread name (/proc/<pid>/task)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                comm, rest = f.read().rsplit(")", 1)
+            fields = rest.split()
+            name = comm.split("(", 1)[1]
+            out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
+def profile(args) -> int:
+    spy = shutil.which("py-spy") or os.path.join(os.path.dirname(sys.executable), "py-spy")
+    if not os.access(spy, os.X_OK):
+        print("ceiling: error: --profile needs py-spy (pip install py-spy)", file=sys.stderr)
+        return 2
+    load_start = loadavg()
+    work = tempfile.mkdtemp(prefix="ceiling_prof_")
+    raw = os.path.join(work, "prof.txt")
+    state = {}
+
+    def on_start(team):  # once the host steps: sample it, and read its threads' CPU before and after
+        pid = team.procs["host_1"].pid
+        from multiagent_ptc.team.graph import GraphProbe
+
+        probe = GraphProbe(team.domain)
+        try:
+            probe.wait_for_stamp(state_topic(1), 0.5, 120.0)
+        finally:
+            probe.close()
+        before = thread_cpu(pid)
+        state["command"] = [spy, "record", "--native", "-r", str(args.rate), "-d", str(args.profile_seconds),
+                            "-o", raw, "--format", "raw", "-p", str(pid)]
+        t0 = time.perf_counter()
+        res = subprocess.run(state["command"], capture_output=True, text=True)
+        state["wall"] = time.perf_counter() - t0
+        state["spy_rc"], state["spy_err"] = res.returncode, res.stderr[-1500:]
+        after = thread_cpu(pid)
+        state["threads"] = {n: after[n] - before.get(n, 0.0) for n in after}
+
+    try:
+        path = scenario_file(args.scenario, args.steps, work)
+        from multiagent_ptc.core import scenario as scenario_mod
+
+        agents = scenario_mod.load(path).agents
+        team = run_project(path, True, work, args.steps, agents, on_start=on_start)
+        if state.get("spy_rc") or not os.path.exists(raw):
+            print(f"ceiling: error: py-spy failed ({state.get('spy_rc')}): {state.get('spy_err')}", file=sys.stderr)
+            return 1
+        counts: dict[str, int] = {}
+        functions: dict[str, int] = {}
+        total = 0
+        with open(raw, encoding="utf-8", errors="replace") as f:
+            for line in f:
+                stack, _, n = line.rstrip("\n").rpartition(" ")
+                if not n.isdigit():
+                    continue
+                n = int(n)
+                total += n
+                cat = categorise(stack)
+                counts[cat] = counts.get(cat, 0) + n
+                leaf = stack.split(";")[-1]
+                functions[leaf] = functions.get(leaf, 0) + n
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    load_end = loadavg()
+    threads = state["threads"]
+    cpu_total = sum(threads.values())
+    steps_in_window = team["steps_per_s"] * state["wall"]
+    lines = ["# Where a hosted follower's CPU goes", "",
+             f"Measured {time.strftime('%Y-%m-%d %H:%M')} by `python benchmarks/ceiling.py --profile --steps "
+             f"{args.steps} --profile-seconds {args.profile_seconds}`: the project's team on {args.scenario} "
+             f"(lockstep, recorded, {agents} followers in one follower_host), sampled while it steps with",
+             "", f"    {' '.join(os.path.basename(c) if i == 0 else c for i, c in enumerate(state['command']))}",
+             "", f"(the host's pid; `--native` adds the C/C++ frames under each Python frame). The team ran "
+             f"{team['steps_per_s']:.0f} steps/s over its stepping span; load average {load_start} at the start, "
+             f"{load_end} at the end, on {os.cpu_count()} cores shared with other work.", "",
+             "## The host's threads (CPU seconds while sampled, /proc/<pid>/task)", "",
+             "| thread | CPU s | share | per follower-step [us] |", "|---|---|---|---|"]
+    for n, c in sorted(threads.items(), key=lambda x: -x[1]):
+        if c > 0:
+            lines.append(f"| {n} | {c:.2f} | {100 * c / cpu_total:.0f} % | "
+                         f"{1e6 * c / (steps_in_window * agents):.1f} |")
+    lines += ["", f"{cpu_total:.2f} CPU s in {state['wall']:.1f} s of wall time, ~{steps_in_window:.0f} team steps "
+              f"({agents} follower-steps each): {1e6 * cpu_total / (steps_in_window * agents):.1f} us of CPU per "
+              "follower-step, all threads.", "",
+              "py-spy samples the Python threads (here the main thread, which runs every follower, the executor "
+              "and the callbacks); the DDS threads (Fast DDS's receive and asynchronous-publication threads) are "
+              "only in the thread table.", "",
+              "## The main thread, by what its samples were doing", "",
+              "Each sample goes to the first category that matches one of its frames, from the innermost frame "
+              "outwards (`CATEGORIES` in benchmarks/ceiling.py); idle samples (blocked in a wait) are not "
+              "counted by py-spy.", "",
+              "| where | samples | share | per follower-step [us] |", "|---|---|---|---|"]
+    main_cpu = threads.get(max(threads, key=threads.get), 0.0) if threads else 0.0
+    for cat, n in sorted(counts.items(), key=lambda x: -x[1]):
+        lines.append(f"| {cat} | {n} | {100 * n / total:.1f} % | "
+                     f"{1e6 * main_cpu * n / total / (steps_in_window * agents):.1f} |")
+    lines += ["", f"{total} samples; per follower-step = the category's share of the main thread's CPU "
+              f"({main_cpu:.2f} s) over the follower-steps in the window.", "",
+              "## The innermost frames with the most samples", "", "| frame | share |", "|---|---|"]
+    for fn, n in sorted(functions.items(), key=lambda x: -x[1])[:25]:
+        lines.append(f"| `{fn.replace('|', '/')}` | {100 * n / total:.1f} % |")
+    text = "\n".join(lines) + "\n"
+    out = os.path.join(REPO, "benchmarks", "results", "follower_profile.md")
+    with open(out, "w", encoding="utf-8") as f:
+        f.write(text)
+    print(text)
+    print(f"wrote {out}")
+    return 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=os.path.join("config", "paper.yaml"))
+    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
+    ap.add_argument("--tau-share", type=float, default=None,
+                    help="tau on this share of the steps (default: as in an in-process simulation of the scenario)")
+    ap.add_argument("--profile", action="store_true", help="profile the project's follower_host instead (py-spy)")
+    ap.add_argument("--profile-seconds", type=float, default=12.0)
+    ap.add_argument("--rate", type=int, default=200, help="py-spy samples per second")
+    args = ap.parse_args()
+    if args.steps < 1 or args.repeat < 1:
+        print("ceiling: error: --steps and --repeat must be >= 1", file=sys.stderr)
+        return 2
+    if args.tau_share is not None and not 0 <= args.tau_share <= 1:
+        print("ceiling: error: --tau-share must be in [0, 1]", file=sys.stderr)
+        return 2
+    return profile(args) if args.profile else bench(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
