@@ -24,7 +24,7 @@ benchmarks/results/follower_profile.md.
 
 Usage: python benchmarks/ceiling.py [--scenario config/paper.yaml] [--steps 5000] [--repeat 2]
                                     [--variants today,volatile,...] [--tau-share P]
-       python benchmarks/ceiling.py --profile [--steps 30000] [--profile-seconds 12]
+       python benchmarks/ceiling.py --profile --steps 30000 [--profile-seconds 10] [--rate 100]
 """
 
 from __future__ import annotations
@@ -155,18 +155,19 @@ def run_probe(cfg: dict, shape: dict, work: str) -> dict:
             "leader_span_s": leader_span, "recorder_span_s": rec_span, "wall_total_s": wall}
 
 
-def bag_span(bag: str, agents: int) -> float:
-    """First to last follower-state receive time in the bag (recorded_run.RecordedRun.wall_span_s)."""
+def state_times(bag: str, agents: int) -> list[int]:
+    """The receive times (ns) of the follower states in the bag; first to last is the stepping span
+    (recorded_run.RecordedRun.wall_span_s)."""
     from multiagent_ptc.bag import read_bag
 
-    times = [t for _, _, t, _ in read_bag(bag, [state_topic(i) for i in range(1, agents + 1)])]
-    return (max(times) - min(times)) * 1e-9
+    return [t for _, _, t, _ in read_bag(bag, [state_topic(i) for i in range(1, agents + 1)])]
 
 
-def run_project(path: str, hosted: bool, work: str, steps: int, agents: int, team_cls=Team, on_start=None) -> dict:
+def run_project(path: str, hosted: bool, work: str, steps: int, agents: int, on_start=None,
+                keep: bool = False) -> dict:
     """The project's team on ``path``: lockstep, recorded; its steps/s from the bag."""
     out = tempfile.mkdtemp(prefix="team_", dir=work)
-    team = team_cls(path, out, hosts=[list(range(1, agents + 1))] if hosted else None)
+    team = Team(path, out, hosts=[list(range(1, agents + 1))] if hosted else None)
     t0 = time.perf_counter()
     team.start()
     if on_start is not None:
@@ -175,9 +176,10 @@ def run_project(path: str, hosted: bool, work: str, steps: int, agents: int, tea
     wall = time.perf_counter() - t0
     if any(codes.values()):
         raise RuntimeError(f"team failed: {codes}\n" + "\n".join(team.log(n)[-800:] for n, c in codes.items() if c))
-    s = bag_span(team.bag, agents)
+    times = state_times(team.bag, agents)
+    s = (max(times) - min(times)) * 1e-9
     shutil.rmtree(out, ignore_errors=True)
-    return {"steps_per_s": steps / s, "span_s": s, "wall_total_s": wall}
+    return {"steps_per_s": steps / s, "span_s": s, "wall_total_s": wall, **({"state_times": times} if keep else {})}
 
 
 def bench(args) -> int:
@@ -243,37 +245,42 @@ def bench(args) -> int:
 
 # -- the profile of the project's follower_host ----------------------------------------------------
 
-# where a sample's CPU goes: the first rule that matches a frame, from the innermost frame outwards
+# where a sample's CPU goes: the first category (in this order) one of whose patterns matches any frame
+# of the sample's stack; so a publish inside publish_diagnostics is diagnostics, the DDS write inside
+# publish_state is the write, an input check inside a subscription callback is the inbox, and the
+# callback's own work (message to Python) is take/convert
 CATEGORIES = [
     ("diagnostics", r"publish_diagnostics"),
-    ("checkpoint", r"checkpoint\.py"),
-    ("publish (message build + rclpy/DDS write)", r"publish_state|_joint_state|\bpublish \(rclpy/publisher"),
-    ("inbox checks (receive, ready, inputs)", r"core/inbox\.py|core/inputs\.py|core/outage\.py|core/loss\.py"),
+    ("checkpoint", r"core/checkpoint\.py"),
+    ("publish: rclpy/DDS write (message to C, serialise, hand to DDS)", r"Publisher\.publish "),
+    ("publish: building the Python JointState", r"Follower\.publish_state|Follower\._joint_state"),
+    ("inbox: receive (checks of each message)", r"Inbox\.receive"),
+    ("inbox: ready, inputs (per step)", r"core/inbox\.py|core/inputs\.py|core/outage\.py|core/loss\.py"),
     ("control step (AgentBatch.step, check)", r"core/agent\.py|core/controller\.py|core/triggers\.py|core/arm\.py|"
                                               r"core/rbf\.py|core/predefined_time\.py|pinocchio|numba"),
-    ("take/convert (callback, message to Python)", r"_on_input|convert_to_py|rmw_take|take_serialized|"
-                                                   r"deserialize|__getattr__|_sensor_msgs|_std_msgs|"
-                                                   r"_builtin_interfaces|convert_from_py"),
+    ("take/convert (message to Python, callback)", r"_on_input|convert_to_py|rmw_take|take_serialized"),
     ("follower bookkeeping (after_step, lockstep_step)", r"after_step|lockstep_step|lockstep_ready|"
                                                          r"lockstep_check_timeout"),
-    ("executor (spin_once, wait, dispatch)", r"spin_once|EventsExecutor|events_executor|run_lockstep"),
+    ("executor (spin_once, wait, dispatch)", r"spin_once|FollowerHost\.spin|FollowerHost\.run_lockstep|_rclpy_pybind11"),
 ]
 
 
 def categorise(stack: str) -> str:
-    frames = stack.split(";")
-    for frame in reversed(frames):
-        for name, pattern in CATEGORIES:
-            if re.search(pattern, frame):
-                return name
-    return "other (interpreter, start-up, threads)"
+    for name, pattern in CATEGORIES:
+        if re.search(pattern, stack):
+            return name
+    return "other (interpreter, threads)"
 
 
 def thread_cpu(pid: int) -> dict[str, float]:
-    """CPU seconds of each thread of ``pid`` by thread name (/proc/<pid>/task)."""
+    """CPU seconds of each thread of ``pid`` by thread name (/proc/<pid>/task; {} once it is gone)."""
     tick = os.sysconf("SC_CLK_TCK")
     out: dict[str, float] = {}
-    for tid in os.listdir(f"/proc/{pid}/task"):
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for tid in tids:
         try:
             with open(f"/proc/{pid}/task/{tid}/stat") as f:
                 comm, rest = f.read().rsplit(")", 1)
@@ -286,6 +293,9 @@ def thread_cpu(pid: int) -> dict[str, float]:
 
 
 def profile(args) -> int:
+    """py-spy on the project's follower_host while its team steps: first ``--profile-seconds`` of
+    its threads' CPU unsampled (the clean CPU per follower-step), then as long sampled (where the
+    main thread's CPU goes); follower_profile.md gets both."""
     spy = shutil.which("py-spy") or os.path.join(os.path.dirname(sys.executable), "py-spy")
     if not os.access(spy, os.X_OK):
         print("ceiling: error: --profile needs py-spy (pip install py-spy)", file=sys.stderr)
@@ -293,9 +303,9 @@ def profile(args) -> int:
     load_start = loadavg()
     work = tempfile.mkdtemp(prefix="ceiling_prof_")
     raw = os.path.join(work, "prof.txt")
-    state = {}
+    st = {}
 
-    def on_start(team):  # once the host steps: sample it, and read its threads' CPU before and after
+    def on_start(team):  # once the host steps: its threads' CPU over a clean window, then py-spy
         pid = team.procs["host_1"].pid
         from multiagent_ptc.team.graph import GraphProbe
 
@@ -304,78 +314,87 @@ def profile(args) -> int:
             probe.wait_for_stamp(state_topic(1), 0.5, 120.0)
         finally:
             probe.close()
-        before = thread_cpu(pid)
-        state["command"] = [spy, "record", "--native", "-r", str(args.rate), "-d", str(args.profile_seconds),
-                            "-o", raw, "--format", "raw", "-p", str(pid)]
-        t0 = time.perf_counter()
-        res = subprocess.run(state["command"], capture_output=True, text=True)
-        state["wall"] = time.perf_counter() - t0
-        state["spy_rc"], state["spy_err"] = res.returncode, res.stderr[-1500:]
-        after = thread_cpu(pid)
-        state["threads"] = {n: after[n] - before.get(n, 0.0) for n in after}
+        c0, st["t0"] = thread_cpu(pid), time.time_ns()
+        time.sleep(args.profile_seconds)
+        c1, st["t1"] = thread_cpu(pid), time.time_ns()
+        st["command"] = [spy, "record", "--native", "-r", str(args.rate), "-d", str(args.profile_seconds),
+                         "-o", raw, "--format", "raw", "-p", str(pid)]
+        res = subprocess.run(st["command"], capture_output=True, text=True)
+        c2, st["t2"] = thread_cpu(pid), time.time_ns()
+        st["spy_rc"], st["spy_err"] = res.returncode, res.stderr[-1500:]
+        st["clean"] = {n: c1[n] - c0.get(n, 0.0) for n in c1}
+        st["sampled"] = {n: c2[n] - c1.get(n, 0.0) for n in c2}
 
     try:
         path = scenario_file(args.scenario, args.steps, work)
         from multiagent_ptc.core import scenario as scenario_mod
 
         agents = scenario_mod.load(path).agents
-        team = run_project(path, True, work, args.steps, agents, on_start=on_start)
-        if state.get("spy_rc") or not os.path.exists(raw):
-            print(f"ceiling: error: py-spy failed ({state.get('spy_rc')}): {state.get('spy_err')}", file=sys.stderr)
+        team = run_project(path, True, work, args.steps, agents, on_start=on_start, keep=True)
+        if st.get("spy_rc") or not os.path.exists(raw):
+            print(f"ceiling: error: py-spy failed ({st.get('spy_rc')}): {st.get('spy_err')}", file=sys.stderr)
             return 1
         counts: dict[str, int] = {}
-        functions: dict[str, int] = {}
+        leaves: dict[str, int] = {}
         total = 0
         with open(raw, encoding="utf-8", errors="replace") as f:
             for line in f:
                 stack, _, n = line.rstrip("\n").rpartition(" ")
                 if not n.isdigit():
                     continue
-                n = int(n)
-                total += n
+                total += int(n)
                 cat = categorise(stack)
-                counts[cat] = counts.get(cat, 0) + n
+                counts[cat] = counts.get(cat, 0) + int(n)
                 leaf = stack.split(";")[-1]
-                functions[leaf] = functions.get(leaf, 0) + n
+                leaves[leaf] = leaves.get(leaf, 0) + int(n)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     load_end = loadavg()
-    threads = state["threads"]
+
+    def steps_between(a: int, b: int) -> int:  # follower-steps: the states the recorder received then
+        return sum(a <= t <= b for t in team["state_times"])
+    clean_steps, sampled_steps = steps_between(st["t0"], st["t1"]), steps_between(st["t1"], st["t2"])
+    clean_s, sampled_s = (st["t1"] - st["t0"]) * 1e-9, (st["t2"] - st["t1"]) * 1e-9
+    threads = st["clean"]
+    main_thread = max(threads, key=threads.get)
     cpu_total = sum(threads.values())
-    steps_in_window = team["steps_per_s"] * state["wall"]
+    us = 1e6 / clean_steps
+    shown = " ".join([os.path.basename(st["command"][0]), *st["command"][1:-5], "prof.txt", *st["command"][-4:-1],
+                      "<pid of host_1>"])
     lines = ["# Where a hosted follower's CPU goes", "",
              f"Measured {time.strftime('%Y-%m-%d %H:%M')} by `python benchmarks/ceiling.py --profile --steps "
-             f"{args.steps} --profile-seconds {args.profile_seconds}`: the project's team on {args.scenario} "
-             f"(lockstep, recorded, {agents} followers in one follower_host), sampled while it steps with",
-             "", f"    {' '.join(os.path.basename(c) if i == 0 else c for i, c in enumerate(state['command']))}",
-             "", f"(the host's pid; `--native` adds the C/C++ frames under each Python frame). The team ran "
-             f"{team['steps_per_s']:.0f} steps/s over its stepping span; load average {load_start} at the start, "
-             f"{load_end} at the end, on {os.cpu_count()} cores shared with other work.", "",
-             "## The host's threads (CPU seconds while sampled, /proc/<pid>/task)", "",
+             f"{args.steps} --profile-seconds {args.profile_seconds} --rate {args.rate}`: the project's team on "
+             f"{args.scenario} (lockstep, recorded, {agents} followers in one follower_host). Once the team steps, "
+             f"the host's threads' CPU times are read from /proc/<pid>/task over {clean_s:.1f} s without "
+             f"sampling, then the host is sampled for {args.profile_seconds} s with", "", f"    {shown}", "",
+             "(`--native` adds the C/C++ frames under each Python frame). The team ran "
+             f"{team['steps_per_s']:.0f} steps/s over its whole stepping span, {clean_steps / agents / clean_s:.0f} "
+             f"in the unsampled window and {sampled_steps / agents / sampled_s:.0f} while sampled (py-spy stops "
+             "the process for each sample: the shares below are what the samples saw, the microseconds are the "
+             f"unsampled window's). Load average {load_start} at the start, {load_end} at the end, on "
+             f"{os.cpu_count()} cores shared with other work.", "",
+             "## The host's threads (unsampled window)", "",
              "| thread | CPU s | share | per follower-step [us] |", "|---|---|---|---|"]
     for n, c in sorted(threads.items(), key=lambda x: -x[1]):
         if c > 0:
-            lines.append(f"| {n} | {c:.2f} | {100 * c / cpu_total:.0f} % | "
-                         f"{1e6 * c / (steps_in_window * agents):.1f} |")
-    lines += ["", f"{cpu_total:.2f} CPU s in {state['wall']:.1f} s of wall time, ~{steps_in_window:.0f} team steps "
-              f"({agents} follower-steps each): {1e6 * cpu_total / (steps_in_window * agents):.1f} us of CPU per "
-              "follower-step, all threads.", "",
-              "py-spy samples the Python threads (here the main thread, which runs every follower, the executor "
-              "and the callbacks); the DDS threads (Fast DDS's receive and asynchronous-publication threads) are "
-              "only in the thread table.", "",
+            lines.append(f"| {n} | {c:.2f} | {100 * c / cpu_total:.0f} % | {c * us:.1f} |")
+    lines += ["", f"{cpu_total:.2f} CPU s in {clean_s:.1f} s of wall time for {clean_steps} follower-steps (the "
+              f"states the recorder received in the window): {cpu_total * us:.1f} us of CPU per follower-step, "
+              f"all threads; `{main_thread}` is the main thread (every follower, the executor, the callbacks), "
+              "`dds.*` are Fast DDS's (asynchronous publication, event, shared-memory and UDP receive).", "",
               "## The main thread, by what its samples were doing", "",
-              "Each sample goes to the first category that matches one of its frames, from the innermost frame "
-              "outwards (`CATEGORIES` in benchmarks/ceiling.py); idle samples (blocked in a wait) are not "
-              "counted by py-spy.", "",
+              "py-spy samples the Python (main) thread only; idle samples (blocked in a wait) are left out. Each "
+              "sample goes to the first category (in this order) one of whose patterns matches a frame of its "
+              "stack (`CATEGORIES` in benchmarks/ceiling.py): a publish inside the diagnostics is diagnostics, an "
+              "input check inside a subscription callback is the inbox, the callback's own work and the message "
+              "conversion is take/convert.", "",
               "| where | samples | share | per follower-step [us] |", "|---|---|---|---|"]
-    main_cpu = threads.get(max(threads, key=threads.get), 0.0) if threads else 0.0
     for cat, n in sorted(counts.items(), key=lambda x: -x[1]):
-        lines.append(f"| {cat} | {n} | {100 * n / total:.1f} % | "
-                     f"{1e6 * main_cpu * n / total / (steps_in_window * agents):.1f} |")
-    lines += ["", f"{total} samples; per follower-step = the category's share of the main thread's CPU "
-              f"({main_cpu:.2f} s) over the follower-steps in the window.", "",
+        lines.append(f"| {cat} | {n} | {100 * n / total:.1f} % | {threads[main_thread] * us * n / total:.1f} |")
+    lines += ["", f"{total} samples; per follower-step = the share of the main thread's "
+              f"{threads[main_thread] * us:.1f} us per follower-step (unsampled window).", "",
               "## The innermost frames with the most samples", "", "| frame | share |", "|---|---|"]
-    for fn, n in sorted(functions.items(), key=lambda x: -x[1])[:25]:
+    for fn, n in sorted(leaves.items(), key=lambda x: -x[1])[:25]:
         lines.append(f"| `{fn.replace('|', '/')}` | {100 * n / total:.1f} % |")
     text = "\n".join(lines) + "\n"
     out = os.path.join(REPO, "benchmarks", "results", "follower_profile.md")
@@ -395,8 +414,8 @@ def main() -> int:
     ap.add_argument("--tau-share", type=float, default=None,
                     help="tau on this share of the steps (default: as in an in-process simulation of the scenario)")
     ap.add_argument("--profile", action="store_true", help="profile the project's follower_host instead (py-spy)")
-    ap.add_argument("--profile-seconds", type=float, default=12.0)
-    ap.add_argument("--rate", type=int, default=200, help="py-spy samples per second")
+    ap.add_argument("--profile-seconds", type=int, default=10)
+    ap.add_argument("--rate", type=int, default=100, help="py-spy samples per second")
     args = ap.parse_args()
     if args.steps < 1 or args.repeat < 1:
         print("ceiling: error: --steps and --repeat must be >= 1", file=sys.stderr)
