@@ -47,6 +47,7 @@ bench: venv
 	$(PY) benchmarks/core_speed.py
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lockstep_speed.py
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lockstep_speed.py --hosts 1
+	$(PY) benchmarks/ceiling.py
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/scale_speed.py --hosts 0,2
 	$(PY) benchmarks/trigger_study.py
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/restart.py
