@@ -261,7 +261,8 @@ CATEGORIES = [
     ("take/convert (message to Python, callback)", r"_on_input|convert_to_py|rmw_take|take_serialized"),
     ("follower bookkeeping (after_step, lockstep_step)", r"after_step|lockstep_step|lockstep_ready|"
                                                          r"lockstep_check_timeout"),
-    ("executor (spin_once, wait, dispatch)", r"spin_once|FollowerHost\.spin|FollowerHost\.run_lockstep|_rclpy_pybind11"),
+    ("executor (spin_once, wait, dispatch)", r"spin_once|FollowerHost\.spin|FollowerHost\.run_lockstep|"
+                                             r"_rclpy_pybind11"),
 ]
 
 
