@@ -1,8 +1,9 @@
 """A recorded run as arrays: read a bag of the project's topics back into the samples the core scores.
 
 Uses rclpy's deserializer (the messages are CDR as received). The layout of a run is described in
-:mod:`multiagent_ptc.nodes.common`; the recorder stores the run's constants (``Scenario.summary``) in the bag's
-custom data (``multiagent_ptc.*`` keys), so a bag is enough to score it.
+:mod:`multiagent_ptc.nodes.common`; the recorder stores the run's constants (``Scenario.summary`` and the
+team's namespace, under which its topics are) in the bag's custom data (``multiagent_ptc.*`` keys), so a
+bag is enough to score it.
 """
 
 from __future__ import annotations
@@ -66,6 +67,17 @@ def run_constants_of(bag_dir: str) -> dict:
     raise BagError(f"{bag_dir}: not a multiagent_ptc run (no {CUSTOM_KEY} in the bag's custom data)")
 
 
+def namespace_of(bag_dir: str) -> str:
+    """The namespace a run's topics were recorded under: the root for a bag recorded before
+    namespaces, and for one that is no multiagent_ptc run (nothing to say)."""
+    from .nodes.common import ROOT_NAMESPACE
+
+    try:
+        return run_constants_of(bag_dir).get("namespace", ROOT_NAMESPACE)
+    except (BagError, OSError, ValueError):
+        return ROOT_NAMESPACE
+
+
 @dataclass
 class RecordedRun:
     """Samples of a recorded run on the grid t_k = k dt (NaN where a sample is missing)."""
@@ -96,9 +108,16 @@ def load_run(bag_dir: str) -> RecordedRun:
     from rclpy.serialization import deserialize_message
 
     from .core.stamps import step_of
-    from .nodes.common import LEADER_TOPIC, diagnostics_topic, message_class, ns_of, state_topic, tau_topic
+    from .nodes import common
 
     c = run_constants_of(bag_dir)
+    namespace = c.get("namespace", common.ROOT_NAMESPACE)  # as namespace_of
+
+    def absolute(name: str) -> str:
+        return common.in_namespace(name, namespace)
+
+    message_class, ns_of = common.message_class, common.ns_of
+    leader_topic = absolute(common.LEADER_TOPIC)
     K, N, n, dt = c["steps"], c["agents"], c["dof"], c["dt"]
     nan = np.nan
     q = np.full((K + 1, N, n), nan)
@@ -110,9 +129,9 @@ def load_run(bag_dir: str) -> RecordedRun:
     event_tau = {}
     theta_samples = [[] for _ in range(N)]
     diagnostics = [{} for _ in range(N)]
-    state_idx = {state_topic(i + 1): i for i in range(N)}
-    tau_idx = {tau_topic(i + 1): i for i in range(N)}
-    diag_idx = {diagnostics_topic(i + 1): i for i in range(N)}
+    state_idx = {absolute(common.state_topic(i + 1)): i for i in range(N)}
+    tau_idx = {absolute(common.tau_topic(i + 1)): i for i in range(N)}
+    diag_idx = {absolute(common.diagnostics_topic(i + 1)): i for i in range(N)}
     counts: dict = {}
     classes: dict = {}
     first_rx = last_rx = None
@@ -132,7 +151,7 @@ def load_run(bag_dir: str) -> RecordedRun:
                 q[k, i], dq[k, i], effort[k, i] = msg.position, msg.velocity, msg.effort
                 first_rx = log_time if first_rx is None else min(first_rx, log_time)
                 last_rx = log_time if last_rx is None else max(last_rx, log_time)
-        elif topic == LEADER_TOPIC:
+        elif topic == leader_topic:
             k = step(msg)
             if 0 <= k <= K:
                 yd[k], ydr[k] = msg.position, msg.velocity
@@ -160,8 +179,8 @@ def load_run(bag_dir: str) -> RecordedRun:
     for i in range(N):
         for step, value in sorted(theta_samples[i]):
             theta[step:, i] = value
-    missing = {state_topic(i + 1): int(np.isnan(q[:, i, 0]).sum()) for i in range(N)}
-    missing[LEADER_TOPIC] = int(np.isnan(yd[:, 0]).sum())
+    missing = {absolute(common.state_topic(i + 1)): int(np.isnan(q[:, i, 0]).sum()) for i in range(N)}
+    missing[leader_topic] = int(np.isnan(yd[:, 0]).sum())
     return RecordedRun(c, np.arange(K + 1) * dt, q, dq, yd, ydr, effort[1:], tau, events, theta, theta_samples,
                        diagnostics, counts, missing,
                        (last_rx - first_rx) * 1e-9 if first_rx is not None else 0.0)

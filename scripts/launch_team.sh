@@ -14,6 +14,8 @@
 #                                each; it resumes from its checkpoint: see the follower's docstring)
 #                               [--hosts H]  (run the followers in H follower_host processes, blocks
 #                                of consecutive numbers, instead of one process per follower)
+#                               [--namespace NS]  (the whole team under the ROS namespace NS: its
+#                                topics /NS/leader/reference, ...; two teams can then share a domain)
 #
 # The bags go to bags/ of this source tree unless --bags says otherwise. Runs localhost-only
 # (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in a free ROS domain of its own unless those variables

@@ -18,13 +18,16 @@ __all__ = ["GraphProbe", "Team", "assert_equals_simulation", "assert_follower_to
 def assert_follower_topics_are_the_graph(team: "Team", graph: dict) -> None:
     """``graph``: {node: (subscribed topics, published topics)} probed while ``team`` ran. Each follower
     subscribes to exactly its in-neighbours' states (and the leader's reference if pinned) and
-    publishes its own state, tau and diagnostics."""
+    publishes its own state, tau and diagnostics, under the team's namespace."""
+    from multiagent_ptc.nodes.common import in_namespace
+
     g = team.sc.graph
+    ns = team.namespace
     for i in range(g.size):
         subs, pubs = graph[f"follower_{i + 1}"]
-        expected = {f"/follower_{j + 1}/joint_states" for j in g.in_neighbours[i]}
+        expected = {in_namespace(f"follower_{j + 1}/joint_states", ns) for j in g.in_neighbours[i]}
         if g.pinning[i] > 0:
-            expected.add("/leader/reference")
-        assert {t for t in subs if not t.startswith("/parameter_events")} == expected
-        assert {f"/follower_{i + 1}/joint_states", f"/follower_{i + 1}/tau", f"/follower_{i + 1}/diagnostics"} <= pubs
+            expected.add(in_namespace("leader/reference", ns))
+        assert {t for t in subs if not t.startswith("/parameter_events")} == expected, (i, subs, expected)
+        assert {in_namespace(f"follower_{i + 1}/{t}", ns) for t in ("joint_states", "tau", "diagnostics")} <= pubs
 

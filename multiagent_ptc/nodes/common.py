@@ -1,6 +1,8 @@
 """What the nodes share: topic names, QoS, stamps, parameters, and the process wrapper.
 
-Topic names (users and tools rely on them; followers are numbered 1..N as in the paper):
+Topic names, relative to the node's namespace (users and tools rely on them; followers are numbered
+1..N as in the paper); with no namespace (the default) they are these, under ``NS`` (``team
+--namespace NS``, ``-r __ns:=NS``) ``NS/leader/reference`` and so on:
   /leader/reference            sensor_msgs/JointState  y_d (position), y_d' (velocity), every step
   /clock                       rosgraph_msgs/Clock     simulated time t_k (lockstep mode)
   /follower_<i>/joint_states   sensor_msgs/JointState  q_i(t_k), q_i'(t_k), effort = tau_i applied over
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import faulthandler
 import os
+import re
 import signal
 import struct
 import sys
@@ -22,22 +25,46 @@ import time
 
 from ..core.errors import ScenarioError
 
-LEADER_TOPIC = "/leader/reference"
-CLOCK_TOPIC = "/clock"
+LEADER_TOPIC = "leader/reference"
+CLOCK_TOPIC = "clock"
 MODES = ("lockstep", "realtime")
+ROOT_NAMESPACE = "/"
 
 
 def state_topic(i: int) -> str:
     """Joint states of follower i (1-based)."""
-    return f"/follower_{i}/joint_states"
+    return f"follower_{i}/joint_states"
 
 
 def tau_topic(i: int) -> str:
-    return f"/follower_{i}/tau"
+    return f"follower_{i}/tau"
 
 
 def diagnostics_topic(i: int) -> str:
-    return f"/follower_{i}/diagnostics"
+    return f"follower_{i}/diagnostics"
+
+
+def in_namespace(topic: str, namespace: str = ROOT_NAMESPACE) -> str:
+    """The absolute name of a relative ``topic`` of a node in ``namespace`` (as rclpy resolves it: the
+    names above have no ``~`` and no substitution), for whoever reads the names without a node: a
+    bag, a test, the launcher."""
+    return namespace.rstrip("/") + "/" + topic
+
+
+_NAMESPACE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
+
+
+def check_namespace(text: str | None) -> str:
+    """A team's namespace as ``__ns`` takes it: absolute (a missing leading ``/`` is added), or the
+    root for None, "" and "/"; ScenarioError unless it is ``/``-separated tokens of letters, digits
+    and underscores, none starting with a digit (ROS's rule)."""
+    if text is None or text.strip() in ("", ROOT_NAMESPACE):
+        return ROOT_NAMESPACE
+    ns = text.strip() if text.strip().startswith("/") else "/" + text.strip()
+    if not _NAMESPACE.match(ns):
+        raise ScenarioError("namespace", "must be names of letters, digits and _ separated by /, none "
+                            "starting with a digit (e.g. /team_a)", text)
+    return ns
 
 
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
@@ -323,6 +350,65 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
     return path
 
 
+class IdentityClash(ScenarioError):
+    """Another node of this node's role (a second follower_i, a second leader) runs in its ROS domain
+    and namespace: one line naming the clash and the way out, exit code 2."""
+
+
+class IdentityCheck:
+    """One node of a role per (ROS domain, namespace): the role's topic (a follower's joint states,
+    the leader's reference) has exactly one publisher, its node's.
+
+    Looked at during the node's start-up wait, before it publishes anything (so the team already
+    running never hears it): another publisher of the topic in the graph is a clash. Discovery is
+    asynchronous, so two nodes of one role starting at the same moment may both see the other and
+    both refuse. A writer whose process is gone is no clash: a newly started process never
+    discovers a killed one's writers (nobody answers for them), but a discovery server may still
+    list them until the dead participant's lease ends. So where the role's writers offer a
+    liveliness ``lease`` (the followers' states, which a respawned follower takes over), another
+    writer is a clash only once a probe subscription with that lease hears it alive; one that
+    stays silent for twice its lease is gone. The probe (created only when another writer is
+    listed) stays: an EventsExecutor cannot drop one subscription of a node. This node's own writer
+    has published nothing yet, so it is not alive to the probe.
+    """
+
+    def __init__(self, node, publisher, role: str, lease: float | None = None):
+        self.node, self.publisher, self.role, self.lease = node, publisher, role, lease
+        self.probe = None
+        self.alive = 0  # live writers the probe hears (other nodes': this one's is silent)
+        self.since = 0.0
+
+    def look(self) -> bool:
+        """Raise :class:`IdentityClash` on a clash; True once nothing is left undecided."""
+        topic = self.publisher.topic_name
+        infos = self.node.get_publishers_info_by_topic(topic)
+        if len(infos) < 2:
+            return True
+        if self.lease is not None:
+            if self.probe is None:
+                from rclpy.event_handler import SubscriptionEventCallbacks
+
+                def heard(info) -> None:
+                    self.alive = info.alive_count
+
+                self.since = time.monotonic()
+                self.probe = self.node.create_subscription(
+                    message_class(infos[0].topic_type), topic, lambda _: None,
+                    qos_profile(1, self.lease), raw=True, event_callbacks=SubscriptionEventCallbacks(liveliness=heard))
+            if self.alive < 1:
+                return time.monotonic() - self.since > 2 * self.lease
+        raise IdentityClash(topic, self.clash_line(infos))
+
+    def clash_line(self, infos) -> str:
+        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
+        own = f"{self.node.get_namespace().rstrip('/')}/{self.node.get_name()}"
+        if own in names:
+            names.remove(own)  # one of them is this node's (the other one may have the same name)
+        where = f"ROS domain {self.node.context.get_domain_id()}, namespace {self.node.get_namespace()}"
+        return (f"already published by {', '.join(names)}: another {self.role} runs in {where}; start this "
+                "one (its team) in another ROS_DOMAIN_ID or under another --namespace")
+
+
 class ProcessNode:
     """One rclpy node per process, driven from the main thread with an EventsExecutor (the fastest
     executor measured here; its spin() in a thread hung, so it is spun from the run loop)."""
@@ -351,15 +437,18 @@ class ProcessNode:
         self.stop.check()
         self.executor.spin_once(timeout_sec=timeout)
 
-    def wait_matched(self, subscriptions, publishers, timeout: float) -> None:
+    def wait_matched(self, subscriptions, publishers, timeout: float, identity=None) -> None:
         """Wait until each subscription has a publisher and each (publisher, n) has n subscribers:
-        only then is every message of the run delivered (volatile, reliable)."""
+        only then is every message of the run delivered (volatile, reliable). ``identity``: an
+        :class:`IdentityCheck` looked at on every pass (a clash raises it) and settled before this
+        returns."""
         deadline = time.monotonic() + timeout
         while True:
             missing = [s.topic_name for s in subscriptions if s.get_publisher_count() < 1]
             missing += [f"{p.topic_name} subscribers ({p.get_subscription_count()}/{n})"
                         for p, n in publishers if p.get_subscription_count() < n]
-            if not missing:
+            settled = identity is None or identity.look()
+            if not missing and settled:
                 return
             if time.monotonic() > deadline:
                 raise NodeFailure(f"{self.node.get_name()}: peers missing after {timeout:g} s: " + ", ".join(missing))

@@ -93,7 +93,8 @@ class Follower(ProcessNode):
         self.joint_names = list(sc.joint_names)
         self.JointState, self.DiagnosticArray = JointState, DiagnosticArray
         senders = list(sc.graph.in_neighbours[self.index]) + ([LEADER] if sc.graph.pinning[self.index] > 0 else [])
-        topics = {s: LEADER_TOPIC if s == LEADER else state_topic(s + 1) for s in senders}
+        # resolved against this node's namespace (the names the inbox logs)
+        topics = {s: node.resolve_topic_name(LEADER_TOPIC if s == LEADER else state_topic(s + 1)) for s in senders}
         self.inbox = Inbox(self.batch, self.mode, self.window, horizon=horizon, stale_after=stale_after,
                            start_step=self.start_step, drop_rate=drop_rate, drop_seed=drop_seed,
                            log=node.get_logger(), topics=topics)
@@ -110,6 +111,9 @@ class Follower(ProcessNode):
         # the state offers a liveliness lease: the leader tells a dead follower from a blocked one by it
         self.state_pub = node.create_publisher(JointState, state_topic(self.number),
                                                qos_profile(ahead.topic_depth, LIVELINESS_LEASE))
+        from .common import IdentityCheck  # a second follower_<i> of the domain and namespace refuses to start
+
+        self.identity = IdentityCheck(node, self.state_pub, f"follower_{self.number}", LIVELINESS_LEASE)
         self.tau_pub = node.create_publisher(JointState, tau_topic(self.number), qos)
         self.diag_pub = node.create_publisher(DiagnosticArray, diagnostics_topic(self.number), qos)
         out = len(sc.graph.out_neighbours(self.index))
@@ -303,7 +307,7 @@ class Follower(ProcessNode):
         # the recorder's diagnostics subscription too: a follower that finished before the recorder had
         # matched it would take its diagnostics with it (seen under 20 % packet loss, where discovery is slow)
         self.wait_matched(self.subs, [(self.state_pub, self.expect_state_subs), (self.tau_pub, self.expect_tau_subs),
-                                      (self.diag_pub, self.expect_tau_subs)], self.startup_timeout)
+                                      (self.diag_pub, self.expect_tau_subs)], self.startup_timeout, self.identity)
 
     def finish(self) -> None:
         """The last diagnostics, every message acknowledged, the summary line."""

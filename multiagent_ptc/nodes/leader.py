@@ -39,6 +39,9 @@ class Leader(ProcessNode):
         depth = RunAhead(self.window, sc.agents).topic_depth
         qos = qos_profile(depth)
         self.pub = node.create_publisher(JointState, LEADER_TOPIC, qos)
+        from .common import IdentityCheck  # a second team's leader refuses to start
+
+        self.identity = IdentityCheck(node, self.pub, "leader")
         self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == "lockstep" else None
         self.progress = [-1] * self.N
         self.gone = [False] * self.N  # the follower's liveliness lapsed (killed, or starved for a lease)
@@ -105,7 +108,7 @@ class Leader(ProcessNode):
 
     def run(self) -> None:
         pubs = [(self.pub, self.expect_subs)] + ([(self.clock_pub, 1)] if self.clock_pub is not None and self.record else [])
-        self.wait_matched(self.subs, pubs, self.startup_timeout)
+        self.wait_matched(self.subs, pubs, self.startup_timeout, self.identity)
         if self.mode == "lockstep":
             for k in range(self.K + 1):
                 if min(self.progress) < k - self.window:

@@ -22,7 +22,7 @@ from .common import (CLOCK_TOPIC, LEADER_TOPIC, MODES, NodeFailure, ProcessNode,
                      message_class, resolve_scenario, stamp_of_cdr, state_topic, subscription_qos_for, tau_topic)
 
 def run_topics(scenario, mode: str) -> list[tuple[str, str]]:
-    """(topic, type) of every topic a run publishes."""
+    """(topic, type) of every topic a run publishes (names relative to the team's namespace)."""
     topics = [(LEADER_TOPIC, "sensor_msgs/msg/JointState")]
     if mode == "lockstep":
         topics.append((CLOCK_TOPIC, "rosgraph_msgs/msg/Clock"))
@@ -65,7 +65,8 @@ class Recorder(ProcessNode):
 
         from ..recorded_run import CUSTOM_KEY
 
-        constants = {CUSTOM_KEY: json.dumps(sc.summary(self.mode))}
+        # the namespace too: a bag is read back by its topics' absolute names (recorded_run.load_run)
+        constants = {CUSTOM_KEY: json.dumps({**sc.summary(self.mode), "namespace": node.get_namespace()})}
         self.writer = BagWriter(bag, custom_data=constants)
         # also inside the MCAP (written at once), so that a recovered bag still knows its run
         self.writer.add_metadata(CUSTOM_KEY, constants)
@@ -74,11 +75,13 @@ class Recorder(ProcessNode):
         self.counts = {}
         self.last_stamp = {}
         self.subs = []
-        self.pending = run_topics(sc, self.mode)  # subscribed once a publisher appears
+        # its team's topics: resolved against this node's namespace; subscribed once a publisher appears
+        self.pending = [(node.resolve_topic_name(t), type_name) for t, type_name in run_topics(sc, self.mode)]
         for topic, _ in self.pending:
             self.counts[topic] = 0
         self.end_ns = stamp_ns(sc.steps, sc.simulation.dt)
-        self.done_topics = [LEADER_TOPIC] + [diagnostics_topic(i) for i in range(1, sc.agents + 1)]
+        self.done_topics = [node.resolve_topic_name(t) for t in [LEADER_TOPIC] + [diagnostics_topic(i) for i in
+                                                                                  range(1, sc.agents + 1)]]
         self.start_executor()
         self._last_rx = time.monotonic()
 

@@ -4,7 +4,8 @@
   python -m multiagent_ptc.nodes.replay bags/reference --topics /leader/reference --start 2 --loop
 
 What is sent: the raw CDR bytes as recorded (never deserialised; ``Publisher.publish(bytes)``
-publishes them as serialized data), one publisher per topic with the bag's type name.
+publishes them as serialized data), one publisher per topic with the bag's type name, on the
+recorded (absolute) names: a team's bag recorded under a namespace replays under it.
 
 Pacing: message m is sent at ``t0 + (log_time(m) - (bag_start + start_offset)) / rate`` on the
 monotonic clock, where log time is the recorder's receive time and ``t0`` is the start of the pass;
@@ -21,9 +22,9 @@ the largest recorded depth (1000 if none); deadline, lifespan and liveliness lea
 every profile agrees on a finite value; liveliness is always automatic (the replayer asserts
 nothing by hand). A topic without profiles gets :data:`~multiagent_ptc.bag.DEFAULT_QOS`.
 
-Clock (``clock=True``): if the bag has a /clock topic it is simply replayed (also when ``topics``
-leaves it out), no second clock is made. Otherwise the replayer publishes
-``rosgraph_msgs/Clock`` on /clock at a fixed step of *bag* time (``clock_period``, default 1 ms,
+Clock (``clock=True``): if the bag has a /clock topic (NS/clock for a team's bag recorded under NS)
+it is simply replayed (also when ``topics`` leaves it out), no second clock is made. Otherwise the
+replayer publishes ``rosgraph_msgs/Clock`` on that topic at a fixed step of *bag* time (``clock_period``, default 1 ms,
 i.e. 1 kHz at rate 1), merged into the schedule: ticks at ``bag_start + start_offset + k *
 clock_period`` up to the last message, plus one final tick at the last message's log time. Each
 tick carries the recorded time itself (the absolute log time, epoch nanoseconds), as ``ros2 bag
@@ -55,7 +56,7 @@ from typing import Any
 
 from ..cli.common import Parser
 from ..core.errors import ScenarioError
-from .common import CLOCK_TOPIC, ProcessNode, StopFlag, Stopped, run_process
+from .common import CLOCK_TOPIC, ProcessNode, StopFlag, Stopped, in_namespace, run_process
 
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 DEFAULT_CLOCK_PERIOD = 0.001  # seconds of bag time between generated /clock ticks
@@ -131,6 +132,7 @@ class ReplayPlan:
     end_ns: int  # the bag's last log time
     generate_clock: bool
     clock_period_ns: int
+    clock_topic: str = in_namespace(CLOCK_TOPIC)  # the clock of the bag's namespace (recorded or generated)
 
     @property
     def inv_rate(self) -> float:
@@ -138,7 +140,7 @@ class ReplayPlan:
         return 0.0 if self.rate == 0 or math.isinf(self.rate) else 1.0 / self.rate
 
     def published_topics(self) -> list[str]:
-        return [t.name for t in self.topics] + ([CLOCK_TOPIC] if self.generate_clock else [])
+        return [t.name for t in self.topics] + ([self.clock_topic] if self.generate_clock else [])
 
 
 def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None, start_offset: float = 0.0,
@@ -175,9 +177,12 @@ def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None
         names = list(dict.fromkeys(wanted))
     else:
         names = sorted(in_bag)
-    has_clock = CLOCK_TOPIC in in_bag
-    if clock and has_clock and CLOCK_TOPIC not in names:
-        names.append(CLOCK_TOPIC)  # --clock with a recorded clock: replay it
+    from ..recorded_run import namespace_of
+
+    clock_topic = in_namespace(CLOCK_TOPIC, namespace_of(bag_dir))  # a team's bag: its clock's absolute name
+    has_clock = clock_topic in in_bag
+    if clock and has_clock and clock_topic not in names:
+        names.append(clock_topic)  # --clock with a recorded clock: replay it
     selected = []
     for name in names:
         t = in_bag[name]
@@ -197,7 +202,7 @@ def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None
         raise ScenarioError("start", f"is beyond the end of the bag ({(end - start) / 1e9:.3f} s long)", start_offset)
     return ReplayPlan(bag_dir=bag_dir, topics=selected, rate=rate, loop=bool(loop), start_ns=start + window,
                       end_ns=end, generate_clock=bool(clock) and not has_clock,
-                      clock_period_ns=max(1, int(round(clock_period * 1e9))))
+                      clock_period_ns=max(1, int(round(clock_period * 1e9))), clock_topic=clock_topic)
 
 
 # --- the node -----------------------------------------------------------------------------------
@@ -223,7 +228,8 @@ class Replayer(ProcessNode):
         if plan.generate_clock:
             qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
-            self.pubs[CLOCK_TOPIC] = self.node.create_publisher(message_class(CLOCK_TYPE), CLOCK_TOPIC, qos)
+            clock_type = message_class(CLOCK_TYPE)
+            self.pubs[plan.clock_topic] = self.node.create_publisher(clock_type, plan.clock_topic, qos)
         wait = dict(wait_for_subscribers or {})
         unknown = [t for t in wait if t not in self.pubs]
         if unknown:
@@ -267,7 +273,8 @@ class Replayer(ProcessNode):
         counts = self.counts
         is_set = self.stop.event.is_set
         monotonic = time.monotonic
-        clock_pub = pubs.get(CLOCK_TOPIC) if plan.generate_clock else None
+        clock_topic = plan.clock_topic
+        clock_pub = pubs.get(clock_topic) if plan.generate_clock else None
         period = plan.clock_period_ns
         next_tick = base
         last_t = None
@@ -300,12 +307,12 @@ class Replayer(ProcessNode):
             for topic, t, data in _chain(first, messages):
                 if clock_pub is not None:
                     while next_tick <= t:
-                        send(clock_pub, CLOCK_TOPIC, next_tick, clock_cdr(next_tick))
+                        send(clock_pub, clock_topic, next_tick, clock_cdr(next_tick))
                         next_tick += period
                 send(pubs[topic], topic, t, data)
                 last_t = t
             if clock_pub is not None and last_t is not None and next_tick - period != last_t:
-                send(clock_pub, CLOCK_TOPIC, last_t, clock_cdr(last_t))
+                send(clock_pub, clock_topic, last_t, clock_cdr(last_t))
         finally:
             self.sent_s += monotonic() - t0
             self.late_sum += sent_late

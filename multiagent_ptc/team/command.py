@@ -6,9 +6,10 @@ Ctrl-C; print the bag and the metrics.
 Runs in the domain and with the discovery range of :mod:`multiagent_ptc.team.domain`: the user's
 ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE if set, else a free domain and LOCALHOST.
 Exit code: 0 if every node exited 0; 1 naming the node(s) that failed; 2 for bad arguments (one
-line, before any node starts); 130 after Ctrl-C (SIGINT/SIGTERM), once every node has stopped
-cleanly and the bag is closed. A node still running --grace seconds after the stop is killed and
-reported (exit code 1).
+line, before any node starts) and when every node that failed refused to start with exit code 2
+(a bad parameter, or another team in the domain and namespace: see ``--namespace``); 130 after
+Ctrl-C (SIGINT/SIGTERM), once every node has stopped cleanly and the bag is closed. A node still
+running --grace seconds after the stop is killed and reported (exit code 1).
 """
 
 from __future__ import annotations
@@ -55,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--respawn", type=COUNT, default=0, metavar="N",
                     help="restart a follower (or host) killed by a signal, up to N times each; it resumes "
                          "from its checkpoint")
+    ap.add_argument("--namespace", metavar="NS",
+                    help="start the whole team under the ROS namespace NS (its topics /NS/leader/reference, ...), "
+                         "so that two teams can share a ROS domain")
     ap.add_argument("--hosts", type=COUNT, default=0, metavar="H",
                     help="run the followers in H follower_host processes, blocks of consecutive numbers")
     return ap
@@ -99,6 +103,12 @@ def prepare(args) -> dict:
         sc = scenario_mod.load(scenario)
     except ScenarioError as exc:
         raise InputError(str(exc)) from None
+    from multiagent_ptc.nodes.common import check_namespace
+
+    try:
+        namespace = check_namespace(args.namespace)
+    except ScenarioError as exc:
+        raise InputError(f"--{exc}") from None
     if args.hosts > sc.agents:
         raise InputError(f"--hosts {args.hosts} is more than the scenario's {sc.agents} followers")
     name = args.name or f"{os.path.splitext(os.path.basename(scenario))[0]}_{time.strftime('%Y%m%d_%H%M%S')}"
@@ -108,7 +118,7 @@ def prepare(args) -> dict:
         raise InputError(f"{bag} exists already (choose --name)")
     out = _directory("--out", args.out) if args.out and args.record and args.analyze else None
     return {"scenario": scenario, "agents": sc.agents, "domain": domain, "env": env, "name": name, "bag": bag,
-            "out": out, "profile": env.get("FASTRTPS_DEFAULT_PROFILES_FILE")}
+            "out": out, "profile": env.get("FASTRTPS_DEFAULT_PROFILES_FILE"), "namespace": namespace}
 
 
 def _say(text: str) -> None:
@@ -142,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         params.update(checkpoint_dir=ckpt_dir, resume="true")
     team = Team(run["scenario"], mode=args.mode, record=args.record, domain=run["domain"], params=params,
                 hosts=host_blocks(run["agents"], args.hosts) if args.hosts else None, bag=run["bag"],
-                output="prefix", executables=find_executables(), discovery=discovery, env=run["env"])
+                output="prefix", executables=find_executables(), discovery=discovery, env=run["env"],
+                namespace=run["namespace"])
 
     interrupted = []
 
@@ -156,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     profile = f", Fast DDS profile {run['profile']}" if run["profile"] else ""
     print(f"{PROG}: {run['agents']} followers, mode {args.mode}, ROS_DOMAIN_ID={run['domain']}, "
-          f"discovery {discovery}{profile}", flush=True)
+          f"namespace {run['namespace']}, discovery {discovery}{profile}", flush=True)
     try:
         team.start_recorder()
         team.start_followers()
@@ -169,7 +180,9 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(ckpt_dir, ignore_errors=True)
     if failed:
         _say(f"failed: {' '.join(failed)}")
-        return EXIT_FAILED
+        # every failure a refusal at start-up (bad input, another node of the same identity): exit 2
+        refused = all(code in (0, EXIT_INPUT) for code in team.codes.values())
+        return EXIT_INPUT if refused else EXIT_FAILED
     if interrupted:
         _say(f"interrupted; every node stopped cleanly (bag, if recording: {run['bag']})")
         return EXIT_INTERRUPTED

@@ -30,16 +30,17 @@ class GraphProbe:
         rclpy.init(context=self.context, domain_id=self.domain)
         self.node = rclpy.create_node("graph_probe", context=self.context)
 
-    def node_names(self) -> set[str]:
-        return set(self.node.get_node_names())
+    def node_names(self, namespace: str = "/") -> set[str]:
+        """The names of the nodes in ``namespace``."""
+        return {name for name, ns in self.node.get_node_names_and_namespaces() if ns == namespace}
 
-    def wait_for_nodes(self, names, timeout: float = 30.0) -> None:
-        """Until every node is visible (ready)."""
+    def wait_for_nodes(self, names, timeout: float = 30.0, namespace: str = "/") -> None:
+        """Until every node is visible in ``namespace`` (ready)."""
         deadline = time.monotonic() + timeout
-        while not set(names) <= self.node_names():
+        while not set(names) <= self.node_names(namespace):
             if time.monotonic() > deadline:
-                raise TimeoutError(f"nodes not visible after {timeout} s in domain {self.domain}: "
-                                   f"{sorted(set(names) - self.node_names())}")
+                raise TimeoutError(f"nodes not visible after {timeout} s in domain {self.domain}, namespace "
+                                   f"{namespace}: {sorted(set(names) - self.node_names(namespace))}")
             time.sleep(0.05)
 
     def wait_for_stamp(self, topic: str, seconds: float, timeout: float) -> None:
@@ -64,11 +65,11 @@ class GraphProbe:
             executor.shutdown()
             self.node.destroy_subscription(sub)
 
-    def subscriptions(self, node: str) -> set[str]:
-        return {t for t, _ in self.node.get_subscriber_names_and_types_by_node(node, "/")}
+    def subscriptions(self, node: str, namespace: str = "/") -> set[str]:
+        return {t for t, _ in self.node.get_subscriber_names_and_types_by_node(node, namespace)}
 
-    def publications(self, node: str) -> set[str]:
-        return {t for t, _ in self.node.get_publisher_names_and_types_by_node(node, "/")}
+    def publications(self, node: str, namespace: str = "/") -> set[str]:
+        return {t for t, _ in self.node.get_publisher_names_and_types_by_node(node, namespace)}
 
     def close(self) -> None:
         import rclpy

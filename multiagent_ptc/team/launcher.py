@@ -145,13 +145,16 @@ class Team:
     ``params``: ROS parameters of every node. ``executables``: the directory of the node console
     scripts (:func:`find_executables`); None runs ``python -m multiagent_ptc.nodes.<module>``.
     ``discovery``: the ROS discovery range; ``env``: more environment variables for every node.
+    ``namespace``: the ROS namespace of every node (``-r __ns:=``), hence of every topic of the team
+    (``nodes.common.check_namespace``: ``team_a`` is ``/team_a``; None: the root, today's names).
     """
 
     def __init__(self, scenario: str, workdir: str | None = None, mode: str = "lockstep", record: bool = True,
                  domain: int | None = None, params: dict | None = None, hosts: list[list[int]] | None = None,
                  bag: str | None = None, output: str = "logs", executables: str | None = None,
-                 discovery: str = DISCOVERY_RANGE, env: dict | None = None):
+                 discovery: str = DISCOVERY_RANGE, env: dict | None = None, namespace: str | None = None):
         from multiagent_ptc.core import scenario as scenario_mod
+        from multiagent_ptc.nodes.common import check_namespace
 
         if output not in ("logs", "prefix") or (output == "logs" and workdir is None):
             raise ValueError("output must be 'prefix', or 'logs' with a workdir")
@@ -167,6 +170,7 @@ class Team:
         self.executables = executables
         self.discovery = discovery
         self.extra_env = dict(env or {})
+        self.namespace = check_namespace(namespace)
         self.procs: dict[str, subprocess.Popen] = {}
         self.codes: dict[str, int] = {}
         self.launches: dict[str, tuple[list[str], dict]] = {}  # name -> (argv, env), to start it again
@@ -193,6 +197,8 @@ class Team:
         p = {**extra, "scenario": self.scenario, "mode": self.mode, **self.params,
              "record": "true" if self.record else "false"}
         out = ["--ros-args"]
+        if self.namespace != "/":  # global: every node of the process, a host's followers too
+            out += ["-r", f"__ns:={self.namespace}"]
         if module != "host":  # one node: its name on the command line (a host's are follower_<i>)
             out += ["-r", "__node:=" + (f"follower_{extra['agent_id']}" if module == "follower" else module)]
         for k, v in p.items():
@@ -264,7 +270,7 @@ class Team:
         self.start()
         probe = GraphProbe(self.domain)
         try:
-            probe.wait_for_nodes(self.node_names(), timeout=timeout)
+            probe.wait_for_nodes(self.node_names(), timeout=timeout, namespace=self.namespace)
             return inspect(probe) if inspect is not None else None
         finally:
             probe.close()
@@ -272,13 +278,15 @@ class Team:
     def start_stepping(self, sim_time: float = 0.2, timeout: float = 120.0) -> None:
         """Start the team and wait until it runs: every follower has published a state of simulated
         time >= ``sim_time`` (discovery and matching are over; on a loaded machine that takes a while)."""
+        from multiagent_ptc.nodes.common import in_namespace, state_topic
+
         from .graph import GraphProbe
 
         self.start()
         probe = GraphProbe(self.domain)
         try:
             for i in range(1, self.sc.agents + 1):
-                probe.wait_for_stamp(f"/follower_{i}/joint_states", sim_time, timeout)
+                probe.wait_for_stamp(in_namespace(state_topic(i), self.namespace), sim_time, timeout)
         finally:
             probe.close()
 
