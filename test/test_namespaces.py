@@ -259,7 +259,7 @@ def test_a_listed_writer_that_is_not_alive_is_no_clash(tmp_path):
 
         def settle(check, seconds=20.0):
             deadline = time.monotonic() + seconds
-            while not (check.look() and check.probe is not None):
+            while not (check.look(executor) and check.probe is not None):
                 assert time.monotonic() < deadline, "undecided"
                 executor.spin_once(timeout_sec=0.02)
 

@@ -378,8 +378,9 @@ class IdentityCheck:
         self.alive = 0  # live writers the probe hears (other nodes': this one's is silent)
         self.since = 0.0
 
-    def look(self) -> bool:
-        """Raise :class:`IdentityClash` on a clash; True once nothing is left undecided."""
+    def look(self, executor) -> bool:
+        """Raise :class:`IdentityClash` on a clash; True once nothing is left undecided. ``executor``:
+        the node's (it delivers the probe's liveliness events)."""
         topic = self.publisher.topic_name
         infos = self.node.get_publishers_info_by_topic(topic)
         if len(infos) < 2:
@@ -395,6 +396,7 @@ class IdentityCheck:
                 self.probe = self.node.create_subscription(
                     message_class(infos[0].topic_type), topic, lambda _: None,
                     qos_profile(1, self.lease), raw=True, event_callbacks=SubscriptionEventCallbacks(liveliness=heard))
+                executor.add_node(self.node)  # an EventsExecutor takes a node's new entities so (no-op otherwise)
             if self.alive < 1:
                 return time.monotonic() - self.since > 2 * self.lease
         raise IdentityClash(topic, self.clash_line(infos))
@@ -447,7 +449,7 @@ class ProcessNode:
             missing = [s.topic_name for s in subscriptions if s.get_publisher_count() < 1]
             missing += [f"{p.topic_name} subscribers ({p.get_subscription_count()}/{n})"
                         for p, n in publishers if p.get_subscription_count() < n]
-            settled = identity is None or identity.look()
+            settled = identity is None or identity.look(self.executor)
             if not missing and settled:
                 return
             if time.monotonic() > deadline:
