@@ -37,7 +37,7 @@ def run_case(loss: int, profile: str | None, horizon: float, domain: int) -> dic
 
     from multiagent_ptc.bag import bag_info, read_bag
     from multiagent_ptc.core.simulator import simulate
-    from multiagent_ptc.nodes.common import diagnostics_topic, state_topic, tau_topic
+    from multiagent_ptc.nodes.common import diagnostics_topic, in_namespace, state_topic, tau_topic
     from multiagent_ptc.recorded_run import load_run
 
     work = tempfile.mkdtemp(prefix="lossy_team_")
@@ -60,12 +60,12 @@ def run_case(loss: int, profile: str | None, horizon: float, domain: int) -> dic
     diag_every = max(1, int(round(0.1 / sc.simulation.dt)))
     expected = {"/leader/reference": K + 1, "/clock": K + 1}
     for i in range(1, sc.agents + 1):
-        expected[state_topic(i)] = K + 1
-        expected[tau_topic(i)] = int(ref.events[:, i - 1].sum())
-        expected[diagnostics_topic(i)] = K // diag_every + 1
+        expected[in_namespace(state_topic(i))] = K + 1
+        expected[in_namespace(tau_topic(i))] = int(ref.events[:, i - 1].sum())
+        expected[in_namespace(diagnostics_topic(i))] = K // diag_every + 1
     counts = {t["name"]: t["count"] for t in bag_info(team.bag)["topics"]} if os.path.isdir(team.bag) else {}
     missing = {t: n - counts.get(t, 0) for t, n in expected.items() if counts.get(t, 0) != n}
-    times = [t for topic, _, t, _ in read_bag(team.bag, [state_topic(i) for i in range(1, sc.agents + 1)])]
+    times = [t for topic, _, t, _ in read_bag(team.bag, [in_namespace(state_topic(i)) for i in range(1, sc.agents + 1)])]
     run = load_run(team.bag)
     equal = bool(run.complete and all(np.array_equal(getattr(run, k), getattr(ref, k), equal_nan=k != "events")
                                       for k in ("q", "dq", "yd", "events", "tau", "applied")))

@@ -19,7 +19,7 @@ import time
 import pytest
 import yaml
 
-from conftest import PAPER, REPO, child_env
+from conftest import PAPER, child_env
 from launching import Team, assert_equals_simulation, assert_follower_topics_are_the_graph, fresh_domain
 
 
