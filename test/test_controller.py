@@ -209,12 +209,14 @@ def test_euler_theta_step_is_what_the_implicit_one_fixes(paper):
     assert small + 1e-3 * euler.adaptive_rate(small, 0.0, 0.0, 0.0, 0.0) < 0.0 < implicit.theta_step(small, 0.0)
 
 
-def test_theta_update_is_validated_and_the_key_absent_keeps_euler(paper):
+def test_theta_update_is_validated_and_implicit_by_default(paper):
     from multiagent_ptc.core.errors import ScenarioError
 
     assert paper.controller.theta_update == "implicit"  # config/paper.yaml
     raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in paper.raw.items()}
     del raw["controller"]["theta_update"]
-    assert from_dict(raw, source=paper.source).controller.theta_update == "euler"  # runs recorded before
+    assert from_dict(raw, source=paper.source).controller.theta_update == "implicit"  # the fix is the default
+    raw["controller"]["theta_update"] = "euler"  # kept to re-run runs recorded with it
+    assert from_dict(raw, source=paper.source).controller.theta_update == "euler"
     with pytest.raises(ScenarioError, match="controller.theta_update"):
         paper.with_changes({"controller.theta_update": "rk4"})
