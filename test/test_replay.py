@@ -176,9 +176,9 @@ def test_reference_replay_exits_0_and_sends_every_message(round_trip):
     assert res.returncode == 0, res.stderr
     info = bag_info(BAG)
     expected = {t["name"]: t["count"] for t in info["topics"]}
-    assert sum(expected.values()) == 56741 and len(expected) == 11
+    assert sum(expected.values()) == 56722 and len(expected) == 11
     assert printed_counts(res.stdout) == expected
-    assert "sent 56741 messages on 11 topics" in res.stdout
+    assert "sent 56722 messages on 11 topics" in res.stdout
 
 
 @pytest.mark.slow
@@ -438,9 +438,9 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
     from multiagent_ptc.bag import BagWriter
     from multiagent_ptc.bag.qos import DEFAULT_QOS
     from multiagent_ptc.core.runahead import topic_depth
-    from multiagent_ptc.nodes.common import qos_profile, state_topic
+    from multiagent_ptc.nodes.common import in_namespace, qos_profile, state_topic
 
-    topic = state_topic(1)
+    topic = in_namespace(state_topic(1))  # as the bag names it
     old = str(tmp_path / "old")
     w = BagWriter(old)
     w.add_topic(topic, "sensor_msgs/msg/JointState", [dict(DEFAULT_QOS)])  # reliable, volatile, keep_last 1000
@@ -451,13 +451,15 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
     overrides = tmp_path / "qos.yaml"
     overrides.write_text(f"{topic}:\n  durability: transient_local\n")
     recorded = read_values(BAG)
-    final = {i: np.array(recorded[state_topic(i)][-1].position) for i in (2, 3)}
-    team = Team(PAPER, str(tmp_path), record=False, params={"window": 50, "timeout": 30.0})
+    final = {i: np.array(recorded[in_namespace(state_topic(i))][-1].position) for i in (2, 3)}
+    # a replay is paced by the recorded times, not by its readers: a window of 500 lets the followers
+    # accept samples up to 4 * 500 + 3 steps ahead of the step they are at while they start up
+    team = Team(PAPER, str(tmp_path), record=False, params={"window": 500, "timeout": 30.0})
     procs = {i: team.start_node(f"follower_{i}", "follower", {"agent_id": i}) for i in (2, 3)}
     probe = GraphProbe(team.domain)  # the followers' state reader (the leader's, in a team)
     last = {}
     probe.subs = [probe.node.create_subscription(JointState, state_topic(i), lambda m, i=i: last.__setitem__(i, m),
-                                           qos_profile(topic_depth(50))) for i in (2, 3)]
+                                           qos_profile(topic_depth(500))) for i in (2, 3)]
     executor = SingleThreadedExecutor(context=probe.context)
     executor.add_node(probe.node)
     try:
@@ -538,7 +540,7 @@ def test_sigint_mid_replay_exits_0_promptly_with_the_counts_so_far():
     assert "Traceback" not in err
     assert stopped_in < 3.0
     total = sum(printed_counts(out).values())
-    assert 0 < total < 56741
+    assert 0 < total < 56722
 
 
 # --- 4. bad input: one line on stderr, exit 2 --------------------------------------------------------

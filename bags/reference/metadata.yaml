@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 22232571789
+    nanoseconds: 13992449282
   starting_time:
-    nanoseconds_since_epoch: 1797462245938171938
+    nanoseconds_since_epoch: 1797463488674363194
   message_count: 56722
   topics_with_message_count:
     - topic_metadata:
@@ -118,72 +118,6 @@ rosbag2_bagfile_information:
         type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
       message_count: 101
     - topic_metadata:
-        name: /follower_1/joint_states
-        type: sensor_msgs/msg/JointState
-        serialization_format: cdr
-        offered_qos_profiles:
-          - history: unknown
-            depth: 0
-            reliability: reliable
-            durability: transient_local
-            deadline:
-              sec: 9223372036
-              nsec: 854775807
-            lifespan:
-              sec: 9223372036
-              nsec: 854775807
-            liveliness: automatic
-            liveliness_lease_duration:
-              sec: 1
-              nsec: 0
-            avoid_ros_namespace_conventions: false
-        type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-      message_count: 10001
-    - topic_metadata:
-        name: /follower_1/tau
-        type: sensor_msgs/msg/JointState
-        serialization_format: cdr
-        offered_qos_profiles:
-          - history: unknown
-            depth: 0
-            reliability: reliable
-            durability: transient_local
-            deadline:
-              sec: 9223372036
-              nsec: 854775807
-            lifespan:
-              sec: 9223372036
-              nsec: 854775807
-            liveliness: automatic
-            liveliness_lease_duration:
-              sec: 9223372036
-              nsec: 854775807
-            avoid_ros_namespace_conventions: false
-        type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-      message_count: 1197
-    - topic_metadata:
-        name: /follower_1/diagnostics
-        type: diagnostic_msgs/msg/DiagnosticArray
-        serialization_format: cdr
-        offered_qos_profiles:
-          - history: unknown
-            depth: 0
-            reliability: reliable
-            durability: transient_local
-            deadline:
-              sec: 9223372036
-              nsec: 854775807
-            lifespan:
-              sec: 9223372036
-              nsec: 854775807
-            liveliness: automatic
-            liveliness_lease_duration:
-              sec: 9223372036
-              nsec: 854775807
-            avoid_ros_namespace_conventions: false
-        type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-      message_count: 101
-    - topic_metadata:
         name: /follower_3/joint_states
         type: sensor_msgs/msg/JointState
         serialization_format: cdr
@@ -249,6 +183,72 @@ rosbag2_bagfile_information:
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
       message_count: 101
+    - topic_metadata:
+        name: /follower_1/joint_states
+        type: sensor_msgs/msg/JointState
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: transient_local
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 1
+              nsec: 0
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      message_count: 10001
+    - topic_metadata:
+        name: /follower_1/tau
+        type: sensor_msgs/msg/JointState
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: transient_local
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      message_count: 1197
+    - topic_metadata:
+        name: /follower_1/diagnostics
+        type: diagnostic_msgs/msg/DiagnosticArray
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: transient_local
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+      message_count: 101
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -256,10 +256,10 @@ rosbag2_bagfile_information:
   files:
     - path: reference_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797462245938171938
+        nanoseconds_since_epoch: 1797463488674363194
       duration:
-        nanoseconds: 22232571789
+        nanoseconds: 13992449282
       message_count: 56722
   custom_data:
-    multiagent_ptc.run: '{"name": "paper", "mode": "lockstep", "source": "/work/wt/integ/config/paper.yaml", "agents": 3, "dof": 2, "dt": 0.001, "horizon": 10.0, "steps": 10000, "trigger": {"type": "switching", "rule": "per_joint", "rho": 0.2, "n1": 0.5, "n2": 0.7, "D": 10.0, "fixed_threshold": 0.7, "relative_delta": 0.2, "relative_offset": 0.5, "period_steps": 10, "dynamic_lambda": 10.0, "dynamic_theta": 0.01}, "T_rho": 0.2, "gamma": 5.326542852828544, "nu": 0.1, "theta0": 0.1, "integrator": "rk4", "joint_names": ["joint1", "joint2"], "torque_limit": null}'
+    multiagent_ptc.run: '{"name": "paper", "mode": "lockstep", "source": "/work/wt/integ/config/paper.yaml", "agents": 3, "dof": 2, "dt": 0.001, "horizon": 10.0, "steps": 10000, "trigger": {"type": "switching", "rule": "per_joint", "rho": 0.2, "n1": 0.5, "n2": 0.7, "D": 10.0, "fixed_threshold": 0.7, "relative_delta": 0.2, "relative_offset": 0.5, "period_steps": 10, "dynamic_lambda": 10.0, "dynamic_theta": 0.01}, "T_rho": 0.2, "gamma": 5.326542852828544, "nu": 0.1, "theta0": 0.1, "integrator": "rk4", "joint_names": ["joint1", "joint2"], "torque_limit": null, "namespace": "/"}'
   ros_distro: jazzy
