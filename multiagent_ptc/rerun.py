@@ -26,7 +26,7 @@ import numpy as np
 
 from .core import scenario as scenario_mod
 from .core.agent import AgentBatch
-from .core.errors import ScenarioError
+from .core.errors import ConfigError
 from .core.inbox import BAG, Inbox
 from .core.outage import LEADER
 
@@ -86,10 +86,10 @@ def scenario_of_bag(bag_dir: str, override: str | None = None):
 
                     try:
                         return scenario_mod.from_dict(yaml.safe_load(att.data.decode("utf-8")))
-                    except ScenarioError as exc:
-                        raise ScenarioError("--scenario", f"the bag's scenario does not load here ({exc}); "
+                    except ConfigError as exc:
+                        raise ConfigError("--scenario", f"the bag's scenario does not load here ({exc}); "
                                                           "give the file with --scenario") from None
-    raise ScenarioError("--scenario", "the bag holds no scenario.yaml attachment; give the file with --scenario")
+    raise ConfigError("--scenario", "the bag holds no scenario.yaml attachment; give the file with --scenario")
 
 
 def last_recorded(samples) -> int:
@@ -112,7 +112,7 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
     """Step follower ``agent`` (1-based) of ``scenario`` against the RecordedRun ``run``."""
     N, K = scenario.agents, len(run.times) - 1
     if not 1 <= agent <= N:
-        raise ScenarioError("--agent", f"must be in 1..{N}", agent)
+        raise ConfigError("--agent", f"must be in 1..{N}", agent)
     i = agent - 1
     batch = AgentBatch(scenario, [i])
     graph = scenario.graph
@@ -128,7 +128,7 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
     recorded = [(j, nbr_states[j]) for j in nbrs] + ([(LEADER, lead)] if pinned else [])
     end = rep.end = recorded_end(own, [samples for _, samples in recorded])
     if end < 0:
-        raise ScenarioError("--agent", f"the bag holds no state of follower {agent}", agent)
+        raise ConfigError("--agent", f"the bag holds no state of follower {agent}", agent)
     if end < K:
         rep.notes.append(f"the bag ends at step {end} of {K} (t = {end * scenario.simulation.dt:.4f} s): "
                          "compared up to there")

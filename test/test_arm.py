@@ -142,12 +142,12 @@ def test_integrator_batch_equals_single_and_converges(arm):
 
 
 def test_urdf_errors(tmp_path):
-    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.core.errors import ConfigError
 
-    with pytest.raises(ScenarioError, match="arm.urdf"):
+    with pytest.raises(ConfigError, match="arm.urdf"):
         resolve_urdf("no_such_arm.urdf", str(tmp_path))
     bad = tmp_path / "bad.urdf"
     bad.write_text("<robot name='x'><link name='a'>")
-    with pytest.raises(ScenarioError, match="arm.urdf") as exc:
+    with pytest.raises(ConfigError, match="arm.urdf") as exc:
         load_arm(str(bad))
     assert "\n" not in str(exc.value)

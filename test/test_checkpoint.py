@@ -90,7 +90,7 @@ def _write_raw(path, snap, seq=1):
 def test_a_checkpoint_of_another_run_is_refused(short, tmp_path, edit, needle):
     from multiagent_ptc.core import checkpoint
     from multiagent_ptc.core.agent import AgentBatch
-    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.core.errors import ConfigError
 
     path, sc, _ = short
     digest = checkpoint.file_digest(path)
@@ -98,19 +98,19 @@ def test_a_checkpoint_of_another_run_is_refused(short, tmp_path, edit, needle):
     edit(snap)
     file = tmp_path / "c.ckpt"
     _write_raw(file, snap)
-    with pytest.raises(ScenarioError, match=needle) as info:
+    with pytest.raises(ConfigError, match=needle) as info:
         checkpoint.load(str(file), digest, 2)
     assert "checkpoint" in str(info.value) and "\n" not in str(info.value)
 
 
 def test_a_broken_file_is_refused(short, tmp_path):
     from multiagent_ptc.core import checkpoint
-    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.core.errors import ConfigError
 
     path, _, _ = short
     file = tmp_path / "c.ckpt"
     file.write_text('{"format": 1, "x": [0.0,')  # not a checkpoint file
-    with pytest.raises(ScenarioError, match="no valid checkpoint"):
+    with pytest.raises(ConfigError, match="no valid checkpoint"):
         checkpoint.load(str(file), checkpoint.file_digest(path), 2)
 
 

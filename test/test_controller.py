@@ -142,10 +142,10 @@ def test_beta_region_keeps_the_law_inside_and_freezes_the_beta_term_outside(pape
 
 
 def test_beta_region_is_validated(paper):
-    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.core.errors import ConfigError
 
     assert paper.with_changes({"controller.beta_region": 2.0}).controller.beta_region == 2.0
-    with pytest.raises(ScenarioError, match="controller.beta_region"):
+    with pytest.raises(ConfigError, match="controller.beta_region"):
         paper.with_changes({"controller.beta_region": -1.0})
 
 
@@ -159,9 +159,9 @@ def test_nbar_term_readings_differ_and_the_default_is_the_scalar_one(paper):
     nbr = np.zeros((1, b1.slots, 2, 2))
     w1, w2 = b1.control(nbr, lead).omega[0], b2.control(nbr, lead).omega[0]
     assert np.all(np.isfinite(w2)) and not np.array_equal(w1, w2)
-    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.core.errors import ConfigError
 
-    with pytest.raises(ScenarioError, match="controller.nbar_term"):
+    with pytest.raises(ConfigError, match="controller.nbar_term"):
         paper.with_changes({"controller.nbar_term": "vector"})
 
 
@@ -210,7 +210,7 @@ def test_euler_theta_step_is_what_the_implicit_one_fixes(paper):
 
 
 def test_theta_update_is_validated_and_implicit_by_default(paper):
-    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.core.errors import ConfigError
 
     assert paper.controller.theta_update == "implicit"  # config/paper.yaml
     raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in paper.raw.items()}
@@ -218,5 +218,5 @@ def test_theta_update_is_validated_and_implicit_by_default(paper):
     assert from_dict(raw, source=paper.source).controller.theta_update == "implicit"  # the fix is the default
     raw["controller"]["theta_update"] = "euler"  # kept to re-run runs recorded with it
     assert from_dict(raw, source=paper.source).controller.theta_update == "euler"
-    with pytest.raises(ScenarioError, match="controller.theta_update"):
+    with pytest.raises(ConfigError, match="controller.theta_update"):
         paper.with_changes({"controller.theta_update": "rk4"})

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from multiagent_ptc.core.errors import ScenarioError
+from multiagent_ptc.core.errors import ConfigError
 from multiagent_ptc.core.graph import CommunicationGraph
 
 PAPER_A = [[0, 0, 0], [1, 0, 0], [2, 0, 0]]
@@ -150,7 +150,7 @@ def test_inputs_are_stored_as_float_arrays():
 # --------------------------------------------------------------------------- rejected graphs
 
 def _reject(A, b):
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ConfigError) as info:
         CommunicationGraph(np.asarray(A, dtype=float), np.asarray(b, dtype=float))
     msg = str(info.value)
     assert "\n" not in msg

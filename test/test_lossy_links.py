@@ -21,7 +21,7 @@ import yaml
 from conftest import PAPER, REPO, child_env
 from launching import Team
 
-from multiagent_ptc.core.errors import ScenarioError
+from multiagent_ptc.core.errors import ConfigError
 from multiagent_ptc.core.loss import Dropper, check_drop_parameters
 from multiagent_ptc.core.simulator import simulate
 
@@ -64,7 +64,7 @@ def test_dropper_with_rate_0_never_drops():
                                              (float("nan"), 0, "drop_rate"), ("0.2", 0, "drop_rate"),
                                              (True, 0, "drop_rate"), (0.2, -1, "drop_seed"), (0.2, 1.5, "drop_seed")])
 def test_bad_drop_parameters_are_one_line_errors(rate, seed, field):
-    with pytest.raises(ScenarioError) as exc:
+    with pytest.raises(ConfigError) as exc:
         check_drop_parameters(rate, seed)
     assert exc.value.field == field and "\n" not in str(exc.value)
 

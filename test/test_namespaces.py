@@ -65,14 +65,14 @@ def test_in_namespace_is_how_rclpy_resolves_the_names(namespace):
 
 
 def test_check_namespace():
-    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.core.errors import ConfigError
     from multiagent_ptc.nodes.common import check_namespace
 
     assert check_namespace(None) == check_namespace("") == check_namespace("/") == "/"
     assert check_namespace("team_a") == check_namespace("/team_a") == "/team_a"
     assert check_namespace("/lab/arm_2") == "/lab/arm_2"
     for bad in ("1team", "/team a", "/team_a/", "//x", "a-b", "/x/~"):
-        with pytest.raises(ScenarioError, match="namespace"):
+        with pytest.raises(ConfigError, match="namespace"):
             check_namespace(bad)
 
 

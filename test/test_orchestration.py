@@ -175,4 +175,4 @@ def test_launch_team_hosts_the_followers_in_fewer_processes(tmp_path):
     assert "[host_2]" in res.stdout + res.stderr and "tau messages" in res.stdout
     bad = subprocess.run(["bash", SCRIPT, short(tmp_path, 1.0), "--hosts", "4"], cwd=REPO, env=script_env(),
                          capture_output=True, text=True, timeout=120)
-    assert bad.returncode == 2 and "more than the scenario's 3 followers" in bad.stderr
+    assert bad.returncode == 2 and "at most the scenario's 3 followers" in bad.stderr

@@ -13,7 +13,7 @@ import pytest
 from conftest import REPO
 from multiagent_ptc.core import scenario
 from multiagent_ptc.core.agent import AgentBatch
-from multiagent_ptc.core.errors import ScenarioError
+from multiagent_ptc.core.errors import ConfigError
 from multiagent_ptc.core.metrics import outage_metrics, result_outage_metrics, tracking_error
 from multiagent_ptc.core.outage import LEADER, HeldInputs, Outage, Outages, initial_sample, step_range
 from multiagent_ptc.core.simulator import simulate
@@ -70,7 +70,7 @@ BAD = [
 
 @pytest.mark.parametrize("outages, field, rule", BAD, ids=[f"{f}-{r[:20]}-{i}" for i, (_, f, r) in enumerate(BAD)])
 def test_bad_outages_rejected_with_one_line_naming_the_field(paper, outages, field, rule):
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ConfigError) as info:
         _with(paper, outages)
     msg = str(info.value)
     assert len(msg.splitlines()) == 1 and "\n" not in msg
@@ -118,7 +118,7 @@ def test_with_changes_replaces_the_outages_list(paper):
     s = paper.with_changes({"outages": [ALL]})
     assert len(s.outages) == 1
     assert not s.with_changes({"outages": []}).outages
-    with pytest.raises(ScenarioError, match=r"outages\[0\]\.end"):
+    with pytest.raises(ConfigError, match=r"outages\[0\]\.end"):
         paper.with_changes({"outages": [{"start": 1.0, "end": 0.0, "links": "all"}]})
 
 
@@ -375,7 +375,7 @@ def test_parse_links():
     assert parse_links("leader-1") == [["leader", 1]]
     assert parse_links("1-2+1-3") == [[1, 2], [1, 3]]
     for bad in ("1", "leader", "a-b", "1-2+", "1-2-3"):
-        with pytest.raises(ScenarioError, match="--links"):
+        with pytest.raises(ConfigError, match="--links"):
             parse_links(bad)
 
 
@@ -500,7 +500,7 @@ def test_analyze_scores_and_shades_the_outages_of_the_bags_scenario(tmp_path, ca
     assert (out / "outage_error.png").exists()
     # a bag whose scenario does not load here: scored without outages, no error
     monkeypatch.setattr("multiagent_ptc.rerun.scenario_of_bag",
-                        lambda bag, override=None: (_ for _ in ()).throw(ScenarioError("--scenario", "does not load")))
+                        lambda bag, override=None: (_ for _ in ()).throw(ConfigError("--scenario", "does not load")))
     assert cli.main(["analyze", "some_bag", "--out", str(tmp_path / "plain"), "--no-figures"]) == 0
     assert "outage_metrics" not in json.loads((tmp_path / "plain" / "metrics.json").read_text())
 

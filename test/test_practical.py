@@ -9,7 +9,7 @@ import pytest
 from conftest import REPO
 from multiagent_ptc.core import scenario as scenario_mod
 from multiagent_ptc.core.agent import AgentBatch
-from multiagent_ptc.core.errors import ScenarioError, SimulationDiverged
+from multiagent_ptc.core.errors import ConfigError, SimulationDiverged
 from multiagent_ptc.core.simulator import simulate
 
 PRACTICAL = os.path.join(REPO, "config", "practical.yaml")
@@ -53,9 +53,9 @@ def test_beta_region_from_the_torque_limit(paper):
     assert regions == sorted(regions)
     for key in ("beta_region", "torque_scaling"):
         value = "torque_limit" if key == "beta_region" else True
-        with pytest.raises(ScenarioError, match=f"controller.{key}: needs simulation.torque_limit"):
+        with pytest.raises(ConfigError, match=f"controller.{key}: needs simulation.torque_limit"):
             paper.with_changes({f"controller.{key}": value})
-    with pytest.raises(ScenarioError, match="controller.velocity_feedforward: must be true or false"):
+    with pytest.raises(ConfigError, match="controller.velocity_feedforward: must be true or false"):
         paper.with_changes({"controller.velocity_feedforward": "yes"})
 
 

@@ -397,7 +397,7 @@ def test_qos_from_mixed_profiles_follows_rosbag2_rules():
 def test_qos_overrides_replace_only_the_policies_they_name(tmp_path):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
-    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.core.errors import ConfigError
     from multiagent_ptc.nodes.replay import load_qos_overrides, qos_from_profiles
 
     f = tmp_path / "qos.yaml"
@@ -419,9 +419,9 @@ def test_qos_overrides_replace_only_the_policies_they_name(tmp_path):
                          ("/status: {liveliness: manual_by_node}", "liveliness must be one of"),
                          ("- /status", "must map topic names")]:
         f.write_text(text)
-        with pytest.raises(ScenarioError, match=needle):
+        with pytest.raises(ConfigError, match=needle):
             load_qos_overrides(str(f), ["/status"])
-    with pytest.raises(ScenarioError, match="cannot read it"):
+    with pytest.raises(ConfigError, match="cannot read it"):
         load_qos_overrides(str(tmp_path / "missing.yaml"), ["/status"])
 
 

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from multiagent_ptc.core import scenario
-from multiagent_ptc.core.errors import ScenarioError
+from multiagent_ptc.core.errors import ConfigError
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PAPER = os.path.join(REPO, "config", "paper.yaml")
@@ -264,7 +264,7 @@ def test_bad_edit_rejected_with_one_line(tmp_path, edit, field):
     path = _bad_file(tmp_path, edit)
     before = sorted(os.listdir(tmp_path))
     content = path.read_bytes()
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ConfigError) as info:
         scenario.load(str(path))
     exc = info.value
     msg = str(exc)
@@ -278,7 +278,7 @@ def test_bad_edit_rejected_with_one_line(tmp_path, edit, field):
 
 
 def test_not_yaml_mentions_yaml(tmp_path):
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ConfigError) as info:
         scenario.load(str(_write(tmp_path, "a: [1, 2")))
     assert "YAML" in str(info.value)
 
@@ -286,13 +286,13 @@ def test_not_yaml_mentions_yaml(tmp_path):
 def test_unreachable_follower_named(tmp_path):
     d = copy.deepcopy(PAPER_DICT)
     d["graph"]["adjacency"] = [[0, 0, 0], [1, 0, 0], [0, 0, 0]]
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ConfigError) as info:
         scenario.load(str(_write(tmp_path, d)))
     assert "follower(s) 3 " in str(info.value)
 
 
 def test_missing_scenario_file(tmp_path):
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ConfigError) as info:
         scenario.load(str(tmp_path / "nope.yaml"))
     assert info.value.field == "scenario" and "\n" not in str(info.value)
     assert os.listdir(tmp_path) == []
@@ -301,11 +301,11 @@ def test_missing_scenario_file(tmp_path):
 def test_got_value_is_shown_and_short(tmp_path):
     d = copy.deepcopy(PAPER_DICT)
     d["controller"]["alpha"] = 1.5
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ConfigError) as info:
         scenario.load(str(_write(tmp_path, d)))
     assert str(info.value).endswith("controller.alpha: must be in (0, 1) (got 1.5)")
     d["controller"]["alpha"] = BIG
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ConfigError) as info:
         scenario.load(str(_write(tmp_path, d)))
     assert len(str(info.value)) < 300
 
@@ -313,7 +313,7 @@ def test_got_value_is_shown_and_short(tmp_path):
 def test_from_dict_rejects_without_source():
     d = copy.deepcopy(PAPER_DICT)
     d["trigger"]["rho"] = 1
-    with pytest.raises(ScenarioError) as info:
+    with pytest.raises(ConfigError) as info:
         scenario.from_dict(d)
     assert str(info.value).startswith("trigger.rho: ")
 
@@ -322,7 +322,7 @@ def test_from_dict_does_not_modify_its_input():
     d = copy.deepcopy(PAPER_DICT)
     d["controller"]["alpha"] = 2
     snapshot = copy.deepcopy(d)
-    with pytest.raises(ScenarioError):
+    with pytest.raises(ConfigError):
         scenario.from_dict(d)
     assert d == snapshot
     good = copy.deepcopy(PAPER_DICT)

@@ -7,7 +7,7 @@ graphs with a follower the leader cannot reach, out-of-range constants (alpha, b
 sigma, epsilon, dt, ...), unknown keys, missing keys and sections, a missing or broken URDF; or it
 replaces the whole file (YAML that is not a mapping, malformed YAML, bytes that are not UTF-8).
 
-The property: ``scenario.load`` either raises :class:`ScenarioError` whose ``str()`` is one line
+The property: ``scenario.load`` either raises :class:`ConfigError` whose ``str()`` is one line
 naming the field - one the corruption touched, or one that depends on it (dt for the horizon,
 the URDF's joint count for the leader's vectors, ...) - or, for a corruption that happens to be
 valid, loads; then the core can build the scenario's agents. A corruption that is certainly invalid
@@ -41,7 +41,7 @@ from conftest import REPO, child_env
 from multiagent_ptc.core import scenario
 from multiagent_ptc.core.agent import AgentBatch
 from multiagent_ptc.core.arm import PACKAGE_URDF_DIR
-from multiagent_ptc.core.errors import ScenarioError
+from multiagent_ptc.core.errors import ConfigError
 
 NAN, INF = float("nan"), float("inf")
 BIG = 10 ** 400  # a YAML integer no float can hold
@@ -824,7 +824,7 @@ def _write_case(case: Case, folder: str) -> str:
     return path
 
 
-def _check_error(case: Case, exc: ScenarioError, path: str, text: str):
+def _check_error(case: Case, exc: ConfigError, path: str, text: str):
     assert text.strip() and len(text.splitlines()) == 1, repr(text)
     assert "\n" not in text and "\r" not in text
     assert exc.field and exc.field in text, (exc.field, text)
@@ -845,7 +845,7 @@ def _load_case(case: Case, folder: str):
         warnings.simplefilter("error")  # a warning would be a second line on the command line's stderr
         try:
             loaded = scenario.load(path)
-        except ScenarioError as exc:
+        except ConfigError as exc:
             loaded, error = None, exc
     assert stderr[0] == b"", stderr[0]
     if loaded is None:

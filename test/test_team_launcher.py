@@ -53,7 +53,7 @@ def session_pids(sid: int) -> list[int]:
     (["--grace", "soon"], "--grace: must be an integer >= 0"),
     (["--respawn", "-1"], "--respawn"),
     (["--mode", "fast"], "--mode: invalid choice"),
-    (["--hosts", "4"], "--hosts 4 is more than the scenario's 3 followers"),
+    (["--hosts", "4"], "--hosts: must be at most the scenario's 3 followers"),
     (["--bags", "/proc/x"], "--bags: cannot create the directory /proc/x"),
     (["--fastdds-profile", "/nonexistent.xml"], "--fastdds-profile: file not found"),
 ], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
@@ -70,8 +70,8 @@ def test_a_bad_scenario_or_domain_fails_with_one_line_and_exit_2(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(open(PAPER, encoding="utf-8").read().replace("beta: 3.0", "beta: 0.5"))
     for cmd, env, needle in ((launcher(bad), child_env(), "controller.beta"),
-                             (launcher(tmp_path / "missing.yaml"), child_env(), "scenario file not found"),
-                             (launcher(PAPER), child_env(ROS_DOMAIN_ID="x"), "ROS_DOMAIN_ID must be")):
+                             (launcher(tmp_path / "missing.yaml"), child_env(), "scenario: file not found"),
+                             (launcher(PAPER), child_env(ROS_DOMAIN_ID="x"), "ROS_DOMAIN_ID: must be")):
         res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
         lines = res.stderr.strip().splitlines()
         assert res.returncode == 2 and len(lines) == 1 and needle in lines[0], res.stderr

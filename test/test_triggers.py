@@ -128,11 +128,11 @@ def test_dynamic_trigger_is_the_switching_rule_without_credit_and_spends_its_cre
 
 
 def test_dynamic_trigger_keys_are_validated(paper):
-    from multiagent_ptc.core.errors import ScenarioError
+    from multiagent_ptc.core.errors import ConfigError
 
     sc = paper.with_changes({"trigger.type": "dynamic", "trigger.dynamic_theta": 0.002})
     assert sc.trigger.dynamic_theta == 0.002 and sc.trigger.dynamic_lambda == 10.0
-    with pytest.raises(ScenarioError, match="trigger.dynamic_theta"):
+    with pytest.raises(ConfigError, match="trigger.dynamic_theta"):
         paper.with_changes({"trigger.dynamic_theta": 0.0})
-    with pytest.raises(ScenarioError, match="trigger.dynamic_lambda"):
+    with pytest.raises(ConfigError, match="trigger.dynamic_lambda"):
         paper.with_changes({"trigger.dynamic_lambda": -1.0})

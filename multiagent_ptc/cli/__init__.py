@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ..core.errors import ScenarioError, SimulationDiverged
+    from ..core.errors import ConfigError, SimulationDiverged
 
     parser = build_parser()
     try:
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else EXIT_INPUT
     try:
         return int(args.func(args) or 0)
-    except ScenarioError as exc:
+    except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except SimulationDiverged as exc:

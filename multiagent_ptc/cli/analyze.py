@@ -38,7 +38,7 @@ def _run(args, rec, out) -> int:
     import numpy as np
 
     from ..core import metrics as metrics_mod
-    from ..core.errors import ScenarioError
+    from ..core.errors import ConfigError
     from ..core.metrics import agent_metrics
 
     c = rec.constants
@@ -47,7 +47,7 @@ def _run(args, rec, out) -> int:
     present = np.isfinite(rec.q).all(axis=(1, 2)) & np.isfinite(rec.yd).all(axis=1)
     last = K if present.all() else int(np.argmin(present)) - 1
     if last < 1:
-        raise ScenarioError("bag", "holds no complete step of the run", args.bag)
+        raise ConfigError("bag", "holds no complete step of the run", args.bag)
     if last < K:
         print(f"warning: samples missing after step {last} of {K}; scoring t <= {last * c['dt']:.3f} s", file=sys.stderr)
     tau = np.where(np.isnan(rec.tau), rec.applied, rec.tau)[:last]

@@ -90,13 +90,13 @@ def progress(label: str):
 
 def _parse_value(key: str, text: str):
     """A ``--set`` value read as the scenario file is (core/scenario.py parse_yaml: 1e-3 is a number)."""
-    from ..core.errors import ScenarioError
+    from ..core.errors import ConfigError
     from ..core.scenario import parse_yaml
 
     try:
         return parse_yaml(text)
-    except ScenarioError as exc:  # a duplicate key inside the value
-        raise ScenarioError(f"--set {key}", f"{exc.field}: {exc.rule}", text) from None
+    except ConfigError as exc:  # a duplicate key inside the value
+        raise ConfigError(f"--set {key}", f"{exc.field}: {exc.rule}", text) from None
     except Exception:  # not YAML (PyYAML raises more than YAMLError, e.g. on "!!float abc"): the text itself
         return text
 
@@ -104,7 +104,7 @@ def _parse_value(key: str, text: str):
 def load_scenario(path: str, overrides: list[str]):
     """Load a scenario, apply ``section.key=value`` overrides (``--set``), validate."""
     from ..core import scenario as sc_mod
-    from ..core.errors import ScenarioError
+    from ..core.errors import ConfigError
 
     scen = sc_mod.load(path)
     changes: dict = {}
@@ -113,7 +113,7 @@ def load_scenario(path: str, overrides: list[str]):
             changes["outages"] = _parse_value("outages", item.split("=", 1)[1])
             continue
         if "=" not in item or "." not in item.split("=", 1)[0]:
-            raise ScenarioError("--set", "must look like section.key=value (or outages=[...])", item)
+            raise ConfigError("--set", "must look like section.key=value (or outages=[...])", item)
         key, value = item.split("=", 1)
         changes[key] = _parse_value(key, value)
     return scen.with_changes(changes) if changes else scen
@@ -130,15 +130,15 @@ def write_json(path: str, data) -> None:
 
 def check_file(path: str, flag: str) -> None:
     """Before anything runs: ``path`` can be written (its folder exists and takes a new file)."""
-    from ..core.errors import ScenarioError
+    from ..core.errors import ConfigError
 
     if os.path.isdir(path):
-        raise ScenarioError(flag, "names a folder, not a file", path)
+        raise ConfigError(flag, "names a folder, not a file", path)
     try:
         with tempfile.TemporaryFile(dir=os.path.dirname(os.path.abspath(path))):
             pass
     except OSError as exc:
-        raise ScenarioError(flag, f"cannot write a file there ({exc.strerror or type(exc).__name__})", path) from None
+        raise ConfigError(flag, f"cannot write a file there ({exc.strerror or type(exc).__name__})", path) from None
 
 
 class OutFolder:
@@ -151,11 +151,11 @@ class OutFolder:
     was. As a context manager: commit on success, discard on an exception."""
 
     def __init__(self, target: str, flag: str = "--out"):
-        from ..core.errors import ScenarioError
+        from ..core.errors import ConfigError
 
         self.target, self.done, self._made = target, False, None
         if os.path.exists(target) and not os.path.isdir(target):
-            raise ScenarioError(flag, "names an existing file, not a folder", target)
+            raise ConfigError(flag, "names an existing file, not a folder", target)
         full = os.path.abspath(target)
         parent = full if os.path.isdir(full) else os.path.dirname(full)
         made = parent
@@ -168,7 +168,7 @@ class OutFolder:
             self.path = tempfile.mkdtemp(prefix=f".{os.path.basename(full) or 'out'}.", suffix=".tmp", dir=parent)
         except OSError as exc:
             self._remove_made()
-            raise ScenarioError(flag, f"cannot write a folder there ({exc.strerror or type(exc).__name__})",
+            raise ConfigError(flag, f"cannot write a folder there ({exc.strerror or type(exc).__name__})",
                                 target) from None
 
     def file(self, name: str) -> str:
@@ -245,12 +245,12 @@ def available_memory() -> int | None:
 def check_memory(scen, copies: int = 1, what: str = "the run") -> None:
     """Refuse, before it starts, a run whose arrays cannot fit (``copies`` of them held at once):
     the estimate of core/simulator.py memory_estimate against :func:`available_memory`."""
-    from ..core.errors import ScenarioError
+    from ..core.errors import ConfigError
     from ..core.simulator import memory_estimate
 
     need, have = memory_estimate(scen) * copies, available_memory()
     if have is not None and need > have:
-        raise ScenarioError("simulation.horizon", f"{what} needs about {size_text(need)} of memory for "
+        raise ConfigError("simulation.horizon", f"{what} needs about {size_text(need)} of memory for "
                             f"{scen.steps} steps of {scen.agents} followers, more than the {size_text(have)} "
                             "available (a shorter simulation.horizon or a larger simulation.dt)",
                             scen.simulation.horizon)
@@ -296,10 +296,10 @@ def report(args, out, rows, payload: dict, samples: tuple, title: str, outages=N
 def load_recorded(bag: str):
     """A bag as a RecordedRun; a missing or foreign bag is a one-line input error."""
     from ..bag.metadata import BagError
-    from ..core.errors import ScenarioError
+    from ..core.errors import ConfigError
     from ..recorded_run import load_run
 
     try:
         return load_run(bag)
     except (BagError, FileNotFoundError, OSError) as exc:
-        raise ScenarioError("bag", str(exc).splitlines()[0] if str(exc) else type(exc).__name__, bag) from None
+        raise ConfigError("bag", str(exc).splitlines()[0] if str(exc) else type(exc).__name__, bag) from None

@@ -28,7 +28,7 @@ def register(sub) -> None:
 
 def trigger_variants(scen, names: list[str]):
     """(label, scenario) for each trigger name; ``periodic:P`` sets the period in steps."""
-    from ..core.errors import ScenarioError
+    from ..core.errors import ConfigError
 
     out = []
     for name in names:
@@ -39,12 +39,12 @@ def trigger_variants(scen, names: list[str]):
             except ValueError:
                 period = 0
             if period < 1:
-                raise ScenarioError("--triggers", "periodic takes a whole number of steps >= 1, e.g. periodic:10", name)
+                raise ConfigError("--triggers", "periodic takes a whole number of steps >= 1, e.g. periodic:10", name)
             out.append((f"periodic {1.0 / (period * scen.simulation.dt):g} Hz",
                         scen.with_changes({"trigger.type": "periodic", "trigger.period_steps": period})))
         else:
             if name not in ("switching", "dynamic", "fixed", "relative", "time"):
-                raise ScenarioError("--triggers", "names are switching, dynamic, fixed, relative, time, periodic:P", name)
+                raise ConfigError("--triggers", "names are switching, dynamic, fixed, relative, time, periodic:P", name)
             out.append((name, scen.with_changes({"trigger.type": name})))
     return out
 

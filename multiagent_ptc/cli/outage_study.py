@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from ..core.errors import ScenarioError
+from ..core.errors import ConfigError
 from .common import EXIT_OK, check_memory, load_scenario, out_folder, scenario_args, write_json
 
 STUDY_COLUMNS = [
@@ -52,7 +52,7 @@ def parse_links(text: str) -> list:
         except ValueError:
             pair = None
         if not sep or pair is None:
-            raise ScenarioError("--links", "link sets are 'all' or SENDER-RECEIVER pairs joined by '+', "
+            raise ConfigError("--links", "link sets are 'all' or SENDER-RECEIVER pairs joined by '+', "
                                            "e.g. leader-1 or 1-2+1-3", text)
         pairs.append(pair)
     return pairs
@@ -62,9 +62,9 @@ def _floats(text: str, what: str) -> list[float]:
     try:
         out = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise ScenarioError(what, "must be comma-separated numbers (seconds)", text) from None
+        raise ConfigError(what, "must be comma-separated numbers (seconds)", text) from None
     if not out or not all(np.isfinite(out)) or min(out) < 0:
-        raise ScenarioError(what, "must be comma-separated numbers >= 0 (seconds)", text)
+        raise ConfigError(what, "must be comma-separated numbers >= 0 (seconds)", text)
     return out
 
 
@@ -126,9 +126,9 @@ def _figure(spec, starts, links, lengths):
         if len(parts) != 3:
             raise ValueError(spec)
     except (ValueError, IndexError):
-        raise ScenarioError("--figure", "must look like START:LINKS:LENGTH, e.g. 3:all:0.5", spec) from None
+        raise ConfigError("--figure", "must look like START:LINKS:LENGTH, e.g. 3:all:0.5", spec) from None
     if start not in starts or link not in links or length not in lengths:
-        raise ScenarioError("--figure", "names no run of the study (its START, LINKS and LENGTH must be among "
+        raise ConfigError("--figure", "names no run of the study (its START, LINKS and LENGTH must be among "
                                         "--start, --links and --lengths)", spec)
     return start, link, length
 

@@ -18,13 +18,13 @@ def register(sub) -> None:
 
 def check_match(scen, constants: dict, source: str) -> None:
     """The scenario a bag is re-run with must have the bag's followers and joints (and its dt)."""
-    from ..core.errors import ScenarioError
+    from ..core.errors import ConfigError
 
     got = {"agents": scen.agents, "joints": scen.dof, "dt": scen.simulation.dt}
     want = {"agents": constants.get("agents"), "joints": constants.get("dof"), "dt": constants.get("dt")}
     bad = [k for k in got if want[k] is not None and got[k] != want[k]]
     if bad:
-        raise ScenarioError("--scenario", "the scenario does not match the bag: " + ", ".join(
+        raise ConfigError("--scenario", "the scenario does not match the bag: " + ", ".join(
             f"{k} {got[k]:g} in the scenario, {want[k]:g} in the bag" for k in bad), source)
 
 

@@ -8,7 +8,7 @@ import os
 import time
 from dataclasses import asdict
 
-from ..core.errors import ScenarioError
+from ..core.errors import ConfigError
 from ..sweep import SETTLE_MARGIN
 from .common import (COUNT, EXIT_OK, POSITIVE, POSITIVE_INT, check_memory, flag_value, load_scenario, out_folder,
                      progress, scenario_args, write_json)
@@ -64,10 +64,10 @@ def _parse_list(text: str, what: str, allow_none: bool = False) -> list:
         try:
             value = float(part)
         except ValueError:
-            raise ScenarioError(what, "must be a comma-separated list of numbers" + (" or none" if allow_none else ""),
+            raise ConfigError(what, "must be a comma-separated list of numbers" + (" or none" if allow_none else ""),
                                 text) from None
         if not math.isfinite(value) or value <= 0:
-            raise ScenarioError(what, "values must be finite and > 0", text)
+            raise ConfigError(what, "values must be finite and > 0", text)
         out.append(value)
     return out
 
@@ -82,10 +82,10 @@ def run(args) -> int:
     if args.paper_initial:
         args.large = 0
     if args.runs + args.large == 0:
-        raise ScenarioError("--runs", "at least one run is needed (--runs or --large)", 0)
+        raise ConfigError("--runs", "at least one run is needed (--runs or --large)", 0)
     within = args.within if horizon >= args.within + SETTLE_MARGIN else None  # a later exit from nu must be seen
     if any(horizon < T for T in T_rhos):
-        raise ScenarioError("--horizon", "must be at least the largest T_rho (the claim is about t >= T_rho)", horizon)
+        raise ConfigError("--horizon", "must be at least the largest T_rho (the claim is about t >= T_rho)", horizon)
     total = len(T_rhos) * len(limits) * len(dts) * (args.runs + args.large)
     # every configuration checked by the loader, and its runs' memory, before anything runs
     jobs = min(total, args.jobs or os.cpu_count() or 1)

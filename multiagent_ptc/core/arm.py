@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .errors import ScenarioError
+from .errors import ConfigError
 from .signals import Sinusoid
 
 PACKAGE_URDF_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "urdf")
@@ -34,7 +34,7 @@ def resolve_urdf(path: str, base_dir: str | None = None) -> str:
     for c in candidates:
         if os.path.isfile(c):
             return os.path.abspath(c)
-    raise ScenarioError("arm.urdf", "file not found (absolute, relative to the scenario, or a packaged URDF)", path)
+    raise ConfigError("arm.urdf", "file not found (absolute, relative to the scenario, or a packaged URDF)", path)
 
 
 @contextlib.contextmanager
@@ -54,13 +54,13 @@ def _stderr_captured():
 def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
     """A fixed-base Pinocchio model from a URDF, gravity ``-gravity`` along z.
 
-    A file Pinocchio cannot parse gives one ScenarioError line; urdfdom's own messages are folded into it.
+    A file Pinocchio cannot parse gives one ConfigError line; urdfdom's own messages are folded into it.
     """
     try:
         with open(urdf_path, encoding="utf-8") as f:
             xml = f.read()
     except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError("arm.urdf", f"cannot read the file ({type(exc).__name__})", urdf_path) from None
+        raise ConfigError("arm.urdf", f"cannot read the file ({type(exc).__name__})", urdf_path) from None
     with _stderr_captured() as err:
         try:
             model = pin.buildModelFromXML(xml)
@@ -74,11 +74,11 @@ def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
     if failure is not None:
         lines = [ln.strip() for ln in (printed + "\n" + failure).splitlines() if ln.strip()]
         detail = lines[0] if lines else "unknown error"
-        raise ScenarioError("arm.urdf", f"not a valid URDF ({detail})", urdf_path) from None
+        raise ConfigError("arm.urdf", f"not a valid URDF ({detail})", urdf_path) from None
     if model.nq != model.nv:
-        raise ScenarioError("arm.urdf", "only joints with nq == nv (revolute, prismatic) are supported", urdf_path)
+        raise ConfigError("arm.urdf", "only joints with nq == nv (revolute, prismatic) are supported", urdf_path)
     if model.nv < 1:
-        raise ScenarioError("arm.urdf", "the URDF has no movable joint", urdf_path)
+        raise ConfigError("arm.urdf", "the URDF has no movable joint", urdf_path)
     model.gravity = pin.Motion(np.array([0.0, 0.0, -float(gravity)]), np.zeros(3))
     return model
 
@@ -109,7 +109,7 @@ class Team:
             raise ValueError("a team needs at least one arm")
         n = arms[0].nv
         if any(a.nv != n for a in arms):
-            raise ScenarioError("arm", "every arm of a team must have the same number of joints")
+            raise ConfigError("arm", "every arm of a team must have the same number of joints")
         model = pin.Model()
         model.gravity = arms[0].gravity
         for k, arm in enumerate(arms):

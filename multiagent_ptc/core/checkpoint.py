@@ -30,7 +30,7 @@ import os
 import struct
 import zlib
 
-from .errors import ScenarioError
+from .errors import ConfigError
 
 FORMAT = 1
 MAGIC = b"MPTC"
@@ -98,23 +98,23 @@ def _slots(path: str) -> list[tuple[int, bytes]]:
 
 
 def load(path: str, scenario_digest: str, agent_id: int) -> dict:
-    """Read and check a checkpoint; a wrong or broken file is a ScenarioError naming ``checkpoint``."""
+    """Read and check a checkpoint; a wrong or broken file is a ConfigError naming ``checkpoint``."""
     try:
         slots = _slots(path)
     except OSError as exc:
-        raise ScenarioError("checkpoint", f"cannot be read ({exc.strerror})", path) from None
+        raise ConfigError("checkpoint", f"cannot be read ({exc.strerror})", path) from None
     if not slots:
-        raise ScenarioError("checkpoint", "holds no valid checkpoint (not a checkpoint file, or broken)", path)
+        raise ConfigError("checkpoint", "holds no valid checkpoint (not a checkpoint file, or broken)", path)
     try:
         snap = json.loads(max(slots)[1])
     except ValueError:
-        raise ScenarioError("checkpoint", "is not a checkpoint file (broken JSON)", path) from None
+        raise ConfigError("checkpoint", "is not a checkpoint file (broken JSON)", path) from None
     if not isinstance(snap, dict) or snap.get("format") != FORMAT:
-        raise ScenarioError("checkpoint", f"is not a checkpoint of format {FORMAT}", path)
+        raise ConfigError("checkpoint", f"is not a checkpoint of format {FORMAT}", path)
     if snap.get("agent_id") != agent_id:
-        raise ScenarioError("checkpoint", f"belongs to follower_{snap.get('agent_id')}, not follower_{agent_id}", path)
+        raise ConfigError("checkpoint", f"belongs to follower_{snap.get('agent_id')}, not follower_{agent_id}", path)
     if snap.get("scenario_sha256") != scenario_digest:
-        raise ScenarioError("checkpoint", "was written for another scenario file (SHA-256 differs)", path)
+        raise ConfigError("checkpoint", "was written for another scenario file (SHA-256 differs)", path)
     return snap
 
 
@@ -122,7 +122,7 @@ def restore(batch, snap: dict) -> int:
     """Put a checkpoint's state into a fresh batch of one follower; returns the step to compute next."""
     x = [float(v) for v in snap["x"]]
     if len(x) != batch.x.size or len(snap["held"]) != 1 or len(snap["held"][0]) != batch.dof:
-        raise ScenarioError("checkpoint", "does not fit this follower's arm (wrong number of joints)")
+        raise ConfigError("checkpoint", "does not fit this follower's arm (wrong number of joints)")
     import numpy as np
 
     batch.x = np.array(x, dtype=float)
@@ -136,12 +136,12 @@ def restore(batch, snap: dict) -> int:
     try:  # a dynamic trigger's filter state (absent in a checkpoint of a static rule)
         trig.load_state(snap.get("trigger_state") or trig.state())
     except (KeyError, TypeError, ValueError):
-        raise ScenarioError("checkpoint", "does not fit this follower's trigger (its state is missing or wrong)") \
+        raise ConfigError("checkpoint", "does not fit this follower's trigger (its state is missing or wrong)") \
             from None
     step = int(snap["step"])
     batch.step_index = step
     if not all(map(math.isfinite, x)):
-        raise ScenarioError("checkpoint", "holds a non-finite state")
+        raise ConfigError("checkpoint", "holds a non-finite state")
     return step
 
 
@@ -157,7 +157,7 @@ class Checkpointer:
 
     def __init__(self, directory: str, number: int, scenario_path: str, batch, every: int, lag: int, window: int):
         if not os.path.isdir(directory):
-            raise ScenarioError("checkpoint_dir", "must be an existing directory", directory)
+            raise ConfigError("checkpoint_dir", "must be an existing directory", directory)
         self.check_every(every, window)
         self.path = os.path.join(directory, f"follower_{number}.ckpt")
         self.number, self.batch, self.every, self.lag = number, batch, every, lag
@@ -169,7 +169,7 @@ class Checkpointer:
     def check_every(every: int, window: int) -> None:
         """``checkpoint_every`` must be in 1..window (checked whether or not checkpoints are kept)."""
         if not 1 <= every <= window:
-            raise ScenarioError("checkpoint_every", f"must be in 1..window ({window}): a restarted follower "
+            raise ConfigError("checkpoint_every", f"must be in 1..window ({window}): a restarted follower "
                                 "recomputes from its in-neighbours' history, which covers a few windows", every)
 
     def resume(self) -> dict | None:

@@ -16,8 +16,10 @@ def _one_line(text: str) -> str:
     return text.translate(str.maketrans(_LINE_BREAKS))
 
 
-class ScenarioError(ValueError):
-    """A scenario value breaks a rule. ``str()`` is one line: ``field: rule (got value)``."""
+class ConfigError(ValueError):
+    """A value the user gave breaks a rule: a scenario file's, a command-line flag's, a ROS parameter's,
+    or a file the user points at. ``str()`` is one line: ``field: rule (got value)``; every entry
+    point prints it and exits with code 2."""
 
     def __init__(self, field: str, rule: str, got=None, source: str | None = None):
         self.field = field
@@ -34,8 +36,8 @@ class ScenarioError(ValueError):
             msg = f"{source}: {msg}"
         super().__init__(_one_line(msg))
 
-    def with_source(self, source: str) -> "ScenarioError":
-        return ScenarioError(self.field, self.rule, self.got, source)
+    def with_source(self, source: str) -> "ConfigError":
+        return ConfigError(self.field, self.rule, self.got, source)
 
 
 class SimulationDiverged(RuntimeError):

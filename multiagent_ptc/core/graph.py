@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ScenarioError
+from .errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -26,23 +26,23 @@ class CommunicationGraph:
         A = np.array(self.adjacency, dtype=float)
         b = np.array(self.pinning, dtype=float)
         if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1:
-            raise ScenarioError("graph.adjacency", "must be a square N x N matrix", A.shape)
+            raise ConfigError("graph.adjacency", "must be a square N x N matrix", A.shape)
         N = A.shape[0]
         if b.shape != (N,):
-            raise ScenarioError("graph.pinning", f"must be a list of {N} weights (one per follower)", b.tolist())
+            raise ConfigError("graph.pinning", f"must be a list of {N} weights (one per follower)", b.tolist())
         if not np.all(np.isfinite(A)) or np.any(A < 0):
-            raise ScenarioError("graph.adjacency", "weights must be finite and >= 0", A.tolist())
+            raise ConfigError("graph.adjacency", "weights must be finite and >= 0", A.tolist())
         if not np.all(np.isfinite(b)) or np.any(b < 0):
-            raise ScenarioError("graph.pinning", "weights must be finite and >= 0", b.tolist())
+            raise ConfigError("graph.pinning", "weights must be finite and >= 0", b.tolist())
         if np.any(np.diag(A) != 0):
-            raise ScenarioError("graph.adjacency", "self-loops are not allowed (diagonal must be 0)", np.diag(A).tolist())
+            raise ConfigError("graph.adjacency", "self-loops are not allowed (diagonal must be 0)", np.diag(A).tolist())
         object.__setattr__(self, "adjacency", A)
         object.__setattr__(self, "pinning", b)
         object.__setattr__(self, "in_neighbours", tuple(tuple(int(j) for j in np.flatnonzero(A[i] > 0)) for i in range(N)))
         unreachable = self.unreachable_followers()
         if unreachable:
             names = ", ".join(str(i + 1) for i in unreachable)
-            raise ScenarioError(
+            raise ConfigError(
                 "graph", f"every follower must be reachable from the leader; follower(s) {names} are not"
             )
 

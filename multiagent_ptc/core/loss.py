@@ -13,15 +13,15 @@ from __future__ import annotations
 import math
 import random
 
-from .errors import ScenarioError
+from .errors import ConfigError
 
 
 def check_drop_parameters(rate, seed) -> None:
     """``drop_rate`` a probability in [0, 1), ``drop_seed`` an integer >= 0; one-line error otherwise."""
     if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or not 0 <= rate < 1:
-        raise ScenarioError("drop_rate", "must be a number in [0, 1) (the share of received messages to drop)", rate)
+        raise ConfigError("drop_rate", "must be a number in [0, 1) (the share of received messages to drop)", rate)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ScenarioError("drop_seed", "must be an integer >= 0", seed)
+        raise ConfigError("drop_seed", "must be an integer >= 0", seed)
 
 
 class Dropper:

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ScenarioError
+from .errors import ConfigError
 
 LEADER = -1
 """The sender index of the leader link in :class:`Outages` (followers are 0..N-1)."""
@@ -179,16 +179,16 @@ def _is_number(x) -> bool:
 
 def _time(entry: dict, key: str, where: str) -> float:
     if key not in entry:
-        raise ScenarioError(f"{where}.{key}", "is required (seconds)")
+        raise ConfigError(f"{where}.{key}", "is required (seconds)")
     x = entry[key]
     if not _is_number(x):
-        raise ScenarioError(f"{where}.{key}", "must be a number (seconds)", x)
+        raise ConfigError(f"{where}.{key}", "must be a number (seconds)", x)
     try:
         f = float(x)
     except OverflowError:
-        raise ScenarioError(f"{where}.{key}", "must be a finite number (seconds)", x) from None
+        raise ConfigError(f"{where}.{key}", "must be a finite number (seconds)", x) from None
     if not math.isfinite(f):
-        raise ScenarioError(f"{where}.{key}", "must be a finite number (seconds)", f)
+        raise ConfigError(f"{where}.{key}", "must be a finite number (seconds)", f)
     return f
 
 
@@ -196,20 +196,20 @@ def _follower(x, N: int, where: str, role: str) -> int:
     """A 1-based follower number -> 0-based index."""
     if not (isinstance(x, int) and not isinstance(x, bool)) or not 1 <= x <= N:
         extra = " or 'leader'" if role == "sender" else ""
-        raise ScenarioError(where, f"{role} must be a follower number 1..{N}{extra}", x)
+        raise ConfigError(where, f"{role} must be a follower number 1..{N}{extra}", x)
     return x - 1
 
 
 def parse_outages(data, graph, horizon: float, dt: float, key=None) -> Outages:
     """Validate the ``outages`` section (the parsed YAML) against the graph and the horizon.
 
-    One :class:`ScenarioError` naming the field (``outages``, ``outages[1].links[0]``, ...; list
+    One :class:`ConfigError` naming the field (``outages``, ``outages[1].links[0]``, ...; list
     positions 0-based as in the YAML list) for the first bad value.
     """
     if data is None:
         return Outages((), dt)
     if not isinstance(data, list):
-        raise ScenarioError("outages", "must be a list of {start, end, links} entries (or absent)", data)
+        raise ConfigError("outages", "must be a list of {start, end, links} entries (or absent)", data)
     A, b, N = graph.adjacency, graph.pinning, graph.size
     every = tuple([(LEADER, i) for i in range(N) if b[i] > 0]
                   + [(j, i) for i in range(N) for j in graph.in_neighbours[i]])
@@ -217,45 +217,45 @@ def parse_outages(data, graph, horizon: float, dt: float, key=None) -> Outages:
     for m, entry in enumerate(data):
         where = f"outages[{m}]"
         if not isinstance(entry, dict):
-            raise ScenarioError(where, "must be a mapping with start, end, links", entry)
+            raise ConfigError(where, "must be a mapping with start, end, links", entry)
         for k in entry:
             if k not in ENTRY_KEYS:
                 text = str(k)  # as scenario._key shows a key
                 name = text if text and text.isprintable() and text.strip() == text else repr(text)
-                raise ScenarioError(f"{where}.{name}", "unknown key (allowed: " + ", ".join(ENTRY_KEYS) + ")")
+                raise ConfigError(f"{where}.{name}", "unknown key (allowed: " + ", ".join(ENTRY_KEYS) + ")")
         start = _time(entry, "start", where)
         end = _time(entry, "end", where)
         if start < 0:
-            raise ScenarioError(f"{where}.start", "must be >= 0 (seconds)", start)
+            raise ConfigError(f"{where}.start", "must be >= 0 (seconds)", start)
         if not end > start:
-            raise ScenarioError(f"{where}.end", f"must be greater than start = {start:g} (seconds)", end)
+            raise ConfigError(f"{where}.end", f"must be greater than start = {start:g} (seconds)", end)
         if not start < horizon:
-            raise ScenarioError(f"{where}.start", f"must be before the end of the run (simulation.horizon = {horizon:g} s)",
+            raise ConfigError(f"{where}.start", f"must be before the end of the run (simulation.horizon = {horizon:g} s)",
                                 start)
         if "links" not in entry:
-            raise ScenarioError(f"{where}.links", "is required ('all' or a list of [sender, receiver] pairs)")
+            raise ConfigError(f"{where}.links", "is required ('all' or a list of [sender, receiver] pairs)")
         links = entry["links"]
         if links == "all":
             entries.append(Outage(start, end, every, True))
             continue
         if not isinstance(links, list) or not links:
-            raise ScenarioError(f"{where}.links", "must be 'all' or a non-empty list of [sender, receiver] pairs", links)
+            raise ConfigError(f"{where}.links", "must be 'all' or a non-empty list of [sender, receiver] pairs", links)
         pairs = []
         for p, pair in enumerate(links):
             lw = f"{where}.links[{p}]"
             if not isinstance(pair, list) or len(pair) != 2:
-                raise ScenarioError(lw, "must be a pair [sender, receiver] (sender a follower number or 'leader')", pair)
+                raise ConfigError(lw, "must be a pair [sender, receiver] (sender a follower number or 'leader')", pair)
             sender, receiver = pair
             r = _follower(receiver, N, lw, "receiver")
             if sender == "leader":
                 if not b[r] > 0:
-                    raise ScenarioError(lw, f"not an edge of the graph: follower {r + 1} does not hear the leader "
+                    raise ConfigError(lw, f"not an edge of the graph: follower {r + 1} does not hear the leader "
                                             f"(graph.pinning[{r}] = 0)", pair)
                 pairs.append((LEADER, r))
                 continue
             s = _follower(sender, N, lw, "sender")
             if not A[r, s] > 0:
-                raise ScenarioError(lw, f"not an edge of the graph: follower {r + 1} does not hear follower {s + 1} "
+                raise ConfigError(lw, f"not an edge of the graph: follower {r + 1} does not hear follower {s + 1} "
                                         f"(graph.adjacency[{r}][{s}] = 0)", pair)
             pairs.append((s, r))
         entries.append(Outage(start, end, tuple(pairs), False))

@@ -1,6 +1,6 @@
 """Scenario files: load a YAML file, validate every value, build typed objects.
 
-Every bad value raises :class:`ScenarioError` whose message is one line naming the field
+Every bad value raises :class:`ConfigError` whose message is one line naming the field
 and the rule. Nothing is built until the whole file has been checked.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 
 from .controller import ControllerParams, beta_region_for_torque
-from .errors import ScenarioError
+from .errors import ConfigError
 from .graph import CommunicationGraph
 from .outage import Outages, parse_outages
 from .signals import Sinusoid
@@ -53,22 +53,22 @@ def _num(sec: dict, key: str, path: str, rule: str, check, default=None, integer
     where = f"{path}.{key}"
     if key not in sec:
         if default is None:
-            raise ScenarioError(where, "is required")
+            raise ConfigError(where, "is required")
         return default
     x = sec[key]
     if not _is_number(x):
-        raise ScenarioError(where, "must be " + ("an integer" if integer else "a number"), x)
+        raise ConfigError(where, "must be " + ("an integer" if integer else "a number"), x)
     try:
         f = float(x)
     except OverflowError:  # an integer too large for a float
-        raise ScenarioError(where, rule, x) from None
+        raise ConfigError(where, rule, x) from None
     if integer and math.isfinite(f) and not f.is_integer():
-        raise ScenarioError(where, "must be an integer", x)
+        raise ConfigError(where, "must be an integer", x)
     if not math.isfinite(f):
-        raise ScenarioError(where, rule, f)
+        raise ConfigError(where, rule, f)
     x = int(f) if integer else f
     if not check(x):
-        raise ScenarioError(where, rule, x)
+        raise ConfigError(where, rule, x)
     return x
 
 
@@ -90,19 +90,19 @@ def _finite(value) -> bool:
 def _check_gains(p: ControllerParams) -> None:
     """Constants each in range can still overflow the gains the controller derives from them."""
     if not _finite(lambda: 2.0 ** ((1.0 + p.beta) / 2.0) * p.gamma):
-        raise ScenarioError("controller.beta", "too large (gamma and 2^((1+beta)/2) gamma of eqs. 14, 51 must be finite)",
+        raise ConfigError("controller.beta", "too large (gamma and 2^((1+beta)/2) gamma of eqs. 14, 51 must be finite)",
                             p.beta)
     if not _finite(lambda: 2.0 ** ((1.0 + p.beta) / 2.0) * p.gamma / p.T_rho):
-        raise ScenarioError("controller.T_rho", "too small for beta (2^((1+beta)/2) gamma / T_rho of eq. 51 must be finite)",
+        raise ConfigError("controller.T_rho", "too small for beta (2^((1+beta)/2) gamma / T_rho of eq. 51 must be finite)",
                             p.T_rho)
     for key, lam in (("lambda10", p.lambda10), ("lambda20", p.lambda20)):
         if not (_finite(lambda: lam ** ((p.alpha - 1.0) / 2.0)) and _finite(lambda: lam ** ((p.alpha - 3.0) / 2.0))):
-            raise ScenarioError(f"controller.{key}", f"too small for alpha ({key}^((alpha-3)/2) of eq. 28 must be finite)", lam)
+            raise ConfigError(f"controller.{key}", f"too small for alpha ({key}^((alpha-3)/2) of eq. 28 must be finite)", lam)
     for key, l in (("l1", p.l1), ("l2", p.l2)):
         if not _finite(lambda: 1.0 / (2.0 * l * l)):
-            raise ScenarioError(f"controller.{key}", f"too small (1/(2 {key}^2) of eq. 51 must be finite)", l)
+            raise ConfigError(f"controller.{key}", f"too small (1/(2 {key}^2) of eq. 51 must be finite)", l)
     if not _finite(lambda: 1.0 / p.epsilon):
-        raise ScenarioError("controller.epsilon", "too small (1/epsilon of eq. 40 must be finite)", p.epsilon)
+        raise ConfigError("controller.epsilon", "too small (1/epsilon of eq. 40 must be finite)", p.epsilon)
 
 
 def _check_arm(arm, urdf: str) -> None:
@@ -114,10 +114,10 @@ def _check_arm(arm, urdf: str) -> None:
         rot = np.asarray(inertia.inertia)
         if not (math.isfinite(inertia.mass) and inertia.mass >= 0 and np.all(np.isfinite(inertia.lever))
                 and np.all(np.isfinite(rot))):
-            raise ScenarioError("arm.urdf", f"not a valid URDF (the body of joint {_key(arm.names[j])} needs a finite mass >= 0)",
+            raise ConfigError("arm.urdf", f"not a valid URDF (the body of joint {_key(arm.names[j])} needs a finite mass >= 0)",
                                 urdf)
         if np.linalg.eigvalsh(rot).min() < -1e-9 * max(1.0, float(np.abs(rot).max())):
-            raise ScenarioError("arm.urdf", f"not a valid URDF (the inertia of the body of joint {_key(arm.names[j])} "
+            raise ConfigError("arm.urdf", f"not a valid URDF (the inertia of the body of joint {_key(arm.names[j])} "
                                             "is not positive semi-definite)", urdf)
     M = pin.crba(arm, arm.createData(), pin.neutral(arm))
     M = np.triu(M) + np.triu(M, 1).T
@@ -126,7 +126,7 @@ def _check_arm(arm, urdf: str) -> None:
     except np.linalg.LinAlgError:
         ok = False
     if not ok:
-        raise ScenarioError("arm.urdf", "not a valid URDF (the mass matrix M(q) at q = 0 is not positive definite: "
+        raise ConfigError("arm.urdf", "not a valid URDF (the mass matrix M(q) at q = 0 is not positive definite: "
                                         "some joint moves no mass)", urdf)
 
 
@@ -146,11 +146,11 @@ def _check_xml(path: str) -> None:
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
-        raise ScenarioError("arm.urdf", f"not a valid URDF (XML: {exc})", path) from None
+        raise ConfigError("arm.urdf", f"not a valid URDF (XML: {exc})", path) from None
     except (OSError, UnicodeError) as exc:
-        raise ScenarioError("arm.urdf", f"cannot read file ({type(exc).__name__})", path) from None
+        raise ConfigError("arm.urdf", f"cannot read file ({type(exc).__name__})", path) from None
     if root.tag != "robot":
-        raise ScenarioError("arm.urdf", f"not a valid URDF (root element <{_key(root.tag)}>, expected <robot>)", path)
+        raise ConfigError("arm.urdf", f"not a valid URDF (root element <{_key(root.tag)}>, expected <robot>)", path)
 
 
 MAX_ENTRIES = 10**7  # of one vector or matrix (N = 3162 followers); YAML aliases can make far more from a short file
@@ -159,30 +159,30 @@ MAX_ENTRIES = 10**7  # of one vector or matrix (N = 3162 followers); YAML aliase
 def _matrix(x, where: str, shape_rule: str) -> np.ndarray:
     """A vector or matrix of numbers: a list, or a list of equally long lists, of numbers (nothing deeper)."""
     if not isinstance(x, list):
-        raise ScenarioError(where, shape_rule, x)
+        raise ConfigError(where, shape_rule, x)
     # checked by hand before NumPy sees it: NumPy would turn "1.5" or None into a float, a self-referencing
     # YAML list (&a [*a]) has no end, and aliases of aliases can stand for billions of entries
     if any(isinstance(item, list) for item in x):
         if not all(isinstance(item, list) and len(item) == len(x[0]) for item in x):
-            raise ScenarioError(where, shape_rule, x)  # rows of different lengths, or numbers mixed with rows
+            raise ConfigError(where, shape_rule, x)  # rows of different lengths, or numbers mixed with rows
         size = len(x) * len(x[0])
     else:
         size = len(x)
     if size > MAX_ENTRIES:
-        raise ScenarioError(where, f"too large (more than {MAX_ENTRIES} entries)")
+        raise ConfigError(where, f"too large (more than {MAX_ENTRIES} entries)")
     leaves = [v for item in x for v in item] if size and isinstance(x[0], list) else x
     if any(isinstance(v, (list, dict)) for v in leaves):
-        raise ScenarioError(where, shape_rule, x)
+        raise ConfigError(where, shape_rule, x)
     if any(isinstance(v, bool) for v in leaves):
-        raise ScenarioError(where, "entries must be numbers, not booleans", x)
+        raise ConfigError(where, "entries must be numbers, not booleans", x)
     if not all(_is_number(v) for v in leaves):
-        raise ScenarioError(where, "entries must be numbers", x)
+        raise ConfigError(where, "entries must be numbers", x)
     try:
         arr = np.array(x, dtype=float)
     except OverflowError:  # an integer too large for a float
-        raise ScenarioError(where, "entries must be finite numbers", x) from None
+        raise ConfigError(where, "entries must be finite numbers", x) from None
     if not np.all(np.isfinite(arr)):
-        raise ScenarioError(where, "entries must be finite numbers", x)
+        raise ConfigError(where, "entries must be finite numbers", x)
     return arr
 
 
@@ -190,13 +190,13 @@ def _vector(sec: dict, key: str, path: str, n: int, default=None, check=None, ru
     where = f"{path}.{key}"
     if key not in sec:
         if default is None:
-            raise ScenarioError(where, "is required")
+            raise ConfigError(where, "is required")
         return np.full(n, float(default))
     arr = _matrix(sec[key], where, f"must be a list of {n} numbers (one per joint)")
     if arr.shape != (n,):
-        raise ScenarioError(where, f"must be a list of {n} numbers (one per joint)", sec[key])
+        raise ConfigError(where, f"must be a list of {n} numbers (one per joint)", sec[key])
     if check is not None and not np.all(check(arr)):
-        raise ScenarioError(where, rule, sec[key])
+        raise ConfigError(where, rule, sec[key])
     return arr
 
 
@@ -297,15 +297,15 @@ class Scenario:
                 continue
             section, _, key = path.partition(".")
             if not section or not key:
-                raise ScenarioError(path, "must name a key as section.key (or 'outages')", source=self.source)
+                raise ConfigError(path, "must name a key as section.key (or 'outages')", source=self.source)
             if raw.get(section) is None:
                 raw[section] = {}
             if not isinstance(raw[section], dict):
-                raise ScenarioError(section, "is not a section that takes keys", source=self.source)
+                raise ConfigError(section, "is not a section that takes keys", source=self.source)
             raw[section][key] = copy.deepcopy(value)
         try:
             return from_dict(raw, source=self.source)
-        except ScenarioError as exc:
+        except ConfigError as exc:
             raise (exc.with_source(self.source) if self.source else exc) from None
 
     def summary(self, mode: str | None = None) -> dict:
@@ -352,7 +352,7 @@ def _check_duplicates(root) -> None:
                 where = f"{path}.{_key(name)}" if path else _key(name)
                 if name is not None and key.tag != "tag:yaml.org,2002:merge":
                     if (key.tag, name) in first:
-                        raise ScenarioError(where, f"duplicate key (lines {first[key.tag, name] + 1} and "
+                        raise ConfigError(where, f"duplicate key (lines {first[key.tag, name] + 1} and "
                                                    f"{key.start_mark.line + 1}; a key may appear once)")
                     first[key.tag, name] = key.start_mark.line
                 stack.append((value, where if name is not None else path))
@@ -362,7 +362,7 @@ def _check_duplicates(root) -> None:
 
 def parse_yaml(text: str, loader=None):
     """``text`` as YAML, read the way every scenario and user YAML file is read: safe tags only, YAML 1.2
-    floats, no duplicate keys (ScenarioError naming the key). YAML errors are PyYAML's."""
+    floats, no duplicate keys (ConfigError naming the key). YAML errors are PyYAML's."""
     reader = (loader or Loader)(text)
     try:
         node = reader.get_single_node()
@@ -375,42 +375,42 @@ def parse_yaml(text: str, loader=None):
 
 
 def load(path: str) -> Scenario:
-    """Read and validate a scenario file. Raises ScenarioError (one line, names the field)."""
+    """Read and validate a scenario file. Raises ConfigError (one line, names the field)."""
     try:
         with open(path, encoding="utf-8") as f:
             text = f.read()
     except OSError as exc:
-        raise ScenarioError("scenario", f"cannot read file ({exc.strerror})", path) from None
+        raise ConfigError("scenario", f"cannot read file ({exc.strerror})", path) from None
     except UnicodeDecodeError:
-        raise ScenarioError("scenario", "not a UTF-8 text file", path) from None
+        raise ConfigError("scenario", "not a UTF-8 text file", path) from None
     try:
         data = parse_yaml(text)
-    except ScenarioError as exc:
+    except ConfigError as exc:
         raise exc.with_source(path) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ScenarioError("scenario", f"not valid YAML{where}", source=path) from None
+        raise ConfigError("scenario", f"not valid YAML{where}", source=path) from None
     except (ValueError, TypeError, AttributeError, KeyError, IndexError, OverflowError, RecursionError) as exc:
         # PyYAML's own constructors fail this way on some tagged values (!!float abc, !!timestamp x,
         # !!bool maybe) and its composer recurses once per level of nesting
-        raise ScenarioError("scenario", f"not valid YAML ({type(exc).__name__})", source=path) from None
+        raise ConfigError("scenario", f"not valid YAML ({type(exc).__name__})", source=path) from None
     try:
         return from_dict(data, source=path)
-    except ScenarioError as exc:
+    except ConfigError as exc:
         raise exc.with_source(path) from None
 
 
 def from_dict(data, source: str | None = None) -> Scenario:
     """Validate a scenario given as a dict (the parsed YAML)."""
     if not isinstance(data, dict):
-        raise ScenarioError("scenario", "must be a mapping of sections", type(data).__name__)
+        raise ConfigError("scenario", "must be a mapping of sections", type(data).__name__)
     for key in data:
         if key not in SECTIONS:
-            raise ScenarioError(_key(key), "unknown section (allowed: " + ", ".join(SECTIONS) + ")")
+            raise ConfigError(_key(key), "unknown section (allowed: " + ", ".join(SECTIONS) + ")")
     for key in REQUIRED:
         if key not in data:
-            raise ScenarioError(key, "section is required")
+            raise ConfigError(key, "section is required")
     secs = {}
     for key, allowed in SECTIONS.items():
         if allowed is None:
@@ -419,43 +419,43 @@ def from_dict(data, source: str | None = None) -> Scenario:
         if sec is None:
             sec = {}
         if not isinstance(sec, dict):
-            raise ScenarioError(key, "must be a mapping", sec)
+            raise ConfigError(key, "must be a mapping", sec)
         for k in sec:
             if k not in allowed:
-                raise ScenarioError(f"{key}.{_key(k)}", "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
+                raise ConfigError(f"{key}.{_key(k)}", "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
         secs[key] = sec
     name = data.get("name", os.path.splitext(os.path.basename(source))[0] if source else "scenario")
     if not isinstance(name, str) or not name or not name.isprintable() or any(c in name for c in "/\\ "):
-        raise ScenarioError("name", "must be a non-empty printable string without spaces or slashes", name)
+        raise ConfigError("name", "must be a non-empty printable string without spaces or slashes", name)
     description = data.get("description", "")
     if not isinstance(description, str):
-        raise ScenarioError("description", "must be a string", description)
+        raise ConfigError("description", "must be a string", description)
 
     # graph
     g = secs["graph"]
     for key in ("adjacency", "pinning"):
         if key not in g:
-            raise ScenarioError(f"graph.{key}", "is required")
+            raise ConfigError(f"graph.{key}", "is required")
     A = _matrix(g["adjacency"], "graph.adjacency", "must be a square N x N matrix")
     if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1:
-        raise ScenarioError("graph.adjacency", "must be a square N x N matrix", g["adjacency"])
+        raise ConfigError("graph.adjacency", "must be a square N x N matrix", g["adjacency"])
     b = _matrix(g["pinning"], "graph.pinning", "must be a list of N weights")
     graph = CommunicationGraph(A, b)
     N = graph.size
     with np.errstate(over="ignore", invalid="ignore"):  # weights each finite may still overflow these sums
         if not np.all(np.isfinite(graph.in_degree)):
-            raise ScenarioError("graph.adjacency", "weights too large (the in-degrees d_i must be finite)")
+            raise ConfigError("graph.adjacency", "weights too large (the in-degrees d_i must be finite)")
         if not np.all(np.isfinite(graph.in_degree + graph.pinning)):
-            raise ScenarioError("graph.pinning", "weights too large (d_i + b_i must be finite)")
+            raise ConfigError("graph.pinning", "weights too large (d_i + b_i must be finite)")
         if not math.isfinite(graph.min_singular_value()):
-            raise ScenarioError("graph", "weights too large (sigma(L + B) of eq. 4 must be finite)")
+            raise ConfigError("graph", "weights too large (sigma(L + B) of eq. 4 must be finite)")
 
     # arm
     from .arm import joint_names, load_arm, resolve_urdf  # Pinocchio only once the rest is valid
 
     arm_sec = secs["arm"]
     if "urdf" not in arm_sec or not isinstance(arm_sec["urdf"], str):
-        raise ScenarioError("arm.urdf", "is required (a path to a URDF file)", arm_sec.get("urdf"))
+        raise ConfigError("arm.urdf", "is required (a path to a URDF file)", arm_sec.get("urdf"))
     gravity = _num(arm_sec, "gravity", "arm", "must be >= 0", lambda x: x >= 0, default=9.81)
 
     # controller
@@ -469,7 +469,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
     beta = _num(c, "beta", "controller", "must be > 1", lambda x: x > 1)
     gamma_rule = c.get("gamma", "lemma7")
     if gamma_rule not in ("lemma7", "algorithm1"):
-        raise ScenarioError("controller.gamma", "must be 'lemma7' or 'algorithm1'", gamma_rule)
+        raise ConfigError("controller.gamma", "must be 'lemma7' or 'algorithm1'", gamma_rule)
     epsilon = _num(c, "epsilon", "controller", "must be > 0", pos)
     lambda10 = _num(c, "lambda10", "controller", "must be > 0", pos)
     lambda20 = _num(c, "lambda20", "controller", "must be > 0", pos)
@@ -479,7 +479,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
     region_from_limit = c.get("beta_region") == "torque_limit"
     for key, on in (("beta_region", region_from_limit), ("torque_scaling", c.get("torque_scaling") is True)):
         if on and secs["simulation"].get("torque_limit") is None:
-            raise ScenarioError(f"controller.{key}", "needs simulation.torque_limit", c[key])
+            raise ConfigError(f"controller.{key}", "needs simulation.torque_limit", c[key])
     if c.get("beta_region") is not None and not region_from_limit:
         beta_region = _num(c, "beta_region", "controller", region_rule, pos)
     choices = {}
@@ -487,20 +487,20 @@ def from_dict(data, source: str | None = None) -> Scenario:
                                   ("nbar_term", ("scalar", "per_joint"), "scalar")):
         choices[key] = c.get(key, default)
         if choices[key] not in allowed:
-            raise ScenarioError(f"controller.{key}", "must be " + " or ".join(f"'{a}'" for a in allowed), choices[key])
+            raise ConfigError(f"controller.{key}", "must be " + " or ".join(f"'{a}'" for a in allowed), choices[key])
     for key in ("velocity_feedforward", "gravity_compensation", "torque_scaling"):
         choices[key] = c.get(key, False)
         if not isinstance(choices[key], bool):
-            raise ScenarioError(f"controller.{key}", "must be true or false", choices[key])
+            raise ConfigError(f"controller.{key}", "must be true or false", choices[key])
 
     # trigger
     t = dict(secs["trigger"])
     ttype = t.get("type", "switching")
     if ttype not in TRIGGER_TYPES:
-        raise ScenarioError("trigger.type", "must be one of " + ", ".join(TRIGGER_TYPES), ttype)
+        raise ConfigError("trigger.type", "must be one of " + ", ".join(TRIGGER_TYPES), ttype)
     rule = t.get("rule", "per_joint")
     if rule not in ("per_joint", "norm"):
-        raise ScenarioError("trigger.rule", "must be 'per_joint' or 'norm'", rule)
+        raise ConfigError("trigger.rule", "must be 'per_joint' or 'norm'", rule)
     rho = _num(t, "rho", "trigger", "must be in (0, 1)", lambda x: 0 < x < 1)
     n1 = _num(t, "n1", "trigger", "must be > 0", pos)
     n2 = _num(t, "n2", "trigger", "must be > 0", pos)
@@ -518,7 +518,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
 
     n_bar_min = max(n1, n2) / (1.0 - rho)
     if not math.isfinite(n_bar_min):
-        raise ScenarioError("controller.n_bar", "needs a finite max(n1, n2)/(1 - rho) (trigger.n1, n2, rho)", n_bar_min)
+        raise ConfigError("controller.n_bar", "needs a finite max(n1, n2)/(1 - rho) (trigger.n1, n2, rho)", n_bar_min)
     nb = c.get("n_bar", "auto")
     if nb == "auto":
         n_bar = n_bar_min
@@ -538,26 +538,26 @@ def from_dict(data, source: str | None = None) -> Scenario:
     rbf_high = _num(r, "high", "rbf", "must be greater than rbf.low", lambda x: x > rbf_low, default=2.0)
     rbf_width = _num(r, "width", "rbf", "must be > 0", pos, default=2.0)
     if not math.isfinite(rbf_high - rbf_low):
-        raise ScenarioError("rbf.high", "high - low must be finite", rbf_high)
+        raise ConfigError("rbf.high", "high - low must be finite", rbf_high)
     if not _finite(lambda: 1.0 / rbf_width**2):
-        raise ScenarioError("rbf.width", "too small (1/width^2 of eq. 10 must be finite)", rbf_width)
+        raise ConfigError("rbf.width", "too small (1/width^2 of eq. 10 must be finite)", rbf_width)
     # the exponents of eq. (10) hold m c_k^2 / width^2 for an input of dimension m: finite up to m = 1e6
     c_key, c = max((("rbf.low", rbf_low), ("rbf.high", rbf_high)), key=lambda kv: abs(kv[1]))
     c_max = abs(c)
     if not _finite(lambda: 1e6 * c_max**2):
-        raise ScenarioError(c_key, "too large (the centres' c_k^2 of eq. 10 must be finite)", c)
+        raise ConfigError(c_key, "too large (the centres' c_k^2 of eq. 10 must be finite)", c)
     if not _finite(lambda: 1e6 * (c_max / rbf_width) ** 2):
-        raise ScenarioError("rbf.width", "too small for the centre range (c_k^2 / width^2 of eq. 10 must be finite)", rbf_width)
+        raise ConfigError("rbf.width", "too small for the centre range (c_k^2 / width^2 of eq. 10 must be finite)", rbf_width)
 
     # simulation
     s = secs["simulation"]
     dt = _num(s, "dt", "simulation", "must be > 0 (seconds)", pos)
     horizon = _num(s, "horizon", "simulation", "must be > 0 and at least one step dt", lambda x: x >= dt)
     if not math.isfinite(horizon / dt):
-        raise ScenarioError("simulation.dt", "too small for the horizon (horizon / dt steps must be finite)", dt)
+        raise ConfigError("simulation.dt", "too small for the horizon (horizon / dt steps must be finite)", dt)
     integrator = s.get("integrator", "rk4")
     if integrator not in ("rk4", "euler"):
-        raise ScenarioError("simulation.integrator", "must be 'rk4' or 'euler'", integrator)
+        raise ConfigError("simulation.integrator", "must be 'rk4' or 'euler'", integrator)
     max_state = _num(s, "max_state", "simulation", "must be > 0", pos, default=1e3)
 
     outages = parse_outages(data.get("outages"), graph, horizon, dt)
@@ -593,7 +593,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
         if arr.shape == (n,):
             return np.tile(arr, (N, 1))
         if arr.shape != (N, n):
-            raise ScenarioError(f"initial.{key}", f"must be a list of {n} numbers or a {N} x {n} matrix", sec[key])
+            raise ConfigError(f"initial.{key}", f"must be a list of {n} numbers or a {N} x {n} matrix", sec[key])
         return arr
 
     q0, dq0 = initial("q"), initial("dq")
@@ -607,7 +607,7 @@ def from_dict(data, source: str | None = None) -> Scenario:
             return np.full(N, _num(sec, key, "plant", rule, lambda x: 0 < x < 1e3))
         arr = _matrix(sec[key], f"plant.{key}", rule)
         if arr.shape != (N,) or not (arr > 0).all() or not (arr < 1e3).all():
-            raise ScenarioError(f"plant.{key}", rule, sec[key])
+            raise ConfigError(f"plant.{key}", rule, sec[key])
         return arr
 
     plant_mass_scale, plant_length_scale = plant_scale("mass_scale"), plant_scale("length_scale")

@@ -25,7 +25,7 @@ import sys
 import threading
 import time
 
-from ..core.errors import ScenarioError
+from ..core.errors import ConfigError
 
 LEADER_TOPIC = "leader/reference"
 CLOCK_TOPIC = "clock"
@@ -59,13 +59,13 @@ _NAMESPACE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
 
 def check_namespace(text: str | None) -> str:
     """A team's namespace as ``__ns`` takes it: absolute (a missing leading ``/`` is added), or the
-    root for None, "" and "/"; ScenarioError unless it is ``/``-separated tokens of letters, digits
+    root for None, "" and "/"; ConfigError unless it is ``/``-separated tokens of letters, digits
     and underscores, none starting with a digit (ROS's rule)."""
     if text is None or text.strip() in ("", ROOT_NAMESPACE):
         return ROOT_NAMESPACE
     ns = text.strip() if text.strip().startswith("/") else "/" + text.strip()
     if not _NAMESPACE.match(ns):
-        raise ScenarioError("namespace", "must be names of letters, digits and _ separated by /, none "
+        raise ConfigError("namespace", "must be names of letters, digits and _ separated by /, none "
                             "starting with a digit (e.g. /team_a)", text)
     return ns
 
@@ -142,7 +142,7 @@ def subscription_qos_for(offered, depth: int):
 def resolve_scenario(path: str) -> str:
     """A scenario path as given, or a file name under the installed share/config or the source config/."""
     if not path:
-        raise ScenarioError("scenario", "parameter is required (a scenario YAML file)")
+        raise ConfigError("scenario", "parameter is required (a scenario YAML file)")
     if os.path.isfile(path):
         return path
     candidates = []
@@ -156,7 +156,7 @@ def resolve_scenario(path: str) -> str:
     for c in candidates:
         if os.path.isfile(c):
             return c
-    raise ScenarioError("scenario", "file not found (a path, or a name under the package's config/)", path)
+    raise ConfigError("scenario", "file not found (a path, or a name under the package's config/)", path)
 
 
 def peek_parameter(argv: list[str], name: str):
@@ -305,7 +305,7 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
         body(argv, stop)
     except (Stopped, KeyboardInterrupt):
         code = 0
-    except ScenarioError as exc:
+    except ConfigError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         code = 2
     except NodeFailure as exc:
@@ -332,7 +332,7 @@ def declare(node, name, default, description=""):
         value = float(value)
     if type(value) is not type(default):
         kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}[type(default)]
-        raise ScenarioError(name, f"parameter must be {kind}", value)
+        raise ConfigError(name, f"parameter must be {kind}", value)
     return value
 
 
@@ -343,7 +343,7 @@ def declare_seconds(node, name, default: float, description="", zero: bool = Fal
 
     value = declare(node, name, float(default), description)
     if not math.isfinite(value) or value < 0 or (value == 0 and not zero):
-        raise ScenarioError(name, f"must be a finite number of seconds {'>=' if zero else '>'} 0", value)
+        raise ConfigError(name, f"must be a finite number of seconds {'>=' if zero else '>'} 0", value)
     return value
 
 
@@ -359,13 +359,13 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
     obj.start_at = declare_seconds(node, "start_at", 0.0, "realtime: wall-clock epoch seconds to start (0: when "
                                    "matched)", zero=True)
     if obj.mode not in MODES:
-        raise ScenarioError("mode", "must be 'lockstep' or 'realtime'", obj.mode)
+        raise ConfigError("mode", "must be 'lockstep' or 'realtime'", obj.mode)
     if obj.window < 1:
-        raise ScenarioError("window", "must be >= 1", obj.window)
+        raise ConfigError("window", "must be >= 1", obj.window)
     return path
 
 
-class IdentityClash(ScenarioError):
+class IdentityClash(ConfigError):
     """Another node of this node's role (a second follower_i, a second leader) runs in its ROS domain
     and namespace: one line naming the clash and the way out, exit code 2."""
 
@@ -513,7 +513,7 @@ def run_node(make, name: str, argv: list[str] | None = None) -> int:
         except NodeFailure:
             stop.teardown.code = 1
             raise
-        except ScenarioError:
+        except ConfigError:
             stop.teardown.code = 2
             raise
         finally:

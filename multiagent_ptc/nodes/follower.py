@@ -38,7 +38,7 @@ class Follower(ProcessNode):
 
         from ..core import scenario as scenario_mod
         from ..core.agent import AgentBatch
-        from ..core.errors import ScenarioError
+        from ..core.errors import ConfigError
         from ..core.inbox import Inbox
         from ..core.loss import check_drop_parameters
         from ..core.runahead import RunAhead
@@ -61,14 +61,14 @@ class Follower(ProcessNode):
         ckpt_every = declare(node, "checkpoint_every", 1, "steps between checkpoints (1..window)")
         resume = declare(node, "resume", False, "start from this follower's checkpoint if there is one")
         if drop_rate > 0 and self.mode != "realtime":
-            raise ScenarioError("drop_rate", "is for realtime mode only (lockstep waits for every message; drop "
+            raise ConfigError("drop_rate", "is for realtime mode only (lockstep waits for every message; drop "
                                 "packets in a network namespace instead)", drop_rate)
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         if not isinstance(agent_id, int) or not 1 <= agent_id <= sc.agents:
-            raise ScenarioError("agent_id", f"must be an integer in 1..{sc.agents} (the scenario's followers)", agent_id)
+            raise ConfigError("agent_id", f"must be an integer in 1..{sc.agents} (the scenario's followers)", agent_id)
         checkpoint.Checkpointer.check_every(ckpt_every, self.window)
         if resume and not ckpt_dir:
-            raise ScenarioError("resume", "needs checkpoint_dir (where the checkpoint to resume from is)", resume)
+            raise ConfigError("resume", "needs checkpoint_dir (where the checkpoint to resume from is)", resume)
         self.number = agent_id  # 1-based, as in names and topics
         self.index = agent_id - 1  # 0-based, as in the scenario's arrays
         self.runahead = ahead = RunAhead(self.window, sc.agents)

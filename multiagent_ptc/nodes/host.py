@@ -27,7 +27,7 @@ from __future__ import annotations
 import sys
 import time
 
-from ..core.errors import ScenarioError
+from ..core.errors import ConfigError
 from .common import StopFlag, peek_parameter, resolve_scenario, run_node
 
 PROCESS_NAME = "follower_host"
@@ -36,7 +36,7 @@ PROCESS_NAME = "follower_host"
 def parse_agents(text, agents: int) -> list[int]:
     """The 1-based follower numbers of an ``agents`` parameter: ``all``, ``1,2,5-8``, or a list."""
     if text is None or text == "":
-        raise ScenarioError("agents", "parameter is required: the followers to host, e.g. 1-3 or 1,4 or all")
+        raise ConfigError("agents", "parameter is required: the followers to host, e.g. 1-3 or 1,4 or all")
     if isinstance(text, (list, tuple)):
         parts = [str(x) for x in text]
     else:
@@ -50,9 +50,9 @@ def parse_agents(text, agents: int) -> list[int]:
         try:
             a, b = (int(lo), int(hi)) if sep else (int(part), int(part))
         except ValueError:
-            raise ScenarioError("agents", "must be follower numbers and ranges such as 1,2,5-8 (or all)", text) from None
+            raise ConfigError("agents", "must be follower numbers and ranges such as 1,2,5-8 (or all)", text) from None
         if not 1 <= a <= b <= agents:
-            raise ScenarioError("agents", f"numbers must be in 1..{agents} (the scenario's followers), ranges low-high",
+            raise ConfigError("agents", f"numbers must be in 1..{agents} (the scenario's followers), ranges low-high",
                                 text)
         out += [i for i in range(a, b + 1) if i not in out]
     return out

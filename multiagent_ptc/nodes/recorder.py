@@ -44,7 +44,7 @@ class Recorder(ProcessNode):
     def __init__(self, stop):
         from ..bag import BagWriter
         from ..core import scenario as scenario_mod
-        from ..core.errors import ScenarioError
+        from ..core.errors import ConfigError
         from ..core.runahead import RunAhead
         from ..core.stamps import stamp_ns
 
@@ -59,11 +59,11 @@ class Recorder(ProcessNode):
         self.stop_when_done = bool(declare(node, "stop_when_done", True, "stop after the last step of the run"))
         self.timeout = declare_seconds(node, "timeout", 120.0, "seconds without any message before failing")
         if self.mode not in MODES:
-            raise ScenarioError("mode", "must be 'lockstep' or 'realtime'", self.mode)
+            raise ConfigError("mode", "must be 'lockstep' or 'realtime'", self.mode)
         if not bag:
-            raise ScenarioError("bag", "parameter is required (the bag folder to create)")
+            raise ConfigError("bag", "parameter is required (the bag folder to create)")
         if os.path.exists(bag) and os.listdir(bag):
-            raise ScenarioError("bag", "folder exists and is not empty", bag)
+            raise ConfigError("bag", "folder exists and is not empty", bag)
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.bag_dir = bag
         self.depth = RunAhead(window, sc.agents).recorder_depth

@@ -59,7 +59,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..cli.common import Parser
-from ..core.errors import ScenarioError
+from ..core.errors import ConfigError
 from .common import CLOCK_TOPIC, ProcessNode, StopFlag, Stopped, in_namespace, run_process
 
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
@@ -137,7 +137,7 @@ OVERRIDE_POLICIES = {"history": ("keep_last", "keep_all", "system_default"),
 def load_qos_overrides(source, topics) -> dict[str, dict[str, Any]]:
     """The QoS overrides of a YAML file (a path) or a dict, for the bag's ``topics``: {topic: the
     policies it names, in rosbag2's form}. A topic not in the bag, an unknown key or a bad value
-    raises ScenarioError naming it."""
+    raises ConfigError naming it."""
     import yaml
 
     from ..bag.qos import KEYS, normalize_qos
@@ -149,27 +149,27 @@ def load_qos_overrides(source, topics) -> dict[str, dict[str, Any]]:
             with open(source, encoding="utf-8") as f:
                 data = yaml.safe_load(f)
         except OSError as exc:
-            raise ScenarioError(field_name, f"cannot read it ({exc.strerror or exc})", source) from None
+            raise ConfigError(field_name, f"cannot read it ({exc.strerror or exc})", source) from None
         except yaml.YAMLError as exc:
-            raise ScenarioError(field_name, f"is not YAML ({' '.join(str(exc).split())})", source) from None
+            raise ConfigError(field_name, f"is not YAML ({' '.join(str(exc).split())})", source) from None
     if not isinstance(data, dict) or not all(isinstance(p, dict) for p in data.values()):
-        raise ScenarioError(field_name, "must map topic names to QoS policies (topic: {reliability: ..., ...})",
+        raise ConfigError(field_name, "must map topic names to QoS policies (topic: {reliability: ..., ...})",
                             source)
     out = {}
     for topic, policies in data.items():
         where = f"{field_name}: {topic}"
         if topic not in topics:
-            raise ScenarioError(where, f"is not a topic of the bag (it has {', '.join(sorted(topics))})")
+            raise ConfigError(where, f"is not a topic of the bag (it has {', '.join(sorted(topics))})")
         unknown = sorted(set(policies) - set(KEYS))
         if unknown:
-            raise ScenarioError(where, f"unknown QoS key {unknown[0]!r} (keys: {', '.join(KEYS)})")
+            raise ConfigError(where, f"unknown QoS key {unknown[0]!r} (keys: {', '.join(KEYS)})")
         try:
             full = normalize_qos(policies)
         except ValueError as exc:
-            raise ScenarioError(where, str(exc)) from None
+            raise ConfigError(where, str(exc)) from None
         for key, allowed in OVERRIDE_POLICIES.items():
             if key in policies and full[key] not in allowed:
-                raise ScenarioError(where, f"QoS {key} must be one of {', '.join(allowed)}", policies[key])
+                raise ConfigError(where, f"QoS {key} must be one of {', '.join(allowed)}", policies[key])
         out[topic] = {key: full[key] for key in policies}
     return out
 
@@ -214,7 +214,7 @@ class ReplayPlan:
 
 def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None, start_offset: float = 0.0,
                 clock: bool = False, clock_period: float = DEFAULT_CLOCK_PERIOD, qos_overrides=None) -> ReplayPlan:
-    """Check the bag and the options without touching ROS; bad input raises ScenarioError (exit 2).
+    """Check the bag and the options without touching ROS; bad input raises ConfigError (exit 2).
     ``qos_overrides``: a YAML file or a dict (:func:`load_qos_overrides`), or None."""
     from ..bag import BagError, bag_info
     from .common import message_class
@@ -224,26 +224,26 @@ def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None
         start_offset = float(start_offset)
         clock_period = float(clock_period)
     except (TypeError, ValueError):
-        raise ScenarioError("rate/start/clock_period", "must be numbers", (rate, start_offset, clock_period)) from None
+        raise ConfigError("rate/start/clock_period", "must be numbers", (rate, start_offset, clock_period)) from None
     if math.isnan(rate) or rate < 0:
-        raise ScenarioError("rate", "must be >= 0 (0 or inf: as fast as possible)", rate)
+        raise ConfigError("rate", "must be >= 0 (0 or inf: as fast as possible)", rate)
     if not math.isfinite(start_offset) or start_offset < 0:
-        raise ScenarioError("start", "must be a finite number of seconds >= 0", start_offset)
+        raise ConfigError("start", "must be a finite number of seconds >= 0", start_offset)
     if not math.isfinite(clock_period) or clock_period <= 0:
-        raise ScenarioError("clock_period", "must be a positive number of seconds", clock_period)
+        raise ConfigError("clock_period", "must be a positive number of seconds", clock_period)
     try:
         info = bag_info(bag_dir)
     except (BagError, OSError, ValueError) as exc:
-        raise ScenarioError("bag", " ".join(str(exc).split()) or type(exc).__name__) from None
+        raise ConfigError("bag", " ".join(str(exc).split()) or type(exc).__name__) from None
     if not info["complete"]:
-        raise ScenarioError("bag", f"{bag_dir} is incomplete (its writer did not close it); "
+        raise ConfigError("bag", f"{bag_dir} is incomplete (its writer did not close it); "
                                    f"run 'multiagent-ptc bag recover {bag_dir}'")
     in_bag = {t["name"]: t for t in info["topics"]}
     if topics is not None:
         wanted = [topics] if isinstance(topics, str) else list(topics)
         unknown = [t for t in wanted if t not in in_bag]
         if unknown:
-            raise ScenarioError("topics", f"not in the bag (it has {', '.join(sorted(in_bag))})", ", ".join(unknown))
+            raise ConfigError("topics", f"not in the bag (it has {', '.join(sorted(in_bag))})", ", ".join(unknown))
         names = list(dict.fromkeys(wanted))
     else:
         names = sorted(in_bag)
@@ -258,11 +258,11 @@ def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None
     for name in names:
         t = in_bag[name]
         if t.get("serialization_format", "cdr") != "cdr":
-            raise ScenarioError("bag", f"{name} is stored as {t['serialization_format']!r}, only cdr can be replayed")
+            raise ConfigError("bag", f"{name} is stored as {t['serialization_format']!r}, only cdr can be replayed")
         try:
             message_class(t["type"])
         except (ImportError, AttributeError, ValueError):
-            raise ScenarioError("bag", f"{name}: message type {t['type']!r} is not installed") from None
+            raise ConfigError("bag", f"{name}: message type {t['type']!r} is not installed") from None
         selected.append(ReplayTopic(name, t["type"], int(t["count"]), list(t["offered_qos_profiles"]),
                                     overrides.get(name, {})))
     start = info["start_ns"]
@@ -271,7 +271,7 @@ def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None
         start = end = 0
     window = int(round(start_offset * 1e9))
     if start_offset > 0 and start + window > end:
-        raise ScenarioError("start", f"is beyond the end of the bag ({(end - start) / 1e9:.3f} s long)", start_offset)
+        raise ConfigError("start", f"is beyond the end of the bag ({(end - start) / 1e9:.3f} s long)", start_offset)
     return ReplayPlan(bag_dir=bag_dir, topics=selected, rate=rate, loop=bool(loop), start_ns=start + window,
                       end_ns=end, generate_clock=bool(clock) and not has_clock,
                       clock_period_ns=max(1, int(round(clock_period * 1e9))), clock_topic=clock_topic)
@@ -304,7 +304,7 @@ class Replayer(ProcessNode):
         wait = dict(wait_for_subscribers or {})
         unknown = [t for t in wait if t not in self.pubs]
         if unknown:
-            raise ScenarioError("wait_for_subscribers", "names topics that are not replayed", ", ".join(unknown))
+            raise ConfigError("wait_for_subscribers", "names topics that are not replayed", ", ".join(unknown))
         self.wait = [(self.pubs[t], int(n)) for t, n in wait.items() if int(n) > 0]
         self.counts = {name: 0 for name in self.pubs}
         self.passes = 0
@@ -333,7 +333,7 @@ class Replayer(ProcessNode):
                 if t >= plan.start_ns:
                     yield topic, t, data
         except BagError as exc:
-            raise ScenarioError("bag", " ".join(str(exc).split())) from None
+            raise ConfigError("bag", " ".join(str(exc).split())) from None
 
     def _pass(self) -> int:
         """One pass over the window, paced from the first message's arrival on; returns the messages sent."""
@@ -437,7 +437,7 @@ def replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None, sta
     Uses rclpy's default context, initialising it (and shutting it down afterwards) if nobody did;
     the environment must then already name the domain (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE).
     ``stop`` (a :class:`~.common.StopFlag`) ends the replay early: the counts so far are returned.
-    Bad input raises ScenarioError; subscribers missing after ``startup_timeout`` raise NodeFailure.
+    Bad input raises ConfigError; subscribers missing after ``startup_timeout`` raise NodeFailure.
     """
     plan = plan_replay(bag_dir, rate, loop, topics, start_offset, clock, clock_period, qos_overrides)
     stop = stop or StopFlag()
@@ -528,7 +528,7 @@ def cmd_replay(args, ros_args: list[str] | None = None) -> int:
     try:
         plan = plan_replay(args.bag, args.rate, args.loop, args.topics, args.start, args.clock,
                            qos_overrides=args.qos_profile_overrides_path)
-    except ScenarioError as exc:
+    except ConfigError as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 2
     wait = {t.name: args.wait_subscribers for t in plan.topics} if args.wait_subscribers else None

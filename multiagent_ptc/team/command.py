@@ -24,16 +24,13 @@ import tempfile
 import time
 
 from ..cli.common import COUNT, EXIT_INPUT, POSITIVE, POSITIVE_INT, Parser
+from ..core.errors import ConfigError
 from .domain import discovery_range, node_env, resolve_domain
 from .launcher import Team, find_executables, host_blocks, own_pythonpath
 
 PROG = "team"
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130  # and EXIT_INPUT (2), as every command of the package
 START_DELAY = 5  # realtime: every node starts at the same wall-clock second, this long after the launch
-
-
-class InputError(Exception):
-    """Bad user input: one line on stderr, exit code 2."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -65,57 +62,47 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _directory(option: str, path: str) -> str:
-    """``path`` made (if missing) and writable, else InputError naming ``option``."""
+    """``path`` made (if missing) and writable, else ConfigError naming ``option``."""
     path = os.path.abspath(path)
     try:
         os.makedirs(path, exist_ok=True)
     except OSError as exc:
-        raise InputError(f"{option}: cannot create the directory {path}: {exc.strerror}") from None
+        raise ConfigError(option, f"cannot create the directory {path}: {exc.strerror}") from None
     if not os.access(path, os.W_OK | os.X_OK):
-        raise InputError(f"{option}: the directory {path} is not writable")
+        raise ConfigError(option, f"the directory {path} is not writable")
     return path
 
 
 def prepare(args) -> dict:
-    """Everything checked and settled before any node starts (InputError otherwise)."""
+    """Everything checked and settled before any node starts (ConfigError otherwise)."""
     from multiagent_ptc.core import scenario as scenario_mod
-    from multiagent_ptc.core.errors import ScenarioError
 
     from multiagent_ptc.nodes.common import resolve_scenario
 
-    try:  # a path, or a name under the installed share/multiagent_ptc/config (as the nodes take it)
-        scenario = os.path.abspath(resolve_scenario(args.scenario))
-    except ScenarioError:
-        raise InputError(f"scenario file not found: {args.scenario} (a path, or a name under the package's "
-                         "config/)") from None
+    # a path, or a name under the installed share/multiagent_ptc/config (as the nodes take it)
+    scenario = os.path.abspath(resolve_scenario(args.scenario))
     env = {}
     if args.fastdds_profile:
         if not os.path.isfile(args.fastdds_profile):
-            raise InputError(f"--fastdds-profile: file not found: {args.fastdds_profile}")
+            raise ConfigError("--fastdds-profile", "file not found", args.fastdds_profile)
         profile = os.path.abspath(args.fastdds_profile)
         # Fast DDS 2.x (Jazzy) reads the first, Fast DDS 3.x (Kilted on) the second
         env = {"FASTRTPS_DEFAULT_PROFILES_FILE": profile, "FASTDDS_DEFAULT_PROFILES_FILE": profile}
-    try:
-        domain = resolve_domain()
-    except ValueError as exc:
-        raise InputError(str(exc)) from None
-    try:
-        sc = scenario_mod.load(scenario)
-    except ScenarioError as exc:
-        raise InputError(str(exc)) from None
+    domain = resolve_domain()
+    sc = scenario_mod.load(scenario)
     from multiagent_ptc.nodes.common import check_namespace
 
     try:
         namespace = check_namespace(args.namespace)
-    except ScenarioError as exc:
-        raise InputError(f"--{exc}") from None
+    except ConfigError as exc:
+        raise ConfigError(f"--{exc.field}", exc.rule, exc.got) from None
     if args.hosts > sc.agents:
-        raise InputError(f"--hosts {args.hosts} is more than the scenario's {sc.agents} followers")
+        raise ConfigError("--hosts", f"must be at most the scenario's {sc.agents} followers", args.hosts)
     name = args.name or f"{os.path.splitext(os.path.basename(scenario))[0]}_{time.strftime('%Y%m%d_%H%M%S')}"
     bags = _directory("--bags", args.bags or "bags")
     bag = os.path.join(bags, name)
     if args.record and os.path.exists(bag):
-        raise InputError(f"{bag} exists already (choose --name)")
+        raise ConfigError("--name", f"{bag} exists already (choose another name)")
     out = _directory("--out", args.out) if args.out and args.record and args.analyze else None
     return {"scenario": scenario, "agents": sc.agents, "domain": domain, "env": env, "name": name, "bag": bag,
             "out": out, "profile": env.get("FASTRTPS_DEFAULT_PROFILES_FILE"), "namespace": namespace}
@@ -137,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         run = prepare(args)
-    except InputError as exc:
+    except ConfigError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:  # before any node started

@@ -77,12 +77,14 @@ def fresh_domain() -> int:
 
 
 def resolve_domain(environ=None) -> int:
-    """The user's ``ROS_DOMAIN_ID`` if set (ValueError if it is no domain), else :func:`fresh_domain`."""
+    """The user's ``ROS_DOMAIN_ID`` if set (ConfigError if it is no domain), else :func:`fresh_domain`."""
     text = (os.environ if environ is None else environ).get("ROS_DOMAIN_ID", "").strip()
     if not text:
         return fresh_domain()
     if not text.isdigit() or not 0 <= int(text) <= SAFE_DOMAINS[-1]:
-        raise ValueError(f"ROS_DOMAIN_ID must be a whole number in 0..{SAFE_DOMAINS[-1]} (got {text!r})")
+        from ..core.errors import ConfigError
+
+        raise ConfigError("ROS_DOMAIN_ID", f"must be a whole number in 0..{SAFE_DOMAINS[-1]}", text)
     return int(text)
 
 
@@ -110,9 +112,11 @@ def node_env(domain: int | None = None, base: dict | None = None, discovery: str
 
 def main() -> int:
     """``python -m multiagent_ptc.team.domain``: print the domain a run started now would use."""
+    from ..core.errors import ConfigError
+
     try:
         print(resolve_domain())
-    except ValueError as exc:
+    except ConfigError as exc:
         print(f"ros domain: {exc}", file=sys.stderr)
         return 2
     return 0
