@@ -96,10 +96,10 @@ def run(args) -> int:
                                             "simulation.torque_limit": lim, "metrics.nu": nu})
                 check_memory(config, jobs, f"the sweep ({jobs} runs at once)" if jobs > 1 else "the sweep")
     with out_folder(args.out) as out:
-        return _run(args, scen, T_rhos, limits, dts, horizon, nu, total, out)
+        return _run(args, scen, T_rhos, limits, dts, horizon, nu, within, total, out)
 
 
-def _run(args, scen, T_rhos, limits, dts, horizon, nu, total, out) -> int:
+def _run(args, scen, T_rhos, limits, dts, horizon, nu, within, total, out) -> int:
     from ..core.metrics import format_table
     from ..sweep import settling_figure, summarize, sweep
 
