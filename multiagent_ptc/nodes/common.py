@@ -381,14 +381,21 @@ class IdentityCheck:
     discovers a killed one's writers (nobody answers for them), but a discovery server may still
     list them until the dead participant's lease ends. So where the role's writers offer a
     liveliness ``lease`` (the followers' states, which a respawned follower takes over), another
-    writer is a clash only once a probe subscription with that lease hears it alive; one that
-    stays silent for twice its lease is gone. The probe (created only when another writer is
+    writer is a clash only once a probe subscription with that lease hears it alive (a liveliness
+    event, or a sample of its transient-local history); one that stays silent for twice its lease is
+    gone. The probe (created only when another writer is
     listed) stays: an EventsExecutor cannot drop one subscription of a node. This node's own writer
     has published nothing yet, so it is not alive to the probe.
     """
 
+    SETTLE = 1.0
+    """Seconds the graph is watched before a lone writer counts as settled: the peers this node waits
+    for can all match before discovery has reported another writer of its role (its participant
+    announces itself on its own schedule)."""
+
     def __init__(self, node, publisher, role: str, lease: float | None = None):
         self.node, self.publisher, self.role, self.lease = node, publisher, role, lease
+        self.first_look = None
         self.probe = None
         self.alive = 0  # live writers the probe hears (other nodes': this one's is silent)
         self.since = 0.0
@@ -398,8 +405,10 @@ class IdentityCheck:
         the node's (it delivers the probe's liveliness events)."""
         topic = self.publisher.topic_name
         infos = self.node.get_publishers_info_by_topic(topic)
+        if self.first_look is None:
+            self.first_look = time.monotonic()
         if len(infos) < 2:
-            return True
+            return time.monotonic() - self.first_look >= self.SETTLE
         if self.lease is not None:
             if self.probe is None:
                 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -407,9 +416,12 @@ class IdentityCheck:
                 def heard(info) -> None:
                     self.alive = info.alive_count
 
+                def sample(_msg) -> None:  # a writer that delivers (its transient-local history) is alive
+                    self.alive = max(self.alive, 1)
+
                 self.since = time.monotonic()
                 self.probe = self.node.create_subscription(
-                    message_class(infos[0].topic_type), topic, lambda _: None,
+                    message_class(infos[0].topic_type), topic, sample,
                     qos_profile(1, self.lease), raw=True, event_callbacks=SubscriptionEventCallbacks(liveliness=heard))
                 executor.add_node(self.node)  # an EventsExecutor takes a node's new entities so (no-op otherwise)
             if self.alive < 1:
