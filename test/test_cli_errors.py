@@ -87,6 +87,7 @@ def test_bad_flags_stop_the_command_before_it_computes(capsys, monkeypatch, tmp_
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", [
     ["simulate", PAPER, *SHORT], ["compare", PAPER, *SHORT, "--triggers", "fixed"],
     ["sweep", PAPER, "--runs", "1", "--large", "0", "--horizon", "0.6"], ["outage-study", PAPER, "--lengths", "0.1"],
@@ -110,6 +111,7 @@ def test_rerun_json_that_cannot_be_written_is_refused_before_the_bag_is_read(cap
                     "--json", "names a folder, not a file")
 
 
+@pytest.mark.slow
 def test_rerun_with_a_scenario_that_does_not_match_the_bag(capsys, monkeypatch):
     monkeypatch.setattr("multiagent_ptc.rerun.rerun", lambda *a: pytest.fail("re-ran"))
     code, err = run_cli(capsys, "rerun", "--scenario", os.path.join(REPO, "config", "three_link_team.yaml"),
@@ -131,6 +133,7 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_with_its_size(capsys, monkey
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_memory_estimate_grows_with_the_run_a_little_faster_than_its_peak():
     """What a run holds beyond the fixed cost of its batch, per step, against the estimate's growth."""
     import tracemalloc
@@ -265,6 +268,7 @@ def test_the_pinning_length_message_shows_the_value(capsys, tmp_path):
 
 # --------------------------------------------------------------------------- the output folder
 
+@pytest.mark.slow
 def test_out_replaces_the_files_of_an_earlier_larger_run_and_keeps_the_rest(capsys, tmp_path):
     out = tmp_path / "run"
     out.mkdir()
@@ -279,6 +283,7 @@ def test_out_replaces_the_files_of_an_earlier_larger_run_and_keeps_the_rest(caps
     assert not [n for n in names if n.startswith(".")]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("existing", [False, True])
 def test_ctrl_c_while_writing_leaves_no_partial_folder(capsys, monkeypatch, tmp_path, existing):
     from multiagent_ptc import plots

@@ -46,6 +46,7 @@ def session_pids(sid: int) -> list[int]:
     return [int(p) for p in res.stdout.split() if alive(int(p))]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("argv, needle", [
     (["--name"], "argument --name: expected one argument"),
     (["--window"], "argument --window: expected one argument"),
@@ -66,6 +67,7 @@ def test_bad_arguments_fail_with_one_line_and_exit_2_before_any_node_starts(argv
         assert "followers, mode" not in res.stdout  # the line printed as the nodes start
 
 
+@pytest.mark.slow
 def test_a_bad_scenario_or_domain_fails_with_one_line_and_exit_2(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(open(PAPER, encoding="utf-8").read().replace("beta: 3.0", "beta: 0.5"))
@@ -127,6 +129,7 @@ def test_a_child_dies_with_its_launcher_killed_by_sigkill():
     assert not alive(child)
 
 
+@pytest.mark.slow
 def test_the_nodes_of_a_team_die_with_a_launcher_killed_by_sigkill(tmp_path):
     proc = subprocess.Popen(launcher(short(tmp_path, 60.0), "--no-record", "--timeout", "30"), cwd=REPO,
                             env=child_env(ROS_DOMAIN_ID=policy.fresh_domain()), stdout=subprocess.DEVNULL,
