@@ -375,7 +375,8 @@ class IdentityCheck:
     the leader's reference) has exactly one publisher, its node's.
 
     Looked at during the node's start-up wait, before it publishes anything (so the team already
-    running never hears it): another publisher of the topic in the graph is a clash. Discovery is
+    running never hears it): another publisher of the topic in the graph is a clash; looked at
+    again by a follower that waited in vain for its first input (:meth:`recheck`). Discovery is
     asynchronous, so two nodes of one role starting at the same moment may both see the other and
     both refuse. A writer whose process is gone is no clash: a newly started process never
     discovers a killed one's writers (nobody answers for them), but a discovery server may still
@@ -389,26 +390,34 @@ class IdentityCheck:
     """
 
     SETTLE = 1.0
-    """Seconds the graph is watched before a lone writer counts as settled: the peers this node waits
-    for can all match before discovery has reported another writer of its role (its participant
-    announces itself on its own schedule)."""
+    """Seconds the graph is watched, once this node's peers have matched, before a lone writer counts
+    as settled; at least as long again as the peers took to match: the peers this node waits for can
+    all match before discovery has reported another writer of its role (its participant announces
+    itself on its own schedule, later still on a loaded machine)."""
 
     def __init__(self, node, publisher, role: str, lease: float | None = None):
         self.node, self.publisher, self.role, self.lease = node, publisher, role, lease
         self.first_look = None
+        self.peers_at = None  # when this node's peers had all matched
         self.probe = None
         self.alive = 0  # live writers the probe hears (other nodes': this one's is silent)
-        self.since = 0.0
+        self.since = 0.0  # when the probe was made, then when it first matched a writer
+        self.matched = False
 
-    def look(self, executor) -> bool:
+    def look(self, executor, peers_ready: bool = True) -> bool:
         """Raise :class:`IdentityClash` on a clash; True once nothing is left undecided. ``executor``:
-        the node's (it delivers the probe's liveliness events)."""
+        the node's (it delivers the probe's liveliness events); ``peers_ready``: whether every peer
+        this node waits for has matched."""
         topic = self.publisher.topic_name
         infos = self.node.get_publishers_info_by_topic(topic)
+        now = time.monotonic()
         if self.first_look is None:
-            self.first_look = time.monotonic()
+            self.first_look = now
+        if peers_ready and self.peers_at is None:
+            self.peers_at = now
         if len(infos) < 2:
-            return time.monotonic() - self.first_look >= self.SETTLE
+            return self.peers_at is not None and now - self.peers_at >= max(self.SETTLE,
+                                                                             self.peers_at - self.first_look)
         if self.lease is not None:
             if self.probe is None:
                 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -419,14 +428,24 @@ class IdentityCheck:
                 def sample(_msg) -> None:  # a writer that delivers (its transient-local history) is alive
                     self.alive = max(self.alive, 1)
 
-                self.since = time.monotonic()
+                self.since = now
                 self.probe = self.node.create_subscription(
                     message_class(infos[0].topic_type), topic, sample,
                     qos_profile(1, self.lease), raw=True, event_callbacks=SubscriptionEventCallbacks(liveliness=heard))
                 executor.add_node(self.node)  # an EventsExecutor takes a node's new entities so (no-op otherwise)
+            if not self.matched and self.probe.get_publisher_count() > 0:
+                self.matched, self.since = True, now  # a live writer now has two leases to be heard
             if self.alive < 1:
-                return time.monotonic() - self.since > 2 * self.lease
+                return now - self.since > 2 * self.lease
         raise IdentityClash(topic, self.clash_line(infos))
+
+    def recheck(self) -> None:
+        """Raise :class:`IdentityClash` if the graph now lists another writer of the role's topic: for a
+        node that has waited in vain for its first input (a team already far ahead of it is the likely
+        reason, its writer discovered only after the start-up look settled)."""
+        infos = self.node.get_publishers_info_by_topic(self.publisher.topic_name)
+        if len(infos) >= 2:
+            raise IdentityClash(self.publisher.topic_name, self.clash_line(infos))
 
     def clash_line(self, infos) -> str:
         names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
@@ -476,7 +495,7 @@ class ProcessNode:
             missing = [s.topic_name for s in subscriptions if s.get_publisher_count() < 1]
             missing += [f"{p.topic_name} subscribers ({p.get_subscription_count()}/{n})"
                         for p, n in publishers if p.get_subscription_count() < n]
-            settled = identity is None or identity.look(self.executor)
+            settled = identity is None or identity.look(self.executor, not missing)
             if not missing and settled:
                 return
             if time.monotonic() > deadline:

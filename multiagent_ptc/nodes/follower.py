@@ -242,6 +242,8 @@ class Follower(ProcessNode):
         """Fail (NodeFailure naming who is missing) after ``timeout`` seconds without an input."""
         if time.monotonic() - self._last_rx <= self.timeout:
             return
+        if self.now == self.start_step and self.inbox.rejected.get("future_stamp"):
+            self.identity.recheck()  # stamps far ahead of a new node: a team runs already, maybe its twin
         n_bad = sum(self.inbox.rejected.values())
         raise NodeFailure(f"follower_{self.number}: no input for step {self.now} from "
                           f"{', '.join(self.inbox.missing(self.now))} within {self.timeout:g} s (node gone?)"
