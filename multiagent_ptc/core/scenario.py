@@ -32,7 +32,7 @@ SECTIONS = {
                    "torque_scaling"},
     "rbf": {"nodes", "low", "high", "width"},
     "trigger": {"type", "rule", "rho", "n1", "n2", "D", "fixed_threshold", "relative_delta", "relative_offset", "period_steps",
-                "dynamic_lambda", "dynamic_theta"},
+                "dynamic_lambda", "dynamic_theta", "dwell_steps"},
     "leader": {"amplitude", "frequency", "phase", "offset"},
     "disturbance": {"amplitude", "frequency", "phase", "offset"},
     "initial": {"q", "dq"},
@@ -42,7 +42,7 @@ SECTIONS = {
     "outages": None,  # a list, not a mapping: see core/outage.py
 }
 REQUIRED = ("graph", "arm", "controller", "trigger", "leader", "simulation")
-TRIGGER_TYPES = ("switching", "fixed", "relative", "time", "periodic", "dynamic")
+TRIGGER_TYPES = ("switching", "fixed", "relative", "time", "periodic", "dynamic", "dwell")
 
 
 def _is_number(x) -> bool:
@@ -514,7 +514,10 @@ def from_dict(data, source: str | None = None) -> Scenario:
                           integer=True),
         dynamic_lambda=_num(t, "dynamic_lambda", "trigger", "must be >= 0 (a decay rate, 1/s)", lambda x: x >= 0,
                             default=10.0),
-        dynamic_theta=_num(t, "dynamic_theta", "trigger", "must be > 0 (seconds)", pos, default=0.01))
+        dynamic_theta=_num(t, "dynamic_theta", "trigger", "must be > 0 (seconds)", pos, default=0.01),
+        dwell_steps=_num(t, "dwell_steps", "trigger", "must be an integer >= 1", lambda x: x >= 1,
+                         default=TriggerParams.dwell_steps,
+                         integer=True))
 
     n_bar_min = max(n1, n2) / (1.0 - rho)
     if not math.isfinite(n_bar_min):

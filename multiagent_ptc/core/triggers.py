@@ -25,7 +25,7 @@ import numpy as np
 class TriggerParams:
     """The ``trigger`` section of a scenario: which rule (``type``) and the constants of each."""
 
-    type: str  # switching, fixed, relative, time or periodic
+    type: str  # switching, fixed, relative, time, periodic, dynamic or dwell
     rule: str  # per_joint or norm
     rho: float  # the switching threshold of eq. (40)
     n1: float
@@ -37,6 +37,7 @@ class TriggerParams:
     period_steps: int  # the periodic trigger's period (default 1)
     dynamic_lambda: float = 10.0  # the dynamic trigger's decay rate of eta (1/s)
     dynamic_theta: float = 0.01  # the dynamic trigger's weight of eta (s): fire when excess >= eta / theta
+    dwell_steps: int = 10  # the dwell trigger's least number of steps between two events
 
 
 class Trigger:
@@ -245,6 +246,33 @@ class DynamicThreshold(SwitchingThreshold):
         return flags
 
 
+class DwellThreshold(SwitchingThreshold):
+    """The switching threshold of eq. (40) with a dwell time (not in the paper; a time-regularized
+    event trigger, Tabuada, IEEE TAC 52(9), 2007, and Heemels et al., CDC 2012): agent i fires at
+    step k when
+
+        k - k_last >= h   and   the switching rule fires (|e_j| >= b_j for some joint j),
+
+    h = ``dwell`` steps and k_last the step of its last event. The held tau_i between events is a
+    zero-order hold of omega_i, and the loop stays stable for holds of up to ~h_max steps (the
+    slowest periodic update that does not diverge); within a hold, e = omega - tau grows with the
+    loop's own motion, so a static threshold small enough to keep the error answers it with bursts
+    of events one or two steps apart. The dwell cuts those bursts to one event per h steps, while a
+    slowly changing omega still waits for the threshold, i.e. holds longer than h. No state beyond
+    the last event step, which every trigger keeps (h = 1 is the switching rule)."""
+
+    name = "dwell"
+
+    def __init__(self, rho, n1, n2, D, dwell: int, rule: str = "per_joint"):
+        super().__init__(rho, n1, n2, D, rule)
+        self.dwell = int(dwell)
+
+    def fires_rows(self, step, last_events, omegas, helds, limits) -> list[bool]:
+        h = self.dwell
+        out = super().fires_rows(step, last_events, omegas, helds, limits)
+        return [last < 0 or (fire and step - last >= h) for last, fire in zip(last_events, out)]
+
+
 def make_trigger(spec: TriggerParams, dt: float = 0.001) -> Trigger:
     """A trigger from a validated ``trigger`` section of a scenario (``dt``: the control period, which
     the dynamic trigger's filter steps with)."""
@@ -261,4 +289,6 @@ def make_trigger(spec: TriggerParams, dt: float = 0.001) -> Trigger:
         return Periodic(spec.period_steps)
     if kind == "dynamic":
         return DynamicThreshold(spec.rho, spec.n1, spec.n2, spec.D, spec.dynamic_lambda, spec.dynamic_theta, dt, rule)
+    if kind == "dwell":
+        return DwellThreshold(spec.rho, spec.n1, spec.n2, spec.D, spec.dwell_steps, rule)
     raise ValueError(f"unknown trigger type {kind!r}")
