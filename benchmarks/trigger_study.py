@@ -10,9 +10,10 @@ run to benchmarks/results/trigger_study.json.
 With ``--dynamic``, only the dynamic trigger (``trigger.type: dynamic``, core/triggers.py) against
 the periodic rates, on the paper scenario and on config/practical.yaml: the target is >= 90 % saved
 at <= 1.2x the time-triggered error, with fewer messages than every periodic rate that meets the same
-error bound (benchmarks/results/trigger_study_dynamic.json).
+error bound (benchmarks/results/trigger_study_dynamic.json). With ``--dwell``, the same for the
+dwell trigger (``trigger.type: dwell``: benchmarks/results/trigger_study_dwell.json).
 
-Usage: python benchmarks/trigger_study.py [--quick] [--dynamic] [--jobs J]
+Usage: python benchmarks/trigger_study.py [--quick] [--dynamic | --dwell] [--jobs J]
 """
 
 from __future__ import annotations
@@ -65,7 +66,13 @@ def grid(eps_values, rho_values, n1_values, n2_values, D_values):
 
 
 PERIODS = (10, 11, 12, 13, 14, 16, 20)  # steps: 100 down to 50 Hz at dt = 1 ms
-DYNAMIC = ((0.01, 10.0), (0.002, 10.0), (0.002, 1.0))  # (dynamic_theta, dynamic_lambda)
+# the variants of each trigger beyond the paper (core/triggers.py), with the columns that name them
+VARIANTS = {
+    "dynamic": ([{"dynamic_theta": th, "dynamic_lambda": lam} for th, lam in ((0.01, 10.0), (0.002, 10.0),
+                                                                              (0.002, 1.0))],
+                [("theta_d", "trigger.dynamic_theta", "g"), ("lambda_d", "trigger.dynamic_lambda", "g")]),
+    "dwell": ([{"dwell_steps": h} for h in (8, 10, 12, 13)], [("dwell", "trigger.dwell_steps", "g")]),
+}
 
 
 def _score_in(args):
@@ -73,8 +80,10 @@ def _score_in(args):
     return {"scenario": os.path.basename(path), **score(changes, path)}
 
 
-def dynamic_study(jobs: int) -> int:
-    """The dynamic trigger against time-triggered and every periodic rate, per scenario and epsilon."""
+def event_study(kind: str, jobs: int) -> int:
+    """One trigger beyond the paper (``kind``, a key of VARIANTS) against time-triggered and every
+    periodic rate, per scenario and epsilon."""
+    variants, variant_cols = VARIANTS[kind]
     cases = []
     for path in (PAPER, PRACTICAL):
         for eps, thresholds in ((0.1, {}), (50.0, {"n1": 2.0, "n2": 3.0, "D": 30.0})):
@@ -82,8 +91,7 @@ def dynamic_study(jobs: int) -> int:
             cases.append((path, {**base, "trigger": {"type": "time"}}))
             cases += [(path, {**base, "trigger": {"type": "periodic", "period_steps": P}}) for P in PERIODS]
             cases.append((path, {**base, "trigger": {"type": "switching", **thresholds}}))
-            cases += [(path, {**base, "trigger": {"type": "dynamic", **thresholds, "dynamic_theta": th,
-                                                  "dynamic_lambda": lam}}) for th, lam in DYNAMIC]
+            cases += [(path, {**base, "trigger": {"type": kind, **thresholds, **v}}) for v in variants]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
         rows = list(pool.map(_score_in, cases))
@@ -99,13 +107,12 @@ def dynamic_study(jobs: int) -> int:
         row["meets_target"] = bool(row.get("error_ratio") is not None and row["error_ratio"] <= 1.2 and row["saved"] >= 0.9
                                    and (not meeting or row["events"] < min(meeting)))
     cols = [("scenario", "scenario", "s"), ("epsilon", "controller.epsilon", "g"), ("trigger", "trigger.type", "s"),
-            ("P", "trigger.period_steps", "g"), ("theta_d", "trigger.dynamic_theta", "g"),
-            ("lambda_d", "trigger.dynamic_lambda", "g"), ("events", "events", "d"), ("saved", "saved", "%"),
+            ("P", "trigger.period_steps", "g"), *variant_cols, ("events", "events", "d"), ("saved", "saved", "%"),
             ("ss max err", "error", ".4f"), ("x time-trig.", "error_ratio", ".3f"), ("max|tau|", "max_tau", ".1f"),
             ("best periodic", "best_periodic_events", "d"), ("target", "meets_target", "s"), ("diverged", "diverged", "s")]
     print(format_table(rows, cols))
     print(f"{len(rows)} runs in {time.perf_counter() - t0:.0f} s")
-    print(f"wrote {write_result('trigger_study_dynamic', {'rows': rows})}")
+    print(f"wrote {write_result('trigger_study_' + kind, {'rows': rows})}")
     return 0
 
 
@@ -113,10 +120,11 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="a small grid (smoke run)")
     ap.add_argument("--dynamic", action="store_true", help="only the dynamic trigger against the periodic rates")
+    ap.add_argument("--dwell", action="store_true", help="only the dwell trigger against the periodic rates")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
-    if args.dynamic:
-        return dynamic_study(args.jobs)
+    if args.dynamic or args.dwell:
+        return event_study("dynamic" if args.dynamic else "dwell", args.jobs)
     if args.quick:
         eps, rho, wide = (0.1, 20.0), (0.2,), ((0.5,), (0.7, 3.0), (10.0, 30.0))
     else:

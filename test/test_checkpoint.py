@@ -11,10 +11,11 @@ import yaml
 from conftest import PAPER
 
 
-@pytest.fixture(scope="module", params=["switching", "dynamic"])
+@pytest.fixture(scope="module", params=["switching", "dynamic", "dwell"])
 def short(tmp_path_factory, request):
-    """The paper scenario, 0.6 s, with the paper's trigger and with the dynamic trigger (whose filter
-    state the checkpoint must keep too)."""
+    """The paper scenario, 0.6 s, with the paper's trigger, with the dynamic trigger (whose filter
+    state the checkpoint must keep too) and with the dwell trigger (whose rule reads the restored
+    last event step)."""
     from multiagent_ptc.core import scenario
     from multiagent_ptc.core.simulator import simulate
 
