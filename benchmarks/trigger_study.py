@@ -68,10 +68,12 @@ def grid(eps_values, rho_values, n1_values, n2_values, D_values):
 PERIODS = (10, 11, 12, 13, 14, 16, 20)  # steps: 100 down to 50 Hz at dt = 1 ms
 # the variants of each trigger beyond the paper (core/triggers.py), with the columns that name them
 VARIANTS = {
-    "dynamic": ([{"dynamic_theta": th, "dynamic_lambda": lam} for th, lam in ((0.01, 10.0), (0.002, 10.0),
-                                                                              (0.002, 1.0))],
-                [("theta_d", "trigger.dynamic_theta", "g"), ("lambda_d", "trigger.dynamic_lambda", "g")]),
-    "dwell": ([{"dwell_steps": h} for h in (8, 10, 12, 13)], [("dwell", "trigger.dwell_steps", "g")]),
+    "dynamic": ([{"dynamic_theta": th, "dynamic_lambda": lam}
+                 for th, lam in ((0.01, 10.0), (0.002, 10.0), (0.002, 1.0))],
+                [("theta_d", "trigger.dynamic_theta", "g"),
+                 ("lambda_d", "trigger.dynamic_lambda", "g")]),
+    "dwell": ([{"dwell_steps": h} for h in (8, 10, 12, 13)],
+              [("dwell", "trigger.dwell_steps", "g")]),
 }
 
 
@@ -91,7 +93,8 @@ def event_study(kind: str, jobs: int) -> int:
             cases.append((path, {**base, "trigger": {"type": "time"}}))
             cases += [(path, {**base, "trigger": {"type": "periodic", "period_steps": P}}) for P in PERIODS]
             cases.append((path, {**base, "trigger": {"type": "switching", **thresholds}}))
-            cases += [(path, {**base, "trigger": {"type": kind, **thresholds, **v}}) for v in variants]
+            cases += [(path, {**base, "trigger": {"type": kind, **thresholds, **v}})
+                      for v in variants]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
         rows = list(pool.map(_score_in, cases))
@@ -107,7 +110,8 @@ def event_study(kind: str, jobs: int) -> int:
         row["meets_target"] = bool(row.get("error_ratio") is not None and row["error_ratio"] <= 1.2 and row["saved"] >= 0.9
                                    and (not meeting or row["events"] < min(meeting)))
     cols = [("scenario", "scenario", "s"), ("epsilon", "controller.epsilon", "g"), ("trigger", "trigger.type", "s"),
-            ("P", "trigger.period_steps", "g"), *variant_cols, ("events", "events", "d"), ("saved", "saved", "%"),
+            ("P", "trigger.period_steps", "g"), *variant_cols, ("events", "events", "d"),
+            ("saved", "saved", "%"),
             ("ss max err", "error", ".4f"), ("x time-trig.", "error_ratio", ".3f"), ("max|tau|", "max_tau", ".1f"),
             ("best periodic", "best_periodic_events", "d"), ("target", "meets_target", "s"), ("diverged", "diverged", "s")]
     print(format_table(rows, cols))
@@ -119,8 +123,11 @@ def event_study(kind: str, jobs: int) -> int:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="a small grid (smoke run)")
-    ap.add_argument("--dynamic", action="store_true", help="only the dynamic trigger against the periodic rates")
-    ap.add_argument("--dwell", action="store_true", help="only the dwell trigger against the periodic rates")
+    one = ap.add_mutually_exclusive_group()
+    one.add_argument("--dynamic", action="store_true",
+                     help="only the dynamic trigger against the periodic rates")
+    one.add_argument("--dwell", action="store_true",
+                     help="only the dwell trigger against the periodic rates")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
     if args.dynamic or args.dwell:

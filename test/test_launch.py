@@ -283,13 +283,14 @@ def test_lockstep_run_with_the_dynamic_trigger_and_the_practical_options_equals_
 
 
 def test_lockstep_run_with_the_dwell_trigger_equals_the_simulation(tmp_path):
-    """The dwell trigger (its rule reads the step of the last event, inside AgentBatch.step), tuned as
-    in benchmarks/results/trigger_study_dwell.json: the distributed run equals the in-process
-    simulation bit for bit."""
+    """The dwell trigger (its rule reads the step of the last event, inside AgentBatch.step),
+    tuned as in benchmarks/results/trigger_study_dwell.json: the distributed run equals the
+    in-process simulation bit for bit."""
     from launching import assert_equals_simulation
 
     path = short_scenario(tmp_path, 3.0, controller={"epsilon": 50.0},
-                          trigger={"type": "dwell", "dwell_steps": 10, "n1": 2.0, "n2": 3.0, "D": 30.0})
+                          trigger={"type": "dwell", "dwell_steps": 10,
+                                   "n1": 2.0, "n2": 3.0, "D": 30.0})
     team = Team(path, str(tmp_path))
     team.start()
     codes = team.wait(timeout=120)

@@ -139,15 +139,17 @@ def test_dynamic_trigger_keys_are_validated(paper):
 
 
 def _dwell_reference(omegas, rho, n1, n2, D, dwell, rule):
-    """The dwell trigger in plain NumPy, vectorised over the agents: the switching bound of eq. (40)
-    on the held input, tested only once ``dwell`` steps have passed since the last event."""
+    """The dwell trigger in plain NumPy, vectorised over the agents: the switching bound of
+    eq. (40) on the held input, tested only once ``dwell`` steps have passed since the last
+    event."""
     omegas = np.asarray(omegas, dtype=float)  # (K, N, n)
     held = np.zeros(omegas.shape[1:])
     last = np.full(omegas.shape[1], -1)
     flags = []
     for k, om in enumerate(omegas):
         if rule == "norm":
-            size, err = np.linalg.norm(held, axis=1, keepdims=True), np.linalg.norm(om - held, axis=1, keepdims=True)
+            size = np.linalg.norm(held, axis=1, keepdims=True)
+            err = np.linalg.norm(om - held, axis=1, keepdims=True)
         else:
             size, err = np.abs(held), np.abs(om - held)
         bound = np.where(size < D, rho * size + n1, n2)
@@ -164,7 +166,8 @@ def test_dwell_trigger_equals_a_numpy_reference_of_its_rule(rule, dwell):
 
     rng = np.random.default_rng(dwell)
     # a random walk across both branches of eq. (40) (|tau| below and above D), three agents
-    omegas = np.cumsum(rng.normal(0.0, 0.6, (400, 3, 2)), axis=0) + np.array([0.0, 8.0, 20.0])[:, None]
+    start = np.array([0.0, 8.0, 20.0])[:, None]
+    omegas = np.cumsum(rng.normal(0.0, 0.6, (400, 3, 2)), axis=0) + start
     trig = DwellThreshold(0.2, 0.5, 0.7, 10.0, dwell=dwell, rule=rule)
     flags, held = run(trig, omegas.tolist(), agents=3)
     expected = _dwell_reference(omegas, 0.2, 0.5, 0.7, 10.0, dwell, rule)
@@ -174,7 +177,8 @@ def test_dwell_trigger_equals_a_numpy_reference_of_its_rule(rule, dwell):
     gaps = np.concatenate([np.diff(np.flatnonzero(fired[:, a])) for a in range(3)])
     assert gaps.min() >= dwell and (dwell == 1 or (gaps == dwell).any())  # the dwell binds
     if dwell == 1:  # no dwell: the switching rule itself
-        assert flags == run(SwitchingThreshold(0.2, 0.5, 0.7, 10.0, rule=rule), omegas.tolist(), agents=3)[0]
+        switching = SwitchingThreshold(0.2, 0.5, 0.7, 10.0, rule=rule)
+        assert flags == run(switching, omegas.tolist(), agents=3)[0]
 
 
 def test_dwell_trigger_waits_then_fires_on_the_threshold_not_on_the_clock():
@@ -183,7 +187,7 @@ def test_dwell_trigger_waits_then_fires_on_the_threshold_not_on_the_clock():
     trig = DwellThreshold(RHO, N1, N2, D, dwell=3)
     # held 2.0: bound 1.0; |e| = 1 at step 1 and 2 is inside the dwell, fires at step 3; then a
     # constant omega never fires however long the hold (no clock: the dwell is a least gap only)
-    flags, held = run(trig, [[[2.0]], [[3.0]], [[3.0]], [[3.0]], [[3.0]], [[3.0]], [[3.0]], [[3.0]]])
+    flags, held = run(trig, [[[2.0]]] + [[[3.0]]] * 7)
     assert [f[0] for f in flags] == [True, False, False, True, False, False, False, False]
     assert held[2][0, 0] == 2.0 and held[3][0, 0] == 3.0 and trig.state() == {}
 
@@ -193,7 +197,8 @@ def test_dwell_trigger_key_is_validated(paper):
     from multiagent_ptc.core.triggers import DwellThreshold, make_trigger
 
     sc = paper.with_changes({"trigger.type": "dwell", "trigger.dwell_steps": 12})
-    assert sc.trigger.dwell_steps == 12 and paper.trigger.dwell_steps == 10 and paper.trigger.type == "switching"
+    assert sc.trigger.dwell_steps == 12 and paper.trigger.dwell_steps == 10
+    assert paper.trigger.type == "switching"  # the paper's trigger stays the default
     trig = make_trigger(sc.trigger)
     assert isinstance(trig, DwellThreshold) and trig.dwell == 12 and trig.name == "dwell"
     for bad, why in ((0, ">= 1"), (2.5, "integer"), ("12", "integer"), (True, "integer")):

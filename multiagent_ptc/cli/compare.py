@@ -14,16 +14,17 @@ COMPARE_COLUMNS = [
     ("min gap [s]", "min_inter_event", ".4f"), ("burst", "longest_burst", "d"), ("settle [s]", "settling_time", "t"),
     ("note", "note", "s"),
 ]
-DEFAULT_TRIGGERS = ["switching", "dynamic", "dwell", "fixed", "relative", "time", "periodic:5", "periodic:10",
-                    "periodic:20"]
+DEFAULT_TRIGGERS = ["switching", "dynamic", "dwell", "fixed", "relative", "time",
+                    "periodic:5", "periodic:10", "periodic:20"]
 
 
 def register(sub) -> None:
     sp = sub.add_parser("compare", help="run the triggers side by side on one scenario and print one table")
     scenario_args(sp)
     sp.add_argument("--out", help="output folder for compare.json and compare_triggers.png")
-    sp.add_argument("--triggers", help="comma-separated: switching,dynamic,dwell,fixed,relative,time,periodic:P "
-                                       "(default: all, periodic at 5, 10 and 20 steps)")
+    sp.add_argument("--triggers",
+                    help="comma-separated: switching,dynamic,dwell,fixed,relative,time,periodic:P "
+                         "(default: all, periodic at 5, 10 and 20 steps)")
     sp.set_defaults(func=run)
 
 
@@ -45,8 +46,8 @@ def trigger_variants(scen, names: list[str]):
                         scen.with_changes({"trigger.type": "periodic", "trigger.period_steps": period})))
         else:
             if name not in ("switching", "dynamic", "dwell", "fixed", "relative", "time"):
-                raise ConfigError("--triggers", "names are switching, dynamic, dwell, fixed, relative, time, "
-                                  "periodic:P", name)
+                raise ConfigError("--triggers", "names are switching, dynamic, dwell, fixed, "
+                                  "relative, time, periodic:P", name)
             out.append((name, scen.with_changes({"trigger.type": name})))
     return out
 

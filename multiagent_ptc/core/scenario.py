@@ -514,10 +514,10 @@ def from_dict(data, source: str | None = None) -> Scenario:
                           integer=True),
         dynamic_lambda=_num(t, "dynamic_lambda", "trigger", "must be >= 0 (a decay rate, 1/s)", lambda x: x >= 0,
                             default=10.0),
-        dynamic_theta=_num(t, "dynamic_theta", "trigger", "must be > 0 (seconds)", pos, default=0.01),
+        dynamic_theta=_num(t, "dynamic_theta", "trigger", "must be > 0 (seconds)", pos,
+                           default=0.01),
         dwell_steps=_num(t, "dwell_steps", "trigger", "must be an integer >= 1", lambda x: x >= 1,
-                         default=TriggerParams.dwell_steps,
-                         integer=True))
+                         default=TriggerParams.dwell_steps, integer=True))
 
     n_bar_min = max(n1, n2) / (1.0 - rho)
     if not math.isfinite(n_bar_min):

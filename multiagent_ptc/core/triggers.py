@@ -254,12 +254,14 @@ class DwellThreshold(SwitchingThreshold):
         k - k_last >= h   and   the switching rule fires (|e_j| >= b_j for some joint j),
 
     h = ``dwell`` steps and k_last the step of its last event. The held tau_i between events is a
-    zero-order hold of omega_i, and the loop stays stable for holds of up to ~h_max steps (the
-    slowest periodic update that does not diverge); within a hold, e = omega - tau grows with the
-    loop's own motion, so a static threshold small enough to keep the error answers it with bursts
-    of events one or two steps apart. The dwell cuts those bursts to one event per h steps, while a
-    slowly changing omega still waits for the threshold, i.e. holds longer than h. No state beyond
-    the last event step, which every trigger keeps (h = 1 is the switching rule)."""
+    zero-order hold of omega_i, and the sampled loop tolerates holds of several steps at about the
+    time-triggered error (the slowest stable periodic update sends few messages); within a hold,
+    omega_i rings with the loop's own motion, so a static threshold small enough to keep the
+    error answers it with bursts of events a few steps apart. The dwell cuts
+    those bursts to one event per h steps, while a slowly changing omega_i still waits for the
+    threshold, i.e. is held longer than h. h must stay below the slowest stable periodic hold
+    (benchmarks/trigger_study.py --dwell). No state beyond the last event step, which every
+    trigger keeps (h = 1 is the switching rule)."""
 
     name = "dwell"
 
