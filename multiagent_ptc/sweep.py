@@ -68,30 +68,94 @@ def initial_states(scen, runs: int, large: int, q_range: float, dq_range: float,
     return out
 
 
-def _one(args) -> Run:
-    """Run one configuration from one initial state (in a worker process)."""
-    scen, T_rho, limit, dt, horizon, nu, kind, index, q0, dq0, scales = args
-    from .core.metrics import result_metrics, settling_times, tracking_error
-    from .core.simulator import simulate
-
+def _configured(scen, T_rho, limit, dt, horizon, nu, q0, dq0, scales):
+    """The scenario of one run: the configuration, and the run's initial state and plant if given."""
     changes = {"controller.T_rho": T_rho, "simulation.dt": dt, "simulation.horizon": horizon,
                "simulation.torque_limit": None if limit is None else float(limit), "metrics.nu": nu}
     if q0 is not None:
         changes.update({"initial.q": q0.tolist(), "initial.dq": dq0.tolist()})
     if scales is not None:
         changes.update({"plant.mass_scale": scales[0].tolist(), "plant.length_scale": scales[1].tolist()})
-    scen = scen.with_changes(changes)
+    return scen.with_changes(changes)
+
+
+def _scored(T_rho, limit, dt, kind, index, times, err, nu, max_tau, saturated_share) -> Run:
+    """A run that did not diverge, from its tracking errors ``err`` (K+1, N) (metrics.tracking_error)."""
+    from .core.metrics import settling_times
+
+    settle = settling_times(times, err, nu)
+    return Run(T_rho, limit, dt, kind, index, False, None, None if any(s is None for s in settle) else max(settle),
+               max_tau, saturated_share, {f"{v:g}": settling_times(times, err, v) for v in SETTLE_NU})
+
+
+def _one(args) -> Run:
+    """Run one configuration from one initial state with ``simulate`` (in a worker process)."""
+    scen, T_rho, limit, dt, horizon, nu, kind, index, q0, dq0, scales = args
+    from .core.metrics import tracking_error
+    from .core.simulator import simulate
+
+    scen = _configured(scen, T_rho, limit, dt, horizon, nu, q0, dq0, scales)
     try:
         result = simulate(scen)
     except SimulationDiverged as exc:
         return Run(T_rho, limit, dt, kind, index, True, exc.time, None, None, None)
-    rows = result_metrics(result)
-    settle = [r.settling_time for r in rows]
-    err = tracking_error(result.q, result.yd)
-    return Run(T_rho, limit, dt, kind, index, False, None, None if any(s is None for s in settle) else max(settle),
-               float(np.abs(result.applied).max()),
-               float(result.saturated.mean()) if scen.simulation.torque_limit is not None else 0.0,
-               {f"{v:g}": settling_times(result.times, err, v) for v in SETTLE_NU})
+    return _scored(T_rho, limit, dt, kind, index, result.times, tracking_error(result.q, result.yd), nu,
+                   float(np.abs(result.applied).max()),
+                   float(result.saturated.mean()) if scen.simulation.torque_limit is not None else 0.0)
+
+
+CHUNK = 12  # arms per Pinocchio model of a batch of runs (core.arm.ChunkedTeam): cheapest per arm
+
+
+def _batch(args) -> list[Run]:
+    """Run one configuration from several initial states as one batch (in a worker process): the runs'
+    agents are the rows of one AgentBatch (``runs``), stepped together; each row computes what it
+    computes in ``simulate`` of its run alone, so every run scores as in :func:`_one`. A run that
+    diverges is scored at that step (the check of ``simulate``, per run) and its rows go on from its
+    initial state, their results dropped, while the other runs continue."""
+    scen, T_rho, limit, dt, horizon, nu, items = args
+    from .core.agent import AgentBatch
+    from .core.metrics import tracking_error
+
+    runs = [_configured(scen, T_rho, limit, dt, horizon, nu, q0, dq0, sc) for _, _, q0, dq0, sc in items]
+    first = runs[0]
+    R, N, n, K = len(runs), first.agents, first.dof, first.steps
+    batch = AgentBatch(first, range(N), runs=runs, chunk=CHUNK)
+    times = np.arange(K + 1) * dt
+    yd, ydr = first.leader.sample(times)
+    leader = np.stack((yd, ydr), axis=1)[:, None]  # as simulate() hands it to the batch
+    lim, limited = first.simulation.max_state, batch.limit is not None
+    err = np.empty((K + 1, R * N))  # ||y_i - y_d|| of every row at t_0..t_K
+    max_tau, saturated = np.zeros(R), np.zeros(R, dtype=np.int64)
+    diverged_at: list[float | None] = [None] * R
+    start_x, start_theta = batch.x.copy(), batch.theta.copy()
+    for k in range(K):
+        err[k] = tracking_error(batch.x[:R * N * n].reshape(1, R * N, n), yd[k:k + 1])[0]
+        r = batch.step(k, batch.team_neighbour_array(), leader[k])
+        np.maximum(max_tau, np.abs(r.applied).reshape(R, N * n).max(axis=1), out=max_tau)
+        if limited:
+            saturated += (r.tau != r.applied).any(axis=-1).reshape(R, N).sum(axis=1)
+        x, theta = batch.x, batch.theta
+        if float(x @ x) < lim * lim and float(theta @ theta) < lim * lim:
+            continue  # every |x_j| < lim (the fast path of AgentBatch.check)
+        bad = (~(np.abs(x.reshape(2, R, N * n)) <= lim)).any(axis=(0, 2)) | (~(np.abs(theta) <= lim)).reshape(R, N).any(axis=1)
+        for j in np.flatnonzero(bad):
+            if diverged_at[j] is None:
+                diverged_at[j] = (k + 1) * dt  # SimulationDiverged.time of simulate()
+        rows = np.repeat(bad, N)
+        x, theta = x.copy(), theta.copy()
+        x.reshape(2, R * N, n)[:, rows] = start_x.reshape(2, R * N, n)[:, rows]
+        theta[rows] = start_theta[rows]
+        batch.x, batch.theta = x, theta
+    err[K] = tracking_error(batch.x[:R * N * n].reshape(1, R * N, n), yd[K:K + 1])[0]
+    out = []
+    for j, (kind, index, *_) in enumerate(items):
+        if diverged_at[j] is not None:
+            out.append(Run(T_rho, limit, dt, kind, index, True, diverged_at[j], None, None, None))
+        else:
+            out.append(_scored(T_rho, limit, dt, kind, index, times, err[:, j * N:(j + 1) * N], nu,
+                               float(max_tau[j]), float(saturated[j] / (K * N)) if limited else 0.0))
+    return out
 
 
 def settled_shares(runs: list[Run], within: float, agents: int) -> dict:
@@ -138,8 +202,9 @@ def summarize(runs: list[Run], within: float | None = 1.0, agents: int | None = 
 
 def sweep(scen, T_rhos, limits, dts, runs: int, large: int, horizon: float, nu: float, q_range: float = 1.5,
           dq_range: float = 2.0, large_error: float = 5.0, seed: int = 0, jobs: int | None = None,
-          progress=None, mismatch: float = 0.0, paper_initial: bool = False) -> list[Run]:
-    """Every run of the sweep (see the module doc)."""
+          progress=None, mismatch: float = 0.0, paper_initial: bool = False, batch: int | None = None) -> list[Run]:
+    """Every run of the sweep (see the module doc). ``batch``: runs stepped as one batch (None: a
+    configuration's runs shared evenly by the jobs; 1: each run on its own with ``simulate``)."""
     if paper_initial:
         states = [("paper", r, None, None) for r in range(runs)]
     else:
@@ -147,21 +212,30 @@ def sweep(scen, T_rhos, limits, dts, runs: int, large: int, horizon: float, nu: 
     rng = np.random.default_rng(seed + 1)  # its own stream: the same initial states with or without it
     scales = [(rng.uniform(1 - mismatch, 1 + mismatch, scen.agents), rng.uniform(1 - mismatch, 1 + mismatch, scen.agents))
               if mismatch > 0 else None for _ in states]
-    tasks = [(scen, T, lim, dt, horizon, nu, kind, i, q0, dq0, sc)
-             for T in T_rhos for lim in limits for dt in dts for (kind, i, q0, dq0), sc in zip(states, scales)]
+    configs = [(T, lim, dt) for T in T_rhos for lim in limits for dt in dts]
+    items = [(kind, i, q0, dq0, sc) for (kind, i, q0, dq0), sc in zip(states, scales)]
     jobs = max(1, jobs or os.cpu_count() or 1)
+    if batch == 1 or scen.outages:  # run by run (the simulator's outage handling is per run)
+        work, tasks = _one, [(scen, *c, horizon, nu, *it) for c in configs for it in items]
+    else:  # each configuration's runs in batches, at least one per job
+        size = max(1, min(batch or len(items), -(-len(items) // jobs)))
+        work = _batch
+        tasks = [(scen, *c, horizon, nu, items[a:a + size]) for c in configs for a in range(0, len(items), size)]
+    total = len(configs) * len(items)
     out = []
     if jobs == 1:
-        for t in tasks:
-            out.append(_one(t))
+        results = map(work, tasks)
+    else:
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)))
+        results = pool.map(work, tasks, chunksize=4 if work is _one else 1)
+    try:
+        for r in results:
+            out.extend(r if isinstance(r, list) else [r])
             if progress:
-                progress(len(out), len(tasks))
-        return out
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for r in pool.map(_one, tasks, chunksize=4):
-            out.append(r)
-            if progress:
-                progress(len(out), len(tasks))
+                progress(len(out), total)
+    finally:
+        if jobs > 1:
+            pool.shutdown()
     return out
 
 

@@ -135,3 +135,22 @@ def test_summarize_counts_a_diverged_run_as_not_settled():
     assert row["agent_within_0.1_by_agent"] == [0.5, 0.5, 0.0] and row["agent_within_0.1"] == pytest.approx(2 / 6)
     assert row["within_0.1"] == 0.0 and row["agent_within_0.05"] == pytest.approx(1 / 6)
     assert "within_0.1" not in summarize([ok, bad], None, 3)
+
+
+def test_batched_runs_score_as_runs_one_by_one(paper):
+    """The runs of a configuration stepped as one batch (the default) give every number of the runs
+    done one by one with ``simulate`` (``batch=1``), bit for bit: settling times, shares, max |tau|,
+    divergence; runs that diverge (the large errors, without a torque limit, at step 1 or 2) are
+    scored at their step and do not disturb the others, in the batch or split over two jobs."""
+    from multiagent_ptc.sweep import sweep
+
+    args = dict(runs=4, large=2, horizon=0.3, nu=0.1, seed=1, q_range=0.3, dq_range=2.0, large_error=1.0)
+    configs = ([0.2], [None, 100.0], [0.001])
+    one = sweep(paper, *configs, jobs=1, batch=1, **args)
+    assert [r.diverged_at for r in one[4:6]] == [0.002, 0.001] and not any(r.diverged for r in one[:4])
+    assert any(0 < (r.saturated_share or 0) < 1 for r in one)  # the limited runs saturate at times
+    assert sweep(paper, *configs, jobs=1, **args) == one
+    assert sweep(paper, *configs, jobs=2, batch=2, **args) == one
+    mismatch = dict(args, mismatch=0.2)
+    assert sweep(paper, [0.2], [200.0], [0.001], jobs=1, **mismatch) == sweep(
+        paper, [0.2], [200.0], [0.001], jobs=1, batch=1, **mismatch)

@@ -50,6 +50,9 @@ def register(sub) -> None:
                          "at least X + 2 s)")
     sp.add_argument("--seed", type=COUNT, default=0, help="seed of the initial states (default 0)")
     sp.add_argument("--jobs", type=POSITIVE_INT, help="worker processes (default: all cores)")
+    sp.add_argument("--batch", type=POSITIVE_INT,
+                    help="runs stepped together as one batch (default: a configuration's runs shared "
+                         "evenly by the jobs; 1: run by run)")
     sp.add_argument("--out", help="output folder for sweep.json and sweep_settling.png")
     sp.set_defaults(func=run)
 
@@ -111,7 +114,7 @@ def _run(args, scen, T_rhos, limits, dts, horizon, nu, within, total, out) -> in
     t0 = time.perf_counter()
     runs = sweep(scen, T_rhos, limits, dts, args.runs, args.large, horizon, nu, args.q_range, args.dq_range,
                  args.large_error, args.seed, args.jobs, progress=progress("sweep"), mismatch=args.mismatch,
-                 paper_initial=args.paper_initial)
+                 paper_initial=args.paper_initial, batch=args.batch)
     wall = time.perf_counter() - t0
     table = []
     for T in T_rhos:

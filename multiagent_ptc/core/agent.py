@@ -22,7 +22,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .arm import Integrator, Team, load_arm, scaled_arm
+from .arm import ChunkedTeam, Integrator, Team, load_arm, scaled_arm
 from .controller import Controller, ControlOutput
 from .rbf import RBFBasis
 from .scenario import Scenario
@@ -67,50 +67,63 @@ class StepResult:
 
 
 class AgentBatch:
-    """The followers ``agents`` (0-based ids) of a scenario with their arms, controllers and triggers."""
+    """The followers ``agents`` (0-based ids) of a scenario with their arms, controllers and triggers.
 
-    def __init__(self, scenario: Scenario, agents: Sequence[int]):
+    ``runs``: scenarios of one configuration that differ only in their initial state and plant (the
+    runs of a sweep); the batch then holds the agents of every run, run r's agent a at row
+    r len(agents) + a, on a block-diagonal graph (a run's agents hear only their own run), and its arms
+    in Pinocchio models of at most ``chunk`` arms (:class:`~.arm.ChunkedTeam`). Each row computes what
+    it computes in a batch of its run alone."""
+
+    def __init__(self, scenario: Scenario, agents: Sequence[int], runs: Sequence[Scenario] | None = None,
+                 chunk: int | None = None):
         self.scenario = sc = scenario
         self.ids = [int(i) for i in agents]
+        runs = [sc] if runs is None else list(runs)
         graph = sc.graph
-        N, n = len(self.ids), sc.dof
+        R, n = len(runs), sc.dof
+        N = R * len(self.ids)
         sim, arm, rbf = sc.simulation, sc.arm, sc.rbf
-        self.size, self.dof, self.dt = N, n, sim.dt
+        self.size, self.dof, self.dt, self.runs = N, n, sim.dt, R
         # the arms (eq. 2), with the masses and lengths of the scenario's plant section (1: the URDF's)
-        self.plant = Team([scaled_arm(load_arm(arm.urdf, arm.gravity), float(sc.plant.mass_scale[i]),
-                                      float(sc.plant.length_scale[i])) for i in self.ids])
+        urdf = load_arm(arm.urdf, arm.gravity)
+        team = Team if chunk is None or N <= chunk else (lambda arms: ChunkedTeam(arms, chunk))
+        self.plant = team([scaled_arm(urdf, float(r.plant.mass_scale[i]), float(r.plant.length_scale[i]))
+                           for r in runs for i in self.ids])
         # the controller's model of M_i (eq. 46): always the URDF's arm
-        self.model = Team([load_arm(arm.urdf, arm.gravity) for _ in self.ids])
+        self.model = team([urdf] * N)
         self.integrator = Integrator(self.plant, sc.disturbance, sim.dt, sim.integrator)
         self.controller = Controller(sc.controller, sim.dt)
         self.rbf = RBFBasis.evenly_spaced(rbf.nodes, rbf.low, rbf.high, rbf.width)
         self.trigger = make_trigger(sc.trigger, sim.dt)
         self.trigger.reset(N, n)
+        A = len(self.ids)  # the rows of one run
         b = graph.pinning[self.ids]
-        self.pinned = [1.0 if x > 0 else 0.0 for x in b]
+        self.pinned = [1.0 if x > 0 else 0.0 for x in b] * R
         # in-neighbour slots, S = max in-degree of the whole graph (so every process pads alike)
-        self.neighbours = [graph.in_neighbours[i] for i in self.ids]
+        self.neighbours = [graph.in_neighbours[i] for i in self.ids] * R
         S = max((len(x) for x in graph.in_neighbours), default=0)
         self.slots = S
-        self.slot_sources = np.array([[x[s] if s < len(x) else i for s in range(S)] for x, i in zip(self.neighbours, self.ids)], dtype=int).reshape(N, S)
-        weights = [[graph.adjacency[i, x[s]] if s < len(x) else 0.0 for s in range(S)] for x, i in zip(self.neighbours, self.ids)]
+        self.slot_sources = np.array([[x[s] if s < len(x) else i for s in range(S)] for x, i in zip(self.neighbours, self.ids * R)], dtype=int).reshape(N, S)
+        weights = [[graph.adjacency[i, x[s]] if s < len(x) else 0.0 for s in range(S)] for x, i in zip(self.neighbours, self.ids * R)]
         masks = [[1.0 if s < len(x) else 0.0 for s in range(S)] for x in self.neighbours]
         # dim v_{i,1} (eq. 25): own position, the in-neighbours', the leader's if pinned
         m1 = [n * (1 + len(x) + (1 if p else 0)) for x, p in zip(self.neighbours, self.pinned)]
-        db = (graph.in_degree + graph.pinning)[self.ids]
+        db = list((graph.in_degree + graph.pinning)[self.ids]) * R
         # one row per agent: slot weights a_ij, slot masks, b_i, d_i + b_i, m (see controller.control_batch)
         self.graph_rows = np.array([w + mk + [float(bi), float(d), float(m)]
-                                    for w, mk, bi, d, m in zip(weights, masks, b, db, m1)]).reshape(N, 2 * S + 3)
+                                    for w, mk, bi, d, m in zip(weights, masks, list(b) * R, db, m1)]).reshape(N, 2 * S + 3)
         # flat indices into x of the (N, S, 2, n) slot array when every in-neighbour is in this batch
         rows = {i: a for a, i in enumerate(self.ids)}
         self._team_slots = None
         if all(j in rows for x in self.neighbours for j in x):
-            src = np.array([[rows.get(int(j), a) for j in r] for a, r in enumerate(self.slot_sources)], dtype=int).reshape(N, S)
+            src = np.array([[rows.get(int(j), a % A) + a - a % A for j in r] for a, r in enumerate(self.slot_sources)], dtype=int).reshape(N, S)
             self._team_slots = (np.arange(2)[None, None, :, None] * (N * n) + src[:, :, None, None] * n
                                 + np.arange(n)[None, None, None, :])
         self.limit = sim.torque_limit
         # the state x = [q; q'] of every arm of the batch, flat (see Integrator)
-        self.x = np.concatenate((sc.initial.q[self.ids].reshape(-1), sc.initial.dq[self.ids].reshape(-1))).astype(float)
+        self.x = np.concatenate([r.initial.q[self.ids].reshape(-1) for r in runs]
+                                + [r.initial.dq[self.ids].reshape(-1) for r in runs]).astype(float)
         self.theta = np.full(N, float(sc.controller.theta0))
         self.step_index = 0
         self._last = None  # (omega, tau) of the last step

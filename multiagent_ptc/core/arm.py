@@ -10,6 +10,7 @@ model's (checked in ``test/test_arm.py``). One follower node uses a Team of one.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import sys
 import tempfile
@@ -120,6 +121,8 @@ class Team:
                 idmap[jid] = new
         self.model = model
         self.data = model.createData()
+        # q'' = aba(q, q', u) of the whole team: one call into Pinocchio (the integrator's hot path)
+        self.forward = functools.partial(pin.aba, model, self.data)
         self.size = len(arms)
         self.dof = n
         base = np.arange(self.size)[:, None, None] * n
@@ -151,6 +154,42 @@ class Team:
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """G(q), flat."""
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+
+class ChunkedTeam:
+    """Many arms (a sweep's runs stacked into one batch) as Teams of at most ``chunk`` arms each.
+
+    Each arm is its own kinematic tree in any Team, so its numbers are those of one large Team; the
+    chunks spare the (N n)^2 mass matrices of one model, whose cost grows with the square of N. The
+    methods the batch uses (:attr:`forward`, :meth:`mass_and_inverse`, :meth:`gravity`) take and
+    give flat arrays as :class:`Team` does."""
+
+    def __init__(self, arms: list[pin.Model], chunk: int):
+        self.parts = [Team(arms[a:a + chunk]) for a in range(0, len(arms), chunk)]
+        self.size, self.dof = len(arms), self.parts[0].dof
+        n, w = self.dof, min(chunk, len(arms)) * self.dof
+        self._spans = [(p, a * n, (a + p.size) * n) for p, a in
+                       zip(self.parts, range(0, len(arms), chunk))]
+        self._width = w
+
+    def forward(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """q'' = M^-1 (u - C q' - G) for flat state (eq. 2), chunk by chunk."""
+        return np.concatenate([p.forward(q[a:b], v[a:b], u[a:b]) for p, a, b in self._spans])
+
+    def mass_and_inverse(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M, M^-1) as the rows of their diagonal blocks, each (N n, chunk n): arm a's block at
+        rows [a n, (a+1) n), columns from (a n) mod (chunk n), the layout that
+        :func:`~.controller.control_batch` reads (a Team's square matrices are the one-chunk case).
+        Columns past a shorter last chunk are left unset."""
+        M = np.empty((self.size * self.dof, self._width))
+        Minv = np.empty_like(M)
+        for p, a, b in self._spans:
+            M[a:b, :b - a], Minv[a:b, :b - a] = p.mass_and_inverse(q[a:b])
+        return M, Minv
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """G(q), flat."""
+        return np.concatenate([p.gravity(q[a:b]) for p, a, b in self._spans])
 
 
 class Integrator:
@@ -200,19 +239,19 @@ class Integrator:
         Pinocchio's ABA at the stage state; the stage states and the weighted sum are elementwise
         (:func:`_stage`, :func:`_rk4_sum`), so a batch of arms integrates bit-identically to the arms one by one.
         """
-        model, data, aba, m = self.team.model, self.team.data, pin.aba, self._m
+        aba, m = self.team.forward, self._m
         if self.method == "euler":
             U = _inputs(u, self.disturbance_rows(2 * k, 1))
-            return _euler(x, aba(model, data, x[:m], x[m:], U[0]), self.dt)
+            return _euler(x, aba(x[:m], x[m:], U[0]), self.dt)
         U = _inputs(u, self.disturbance_rows(2 * k, 3))  # inputs at t_k, t_k + dt/2, t_k+1
         h1, h2, h3 = self._stages
-        a1 = aba(model, data, x[:m], x[m:], U[0])
+        a1 = aba(x[:m], x[m:], U[0])
         x2 = _stage(x, x[m:], a1, h1)
-        a2 = aba(model, data, x2[:m], x2[m:], U[1])
+        a2 = aba(x2[:m], x2[m:], U[1])
         x3 = _stage(x, x2[m:], a2, h2)
-        a3 = aba(model, data, x3[:m], x3[m:], U[1])
+        a3 = aba(x3[:m], x3[m:], U[1])
         x4 = _stage(x, x3[m:], a3, h3)
-        a4 = aba(model, data, x4[:m], x4[m:], U[2])
+        a4 = aba(x4[:m], x4[m:], U[2])
         return _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, self._weights)
 
 

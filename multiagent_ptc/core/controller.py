@@ -257,7 +257,9 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
     if L = N, row 0 for every agent if L = 1 (one sample shared by the batch); ``G`` (N, 2 S + 3): slot weights
     a_ij (0 on padding), slot masks, b_i, d_i + b_i, m = dim v_{i,1}; ``centres``, ``inv_w2``: the RBF
     basis (:class:`~.rbf.RBFBasis`); ``c``: :attr:`Controller.constants` (slots :class:`Constants`);
-    ``theta`` (N,); ``M``, ``Minv`` (N n, N n): the controller model's mass matrix and its inverse (block diagonal).
+    ``theta`` (N,); ``M``, ``Minv`` (N n, N n): the controller model's mass matrix and its inverse (block diagonal),
+    or (N n, w) with w a multiple of n: the rows of the diagonal blocks, agent i's block in columns
+    from (i n) mod w (:class:`~.arm.ChunkedTeam`).
     """
     ca, cb, pb, k0, h1, h2, la, lb = c[C.ca], c[C.cb], c[C.pb], c[C.k0], c[C.h1], c[C.h2], c[C.leak_a], c[C.leak_b]
     alpha, beta = c[C.alpha], c[C.beta]
@@ -272,6 +274,7 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
         li = i if per_agent else 0
         b, db, m = G[i, 2 * S + G_B], G[i, 2 * S + G_DB], G[i, 2 * S + G_M]
         base = i * n
+        mb = base % M.shape[1]  # the first column of agent i's diagonal block in M and Minv
         # eq. (16): z_{i,1} = sum_j a_ij (y_i - y_j) + b_i (y_i - y_d)
         for j in range(n):
             e = 0.0
@@ -330,8 +333,8 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
         for r in range(n):
             acc, row = 0.0, 0.0
             for col in range(n):
-                acc += M[base + r, base + col] * (k2 * W[i, n + col] - db * W[i, col])
-                row += Minv[base + r, base + col]
+                acc += M[base + r, mb + col] * (k2 * W[i, n + col] - db * W[i, col])
+                row += Minv[base + r, mb + col]
             W[i, 3 * n + r] = acc
             za += W[i, n + r] * (k2 * W[i, n + r] - db * W[i, r])
             zm += W[i, n + r] * row
@@ -341,7 +344,7 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
             for r in range(n):
                 mz = 0.0
                 for col in range(n):
-                    mz += Minv[base + r, base + col] * W[i, n + col]
+                    mz += Minv[base + r, mb + col] * W[i, n + col]
                 W[i, 4 * n + r] = W[i, 3 * n + r] * f1 + omf * nbar * math.tanh(nbar * mz * inv_eps)
         else:
             f2 = omf * nbar * math.tanh(nbar * zm * inv_eps)
