@@ -135,9 +135,9 @@ def _batch(args) -> list[Run]:
         np.maximum(max_tau, np.abs(r.applied).reshape(R, N * n).max(axis=1), out=max_tau)
         if limited:
             saturated += (r.tau != r.applied).any(axis=-1).reshape(R, N).sum(axis=1)
+        if batch.check() is None:  # no run diverged at this step
+            continue
         x, theta = batch.x, batch.theta
-        if float(x @ x) < lim * lim and float(theta @ theta) < lim * lim:
-            continue  # every |x_j| < lim (the fast path of AgentBatch.check)
         bad = (~(np.abs(x.reshape(2, R, N * n)) <= lim)).any(axis=(0, 2)) | (~(np.abs(theta) <= lim)).reshape(R, N).any(axis=1)
         for j in np.flatnonzero(bad):
             if diverged_at[j] is None:

@@ -21,12 +21,13 @@ import math
 from typing import Mapping, Sequence
 
 import numpy as np
+from numba import njit
 
 from .arm import ChunkedTeam, Integrator, Team, load_arm, scaled_arm
 from .controller import Controller, ControlOutput
 from .rbf import RBFBasis
 from .scenario import Scenario
-from .triggers import make_trigger
+from .triggers import RowsTrigger, make_trigger
 
 
 class StepResult:
@@ -87,15 +88,20 @@ class AgentBatch:
         self.size, self.dof, self.dt, self.runs = N, n, sim.dt, R
         # the arms (eq. 2), with the masses and lengths of the scenario's plant section (1: the URDF's)
         urdf = load_arm(arm.urdf, arm.gravity)
-        team = Team if chunk is None or N <= chunk else (lambda arms: ChunkedTeam(arms, chunk))
-        self.plant = team([scaled_arm(urdf, float(r.plant.mass_scale[i]), float(r.plant.length_scale[i]))
-                           for r in runs for i in self.ids])
-        # the controller's model of M_i (eq. 46): always the URDF's arm
-        self.model = team([urdf] * N)
+        scales = [(float(r.plant.mass_scale[i]), float(r.plant.length_scale[i])) for r in runs for i in self.ids]
+        arms = [scaled_arm(urdf, *s) for s in scales]
+        if chunk is None or N <= chunk:
+            self.plant = Team(arms)
+            # the controller's model of M_i (eq. 46): always the URDF's arm
+            self.model = Team([urdf] * N)
+        else:
+            self.plant, self.model = ChunkedTeam(arms, chunk, scales), ChunkedTeam([urdf] * N, chunk, [0] * N)
         self.integrator = Integrator(self.plant, sc.disturbance, sim.dt, sim.integrator)
         self.controller = Controller(sc.controller, sim.dt)
         self.rbf = RBFBasis.evenly_spaced(rbf.nodes, rbf.low, rbf.high, rbf.width)
         self.trigger = make_trigger(sc.trigger, sim.dt)
+        if R > 1 and RowsTrigger.supports(self.trigger):  # the runs of a sweep: the rule on arrays
+            self.trigger = RowsTrigger(self.trigger)
         self.trigger.reset(N, n)
         A = len(self.ids)  # the rows of one run
         b = graph.pinning[self.ids]
@@ -121,6 +127,7 @@ class AgentBatch:
             self._team_slots = (np.arange(2)[None, None, :, None] * (N * n) + src[:, :, None, None] * n
                                 + np.arange(n)[None, None, None, :])
         self.limit = sim.torque_limit
+        self.max_state = sim.max_state
         # the state x = [q; q'] of every arm of the batch, flat (see Integrator)
         self.x = np.concatenate([r.initial.q[self.ids].reshape(-1) for r in runs]
                                 + [r.initial.dq[self.ids].reshape(-1) for r in runs]).astype(float)
@@ -217,9 +224,8 @@ class AgentBatch:
 
         ``what`` names the first bad quantity and its value (q, q' per joint, theta_hat), and the
         agent's last omega_i and held tau_i beside it."""
-        lim = self.scenario.simulation.max_state
-        # fast path: ||x||^2 < lim^2 implies every |x_j| < lim; NaN and inf fail the comparison
-        if float(self.x @ self.x) < lim * lim and float(self._theta @ self._theta) < lim * lim:
+        lim = self.max_state
+        if _within(self.x, self._theta, lim):  # the fast path, one compiled pass
             return None
         N, n = self.size, self.dof
         x = np.concatenate([self.state().reshape(N, -1), self._theta[:, None]], axis=1)
@@ -247,3 +253,15 @@ class AgentBatch:
         if p.beta_region is None:
             return "use a smaller simulation.dt or bound the beta-term (controller.beta_region: torque_limit)"
         return "use a smaller simulation.dt or a smaller controller.beta_region"
+
+
+@njit(cache=True)
+def _within(x, theta, lim):
+    """Whether every |x_j| and |theta_i| is <= lim (NaN is not): no agent for :meth:`AgentBatch.check`."""
+    for v in x:
+        if not abs(v) <= lim:
+            return False
+    for v in theta:
+        if not abs(v) <= lim:
+            return False
+    return True

@@ -160,17 +160,23 @@ class ChunkedTeam:
     """Many arms (a sweep's runs stacked into one batch) as Teams of at most ``chunk`` arms each.
 
     Each arm is its own kinematic tree in any Team, so its numbers are those of one large Team; the
-    chunks spare the (N n)^2 mass matrices of one model, whose cost grows with the square of N. The
-    methods the batch uses (:attr:`forward`, :meth:`mass_and_inverse`, :meth:`gravity`) take and
-    give flat arrays as :class:`Team` does."""
+    chunks spare the (N n)^2 matrices of one model and its building, whose costs grow faster than N.
+    ``keys`` (one per arm, e.g. its mass and length scales): chunks of the same keys share one Team
+    (every call copies its result out). The methods the batch uses (:attr:`forward`,
+    :meth:`mass_and_inverse`, :meth:`gravity`) take and give flat arrays as :class:`Team` does."""
 
-    def __init__(self, arms: list[pin.Model], chunk: int):
-        self.parts = [Team(arms[a:a + chunk]) for a in range(0, len(arms), chunk)]
-        self.size, self.dof = len(arms), self.parts[0].dof
-        n, w = self.dof, min(chunk, len(arms)) * self.dof
-        self._spans = [(p, a * n, (a + p.size) * n) for p, a in
-                       zip(self.parts, range(0, len(arms), chunk))]
-        self._width = w
+    def __init__(self, arms: list[pin.Model], chunk: int, keys: list | None = None):
+        self.size, self.dof = len(arms), arms[0].nv
+        keys = list(range(self.size)) if keys is None else list(keys)
+        built: dict[tuple, Team] = {}
+        self._spans = []
+        for a in range(0, self.size, chunk):
+            key = tuple(keys[a:a + chunk])
+            if key not in built:
+                built[key] = Team(arms[a:a + chunk])
+            team = built[key]
+            self._spans.append((team, a * self.dof, (a + team.size) * self.dof))
+        self._width = min(chunk, self.size) * self.dof
 
     def forward(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
         """q'' = M^-1 (u - C q' - G) for flat state (eq. 2), chunk by chunk."""
@@ -217,6 +223,11 @@ class Integrator:
         # stage steps dt/2, dt/2, dt and the RK4 weights
         self._stages = (0.5 * dt, 0.5 * dt, dt)
         self._weights = (dt / 6.0, dt / 3.0, dt / 3.0, dt / 6.0)
+        # the inputs at t_k, t_k + dt/2, t_k+1 and the stage states x_2..x_4 with their q and q' views:
+        # scratch written in place every step (the result x_k+1 is a fresh array)
+        m = self._m
+        self._inputs = np.empty((3, m))
+        self._stage_states = [(xs, xs[:m], xs[m:]) for xs in np.empty((3, 2 * m))]
 
     def disturbance_rows(self, j: int, count: int = 3) -> np.ndarray:
         """f_dis at the half-step times (j + r) dt/2, r < count, for every arm: shape (count, N n).
@@ -241,51 +252,50 @@ class Integrator:
         """
         aba, m = self.team.forward, self._m
         if self.method == "euler":
-            U = _inputs(u, self.disturbance_rows(2 * k, 1))
-            return _euler(x, aba(x[:m], x[m:], U[0]), self.dt)
-        U = _inputs(u, self.disturbance_rows(2 * k, 3))  # inputs at t_k, t_k + dt/2, t_k+1
+            _inputs_into(u, self.disturbance_rows(2 * k, 1), self._inputs[:1])
+            return _euler(x, aba(x[:m], x[m:], self._inputs[0]), self.dt)
+        U = self._inputs  # inputs at t_k, t_k + dt/2, t_k+1
+        _inputs_into(u, self.disturbance_rows(2 * k, 3), U)
+        (x2, q2, v2), (x3, q3, v3), (x4, q4, v4) = self._stage_states
         h1, h2, h3 = self._stages
         a1 = aba(x[:m], x[m:], U[0])
-        x2 = _stage(x, x[m:], a1, h1)
-        a2 = aba(x2[:m], x2[m:], U[1])
-        x3 = _stage(x, x2[m:], a2, h2)
-        a3 = aba(x3[:m], x3[m:], U[1])
-        x4 = _stage(x, x3[m:], a3, h3)
-        a4 = aba(x4[:m], x4[m:], U[2])
-        return _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, self._weights)
+        _stage(x, x[m:], a1, h1, x2)
+        a2 = aba(q2, v2, U[1])
+        _stage(x, v2, a2, h2, x3)
+        a3 = aba(q3, v3, U[1])
+        _stage(x, v3, a3, h3, x4)
+        a4 = aba(q4, v4, U[2])
+        out = np.empty(2 * m)
+        _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, self._weights, out)
+        return out
 
 
 @njit(cache=True)
-def _inputs(u, fdis):
-    """u - f_dis(t) for each row of tabulated disturbances (eq. 2: the input the arm sees)."""
-    out = np.empty(fdis.shape)
+def _inputs_into(u, fdis, out):
+    """u - f_dis(t) for each row of tabulated disturbances (eq. 2: the input the arm sees), into ``out``."""
     for r in range(fdis.shape[0]):
         for j in range(u.shape[0]):
             out[r, j] = u[j] - fdis[r, j]
-    return out
 
 
 @njit(cache=True)
-def _stage(x, v, a, h):
-    """The RK4 stage state x + h k with k = [v; a] (the previous stage's q' and q'')."""
+def _stage(x, v, a, h, out):
+    """The RK4 stage state x + h k with k = [v; a] (the previous stage's q' and q''), into ``out``
+    (the callers pass buffers: a compiled function that returns a new array costs more to call)."""
     m = v.shape[0]
-    out = np.empty(2 * m)
     for j in range(m):
         out[j] = x[j] + h * v[j]
         out[m + j] = x[m + j] + h * a[j]
-    return out
 
 
 @njit(cache=True)
-def _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, w):
-    """x + w1 k1 + w2 k2 + w3 k3 + w4 k4, k_s = [q'_s; q''_s] (q'_1 = x's velocities)."""
+def _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, w, out):
+    """x + w1 k1 + w2 k2 + w3 k3 + w4 k4, k_s = [q'_s; q''_s] (q'_1 = x's velocities), into ``out``."""
     m = a1.shape[0]
     w1, w2, w3, w4 = w
-    out = np.empty(2 * m)
     for j in range(m):
         out[j] = x[j] + (w1 * x[m + j] + w2 * x2[m + j] + w3 * x3[m + j] + w4 * x4[m + j])
         out[m + j] = x[m + j] + (w1 * a1[j] + w2 * a2[j] + w3 * a3[j] + w4 * a4[j])
-    return out
 
 
 @njit(cache=True)

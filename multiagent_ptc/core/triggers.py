@@ -245,6 +245,51 @@ class DynamicThreshold(SwitchingThreshold):
         return flags
 
 
+class RowsTrigger:
+    """A static per-joint threshold rule (switching, fixed, relative) or a periodic one for a large
+    batch (the runs of a sweep, core/agent.py): the test of :meth:`Trigger.fires_rows` and the
+    update of :meth:`Trigger.update` on arrays, the thresholds of each event from the rule's own
+    :meth:`Trigger.bound`. The same comparisons of the same floats, so the same events."""
+
+    def __init__(self, rule: Trigger):
+        self.rule, self.name = rule, rule.name
+        self._bound = np.frompyfunc(rule.bound, 1, 1)  # the rule's own bound, element by element
+
+    @staticmethod
+    def supports(rule: Trigger) -> bool:
+        """Whether the rule is one this class runs (not the norm rule, not the dynamic trigger)."""
+        return type(rule) in (SwitchingThreshold, FixedThreshold, RelativeThreshold, Periodic) \
+            and rule.rule == "per_joint"
+
+    def reset(self, agents: int, dof: int) -> None:
+        self.held = np.zeros((agents, dof))
+        self.held.flags.writeable = False
+        self._limits = np.full((agents, dof), np.inf)  # before the first event: fire anyway
+        self.last_event = np.full(agents, -1)
+        self.refused = np.zeros(agents, dtype=int)
+
+    def update(self, step: int, omega: np.ndarray) -> np.ndarray:
+        """:meth:`Trigger.update` for every agent: the event flags (N,); ``held`` a new array after an event."""
+        last = self.last_event
+        if isinstance(self.rule, Periodic):
+            flags = (last < 0) | (step - last >= self.rule.period)
+        else:
+            flags = (last < 0) | (np.abs(omega - self.held) >= self._limits).any(axis=1)
+        if flags.any():
+            finite = np.isfinite(omega).all(axis=1)
+            self.refused += flags & ~finite  # never transmit a non-finite input (see Trigger.update)
+            flags &= finite
+            fired = np.flatnonzero(flags)
+            held = self.held.copy()
+            held[fired] = omega[fired]
+            held.flags.writeable = False
+            self.held = held
+            last[fired] = step
+            if not isinstance(self.rule, Periodic):  # Trigger.limits of the per_joint rule, row by row
+                self._limits[fired] = self._bound(np.abs(omega[fired])).astype(float)
+        return flags
+
+
 def make_trigger(spec: TriggerParams, dt: float = 0.001) -> Trigger:
     """A trigger from a validated ``trigger`` section of a scenario (``dt``: the control period, which
     the dynamic trigger's filter steps with)."""
