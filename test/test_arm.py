@@ -151,3 +151,25 @@ def test_urdf_errors(tmp_path):
     with pytest.raises(ConfigError, match="arm.urdf") as exc:
         load_arm(str(bad))
     assert "\n" not in str(exc.value)
+
+
+def test_chunked_team_gives_the_numbers_of_one_team(arm):
+    """A ChunkedTeam (the sweep's batch of runs) computes each arm's q'', M_i, M_i^-1 and G_i as one
+    Team of all the arms does, bit for bit, with chunks shared between equal keys and a shorter
+    last chunk; its M and M^-1 are the rows of the diagonal blocks (columns from (a n) mod w)."""
+    from multiagent_ptc.core.arm import ChunkedTeam, scaled_arm
+
+    scales = [1.0, 1.2, 1.0, 1.2, 1.0, 1.2, 0.9]
+    arms = [scaled_arm(arm, s, s) for s in scales]
+    one, chunked = Team(arms), ChunkedTeam(arms, 2, [(s,) for s in scales])
+    rng = np.random.default_rng(4)
+    q, v, u = rng.normal(size=(3, 14))
+    assert np.array_equal(chunked.forward(q, v, u), one.forward(q, v, u))
+    assert np.array_equal(chunked.gravity(q), one.gravity(q))
+    M, Minv = one.mass_and_inverse(q)
+    Mc, Minvc = chunked.mass_and_inverse(q)
+    assert Mc.shape == (14, 4)
+    for a in range(7):
+        rows, cols = slice(2 * a, 2 * a + 2), slice(2 * a % 4, 2 * a % 4 + 2)
+        assert np.array_equal(Mc[rows, cols], M[rows, rows])
+        assert np.array_equal(Minvc[rows, cols], Minv[rows, rows])

@@ -136,3 +136,24 @@ def test_dynamic_trigger_keys_are_validated(paper):
         paper.with_changes({"trigger.dynamic_theta": 0.0})
     with pytest.raises(ConfigError, match="trigger.dynamic_lambda"):
         paper.with_changes({"trigger.dynamic_lambda": -1.0})
+
+
+@pytest.mark.parametrize("make", [lambda: SwitchingThreshold(0.2, 0.5, 0.7, 3.0), lambda: FixedThreshold(0.7),
+                                  lambda: RelativeThreshold(0.2, 0.5), lambda: Periodic(3)])
+def test_rows_trigger_fires_as_the_rule_on_lists(make):
+    """RowsTrigger (a sweep's batch of runs) gives the events, held inputs and refusals of the rule
+    itself, on random omega crossing the thresholds and D, with a non-finite omega refused."""
+    from multiagent_ptc.core.triggers import RowsTrigger
+
+    rng = np.random.default_rng(2)
+    omegas = np.cumsum(rng.normal(scale=0.4, size=(60, 5, 2)), axis=0) * 2.0
+    omegas[7, 1, 0], omegas[0, 3, 1], omegas[20, 2, 1] = np.nan, np.inf, np.nan
+    plain, rows = make(), RowsTrigger(make())
+    assert RowsTrigger.supports(plain)
+    plain.reset(5, 2)
+    rows.reset(5, 2)
+    for k, om in enumerate(omegas):
+        assert rows.update(k, om).tolist() == plain.update(k, om)
+        assert np.array_equal(rows.held, plain.held)
+    assert rows.last_event.tolist() == plain.last_event and rows.refused.tolist() == plain.refused
+    assert plain.refused[3] == 1  # its first omega (inf) refused, the next one sent

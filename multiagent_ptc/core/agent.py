@@ -177,10 +177,11 @@ class AgentBatch:
     def control(self, nbr, leader) -> ControlOutput:
         """The controller's output at the current state: steps 1-2 of :meth:`step` (eqs. 16, 10, 27, 46,
         40, 51; :func:`~.controller.control_batch`)."""
-        q = self.x[: self.size * self.dof]
+        x = self.x
+        q = x[: self.size * self.dof]
         M, Minv = self.model.mass_and_inverse(q)
-        out = self.controller.compute(self.x, nbr, leader, self.graph_rows, self.rbf.centres, self.rbf.inv_w2,
-                                      self._theta, M, Minv)
+        rbf = self.rbf
+        out = self.controller.compute(x, nbr, leader, self.graph_rows, rbf.centres, rbf.inv_w2, self._theta, M, Minv)
         p = self.controller.p
         if p.gravity_compensation or p.torque_scaling:  # not in the paper: see ControllerParams
             omega = out.omega
@@ -207,13 +208,13 @@ class AgentBatch:
         agent may hold an older y_d than another). Only read by pinned agents; may be zeros elsewhere.
         """
         out = self.control(nbr, leader)
-        trigger = self.trigger
-        events = trigger.update(k, out.omega)
+        omega, trigger = out.omega, self.trigger
+        events = trigger.update(k, omega)
         tau = trigger.held
         applied = tau if self.limit is None else np.clip(tau, -self.limit, self.limit)
         x = self.x
         result = StepResult(x, out, self._theta, tau, applied, events)
-        self._last = (out.omega, tau)  # for the divergence report of check()
+        self._last = (omega, tau)  # for the divergence report of check()
         self._theta = out.theta_next
         self.x = self.integrator.step(x, applied.reshape(-1), k)
         self.step_index = k + 1
