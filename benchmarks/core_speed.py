@@ -3,12 +3,17 @@
 Prints a table and writes benchmarks/results/core_speed.json:
   * us per controller evaluation (a team batch of the paper's 3 agents),
   * us per Pinocchio forward-dynamics call (one arm, and the 3-arm team model),
-  * us per agent-step (controller + trigger + adaptive law + RK4 of the arm),
-  * the in-process paper scenario (3 followers, 10 s, dt 1 ms, RK4): wall time and real-time factor,
-  * per agent-step cost for larger teams on a chain (the batch vectorises across agents).
-Medians of repeated runs. Target: paper scenario >= 20x real time, aim 50x.
+  * us per agent-step (controller + trigger + adaptive law + RK4 of the arm), and the share of it
+    that the Pinocchio calls of a step (M, M^-1, 4 ABA) take, measured alone at the run's states,
+  * the in-process paper scenario (3 followers, 10 s, dt 1 ms, RK4): wall and CPU time, real-time factor,
+  * per agent-step cost for larger teams on a chain (the batch vectorises across agents),
+  * the sweep (3 s runs, torque limit 200): seconds per run run by run and batched in one process,
+    the Pinocchio calls alone per run of the batch, and the command
+    ``multiagent-ptc sweep config/paper.yaml --runs 1000 --horizon 3 --torque-limit 200`` itself.
+Medians of repeated runs; the ratios within one run are what to compare on a shared machine.
+Targets: paper scenario >= 50x real time; the sweep command <= 30 s.
 
-Usage: python benchmarks/core_speed.py [--quick]
+Usage: python benchmarks/core_speed.py [--quick] [--sweep-runs R]
 """
 
 from __future__ import annotations
@@ -16,8 +21,12 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import re
+import resource
 import statistics
+import subprocess
 import sys
+import time
 import timeit
 
 import numpy as np
@@ -31,6 +40,9 @@ from multiagent_ptc.core import scenario as scenario_mod  # noqa: E402
 from multiagent_ptc.core.agent import AgentBatch  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 from multiagent_ptc.core.simulator import simulate  # noqa: E402
+from multiagent_ptc import sweep as sweep_mod  # noqa: E402
+
+SWEEP = ["sweep", os.path.join(REPO, "config", "paper.yaml"), "--horizon", "3", "--torque-limit", "200"]
 
 
 def per_call_us(fn, number: int, repeat: int = 7) -> float:
@@ -46,9 +58,72 @@ def chain_scenario(paper, N: int):
     return scenario_mod.from_dict(raw, source=paper.source)
 
 
+def pinocchio_step_us(batch, q, dq, steps: int | None = None) -> float:
+    """us per step of the Pinocchio calls of AgentBatch.step alone (M and M^-1 of the model, 4 ABA of
+    the plant), at the states q, dq (K+1, N, n) of a run, under a zero input."""
+    model, forward = batch.model, batch.plant.forward
+    states = [(a.reshape(-1).copy(), b.reshape(-1).copy()) for a, b in zip(q[:steps], dq[:steps])]
+    u = np.zeros_like(states[0][0])
+    t0 = time.perf_counter()
+    for x, v in states:
+        model.mass_and_inverse(x)
+        for _ in range(4):
+            forward(x, v, u)
+    return (time.perf_counter() - t0) / len(states) * 1e6
+
+
+def sweep_speed(paper, runs: int, quick: bool = False):
+    """The sweep's rows: s per run run by run (``batch=1``) and batched (one process), the Pinocchio
+    calls of the batch alone, and the command of the target (its own process, all cores)."""
+    horizon, limit, T = 3.0, 200.0, paper.controller.T_rho
+    one_runs, batch_runs = (2, 20) if quick else (6, 100)
+    kw = dict(horizon=horizon, nu=paper.metrics.nu, large=0, jobs=1)
+    t0 = time.perf_counter()
+    sweep_mod.sweep(paper, [T], [limit], [paper.simulation.dt], runs=one_runs, batch=1, **kw)
+    one = (time.perf_counter() - t0) / one_runs
+    t0 = time.perf_counter()
+    sweep_mod.sweep(paper, [T], [limit], [paper.simulation.dt], runs=batch_runs, **kw)
+    batched = (time.perf_counter() - t0) / batch_runs
+    # Pinocchio alone on the chunked teams of a batch of the same runs, at their initial states
+    states = sweep_mod.initial_states(paper, batch_runs, 0, 1.5, 2.0, 5.0, 0)
+    scens = [sweep_mod._configured(paper, T, limit, paper.simulation.dt, horizon, paper.metrics.nu, q0, dq0, None)
+             for _, _, q0, dq0 in states]
+    batch = AgentBatch(scens[0], range(paper.agents), runs=scens, chunk=sweep_mod.CHUNK)
+    x = batch.x.reshape(2, 1, -1)
+    agent_steps = batch_runs * paper.agents
+    pin_step = pinocchio_step_us(batch, np.repeat(x[0:1], 200, 0), np.repeat(x[1:2], 200, 0))
+    pin_run = pin_step * paper.steps * horizon / paper.simulation.horizon / batch_runs * 1e-6
+    # the command, as a user runs it
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", *SWEEP, "--runs", str(runs)], cwd=REPO,
+                         capture_output=True, text=True, check=True)
+    command_wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    total = int(re.search(r"(\d+) runs in ([\d.]+) s", res.stdout).group(1))
+    rows = [
+        {"what": "sweep run of 3 s (limit 200), run by run [s]", "us": one, "target": ""},
+        {"what": f"sweep run of 3 s, batch of {batch_runs} runs [s]", "us": batched, "target": ""},
+        {"what": "  run by run / batched", "us": one / batched, "target": ""},
+        {"what": "  Pinocchio calls alone, per run of the batch [s]", "us": pin_run, "target": ""},
+        {"what": "  Pinocchio share of the batched run [%]", "us": 100 * pin_run / batched, "target": ""},
+        {"what": f"  {total} runs batched, one core (estimate) [s]", "us": total * batched, "target": ""},
+        {"what": f"  {total} runs, Pinocchio alone, one core (estimate) [s]", "us": total * pin_run, "target": ""},
+        {"what": f"sweep command, --runs {runs}: wall time [s]", "us": command_wall, "target": "<= 30"},
+        {"what": "  its CPU time, all processes [s]", "us": cpu, "target": ""},
+    ]
+    info = {"command": "multiagent-ptc " + " ".join(SWEEP[:1] + ["config/paper.yaml", "--runs", str(runs)]
+                                                    + SWEEP[2:]),
+            "runs": total, "command_wall": command_wall, "command_cpu": cpu, "run_by_run_s_per_run": one,
+            "batched_s_per_run": batched, "pinocchio_s_per_run": pin_run}
+    return rows, info
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer repeats (for a smoke run)")
+    ap.add_argument("--sweep-runs", type=int, default=1000, help="--runs of the sweep command (default 1000)")
     args = ap.parse_args()
     reps = 3 if args.quick else 5
     paper = scenario_mod.load(os.path.join(REPO, "config", "paper.yaml"))
@@ -79,17 +154,26 @@ def main() -> int:
     rows.append({"what": "controller evaluation, 3-agent batch", "us": c, "target": ""})
     rows.append({"what": "controller evaluation, per agent", "us": c / 3, "target": ""})
 
-    # the paper scenario end to end
-    walls = []
+    # the paper scenario end to end (wall time, and the CPU time the process got)
+    walls, cpus = [], []
     for _ in range(reps):
+        c0 = time.process_time()
         r = simulate(paper)
+        cpus.append(time.process_time() - c0)
         walls.append(r.wall_time)
-    wall = statistics.median(walls)
+    wall, cpu = statistics.median(walls), statistics.median(cpus)
     K = paper.steps
-    rows.append({"what": "agent-step (paper scenario, in situ)", "us": wall / (K * paper.agents) * 1e6, "target": ""})
-    rows.append({"what": "paper scenario 10 s: wall time [s]", "us": wall, "target": "<= 0.5 (20x)"})
+    step_us = wall / (K * paper.agents) * 1e6
+    rows.append({"what": "agent-step (paper scenario, in situ)", "us": step_us, "target": ""})
+    rows.append({"what": "paper scenario 10 s: wall time [s]", "us": wall, "target": "<= 0.2 (50x)"})
     rtf = paper.simulation.horizon / wall
-    rows.append({"what": "paper scenario: real-time factor", "us": rtf, "target": ">= 20 (aim 50)"})
+    rows.append({"what": "paper scenario: real-time factor", "us": rtf, "target": ">= 50"})
+    rows.append({"what": "paper scenario: real-time factor, CPU time", "us": paper.simulation.horizon / cpu,
+                 "target": ">= 50"})
+    # the Pinocchio calls of one step (crba, computeMinverse, 4 ABA), alone, at the run's states
+    pin_us = pinocchio_step_us(AgentBatch(paper, range(paper.agents)), r.q, r.dq) / paper.agents
+    rows.append({"what": "Pinocchio calls of an agent-step, alone", "us": pin_us, "target": ""})
+    rows.append({"what": "  share of the agent-step [%]", "us": 100 * pin_us / step_us, "target": ""})
 
     # larger teams on a chain (per agent-step)
     for N in (10, 30):
@@ -97,14 +181,20 @@ def main() -> int:
         w = statistics.median(simulate(sc).wall_time for _ in range(max(1, reps - 2)))
         rows.append({"what": f"agent-step, chain of {N} (1 s)", "us": w / (sc.steps * N) * 1e6, "target": ""})
 
+    sweep_rows, sweep_info = sweep_speed(paper, args.sweep_runs, quick=args.quick)
+    rows += sweep_rows
+
     print(f"core speed on {platform.node()} ({platform.processor() or platform.machine()}), "
           f"Python {platform.python_version()}, NumPy {np.__version__}, Pinocchio {pin.__version__}")
     print(format_table(rows, [("measurement", "what", "s"), ("value (us unless stated)", "us", ".2f"),
                               ("target", "target", "s")]))
-    met = rtf >= 20
-    print(f"paper scenario: {rtf:.1f}x real time -> target 20x {'met' if met else 'NOT met'}")
+    print(f"paper scenario: {rtf:.1f}x real time -> target 50x {'met' if rtf >= 50 else 'NOT met'}")
+    print(f"sweep command: {sweep_info['command_wall']:.1f} s -> target 30 s "
+          f"{'met' if sweep_info['command_wall'] <= 30 else 'NOT met'}")
+    load = os.getloadavg()
     out = write_result("core_speed", {"python": platform.python_version(), "numpy": np.__version__,
-                                      "pinocchio": pin.__version__, "rows": rows, "paper_real_time_factor": rtf})
+                                      "pinocchio": pin.__version__, "load_average": load, "rows": rows,
+                                      "paper_real_time_factor": rtf, "sweep": sweep_info})
     print(f"wrote {out}")
     return 0
 

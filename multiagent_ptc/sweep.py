@@ -14,10 +14,13 @@ With ``--mismatch m`` every run's plant also differs from the model the controll
 (``plant`` section of the scenario); ``--paper-initial`` keeps the scenario's own initial state for
 every run, so that only the plant varies (the robustness study).
 
-Each run is one ``simulate`` of the same core as every other command; runs are spread over the
-machine's cores (``--jobs``). The random states come from one seeded generator, so a sweep is
-repeatable. Results: a table per configuration on stdout, ``sweep.json`` (every run) and
-``sweep_settling.png`` with ``--out``.
+The runs of a configuration are stepped together as one batch of the same core as every other
+command (:class:`~.core.agent.AgentBatch` with ``runs``: every run's followers are rows of one
+batch, on a block-diagonal graph), which vectorises the control law and the bookkeeping across
+runs; each run's numbers are those of ``simulate`` of that run alone (``--batch 1`` runs them so).
+The batches are spread over the machine's cores (``--jobs``). The random states come from one
+seeded generator, so a sweep is repeatable. Results: a table per configuration on stdout,
+``sweep.json`` (every run) and ``sweep_settling.png`` with ``--out``.
 """
 
 from __future__ import annotations
@@ -69,7 +72,7 @@ def initial_states(scen, runs: int, large: int, q_range: float, dq_range: float,
 
 
 def _configured(scen, T_rho, limit, dt, horizon, nu, q0, dq0, scales):
-    """The scenario of one run: the configuration, and the run's initial state and plant if given."""
+    """The scenario of one run: the configuration, and its initial state and plant if given."""
     changes = {"controller.T_rho": T_rho, "simulation.dt": dt, "simulation.horizon": horizon,
                "simulation.torque_limit": None if limit is None else float(limit), "metrics.nu": nu}
     if q0 is not None:
@@ -80,12 +83,14 @@ def _configured(scen, T_rho, limit, dt, horizon, nu, q0, dq0, scales):
 
 
 def _scored(T_rho, limit, dt, kind, index, times, err, nu, max_tau, saturated_share) -> Run:
-    """A run that did not diverge, from its tracking errors ``err`` (K+1, N) (metrics.tracking_error)."""
+    """A run that did not diverge, from its tracking errors ``err`` (K+1, N)
+    (metrics.tracking_error)."""
     from .core.metrics import settling_times
 
     settle = settling_times(times, err, nu)
-    return Run(T_rho, limit, dt, kind, index, False, None, None if any(s is None for s in settle) else max(settle),
-               max_tau, saturated_share, {f"{v:g}": settling_times(times, err, v) for v in SETTLE_NU})
+    team = None if any(s is None for s in settle) else max(settle)
+    return Run(T_rho, limit, dt, kind, index, False, None, team, max_tau, saturated_share,
+               {f"{v:g}": settling_times(times, err, v) for v in SETTLE_NU})
 
 
 def _one(args) -> Run:
@@ -99,25 +104,29 @@ def _one(args) -> Run:
         result = simulate(scen)
     except SimulationDiverged as exc:
         return Run(T_rho, limit, dt, kind, index, True, exc.time, None, None, None)
-    return _scored(T_rho, limit, dt, kind, index, result.times, tracking_error(result.q, result.yd), nu,
+    limited = scen.simulation.torque_limit is not None
+    err = tracking_error(result.q, result.yd)
+    return _scored(T_rho, limit, dt, kind, index, result.times, err, nu,
                    float(np.abs(result.applied).max()),
-                   float(result.saturated.mean()) if scen.simulation.torque_limit is not None else 0.0)
+                   float(result.saturated.mean()) if limited else 0.0)
 
 
 CHUNK = 12  # arms per Pinocchio model of a batch of runs (core.arm.ChunkedTeam): cheapest per arm
 
 
 def _batch(args) -> list[Run]:
-    """Run one configuration from several initial states as one batch (in a worker process): the runs'
-    agents are the rows of one AgentBatch (``runs``), stepped together; each row computes what it
-    computes in ``simulate`` of its run alone, so every run scores as in :func:`_one`. A run that
-    diverges is scored at that step (the check of ``simulate``, per run) and its rows go on from its
-    initial state, their results dropped, while the other runs continue."""
+    """Run one configuration from several initial states as one batch (in a worker process):
+    the runs' agents are the rows of one AgentBatch (``runs``), stepped together; each row
+    computes what it computes in ``simulate`` of its run alone, so every run scores as in
+    :func:`_one`. A run that diverges is scored at that step (the check of ``simulate``, per
+    run) and its rows go on from its initial state, their results dropped, while the other runs
+    continue."""
     scen, T_rho, limit, dt, horizon, nu, items = args
     from .core.agent import AgentBatch
     from .core.metrics import tracking_error
 
-    runs = [_configured(scen, T_rho, limit, dt, horizon, nu, q0, dq0, sc) for _, _, q0, dq0, sc in items]
+    runs = [_configured(scen, T_rho, limit, dt, horizon, nu, q0, dq0, sc)
+            for _, _, q0, dq0, sc in items]
     first = runs[0]
     R, N, n, K = len(runs), first.agents, first.dof, first.steps
     batch = AgentBatch(first, range(N), runs=runs, chunk=CHUNK)
@@ -138,7 +147,8 @@ def _batch(args) -> list[Run]:
         if batch.check() is None:  # no run diverged at this step
             continue
         x, theta = batch.x, batch.theta
-        bad = (~(np.abs(x.reshape(2, R, N * n)) <= lim)).any(axis=(0, 2)) | (~(np.abs(theta) <= lim)).reshape(R, N).any(axis=1)
+        bad = ((~(np.abs(x.reshape(2, R, N * n)) <= lim)).any(axis=(0, 2))
+               | (~(np.abs(theta) <= lim)).reshape(R, N).any(axis=1))
         for j in np.flatnonzero(bad):
             if diverged_at[j] is None:
                 diverged_at[j] = (k + 1) * dt  # SimulationDiverged.time of simulate()
@@ -153,8 +163,9 @@ def _batch(args) -> list[Run]:
         if diverged_at[j] is not None:
             out.append(Run(T_rho, limit, dt, kind, index, True, diverged_at[j], None, None, None))
         else:
+            share = float(saturated[j] / (K * N)) if limited else 0.0
             out.append(_scored(T_rho, limit, dt, kind, index, times, err[:, j * N:(j + 1) * N], nu,
-                               float(max_tau[j]), float(saturated[j] / (K * N)) if limited else 0.0))
+                               float(max_tau[j]), share))
     return out
 
 
@@ -202,7 +213,8 @@ def summarize(runs: list[Run], within: float | None = 1.0, agents: int | None = 
 
 def sweep(scen, T_rhos, limits, dts, runs: int, large: int, horizon: float, nu: float, q_range: float = 1.5,
           dq_range: float = 2.0, large_error: float = 5.0, seed: int = 0, jobs: int | None = None,
-          progress=None, mismatch: float = 0.0, paper_initial: bool = False, batch: int | None = None) -> list[Run]:
+          progress=None, mismatch: float = 0.0, paper_initial: bool = False,
+          batch: int | None = None) -> list[Run]:
     """Every run of the sweep (see the module doc). ``batch``: runs stepped as one batch (None: a
     configuration's runs shared evenly by the jobs; 1: each run on its own with ``simulate``)."""
     if paper_initial:
@@ -220,7 +232,8 @@ def sweep(scen, T_rhos, limits, dts, runs: int, large: int, horizon: float, nu: 
     else:  # each configuration's runs in batches, at least one per job
         size = max(1, min(batch or len(items), -(-len(items) // jobs)))
         work = _batch
-        tasks = [(scen, *c, horizon, nu, items[a:a + size]) for c in configs for a in range(0, len(items), size)]
+        tasks = [(scen, *c, horizon, nu, items[a:a + size])
+                 for c in configs for a in range(0, len(items), size)]
     total = len(configs) * len(items)
     out = []
     if jobs == 1:

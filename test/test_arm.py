@@ -154,8 +154,8 @@ def test_urdf_errors(tmp_path):
 
 
 def test_chunked_team_gives_the_numbers_of_one_team(arm):
-    """A ChunkedTeam (the sweep's batch of runs) computes each arm's q'', M_i, M_i^-1 and G_i as one
-    Team of all the arms does, bit for bit, with chunks shared between equal keys and a shorter
+    """A ChunkedTeam (the sweep's batch of runs) computes each arm's q'', M_i, M_i^-1 and G_i as
+    one Team of all the arms does, bit for bit, with chunks shared between equal keys and a shorter
     last chunk; its M and M^-1 are the rows of the diagonal blocks (columns from (a n) mod w)."""
     from multiagent_ptc.core.arm import ChunkedTeam, scaled_arm
 

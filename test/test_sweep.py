@@ -139,15 +139,17 @@ def test_summarize_counts_a_diverged_run_as_not_settled():
 
 def test_batched_runs_score_as_runs_one_by_one(paper):
     """The runs of a configuration stepped as one batch (the default) give every number of the runs
-    done one by one with ``simulate`` (``batch=1``), bit for bit: settling times, shares, max |tau|,
+    done one by one with ``simulate`` (``batch=1``), bit for bit: settling times, shares, max|tau|,
     divergence; runs that diverge (the large errors, without a torque limit, at step 1 or 2) are
     scored at their step and do not disturb the others, in the batch or split over two jobs."""
     from multiagent_ptc.sweep import sweep
 
-    args = dict(runs=4, large=2, horizon=0.3, nu=0.1, seed=1, q_range=0.3, dq_range=2.0, large_error=1.0)
+    args = dict(runs=4, large=2, horizon=0.3, nu=0.1, seed=1, q_range=0.3, dq_range=2.0,
+                large_error=1.0)
     configs = ([0.2], [None, 100.0], [0.001])
     one = sweep(paper, *configs, jobs=1, batch=1, **args)
-    assert [r.diverged_at for r in one[4:6]] == [0.002, 0.001] and not any(r.diverged for r in one[:4])
+    assert [r.diverged_at for r in one[4:6]] == [0.002, 0.001]
+    assert not any(r.diverged for r in one[:4])
     assert any(0 < (r.saturated_share or 0) < 1 for r in one)  # the limited runs saturate at times
     assert sweep(paper, *configs, jobs=1, **args) == one
     assert sweep(paper, *configs, jobs=2, batch=2, **args) == one

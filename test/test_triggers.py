@@ -138,8 +138,9 @@ def test_dynamic_trigger_keys_are_validated(paper):
         paper.with_changes({"trigger.dynamic_lambda": -1.0})
 
 
-@pytest.mark.parametrize("make", [lambda: SwitchingThreshold(0.2, 0.5, 0.7, 3.0), lambda: FixedThreshold(0.7),
-                                  lambda: RelativeThreshold(0.2, 0.5), lambda: Periodic(3)])
+@pytest.mark.parametrize("make", [lambda: SwitchingThreshold(0.2, 0.5, 0.7, 3.0),
+                                  lambda: FixedThreshold(0.7), lambda: RelativeThreshold(0.2, 0.5),
+                                  lambda: Periodic(3)])
 def test_rows_trigger_fires_as_the_rule_on_lists(make):
     """RowsTrigger (a sweep's batch of runs) gives the events, held inputs and refusals of the rule
     itself, on random omega crossing the thresholds and D, with a non-finite omega refused."""

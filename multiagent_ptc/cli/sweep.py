@@ -51,8 +51,8 @@ def register(sub) -> None:
     sp.add_argument("--seed", type=COUNT, default=0, help="seed of the initial states (default 0)")
     sp.add_argument("--jobs", type=POSITIVE_INT, help="worker processes (default: all cores)")
     sp.add_argument("--batch", type=POSITIVE_INT,
-                    help="runs stepped together as one batch (default: a configuration's runs shared "
-                         "evenly by the jobs; 1: run by run)")
+                    help="runs stepped together as one batch (default: a configuration's runs "
+                         "shared evenly by the jobs; 1: run by run)")
     sp.add_argument("--out", help="output folder for sweep.json and sweep_settling.png")
     sp.set_defaults(func=run)
 

@@ -68,16 +68,16 @@ class StepResult:
 
 
 class AgentBatch:
-    """The followers ``agents`` (0-based ids) of a scenario with their arms, controllers and triggers.
+    """The followers ``agents`` (0-based ids) of a scenario with their arms, controllers, triggers.
 
-    ``runs``: scenarios of one configuration that differ only in their initial state and plant (the
-    runs of a sweep); the batch then holds the agents of every run, run r's agent a at row
-    r len(agents) + a, on a block-diagonal graph (a run's agents hear only their own run), and its arms
-    in Pinocchio models of at most ``chunk`` arms (:class:`~.arm.ChunkedTeam`). Each row computes what
-    it computes in a batch of its run alone."""
+    ``runs``: scenarios of one configuration that differ only in their initial state and plant
+    (the runs of a sweep); the batch then holds the agents of every run, run r's agent a at row
+    r len(agents) + a, on a block-diagonal graph (a run's agents hear only their own run), and
+    its arms in Pinocchio models of at most ``chunk`` arms (:class:`~.arm.ChunkedTeam`). Each
+    row computes what it computes in a batch of its run alone."""
 
-    def __init__(self, scenario: Scenario, agents: Sequence[int], runs: Sequence[Scenario] | None = None,
-                 chunk: int | None = None):
+    def __init__(self, scenario: Scenario, agents: Sequence[int],
+                 runs: Sequence[Scenario] | None = None, chunk: int | None = None):
         self.scenario = sc = scenario
         self.ids = [int(i) for i in agents]
         runs = [sc] if runs is None else list(runs)
@@ -85,17 +85,19 @@ class AgentBatch:
         R, n = len(runs), sc.dof
         N = R * len(self.ids)
         sim, arm, rbf = sc.simulation, sc.arm, sc.rbf
-        self.size, self.dof, self.dt, self.runs = N, n, sim.dt, R
+        self.size, self.dof, self.dt = N, n, sim.dt
         # the arms (eq. 2), with the masses and lengths of the scenario's plant section (1: the URDF's)
         urdf = load_arm(arm.urdf, arm.gravity)
-        scales = [(float(r.plant.mass_scale[i]), float(r.plant.length_scale[i])) for r in runs for i in self.ids]
+        scales = [(float(r.plant.mass_scale[i]), float(r.plant.length_scale[i]))
+                  for r in runs for i in self.ids]
         arms = [scaled_arm(urdf, *s) for s in scales]
         if chunk is None or N <= chunk:
             self.plant = Team(arms)
             # the controller's model of M_i (eq. 46): always the URDF's arm
             self.model = Team([urdf] * N)
         else:
-            self.plant, self.model = ChunkedTeam(arms, chunk, scales), ChunkedTeam([urdf] * N, chunk, [0] * N)
+            self.plant = ChunkedTeam(arms, chunk, scales)
+            self.model = ChunkedTeam([urdf] * N, chunk, [0] * N)
         self.integrator = Integrator(self.plant, sc.disturbance, sim.dt, sim.integrator)
         self.controller = Controller(sc.controller, sim.dt)
         self.rbf = RBFBasis.evenly_spaced(rbf.nodes, rbf.low, rbf.high, rbf.width)
@@ -110,20 +112,26 @@ class AgentBatch:
         self.neighbours = [graph.in_neighbours[i] for i in self.ids] * R
         S = max((len(x) for x in graph.in_neighbours), default=0)
         self.slots = S
-        self.slot_sources = np.array([[x[s] if s < len(x) else i for s in range(S)] for x, i in zip(self.neighbours, self.ids * R)], dtype=int).reshape(N, S)
-        weights = [[graph.adjacency[i, x[s]] if s < len(x) else 0.0 for s in range(S)] for x, i in zip(self.neighbours, self.ids * R)]
+        own = list(zip(self.neighbours, self.ids * R))
+        self.slot_sources = np.array([[x[s] if s < len(x) else i for s in range(S)]
+                                      for x, i in own], dtype=int).reshape(N, S)
+        weights = [[graph.adjacency[i, x[s]] if s < len(x) else 0.0 for s in range(S)]
+                   for x, i in own]
         masks = [[1.0 if s < len(x) else 0.0 for s in range(S)] for x in self.neighbours]
         # dim v_{i,1} (eq. 25): own position, the in-neighbours', the leader's if pinned
         m1 = [n * (1 + len(x) + (1 if p else 0)) for x, p in zip(self.neighbours, self.pinned)]
         db = list((graph.in_degree + graph.pinning)[self.ids]) * R
         # one row per agent: slot weights a_ij, slot masks, b_i, d_i + b_i, m (see controller.control_batch)
+        cols = zip(weights, masks, list(b) * R, db, m1)
         self.graph_rows = np.array([w + mk + [float(bi), float(d), float(m)]
-                                    for w, mk, bi, d, m in zip(weights, masks, list(b) * R, db, m1)]).reshape(N, 2 * S + 3)
+                                    for w, mk, bi, d, m in cols]).reshape(N, 2 * S + 3)
         # flat indices into x of the (N, S, 2, n) slot array when every in-neighbour is in this batch
         rows = {i: a for a, i in enumerate(self.ids)}
         self._team_slots = None
         if all(j in rows for x in self.neighbours for j in x):
-            src = np.array([[rows.get(int(j), a % A) + a - a % A for j in r] for a, r in enumerate(self.slot_sources)], dtype=int).reshape(N, S)
+            # row of slot s of agent a: its source's row in a's run (run start a - a % A)
+            src = np.array([[rows.get(int(j), a % A) + a - a % A for j in r]
+                            for a, r in enumerate(self.slot_sources)], dtype=int).reshape(N, S)
             self._team_slots = (np.arange(2)[None, None, :, None] * (N * n) + src[:, :, None, None] * n
                                 + np.arange(n)[None, None, None, :])
         self.limit = sim.torque_limit
@@ -181,7 +189,8 @@ class AgentBatch:
         q = x[: self.size * self.dof]
         M, Minv = self.model.mass_and_inverse(q)
         rbf = self.rbf
-        out = self.controller.compute(x, nbr, leader, self.graph_rows, rbf.centres, rbf.inv_w2, self._theta, M, Minv)
+        out = self.controller.compute(x, nbr, leader, self.graph_rows, rbf.centres, rbf.inv_w2,
+                                      self._theta, M, Minv)
         p = self.controller.p
         if p.gravity_compensation or p.torque_scaling:  # not in the paper: see ControllerParams
             omega = out.omega
@@ -258,7 +267,8 @@ class AgentBatch:
 
 @njit(cache=True)
 def _within(x, theta, lim):
-    """Whether every |x_j| and |theta_i| is <= lim (NaN is not): no agent for :meth:`AgentBatch.check`."""
+    """Whether every |x_j| and |theta_i| is <= lim (NaN is not): nothing for
+    :meth:`AgentBatch.check` to report."""
     for v in x:
         if not abs(v) <= lim:
             return False

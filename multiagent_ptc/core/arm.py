@@ -121,7 +121,7 @@ class Team:
                 idmap[jid] = new
         self.model = model
         self.data = model.createData()
-        # q'' = aba(q, q', u) of the whole team: one call into Pinocchio (the integrator's hot path)
+        # q'' = aba(q, q', u) of the whole team: one call into Pinocchio (the integrator's)
         self.forward = functools.partial(pin.aba, model, self.data)
         self.size = len(arms)
         self.dof = n
@@ -160,7 +160,8 @@ class ChunkedTeam:
     """Many arms (a sweep's runs stacked into one batch) as Teams of at most ``chunk`` arms each.
 
     Each arm is its own kinematic tree in any Team, so its numbers are those of one large Team; the
-    chunks spare the (N n)^2 matrices of one model and its building, whose costs grow faster than N.
+    chunks spare the (N n)^2 matrices of one model and its building, whose costs grow faster
+    than N.
     ``keys`` (one per arm, e.g. its mass and length scales): chunks of the same keys share one Team
     (every call copies its result out). The methods the batch uses (:attr:`forward`,
     :meth:`mass_and_inverse`, :meth:`gravity`) take and give flat arrays as :class:`Team` does."""
@@ -223,8 +224,8 @@ class Integrator:
         # stage steps dt/2, dt/2, dt and the RK4 weights
         self._stages = (0.5 * dt, 0.5 * dt, dt)
         self._weights = (dt / 6.0, dt / 3.0, dt / 3.0, dt / 6.0)
-        # the inputs at t_k, t_k + dt/2, t_k+1 and the stage states x_2..x_4 with their q and q' views:
-        # scratch written in place every step (the result x_k+1 is a fresh array)
+        # the inputs at t_k, t_k + dt/2, t_k+1 and the stage states x_2..x_4 with their q and q'
+        # views: scratch written in place every step (the result x_k+1 is a fresh array)
         m = self._m
         self._inputs = np.empty((3, m))
         self._stage_states = [(xs, xs[:m], xs[m:]) for xs in np.empty((3, 2 * m))]
@@ -272,7 +273,8 @@ class Integrator:
 
 @njit(cache=True)
 def _inputs_into(u, fdis, out):
-    """u - f_dis(t) for each row of tabulated disturbances (eq. 2: the input the arm sees), into ``out``."""
+    """u - f_dis(t) for each row of tabulated disturbances (eq. 2: the input the arm sees), into
+    ``out``."""
     for r in range(fdis.shape[0]):
         for j in range(u.shape[0]):
             out[r, j] = u[j] - fdis[r, j]
@@ -290,7 +292,8 @@ def _stage(x, v, a, h, out):
 
 @njit(cache=True)
 def _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, w, out):
-    """x + w1 k1 + w2 k2 + w3 k3 + w4 k4, k_s = [q'_s; q''_s] (q'_1 = x's velocities), into ``out``."""
+    """x + w1 k1 + w2 k2 + w3 k3 + w4 k4, k_s = [q'_s; q''_s] (q'_1 = x's velocities), into
+    ``out``."""
     m = a1.shape[0]
     w1, w2, w3, w4 = w
     for j in range(m):

@@ -257,9 +257,9 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
     if L = N, row 0 for every agent if L = 1 (one sample shared by the batch); ``G`` (N, 2 S + 3): slot weights
     a_ij (0 on padding), slot masks, b_i, d_i + b_i, m = dim v_{i,1}; ``centres``, ``inv_w2``: the RBF
     basis (:class:`~.rbf.RBFBasis`); ``c``: :attr:`Controller.constants` (slots :class:`Constants`);
-    ``theta`` (N,); ``M``, ``Minv`` (N n, N n): the controller model's mass matrix and its inverse (block diagonal),
-    or (N n, w) with w a multiple of n: the rows of the diagonal blocks, agent i's block in columns
-    from (i n) mod w (:class:`~.arm.ChunkedTeam`).
+    ``theta`` (N,); ``M``, ``Minv`` (N n, N n): the controller model's mass matrix and its inverse
+    (block diagonal), or (N n, w) with w a multiple of n: the rows of the diagonal blocks, agent
+    i's block in columns from (i n) mod w (:class:`~.arm.ChunkedTeam`).
     """
     ca, cb, pb, k0, h1, h2, la, lb = c[C.ca], c[C.cb], c[C.pb], c[C.k0], c[C.h1], c[C.h2], c[C.leak_a], c[C.leak_b]
     alpha, beta = c[C.alpha], c[C.beta]

@@ -269,7 +269,8 @@ class RowsTrigger:
         self.refused = np.zeros(agents, dtype=int)
 
     def update(self, step: int, omega: np.ndarray) -> np.ndarray:
-        """:meth:`Trigger.update` for every agent: the event flags (N,); ``held`` a new array after an event."""
+        """:meth:`Trigger.update` for every agent: the event flags (N,); ``held`` is a new array
+        after an event."""
         last = self.last_event
         if isinstance(self.rule, Periodic):
             flags = (last < 0) | (step - last >= self.rule.period)
@@ -277,7 +278,7 @@ class RowsTrigger:
             flags = (last < 0) | (np.abs(omega - self.held) >= self._limits).any(axis=1)
         if flags.any():
             finite = np.isfinite(omega).all(axis=1)
-            self.refused += flags & ~finite  # never transmit a non-finite input (see Trigger.update)
+            self.refused += flags & ~finite  # never send a non-finite input (see Trigger.update)
             flags &= finite
             fired = np.flatnonzero(flags)
             held = self.held.copy()
@@ -285,7 +286,7 @@ class RowsTrigger:
             held.flags.writeable = False
             self.held = held
             last[fired] = step
-            if not isinstance(self.rule, Periodic):  # Trigger.limits of the per_joint rule, row by row
+            if not isinstance(self.rule, Periodic):  # Trigger.limits of the per_joint rule
                 self._limits[fired] = self._bound(np.abs(omega[fired])).astype(float)
         return flags
 
