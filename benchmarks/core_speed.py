@@ -5,7 +5,8 @@ Prints a table and writes benchmarks/results/core_speed.json:
   * us per Pinocchio forward-dynamics call (one arm, and the 3-arm team model),
   * us per agent-step (controller + trigger + adaptive law + RK4 of the arm), and the share of it
     that the Pinocchio calls of a step (M, M^-1, 4 ABA) take, measured alone at the run's states,
-  * the in-process paper scenario (3 followers, 10 s, dt 1 ms, RK4): wall and CPU time, real-time factor,
+  * the in-process paper scenario (3 followers, 10 s, dt 1 ms, RK4): wall and CPU time, real-time
+    factor,
   * per agent-step cost for larger teams on a chain (the batch vectorises across agents),
   * the sweep (3 s runs, torque limit 200): seconds per run run by run and batched in one process,
     the Pinocchio calls alone per run of the batch, and the command
@@ -36,13 +37,14 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 from _common import write_result  # noqa: E402
+from multiagent_ptc import sweep as sweep_mod  # noqa: E402
 from multiagent_ptc.core import scenario as scenario_mod  # noqa: E402
 from multiagent_ptc.core.agent import AgentBatch  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 from multiagent_ptc.core.simulator import simulate  # noqa: E402
-from multiagent_ptc import sweep as sweep_mod  # noqa: E402
 
-SWEEP = ["sweep", os.path.join(REPO, "config", "paper.yaml"), "--horizon", "3", "--torque-limit", "200"]
+SWEEP = ["sweep", os.path.join(REPO, "config", "paper.yaml"), "--horizon", "3",
+         "--torque-limit", "200"]
 
 
 def per_call_us(fn, number: int, repeat: int = 7) -> float:
@@ -59,8 +61,8 @@ def chain_scenario(paper, N: int):
 
 
 def pinocchio_step_us(batch, q, dq, steps: int | None = None) -> float:
-    """us per step of the Pinocchio calls of AgentBatch.step alone (M and M^-1 of the model, 4 ABA of
-    the plant), at the states q, dq (K+1, N, n) of a run, under a zero input."""
+    """us per step of the Pinocchio calls of AgentBatch.step alone (M and M^-1 of the model, 4 ABA
+    of the plant), at the states q, dq (K+1, N, n) of a run, under a zero input."""
     model, forward = batch.model, batch.plant.forward
     states = [(a.reshape(-1).copy(), b.reshape(-1).copy()) for a, b in zip(q[:steps], dq[:steps])]
     u = np.zeros_like(states[0][0])
@@ -73,8 +75,9 @@ def pinocchio_step_us(batch, q, dq, steps: int | None = None) -> float:
 
 
 def sweep_speed(paper, runs: int, quick: bool = False):
-    """The sweep's rows: s per run run by run (``batch=1``) and batched (one process), the Pinocchio
-    calls of the batch alone, and the command of the target (its own process, all cores)."""
+    """The sweep's rows: s per run run by run (``batch=1``) and batched (one process), the
+    Pinocchio calls of the batch alone, and the command of the target (its own process, all
+    cores)."""
     horizon, limit, T = 3.0, 200.0, paper.controller.T_rho
     one_runs, batch_runs = (2, 20) if quick else (6, 100)
     kw = dict(horizon=horizon, nu=paper.metrics.nu, large=0, jobs=1)
@@ -86,44 +89,43 @@ def sweep_speed(paper, runs: int, quick: bool = False):
     batched = (time.perf_counter() - t0) / batch_runs
     # Pinocchio alone on the chunked teams of a batch of the same runs, at their initial states
     states = sweep_mod.initial_states(paper, batch_runs, 0, 1.5, 2.0, 5.0, 0)
-    scens = [sweep_mod._configured(paper, T, limit, paper.simulation.dt, horizon, paper.metrics.nu, q0, dq0, None)
+    dt, nu = paper.simulation.dt, paper.metrics.nu
+    scens = [sweep_mod._configured(paper, T, limit, dt, horizon, nu, q0, dq0, None)
              for _, _, q0, dq0 in states]
     batch = AgentBatch(scens[0], range(paper.agents), runs=scens, chunk=sweep_mod.CHUNK)
     x = batch.x.reshape(2, 1, -1)
-    agent_steps = batch_runs * paper.agents
     pin_step = pinocchio_step_us(batch, np.repeat(x[0:1], 200, 0), np.repeat(x[1:2], 200, 0))
     pin_run = pin_step * paper.steps * horizon / paper.simulation.horizon / batch_runs * 1e-6
     # the command, as a user runs it
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", *SWEEP, "--runs", str(runs)], cwd=REPO,
-                         capture_output=True, text=True, check=True)
+    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", *SWEEP, "--runs", str(runs)],
+                         cwd=REPO, capture_output=True, text=True, check=True)
     command_wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     total = int(re.search(r"(\d+) runs in ([\d.]+) s", res.stdout).group(1))
-    rows = [
-        {"what": "sweep run of 3 s (limit 200), run by run [s]", "us": one, "target": ""},
-        {"what": f"sweep run of 3 s, batch of {batch_runs} runs [s]", "us": batched, "target": ""},
-        {"what": "  run by run / batched", "us": one / batched, "target": ""},
-        {"what": "  Pinocchio calls alone, per run of the batch [s]", "us": pin_run, "target": ""},
-        {"what": "  Pinocchio share of the batched run [%]", "us": 100 * pin_run / batched, "target": ""},
-        {"what": f"  {total} runs batched, one core (estimate) [s]", "us": total * batched, "target": ""},
-        {"what": f"  {total} runs, Pinocchio alone, one core (estimate) [s]", "us": total * pin_run, "target": ""},
-        {"what": f"sweep command, --runs {runs}: wall time [s]", "us": command_wall, "target": "<= 30"},
-        {"what": "  its CPU time, all processes [s]", "us": cpu, "target": ""},
-    ]
-    info = {"command": "multiagent-ptc " + " ".join(SWEEP[:1] + ["config/paper.yaml", "--runs", str(runs)]
-                                                    + SWEEP[2:]),
-            "runs": total, "command_wall": command_wall, "command_cpu": cpu, "run_by_run_s_per_run": one,
+    rows = [("sweep run of 3 s (limit 200), run by run [s]", one, ""),
+            (f"sweep run of 3 s, batch of {batch_runs} runs [s]", batched, ""),
+            ("  run by run / batched", one / batched, ""),
+            ("  Pinocchio calls alone, per run of the batch [s]", pin_run, ""),
+            ("  Pinocchio share of the batched run [%]", 100 * pin_run / batched, ""),
+            (f"  {total} runs batched, one core (estimate) [s]", total * batched, ""),
+            (f"  {total} runs, Pinocchio alone, one core (estimate) [s]", total * pin_run, ""),
+            (f"sweep command, --runs {runs}: wall time [s]", command_wall, "<= 30"),
+            ("  its CPU time, all processes [s]", cpu, "")]
+    command = SWEEP[:1] + ["config/paper.yaml", "--runs", str(runs)] + SWEEP[2:]
+    info = {"command": "multiagent-ptc " + " ".join(command), "runs": total,
+            "command_wall": command_wall, "command_cpu": cpu, "run_by_run_s_per_run": one,
             "batched_s_per_run": batched, "pinocchio_s_per_run": pin_run}
-    return rows, info
+    return [{"what": w, "us": v, "target": t} for w, v, t in rows], info
 
 
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer repeats (for a smoke run)")
-    ap.add_argument("--sweep-runs", type=int, default=1000, help="--runs of the sweep command (default 1000)")
+    ap.add_argument("--sweep-runs", type=int, default=1000,
+                    help="--runs of the sweep command (default 1000)")
     args = ap.parse_args()
     reps = 3 if args.quick else 5
     paper = scenario_mod.load(os.path.join(REPO, "config", "paper.yaml"))
@@ -165,15 +167,17 @@ def main() -> int:
     K = paper.steps
     step_us = wall / (K * paper.agents) * 1e6
     rows.append({"what": "agent-step (paper scenario, in situ)", "us": step_us, "target": ""})
-    rows.append({"what": "paper scenario 10 s: wall time [s]", "us": wall, "target": "<= 0.2 (50x)"})
+    rows.append({"what": "paper scenario 10 s: wall time [s]", "us": wall,
+                 "target": "<= 0.2 (50x)"})
     rtf = paper.simulation.horizon / wall
     rows.append({"what": "paper scenario: real-time factor", "us": rtf, "target": ">= 50"})
-    rows.append({"what": "paper scenario: real-time factor, CPU time", "us": paper.simulation.horizon / cpu,
-                 "target": ">= 50"})
+    rows.append({"what": "paper scenario: real-time factor, CPU time",
+                 "us": paper.simulation.horizon / cpu, "target": ">= 50"})
     # the Pinocchio calls of one step (crba, computeMinverse, 4 ABA), alone, at the run's states
     pin_us = pinocchio_step_us(AgentBatch(paper, range(paper.agents)), r.q, r.dq) / paper.agents
     rows.append({"what": "Pinocchio calls of an agent-step, alone", "us": pin_us, "target": ""})
-    rows.append({"what": "  share of the agent-step [%]", "us": 100 * pin_us / step_us, "target": ""})
+    rows.append({"what": "  share of the agent-step [%]", "us": 100 * pin_us / step_us,
+                 "target": ""})
 
     # larger teams on a chain (per agent-step)
     for N in (10, 30):
@@ -188,12 +192,15 @@ def main() -> int:
           f"Python {platform.python_version()}, NumPy {np.__version__}, Pinocchio {pin.__version__}")
     print(format_table(rows, [("measurement", "what", "s"), ("value (us unless stated)", "us", ".2f"),
                               ("target", "target", "s")]))
-    print(f"paper scenario: {rtf:.1f}x real time -> target 50x {'met' if rtf >= 50 else 'NOT met'}")
-    print(f"sweep command: {sweep_info['command_wall']:.1f} s -> target 30 s "
-          f"{'met' if sweep_info['command_wall'] <= 30 else 'NOT met'}")
+    met = "met" if rtf >= 50 else "NOT met"
+    print(f"paper scenario: {rtf:.1f}x real time -> target 50x {met}")
+    wall_s = sweep_info["command_wall"]
+    print(f"{sweep_info['command']}: {wall_s:.1f} s -> target 30 s (1000 runs) "
+          f"{'met' if wall_s <= 30 and args.sweep_runs >= 1000 else 'NOT met'}")
     load = os.getloadavg()
     out = write_result("core_speed", {"python": platform.python_version(), "numpy": np.__version__,
-                                      "pinocchio": pin.__version__, "load_average": load, "rows": rows,
+                                      "pinocchio": pin.__version__, "load_average": load,
+                                      "rows": rows,
                                       "paper_real_time_factor": rtf, "sweep": sweep_info})
     print(f"wrote {out}")
     return 0
