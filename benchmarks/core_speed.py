@@ -81,21 +81,25 @@ def sweep_speed(paper, runs: int, quick: bool = False):
     horizon, limit, T = 3.0, 200.0, paper.controller.T_rho
     one_runs, batch_runs = (2, 20) if quick else (6, 100)
     kw = dict(horizon=horizon, nu=paper.metrics.nu, large=0, jobs=1)
-    t0 = time.perf_counter()
-    sweep_mod.sweep(paper, [T], [limit], [paper.simulation.dt], runs=one_runs, batch=1, **kw)
-    one = (time.perf_counter() - t0) / one_runs
-    t0 = time.perf_counter()
-    sweep_mod.sweep(paper, [T], [limit], [paper.simulation.dt], runs=batch_runs, **kw)
-    batched = (time.perf_counter() - t0) / batch_runs
+    dt, nu = paper.simulation.dt, paper.metrics.nu
     # Pinocchio alone on the chunked teams of a batch of the same runs, at their initial states
     states = sweep_mod.initial_states(paper, batch_runs, 0, 1.5, 2.0, 5.0, 0)
-    dt, nu = paper.simulation.dt, paper.metrics.nu
     scens = [sweep_mod._configured(paper, T, limit, dt, horizon, nu, q0, dq0, None)
              for _, _, q0, dq0 in states]
     batch = AgentBatch(scens[0], range(paper.agents), runs=scens, chunk=sweep_mod.CHUNK)
     x = batch.x.reshape(2, 1, -1)
-    pin_step = pinocchio_step_us(batch, np.repeat(x[0:1], 200, 0), np.repeat(x[1:2], 200, 0))
-    pin_run = pin_step * paper.steps * horizon / paper.simulation.horizon / batch_runs * 1e-6
+    per_run = horizon / dt / batch_runs * 1e-6  # s per run from us per step of the batch
+    ones, batches, pins = [], [], []
+    for _ in range(1 if quick else 3):  # in turn, as for the paper scenario
+        t0 = time.perf_counter()
+        sweep_mod.sweep(paper, [T], [limit], [dt], runs=one_runs, batch=1, **kw)
+        ones.append((time.perf_counter() - t0) / one_runs)
+        t0 = time.perf_counter()
+        sweep_mod.sweep(paper, [T], [limit], [dt], runs=batch_runs, **kw)
+        batches.append((time.perf_counter() - t0) / batch_runs)
+        pins.append(pinocchio_step_us(batch, np.repeat(x[0:1], 300, 0), np.repeat(x[1:2], 300, 0))
+                    * per_run)
+    one, batched, pin_run = (statistics.median(v) for v in (ones, batches, pins))
     # the command, as a user runs it
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
@@ -157,13 +161,17 @@ def main() -> int:
     rows.append({"what": "controller evaluation, per agent", "us": c / 3, "target": ""})
 
     # the paper scenario end to end (wall time, and the CPU time the process got)
-    walls, cpus = [], []
+    # and the Pinocchio calls of its steps (crba, computeMinverse, 4 ABA) alone at the run's states,
+    # measured in turn with it, so that the share is one of the same moments of a shared machine
+    walls, cpus, pins = [], [], []
+    team = AgentBatch(paper, range(paper.agents))
     for _ in range(reps):
         c0 = time.process_time()
         r = simulate(paper)
         cpus.append(time.process_time() - c0)
         walls.append(r.wall_time)
-    wall, cpu = statistics.median(walls), statistics.median(cpus)
+        pins.append(pinocchio_step_us(team, r.q, r.dq) / paper.agents)
+    wall, cpu, pin_us = statistics.median(walls), statistics.median(cpus), statistics.median(pins)
     K = paper.steps
     step_us = wall / (K * paper.agents) * 1e6
     rows.append({"what": "agent-step (paper scenario, in situ)", "us": step_us, "target": ""})
@@ -173,8 +181,6 @@ def main() -> int:
     rows.append({"what": "paper scenario: real-time factor", "us": rtf, "target": ">= 50"})
     rows.append({"what": "paper scenario: real-time factor, CPU time",
                  "us": paper.simulation.horizon / cpu, "target": ">= 50"})
-    # the Pinocchio calls of one step (crba, computeMinverse, 4 ABA), alone, at the run's states
-    pin_us = pinocchio_step_us(AgentBatch(paper, range(paper.agents)), r.q, r.dq) / paper.agents
     rows.append({"what": "Pinocchio calls of an agent-step, alone", "us": pin_us, "target": ""})
     rows.append({"what": "  share of the agent-step [%]", "us": 100 * pin_us / step_us,
                  "target": ""})
