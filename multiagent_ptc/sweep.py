@@ -112,6 +112,7 @@ def _one(args) -> Run:
 
 
 CHUNK = 12  # arms per Pinocchio model of a batch of runs (core.arm.ChunkedTeam): cheapest per arm
+BATCH_BYTES = 1 << 28  # at most this many bytes of tracking errors (K+1 x rows floats) per batch
 
 
 def _batch(args) -> list[Run]:
@@ -229,8 +230,9 @@ def sweep(scen, T_rhos, limits, dts, runs: int, large: int, horizon: float, nu: 
     jobs = max(1, jobs or os.cpu_count() or 1)
     if batch == 1 or scen.outages:  # run by run (the simulator's outage handling is per run)
         work, tasks = _one, [(scen, *c, horizon, nu, *it) for c in configs for it in items]
-    else:  # each configuration's runs in batches, at least one per job
-        size = max(1, min(batch or len(items), -(-len(items) // jobs)))
+    else:  # each configuration's runs in batches, at least one per job, their errors within bounds
+        fit = BATCH_BYTES // ((max(int(round(horizon / dt)) for dt in dts) + 1) * scen.agents * 8)
+        size = max(1, min(batch or len(items), -(-len(items) // jobs), fit))
         work = _batch
         tasks = [(scen, *c, horizon, nu, items[a:a + size])
                  for c in configs for a in range(0, len(items), size)]
