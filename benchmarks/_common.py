@@ -1,5 +1,7 @@
-"""What the benchmark scripts share: the environment of the node processes they start, and writing a
-result table as JSON under benchmarks/results/."""
+"""
+What the benchmark scripts share: the environment of the node processes they start, and writing a
+result table as JSON under benchmarks/results/.
+"""
 
 from __future__ import annotations
 
@@ -15,15 +17,22 @@ from multiagent_ptc.team.domain import node_env  # noqa: E402
 
 
 def team_env(domain: int, **extra) -> dict:
-    """The environment for scripts/launch_team.sh: the domain policy's (localhost-only discovery in
-    ``domain``, this repo's package first) with this venv's entry points."""
-    return node_env(domain, pythonpath=REPO, VIRTUAL_ENV=os.path.dirname(os.path.dirname(sys.executable)), **extra)
+    """
+    The environment for scripts/launch_team.sh: the domain policy's (localhost-only discovery in
+    ``domain``, this repo's package first) with this venv's entry points.
+    """
+    return node_env(
+        domain,
+        pythonpath=REPO,
+        VIRTUAL_ENV=os.path.dirname(os.path.dirname(sys.executable)),
+        **extra,
+    )
 
 
 def write_result(name: str, payload: dict) -> str:
     """benchmarks/results/<name>.json with ``payload`` and the time of the measurement; returns the path."""
-    os.makedirs(os.path.join(REPO, "benchmarks", "results"), exist_ok=True)
-    path = os.path.join(REPO, "benchmarks", "results", f"{name}.json")
-    with open(path, "w", encoding="utf-8") as f:
-        json.dump({"measured": time.strftime("%Y-%m-%d %H:%M:%S"), **payload}, f, indent=2)
+    os.makedirs(os.path.join(REPO, 'benchmarks', 'results'), exist_ok=True)
+    path = os.path.join(REPO, 'benchmarks', 'results', f'{name}.json')
+    with open(path, 'w', encoding='utf-8') as f:
+        json.dump({'measured': time.strftime('%Y-%m-%d %H:%M:%S'), **payload}, f, indent=2)
     return path

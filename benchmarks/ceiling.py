@@ -1,4 +1,5 @@
-"""The team's ceiling: a bare probe of the team's shape (benchmarks/_probe.py) against the project's
+"""
+The team's ceiling: a bare probe of the team's shape (benchmarks/_probe.py) against the project's
 own team, alternating, in one invocation.
 
 For a scenario's graph the probe runs a leader process (reference and /clock every step, paced by
@@ -48,24 +49,33 @@ sys.path.insert(0, REPO)
 from _common import write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 from multiagent_ptc.nodes.common import state_topic  # noqa: E402
-from multiagent_ptc.team import Team, fresh_domain, node_env  # noqa: E402
+from multiagent_ptc.team import fresh_domain, node_env, Team  # noqa: E402
 from multiagent_ptc.team.launcher import die_with_parent  # noqa: E402
 
-PROBE = os.path.join(REPO, "benchmarks", "_probe.py")
+PROBE = os.path.join(REPO, 'benchmarks', '_probe.py')
 DIAGNOSTICS_PERIOD_S = 0.1  # the follower's diagnostics_period default (nodes/follower.py)
 WINDOW = 50  # the nodes' window default (nodes/common.py declare_run_parameters)
 TIMEOUT = 300.0  # seconds one team may take, start-up included
 
 # name -> (what it is, shape); today's shape first, each other variant changes one thing
-BASE = {"durability": "transient_local", "recorder": "process", "hosted": True, "publish": "message", "take": "raw"}
+BASE = {
+    'durability': 'transient_local',
+    'recorder': 'process',
+    'hosted': True,
+    'publish': 'message',
+    'take': 'raw',
+}
 VARIANTS = {
-    "today": ("today's shape: transient local, recorder in its own process, followers in one process", {}),
-    "volatile": ("volatile durability", {"durability": "volatile"}),
-    "rec_in_host": ("recorder as a node in the followers' process", {"recorder": "host"}),
-    "no_recorder": ("no recorder", {"recorder": "none"}),
-    "one_each": ("one process per follower (the project: hosts none)", {"hosted": False}),
-    "bytes": ("state published as CDR bytes serialised once, stamp patched", {"publish": "bytes"}),
-    "typed": ("inputs taken as Python messages (not raw)", {"take": "message"}),
+    'today': (
+        "today's shape: transient local, recorder in its own process, followers in one process",
+        {},
+    ),
+    'volatile': ('volatile durability', {'durability': 'volatile'}),
+    'rec_in_host': ("recorder as a node in the followers' process", {'recorder': 'host'}),
+    'no_recorder': ('no recorder', {'recorder': 'none'}),
+    'one_each': ('one process per follower (the project: hosts none)', {'hosted': False}),
+    'bytes': ('state published as CDR bytes serialised once, stamp patched', {'publish': 'bytes'}),
+    'typed': ('inputs taken as Python messages (not raw)', {'take': 'message'}),
 }
 
 
@@ -75,18 +85,20 @@ def loadavg() -> list[float]:
 
 def scenario_file(path: str, steps: int, work: str) -> str:
     """A copy of the scenario with the horizon of ``steps`` steps."""
-    with open(path, encoding="utf-8") as f:
+    with open(path, encoding='utf-8') as f:
         data = yaml.safe_load(f)
-    data["simulation"]["horizon"] = steps * float(data["simulation"]["dt"])
+    data['simulation']['horizon'] = steps * float(data['simulation']['dt'])
     out = os.path.join(work, os.path.basename(path))
-    with open(out, "w", encoding="utf-8") as f:
+    with open(out, 'w', encoding='utf-8') as f:
         yaml.safe_dump(data, f)
     return out
 
 
 def probe_config(path: str, tau_share: float | None) -> dict:
-    """The probe's view of the scenario: graph, joints, steps, and each follower's tau steps (its
-    events in an in-process simulation, or an even pattern of ``tau_share``)."""
+    """
+    The probe's view of the scenario: graph, joints, steps, and each follower's tau steps (its
+    events in an in-process simulation, or an even pattern of ``tau_share``).
+    """
     from multiagent_ptc.core import scenario as scenario_mod
 
     sc = scenario_mod.load(path)
@@ -96,41 +108,57 @@ def probe_config(path: str, tau_share: float | None) -> dict:
 
         events = [[int(k) for k in (simulate(sc).events[:, i]).nonzero()[0]] for i in range(N)]
     else:
-        events = [[k for k in range(K) if int((k + 1) * tau_share) > int(k * tau_share)] for _ in range(N)]
-    return {"steps": K, "dt": sc.simulation.dt, "window": WINDOW, "agents": N,
-            "in_neighbours": [list(sc.graph.in_neighbours[i]) for i in range(N)],
-            "pinned": [bool(sc.graph.pinning[i] > 0) for i in range(N)],
-            "out_degree": [len(sc.graph.out_neighbours(i)) for i in range(N)],
-            "joint_names": list(sc.joint_names), "events": events,
-            "diag_every": max(1, int(round(DIAGNOSTICS_PERIOD_S / sc.simulation.dt))),
-            "tau_share": sum(map(len, events)) / (K * N)}
+        events = [
+            [k for k in range(K) if int((k + 1) * tau_share) > int(k * tau_share)]
+            for _ in range(N)
+        ]
+    return {
+        'steps': K,
+        'dt': sc.simulation.dt,
+        'window': WINDOW,
+        'agents': N,
+        'in_neighbours': [list(sc.graph.in_neighbours[i]) for i in range(N)],
+        'pinned': [bool(sc.graph.pinning[i] > 0) for i in range(N)],
+        'out_degree': [len(sc.graph.out_neighbours(i)) for i in range(N)],
+        'joint_names': list(sc.joint_names),
+        'events': events,
+        'diag_every': max(1, int(round(DIAGNOSTICS_PERIOD_S / sc.simulation.dt))),
+        'tau_share': sum(map(len, events)) / (K * N),
+    }
 
 
 def run_probe(cfg: dict, shape: dict, work: str) -> dict:
     """One probe team of ``shape``; its steps/s and spans."""
-    out = tempfile.mkdtemp(prefix="probe_", dir=work)
-    conf = {**cfg, **shape, "out": out}
-    conf_path = os.path.join(out, "config.json")
-    with open(conf_path, "w", encoding="utf-8") as f:
+    out = tempfile.mkdtemp(prefix='probe_', dir=work)
+    conf = {**cfg, **shape, 'out': out}
+    conf_path = os.path.join(out, 'config.json')
+    with open(conf_path, 'w', encoding='utf-8') as f:
         json.dump(conf, f)
     env = node_env(fresh_domain(), pythonpath=REPO)
-    N = cfg["agents"]
+    N = cfg['agents']
     roles = []
-    if shape["recorder"] == "process":
-        roles.append(("recorder", ["recorder"]))
-    extra = ["--recorder"] if shape["recorder"] == "host" else []
-    if shape["hosted"]:
-        roles.append(("followers", ["followers", ",".join(str(i) for i in range(1, N + 1)), *extra]))
+    if shape['recorder'] == 'process':
+        roles.append(('recorder', ['recorder']))
+    extra = ['--recorder'] if shape['recorder'] == 'host' else []
+    if shape['hosted']:
+        roles.append(
+            ('followers', ['followers', ','.join(str(i) for i in range(1, N + 1)), *extra])
+        )
     else:
-        roles += [(f"follower_{i}", ["followers", str(i)]) for i in range(1, N + 1)]
-    roles.append(("leader", ["leader"]))
+        roles += [(f'follower_{i}', ['followers', str(i)]) for i in range(1, N + 1)]
+    roles.append(('leader', ['leader']))
     procs = {}
     t0 = time.perf_counter()
     for name, args in roles:
-        with open(os.path.join(out, f"{name}.log"), "wb") as log:
-            procs[name] = subprocess.Popen([sys.executable, PROBE, conf_path, *args], env=env, stdout=log,
-                                           stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                           preexec_fn=die_with_parent(node=True))
+        with open(os.path.join(out, f'{name}.log'), 'wb') as log:
+            procs[name] = subprocess.Popen(
+                [sys.executable, PROBE, conf_path, *args],
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                preexec_fn=die_with_parent(node=True),
+            )
     codes = {}
     for name, p in procs.items():
         try:
@@ -140,33 +168,47 @@ def run_probe(cfg: dict, shape: dict, work: str) -> dict:
             codes[name] = p.wait()
     wall = time.perf_counter() - t0
     if any(codes.values()):
-        logs = {n: open(os.path.join(out, f"{n}.log"), errors="replace").read()[-800:] for n, c in codes.items() if c}
-        raise RuntimeError(f"probe failed: {codes}\n{logs}")
+        logs = {
+            n: open(os.path.join(out, f'{n}.log'), errors='replace').read()[-800:]
+            for n, c in codes.items()
+            if c
+        }
+        raise RuntimeError(f'probe failed: {codes}\n{logs}')
 
     def span(role: str):
-        with open(os.path.join(out, f"{role}.json"), encoding="utf-8") as f:
+        with open(os.path.join(out, f'{role}.json'), encoding='utf-8') as f:
             r = json.load(f)
-        return (r["last_rx_ns"] - r["first_rx_ns"]) * 1e-9
-    leader_span = span("leader")
-    rec_span = span("recorder") if shape["recorder"] != "none" else None
+        return (r['last_rx_ns'] - r['first_rx_ns']) * 1e-9
+
+    leader_span = span('leader')
+    rec_span = span('recorder') if shape['recorder'] != 'none' else None
     used = rec_span if rec_span is not None else leader_span
     shutil.rmtree(out, ignore_errors=True)
-    return {"steps_per_s": cfg["steps"] / used, "span_s": used, "span_from": "recorder" if rec_span else "leader",
-            "leader_span_s": leader_span, "recorder_span_s": rec_span, "wall_total_s": wall}
+    return {
+        'steps_per_s': cfg['steps'] / used,
+        'span_s': used,
+        'span_from': 'recorder' if rec_span else 'leader',
+        'leader_span_s': leader_span,
+        'recorder_span_s': rec_span,
+        'wall_total_s': wall,
+    }
 
 
 def state_times(bag: str, agents: int) -> list[int]:
-    """The receive times (ns) of the follower states in the bag; first to last is the stepping span
-    (recorded_run.RecordedRun.wall_span_s)."""
+    """
+    The receive times (ns) of the follower states in the bag; first to last is the stepping span
+    (recorded_run.RecordedRun.wall_span_s).
+    """
     from multiagent_ptc.bag import read_bag
 
     return [t for _, _, t, _ in read_bag(bag, [state_topic(i) for i in range(1, agents + 1)])]
 
 
-def run_project(path: str, hosted: bool, work: str, steps: int, agents: int, on_start=None,
-                keep: bool = False) -> dict:
+def run_project(
+    path: str, hosted: bool, work: str, steps: int, agents: int, on_start=None, keep: bool = False
+) -> dict:
     """The project's team on ``path``: lockstep, recorded; its steps/s from the bag."""
-    out = tempfile.mkdtemp(prefix="team_", dir=work)
+    out = tempfile.mkdtemp(prefix='team_', dir=work)
     team = Team(path, out, hosts=[list(range(1, agents + 1))] if hosted else None)
     t0 = time.perf_counter()
     team.start()
@@ -175,27 +217,40 @@ def run_project(path: str, hosted: bool, work: str, steps: int, agents: int, on_
     codes = team.wait(timeout=TIMEOUT)
     wall = time.perf_counter() - t0
     if any(codes.values()):
-        raise RuntimeError(f"team failed: {codes}\n" + "\n".join(team.log(n)[-800:] for n, c in codes.items() if c))
+        raise RuntimeError(
+            f'team failed: {codes}\n'
+            + '\n'.join(team.log(n)[-800:] for n, c in codes.items() if c)
+        )
     times = state_times(team.bag, agents)
     s = (max(times) - min(times)) * 1e-9
     shutil.rmtree(out, ignore_errors=True)
-    return {"steps_per_s": steps / s, "span_s": s, "wall_total_s": wall, **({"state_times": times} if keep else {})}
+    return {
+        'steps_per_s': steps / s,
+        'span_s': s,
+        'wall_total_s': wall,
+        **({'state_times': times} if keep else {}),
+    }
 
 
 def bench(args) -> int:
-    names = [v.strip() for v in args.variants.split(",") if v.strip()]
+    names = [v.strip() for v in args.variants.split(',') if v.strip()]
     bad = [v for v in names if v not in VARIANTS]
     if bad:
-        print(f"ceiling: error: --variants: unknown {', '.join(bad)} (known: {', '.join(VARIANTS)})", file=sys.stderr)
+        print(
+            f'ceiling: error: --variants: unknown {", ".join(bad)} (known: {", ".join(VARIANTS)})',
+            file=sys.stderr,
+        )
         return 2
     load_start = loadavg()
-    work = tempfile.mkdtemp(prefix="ceiling_")
+    work = tempfile.mkdtemp(prefix='ceiling_')
     try:
         path = scenario_file(args.scenario, args.steps, work)
         cfg = probe_config(path, args.tau_share)
-        print(f"ceiling: {args.scenario}, {cfg['agents']} followers, {cfg['steps']} steps, tau on "
-              f"{100 * cfg['tau_share']:.1f} % of the steps, {len(names)} variants x {args.repeat}; load {load_start}",
-              flush=True)
+        print(
+            f'ceiling: {args.scenario}, {cfg["agents"]} followers, {cfg["steps"]} steps, tau on '
+            f'{100 * cfg["tau_share"]:.1f} % of the steps, {len(names)} variants x {args.repeat}; load {load_start}',
+            flush=True,
+        )
         runs = []
         total, done = len(names) * args.repeat, 0
         for r in range(args.repeat):
@@ -203,43 +258,91 @@ def bench(args) -> int:
                 shape = {**BASE, **VARIANTS[name][1]}
                 la = loadavg()
                 probe = run_probe(cfg, shape, work)
-                team = run_project(path, shape["hosted"], work, cfg["steps"], cfg["agents"])
+                team = run_project(path, shape['hosted'], work, cfg['steps'], cfg['agents'])
                 done += 1
-                ratio = team["steps_per_s"] / probe["steps_per_s"]
-                print(f"[{done}/{total}] {name:12s} probe {probe['steps_per_s']:7.0f} steps/s, project "
-                      f"{team['steps_per_s']:6.0f} steps/s ({'hosted' if shape['hosted'] else 'one each'}): "
-                      f"project/ceiling {ratio:.2f}; load {la[0]:.2f}", flush=True)
-                runs.append({"variant": name, "repeat": r, "shape": shape, "load_before": la, "probe": probe,
-                             "project": team, "ratio": ratio})
+                ratio = team['steps_per_s'] / probe['steps_per_s']
+                print(
+                    f'[{done}/{total}] {name:12s} probe {probe["steps_per_s"]:7.0f} steps/s, project '
+                    f'{team["steps_per_s"]:6.0f} steps/s ({"hosted" if shape["hosted"] else "one each"}): '
+                    f'project/ceiling {ratio:.2f}; load {la[0]:.2f}',
+                    flush=True,
+                )
+                runs.append(
+                    {
+                        'variant': name,
+                        'repeat': r,
+                        'shape': shape,
+                        'load_before': la,
+                        'probe': probe,
+                        'project': team,
+                        'ratio': ratio,
+                    }
+                )
     finally:
         shutil.rmtree(work, ignore_errors=True)
     load_end = loadavg()
     rows = []
-    base_probe = {r["repeat"]: r["probe"]["steps_per_s"] for r in runs if r["variant"] == "today"}
+    base_probe = {r['repeat']: r['probe']['steps_per_s'] for r in runs if r['variant'] == 'today'}
     for name in names:
-        mine = [r for r in runs if r["variant"] == name]
-        row = {"variant": name, "what": VARIANTS[name][0],
-               "probe": [round(r["probe"]["steps_per_s"]) for r in mine],
-               "project": [round(r["project"]["steps_per_s"]) for r in mine],
-               "ratio": statistics.median(r["ratio"] for r in mine)}
-        if base_probe and name != "today":
-            row["vs_today"] = statistics.median(r["probe"]["steps_per_s"] / base_probe[r["repeat"]] for r in mine
-                                                if r["repeat"] in base_probe)
+        mine = [r for r in runs if r['variant'] == name]
+        row = {
+            'variant': name,
+            'what': VARIANTS[name][0],
+            'probe': [round(r['probe']['steps_per_s']) for r in mine],
+            'project': [round(r['project']['steps_per_s']) for r in mine],
+            'ratio': statistics.median(r['ratio'] for r in mine),
+        }
+        if base_probe and name != 'today':
+            row['vs_today'] = statistics.median(
+                r['probe']['steps_per_s'] / base_probe[r['repeat']]
+                for r in mine
+                if r['repeat'] in base_probe
+            )
         rows.append(row)
-    table = [{**row, "probe_s": "-".join(map(str, (min(row["probe"]), max(row["probe"])))),
-              "project_s": "-".join(map(str, (min(row["project"]), max(row["project"]))))} for row in rows]
-    print(f"\nceiling of the team's shape, {cfg['steps']} steps, {args.repeat} runs each (min-max); "
-          f"load {load_start} -> {load_end}")
-    print(format_table(table, [("variant", "variant", "s"), ("shape", "what", "s"), ("probe steps/s", "probe_s", "s"),
-                               ("probe / today's probe", "vs_today", ".2f"), ("project steps/s", "project_s", "s"),
-                               ("project / ceiling (median)", "ratio", ".2f")]))
-    write_result("ceiling", {"command": " ".join([os.path.relpath(sys.argv[0], REPO), *sys.argv[1:]]),
-                             "scenario": args.scenario, "steps": cfg["steps"], "agents": cfg["agents"],
-                             "tau_share": cfg["tau_share"], "diag_every": cfg["diag_every"], "window": WINDOW,
-                             "speed": "steps / (last - first follower-state receive time at the recorder; the "
-                                      "leader's when the probe has no recorder)",
-                             "loadavg_start": load_start, "loadavg_end": load_end, "cpus": os.cpu_count(),
-                             "rows": rows, "runs": runs})
+    table = [
+        {
+            **row,
+            'probe_s': '-'.join(map(str, (min(row['probe']), max(row['probe'])))),
+            'project_s': '-'.join(map(str, (min(row['project']), max(row['project'])))),
+        }
+        for row in rows
+    ]
+    print(
+        f"\nceiling of the team's shape, {cfg['steps']} steps, {args.repeat} runs each (min-max); "
+        f'load {load_start} -> {load_end}'
+    )
+    print(
+        format_table(
+            table,
+            [
+                ('variant', 'variant', 's'),
+                ('shape', 'what', 's'),
+                ('probe steps/s', 'probe_s', 's'),
+                ("probe / today's probe", 'vs_today', '.2f'),
+                ('project steps/s', 'project_s', 's'),
+                ('project / ceiling (median)', 'ratio', '.2f'),
+            ],
+        )
+    )
+    write_result(
+        'ceiling',
+        {
+            'command': ' '.join([os.path.relpath(sys.argv[0], REPO), *sys.argv[1:]]),
+            'scenario': args.scenario,
+            'steps': cfg['steps'],
+            'agents': cfg['agents'],
+            'tau_share': cfg['tau_share'],
+            'diag_every': cfg['diag_every'],
+            'window': WINDOW,
+            'speed': 'steps / (last - first follower-state receive time at the recorder; the '
+            "leader's when the probe has no recorder)",
+            'loadavg_start': load_start,
+            'loadavg_end': load_end,
+            'cpus': os.cpu_count(),
+            'rows': rows,
+            'runs': runs,
+        },
+    )
     return 0
 
 
@@ -250,19 +353,34 @@ def bench(args) -> int:
 # publish_state is the write, an input check inside a subscription callback is the inbox, and the
 # callback's own work (message to Python) is take/convert
 CATEGORIES = [
-    ("diagnostics", r"publish_diagnostics"),
-    ("checkpoint", r"core/checkpoint\.py"),
-    ("publish: rclpy/DDS write (message to C, serialise, hand to DDS)", r"Publisher\.publish "),
-    ("publish: building the Python JointState", r"Follower\.publish_state|Follower\._joint_state"),
-    ("inbox: receive (checks of each message)", r"Inbox\.receive"),
-    ("inbox: ready, inputs (per step)", r"core/inbox\.py|core/inputs\.py|core/outage\.py|core/loss\.py"),
-    ("control step (AgentBatch.step, check)", r"core/agent\.py|core/controller\.py|core/triggers\.py|core/arm\.py|"
-                                              r"core/rbf\.py|core/predefined_time\.py|pinocchio|numba"),
-    ("take/convert (message to Python, callback)", r"_on_input|convert_to_py|rmw_take|take_serialized"),
-    ("follower bookkeeping (after_step, lockstep_step)", r"after_step|lockstep_step|lockstep_ready|"
-                                                         r"lockstep_check_timeout"),
-    ("executor (spin_once, wait, dispatch)", r"spin_once|FollowerHost\.spin|FollowerHost\.run_lockstep|"
-                                             r"_rclpy_pybind11"),
+    ('diagnostics', r'publish_diagnostics'),
+    ('checkpoint', r'core/checkpoint\.py'),
+    ('publish: rclpy/DDS write (message to C, serialise, hand to DDS)', r'Publisher\.publish '),
+    ('publish: building the Python JointState', r'Follower\.publish_state|Follower\._joint_state'),
+    ('inbox: receive (checks of each message)', r'Inbox\.receive'),
+    (
+        'inbox: ready, inputs (per step)',
+        r'core/inbox\.py|core/inputs\.py|core/outage\.py|core/loss\.py',
+    ),
+    (
+        'control step (AgentBatch.step, check)',
+        r'core/agent\.py|core/controller\.py|core/triggers\.py|core/arm\.py|'
+        r'core/rbf\.py|core/predefined_time\.py|pinocchio|numba',
+    ),
+    (
+        'take/convert (message to Python, callback)',
+        r'_on_input|convert_to_py|rmw_take|take_serialized',
+    ),
+    (
+        'follower bookkeeping (after_step, lockstep_step)',
+        r'after_step|lockstep_step|lockstep_ready|'
+        r'lockstep_check_timeout',
+    ),
+    (
+        'executor (spin_once, wait, dispatch)',
+        r'spin_once|FollowerHost\.spin|FollowerHost\.run_lockstep|'
+        r'_rclpy_pybind11',
+    ),
 ]
 
 
@@ -270,23 +388,23 @@ def categorise(stack: str) -> str:
     for name, pattern in CATEGORIES:
         if re.search(pattern, stack):
             return name
-    return "other (interpreter, threads)"
+    return 'other (interpreter, threads)'
 
 
 def thread_cpu(pid: int) -> dict[str, float]:
     """CPU seconds of each thread of ``pid`` by thread name (/proc/<pid>/task; {} once it is gone)."""
-    tick = os.sysconf("SC_CLK_TCK")
+    tick = os.sysconf('SC_CLK_TCK')
     out: dict[str, float] = {}
     try:
-        tids = os.listdir(f"/proc/{pid}/task")
+        tids = os.listdir(f'/proc/{pid}/task')
     except OSError:
         return out
     for tid in tids:
         try:
-            with open(f"/proc/{pid}/task/{tid}/stat") as f:
-                comm, rest = f.read().rsplit(")", 1)
+            with open(f'/proc/{pid}/task/{tid}/stat') as f:
+                comm, rest = f.read().rsplit(')', 1)
             fields = rest.split()
-            name = comm.split("(", 1)[1]
+            name = comm.split('(', 1)[1]
             out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
         except (OSError, IndexError, ValueError):
             continue
@@ -294,20 +412,22 @@ def thread_cpu(pid: int) -> dict[str, float]:
 
 
 def profile(args) -> int:
-    """py-spy on the project's follower_host while its team steps: first ``--profile-seconds`` of
+    """
+    py-spy on the project's follower_host while its team steps: first ``--profile-seconds`` of
     its threads' CPU unsampled (the clean CPU per follower-step), then as long sampled (where the
-    main thread's CPU goes); follower_profile.md gets both."""
-    spy = shutil.which("py-spy") or os.path.join(os.path.dirname(sys.executable), "py-spy")
+    main thread's CPU goes); follower_profile.md gets both.
+    """
+    spy = shutil.which('py-spy') or os.path.join(os.path.dirname(sys.executable), 'py-spy')
     if not os.access(spy, os.X_OK):
-        print("ceiling: error: --profile needs py-spy (pip install py-spy)", file=sys.stderr)
+        print('ceiling: error: --profile needs py-spy (pip install py-spy)', file=sys.stderr)
         return 2
     load_start = loadavg()
-    work = tempfile.mkdtemp(prefix="ceiling_prof_")
-    raw = os.path.join(work, "prof.txt")
+    work = tempfile.mkdtemp(prefix='ceiling_prof_')
+    raw = os.path.join(work, 'prof.txt')
     st = {}
 
     def on_start(team):  # once the host steps: its threads' CPU over a clean window, then py-spy
-        pid = team.procs["host_1"].pid
+        pid = team.procs['host_1'].pid
         from multiagent_ptc.team.graph import GraphProbe
 
         probe = GraphProbe(team.domain)
@@ -315,16 +435,29 @@ def profile(args) -> int:
             probe.wait_for_stamp(state_topic(1), 0.5, 120.0)
         finally:
             probe.close()
-        c0, st["t0"] = thread_cpu(pid), time.time_ns()
+        c0, st['t0'] = thread_cpu(pid), time.time_ns()
         time.sleep(args.profile_seconds)
-        c1, st["t1"] = thread_cpu(pid), time.time_ns()
-        st["command"] = [spy, "record", "--native", "-r", str(args.rate), "-d", str(args.profile_seconds),
-                         "-o", raw, "--format", "raw", "-p", str(pid)]
-        res = subprocess.run(st["command"], capture_output=True, text=True)
-        c2, st["t2"] = thread_cpu(pid), time.time_ns()
-        st["spy_rc"], st["spy_err"] = res.returncode, res.stderr[-1500:]
-        st["clean"] = {n: c1[n] - c0.get(n, 0.0) for n in c1}
-        st["sampled"] = {n: c2[n] - c1.get(n, 0.0) for n in c2}
+        c1, st['t1'] = thread_cpu(pid), time.time_ns()
+        st['command'] = [
+            spy,
+            'record',
+            '--native',
+            '-r',
+            str(args.rate),
+            '-d',
+            str(args.profile_seconds),
+            '-o',
+            raw,
+            '--format',
+            'raw',
+            '-p',
+            str(pid),
+        ]
+        res = subprocess.run(st['command'], capture_output=True, text=True)
+        c2, st['t2'] = thread_cpu(pid), time.time_ns()
+        st['spy_rc'], st['spy_err'] = res.returncode, res.stderr[-1500:]
+        st['clean'] = {n: c1[n] - c0.get(n, 0.0) for n in c1}
+        st['sampled'] = {n: c2[n] - c1.get(n, 0.0) for n in c2}
 
     try:
         path = scenario_file(args.scenario, args.steps, work)
@@ -332,100 +465,151 @@ def profile(args) -> int:
 
         agents = scenario_mod.load(path).agents
         team = run_project(path, True, work, args.steps, agents, on_start=on_start, keep=True)
-        if st.get("spy_rc") or not os.path.exists(raw):
-            print(f"ceiling: error: py-spy failed ({st.get('spy_rc')}): {st.get('spy_err')}", file=sys.stderr)
+        if st.get('spy_rc') or not os.path.exists(raw):
+            print(
+                f'ceiling: error: py-spy failed ({st.get("spy_rc")}): {st.get("spy_err")}',
+                file=sys.stderr,
+            )
             return 1
         counts: dict[str, int] = {}
         leaves: dict[str, int] = {}
         total = 0
-        with open(raw, encoding="utf-8", errors="replace") as f:
+        with open(raw, encoding='utf-8', errors='replace') as f:
             for line in f:
-                stack, _, n = line.rstrip("\n").rpartition(" ")
+                stack, _, n = line.rstrip('\n').rpartition(' ')
                 if not n.isdigit():
                     continue
                 total += int(n)
                 cat = categorise(stack)
                 counts[cat] = counts.get(cat, 0) + int(n)
-                leaf = stack.split(";")[-1]
+                leaf = stack.split(';')[-1]
                 leaves[leaf] = leaves.get(leaf, 0) + int(n)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     load_end = loadavg()
 
-    def steps_between(a: int, b: int) -> int:  # follower-steps: the states the recorder received then
-        return sum(a <= t <= b for t in team["state_times"])
-    clean_steps, sampled_steps = steps_between(st["t0"], st["t1"]), steps_between(st["t1"], st["t2"])
-    clean_s, sampled_s = (st["t1"] - st["t0"]) * 1e-9, (st["t2"] - st["t1"]) * 1e-9
-    threads = st["clean"]
+    def steps_between(
+        a: int, b: int
+    ) -> int:  # follower-steps: the states the recorder received then
+        return sum(a <= t <= b for t in team['state_times'])
+
+    clean_steps, sampled_steps = (
+        steps_between(st['t0'], st['t1']),
+        steps_between(st['t1'], st['t2']),
+    )
+    clean_s, sampled_s = (st['t1'] - st['t0']) * 1e-9, (st['t2'] - st['t1']) * 1e-9
+    threads = st['clean']
     main_thread = max(threads, key=threads.get)
     cpu_total = sum(threads.values())
     us = 1e6 / clean_steps
-    shown = " ".join([os.path.basename(st["command"][0]), *st["command"][1:-5], "prof.txt", *st["command"][-4:-1],
-                      "<pid of host_1>"])
-    lines = ["# Where a hosted follower's CPU goes", "",
-             f"Measured {time.strftime('%Y-%m-%d %H:%M')} by `python benchmarks/ceiling.py --profile --steps "
-             f"{args.steps} --profile-seconds {args.profile_seconds} --rate {args.rate}`: the project's team on "
-             f"{args.scenario} (lockstep, recorded, {agents} followers in one follower_host). Once the team steps, "
-             f"the host's threads' CPU times are read from /proc/<pid>/task over {clean_s:.1f} s without "
-             f"sampling, then the host is sampled for {args.profile_seconds} s with", "", f"    {shown}", "",
-             "(`--native` adds the C/C++ frames under each Python frame). The team ran "
-             f"{team['steps_per_s']:.0f} steps/s over its whole stepping span, {clean_steps / agents / clean_s:.0f} "
-             f"in the unsampled window and {sampled_steps / agents / sampled_s:.0f} while sampled (py-spy stops "
-             "the process for each sample: the shares below are what the samples saw, the microseconds are the "
-             f"unsampled window's). Load average {load_start} at the start, {load_end} at the end, on "
-             f"{os.cpu_count()} cores shared with other work.", "",
-             "## The host's threads (unsampled window)", "",
-             "| thread | CPU s | share | per follower-step [us] |", "|---|---|---|---|"]
+    shown = ' '.join(
+        [
+            os.path.basename(st['command'][0]),
+            *st['command'][1:-5],
+            'prof.txt',
+            *st['command'][-4:-1],
+            '<pid of host_1>',
+        ]
+    )
+    lines = [
+        "# Where a hosted follower's CPU goes",
+        '',
+        f'Measured {time.strftime("%Y-%m-%d %H:%M")} by `python benchmarks/ceiling.py --profile --steps '
+        f"{args.steps} --profile-seconds {args.profile_seconds} --rate {args.rate}`: the project's team on "
+        f'{args.scenario} (lockstep, recorded, {agents} followers in one follower_host). Once the team steps, '
+        f"the host's threads' CPU times are read from /proc/<pid>/task over {clean_s:.1f} s without "
+        f'sampling, then the host is sampled for {args.profile_seconds} s with',
+        '',
+        f'    {shown}',
+        '',
+        '(`--native` adds the C/C++ frames under each Python frame). The team ran '
+        f'{team["steps_per_s"]:.0f} steps/s over its whole stepping span, {clean_steps / agents / clean_s:.0f} '
+        f'in the unsampled window and {sampled_steps / agents / sampled_s:.0f} while sampled (py-spy stops '
+        'the process for each sample: the shares below are what the samples saw, the microseconds are the '
+        f"unsampled window's). Load average {load_start} at the start, {load_end} at the end, on "
+        f'{os.cpu_count()} cores shared with other work.',
+        '',
+        "## The host's threads (unsampled window)",
+        '',
+        '| thread | CPU s | share | per follower-step [us] |',
+        '|---|---|---|---|',
+    ]
     for n, c in sorted(threads.items(), key=lambda x: -x[1]):
         if c > 0:
-            lines.append(f"| {n} | {c:.2f} | {100 * c / cpu_total:.0f} % | {c * us:.1f} |")
-    lines += ["", f"{cpu_total:.2f} CPU s in {clean_s:.1f} s of wall time for {clean_steps} follower-steps (the "
-              f"states the recorder received in the window): {cpu_total * us:.1f} us of CPU per follower-step, "
-              f"all threads; `{main_thread}` is the main thread (every follower, the executor, the callbacks), "
-              "`dds.*` are Fast DDS's (asynchronous publication, event, shared-memory and UDP receive).", "",
-              "## The main thread, by what its samples were doing", "",
-              "py-spy samples the Python (main) thread only; idle samples (blocked in a wait) are left out. Each "
-              "sample goes to the first category (in this order) one of whose patterns matches a frame of its "
-              "stack (`CATEGORIES` in benchmarks/ceiling.py): a publish inside the diagnostics is diagnostics, an "
-              "input check inside a subscription callback is the inbox, the callback's own work and the message "
-              "conversion is take/convert.", "",
-              "| where | samples | share | per follower-step [us] |", "|---|---|---|---|"]
+            lines.append(f'| {n} | {c:.2f} | {100 * c / cpu_total:.0f} % | {c * us:.1f} |')
+    lines += [
+        '',
+        f'{cpu_total:.2f} CPU s in {clean_s:.1f} s of wall time for {clean_steps} follower-steps (the '
+        f'states the recorder received in the window): {cpu_total * us:.1f} us of CPU per follower-step, '
+        f'all threads; `{main_thread}` is the main thread (every follower, the executor, the callbacks), '
+        "`dds.*` are Fast DDS's (asynchronous publication, event, shared-memory and UDP receive).",
+        '',
+        '## The main thread, by what its samples were doing',
+        '',
+        'py-spy samples the Python (main) thread only; idle samples (blocked in a wait) are left out. Each '
+        'sample goes to the first category (in this order) one of whose patterns matches a frame of its '
+        'stack (`CATEGORIES` in benchmarks/ceiling.py): a publish inside the diagnostics is diagnostics, an '
+        "input check inside a subscription callback is the inbox, the callback's own work and the message "
+        'conversion is take/convert.',
+        '',
+        '| where | samples | share | per follower-step [us] |',
+        '|---|---|---|---|',
+    ]
     for cat, n in sorted(counts.items(), key=lambda x: -x[1]):
-        lines.append(f"| {cat} | {n} | {100 * n / total:.1f} % | {threads[main_thread] * us * n / total:.1f} |")
-    lines += ["", f"{total} samples; per follower-step = the share of the main thread's "
-              f"{threads[main_thread] * us:.1f} us per follower-step (unsampled window).", "",
-              "## The innermost frames with the most samples", "", "| frame | share |", "|---|---|"]
+        lines.append(
+            f'| {cat} | {n} | {100 * n / total:.1f} % | {threads[main_thread] * us * n / total:.1f} |'
+        )
+    lines += [
+        '',
+        f"{total} samples; per follower-step = the share of the main thread's "
+        f'{threads[main_thread] * us:.1f} us per follower-step (unsampled window).',
+        '',
+        '## The innermost frames with the most samples',
+        '',
+        '| frame | share |',
+        '|---|---|',
+    ]
     for fn, n in sorted(leaves.items(), key=lambda x: -x[1])[:25]:
-        lines.append(f"| `{fn.replace('|', '/')}` | {100 * n / total:.1f} % |")
-    text = "\n".join(lines) + "\n"
-    out = os.path.join(REPO, "benchmarks", "results", "follower_profile.md")
-    with open(out, "w", encoding="utf-8") as f:
+        lines.append(f'| `{fn.replace("|", "/")}` | {100 * n / total:.1f} % |')
+    text = '\n'.join(lines) + '\n'
+    out = os.path.join(REPO, 'benchmarks', 'results', 'follower_profile.md')
+    with open(out, 'w', encoding='utf-8') as f:
         f.write(text)
     print(text)
-    print(f"wrote {out}")
+    print(f'wrote {out}')
     return 0
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default=os.path.join("config", "paper.yaml"))
-    ap.add_argument("--steps", type=int, default=5000)
-    ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
-    ap.add_argument("--tau-share", type=float, default=None,
-                    help="tau on this share of the steps (default: as in an in-process simulation of the scenario)")
-    ap.add_argument("--profile", action="store_true", help="profile the project's follower_host instead (py-spy)")
-    ap.add_argument("--profile-seconds", type=int, default=10)
-    ap.add_argument("--rate", type=int, default=100, help="py-spy samples per second")
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    ap.add_argument('--scenario', default=os.path.join('config', 'paper.yaml'))
+    ap.add_argument('--steps', type=int, default=5000)
+    ap.add_argument('--repeat', type=int, default=2)
+    ap.add_argument(
+        '--variants', default=','.join(VARIANTS), help=f'comma-separated, of {", ".join(VARIANTS)}'
+    )
+    ap.add_argument(
+        '--tau-share',
+        type=float,
+        default=None,
+        help='tau on this share of the steps (default: as in an in-process simulation of the scenario)',
+    )
+    ap.add_argument(
+        '--profile',
+        action='store_true',
+        help="profile the project's follower_host instead (py-spy)",
+    )
+    ap.add_argument('--profile-seconds', type=int, default=10)
+    ap.add_argument('--rate', type=int, default=100, help='py-spy samples per second')
     args = ap.parse_args()
     if args.steps < 1 or args.repeat < 1:
-        print("ceiling: error: --steps and --repeat must be >= 1", file=sys.stderr)
+        print('ceiling: error: --steps and --repeat must be >= 1', file=sys.stderr)
         return 2
     if args.tau_share is not None and not 0 <= args.tau_share <= 1:
-        print("ceiling: error: --tau-share must be in [0, 1]", file=sys.stderr)
+        print('ceiling: error: --tau-share must be in [0, 1]', file=sys.stderr)
         return 2
     return profile(args) if args.profile else bench(args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Event-triggering study: can the paper's switching trigger save >= 90 % of the
+"""
+Event-triggering study: can the paper's switching trigger save >= 90 % of the
 transmissions at a steady-state error no worse than 1.2x the time-triggered controller's?
 
 Runs the paper scenario in process over a grid of the values the paper leaves open (epsilon of
@@ -18,11 +19,11 @@ Usage: python benchmarks/trigger_study.py [--quick] [--dynamic] [--jobs J]
 from __future__ import annotations
 
 import argparse
+from concurrent.futures import ProcessPoolExecutor
 import itertools
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -34,10 +35,10 @@ from multiagent_ptc.core import scenario as scenario_mod  # noqa: E402
 from multiagent_ptc.core.errors import SimulationDiverged  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 
-PAPER = os.path.join(REPO, "config", "paper.yaml")
+PAPER = os.path.join(REPO, 'config', 'paper.yaml')
 
 
-PRACTICAL = os.path.join(REPO, "config", "practical.yaml")
+PRACTICAL = os.path.join(REPO, 'config', 'practical.yaml')
 
 
 def score(changes: dict, path: str = PAPER) -> dict:
@@ -48,20 +49,30 @@ def score(changes: dict, path: str = PAPER) -> dict:
     try:
         r = simulate(sc)
     except SimulationDiverged as exc:
-        return {**_flat(changes), "diverged": f"t = {exc.time:.3f} s"}
+        return {**_flat(changes), 'diverged': f't = {exc.time:.3f} s'}
     after = r.times >= sc.controller.T_rho
     err = float(np.linalg.norm(r.q - r.yd[:, None, :], axis=-1)[after].max())
-    return {**_flat(changes), "events": int(r.events.sum()), "saved": 1.0 - float(r.events.mean()), "error": err,
-            "max_tau": float(np.abs(r.applied).max())}
+    return {
+        **_flat(changes),
+        'events': int(r.events.sum()),
+        'saved': 1.0 - float(r.events.mean()),
+        'error': err,
+        'max_tau': float(np.abs(r.applied).max()),
+    }
 
 
 def _flat(changes: dict) -> dict:
-    return {f"{sec}.{k}": v for sec, vals in changes.items() for k, v in vals.items()}
+    return {f'{sec}.{k}': v for sec, vals in changes.items() for k, v in vals.items()}
 
 
 def grid(eps_values, rho_values, n1_values, n2_values, D_values):
-    for eps, rho, n1, n2, D in itertools.product(eps_values, rho_values, n1_values, n2_values, D_values):
-        yield {"controller": {"epsilon": eps}, "trigger": {"type": "switching", "rho": rho, "n1": n1, "n2": n2, "D": D}}
+    for eps, rho, n1, n2, D in itertools.product(
+        eps_values, rho_values, n1_values, n2_values, D_values
+    ):
+        yield {
+            'controller': {'epsilon': eps},
+            'trigger': {'type': 'switching', 'rho': rho, 'n1': n1, 'n2': n2, 'D': D},
+        }
 
 
 PERIODS = (10, 11, 12, 13, 14, 16, 20)  # steps: 100 down to 50 Hz at dt = 1 ms
@@ -70,58 +81,112 @@ DYNAMIC = ((0.01, 10.0), (0.002, 10.0), (0.002, 1.0))  # (dynamic_theta, dynamic
 
 def _score_in(args):
     path, changes = args
-    return {"scenario": os.path.basename(path), **score(changes, path)}
+    return {'scenario': os.path.basename(path), **score(changes, path)}
 
 
 def dynamic_study(jobs: int) -> int:
     """The dynamic trigger against time-triggered and every periodic rate, per scenario and epsilon."""
     cases = []
     for path in (PAPER, PRACTICAL):
-        for eps, thresholds in ((0.1, {}), (50.0, {"n1": 2.0, "n2": 3.0, "D": 30.0})):
-            base = {"controller": {"epsilon": eps}}
-            cases.append((path, {**base, "trigger": {"type": "time"}}))
-            cases += [(path, {**base, "trigger": {"type": "periodic", "period_steps": P}}) for P in PERIODS]
-            cases.append((path, {**base, "trigger": {"type": "switching", **thresholds}}))
-            cases += [(path, {**base, "trigger": {"type": "dynamic", **thresholds, "dynamic_theta": th,
-                                                  "dynamic_lambda": lam}}) for th, lam in DYNAMIC]
+        for eps, thresholds in ((0.1, {}), (50.0, {'n1': 2.0, 'n2': 3.0, 'D': 30.0})):
+            base = {'controller': {'epsilon': eps}}
+            cases.append((path, {**base, 'trigger': {'type': 'time'}}))
+            cases += [
+                (path, {**base, 'trigger': {'type': 'periodic', 'period_steps': P}})
+                for P in PERIODS
+            ]
+            cases.append((path, {**base, 'trigger': {'type': 'switching', **thresholds}}))
+            cases += [
+                (
+                    path,
+                    {
+                        **base,
+                        'trigger': {
+                            'type': 'dynamic',
+                            **thresholds,
+                            'dynamic_theta': th,
+                            'dynamic_lambda': lam,
+                        },
+                    },
+                )
+                for th, lam in DYNAMIC
+            ]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
         rows = list(pool.map(_score_in, cases))
     for row in rows:
-        ref = next(r for r in rows if r["scenario"] == row["scenario"] and r["trigger.type"] == "time"
-                   and r["controller.epsilon"] == row["controller.epsilon"])
-        row["error_ratio"] = row["error"] / ref["error"] if "error" in row else None
+        ref = next(
+            r
+            for r in rows
+            if r['scenario'] == row['scenario']
+            and r['trigger.type'] == 'time'
+            and r['controller.epsilon'] == row['controller.epsilon']
+        )
+        row['error_ratio'] = row['error'] / ref['error'] if 'error' in row else None
     for row in rows:
-        same = [r for r in rows if r["scenario"] == row["scenario"] and r["controller.epsilon"] == row["controller.epsilon"]]
-        meeting = [r["events"] for r in same if r["trigger.type"] == "periodic" and r.get("error_ratio") is not None
-                   and r["error_ratio"] <= 1.2]
-        row["best_periodic_events"] = min(meeting) if meeting else None
-        row["meets_target"] = bool(row.get("error_ratio") is not None and row["error_ratio"] <= 1.2 and row["saved"] >= 0.9
-                                   and (not meeting or row["events"] < min(meeting)))
-    cols = [("scenario", "scenario", "s"), ("epsilon", "controller.epsilon", "g"), ("trigger", "trigger.type", "s"),
-            ("P", "trigger.period_steps", "g"), ("theta_d", "trigger.dynamic_theta", "g"),
-            ("lambda_d", "trigger.dynamic_lambda", "g"), ("events", "events", "d"), ("saved", "saved", "%"),
-            ("ss max err", "error", ".4f"), ("x time-trig.", "error_ratio", ".3f"), ("max|tau|", "max_tau", ".1f"),
-            ("best periodic", "best_periodic_events", "d"), ("target", "meets_target", "s"), ("diverged", "diverged", "s")]
+        same = [
+            r
+            for r in rows
+            if r['scenario'] == row['scenario']
+            and r['controller.epsilon'] == row['controller.epsilon']
+        ]
+        meeting = [
+            r['events']
+            for r in same
+            if r['trigger.type'] == 'periodic'
+            and r.get('error_ratio') is not None
+            and r['error_ratio'] <= 1.2
+        ]
+        row['best_periodic_events'] = min(meeting) if meeting else None
+        row['meets_target'] = bool(
+            row.get('error_ratio') is not None
+            and row['error_ratio'] <= 1.2
+            and row['saved'] >= 0.9
+            and (not meeting or row['events'] < min(meeting))
+        )
+    cols = [
+        ('scenario', 'scenario', 's'),
+        ('epsilon', 'controller.epsilon', 'g'),
+        ('trigger', 'trigger.type', 's'),
+        ('P', 'trigger.period_steps', 'g'),
+        ('theta_d', 'trigger.dynamic_theta', 'g'),
+        ('lambda_d', 'trigger.dynamic_lambda', 'g'),
+        ('events', 'events', 'd'),
+        ('saved', 'saved', '%'),
+        ('ss max err', 'error', '.4f'),
+        ('x time-trig.', 'error_ratio', '.3f'),
+        ('max|tau|', 'max_tau', '.1f'),
+        ('best periodic', 'best_periodic_events', 'd'),
+        ('target', 'meets_target', 's'),
+        ('diverged', 'diverged', 's'),
+    ]
     print(format_table(rows, cols))
-    print(f"{len(rows)} runs in {time.perf_counter() - t0:.0f} s")
-    print(f"wrote {write_result('trigger_study_dynamic', {'rows': rows})}")
+    print(f'{len(rows)} runs in {time.perf_counter() - t0:.0f} s')
+    print(f'wrote {write_result("trigger_study_dynamic", {"rows": rows})}')
     return 0
 
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="a small grid (smoke run)")
-    ap.add_argument("--dynamic", action="store_true", help="only the dynamic trigger against the periodic rates")
-    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument('--quick', action='store_true', help='a small grid (smoke run)')
+    ap.add_argument(
+        '--dynamic',
+        action='store_true',
+        help='only the dynamic trigger against the periodic rates',
+    )
+    ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
     if args.dynamic:
         return dynamic_study(args.jobs)
     if args.quick:
         eps, rho, wide = (0.1, 20.0), (0.2,), ((0.5,), (0.7, 3.0), (10.0, 30.0))
     else:
-        eps, rho, wide = (0.1, 1.0, 5.0, 20.0, 50.0), (0.1, 0.2, 0.5), ((0.5, 2.0), (0.7, 3.0, 5.0), (10.0, 30.0))
-    base = [{"controller": {"epsilon": e}, "trigger": {"type": "time"}} for e in eps]
+        eps, rho, wide = (
+            (0.1, 1.0, 5.0, 20.0, 50.0),
+            (0.1, 0.2, 0.5),
+            ((0.5, 2.0), (0.7, 3.0, 5.0), (10.0, 30.0)),
+        )
+    base = [{'controller': {'epsilon': e}, 'trigger': {'type': 'time'}} for e in eps]
     paper_grid = list(grid(eps, rho, (0.5,), (0.7,), (10.0,)))
     wide_grid = [g for g in grid(eps, rho, *wide) if g not in paper_grid]
     t0 = time.perf_counter()
@@ -129,34 +194,55 @@ def main() -> int:
         base_rows = list(pool.map(score, base))
         paper_rows = list(pool.map(score, paper_grid, chunksize=2))
         wide_rows = list(pool.map(score, wide_grid, chunksize=2))
-    reference = {row["controller.epsilon"]: row["error"] for row in base_rows if "error" in row}
+    reference = {row['controller.epsilon']: row['error'] for row in base_rows if 'error' in row}
     for row in paper_rows + wide_rows:
-        ref = reference.get(row["controller.epsilon"])
-        row["error_ratio"] = row["error"] / ref if "error" in row and ref else None
-        row["meets_target"] = bool(row.get("error_ratio") is not None and row["saved"] >= 0.9
-                                   and row["error_ratio"] <= 1.2)
-    cols = [("epsilon", "controller.epsilon", "g"), ("rho", "trigger.rho", "g"), ("n1", "trigger.n1", "g"),
-            ("n2", "trigger.n2", "g"), ("D", "trigger.D", "g"), ("events", "events", "d"), ("saved", "saved", "%"),
-            ("ss max err", "error", ".4f"), ("x time-trig.", "error_ratio", ".3f"), ("max|tau|", "max_tau", ".1f"),
-            ("target", "meets_target", "s")]
+        ref = reference.get(row['controller.epsilon'])
+        row['error_ratio'] = row['error'] / ref if 'error' in row and ref else None
+        row['meets_target'] = bool(
+            row.get('error_ratio') is not None
+            and row['saved'] >= 0.9
+            and row['error_ratio'] <= 1.2
+        )
+    cols = [
+        ('epsilon', 'controller.epsilon', 'g'),
+        ('rho', 'trigger.rho', 'g'),
+        ('n1', 'trigger.n1', 'g'),
+        ('n2', 'trigger.n2', 'g'),
+        ('D', 'trigger.D', 'g'),
+        ('events', 'events', 'd'),
+        ('saved', 'saved', '%'),
+        ('ss max err', 'error', '.4f'),
+        ('x time-trig.', 'error_ratio', '.3f'),
+        ('max|tau|', 'max_tau', '.1f'),
+        ('target', 'meets_target', 's'),
+    ]
 
     def best(rows, k=8):
-        ok = [r for r in rows if r.get("error_ratio") is not None and r["error_ratio"] <= 1.2]
-        return sorted(ok, key=lambda r: -r["saved"])[:k]
+        ok = [r for r in rows if r.get('error_ratio') is not None and r['error_ratio'] <= 1.2]
+        return sorted(ok, key=lambda r: -r['saved'])[:k]
 
-    print("time-triggered reference (same epsilon): " + ", ".join(f"eps {e:g}: {v:.4f}" for e, v in reference.items()))
-    print("\nthe paper's n1 = 0.5, n2 = 0.7, D = 10 (Table 1); epsilon and rho tuned (the paper gives neither):")
+    print(
+        'time-triggered reference (same epsilon): '
+        + ', '.join(f'eps {e:g}: {v:.4f}' for e, v in reference.items())
+    )
+    print(
+        "\nthe paper's n1 = 0.5, n2 = 0.7, D = 10 (Table 1); epsilon and rho tuned (the paper gives neither):"
+    )
     print(format_table(best(paper_rows), cols))
-    print("\nwider: n1, n2 and D changed too:")
+    print('\nwider: n1, n2 and D changed too:')
     print(format_table(best(wide_rows), cols))
-    met = [r for r in paper_rows + wide_rows if r["meets_target"]]
-    print(f"\n{len(paper_rows) + len(wide_rows)} configurations in {time.perf_counter() - t0:.0f} s; "
-          f"target (>= 90 % saved at <= 1.2x the time-triggered error) met by {len(met)}")
-    out = write_result("trigger_study", {"time_triggered": base_rows, "paper_thresholds": paper_rows,
-                                         "wider": wide_rows})
-    print(f"wrote {out}")
+    met = [r for r in paper_rows + wide_rows if r['meets_target']]
+    print(
+        f'\n{len(paper_rows) + len(wide_rows)} configurations in {time.perf_counter() - t0:.0f} s; '
+        f'target (>= 90 % saved at <= 1.2x the time-triggered error) met by {len(met)}'
+    )
+    out = write_result(
+        'trigger_study',
+        {'time_triggered': base_rows, 'paper_thresholds': paper_rows, 'wider': wide_rows},
+    )
+    print(f'wrote {out}')
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""A recorded run as arrays: read a bag of the project's topics back into the samples the core scores.
+"""
+A recorded run as arrays: read a bag of the project's topics back into the samples the core scores.
 
 Uses rclpy's deserializer (the messages are CDR as received). The layout of a run is described in
 :mod:`multiagent_ptc.nodes.common`; the recorder stores the run's constants (``Scenario.summary`` and the
@@ -8,39 +9,43 @@ bag is enough to score it.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import json
 import os
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from .bag import read_bag
 from .bag.metadata import BagError, read_metadata
 
-CUSTOM_KEY = "multiagent_ptc.run"
+CUSTOM_KEY = 'multiagent_ptc.run'
 
 
 def check_files(bag_dir: str) -> list[str]:
-    """The bag's MCAP files, each checked to be a whole MCAP: an empty file, one that is no MCAP, and one a
+    """
+    The bag's MCAP files, each checked to be a whole MCAP: an empty file, one that is no MCAP, and one a
     killed recorder left without its summary are each a one-line BagError (the last: run ``bag recover``,
-    which keeps the original and rebuilds the summary from the complete chunks)."""
+    which keeps the original and rebuilds the summary from the complete chunks).
+    """
     from .bag.reader import _recover_hint, bag_files
     from .bag.scan import MAGIC, mcap_is_complete
 
     directory, files = bag_files(bag_dir)
     for path in files:
         try:
-            with open(path, "rb") as f:
+            with open(path, 'rb') as f:
                 head = f.read(len(MAGIC))
         except OSError as exc:
-            raise BagError(f"{path}: cannot read ({exc.strerror})") from None
+            raise BagError(f'{path}: cannot read ({exc.strerror})') from None
         if not head:
-            raise BagError(f"{path} is empty (0 bytes), not an MCAP file")
-        if head != MAGIC[:len(head)]:
-            raise BagError(f"{path} is not an MCAP file (no MCAP magic at its start)")
+            raise BagError(f'{path} is empty (0 bytes), not an MCAP file')
+        if head != MAGIC[: len(head)]:
+            raise BagError(f'{path} is not an MCAP file (no MCAP magic at its start)')
         if not mcap_is_complete(path):
-            raise BagError(f"{path} is incomplete (no summary: its writer did not close it); "
-                           f"{_recover_hint(directory)}")
+            raise BagError(
+                f'{path} is incomplete (no summary: its writer did not close it); '
+                f'{_recover_hint(directory)}'
+            )
     return files
 
 
@@ -50,30 +55,36 @@ def run_constants_of(bag_dir: str) -> dict:
     from mcap.reader import make_reader
 
     if not os.path.isdir(bag_dir):
-        raise BagError(f"{bag_dir}: no such bag folder")
+        raise BagError(f'{bag_dir}: no such bag folder')
     files = check_files(bag_dir)
     meta = read_metadata(bag_dir)
-    custom = (meta or {}).get("custom_data") or {}
+    custom = (meta or {}).get('custom_data') or {}
     if CUSTOM_KEY in custom:
         return json.loads(custom[CUSTOM_KEY])
     for path in files:
         try:
-            with open(path, "rb") as f:
+            with open(path, 'rb') as f:
                 for record in make_reader(f).iter_metadata():
                     if record.name == CUSTOM_KEY and CUSTOM_KEY in record.metadata:
                         return json.loads(record.metadata[CUSTOM_KEY])
         except (McapError, ValueError, EOFError) as exc:
-            raise BagError(f"{path}: cannot read the MCAP summary ({type(exc).__name__})") from None
-    raise BagError(f"{bag_dir}: not a multiagent_ptc run (no {CUSTOM_KEY} in the bag's custom data)")
+            raise BagError(
+                f'{path}: cannot read the MCAP summary ({type(exc).__name__})'
+            ) from None
+    raise BagError(
+        f"{bag_dir}: not a multiagent_ptc run (no {CUSTOM_KEY} in the bag's custom data)"
+    )
 
 
 def namespace_of(bag_dir: str) -> str:
-    """The namespace a run's topics were recorded under: the root for a bag recorded before
-    namespaces, and for one that is no multiagent_ptc run (nothing to say)."""
+    """
+    The namespace a run's topics were recorded under: the root for a bag recorded before
+    namespaces, and for one that is no multiagent_ptc run (nothing to say).
+    """
     from .nodes.common import ROOT_NAMESPACE
 
     try:
-        return run_constants_of(bag_dir).get("namespace", ROOT_NAMESPACE)
+        return run_constants_of(bag_dir).get('namespace', ROOT_NAMESPACE)
     except (BagError, OSError, ValueError):
         return ROOT_NAMESPACE
 
@@ -111,14 +122,14 @@ def load_run(bag_dir: str) -> RecordedRun:
     from .nodes import common
 
     c = run_constants_of(bag_dir)
-    namespace = c.get("namespace", common.ROOT_NAMESPACE)  # as namespace_of
+    namespace = c.get('namespace', common.ROOT_NAMESPACE)  # as namespace_of
 
     def absolute(name: str) -> str:
         return common.in_namespace(name, namespace)
 
     message_class, ns_of = common.message_class, common.ns_of
     leader_topic = absolute(common.LEADER_TOPIC)
-    K, N, n, dt = c["steps"], c["agents"], c["dof"], c["dt"]
+    K, N, n, dt = c['steps'], c['agents'], c['dof'], c['dt']
     nan = np.nan
     q = np.full((K + 1, N, n), nan)
     dq = np.full((K + 1, N, n), nan)
@@ -165,8 +176,8 @@ def load_run(bag_dir: str) -> RecordedRun:
             for st in msg.status:
                 values = {kv.key: kv.value for kv in st.values}
                 diagnostics[i] = values
-                if "theta_hat" in values and "step" in values:
-                    theta_samples[i].append((int(values["step"]), float(values["theta_hat"])))
+                if 'theta_hat' in values and 'step' in values:
+                    theta_samples[i].append((int(values['step']), float(values['theta_hat'])))
     tau = np.full((K, N, n), nan)
     for i in range(N):
         held = None
@@ -175,12 +186,28 @@ def load_run(bag_dir: str) -> RecordedRun:
                 held = event_tau[(k, i)]
             if held is not None:
                 tau[k, i] = held
-    theta = np.full((K + 1, N), float(c.get("theta0", 0.0)))
+    theta = np.full((K + 1, N), float(c.get('theta0', 0.0)))
     for i in range(N):
         for step, value in sorted(theta_samples[i]):
             theta[step:, i] = value
-    missing = {absolute(common.state_topic(i + 1)): int(np.isnan(q[:, i, 0]).sum()) for i in range(N)}
+    missing = {
+        absolute(common.state_topic(i + 1)): int(np.isnan(q[:, i, 0]).sum()) for i in range(N)
+    }
     missing[leader_topic] = int(np.isnan(yd[:, 0]).sum())
-    return RecordedRun(c, np.arange(K + 1) * dt, q, dq, yd, ydr, effort[1:], tau, events, theta, theta_samples,
-                       diagnostics, counts, missing,
-                       (last_rx - first_rx) * 1e-9 if first_rx is not None else 0.0)
+    return RecordedRun(
+        c,
+        np.arange(K + 1) * dt,
+        q,
+        dq,
+        yd,
+        ydr,
+        effort[1:],
+        tau,
+        events,
+        theta,
+        theta_samples,
+        diagnostics,
+        counts,
+        missing,
+        (last_rx - first_rx) * 1e-9 if first_rx is not None else 0.0,
+    )

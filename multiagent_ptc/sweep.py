@@ -1,4 +1,5 @@
-"""The sweep: the predefined-time claim put to the test over many initial states (``multiagent-ptc sweep``).
+"""
+The sweep: the predefined-time claim put to the test over many initial states (``multiagent-ptc sweep``).
 
 For every combination of T_rho, torque limit and dt given on the command line, the scenario is run
 in process from ``--runs`` random initial states (each follower's q0 uniform in [-q_range, q_range]^n
@@ -22,14 +23,13 @@ repeatable. Results: a table per configuration on stdout, ``sweep.json`` (every 
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+import os
 
 import numpy as np
 
 from .core.errors import SimulationDiverged
-
 
 SETTLE_NU = (0.1, 0.05)  # the tolerances every sweep reports besides its own nu, so sweeps compare
 SETTLE_MARGIN = 2.0  # a run lasts at least --within + this, so that a later exit from nu is seen
@@ -53,18 +53,27 @@ class Run:
     agent_settling: dict | None = None
 
 
-def initial_states(scen, runs: int, large: int, q_range: float, dq_range: float, large_error: float, seed: int):
+def initial_states(
+    scen, runs: int, large: int, q_range: float, dq_range: float, large_error: float, seed: int
+):
     """[(kind, index, q0 (N, n), dq0 (N, n))]: ``runs`` random states and ``large`` large-error ones."""
     rng = np.random.default_rng(seed)
     N, n = scen.agents, scen.dof
     out = []
     for r in range(runs):
-        out.append(("random", r, rng.uniform(-q_range, q_range, (N, n)), rng.uniform(-dq_range, dq_range, (N, n))))
+        out.append(
+            (
+                'random',
+                r,
+                rng.uniform(-q_range, q_range, (N, n)),
+                rng.uniform(-dq_range, dq_range, (N, n)),
+            )
+        )
     y0 = np.asarray(scen.leader.value(0.0), dtype=float)
     for r in range(large):
         u = rng.normal(size=(N, n))
         u /= np.linalg.norm(u, axis=1, keepdims=True)
-        out.append(("large", r, y0 + large_error * u, np.zeros((N, n))))
+        out.append(('large', r, y0 + large_error * u, np.zeros((N, n))))
     return out
 
 
@@ -74,12 +83,19 @@ def _one(args) -> Run:
     from .core.metrics import result_metrics, settling_times, tracking_error
     from .core.simulator import simulate
 
-    changes = {"controller.T_rho": T_rho, "simulation.dt": dt, "simulation.horizon": horizon,
-               "simulation.torque_limit": None if limit is None else float(limit), "metrics.nu": nu}
+    changes = {
+        'controller.T_rho': T_rho,
+        'simulation.dt': dt,
+        'simulation.horizon': horizon,
+        'simulation.torque_limit': None if limit is None else float(limit),
+        'metrics.nu': nu,
+    }
     if q0 is not None:
-        changes.update({"initial.q": q0.tolist(), "initial.dq": dq0.tolist()})
+        changes.update({'initial.q': q0.tolist(), 'initial.dq': dq0.tolist()})
     if scales is not None:
-        changes.update({"plant.mass_scale": scales[0].tolist(), "plant.length_scale": scales[1].tolist()})
+        changes.update(
+            {'plant.mass_scale': scales[0].tolist(), 'plant.length_scale': scales[1].tolist()}
+        )
     scen = scen.with_changes(changes)
     try:
         result = simulate(scen)
@@ -88,35 +104,57 @@ def _one(args) -> Run:
     rows = result_metrics(result)
     settle = [r.settling_time for r in rows]
     err = tracking_error(result.q, result.yd)
-    return Run(T_rho, limit, dt, kind, index, False, None, None if any(s is None for s in settle) else max(settle),
-               float(np.abs(result.applied).max()),
-               float(result.saturated.mean()) if scen.simulation.torque_limit is not None else 0.0,
-               {f"{v:g}": settling_times(result.times, err, v) for v in SETTLE_NU})
+    return Run(
+        T_rho,
+        limit,
+        dt,
+        kind,
+        index,
+        False,
+        None,
+        None if any(s is None for s in settle) else max(settle),
+        float(np.abs(result.applied).max()),
+        float(result.saturated.mean()) if scen.simulation.torque_limit is not None else 0.0,
+        {f'{v:g}': settling_times(result.times, err, v) for v in SETTLE_NU},
+    )
 
 
 def settled_shares(runs: list[Run], within: float, agents: int) -> dict:
-    """For each tolerance of SETTLE_NU: the share of runs whose every follower settled within
+    """
+    For each tolerance of SETTLE_NU: the share of runs whose every follower settled within
     ``within`` s (``within_<nu>``), of agent-runs (``agent_within_<nu>``) and per follower
-    (``agent_within_<nu>_by_agent``, agent 1 first); a diverged run's followers did not settle."""
+    (``agent_within_<nu>_by_agent``, agent 1 first); a diverged run's followers did not settle.
+    """
     from .core.metrics import settled_within
 
     out = {}
     for v in SETTLE_NU:
-        key = f"{v:g}"
-        ok = [[settled_within(s, within) for s in r.agent_settling[key]] if r.agent_settling else [False] * agents
-              for r in runs]
-        out[f"within_{key}"] = sum(all(row) for row in ok) / len(runs)
-        out[f"agent_within_{key}"] = sum(map(sum, ok)) / (len(runs) * agents)
-        out[f"agent_within_{key}_by_agent"] = [sum(row[a] for row in ok) / len(runs) for a in range(agents)]
+        key = f'{v:g}'
+        ok = [
+            [settled_within(s, within) for s in r.agent_settling[key]]
+            if r.agent_settling
+            else [False] * agents
+            for r in runs
+        ]
+        out[f'within_{key}'] = sum(all(row) for row in ok) / len(runs)
+        out[f'agent_within_{key}'] = sum(map(sum, ok)) / (len(runs) * agents)
+        out[f'agent_within_{key}_by_agent'] = [
+            sum(row[a] for row in ok) / len(runs) for a in range(agents)
+        ]
     return out
 
 
 def summarize(runs: list[Run], within: float | None = 1.0, agents: int | None = None) -> dict:
-    """The row of the table for the runs of one configuration (``within``: see :func:`settled_shares`;
-    None: a horizon too short for them, not reported)."""
+    """
+    The row of the table for the runs of one configuration (``within``: see :func:`settled_shares`;
+    None: a horizon too short for them, not reported).
+    """
     first = runs[0]
     if agents is None:
-        agents = max((len(next(iter(r.agent_settling.values()))) for r in runs if r.agent_settling), default=1)
+        agents = max(
+            (len(next(iter(r.agent_settling.values()))) for r in runs if r.agent_settling),
+            default=1,
+        )
     ok = [r for r in runs if not r.diverged]
     settled = [r.settling_time for r in ok if r.settling_time is not None]
     taus = [r.max_tau for r in ok]
@@ -125,30 +163,66 @@ def summarize(runs: list[Run], within: float | None = 1.0, agents: int | None = 
         return float(np.percentile(values, p)) if values else None
 
     return {
-        "T_rho": first.T_rho, "limit": "none" if first.limit is None else f"{first.limit:g}", "dt": first.dt,
-        "runs": len(runs), "diverged_share": sum(r.diverged for r in runs) / len(runs),
-        "settled_share": len(settled) / len(runs),
-        "by_T_rho_share": sum(1 for s in settled if s <= first.T_rho + 1e-12) / len(runs),
-        "settle_p50": q(settled, 50), "settle_p90": q(settled, 90), "settle_max": max(settled) if settled else None,
-        "max_tau_p50": q(taus, 50), "max_tau_max": max(taus) if taus else None,
-        "saturated_share": float(np.mean([r.saturated_share for r in ok])) if ok else None,
-        "within": within, **(settled_shares(runs, within, agents) if within is not None else {}),
+        'T_rho': first.T_rho,
+        'limit': 'none' if first.limit is None else f'{first.limit:g}',
+        'dt': first.dt,
+        'runs': len(runs),
+        'diverged_share': sum(r.diverged for r in runs) / len(runs),
+        'settled_share': len(settled) / len(runs),
+        'by_T_rho_share': sum(1 for s in settled if s <= first.T_rho + 1e-12) / len(runs),
+        'settle_p50': q(settled, 50),
+        'settle_p90': q(settled, 90),
+        'settle_max': max(settled) if settled else None,
+        'max_tau_p50': q(taus, 50),
+        'max_tau_max': max(taus) if taus else None,
+        'saturated_share': float(np.mean([r.saturated_share for r in ok])) if ok else None,
+        'within': within,
+        **(settled_shares(runs, within, agents) if within is not None else {}),
     }
 
 
-def sweep(scen, T_rhos, limits, dts, runs: int, large: int, horizon: float, nu: float, q_range: float = 1.5,
-          dq_range: float = 2.0, large_error: float = 5.0, seed: int = 0, jobs: int | None = None,
-          progress=None, mismatch: float = 0.0, paper_initial: bool = False) -> list[Run]:
+def sweep(
+    scen,
+    T_rhos,
+    limits,
+    dts,
+    runs: int,
+    large: int,
+    horizon: float,
+    nu: float,
+    q_range: float = 1.5,
+    dq_range: float = 2.0,
+    large_error: float = 5.0,
+    seed: int = 0,
+    jobs: int | None = None,
+    progress=None,
+    mismatch: float = 0.0,
+    paper_initial: bool = False,
+) -> list[Run]:
     """Every run of the sweep (see the module doc)."""
     if paper_initial:
-        states = [("paper", r, None, None) for r in range(runs)]
+        states = [('paper', r, None, None) for r in range(runs)]
     else:
         states = initial_states(scen, runs, large, q_range, dq_range, large_error, seed)
-    rng = np.random.default_rng(seed + 1)  # its own stream: the same initial states with or without it
-    scales = [(rng.uniform(1 - mismatch, 1 + mismatch, scen.agents), rng.uniform(1 - mismatch, 1 + mismatch, scen.agents))
-              if mismatch > 0 else None for _ in states]
-    tasks = [(scen, T, lim, dt, horizon, nu, kind, i, q0, dq0, sc)
-             for T in T_rhos for lim in limits for dt in dts for (kind, i, q0, dq0), sc in zip(states, scales)]
+    rng = np.random.default_rng(
+        seed + 1
+    )  # its own stream: the same initial states with or without it
+    scales = [
+        (
+            rng.uniform(1 - mismatch, 1 + mismatch, scen.agents),
+            rng.uniform(1 - mismatch, 1 + mismatch, scen.agents),
+        )
+        if mismatch > 0
+        else None
+        for _ in states
+    ]
+    tasks = [
+        (scen, T, lim, dt, horizon, nu, kind, i, q0, dq0, sc)
+        for T in T_rhos
+        for lim in limits
+        for dt in dts
+        for (kind, i, q0, dq0), sc in zip(states, scales)
+    ]
     jobs = max(1, jobs or os.cpu_count() or 1)
     out = []
     if jobs == 1:
@@ -169,27 +243,32 @@ def settling_figure(out_dir: str, table: list[dict], runs: list[Run]) -> str:
     """Settling times per configuration (box plots), with T_rho marked: sweep_settling.png."""
     import matplotlib
 
-    matplotlib.use("Agg")
+    matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    keys = [(row["T_rho"], row["limit"], row["dt"]) for row in table]
+    keys = [(row['T_rho'], row['limit'], row['dt']) for row in table]
     data, labels = [], []
     for T, lim, dt in keys:
-        lim_v = None if lim == "none" else float(lim)
-        vals = [r.settling_time for r in runs if r.T_rho == T and r.limit == lim_v and r.dt == dt
-                and r.settling_time is not None]
-        data.append(vals if vals else [float("nan")])
-        labels.append(f"T={T:g}\nlim={lim}\ndt={dt:g}")
+        lim_v = None if lim == 'none' else float(lim)
+        vals = [
+            r.settling_time
+            for r in runs
+            if r.T_rho == T and r.limit == lim_v and r.dt == dt and r.settling_time is not None
+        ]
+        data.append(vals if vals else [float('nan')])
+        labels.append(f'T={T:g}\nlim={lim}\ndt={dt:g}')
     fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(keys)), 4.5))
     ax.boxplot(data, showfliers=True)
     ax.set_xticks(range(1, len(keys) + 1), labels, fontsize=7)
     for i, (T, _, _) in enumerate(keys, start=1):
-        ax.plot([i - 0.4, i + 0.4], [T, T], color="tab:red", lw=1.5, label="T_rho" if i == 1 else None)
-    ax.set_ylabel("settling time into nu [s]")
-    ax.set_title("Settling times over the initial states (runs that settled)")
-    ax.legend(loc="upper left")
+        ax.plot(
+            [i - 0.4, i + 0.4], [T, T], color='tab:red', lw=1.5, label='T_rho' if i == 1 else None
+        )
+    ax.set_ylabel('settling time into nu [s]')
+    ax.set_title('Settling times over the initial states (runs that settled)')
+    ax.legend(loc='upper left')
     fig.tight_layout()
-    path = os.path.join(out_dir, "sweep_settling.png")
+    path = os.path.join(out_dir, 'sweep_settling.png')
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -1,4 +1,5 @@
-"""Test conveniences over the package's team launcher (:mod:`multiagent_ptc.team`).
+"""
+Test conveniences over the package's team launcher (:mod:`multiagent_ptc.team`).
 
 :class:`Team` starts the recorder, one follower per agent and the leader as separate processes
 (`python -m multiagent_ptc.nodes.<node>`), each in the test's own ROS domain with localhost-only
@@ -8,26 +9,40 @@ runs (ready and active checks); the bag and the exit codes stay for the post-shu
 
 from __future__ import annotations
 
-from multiagent_ptc.team import Team, fresh_domain
+from multiagent_ptc.team import fresh_domain, Team
 from multiagent_ptc.team.checks import assert_equals_simulation
 from multiagent_ptc.team.graph import GraphProbe
 
-__all__ = ["GraphProbe", "Team", "assert_equals_simulation", "assert_follower_topics_are_the_graph", "fresh_domain"]
+__all__ = [
+    'GraphProbe',
+    'Team',
+    'assert_equals_simulation',
+    'assert_follower_topics_are_the_graph',
+    'fresh_domain',
+]
 
 
-def assert_follower_topics_are_the_graph(team: "Team", graph: dict) -> None:
-    """``graph``: {node: (subscribed topics, published topics)} probed while ``team`` ran. Each follower
+def assert_follower_topics_are_the_graph(team: 'Team', graph: dict) -> None:
+    """
+    ``graph``: {node: (subscribed topics, published topics)} probed while ``team`` ran. Each follower
     subscribes to exactly its in-neighbours' states (and the leader's reference if pinned) and
-    publishes its own state, tau and diagnostics, under the team's namespace."""
+    publishes its own state, tau and diagnostics, under the team's namespace.
+    """
     from multiagent_ptc.nodes.common import in_namespace
 
     g = team.sc.graph
     ns = team.namespace
     for i in range(g.size):
-        subs, pubs = graph[f"follower_{i + 1}"]
-        expected = {in_namespace(f"follower_{j + 1}/joint_states", ns) for j in g.in_neighbours[i]}
+        subs, pubs = graph[f'follower_{i + 1}']
+        expected = {in_namespace(f'follower_{j + 1}/joint_states', ns) for j in g.in_neighbours[i]}
         if g.pinning[i] > 0:
-            expected.add(in_namespace("leader/reference", ns))
-        assert {t for t in subs if not t.startswith("/parameter_events")} == expected, (i, subs, expected)
-        assert {in_namespace(f"follower_{i + 1}/{t}", ns) for t in ("joint_states", "tau", "diagnostics")} <= pubs
-
+            expected.add(in_namespace('leader/reference', ns))
+        assert {t for t in subs if not t.startswith('/parameter_events')} == expected, (
+            i,
+            subs,
+            expected,
+        )
+        assert {
+            in_namespace(f'follower_{i + 1}/{t}', ns)
+            for t in ('joint_states', 'tau', 'diagnostics')
+        } <= pubs

@@ -1,4 +1,5 @@
-"""Pinocchio's dynamics of the packaged two-link arm against the paper's closed form (eq. 74).
+"""
+Pinocchio's dynamics of the packaged two-link arm against the paper's closed form (eq. 74).
 
 The closed forms here are oracles only; the project computes M, C q', G with Pinocchio.
 Two misprints of eq. (74) are corrected in the oracle (docs/paper.md, "Misprints and ambiguities"):
@@ -9,12 +10,11 @@ Two misprints of eq. (74) are corrected in the oracle (docs/paper.md, "Misprints
 
 import math
 
+from multiagent_ptc.core.arm import Integrator, load_arm, resolve_urdf, Team
+from multiagent_ptc.core.signals import Sinusoid
 import numpy as np
 import pinocchio as pin
 import pytest
-
-from multiagent_ptc.core.arm import Integrator, Team, load_arm, resolve_urdf
-from multiagent_ptc.core.signals import Sinusoid
 
 m1 = m2 = 1.0
 d1, d2, g = 0.8, 0.7, 9.8
@@ -40,13 +40,17 @@ def C_eq74_printed(q, dq):
 
 
 def G_point_masses(q):
-    return np.array([(m1 + m2) * d1 * g * math.cos(q[0]) + m2 * d2 * g * math.cos(q[0] + q[1]),
-                     m2 * d2 * g * math.cos(q[0] + q[1])])
+    return np.array(
+        [
+            (m1 + m2) * d1 * g * math.cos(q[0]) + m2 * d2 * g * math.cos(q[0] + q[1]),
+            m2 * d2 * g * math.cos(q[0] + q[1]),
+        ]
+    )
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def arm():
-    return load_arm(resolve_urdf("two_link.urdf"), gravity=g)
+    return load_arm(resolve_urdf('two_link.urdf'), gravity=g)
 
 
 def random_states(n=200, seed=1):
@@ -81,7 +85,9 @@ def test_coriolis_is_the_christoffel_form_not_the_printed_sign(arm):
 def test_gravity_is_point_masses_not_the_printed_G11(arm):
     data = arm.createData()
     for q, _ in zip(*random_states()):
-        np.testing.assert_allclose(pin.computeGeneralizedGravity(arm, data, q), G_point_masses(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            pin.computeGeneralizedGravity(arm, data, q), G_point_masses(q), rtol=0, atol=1e-12
+        )
     q = np.array([0.2, 0.5])
     printed = (m1 * d2 + m2 * d1) * g * math.cos(q[0]) + m2 * d2 * g * math.cos(q[0] + q[1])
     assert abs(pin.computeGeneralizedGravity(arm, data, q)[0] - printed) > 0.5
@@ -103,8 +109,8 @@ def test_team_model_is_bit_identical_to_single_arms(arm):
     q, dq = random_states(30, seed=5)
     rng = np.random.default_rng(6)
     for k in range(0, 30, 3):
-        Q = q[k:k + 3].reshape(-1)
-        V = dq[k:k + 3].reshape(-1)
+        Q = q[k : k + 3].reshape(-1)
+        V = dq[k : k + 3].reshape(-1)
         U = rng.uniform(-20, 20, 6)
         a = team.forward_dynamics(Q, V, U).copy()
         M, Minv = team.mass_and_inverse_blocks(Q)
@@ -120,7 +126,9 @@ def test_integrator_batch_equals_single_and_converges(arm):
     dist = Sinusoid((0.5, 0.5), (1.0, 1.0), (0.0, math.pi / 2), (0.0, 0.0))
     team, single = Team([arm, arm]), Team([arm])
     it_team, it_single = Integrator(team, dist, 1e-3), Integrator(single, dist, 1e-3)
-    x = np.array([0.1, -0.2, 0.3, 0.4, 0.5, 0.0, -0.5, 1.0])  # q of both arms, then q' of both arms
+    x = np.array(
+        [0.1, -0.2, 0.3, 0.4, 0.5, 0.0, -0.5, 1.0]
+    )  # q of both arms, then q' of both arms
     u = np.array([3.0, 1.0, -2.0, 0.5])
     xt = x.copy()
     xs = [np.array([0.1, -0.2, 0.5, 0.0]), np.array([0.3, 0.4, -0.5, 1.0])]
@@ -128,6 +136,7 @@ def test_integrator_batch_equals_single_and_converges(arm):
         xt = it_team.step(xt, u, k)
         xs = [it_single.step(xs[0], u[:2], k), it_single.step(xs[1], u[2:], k)]
     assert np.array_equal(xt[[0, 1, 4, 5]], xs[0]) and np.array_equal(xt[[2, 3, 6, 7]], xs[1])
+
     # RK4 is 4th order: halving dt shrinks the error against a fine reference by ~16x
     def run(dt, steps):
         it = Integrator(single, dist, dt)
@@ -135,6 +144,7 @@ def test_integrator_batch_equals_single_and_converges(arm):
         for k in range(steps):
             y = it.step(y, u[:2], k)
         return y
+
     ref = run(1e-4, 2000)
     e1 = np.abs(run(2e-3, 100) - ref).max()
     e2 = np.abs(run(1e-3, 200) - ref).max()
@@ -144,10 +154,10 @@ def test_integrator_batch_equals_single_and_converges(arm):
 def test_urdf_errors(tmp_path):
     from multiagent_ptc.core.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="arm.urdf"):
-        resolve_urdf("no_such_arm.urdf", str(tmp_path))
-    bad = tmp_path / "bad.urdf"
+    with pytest.raises(ConfigError, match='arm.urdf'):
+        resolve_urdf('no_such_arm.urdf', str(tmp_path))
+    bad = tmp_path / 'bad.urdf'
     bad.write_text("<robot name='x'><link name='a'>")
-    with pytest.raises(ConfigError, match="arm.urdf") as exc:
+    with pytest.raises(ConfigError, match='arm.urdf') as exc:
         load_arm(str(bad))
-    assert "\n" not in str(exc.value)
+    assert '\n' not in str(exc.value)

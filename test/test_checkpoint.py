@@ -4,24 +4,25 @@ from __future__ import annotations
 
 import json
 
+from conftest import PAPER
 import numpy as np
 import pytest
 import yaml
 
-from conftest import PAPER
 
-
-@pytest.fixture(scope="module", params=["switching", "dynamic"])
+@pytest.fixture(scope='module', params=['switching', 'dynamic'])
 def short(tmp_path_factory, request):
-    """The paper scenario, 0.6 s, with the paper's trigger and with the dynamic trigger (whose filter
-    state the checkpoint must keep too)."""
+    """
+    The paper scenario, 0.6 s, with the paper's trigger and with the dynamic trigger (whose filter
+    state the checkpoint must keep too).
+    """
     from multiagent_ptc.core import scenario
     from multiagent_ptc.core.simulator import simulate
 
-    data = yaml.safe_load(open(PAPER, encoding="utf-8"))
-    data["simulation"]["horizon"] = 0.6
-    data["trigger"]["type"] = request.param
-    path = tmp_path_factory.mktemp("ckpt") / "short.yaml"
+    data = yaml.safe_load(open(PAPER, encoding='utf-8'))
+    data['simulation']['horizon'] = 0.6
+    data['trigger']['type'] = request.param
+    path = tmp_path_factory.mktemp('ckpt') / 'short.yaml'
     path.write_text(yaml.safe_dump(data))
     sc = scenario.load(str(path))
     return str(path), sc, simulate(sc)
@@ -44,17 +45,23 @@ def test_a_restored_batch_goes_on_bit_for_bit(short, tmp_path):
     for k in range(c):
         _feed(original, ref, k)
     assert original.trigger.last_event[0] > 0
-    file = tmp_path / "f2.ckpt"
+    file = tmp_path / 'f2.ckpt'
     writer = checkpoint.CheckpointFile(str(file))
-    writer.write(checkpoint.snapshot(AgentBatch(sc, [1]), 0, digest, 2))  # an older one, in the other slot
-    writer.write(checkpoint.snapshot(original, c, digest, 2, {"events": 7}))
+    writer.write(
+        checkpoint.snapshot(AgentBatch(sc, [1]), 0, digest, 2)
+    )  # an older one, in the other slot
+    writer.write(checkpoint.snapshot(original, c, digest, 2, {'events': 7}))
     writer.close()
     snap = checkpoint.load(str(file), digest, 2)
     restored = AgentBatch(sc, [1])
-    assert checkpoint.restore(restored, snap) == c and snap["extra"] == {"events": 7}
+    assert checkpoint.restore(restored, snap) == c and snap['extra'] == {'events': 7}
     for k in range(c, sc.steps):
         a, b = _feed(original, ref, k), _feed(restored, ref, k)
-        assert np.array_equal(a.tau, b.tau) and list(a.events) == list(b.events) and np.array_equal(a.theta, b.theta)
+        assert (
+            np.array_equal(a.tau, b.tau)
+            and list(a.events) == list(b.events)
+            and np.array_equal(a.theta, b.theta)
+        )
         assert np.array_equal(original.x, restored.x)
     # and both equal the in-process simulation of the whole team
     np.testing.assert_array_equal(restored.q, ref.q[-1, 1])
@@ -78,15 +85,18 @@ def _write_raw(path, snap, seq=1):
     from multiagent_ptc.core import checkpoint
 
     data = json.dumps(snap).encode()
-    with open(path, "wb") as f:
+    with open(path, 'wb') as f:
         f.write(checkpoint._HEAD.pack(checkpoint.MAGIC, len(data), seq, zlib.crc32(data)) + data)
 
 
-@pytest.mark.parametrize("edit, needle", [
-    (lambda s: s.update(agent_id=3), "belongs to follower_3"),
-    (lambda s: s.update(scenario_sha256="0" * 64), "another scenario"),
-    (lambda s: s.update(format=99), "not a checkpoint of format"),
-])
+@pytest.mark.parametrize(
+    'edit, needle',
+    [
+        (lambda s: s.update(agent_id=3), 'belongs to follower_3'),
+        (lambda s: s.update(scenario_sha256='0' * 64), 'another scenario'),
+        (lambda s: s.update(format=99), 'not a checkpoint of format'),
+    ],
+)
 def test_a_checkpoint_of_another_run_is_refused(short, tmp_path, edit, needle):
     from multiagent_ptc.core import checkpoint
     from multiagent_ptc.core.agent import AgentBatch
@@ -96,11 +106,11 @@ def test_a_checkpoint_of_another_run_is_refused(short, tmp_path, edit, needle):
     digest = checkpoint.file_digest(path)
     snap = checkpoint.snapshot(AgentBatch(sc, [1]), 0, digest, 2)
     edit(snap)
-    file = tmp_path / "c.ckpt"
+    file = tmp_path / 'c.ckpt'
     _write_raw(file, snap)
     with pytest.raises(ConfigError, match=needle) as info:
         checkpoint.load(str(file), digest, 2)
-    assert "checkpoint" in str(info.value) and "\n" not in str(info.value)
+    assert 'checkpoint' in str(info.value) and '\n' not in str(info.value)
 
 
 def test_a_broken_file_is_refused(short, tmp_path):
@@ -108,9 +118,9 @@ def test_a_broken_file_is_refused(short, tmp_path):
     from multiagent_ptc.core.errors import ConfigError
 
     path, _, _ = short
-    file = tmp_path / "c.ckpt"
+    file = tmp_path / 'c.ckpt'
     file.write_text('{"format": 1, "x": [0.0,')  # not a checkpoint file
-    with pytest.raises(ConfigError, match="no valid checkpoint"):
+    with pytest.raises(ConfigError, match='no valid checkpoint'):
         checkpoint.load(str(file), checkpoint.file_digest(path), 2)
 
 
@@ -120,20 +130,20 @@ def test_a_write_cut_short_leaves_the_previous_checkpoint(short, tmp_path):
 
     path, sc, _ = short
     digest = checkpoint.file_digest(path)
-    file = str(tmp_path / "c.ckpt")
+    file = str(tmp_path / 'c.ckpt')
     w = checkpoint.CheckpointFile(file)
     batch = AgentBatch(sc, [1])
     for step in (10, 11, 12):
         w.write(checkpoint.snapshot(batch, step, digest, 2))
     w.close()
-    assert checkpoint.load(file, digest, 2)["step"] == 12
+    assert checkpoint.load(file, digest, 2)['step'] == 12
     # the newest slot (sequence 3: offset SLOT) torn: its payload cut in the middle
-    with open(file, "r+b") as f:
+    with open(file, 'r+b') as f:
         f.seek(checkpoint.SLOT + checkpoint._HEAD.size + 20)
-        f.write(b"\0" * 40)
-    assert checkpoint.load(file, digest, 2)["step"] == 11
+        f.write(b'\0' * 40)
+    assert checkpoint.load(file, digest, 2)['step'] == 11
     # a writer opened on it goes on after the newest valid sequence number and overwrites the torn slot
     w = checkpoint.CheckpointFile(file)
     w.write(checkpoint.snapshot(batch, 13, digest, 2))
     w.close()
-    assert checkpoint.load(file, digest, 2)["step"] == 13
+    assert checkpoint.load(file, digest, 2)['step'] == 13

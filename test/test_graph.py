@@ -2,11 +2,10 @@
 
 import math
 
-import numpy as np
-import pytest
-
 from multiagent_ptc.core.errors import ConfigError
 from multiagent_ptc.core.graph import CommunicationGraph
+import numpy as np
+import pytest
 
 PAPER_A = [[0, 0, 0], [1, 0, 0], [2, 0, 0]]
 PAPER_B = [1, 0, 0]
@@ -37,6 +36,7 @@ def random_spanning_graph(rng, N, extra=0.3, cycles=True):
 
 # --------------------------------------------------------------------------- paper graph
 
+
 def test_paper_laplacian(paper_graph):
     np.testing.assert_array_equal(paper_graph.laplacian, [[0, 0, 0], [-1, 1, 0], [-2, 0, 2]])
 
@@ -57,7 +57,9 @@ def test_paper_min_singular_value(paper_graph):
     assert paper_graph.min_singular_value() == pytest.approx(expected, rel=1e-12)
     assert paper_graph.min_singular_value() > 0
     # independently: sqrt of the smallest eigenvalue of M^T M
-    assert paper_graph.min_singular_value() == pytest.approx(math.sqrt(np.linalg.eigvalsh(M.T @ M).min()), rel=1e-9)
+    assert paper_graph.min_singular_value() == pytest.approx(
+        math.sqrt(np.linalg.eigvalsh(M.T @ M).min()), rel=1e-9
+    )
 
 
 def test_paper_graph_has_no_cycle(paper_graph):
@@ -76,7 +78,8 @@ def test_three_cycle_detected():
 
 # --------------------------------------------------------------------------- Lemma 1
 
-@pytest.mark.parametrize("seed", range(6))
+
+@pytest.mark.parametrize('seed', range(6))
 def test_lemma1_bound_on_random_graphs(seed):
     rng = np.random.default_rng(seed)
     N = int(rng.integers(2, 7))
@@ -94,12 +97,15 @@ def test_lemma1_bound_on_random_graphs(seed):
         z1 = np.kron(H, np.eye(n)) @ e
         # z1 agrees with the per-agent form sum_j a_ij (y_i - y_j) + b_i (y_i - y_d)  (eq. 16)
         Y = y.reshape(N, n)
-        z_loop = np.array([sum(A[i, j] * (Y[i] - Y[j]) for j in range(N)) + b[i] * (Y[i] - yd) for i in range(N)])
+        z_loop = np.array(
+            [sum(A[i, j] * (Y[i] - Y[j]) for j in range(N)) + b[i] * (Y[i] - yd) for i in range(N)]
+        )
         np.testing.assert_allclose(z1.reshape(N, n), z_loop, atol=1e-12)
         assert np.linalg.norm(e) <= np.linalg.norm(z1) / sig * (1 + 1e-9) + 1e-12
 
 
 # --------------------------------------------------------------------------- accepted graphs
+
 
 def test_chain_accepted():
     N = 5
@@ -126,7 +132,7 @@ def test_star_accepted():
     assert g.min_singular_value() > 0
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize('seed', range(4))
 def test_random_spanning_tree_graph_accepted(seed):
     rng = np.random.default_rng(100 + seed)
     A, b = random_spanning_graph(rng, 6, extra=0.4)
@@ -135,7 +141,7 @@ def test_random_spanning_tree_graph_accepted(seed):
     assert g.min_singular_value() > 0
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize('seed', range(3))
 def test_random_acyclic_graph_has_no_cycle(seed):
     rng = np.random.default_rng(200 + seed)
     A, b = random_spanning_graph(rng, 6, extra=0.5, cycles=False)
@@ -149,29 +155,44 @@ def test_inputs_are_stored_as_float_arrays():
 
 # --------------------------------------------------------------------------- rejected graphs
 
+
 def _reject(A, b):
     with pytest.raises(ConfigError) as info:
         CommunicationGraph(np.asarray(A, dtype=float), np.asarray(b, dtype=float))
     msg = str(info.value)
-    assert "\n" not in msg
+    assert '\n' not in msg
     return info.value, msg
 
 
 @pytest.mark.parametrize(
-    "A, b, field",
+    'A, b, field',
     [
-        pytest.param([[0, 0, 0], [1, 0, 0]], [1, 0], "graph.adjacency", id="non-square-2x3"),
-        pytest.param([0, 1, 0], [1, 0, 0], "graph.adjacency", id="one-dimensional"),
-        pytest.param(np.zeros((0, 0)), [], "graph.adjacency", id="empty"),
-        pytest.param([[0, 0, 0], [-1, 0, 0], [2, 0, 0]], PAPER_B, "graph.adjacency", id="negative-weight"),
-        pytest.param([[0, 0, 0], [float("nan"), 0, 0], [2, 0, 0]], PAPER_B, "graph.adjacency", id="nan-weight"),
-        pytest.param([[0, 0, 0], [float("inf"), 0, 0], [2, 0, 0]], PAPER_B, "graph.adjacency", id="inf-weight"),
-        pytest.param([[0, 0, 0], [1, 1, 0], [2, 0, 0]], PAPER_B, "graph.adjacency", id="self-loop"),
-        pytest.param(PAPER_A, [1, 0], "graph.pinning", id="pinning-too-short"),
-        pytest.param(PAPER_A, [1, 0, 0, 0], "graph.pinning", id="pinning-too-long"),
-        pytest.param(PAPER_A, [1, -1, 0], "graph.pinning", id="negative-pinning"),
-        pytest.param(PAPER_A, [1, float("nan"), 0], "graph.pinning", id="nan-pinning"),
-        pytest.param(PAPER_A, [0, 0, 0], "graph", id="no-pinned-agent"),
+        pytest.param([[0, 0, 0], [1, 0, 0]], [1, 0], 'graph.adjacency', id='non-square-2x3'),
+        pytest.param([0, 1, 0], [1, 0, 0], 'graph.adjacency', id='one-dimensional'),
+        pytest.param(np.zeros((0, 0)), [], 'graph.adjacency', id='empty'),
+        pytest.param(
+            [[0, 0, 0], [-1, 0, 0], [2, 0, 0]], PAPER_B, 'graph.adjacency', id='negative-weight'
+        ),
+        pytest.param(
+            [[0, 0, 0], [float('nan'), 0, 0], [2, 0, 0]],
+            PAPER_B,
+            'graph.adjacency',
+            id='nan-weight',
+        ),
+        pytest.param(
+            [[0, 0, 0], [float('inf'), 0, 0], [2, 0, 0]],
+            PAPER_B,
+            'graph.adjacency',
+            id='inf-weight',
+        ),
+        pytest.param(
+            [[0, 0, 0], [1, 1, 0], [2, 0, 0]], PAPER_B, 'graph.adjacency', id='self-loop'
+        ),
+        pytest.param(PAPER_A, [1, 0], 'graph.pinning', id='pinning-too-short'),
+        pytest.param(PAPER_A, [1, 0, 0, 0], 'graph.pinning', id='pinning-too-long'),
+        pytest.param(PAPER_A, [1, -1, 0], 'graph.pinning', id='negative-pinning'),
+        pytest.param(PAPER_A, [1, float('nan'), 0], 'graph.pinning', id='nan-pinning'),
+        pytest.param(PAPER_A, [0, 0, 0], 'graph', id='no-pinned-agent'),
     ],
 )
 def test_rejected(A, b, field):
@@ -182,31 +203,31 @@ def test_rejected(A, b, field):
 
 def test_self_loop_message_mentions_self_loop():
     _, msg = _reject([[0, 0, 0], [1, 1, 0], [2, 0, 0]], PAPER_B)
-    assert "self-loop" in msg
+    assert 'self-loop' in msg
 
 
 def test_unreachable_follower_is_named_one_based():
     # follower 3 (index 2) hears nobody and is not pinned
     A = [[0, 0, 0], [1, 0, 0], [0, 0, 0]]
     exc, msg = _reject(A, PAPER_B)
-    assert exc.field == "graph"
-    assert "follower(s) 3 are not" in msg
+    assert exc.field == 'graph'
+    assert 'follower(s) 3 are not' in msg
 
 
 def test_unreachable_follower_in_cycle_not_reached():
     # followers 2 and 3 hear each other but neither hears follower 1 or the leader
     A = [[0, 0, 0], [0, 0, 1], [0, 1, 0]]
     _, msg = _reject(A, PAPER_B)
-    assert "2, 3" in msg
+    assert '2, 3' in msg
 
 
 def test_edge_direction_matters():
     # follower 1 hears follower 2 (a_12 > 0), but follower 1 is the pinned one: 2 cannot hear anyone
     A = [[0, 1], [0, 0]]
     _, msg = _reject(A, [1, 0])
-    assert "follower(s) 2 are not" in msg
+    assert 'follower(s) 2 are not' in msg
 
 
 def test_no_pinned_agent_names_every_follower():
     _, msg = _reject(PAPER_A, [0, 0, 0])
-    assert "1, 2, 3" in msg
+    assert '1, 2, 3' in msg

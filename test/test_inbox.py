@@ -1,4 +1,5 @@
-"""core.inbox: a follower's links and inbox against plain reference models of each rule (no ROS here).
+"""
+core.inbox: a follower's links and inbox against plain reference models of each rule (no ROS here).
 
 Each reference below is the rule written out as plainly as it can be (no pruning, no early exits);
 hypothesis drives the objects and the references with the same random message sequences: drops,
@@ -8,22 +9,21 @@ outage cuts, content and sender rejections, repeats of used samples, out-of-orde
 import math
 import os
 
-import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from multiagent_ptc.core import scenario
 from multiagent_ptc.core.agent import AgentBatch
-from multiagent_ptc.core.inbox import BAG, LOCKSTEP, REALTIME, Inbox, Link, newest_step
-from multiagent_ptc.core.inputs import REASONS, InputCheck
+from multiagent_ptc.core.inbox import BAG, Inbox, Link, LOCKSTEP, newest_step, REALTIME
+from multiagent_ptc.core.inputs import InputCheck, REASONS
 from multiagent_ptc.core.loss import Dropper
-from multiagent_ptc.core.outage import LEADER, Outage, Outages, hold
+from multiagent_ptc.core.outage import hold, LEADER, Outage, Outages
 from multiagent_ptc.core.runahead import RunAhead, topic_depth
 from multiagent_ptc.core.stamps import stamp_ns, step_of
+import numpy as np
+import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-NAMES = ("j1", "j2")
+NAMES = ('j1', 'j2')
 DT = 0.001
 WINDOW, AGENTS = 4, 3
 SENDER, RECEIVER = 0, 1
@@ -44,13 +44,30 @@ def cut_steps(spans) -> set:
 
 
 def make_link(mode, spans=(), start_step=0, dropper=None):
-    check = InputCheck(NAMES, DT, WINDOW, "follower_1", mode="realtime" if mode == REALTIME else "lockstep",
-                       agents=AGENTS, horizon=1.0)
-    return Link(SENDER, INITIAL, mode, RunAhead(WINDOW, AGENTS), outages=outages_of(spans), receiver=RECEIVER,
-                check=None if mode == BAG else check, dropper=dropper, start_step=start_step, repeats=True)
+    check = InputCheck(
+        NAMES,
+        DT,
+        WINDOW,
+        'follower_1',
+        mode='realtime' if mode == REALTIME else 'lockstep',
+        agents=AGENTS,
+        horizon=1.0,
+    )
+    return Link(
+        SENDER,
+        INITIAL,
+        mode,
+        RunAhead(WINDOW, AGENTS),
+        outages=outages_of(spans),
+        receiver=RECEIVER,
+        check=None if mode == BAG else check,
+        dropper=dropper,
+        start_step=start_step,
+        repeats=True,
+    )
 
 
-def send(link, step, values, now, frame="follower_1", nan=False):
+def send(link, step, values, now, frame='follower_1', nan=False):
     q, v = values.tolist()
     if nan:
         q = [math.nan, q[1]]
@@ -59,38 +76,48 @@ def send(link, step, values, now, frame="follower_1", nan=False):
 
 # --------------------------------------------------------------------------- message sequences
 
-spans_st = st.lists(st.tuples(st.integers(0, 30), st.integers(1, 8)).map(lambda t: (t[0], t[0] + t[1])),
-                    max_size=3)
+spans_st = st.lists(
+    st.tuples(st.integers(0, 30), st.integers(1, 8)).map(lambda t: (t[0], t[0] + t[1])), max_size=3
+)
 # per step s: what the sender's message of step s is, how many steps early it arrives, whether a
 # repeat of an older step (the same values, or other values) arrives with it
-step_st = st.tuples(st.sampled_from(["good", "good", "good", "nan", "nan_then_good", "sender_then_good"]),
-                    st.integers(0, 3), st.sampled_from([None, "same", "other"]), st.integers(1, 12))
+step_st = st.tuples(
+    st.sampled_from(['good', 'good', 'good', 'nan', 'nan_then_good', 'sender_then_good']),
+    st.integers(0, 3),
+    st.sampled_from([None, 'same', 'other']),
+    st.integers(1, 12),
+)
 
 
 def schedule(plan, K):
-    """{arrival step: [(step, kind, variant)]}: the messages that arrive before the receiver computes
-    that step, in the plan's order (out-of-order arrival: early steps mixed with late repeats)."""
+    """
+    {arrival step: [(step, kind, variant)]}: the messages that arrive before the receiver computes
+    that step, in the plan's order (out-of-order arrival: early steps mixed with late repeats).
+    """
     arrivals = {k: [] for k in range(K)}
     for s, (kind, early, repeat, back) in enumerate(plan):
         at = max(0, s - early)
-        if kind == "nan_then_good":
-            arrivals[at] += [(s, "nan", 0), (s, "good", 0)]
-        elif kind == "sender_then_good":
-            arrivals[at] += [(s, "sender", 0), (s, "good", 0)]
+        if kind == 'nan_then_good':
+            arrivals[at] += [(s, 'nan', 0), (s, 'good', 0)]
+        elif kind == 'sender_then_good':
+            arrivals[at] += [(s, 'sender', 0), (s, 'good', 0)]
         else:
             arrivals[at].append((s, kind, 0))
         if repeat is not None and s - back >= 0:
-            arrivals[at].insert(0, (s - back, "good", 0 if repeat == "same" else 1))
+            arrivals[at].insert(0, (s - back, 'good', 0 if repeat == 'same' else 1))
     return arrivals
 
 
 # --------------------------------------------------------------------------- reference models
 
+
 def reference_lockstep(arrivals, K, cut, start_step=0):
-    """The lockstep rule, plainly: per message, in the checks' order: its step cut -> dropped; a wrong
+    """
+    The lockstep rule, plainly: per message, in the checks' order: its step cut -> dropped; a wrong
     sender -> rejected; NaN -> rejected (its step held if the stamp is fine); a step already consumed ->
     history (before start_step), a repeat of the sample used there, or rejected; too far ahead ->
-    rejected; else buffered. Input of step k: cut -> the last used; buffered -> it; else the last used."""
+    rejected; else buffered. Input of step k: cut -> the last used; buffered -> it; else the last used.
+    """
     ahead = RunAhead(WINDOW, AGENTS).future
     last, buf, bad, used = INITIAL, {}, set(), {}
     count = dict(cut=0, held=0, repeated=0, history_skipped=0, rejected=dict.fromkeys(REASONS, 0))
@@ -99,21 +126,21 @@ def reference_lockstep(arrivals, K, cut, start_step=0):
         for s, kind, variant in arrivals.get(k, []):
             values = sample(s, variant)
             if s in cut:
-                count["cut"] += 1
-            elif kind == "sender":
-                count["rejected"]["sender"] += 1
-            elif kind == "nan":
-                count["rejected"]["non_finite"] += 1
+                count['cut'] += 1
+            elif kind == 'sender':
+                count['rejected']['sender'] += 1
+            elif kind == 'nan':
+                count['rejected']['non_finite'] += 1
                 if k <= s <= k + ahead:
                     bad.add(s)
             elif s < k and s < start_step:
-                count["history_skipped"] += 1
+                count['history_skipped'] += 1
             elif s < k and s in used and np.array_equal(used[s], values):
-                count["repeated"] += 1
+                count['repeated'] += 1
             elif s < k:
-                count["rejected"]["stale_stamp"] += 1
+                count['rejected']['stale_stamp'] += 1
             elif s > k + ahead:
-                count["rejected"]["future_stamp"] += 1
+                count['rejected']['future_stamp'] += 1
             else:
                 buf[s] = values
         ready.append(k in buf or k in bad or k in cut)
@@ -122,7 +149,7 @@ def reference_lockstep(arrivals, K, cut, start_step=0):
         elif k in buf:
             value = buf.pop(k)
         else:
-            count["held"] += 1
+            count['held'] += 1
             value = last
         used[k] = last = value
         inputs.append(value)
@@ -137,6 +164,7 @@ def reference_newest(received, k, initial=INITIAL):
 
 # --------------------------------------------------------------------------- properties
 
+
 @settings(max_examples=150, deadline=None)
 @given(st.lists(step_st, min_size=1, max_size=40), spans_st)
 def test_lockstep_link_equals_the_reference(plan, spans):
@@ -146,13 +174,23 @@ def test_lockstep_link_equals_the_reference(plan, spans):
     link = make_link(LOCKSTEP, spans)
     for k in range(K):
         for s, kind, variant in arrivals[k]:
-            send(link, s, sample(s, variant), k, frame="leader" if kind == "sender" else "follower_1",
-                 nan=kind == "nan")
+            send(
+                link,
+                s,
+                sample(s, variant),
+                k,
+                frame='leader' if kind == 'sender' else 'follower_1',
+                nan=kind == 'nan',
+            )
         assert link.ready(k) == want_ready[k], k
         assert np.array_equal(link.input(k), want[k]), k
     assert (link.cut, link.held, link.repeated, link.history_skipped) == (
-        count["cut"], count["held"], count["repeated"], count["history_skipped"])
-    assert link.rejected == count["rejected"]
+        count['cut'],
+        count['held'],
+        count['repeated'],
+        count['history_skipped'],
+    )
+    assert link.rejected == count['rejected']
 
 
 @settings(max_examples=60, deadline=None)
@@ -167,21 +205,33 @@ def test_a_resumed_link_skips_the_history_before_its_first_step(plan, start):
     link = make_link(LOCKSTEP, start_step=start)
     for k in range(start, K):
         for s, kind, variant in arrivals.get(k, []):
-            send(link, s, sample(s, variant), k, frame="leader" if kind == "sender" else "follower_1",
-                 nan=kind == "nan")
+            send(
+                link,
+                s,
+                sample(s, variant),
+                k,
+                frame='leader' if kind == 'sender' else 'follower_1',
+                nan=kind == 'nan',
+            )
         assert np.array_equal(link.input(k), want[k - start]), k
-    assert link.history_skipped == count["history_skipped"]
-    assert link.rejected == count["rejected"]
+    assert link.history_skipped == count['history_skipped']
+    assert link.rejected == count['rejected']
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 60), st.booleans()), max_size=80), spans_st, st.integers(0, 3))
+@given(
+    st.lists(st.tuples(st.integers(0, 60), st.booleans()), max_size=80),
+    spans_st,
+    st.integers(0, 3),
+)
 def test_realtime_link_uses_the_newest_sample_at_or_before_k(arrivals, spans, seed):
     """Messages of random steps arrive in random order between the receiver's steps (some dropped)."""
-    link = make_link(REALTIME, spans, dropper=Dropper(0.3, seed, "test"))
-    shadow = Dropper(0.3, seed, "test")  # the same seeded stream: which arrivals are dropped
+    link = make_link(REALTIME, spans, dropper=Dropper(0.3, seed, 'test'))
+    shadow = Dropper(0.3, seed, 'test')  # the same seeded stream: which arrivals are dropped
     cut, received, late = cut_steps(spans), {}, 0
-    arrivals = sorted(arrivals, key=lambda a: a[1])  # some arrive before the steps start, the rest after
+    arrivals = sorted(
+        arrivals, key=lambda a: a[1]
+    )  # some arrive before the steps start, the rest after
     split = sum(1 for _, before in arrivals if before)
     for s, _ in arrivals[:split]:
         send(link, s, sample(s), 0)
@@ -201,8 +251,10 @@ def test_realtime_link_uses_the_newest_sample_at_or_before_k(arrivals, spans, se
 
 
 def test_a_silent_realtime_link_holds_its_newest_sample_also_beside_a_future_one():
-    """Old samples are pruned (bounded memory), never the one in use: here samples 0..9 and one of a
-    sender whose clock is ahead (step 60), then silence."""
+    """
+    Old samples are pruned (bounded memory), never the one in use: here samples 0..9 and one of a
+    sender whose clock is ahead (step 60), then silence.
+    """
     link = make_link(REALTIME)
     for s in list(range(10)) + [60]:
         send(link, s, sample(s), 0)
@@ -214,8 +266,10 @@ def test_a_silent_realtime_link_holds_its_newest_sample_also_beside_a_future_one
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.booleans(), min_size=1, max_size=60), spans_st)
 def test_bag_link_holds_cut_steps_else_the_newest_sample(present, spans):
-    """``rerun``'s rule: cut -> the sample used at the step before, else step k's own, or the newest
-    one before it (not a cut step's: the node never received those), or the initial one."""
+    """
+    ``rerun``'s rule: cut -> the sample used at the step before, else step k's own, or the newest
+    one before it (not a cut step's: the node never received those), or the initial one.
+    """
     link = make_link(BAG, spans)
     cut, received, last, late = cut_steps(spans), {}, INITIAL, 0
     for k, here in enumerate(present):
@@ -230,7 +284,9 @@ def test_bag_link_holds_cut_steps_else_the_newest_sample(present, spans):
             late += k not in received
         assert np.array_equal(link.input(k), want), k
         last = want
-    assert link.late == late and link.cut == sum(1 for k, here in enumerate(present) if here and k in cut)
+    assert link.late == late and link.cut == sum(
+        1 for k, here in enumerate(present) if here and k in cut
+    )
 
 
 def test_the_hold_rule_is_one_function_for_a_link_and_a_batch():
@@ -239,16 +295,19 @@ def test_the_hold_rule_is_one_function_for_a_link_and_a_batch():
     batch = hold(mask[:, None, None], held, fresh)
     for a in range(3):
         assert np.array_equal(hold(bool(mask[a]), held[a], fresh[a]), batch[a])
-        assert np.array_equal(hold(bool(mask[a]), held[a], None if mask[a] else fresh[a]), batch[a])
+        assert np.array_equal(
+            hold(bool(mask[a]), held[a], None if mask[a] else fresh[a]), batch[a]
+        )
 
 
 # --------------------------------------------------------------------------- the inbox
 
-@pytest.fixture(scope="module")
+
+@pytest.fixture(scope='module')
 def paper():
     """The paper's team with follower 2 pinned as well: a follower that hears a neighbour and the leader."""
-    sc = scenario.load(os.path.join(REPO, "config", "paper.yaml"))
-    return sc.with_changes({"graph.pinning": [1, 1, 0]})
+    sc = scenario.load(os.path.join(REPO, 'config', 'paper.yaml'))
+    return sc.with_changes({'graph.pinning': [1, 1, 0]})
 
 
 class Log:
@@ -256,14 +315,14 @@ class Log:
         self.lines = []
 
     def warning(self, text):
-        self.lines.append(("WARN", text))
+        self.lines.append(('WARN', text))
 
     def info(self, text):
-        self.lines.append(("INFO", text))
+        self.lines.append(('INFO', text))
 
 
 def message(sc, sender, k, q=None):
-    name = "leader" if sender == LEADER else f"follower_{sender + 1}"
+    name = 'leader' if sender == LEADER else f'follower_{sender + 1}'
     q = list(sc.initial.q[0]) if q is None else q
     return (stamp_ns(k, sc.simulation.dt), name, sc.joint_names, q, [0.0] * sc.dof)
 
@@ -292,7 +351,7 @@ def test_inbox_counts_and_tells_each_kind_once(paper):
     sc = paper
     i = next(i for i in range(sc.agents) if sc.graph.pinning[i] > 0 and sc.graph.in_neighbours[i])
     log = Log()
-    inbox = Inbox(AgentBatch(sc, [i]), LOCKSTEP, 50, log=log, topics={LEADER: "/leader/reference"})
+    inbox = Inbox(AgentBatch(sc, [i]), LOCKSTEP, 50, log=log, topics={LEADER: '/leader/reference'})
     j = sc.graph.in_neighbours[i][0]
     nan = [math.nan] * sc.dof
     for k in range(3):
@@ -300,15 +359,23 @@ def test_inbox_counts_and_tells_each_kind_once(paper):
             bad = s == LEADER and k > 0
             heard = inbox.receive(s, *message(sc, s, k, nan if bad else None), now=k)
             assert heard  # a content rejection with a good stamp: its step is held, not waited for
-        inbox.receive(j, *message(sc, j, k)[:1], "follower_9", sc.joint_names, list(sc.initial.q[0]), [0.0] * sc.dof, k)
+        inbox.receive(
+            j,
+            *message(sc, j, k)[:1],
+            'follower_9',
+            sc.joint_names,
+            list(sc.initial.q[0]),
+            [0.0] * sc.dof,
+            k,
+        )
         assert inbox.ready(k)
         inbox.inputs(k)
-    assert inbox.rejected["non_finite"] == 2 and inbox.rejected["sender"] == 3
-    assert inbox.total("held") == 2 and inbox.links[LEADER].held == 2
-    warnings = [text for level, text in log.lines if level == "WARN"]
-    assert sum("rejected a message on /leader/reference (non_finite:" in w for w in warnings) == 1
-    assert sum(f"rejected a message on {inbox.links[j].name} (sender:" in w for w in warnings) == 1
-    assert sum("the message of leader for this step was rejected" in w for w in warnings) == 1
+    assert inbox.rejected['non_finite'] == 2 and inbox.rejected['sender'] == 3
+    assert inbox.total('held') == 2 and inbox.links[LEADER].held == 2
+    warnings = [text for level, text in log.lines if level == 'WARN']
+    assert sum('rejected a message on /leader/reference (non_finite:' in w for w in warnings) == 1
+    assert sum(f'rejected a message on {inbox.links[j].name} (sender:' in w for w in warnings) == 1
+    assert sum('the message of leader for this step was rejected' in w for w in warnings) == 1
     # the leader's last good sample is the one of step 0, y_d(0)
     assert np.array_equal(inbox.links[LEADER].last, np.array([sc.initial.q[0], np.zeros(sc.dof)]))
 
@@ -321,7 +388,7 @@ def test_inbox_reports_a_silent_link_stale_and_back_in_order(paper):
     inbox.begin(0)
     senders = list(inbox.links)
     silent = int(0.01 / sc.simulation.dt) + 1
-    names = ["leader"] + [inbox.links[s].name for s in senders if s != LEADER]
+    names = ['leader'] + [inbox.links[s].name for s in senders if s != LEADER]
     for k in range(4 * silent):
         for s in senders:
             # the leader falls silent first, then the neighbours; all speak again at 3 silent
@@ -331,15 +398,17 @@ def test_inbox_reports_a_silent_link_stale_and_back_in_order(paper):
         if k == 3 * silent - 1:
             assert inbox.stale == names
         inbox.inputs(k)
-    assert inbox.stale == [] and inbox.total("stale") == len(names)
-    assert sum(" is stale " in text for _, text in log.lines) == len(names)
-    assert sum(" is back after " in text for _, text in log.lines) == len(names)
+    assert inbox.stale == [] and inbox.total('stale') == len(names)
+    assert sum(' is stale ' in text for _, text in log.lines) == len(names)
+    assert sum(' is back after ' in text for _, text in log.lines) == len(names)
 
 
 def test_lockstep_holding_a_rejected_input_is_bounded_by_stale_after(paper):
-    """A sender whose messages are all rejected for their content is held for at most stale_after
+    """
+    A sender whose messages are all rejected for their content is held for at most stale_after
     seconds of steps in a row; then :meth:`Inbox.starved` names it and its rejections. A good sample
-    starts the count again; the steps of a scenario's outage are not rejections and do not count."""
+    starts the count again; the steps of a scenario's outage are not rejections and do not count.
+    """
     sc = paper
     dt = sc.simulation.dt
     i = next(i for i in range(sc.agents) if sc.graph.pinning[i] > 0 and sc.graph.in_neighbours[i])
@@ -361,8 +430,11 @@ def test_lockstep_holding_a_rejected_input_is_bounded_by_stale_after(paper):
     # held at 0..4, good at 5, held again from 6: the 11th held step in a row (step 16) is one too many
     assert starved_at == 16 and inbox.links[j].held_run == 11
     why = inbox.starved()
-    assert f"no good input from {inbox.links[j].name} for 11 steps" in why and "stale_after = 0.01 s" in why
-    assert "16 messages rejected (non_finite 16)" in why
+    assert (
+        f'no good input from {inbox.links[j].name} for 11 steps' in why
+        and 'stale_after = 0.01 s' in why
+    )
+    assert '16 messages rejected (non_finite 16)' in why
     assert all(link.held_run == 0 for s, link in inbox.links.items() if s != j)
     # without a bound (stale_after inf, the default of a bare Inbox) nothing is ever starved
     free = Inbox(AgentBatch(sc, [i]), LOCKSTEP, 50)
@@ -382,7 +454,7 @@ def test_lockstep_cut_steps_are_not_rejections_and_do_not_count_as_held():
         link.input(k)
     # held at 1, 2 and 8..11 (6 rejected steps); the cut steps 3..7 are the outage's, not counted
     assert link.held == 6 and link.held_run == 6 and link.cut == 0
-    assert link.rejections() == "6 messages rejected (non_finite 6)"
+    assert link.rejections() == '6 messages rejected (non_finite 6)'
 
 
 def test_realtime_a_sender_of_only_rejected_messages_goes_stale_with_its_rejections(paper):
@@ -404,12 +476,13 @@ def test_realtime_a_sender_of_only_rejected_messages_goes_stale_with_its_rejecti
     name = inbox.links[j].name
     assert inbox.stale == [name]  # the rejected messages are no samples: it stays stale
     assert went_stale == 2 + int(round(0.01 / sc.simulation.dt)) + 1
-    warn = [text for level, text in log.lines if level == "WARN" and " is stale " in text]
-    assert len(warn) == 1 and name in warn[0] and "messages rejected (non_finite" in warn[0]
-    assert "holding its last sample (step 2)" in warn[0]
+    warn = [text for level, text in log.lines if level == 'WARN' and ' is stale ' in text]
+    assert len(warn) == 1 and name in warn[0] and 'messages rejected (non_finite' in warn[0]
+    assert 'holding its last sample (step 2)' in warn[0]
 
 
 # --------------------------------------------------------------------------- run-ahead and stamps
+
 
 def test_run_ahead_bounds_keep_their_values():
     for window, agents in [(1, 1), (4, 3), (50, 3), (50, 100), (300, 7)]:
@@ -423,7 +496,11 @@ def test_run_ahead_bounds_keep_their_values():
         assert r.recorder_depth == max(10000, 40 * window)
 
 
-@given(st.integers(0, 10**7), st.sampled_from([0.001, 1 / 3000, 0.005, 0.0007]), st.integers(-2000, 2000))
+@given(
+    st.integers(0, 10**7),
+    st.sampled_from([0.001, 1 / 3000, 0.005, 0.0007]),
+    st.integers(-2000, 2000),
+)
 def test_a_stamp_is_a_step_on_the_grid_within_a_microsecond(k, dt, offset):
     ns = stamp_ns(k, dt) + offset
     assert step_of(stamp_ns(k, dt), dt) == k

@@ -7,32 +7,33 @@ import subprocess
 import sys
 import time
 
+from conftest import child_env, PAPER, REPO
+from launching import Team
 import numpy as np
 import pytest
 import yaml
-
-from conftest import PAPER, REPO, child_env
-from launching import Team
 
 pytestmark = pytest.mark.slow  # every test starts ROS node processes
 
 
 def short_scenario(tmp_path, horizon: float, **sections) -> str:
-    with open(PAPER, encoding="utf-8") as f:
+    with open(PAPER, encoding='utf-8') as f:
         data = yaml.safe_load(f)
-    data["simulation"]["horizon"] = horizon
+    data['simulation']['horizon'] = horizon
     for sec, values in sections.items():
         data.setdefault(sec, {}).update(values)
-    path = tmp_path / "scenario.yaml"
+    path = tmp_path / 'scenario.yaml'
     path.write_text(yaml.safe_dump(data))
     return str(path)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def lockstep_team(tmp_path_factory):
     """The paper team (6 s) in lockstep with a recorder; the graph is probed while it runs."""
-    tmp = tmp_path_factory.mktemp("lockstep")
-    path = short_scenario(tmp, 6.0)  # long enough for discovery by the probe (~3.5 s at worst here)
+    tmp = tmp_path_factory.mktemp('lockstep')
+    path = short_scenario(
+        tmp, 6.0
+    )  # long enough for discovery by the probe (~3.5 s at worst here)
     team = Team(path, str(tmp))
 
     def inspect(probe):  # active checks, while the team runs
@@ -41,30 +42,33 @@ def lockstep_team(tmp_path_factory):
 
     graph, alive = team.start_ready(inspect)
     codes = team.wait(timeout=120)
-    yield {"team": team, "graph": graph, "alive": alive, "codes": codes}
+    yield {'team': team, 'graph': graph, 'alive': alive, 'codes': codes}
 
 
 def test_every_node_was_ready_and_exited_0(lockstep_team):
     t = lockstep_team
-    assert all(t["alive"].values()), t["alive"]
-    for name, code in t["codes"].items():
-        assert code == 0, f"{name} exited {code}:\n{t['team'].log(name)[-2000:]}"
+    assert all(t['alive'].values()), t['alive']
+    for name, code in t['codes'].items():
+        assert code == 0, f'{name} exited {code}:\n{t["team"].log(name)[-2000:]}'
 
 
 def test_subscriptions_are_exactly_the_graph_edges(lockstep_team):
     from launching import assert_follower_topics_are_the_graph
 
-    team, graph = lockstep_team["team"], lockstep_team["graph"]
+    team, graph = lockstep_team['team'], lockstep_team['graph']
     g = team.sc.graph
     assert_follower_topics_are_the_graph(team, graph)
-    lsubs, lpubs = graph["leader"]
-    assert {"/leader/reference", "/clock"} <= lpubs
-    assert {t for t in lsubs if t.startswith("/follower_")} == {f"/follower_{i + 1}/joint_states" for i in range(g.size)}
+    lsubs, lpubs = graph['leader']
+    assert {'/leader/reference', '/clock'} <= lpubs
+    assert {t for t in lsubs if t.startswith('/follower_')} == {
+        f'/follower_{i + 1}/joint_states' for i in range(g.size)
+    }
 
 
 def _read_rosbags(bag):
-    from rosbags.highlevel import AnyReader
     from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
 
     out = {}
     with AnyReader([Path(bag)]) as reader:
@@ -74,50 +78,58 @@ def _read_rosbags(bag):
 
 
 def test_bag_opens_with_rosbags_and_counts_match(lockstep_team):
-    team = lockstep_team["team"]
+    team = lockstep_team['team']
     sc = team.sc
     msgs = _read_rosbags(team.bag)
     K = sc.steps
-    assert len(msgs["/leader/reference"]) == K + 1 and len(msgs["/clock"]) == K + 1
+    assert len(msgs['/leader/reference']) == K + 1 and len(msgs['/clock']) == K + 1
     for i in range(1, sc.agents + 1):
-        assert len(msgs[f"/follower_{i}/joint_states"]) == K + 1
-        final = msgs[f"/follower_{i}/diagnostics"][-1].status[0]
+        assert len(msgs[f'/follower_{i}/joint_states']) == K + 1
+        final = msgs[f'/follower_{i}/diagnostics'][-1].status[0]
         values = {kv.key: kv.value for kv in final.values}
-        assert int(values["step"]) == K
+        assert int(values['step']) == K
         # every tau event the follower published is in the bag, and far fewer than steps
-        assert len(msgs[f"/follower_{i}/tau"]) == int(values["events"])
-        assert int(values["events"]) < 0.8 * K
+        assert len(msgs[f'/follower_{i}/tau']) == int(values['events'])
+        assert int(values['events']) < 0.8 * K
 
 
 def test_lockstep_run_equals_the_in_process_simulation(lockstep_team):
     from launching import assert_equals_simulation
 
-    assert_equals_simulation(lockstep_team["team"])
+    assert_equals_simulation(lockstep_team['team'])
 
 
 def test_realtime_run_tracks_the_leader(tmp_path):
     # 250 Hz and a torque limit above the nominal run's max |tau|: five processes at 1 kHz overrun this
     # 2-core machine (more so a loaded CI box), and stale inputs can destabilise the high-gain loop
     # (the overruns and late inputs are counted in the diagnostics)
-    path = short_scenario(tmp_path, 2.0, simulation={"dt": 0.004, "torque_limit": 300.0})
-    team = Team(path, str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 10.0:.3f}"})
+    path = short_scenario(tmp_path, 2.0, simulation={'dt': 0.004, 'torque_limit': 300.0})
+    team = Team(
+        path, str(tmp_path), mode='realtime', params={'start_at': f'{time.time() + 10.0:.3f}'}
+    )
     team.start()
     codes = team.wait(timeout=120)
-    assert all(c == 0 for c in codes.values()), {n: team.log(n)[-1500:] for n, c in codes.items() if c}
+    assert all(c == 0 for c in codes.values()), {
+        n: team.log(n)[-1500:] for n, c in codes.items() if c
+    }
     from multiagent_ptc.recorded_run import load_run
 
     run = load_run(team.bag)
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     after = run.times >= team.sc.controller.T_rho
     ok = np.isfinite(err[after]).all(axis=1)
-    late = {i + 1: (d.get("late_inputs"), d.get("overruns")) for i, d in enumerate(run.diagnostics)}
+    late = {
+        i + 1: (d.get('late_inputs'), d.get('overruns')) for i, d in enumerate(run.diagnostics)
+    }
     assert ok.mean() > 0.95, late
     # close to the simulator's band, not equal: on a loaded machine overruns and late inputs perturb it
     # for a while (counted in the diagnostics), so most of the time and the median of the last second
     inside = (err[after][ok] < 2 * team.sc.metrics.nu).all(axis=1)
     assert inside.mean() > 0.8, late
     last = run.times >= run.times[-1] - 1.0
-    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), late  # the last second, per agent
+    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), (
+        late
+    )  # the last second, per agent
 
 
 def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):
@@ -129,49 +141,80 @@ def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):
     codes = team.stop(signal.SIGINT)
     assert codes == {n: 0 for n in team.procs}, {n: team.log(n)[-1500:] for n in team.procs}
     msgs = _read_rosbags(team.bag)
-    assert len(msgs["/follower_1/joint_states"]) > 10
+    assert len(msgs['/follower_1/joint_states']) > 10
 
 
-@pytest.mark.parametrize("params,needle", [({"agent_id": 7}, "agent_id"), ({"agent_id": 1, "scenario": "missing.yaml"}, "scenario")])
+@pytest.mark.parametrize(
+    'params,needle',
+    [({'agent_id': 7}, 'agent_id'), ({'agent_id': 1, 'scenario': 'missing.yaml'}, 'scenario')],
+)
 def test_follower_with_bad_input_fails_at_once_with_one_line(tmp_path, params, needle):
-    args = [sys.executable, "-m", "multiagent_ptc.nodes.follower", "--ros-args", "-p", f"scenario:={PAPER}"]
+    args = [
+        sys.executable,
+        '-m',
+        'multiagent_ptc.nodes.follower',
+        '--ros-args',
+        '-p',
+        f'scenario:={PAPER}',
+    ]
     for k, v in params.items():
-        args += ["-p", f"{k}:={v}"]
+        args += ['-p', f'{k}:={v}']
     t0 = time.monotonic()
-    res = subprocess.run(args, cwd=REPO, env=child_env(ROS_DOMAIN_ID=231), capture_output=True, text=True, timeout=60)
+    res = subprocess.run(
+        args,
+        cwd=REPO,
+        env=child_env(ROS_DOMAIN_ID=231),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 2
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in res.stderr
+    assert len(lines) == 1 and needle in lines[0] and 'Traceback' not in res.stderr
     assert time.monotonic() - t0 < 30
 
 
 def test_bad_scenario_file_fails_with_exit_2(tmp_path):
-    bad = tmp_path / "bad.yaml"
-    bad.write_text(open(PAPER, encoding="utf-8").read().replace("alpha: 0.5", "alpha: 1.5"))
-    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.nodes.follower", "--ros-args", "-p", f"scenario:={bad}",
-                          "-p", "agent_id:=1"], cwd=REPO, env=child_env(ROS_DOMAIN_ID=231), capture_output=True,
-                         text=True, timeout=60)
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(open(PAPER, encoding='utf-8').read().replace('alpha: 0.5', 'alpha: 1.5'))
+    res = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'multiagent_ptc.nodes.follower',
+            '--ros-args',
+            '-p',
+            f'scenario:={bad}',
+            '-p',
+            'agent_id:=1',
+        ],
+        cwd=REPO,
+        env=child_env(ROS_DOMAIN_ID=231),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 2
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "controller.alpha" in lines[0]
+    assert len(lines) == 1 and 'controller.alpha' in lines[0]
 
 
 def test_a_vanished_follower_stops_the_run_with_a_clear_error_not_a_hang(tmp_path):
     path = short_scenario(tmp_path, 60.0)
-    team = Team(path, str(tmp_path), record=False, params={"timeout": 3.0})
+    team = Team(path, str(tmp_path), record=False, params={'timeout': 3.0})
     team.start_stepping()  # past start-up: a peer missing at start-up is the startup_timeout's case
-    team.procs["follower_1"].kill()  # SIGKILL: no goodbye
+    team.procs['follower_1'].kill()  # SIGKILL: no goodbye
     codes = team.wait(timeout=45)
-    assert codes["follower_1"] == -9
+    assert codes['follower_1'] == -9
     # its out-neighbours and the leader notice within the timeout and stop with exit code 1, naming it
-    for name in ("follower_2", "follower_3", "leader"):
+    for name in ('follower_2', 'follower_3', 'leader'):
         assert codes[name] == 1, team.log(name)[-1500:]
-        assert "follower_1" in team.log(name)
+        assert 'follower_1' in team.log(name)
     # the leader tells the dead follower (its liveliness lapsed) from the ones blocked waiting for it
-    leader = team.log("leader")
-    assert "gone (no liveliness for 1 s): follower_1 (last at step" in leader, leader
-    gone = leader.split("gone (no liveliness for 1 s): ")[1].split(";")[0]
-    assert "follower_2" not in gone and "follower_3" not in gone, leader
+    leader = team.log('leader')
+    assert 'gone (no liveliness for 1 s): follower_1 (last at step' in leader, leader
+    gone = leader.split('gone (no liveliness for 1 s): ')[1].split(';')[0]
+    assert 'follower_2' not in gone and 'follower_3' not in gone, leader
 
 
 def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
@@ -179,16 +222,16 @@ def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
     from multiagent_ptc.recorded_run import load_run
 
     path = short_scenario(tmp_path, 60.0)
-    team = Team(path, str(tmp_path), params={"timeout": 3.0})
+    team = Team(path, str(tmp_path), params={'timeout': 3.0})
     team.start_stepping(sim_time=0.3)
     time.sleep(1.0)
-    team.procs["recorder"].kill()
+    team.procs['recorder'].kill()
     t_kill = time.time_ns()
     team.stop(signal.SIGINT)
     result = recover(team.bag)
-    assert result["action"] == "rewritten"
+    assert result['action'] == 'rewritten'
     msgs = _read_rosbags(team.bag)  # rosbags reads the recovered bag
-    assert len(msgs["/follower_1/joint_states"]) > 100
+    assert len(msgs['/follower_1/joint_states']) > 100
     # at most the last flush period (0.1 s) plus one chunk's worth is lost before the kill
     from multiagent_ptc.bag import read_bag
 
@@ -199,34 +242,44 @@ def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
 
 
 def test_rerun_and_replay_work_on_a_freshly_recorded_bag(lockstep_team):
-    from multiagent_ptc.bag import bag_info
-    from multiagent_ptc.rerun import rerun, scenario_of_bag
-    from multiagent_ptc.recorded_run import load_run
-
     from launching import fresh_domain
+    from multiagent_ptc.bag import bag_info
+    from multiagent_ptc.recorded_run import load_run
+    from multiagent_ptc.rerun import rerun, scenario_of_bag
 
-    team = lockstep_team["team"]
+    team = lockstep_team['team']
     run = load_run(team.bag)
     rep = rerun(run, scenario_of_bag(team.bag), 3)
     assert rep.agrees, rep.summary()
-    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "replay", team.bag, "--rate", "0"], cwd=REPO,
-                         env=child_env(ROS_DOMAIN_ID=fresh_domain()), capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, '-m', 'multiagent_ptc.cli', 'replay', team.bag, '--rate', '0'],
+        cwd=REPO,
+        env=child_env(ROS_DOMAIN_ID=fresh_domain()),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stderr
-    total = bag_info(team.bag)["message_count"]
-    assert total > 0 and f"sent {total} messages" in res.stdout
+    total = bag_info(team.bag)['message_count']
+    assert total > 0 and f'sent {total} messages' in res.stdout
 
 
 def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
-    """Scenario outages: the followers drop what a cut link carries and hold its last sample, as the
-    in-process simulator does, so the distributed run still equals it (and differs from the plain run)."""
+    """
+    Scenario outages: the followers drop what a cut link carries and hold its last sample, as the
+    in-process simulator does, so the distributed run still equals it (and differs from the plain run).
+    """
     from launching import assert_equals_simulation
     from multiagent_ptc.recorded_run import load_run
 
     path = short_scenario(tmp_path, 4.0)
-    with open(path, encoding="utf-8") as f:
+    with open(path, encoding='utf-8') as f:
         data = yaml.safe_load(f)
-    data["outages"] = [{"start": 1.0, "end": 1.3, "links": "all"}, {"start": 2.0, "end": 2.2, "links": [[1, 3]]}]
-    with open(path, "w", encoding="utf-8") as f:
+    data['outages'] = [
+        {'start': 1.0, 'end': 1.3, 'links': 'all'},
+        {'start': 2.0, 'end': 2.2, 'links': [[1, 3]]},
+    ]
+    with open(path, 'w', encoding='utf-8') as f:
         yaml.safe_dump(data, f)
     team = Team(path, str(tmp_path))
     team.start()
@@ -234,7 +287,7 @@ def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
     assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
     assert_equals_simulation(team)
     run = load_run(team.bag)
-    cut = [int(d["cut_inputs"]) for d in run.diagnostics]
+    cut = [int(d['cut_inputs']) for d in run.diagnostics]
     # 300 cut steps on every link (the leader's, 1->2, 1->3), 200 more on 1->3
     assert cut == [300, 300, 500], cut
 
@@ -242,41 +295,56 @@ def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
 def test_realtime_run_with_an_outage_holds_reports_stale_and_tracks_again(tmp_path):
     from multiagent_ptc.recorded_run import load_run
 
-    path = short_scenario(tmp_path, 3.0, simulation={"dt": 0.004, "torque_limit": 300.0})
-    with open(path, encoding="utf-8") as f:
+    path = short_scenario(tmp_path, 3.0, simulation={'dt': 0.004, 'torque_limit': 300.0})
+    with open(path, encoding='utf-8') as f:
         data = yaml.safe_load(f)
-    data["outages"] = [{"start": 1.0, "end": 1.3, "links": [[1, 2], [1, 3]]}]  # a short cut: the rejoin jump is small
-    with open(path, "w", encoding="utf-8") as f:
+    data['outages'] = [
+        {'start': 1.0, 'end': 1.3, 'links': [[1, 2], [1, 3]]}
+    ]  # a short cut: the rejoin jump is small
+    with open(path, 'w', encoding='utf-8') as f:
         yaml.safe_dump(data, f)
-    team = Team(path, str(tmp_path), mode="realtime", params={"start_at": f"{time.time() + 8.0:.3f}", "stale_after": 0.2})
+    team = Team(
+        path,
+        str(tmp_path),
+        mode='realtime',
+        params={'start_at': f'{time.time() + 8.0:.3f}', 'stale_after': 0.2},
+    )
     team.start()
     codes = team.wait(timeout=120)
     assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
     run = load_run(team.bag)
-    cut = [int(d["cut_inputs"]) for d in run.diagnostics]
-    assert cut[0] == 0 and 60 <= cut[1] <= 76 and 60 <= cut[2] <= 76, cut  # 75 steps of 4 ms, as they arrived
+    cut = [int(d['cut_inputs']) for d in run.diagnostics]
+    assert cut[0] == 0 and 60 <= cut[1] <= 76 and 60 <= cut[2] <= 76, (
+        cut
+    )  # 75 steps of 4 ms, as they arrived
     for i in (2, 3):
-        log = team.log(f"follower_{i}")
-        assert "follower_1 is stale" in log and "follower_1 is back" in log, log[-1500:]
+        log = team.log(f'follower_{i}')
+        assert 'follower_1 is stale' in log and 'follower_1 is back' in log, log[-1500:]
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     last = run.times >= run.times[-1] - 1.0
-    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), np.nanmedian(err[last], axis=0)
+    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), np.nanmedian(
+        err[last], axis=0
+    )
 
 
-def test_lockstep_run_with_the_dynamic_trigger_and_the_practical_options_equals_the_simulation(tmp_path):
-    """config/practical.yaml's options and the dynamic trigger (its filter state eta lives in the
-    trigger, inside AgentBatch.step): the distributed run equals the in-process simulation bit for bit."""
+def test_lockstep_run_with_the_dynamic_trigger_and_the_practical_options_equals_the_simulation(
+    tmp_path,
+):
+    """
+    config/practical.yaml's options and the dynamic trigger (its filter state eta lives in the
+    trigger, inside AgentBatch.step): the distributed run equals the in-process simulation bit for bit.
+    """
     from launching import assert_equals_simulation
 
-    with open(f"{REPO}/config/practical.yaml", encoding="utf-8") as f:
+    with open(f'{REPO}/config/practical.yaml', encoding='utf-8') as f:
         data = yaml.safe_load(f)
-    data["simulation"]["horizon"] = 3.0
-    data["trigger"].update(type="dynamic", dynamic_theta=0.002, dynamic_lambda=10.0)
-    path = tmp_path / "scenario.yaml"
+    data['simulation']['horizon'] = 3.0
+    data['trigger'].update(type='dynamic', dynamic_theta=0.002, dynamic_lambda=10.0)
+    path = tmp_path / 'scenario.yaml'
     path.write_text(yaml.safe_dump(data))
     team = Team(str(path), str(tmp_path))
     team.start()
     codes = team.wait(timeout=120)
     assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
-    assert team.sc.controller.velocity_feedforward and team.sc.trigger.type == "dynamic"
+    assert team.sc.controller.velocity_feedforward and team.sc.trigger.type == 'dynamic'
     assert_equals_simulation(team)

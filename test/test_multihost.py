@@ -1,4 +1,5 @@
-"""Many hosts: the paper team with every node in its own network namespace, so that DDS
+"""
+Many hosts: the paper team with every node in its own network namespace, so that DDS
 really crosses a network (veth pairs on a private bridge, see multiagent_ptc/team/netns.py), with each discovery
 mode: multicast (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET), static peers without multicast
 (ROS_STATIC_PEERS) and the Fast DDS discovery server without multicast (ROS_DISCOVERY_SERVER).
@@ -17,14 +18,12 @@ import subprocess
 import sys
 import time
 
-import pytest
-import yaml
-
-from conftest import PAPER, REPO, child_env
+from conftest import child_env, PAPER, REPO
 from launching import Team
-
 from multiagent_ptc.bag import read_bag
 from multiagent_ptc.team import netns
+import pytest
+import yaml
 
 SERVER_PORT = 11811
 HORIZON = 2.0  # simulated seconds, lockstep (dt 1 ms: 2000 steps)
@@ -33,32 +32,41 @@ pytestmark = pytest.mark.slow  # root, network namespaces and ROS node processes
 
 # per variant: can the links carry multicast, is there a discovery server (environments: discovery_env)
 VARIANTS = {
-    "multicast": dict(multicast=True, server=False),
-    "static_peers": dict(multicast=False, server=False),
-    "discovery_server": dict(multicast=False, server=True),
+    'multicast': dict(multicast=True, server=False),
+    'static_peers': dict(multicast=False, server=False),
+    'discovery_server': dict(multicast=False, server=True),
 }
 
 
 def short_scenario(tmp_path, horizon: float) -> str:
-    with open(PAPER, encoding="utf-8") as f:
+    with open(PAPER, encoding='utf-8') as f:
         data = yaml.safe_load(f)
-    data["simulation"]["horizon"] = horizon
-    path = tmp_path / "scenario.yaml"
+    data['simulation']['horizon'] = horizon
+    path = tmp_path / 'scenario.yaml'
     path.write_text(yaml.safe_dump(data))
     return str(path)
 
 
 def discovery_env(variant: str, net: netns.PrivateNet, server_host: int | None, node: str) -> dict:
-    if variant == "multicast":  # ROS's default discovery; the bridge is the only network the hosts have
-        return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
-    if variant == "static_peers":  # localhost-only automatic discovery plus the listed peers (unicast)
-        return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": ";".join(net.addresses)}
-    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "ROS_DISCOVERY_SERVER": f"{net.addresses[server_host]}:{SERVER_PORT}"}
-    if node == "recorder":
+    if (
+        variant == 'multicast'
+    ):  # ROS's default discovery; the bridge is the only network the hosts have
+        return {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
+    if (
+        variant == 'static_peers'
+    ):  # localhost-only automatic discovery plus the listed peers (unicast)
+        return {
+            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'ROS_STATIC_PEERS': ';'.join(net.addresses),
+        }
+    env = {
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+        'ROS_DISCOVERY_SERVER': f'{net.addresses[server_host]}:{SERVER_PORT}',
+    }
+    if node == 'recorder':
         # the recorder subscribes to a topic once it sees its publishers in the ROS graph; a plain
         # client of the discovery server only hears of topics it has endpoints on, a super client of all
-        env["ROS_SUPER_CLIENT"] = "TRUE"
+        env['ROS_SUPER_CLIENT'] = 'TRUE'
     return env
 
 
@@ -70,12 +78,21 @@ class NamespacedTeam(Team):
         self.net = net
         self.env_of = env_of
         n = self.sc.agents
-        self.host_of = {"leader": 0, **{f"follower_{i}": i for i in range(1, n + 1)}, "recorder": n + 1}
+        self.host_of = {
+            'leader': 0,
+            **{f'follower_{i}': i for i in range(1, n + 1)},
+            'recorder': n + 1,
+        }
 
     def node_env(self, name: str) -> dict:
         env = child_env(ROS_DOMAIN_ID=self.domain)
-        for var in ("ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER", "ROS_SUPER_CLIENT",
-                    "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        for var in (
+            'ROS_STATIC_PEERS',
+            'ROS_DISCOVERY_SERVER',
+            'ROS_SUPER_CLIENT',
+            'FASTRTPS_DEFAULT_PROFILES_FILE',
+            'FASTDDS_DEFAULT_PROFILES_FILE',
+        ):
             env.pop(var, None)  # only what the variant sets
         env.update(self.env_of(name))
         return env
@@ -86,21 +103,26 @@ class NamespacedTeam(Team):
 
 def host_state() -> dict:
     """The machine's own interfaces, addresses and routes (must not change)."""
-    def ip(*a):
-        return subprocess.run(["ip", *a], capture_output=True, text=True, timeout=30).stdout
 
-    links = sorted(ln["ifname"] for ln in json.loads(ip("-j", "link", "show")))
-    return {"links": links, "addr": ip("-4", "-o", "addr", "show"), "routes": ip("route", "show", "table", "all")}
+    def ip(*a):
+        return subprocess.run(['ip', *a], capture_output=True, text=True, timeout=30).stdout
+
+    links = sorted(ln['ifname'] for ln in json.loads(ip('-j', 'link', 'show')))
+    return {
+        'links': links,
+        'addr': ip('-4', '-o', 'addr', 'show'),
+        'routes': ip('route', 'show', 'table', 'all'),
+    }
 
 
 def namespace_of(pid: int) -> str | None:
     try:
-        return os.readlink(f"/proc/{pid}/ns/net")
+        return os.readlink(f'/proc/{pid}/ns/net')
     except OSError:
         return None
 
 
-@pytest.fixture(scope="module", params=list(VARIANTS))
+@pytest.fixture(scope='module', params=list(VARIANTS))
 def multihost(request, tmp_path_factory):
     """One lockstep run of the paper team across namespaces for each discovery variant."""
     reason = netns.unavailable()
@@ -108,25 +130,42 @@ def multihost(request, tmp_path_factory):
         pytest.skip(reason)
     variant = request.param
     spec = VARIANTS[variant]
-    tmp = tmp_path_factory.mktemp(f"multihost_{variant}")
+    tmp = tmp_path_factory.mktemp(f'multihost_{variant}')
     scenario = short_scenario(tmp, HORIZON)
     from multiagent_ptc.core import scenario as scenario_mod
 
     n = scenario_mod.load(scenario).agents
     before = host_state()
-    hosts = n + 2 + (1 if spec["server"] else 0)  # leader, followers, recorder (, server)
-    net = netns.PrivateNet(hosts, multicast=spec["multicast"])
-    request.addfinalizer(net.close)  # also after a failure: kills what still runs there, deletes all
-    server_host = n + 2 if spec["server"] else None
+    hosts = n + 2 + (1 if spec['server'] else 0)  # leader, followers, recorder (, server)
+    net = netns.PrivateNet(hosts, multicast=spec['multicast'])
+    request.addfinalizer(
+        net.close
+    )  # also after a failure: kills what still runs there, deletes all
+    server_host = n + 2 if spec['server'] else None
     server = None
-    if spec["server"]:
-        server_log = open(tmp / "discovery_server.log", "wb")
+    if spec['server']:
+        server_log = open(tmp / 'discovery_server.log', 'wb')
         server = subprocess.Popen(
-            net.exec_argv(server_host, [os.path.join(REPO, "scripts", "discovery_server.sh"), "-i", "0",
-                                        "-l", net.addresses[server_host], "-p", str(SERVER_PORT)],
-                          child_env()),
-            cwd=REPO, stdout=server_log, stderr=subprocess.STDOUT)
-    team = NamespacedTeam(scenario, str(tmp), net, lambda node: discovery_env(variant, net, server_host, node))
+            net.exec_argv(
+                server_host,
+                [
+                    os.path.join(REPO, 'scripts', 'discovery_server.sh'),
+                    '-i',
+                    '0',
+                    '-l',
+                    net.addresses[server_host],
+                    '-p',
+                    str(SERVER_PORT),
+                ],
+                child_env(),
+            ),
+            cwd=REPO,
+            stdout=server_log,
+            stderr=subprocess.STDOUT,
+        )
+    team = NamespacedTeam(
+        scenario, str(tmp), net, lambda node: discovery_env(variant, net, server_host, node)
+    )
     t0 = time.monotonic()
     team.start()
     # each node runs in its own namespace (read while they run; the run takes several seconds)
@@ -148,78 +187,112 @@ def multihost(request, tmp_path_factory):
             server.kill()
             server.wait()
     counters = {name: net.counters(k) for name, k in team.host_of.items()}
-    yield {"variant": variant, "team": team, "net": net, "codes": codes, "counters": counters,
-           "spaces": spaces, "before": before, "elapsed": elapsed}
+    yield {
+        'variant': variant,
+        'team': team,
+        'net': net,
+        'codes': codes,
+        'counters': counters,
+        'spaces': spaces,
+        'before': before,
+        'elapsed': elapsed,
+    }
 
 
 def test_every_node_ran_in_its_own_namespace_and_exited_0(multihost):
-    team, codes = multihost["team"], multihost["codes"]
+    team, codes = multihost['team'], multihost['codes']
     for name in team.procs:
-        assert codes.get(name) == 0, f"{multihost['variant']}: {name} exited {codes.get(name)}:\n{team.log(name)[-2000:]}"
-    spaces = multihost["spaces"]
+        assert codes.get(name) == 0, (
+            f'{multihost["variant"]}: {name} exited {codes.get(name)}:\n{team.log(name)[-2000:]}'
+        )
+    spaces = multihost['spaces']
     assert set(spaces) == set(team.procs), spaces
-    assert len(set(spaces.values())) == len(spaces), spaces  # one namespace each, none the machine's
+    assert len(set(spaces.values())) == len(spaces), (
+        spaces
+    )  # one namespace each, none the machine's
 
 
 def test_the_bag_is_complete_and_the_run_equals_the_in_process_simulation(multihost):
     from launching import assert_equals_simulation
 
-    assert_equals_simulation(multihost["team"])
+    assert_equals_simulation(multihost['team'])
 
 
 def test_the_samples_crossed_the_bridge(multihost):
-    """Every sample a node received came over its veth, not through shared memory: the bytes the
+    """
+    Every sample a node received came over its veth, not through shared memory: the bytes the
     bridge delivered to each host are at least the serialized payloads (as recorded) of the topics
-    its node subscribes to, and the bytes each host sent at least those of what its node publishes."""
-    team, counters = multihost["team"], multihost["counters"]
+    its node subscribes to, and the bytes each host sent at least those of what its node publishes.
+    """
+    team, counters = multihost['team'], multihost['counters']
     size: dict[str, int] = {}
     for topic, _, _, data in read_bag(team.bag):
         size[topic] = size.get(topic, 0) + len(data)
     g = team.sc.graph
     N = team.sc.agents
-    states = [f"/follower_{i}/joint_states" for i in range(1, N + 1)]
-    hears = {"recorder": list(size), "leader": states}
-    says = {"recorder": [], "leader": ["/leader/reference", "/clock"]}
+    states = [f'/follower_{i}/joint_states' for i in range(1, N + 1)]
+    hears = {'recorder': list(size), 'leader': states}
+    says = {'recorder': [], 'leader': ['/leader/reference', '/clock']}
     for i in range(N):
-        hears[f"follower_{i + 1}"] = [states[j] for j in g.in_neighbours[i]] + (
-            ["/leader/reference"] if g.pinning[i] > 0 else [])
-        says[f"follower_{i + 1}"] = [f"/follower_{i + 1}/{t}" for t in ("joint_states", "tau", "diagnostics")]
+        hears[f'follower_{i + 1}'] = [states[j] for j in g.in_neighbours[i]] + (
+            ['/leader/reference'] if g.pinning[i] > 0 else []
+        )
+        says[f'follower_{i + 1}'] = [
+            f'/follower_{i + 1}/{t}' for t in ('joint_states', 'tau', 'diagnostics')
+        ]
     for name in team.procs:
-        got, sent = counters[name]["tx_bytes"], counters[name]["rx_bytes"]
+        got, sent = counters[name]['tx_bytes'], counters[name]['rx_bytes']
         need_in = sum(size[t] for t in hears[name])
         need_out = sum(size[t] for t in says[name])
-        assert need_in > 0 and need_out > 0 or name == "recorder"
-        assert got >= need_in, f"{name}: {got} bytes delivered over its link < {need_in} bytes of its inputs"
-        assert sent >= need_out, f"{name}: {sent} bytes sent over its link < {need_out} bytes it published"
+        assert need_in > 0 and need_out > 0 or name == 'recorder'
+        assert got >= need_in, (
+            f'{name}: {got} bytes delivered over its link < {need_in} bytes of its inputs'
+        )
+        assert sent >= need_out, (
+            f'{name}: {sent} bytes sent over its link < {need_out} bytes it published'
+        )
 
 
 def test_the_hosts_have_no_way_off_the_machine_and_the_machine_is_untouched(multihost):
-    net = multihost["net"]
+    net = multihost['net']
     for k in range(net.n):
-        assert net.links(k) == ["lo", "eth0"]
+        assert net.links(k) == ['lo', 'eth0']
         routes = net.routes(k)
-        assert not [r for r in routes if r.startswith("default")], routes
-        subnet = f"10.231.{net.subnet}."
+        assert not [r for r in routes if r.startswith('default')], routes
+        subnet = f'10.231.{net.subnet}.'
         for r in routes:  # only the private subnet, loopback, link-local/multicast on eth0
-            dest = r.split()[1] if r.split()[0] in ("local", "broadcast", "multicast", "unicast") else r.split()[0]
-            assert (dest.startswith((subnet, "127.", "224.0.0.0/4", "fe80::", "ff00::", "::1"))), r
-    assert host_state() == multihost["before"]
+            dest = (
+                r.split()[1]
+                if r.split()[0] in ('local', 'broadcast', 'multicast', 'unicast')
+                else r.split()[0]
+            )
+            assert dest.startswith((subnet, '127.', '224.0.0.0/4', 'fe80::', 'ff00::', '::1')), r
+    assert host_state() == multihost['before']
 
 
 def test_multicast_is_possible_only_where_the_variant_allows_it(multihost):
-    """The variants without multicast really have none: a datagram to the DDS discovery group
-    (239.255.0.1) cannot even be sent from their hosts; with multicast one host's reaches another."""
-    net = multihost["net"]
-    code = ("import socket, sys\n"
-            "s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
-            "try:\n    s.sendto(b'x', ('239.255.0.1', 7399)); print('sent')\n"
-            "except OSError as e:\n    print('refused', e.errno)\n")
-    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin")}
-    res = subprocess.run(net.exec_argv(1, [sys.executable, "-I", "-S", "-c", code], env), capture_output=True, text=True, timeout=30)
-    if multihost["variant"] == "multicast":
-        assert res.stdout.strip() == "sent", res.stderr
+    """
+    The variants without multicast really have none: a datagram to the DDS discovery group
+    (239.255.0.1) cannot even be sent from their hosts; with multicast one host's reaches another.
+    """
+    net = multihost['net']
+    code = (
+        'import socket, sys\n'
+        's = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n'
+        "try:\n    s.sendto(b'x', ('239.255.0.1', 7399)); print('sent')\n"
+        "except OSError as e:\n    print('refused', e.errno)\n"
+    )
+    env = {'PATH': os.environ.get('PATH', '/usr/bin:/bin')}
+    res = subprocess.run(
+        net.exec_argv(1, [sys.executable, '-I', '-S', '-c', code], env),
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    if multihost['variant'] == 'multicast':
+        assert res.stdout.strip() == 'sent', res.stderr
     else:
-        assert res.stdout.strip().startswith("refused"), (res.stdout, res.stderr)
+        assert res.stdout.strip().startswith('refused'), (res.stdout, res.stderr)
 
 
 def test_leftovers_of_a_crashed_run_are_cleaned_up():
@@ -227,16 +300,16 @@ def test_leftovers_of_a_crashed_run_are_cleaned_up():
     if reason:
         pytest.skip(reason)
     # a namespace named as by a process that no longer exists (a pytest killed mid-test)
-    dead = subprocess.Popen(["true"])
+    dead = subprocess.Popen(['true'])
     dead.wait()
-    name = f"{netns.PREFIX}-{dead.pid}-0-h0"
-    subprocess.run(["ip", "netns", "add", name], check=True, timeout=30)
+    name = f'{netns.PREFIX}-{dead.pid}-0-h0'
+    subprocess.run(['ip', 'netns', 'add', name], check=True, timeout=30)
     try:
         assert name in netns.list_namespaces()
         assert name in netns.clean_leftovers()
         assert name not in netns.list_namespaces()
     finally:
-        subprocess.run(["ip", "netns", "delete", name], capture_output=True, timeout=30)
+        subprocess.run(['ip', 'netns', 'delete', name], capture_output=True, timeout=30)
 
 
 def test_close_kills_what_still_runs_and_deletes_every_namespace():
@@ -245,7 +318,9 @@ def test_close_kills_what_still_runs_and_deletes_every_namespace():
         pytest.skip(reason)
     net = netns.PrivateNet(2)
     names = [net.hub, *net.hosts]
-    proc = subprocess.Popen(net.exec_argv(0, ["sleep", "300"], {"PATH": os.environ.get("PATH", "/usr/bin:/bin")}))
+    proc = subprocess.Popen(
+        net.exec_argv(0, ['sleep', '300'], {'PATH': os.environ.get('PATH', '/usr/bin:/bin')})
+    )
     time.sleep(0.5)
     net.close()
     assert proc.wait(timeout=10) == -signal.SIGKILL
@@ -253,8 +328,10 @@ def test_close_kills_what_still_runs_and_deletes_every_namespace():
 
 
 def test_launch_team_keeps_a_discovery_range_already_set(tmp_path):
-    """scripts/launch_team.sh sets LOCALHOST only when ROS_AUTOMATIC_DISCOVERY_RANGE is unset: with
-    SUBNET set it runs the team with SUBNET (here inside one private namespace, so still sealed)."""
+    """
+    scripts/launch_team.sh sets LOCALHOST only when ROS_AUTOMATIC_DISCOVERY_RANGE is unset: with
+    SUBNET set it runs the team with SUBNET (here inside one private namespace, so still sealed).
+    """
     reason = netns.unavailable()
     if reason:
         pytest.skip(reason)
@@ -262,10 +339,29 @@ def test_launch_team_keeps_a_discovery_range_already_set(tmp_path):
 
     scenario = short_scenario(tmp_path, 0.5)
     with netns.PrivateNet(1) as net:
-        env = child_env(ROS_DOMAIN_ID=fresh_domain(), ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
-                        VIRTUAL_ENV=os.path.dirname(os.path.dirname(sys.executable)))
-        res = subprocess.run(net.exec_argv(0, [os.path.join(REPO, "scripts", "launch_team.sh"), scenario, "--no-analyze",
-                                               "--bags", str(tmp_path / "bags"), "--name", "run"], env),
-                             cwd=REPO, capture_output=True, text=True, timeout=150)
+        env = child_env(
+            ROS_DOMAIN_ID=fresh_domain(),
+            ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET',
+            VIRTUAL_ENV=os.path.dirname(os.path.dirname(sys.executable)),
+        )
+        res = subprocess.run(
+            net.exec_argv(
+                0,
+                [
+                    os.path.join(REPO, 'scripts', 'launch_team.sh'),
+                    scenario,
+                    '--no-analyze',
+                    '--bags',
+                    str(tmp_path / 'bags'),
+                    '--name',
+                    'run',
+                ],
+                env,
+            ),
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=150,
+        )
         assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
-        assert "discovery SUBNET" in res.stdout and "all 5 nodes exited 0" in res.stdout
+        assert 'discovery SUBNET' in res.stdout and 'all 5 nodes exited 0' in res.stdout

@@ -1,4 +1,5 @@
-"""Namespaced teams and refused duplicate identities.
+"""
+Namespaced teams and refused duplicate identities.
 
 Every topic name is relative, resolved against the node's namespace: with none the names are the
 absolute ones users know (/leader/reference, ...); ``Team(namespace=NS)`` / ``team --namespace NS``
@@ -16,17 +17,21 @@ import subprocess
 import sys
 import time
 
+from conftest import child_env, PAPER
+from launching import (
+    assert_equals_simulation,
+    assert_follower_topics_are_the_graph,
+    fresh_domain,
+    Team,
+)
 import pytest
 import yaml
 
-from conftest import PAPER, child_env
-from launching import Team, assert_equals_simulation, assert_follower_topics_are_the_graph, fresh_domain
 
-
-def short_scenario(tmp_path, horizon: float, name: str = "scenario.yaml") -> str:
-    with open(PAPER, encoding="utf-8") as f:
+def short_scenario(tmp_path, horizon: float, name: str = 'scenario.yaml') -> str:
+    with open(PAPER, encoding='utf-8') as f:
         data = yaml.safe_load(f)
-    data["simulation"]["horizon"] = horizon
+    data['simulation']['horizon'] = horizon
     path = tmp_path / name
     path.write_text(yaml.safe_dump(data))
     return str(path)
@@ -34,30 +39,45 @@ def short_scenario(tmp_path, horizon: float, name: str = "scenario.yaml") -> str
 
 # --- names, without processes ---------------------------------------------------------------------
 
+
 def test_topic_names_are_relative_and_unchanged_without_a_namespace():
     from multiagent_ptc.nodes import common
 
-    names = [common.LEADER_TOPIC, common.CLOCK_TOPIC, common.state_topic(3), common.tau_topic(3),
-             common.diagnostics_topic(3)]
-    assert not any(n.startswith("/") for n in names)
+    names = [
+        common.LEADER_TOPIC,
+        common.CLOCK_TOPIC,
+        common.state_topic(3),
+        common.tau_topic(3),
+        common.diagnostics_topic(3),
+    ]
+    assert not any(n.startswith('/') for n in names)
     assert [common.in_namespace(n) for n in names] == [
-        "/leader/reference", "/clock", "/follower_3/joint_states", "/follower_3/tau", "/follower_3/diagnostics"]
-    assert common.in_namespace(common.LEADER_TOPIC, "/team_a") == "/team_a/leader/reference"
+        '/leader/reference',
+        '/clock',
+        '/follower_3/joint_states',
+        '/follower_3/tau',
+        '/follower_3/diagnostics',
+    ]
+    assert common.in_namespace(common.LEADER_TOPIC, '/team_a') == '/team_a/leader/reference'
 
 
-@pytest.mark.parametrize("namespace", [None, "/team_a", "/lab/arm_2"])
+@pytest.mark.parametrize('namespace', [None, '/team_a', '/lab/arm_2'])
 def test_in_namespace_is_how_rclpy_resolves_the_names(namespace):
+    from multiagent_ptc.nodes import common
     import rclpy
     from rclpy.context import Context
-
-    from multiagent_ptc.nodes import common
 
     context = Context()
     rclpy.init(context=context, domain_id=fresh_domain())
     try:
-        node = rclpy.create_node("names", namespace=namespace or "", context=context)
-        for name in (common.LEADER_TOPIC, common.CLOCK_TOPIC, common.state_topic(1), common.tau_topic(2),
-                     common.diagnostics_topic(12)):
+        node = rclpy.create_node('names', namespace=namespace or '', context=context)
+        for name in (
+            common.LEADER_TOPIC,
+            common.CLOCK_TOPIC,
+            common.state_topic(1),
+            common.tau_topic(2),
+            common.diagnostics_topic(12),
+        ):
             assert node.resolve_topic_name(name) == common.in_namespace(name, node.get_namespace())
         node.destroy_node()
     finally:
@@ -68,54 +88,86 @@ def test_check_namespace():
     from multiagent_ptc.core.errors import ConfigError
     from multiagent_ptc.nodes.common import check_namespace
 
-    assert check_namespace(None) == check_namespace("") == check_namespace("/") == "/"
-    assert check_namespace("team_a") == check_namespace("/team_a") == "/team_a"
-    assert check_namespace("/lab/arm_2") == "/lab/arm_2"
-    for bad in ("1team", "/team a", "/team_a/", "//x", "a-b", "/x/~"):
-        with pytest.raises(ConfigError, match="namespace"):
+    assert check_namespace(None) == check_namespace('') == check_namespace('/') == '/'
+    assert check_namespace('team_a') == check_namespace('/team_a') == '/team_a'
+    assert check_namespace('/lab/arm_2') == '/lab/arm_2'
+    for bad in ('1team', '/team a', '/team_a/', '//x', 'a-b', '/x/~'):
+        with pytest.raises(ConfigError, match='namespace'):
             check_namespace(bad)
 
 
 def test_team_puts_every_node_in_the_namespace(tmp_path):
-    team = Team(short_scenario(tmp_path, 0.5), str(tmp_path), namespace="team_a", hosts=[[1, 2], [3]])
-    for module, extra in (("leader", {}), ("recorder", {"bag": "b"}), ("host", {"agents": "1-2"}),
-                          ("follower", {"agent_id": 3})):
+    team = Team(
+        short_scenario(tmp_path, 0.5), str(tmp_path), namespace='team_a', hosts=[[1, 2], [3]]
+    )
+    for module, extra in (
+        ('leader', {}),
+        ('recorder', {'bag': 'b'}),
+        ('host', {'agents': '1-2'}),
+        ('follower', {'agent_id': 3}),
+    ):
         argv = team.command(module, extra)
-        i = argv.index("--ros-args")
-        assert argv[i + 1:i + 3] == ["-r", "__ns:=/team_a"], argv
-    assert "__ns:=" not in " ".join(Team(short_scenario(tmp_path, 0.5), str(tmp_path)).command("leader", {}))
+        i = argv.index('--ros-args')
+        assert argv[i + 1 : i + 3] == ['-r', '__ns:=/team_a'], argv
+    assert '__ns:=' not in ' '.join(
+        Team(short_scenario(tmp_path, 0.5), str(tmp_path)).command('leader', {})
+    )
 
 
 def test_team_command_refuses_a_bad_namespace_with_one_line(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.team", PAPER, "--namespace", "9lives",
-                          "--bags", str(tmp_path)], env=child_env(), capture_output=True, text=True, timeout=60)
+    res = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'multiagent_ptc.team',
+            PAPER,
+            '--namespace',
+            '9lives',
+            '--bags',
+            str(tmp_path),
+        ],
+        env=child_env(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert res.returncode == 2 and len(lines) == 1 and "--namespace" in lines[0], res.stderr
+    assert res.returncode == 2 and len(lines) == 1 and '--namespace' in lines[0], res.stderr
 
 
 # --- two teams in one domain ----------------------------------------------------------------------
 
+
 @pytest.mark.slow
 def test_two_namespaced_teams_share_a_domain(tmp_path):
-    """/team_a (one process per follower) and /team_b (follower hosts) at once in one domain: each
+    """
+    /team_a (one process per follower) and /team_b (follower hosts) at once in one domain: each
     equals its simulation bit for bit, each bag holds exactly its own team's topics, and the
-    recorded-run tools read the namespaced bags."""
+    recorded-run tools read the namespaced bags.
+    """
     from multiagent_ptc.nodes.common import in_namespace
     from multiagent_ptc.nodes.recorder import run_topics
 
     domain = fresh_domain()
     path = short_scenario(tmp_path, 0.5)
-    (tmp_path / "a").mkdir()
-    (tmp_path / "b").mkdir()
-    a = Team(path, str(tmp_path / "a"), domain=domain, namespace="/team_a")
-    b = Team(path, str(tmp_path / "b"), domain=domain, namespace="/team_b", hosts=[[1, 2], [3]])
+    (tmp_path / 'a').mkdir()
+    (tmp_path / 'b').mkdir()
+    a = Team(path, str(tmp_path / 'a'), domain=domain, namespace='/team_a')
+    b = Team(path, str(tmp_path / 'b'), domain=domain, namespace='/team_b', hosts=[[1, 2], [3]])
 
     def inspect(probe):  # both teams are up: each node where it belongs, with its team's topics
-        probe.wait_for_nodes(b.node_names(), namespace="/team_b")
-        deadline = time.monotonic() + 30  # a node's endpoints are discovered a little after its name
+        probe.wait_for_nodes(b.node_names(), namespace='/team_b')
+        deadline = (
+            time.monotonic() + 30
+        )  # a node's endpoints are discovered a little after its name
         while True:
-            graphs = {ns: {n: (probe.subscriptions(n, ns), probe.publications(n, ns)) for n in t.node_names()}
-                      for ns, t in (("/team_a", a), ("/team_b", b))}
+            graphs = {
+                ns: {
+                    n: (probe.subscriptions(n, ns), probe.publications(n, ns))
+                    for n in t.node_names()
+                }
+                for ns, t in (('/team_a', a), ('/team_b', b))
+            }
             try:
                 for team in (a, b):
                     assert_follower_topics_are_the_graph(team, graphs[team.namespace])
@@ -127,32 +179,54 @@ def test_two_namespaced_teams_share_a_domain(tmp_path):
 
     b.start()
     graphs = a.start_ready(inspect)
-    codes = {"a": a.wait(timeout=180), "b": b.wait(timeout=180)}
-    for key, team in (("a", a), ("b", b)):
-        assert all(c == 0 for c in codes[key].values()), {n: team.log(n)[-1500:] for n in team.procs}
+    codes = {'a': a.wait(timeout=180), 'b': b.wait(timeout=180)}
+    for key, team in (('a', a), ('b', b)):
+        assert all(c == 0 for c in codes[key].values()), {
+            n: team.log(n)[-1500:] for n in team.procs
+        }
     for team in (a, b):
         assert_follower_topics_are_the_graph(team, graphs[team.namespace])
-        lsubs, lpubs = graphs[team.namespace]["leader"]
-        assert {in_namespace("leader/reference", team.namespace), in_namespace("clock", team.namespace)} <= lpubs
+        lsubs, lpubs = graphs[team.namespace]['leader']
+        assert {
+            in_namespace('leader/reference', team.namespace),
+            in_namespace('clock', team.namespace),
+        } <= lpubs
         assert_equals_simulation(team)
-        assert topics_of(team) == {in_namespace(t, team.namespace) for t, _ in run_topics(team.sc, "lockstep")}
+        assert topics_of(team) == {
+            in_namespace(t, team.namespace) for t, _ in run_topics(team.sc, 'lockstep')
+        }
 
     from multiagent_ptc.recorded_run import run_constants_of
 
-    assert run_constants_of(a.bag)["namespace"] == "/team_a"
-    cli = [sys.executable, "-m", "multiagent_ptc.cli"]
+    assert run_constants_of(a.bag)['namespace'] == '/team_a'
+    cli = [sys.executable, '-m', 'multiagent_ptc.cli']
     env = child_env(ROS_DOMAIN_ID=str(fresh_domain()))
-    res = subprocess.run(cli + ["bag", "info", a.bag, "--json"], env=env, capture_output=True, text=True)
-    assert res.returncode == 0 and all(t["name"].startswith("/team_a/") for t in json.loads(res.stdout)["topics"])
-    res = subprocess.run(cli + ["analyze", a.bag, "--no-figures", "--out", str(tmp_path / "an")], env=env,
-                         capture_output=True, text=True)
+    res = subprocess.run(
+        cli + ['bag', 'info', a.bag, '--json'], env=env, capture_output=True, text=True
+    )
+    assert res.returncode == 0 and all(
+        t['name'].startswith('/team_a/') for t in json.loads(res.stdout)['topics']
+    )
+    res = subprocess.run(
+        cli + ['analyze', a.bag, '--no-figures', '--out', str(tmp_path / 'an')],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 0, res.stderr
-    assert os.path.isfile(tmp_path / "an" / "metrics.json")
-    res = subprocess.run(cli + ["rerun", b.bag, "--agent", "2"], env=env, capture_output=True, text=True)
-    assert res.returncode == 0 and "agrees" in res.stdout, res.stdout + res.stderr
+    assert os.path.isfile(tmp_path / 'an' / 'metrics.json')
+    res = subprocess.run(
+        cli + ['rerun', b.bag, '--agent', '2'], env=env, capture_output=True, text=True
+    )
+    assert res.returncode == 0 and 'agrees' in res.stdout, res.stdout + res.stderr
     # replay: the recorded names, the recorded clock (no second one made for --clock)
-    res = subprocess.run(cli + ["replay", a.bag, "--rate", "0", "--clock"], env=env, capture_output=True,
-                         text=True, timeout=120)
+    res = subprocess.run(
+        cli + ['replay', a.bag, '--rate', '0', '--clock'],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stderr
     sent = {ln.split()[0] for ln in res.stdout.splitlines()[1:]}
     assert sent == topics_of(a)
@@ -161,98 +235,159 @@ def test_two_namespaced_teams_share_a_domain(tmp_path):
 def topics_of(team) -> set[str]:
     from multiagent_ptc.bag import bag_info
 
-    return {t["name"] for t in bag_info(team.bag)["topics"]}
+    return {t['name'] for t in bag_info(team.bag)['topics']}
 
 
 # --- duplicate identities -------------------------------------------------------------------------
 
+
 def follower_argv(scenario: str, agent: int, namespace: str | None = None) -> list[str]:
-    argv = [sys.executable, "-m", "multiagent_ptc.nodes.follower", "--ros-args"]
+    argv = [sys.executable, '-m', 'multiagent_ptc.nodes.follower', '--ros-args']
     if namespace:
-        argv += ["-r", f"__ns:={namespace}"]
-    return argv + ["-r", f"__node:=follower_{agent}", "-p", f"scenario:={scenario}", "-p", f"agent_id:={agent}",
-                   "-p", "record:=true"]
+        argv += ['-r', f'__ns:={namespace}']
+    return argv + [
+        '-r',
+        f'__node:=follower_{agent}',
+        '-p',
+        f'scenario:={scenario}',
+        '-p',
+        f'agent_id:={agent}',
+        '-p',
+        'record:=true',
+    ]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def clashes(tmp_path_factory):
-    """A team (root namespace) stepping; meanwhile a second follower_1 and a second whole team (the
-    ``team`` command) start in its domain and namespace. Each must refuse while the first runs on."""
-    tmp = tmp_path_factory.mktemp("clash")
-    path = short_scenario(tmp, 25.0)  # long enough to outlive both newcomers' start-up on a loaded machine
+    """
+    A team (root namespace) stepping; meanwhile a second follower_1 and a second whole team (the
+    ``team`` command) start in its domain and namespace. Each must refuse while the first runs on.
+    """
+    tmp = tmp_path_factory.mktemp('clash')
+    path = short_scenario(
+        tmp, 25.0
+    )  # long enough to outlive both newcomers' start-up on a loaded machine
     domain = fresh_domain()
     first = Team(path, str(tmp), domain=domain)
     first.start_stepping(sim_time=0.1)
     env = child_env(ROS_DOMAIN_ID=str(domain))
-    dup = subprocess.Popen(follower_argv(path, 1), env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                           text=True)
-    second = subprocess.Popen([sys.executable, "-m", "multiagent_ptc.team", path, "--bags", str(tmp / "bags"),
-                               "--name", "second", "--no-analyze", "--grace", "10"], env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    dup = subprocess.Popen(
+        follower_argv(path, 1), env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    second = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'multiagent_ptc.team',
+            path,
+            '--bags',
+            str(tmp / 'bags'),
+            '--name',
+            'second',
+            '--no-analyze',
+            '--grace',
+            '10',
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     dup_out, dup_err = dup.communicate(timeout=120)
     second_out, second_err = second.communicate(timeout=180)
     running = {n: p.poll() is None for n, p in first.procs.items()}
     codes = first.wait(timeout=240)
-    yield {"first": first, "codes": codes, "running": running, "dup": (dup.returncode, dup_err),
-           "second": (second.returncode, second_out, second_err)}
+    yield {
+        'first': first,
+        'codes': codes,
+        'running': running,
+        'dup': (dup.returncode, dup_err),
+        'second': (second.returncode, second_out, second_err),
+    }
 
 
 @pytest.mark.slow
 def test_a_second_follower_1_is_refused_with_one_line(clashes):
-    code, err = clashes["dup"]
-    lines = [ln for ln in err.splitlines() if "error" in ln]
+    code, err = clashes['dup']
+    lines = [ln for ln in err.splitlines() if 'error' in ln]
     assert code == 2 and len(lines) == 1, err[-3000:]
     line = lines[0]
-    assert "/follower_1/joint_states: already published by" in line and "another follower_1" in line, line
-    assert "ROS_DOMAIN_ID" in line and "--namespace" in line, line
-    assert all(clashes["running"].values()), ("the first team finished before the refusal", clashes["running"])
+    assert (
+        '/follower_1/joint_states: already published by' in line and 'another follower_1' in line
+    ), line
+    assert 'ROS_DOMAIN_ID' in line and '--namespace' in line, line
+    assert all(clashes['running'].values()), (
+        'the first team finished before the refusal',
+        clashes['running'],
+    )
 
 
 @pytest.mark.slow
 def test_a_second_team_in_the_same_namespace_is_refused(clashes):
-    code, out, err = clashes["second"]
+    code, out, err = clashes['second']
     assert code == 2, out[-2000:] + err[-3000:]
-    refusals = [ln for ln in err.splitlines() if "already published by" in ln]
-    assert refusals and all("ROS_DOMAIN_ID" in ln and "--namespace" in ln for ln in refusals), err[-3000:]
-    assert "exit code 1)" not in err, err[-3000:]  # nothing of the second team failed otherwise
+    refusals = [ln for ln in err.splitlines() if 'already published by' in ln]
+    assert refusals and all('ROS_DOMAIN_ID' in ln and '--namespace' in ln for ln in refusals), err[
+        -3000:
+    ]
+    assert 'exit code 1)' not in err, err[-3000:]  # nothing of the second team failed otherwise
 
 
 @pytest.mark.slow
 def test_the_running_team_is_untouched(clashes):
-    first = clashes["first"]
-    assert all(c == 0 for c in clashes["codes"].values()), {n: first.log(n)[-1500:] for n in first.procs}
+    first = clashes['first']
+    assert all(c == 0 for c in clashes['codes'].values()), {
+        n: first.log(n)[-1500:] for n in first.procs
+    }
     assert_equals_simulation(first)
     from multiagent_ptc.recorded_run import load_run
 
     diagnostics = load_run(first.bag).diagnostics
-    assert all(int(d["repeated_inputs"]) == 0 for d in diagnostics), diagnostics
+    assert all(int(d['repeated_inputs']) == 0 for d in diagnostics), diagnostics
 
 
 @pytest.mark.slow
 def test_a_listed_writer_that_is_not_alive_is_no_clash(tmp_path):
-    """A writer still in the graph whose process asserts no liveliness (stopped here; a killed one a
-    discovery server still lists) is no clash, so a respawned follower starts; a live one is."""
+    """
+    A writer still in the graph whose process asserts no liveliness (stopped here; a killed one a
+    discovery server still lists) is no clash, so a respawned follower starts; a live one is.
+    """
+    from multiagent_ptc.nodes.common import (
+        IdentityCheck,
+        IdentityClash,
+        LIVELINESS_LEASE,
+        qos_profile,
+        state_topic,
+    )
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
-    from multiagent_ptc.nodes.common import LIVELINESS_LEASE, IdentityCheck, IdentityClash, qos_profile, state_topic
-
     domain = fresh_domain()
-    other = subprocess.Popen([sys.executable, "-c", (
-        "import rclpy, sys\n"
-        "from sensor_msgs.msg import JointState\n"
-        "from multiagent_ptc.nodes.common import LIVELINESS_LEASE, qos_profile, state_topic\n"
-        "rclpy.init(); n = rclpy.create_node('follower_1')\n"
-        "p = n.create_publisher(JointState, state_topic(1), qos_profile(10, LIVELINESS_LEASE))\n"
-        "print('up', flush=True)\n"
-        "rclpy.spin(n)\n")], env=child_env(ROS_DOMAIN_ID=str(domain)), stdout=subprocess.PIPE, text=True)
+    other = subprocess.Popen(
+        [
+            sys.executable,
+            '-c',
+            (
+                'import rclpy, sys\n'
+                'from sensor_msgs.msg import JointState\n'
+                'from multiagent_ptc.nodes.common import LIVELINESS_LEASE, qos_profile, state_topic\n'
+                "rclpy.init(); n = rclpy.create_node('follower_1')\n"
+                'p = n.create_publisher(JointState, state_topic(1), qos_profile(10, LIVELINESS_LEASE))\n'
+                "print('up', flush=True)\n"
+                'rclpy.spin(n)\n'
+            ),
+        ],
+        env=child_env(ROS_DOMAIN_ID=str(domain)),
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     context = Context()
     try:
-        assert other.stdout.readline().strip() == "up"
+        assert other.stdout.readline().strip() == 'up'
         rclpy.init(context=context, domain_id=domain)
-        node = rclpy.create_node("follower_1", context=context)
+        node = rclpy.create_node('follower_1', context=context)
         pub = node.create_publisher(JointState, state_topic(1), qos_profile(10, LIVELINESS_LEASE))
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -260,18 +395,18 @@ def test_a_listed_writer_that_is_not_alive_is_no_clash(tmp_path):
         def settle(check, seconds=20.0):
             deadline = time.monotonic() + seconds
             while not (check.look(executor) and check.probe is not None):
-                assert time.monotonic() < deadline, "undecided"
+                assert time.monotonic() < deadline, 'undecided'
                 executor.spin_once(timeout_sec=0.02)
 
         deadline = time.monotonic() + 20
-        while len(node.get_publishers_info_by_topic("/follower_1/joint_states")) < 2:
-            assert time.monotonic() < deadline, "the other writer was never discovered"
+        while len(node.get_publishers_info_by_topic('/follower_1/joint_states')) < 2:
+            assert time.monotonic() < deadline, 'the other writer was never discovered'
             executor.spin_once(timeout_sec=0.05)
-        with pytest.raises(IdentityClash, match="another follower_1"):
-            settle(IdentityCheck(node, pub, "follower_1", LIVELINESS_LEASE))
+        with pytest.raises(IdentityClash, match='another follower_1'):
+            settle(IdentityCheck(node, pub, 'follower_1', LIVELINESS_LEASE))
         other.send_signal(signal.SIGSTOP)  # listed, silent: its liveliness lapses
         time.sleep(1.5 * LIVELINESS_LEASE)
-        check = IdentityCheck(node, pub, "follower_1", LIVELINESS_LEASE)
+        check = IdentityCheck(node, pub, 'follower_1', LIVELINESS_LEASE)
         t0 = time.monotonic()
         settle(check)  # no IdentityClash
         assert time.monotonic() - t0 >= 2 * LIVELINESS_LEASE

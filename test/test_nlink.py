@@ -1,4 +1,5 @@
-"""n-link arms from URDF: Pinocchio against a plain NumPy point-mass oracle, and a team of three-link arms.
+"""
+n-link arms from URDF: Pinocchio against a plain NumPy point-mass oracle, and a team of three-link arms.
 
 The oracle: for planar arms with point masses m_k at the link tips (the packaged URDFs), the tip of
 link k is p_k(q) = sum_{j<=k} l_j (cos phi_j, sin phi_j) with phi_j = q_1 + ... + q_j, so
@@ -8,18 +9,20 @@ M(q) = sum_k m_k J_k^T J_k and G(q) = sum_k m_k g J_k^T e_z, J_k = dp_k/dq (here
 import math
 import os
 
-import numpy as np
-import pinocchio as pin
-import pytest
-
 from conftest import REPO
 from multiagent_ptc.core import scenario as scenario_mod
 from multiagent_ptc.core.agent import AgentBatch
 from multiagent_ptc.core.arm import load_arm, resolve_urdf
 from multiagent_ptc.core.simulator import simulate
+import numpy as np
+import pinocchio as pin
+import pytest
 
-ARMS = {"two_link.urdf": ([1.0, 1.0], [0.8, 0.7]), "three_link.urdf": ([1.0, 0.8, 0.5], [0.5, 0.4, 0.3])}
-TEAM = os.path.join(REPO, "config", "three_link_team.yaml")
+ARMS = {
+    'two_link.urdf': ([1.0, 1.0], [0.8, 0.7]),
+    'three_link.urdf': ([1.0, 0.8, 0.5], [0.5, 0.4, 0.3]),
+}
+TEAM = os.path.join(REPO, 'config', 'three_link_team.yaml')
 
 
 def jacobians(q, lengths):
@@ -36,7 +39,7 @@ def jacobians(q, lengths):
     return J
 
 
-@pytest.mark.parametrize("urdf", list(ARMS))
+@pytest.mark.parametrize('urdf', list(ARMS))
 def test_pinocchio_equals_the_point_mass_oracle(urdf):
     masses, lengths = ARMS[urdf]
     g = 9.8
@@ -55,7 +58,7 @@ def test_pinocchio_equals_the_point_mass_oracle(urdf):
 
 
 def test_three_link_team_tracks_the_leader():
-    sc = scenario_mod.load(TEAM).with_changes({"simulation.horizon": 2.0})
+    sc = scenario_mod.load(TEAM).with_changes({'simulation.horizon': 2.0})
     assert sc.dof == 3 and sc.agents == 5 and sc.graph.in_neighbours[4] == (1, 2)
     r = simulate(sc)
     err = np.linalg.norm(r.q - r.yd[:, None, :], axis=-1)
@@ -65,7 +68,7 @@ def test_three_link_team_tracks_the_leader():
 
 
 def test_three_link_batches_of_one_equal_the_team_bit_for_bit():
-    sc = scenario_mod.load(TEAM).with_changes({"simulation.horizon": 0.2})
+    sc = scenario_mod.load(TEAM).with_changes({'simulation.horizon': 0.2})
     team = AgentBatch(sc, range(sc.agents))
     singles = [AgentBatch(sc, [i]) for i in range(sc.agents)]
     yd, ydr = sc.leader.sample(np.arange(sc.steps + 1) * sc.simulation.dt)
@@ -74,7 +77,11 @@ def test_three_link_batches_of_one_equal_the_team_bit_for_bit():
         states = {i: (b.q.copy(), b.v.copy()) for i, b in enumerate(singles)}
         rt = team.step(k, team.state().take(team.slot_sources, axis=0), leader)
         for i, b in enumerate(singles):
-            rs = b.step(k, b.neighbour_array(states), leader if sc.graph.pinning[i] > 0 else np.zeros_like(leader))
+            rs = b.step(
+                k,
+                b.neighbour_array(states),
+                leader if sc.graph.pinning[i] > 0 else np.zeros_like(leader),
+            )
             assert np.array_equal(rs.tau[0], rt.tau[i]) and rs.events[0] == rt.events[i]
     for i, b in enumerate(singles):
         assert np.array_equal(b.state()[0], team.state()[i])

@@ -1,37 +1,64 @@
-"""Every duration parameter of the nodes is checked at start: a negative, zero, NaN or infinite
-value fails at once with one line naming the parameter and exit code 2 (real node processes)."""
+"""
+Every duration parameter of the nodes is checked at start: a negative, zero, NaN or infinite
+value fails at once with one line naming the parameter and exit code 2 (real node processes).
+"""
 
 import os
 import subprocess
 import sys
 
+from conftest import child_env, PAPER, REPO
 import pytest
-
-from conftest import PAPER, REPO, child_env
 
 pytestmark = pytest.mark.slow  # starts node processes
 
 # (node module, parameter, bad value as given on the command line)
 BAD = [
-    ("follower", "timeout", "-1.0"), ("follower", "timeout", ".nan"), ("follower", "startup_timeout", "-1"),
-    ("follower", "stale_after", "0.0"), ("follower", "stamp_horizon", ".inf"),
-    ("follower", "diagnostics_period", ".nan"), ("follower", "start_at", "-5.0"),
-    ("leader", "timeout", ".nan"), ("leader", "startup_timeout", "0"),
-    ("recorder", "flush_period", "-1.0"), ("recorder", "timeout", ".inf"),
+    ('follower', 'timeout', '-1.0'),
+    ('follower', 'timeout', '.nan'),
+    ('follower', 'startup_timeout', '-1'),
+    ('follower', 'stale_after', '0.0'),
+    ('follower', 'stamp_horizon', '.inf'),
+    ('follower', 'diagnostics_period', '.nan'),
+    ('follower', 'start_at', '-5.0'),
+    ('leader', 'timeout', '.nan'),
+    ('leader', 'startup_timeout', '0'),
+    ('recorder', 'flush_period', '-1.0'),
+    ('recorder', 'timeout', '.inf'),
 ]
 
 
 def test_a_bad_duration_parameter_fails_at_once_with_one_line_and_exit_2(tmp_path):
     procs = []
     for n, (module, name, value) in enumerate(BAD):  # all at once: each start-up is mostly imports
-        extra = {"follower": ["-p", "agent_id:=2"], "recorder": ["-p", f"bag:={tmp_path / f'bag{n}'}"]}.get(module, [])
-        cmd = [sys.executable, "-m", f"multiagent_ptc.nodes.{module}", "--ros-args", "-p", f"scenario:={PAPER}",
-               *extra, "-p", f"{name}:={value}"]
-        procs.append(subprocess.Popen(cmd, cwd=REPO, env=child_env(ROS_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"]),
-                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        extra = {
+            'follower': ['-p', 'agent_id:=2'],
+            'recorder': ['-p', f'bag:={tmp_path / f"bag{n}"}'],
+        }.get(module, [])
+        cmd = [
+            sys.executable,
+            '-m',
+            f'multiagent_ptc.nodes.{module}',
+            '--ros-args',
+            '-p',
+            f'scenario:={PAPER}',
+            *extra,
+            '-p',
+            f'{name}:={value}',
+        ]
+        procs.append(
+            subprocess.Popen(
+                cmd,
+                cwd=REPO,
+                env=child_env(ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID']),
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        )
     for (module, name, value), proc in zip(BAD, procs):
         out, err = proc.communicate(timeout=120)
         lines = [ln for ln in (out + err).splitlines() if ln.strip()]
         assert proc.returncode == 2, (module, name, value, out + err)
-        assert len(lines) == 1 and lines[0].startswith(f"{module}: error: {name}"), lines
-        assert "must be a finite number of seconds" in lines[0], lines
+        assert len(lines) == 1 and lines[0].startswith(f'{module}: error: {name}'), lines
+        assert 'must be a finite number of seconds' in lines[0], lines

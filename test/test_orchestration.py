@@ -6,13 +6,12 @@ import subprocess
 import sys
 import time
 
+from conftest import child_env, PAPER, REPO
+from multiagent_ptc.team import fresh_domain
 import pytest
 import yaml
 
-from conftest import PAPER, REPO, child_env
-from multiagent_ptc.team import fresh_domain
-
-SCRIPT = os.path.join(REPO, "scripts", "launch_team.sh")
+SCRIPT = os.path.join(REPO, 'scripts', 'launch_team.sh')
 VENV_BIN = os.path.dirname(sys.executable)
 
 pytestmark = pytest.mark.slow  # every test starts launch_team.sh or a node process
@@ -24,14 +23,14 @@ def script_env(**extra):
 
 
 def needs_entry_points():
-    if not os.path.exists(os.path.join(VENV_BIN, "follower")):
+    if not os.path.exists(os.path.join(VENV_BIN, 'follower')):
         pytest.skip("the package's entry points are not installed in this venv (run `make venv`)")
 
 
 def short(tmp_path, horizon):
-    data = yaml.safe_load(open(PAPER, encoding="utf-8"))
-    data["simulation"]["horizon"] = horizon
-    path = tmp_path / "short.yaml"
+    data = yaml.safe_load(open(PAPER, encoding='utf-8'))
+    data['simulation']['horizon'] = horizon
+    path = tmp_path / 'short.yaml'
     path.write_text(yaml.safe_dump(data))
     return str(path)
 
@@ -41,76 +40,145 @@ def communicate(proc, timeout):
     try:
         return proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
-        ps = subprocess.run(["ps", "-o", "pid,stat,etime,args", "-s", str(proc.pid)], capture_output=True, text=True)
+        ps = subprocess.run(
+            ['ps', '-o', 'pid,stat,etime,args', '-s', str(proc.pid)],
+            capture_output=True,
+            text=True,
+        )
         os.killpg(proc.pid, signal.SIGKILL)
         out, err = proc.communicate()
-        pytest.fail(f"launch_team still running {timeout} s after the signal:\n{ps.stdout}\n{err[-3000:]}")
+        pytest.fail(
+            f'launch_team still running {timeout} s after the signal:\n{ps.stdout}\n{err[-3000:]}'
+        )
 
 
 def test_launch_team_runs_records_and_scores(tmp_path):
     needs_entry_points()
-    res = subprocess.run(["bash", SCRIPT, short(tmp_path, 1.0), "--name", "run1", "--bags", str(tmp_path / "bags"),
-                          "--out", str(tmp_path / "out")], cwd=REPO, env=script_env(), capture_output=True, text=True,
-                         timeout=300)
+    res = subprocess.run(
+        [
+            'bash',
+            SCRIPT,
+            short(tmp_path, 1.0),
+            '--name',
+            'run1',
+            '--bags',
+            str(tmp_path / 'bags'),
+            '--out',
+            str(tmp_path / 'out'),
+        ],
+        cwd=REPO,
+        env=script_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
-    assert "all 5 nodes exited 0" in res.stdout
-    assert os.path.isfile(tmp_path / "bags" / "run1" / "metadata.yaml")
-    assert os.path.isfile(tmp_path / "bags" / "run1" / "run1_0.mcap")
-    assert "tau messages" in res.stdout and (tmp_path / "out" / "metrics.json").is_file()
-    assert "ROS_DOMAIN_ID=" in res.stdout and "discovery LOCALHOST" in res.stdout
+    assert 'all 5 nodes exited 0' in res.stdout
+    assert os.path.isfile(tmp_path / 'bags' / 'run1' / 'metadata.yaml')
+    assert os.path.isfile(tmp_path / 'bags' / 'run1' / 'run1_0.mcap')
+    assert 'tau messages' in res.stdout and (tmp_path / 'out' / 'metrics.json').is_file()
+    assert 'ROS_DOMAIN_ID=' in res.stdout and 'discovery LOCALHOST' in res.stdout
 
 
 def test_launch_team_rejects_a_bad_scenario_with_exit_2(tmp_path):
     needs_entry_points()
-    bad = tmp_path / "bad.yaml"
-    bad.write_text(open(PAPER, encoding="utf-8").read().replace("beta: 3.0", "beta: 0.5"))
-    res = subprocess.run(["bash", SCRIPT, str(bad)], cwd=REPO, env=script_env(), capture_output=True, text=True,
-                         timeout=120)
-    assert res.returncode == 2 and "controller.beta" in res.stderr
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(open(PAPER, encoding='utf-8').read().replace('beta: 3.0', 'beta: 0.5'))
+    res = subprocess.run(
+        ['bash', SCRIPT, str(bad)],
+        cwd=REPO,
+        env=script_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 2 and 'controller.beta' in res.stderr
 
 
 def test_launch_team_ctrl_c_stops_every_node_cleanly(tmp_path):
     needs_entry_points()
-    proc = subprocess.Popen(["bash", SCRIPT, short(tmp_path, 60.0), "--name", "run2", "--bags", str(tmp_path / "bags"),
-                             "--no-analyze"], cwd=REPO, env=script_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            'bash',
+            SCRIPT,
+            short(tmp_path, 60.0),
+            '--name',
+            'run2',
+            '--bags',
+            str(tmp_path / 'bags'),
+            '--no-analyze',
+        ],
+        cwd=REPO,
+        env=script_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     time.sleep(12.0)
     assert proc.poll() is None
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
     out, err = communicate(proc, timeout=60)
     assert proc.returncode == 130, out[-1500:] + err[-1500:]
-    assert "failed" not in err
+    assert 'failed' not in err
     from multiagent_ptc.bag import bag_info
 
-    assert bag_info(str(tmp_path / "bags" / "run2"))["complete"]
+    assert bag_info(str(tmp_path / 'bags' / 'run2'))['complete']
 
 
 def test_launch_team_kills_a_node_that_hangs_in_shutdown_and_names_it(tmp_path):
     needs_entry_points()
-    proc = subprocess.Popen(["bash", SCRIPT, short(tmp_path, 60.0), "--no-record", "--grace", "3"], cwd=REPO,
-                            env=script_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        ['bash', SCRIPT, short(tmp_path, 60.0), '--no-record', '--grace', '3'],
+        cwd=REPO,
+        env=script_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     time.sleep(8.0)
     assert proc.poll() is None
-    hung = subprocess.run(["pgrep", "-s", str(proc.pid), "-f", "agent_id:=2"], capture_output=True, text=True)
+    hung = subprocess.run(
+        ['pgrep', '-s', str(proc.pid), '-f', 'agent_id:=2'], capture_output=True, text=True
+    )
     pids = [int(p) for p in hung.stdout.split()]
-    assert pids, "follower 2 not found"
+    assert pids, 'follower 2 not found'
     for pid in pids:
         os.kill(pid, signal.SIGSTOP)  # a process that no longer reacts to SIGINT
     os.killpg(proc.pid, signal.SIGINT)
     out, err = communicate(proc, timeout=60)
     assert proc.returncode == 1, err[-1500:]
-    assert "follower_2 still running 3 s after the stop: killed" in err
-    assert "failed: follower_2" in err
+    assert 'follower_2 still running 3 s after the stop: killed' in err
+    assert 'failed: follower_2' in err
 
 
 def test_params_file_with_a_wildcard_section_and_sigterm_exit_0(tmp_path):
-    params = tmp_path / "params.yaml"
-    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario": PAPER, "agent_id": 2,
-                                                                   "startup_timeout": 60.0}}}))
-    proc = subprocess.Popen([sys.executable, "-m", "multiagent_ptc.nodes.follower", "--ros-args", "--params-file",
-                             str(params)], cwd=REPO, env=child_env(ROS_DOMAIN_ID=fresh_domain()),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    params = tmp_path / 'params.yaml'
+    params.write_text(
+        yaml.safe_dump(
+            {
+                '/**': {
+                    'ros__parameters': {'scenario': PAPER, 'agent_id': 2, 'startup_timeout': 60.0}
+                }
+            }
+        )
+    )
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'multiagent_ptc.nodes.follower',
+            '--ros-args',
+            '--params-file',
+            str(params),
+        ],
+        cwd=REPO,
+        env=child_env(ROS_DOMAIN_ID=fresh_domain()),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(6.0)  # started and waiting for its peers
     assert proc.poll() is None, proc.communicate()[1]
     proc.send_signal(signal.SIGTERM)
@@ -119,20 +187,32 @@ def test_params_file_with_a_wildcard_section_and_sigterm_exit_0(tmp_path):
 
 
 def test_a_hanging_teardown_is_cut_short_with_the_nodes_exit_code():
-    code = ("import time\nfrom multiagent_ptc.nodes.common import Teardown\n"
-            "t = Teardown('follower'); t.LIMIT = 0.5; t.code = 3; t.arm()\ntime.sleep(30)\n")
+    code = (
+        'import time\nfrom multiagent_ptc.nodes.common import Teardown\n'
+        "t = Teardown('follower'); t.LIMIT = 0.5; t.code = 3; t.arm()\ntime.sleep(30)\n"
+    )
     t0 = time.monotonic()
-    res = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=child_env(ROS_DOMAIN_ID=fresh_domain()),
-                         capture_output=True, text=True, timeout=60)
+    res = subprocess.run(
+        [sys.executable, '-c', code],
+        cwd=REPO,
+        env=child_env(ROS_DOMAIN_ID=fresh_domain()),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 3 and time.monotonic() - t0 < 20
-    assert "follower: ROS teardown still running after 0.5 s; exiting (exit code 3)" in res.stderr
+    assert 'follower: ROS teardown still running after 0.5 s; exiting (exit code 3)' in res.stderr
 
 
-@pytest.mark.parametrize("hosts", [0, 2], ids=["one process per follower", "two hosts"])
-def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exact(tmp_path, hosts):
-    """--respawn: a follower (or the host of followers 2 and 3) killed with SIGKILL is started again,
+@pytest.mark.parametrize('hosts', [0, 2], ids=['one process per follower', 'two hosts'])
+def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exact(
+    tmp_path, hosts
+):
+    """
+    --respawn: a follower (or the host of followers 2 and 3) killed with SIGKILL is started again,
     resumes from its checkpoint(s), and the lockstep run still equals the in-process simulation (the
-    checkpoints live under TMPDIR)."""
+    checkpoints live under TMPDIR).
+    """
     import glob
     import types
 
@@ -141,38 +221,91 @@ def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exa
 
     needs_entry_points()
     path = short(tmp_path, 8.0)
-    tmp = tmp_path / "tmp"
+    tmp = tmp_path / 'tmp'
     tmp.mkdir()
-    proc = subprocess.Popen(["bash", SCRIPT, path, "--name", "resp", "--bags", str(tmp_path / "bags"), "--respawn", "1",
-                             "--timeout", "60", "--no-analyze", "--hosts", str(hosts)], cwd=REPO,
-                            env=script_env(TMPDIR=str(tmp)),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            'bash',
+            SCRIPT,
+            path,
+            '--name',
+            'resp',
+            '--bags',
+            str(tmp_path / 'bags'),
+            '--respawn',
+            '1',
+            '--timeout',
+            '60',
+            '--no-analyze',
+            '--hosts',
+            str(hosts),
+        ],
+        cwd=REPO,
+        env=script_env(TMPDIR=str(tmp)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 120
-    while not glob.glob(str(tmp / "multiagent_ptc_resp_*" / "follower_2.ckpt")):  # stepping
-        assert time.monotonic() < deadline and proc.poll() is None, "the team did not start"
+    while not glob.glob(str(tmp / 'multiagent_ptc_resp_*' / 'follower_2.ckpt')):  # stepping
+        assert time.monotonic() < deadline and proc.poll() is None, 'the team did not start'
         time.sleep(0.2)
     time.sleep(1.0)
     if hosts:
-        pattern, label, nodes = f"follower_host --ros-args -p agents:=2-3 -p scenario:={path}", "host_2", 4
+        pattern, label, nodes = (
+            f'follower_host --ros-args -p agents:=2-3 -p scenario:={path}',
+            'host_2',
+            4,
+        )
     else:
-        pattern, label, nodes = f"__node:=follower_2 -p agent_id:=2 -p scenario:={path}", "follower_2", 5
-    assert subprocess.run(["pkill", "-KILL", "-f", pattern]).returncode == 0  # killed one process
+        pattern, label, nodes = (
+            f'__node:=follower_2 -p agent_id:=2 -p scenario:={path}',
+            'follower_2',
+            5,
+        )
+    assert subprocess.run(['pkill', '-KILL', '-f', pattern]).returncode == 0  # killed one process
     out, err = communicate(proc, 240)
     assert proc.returncode == 0, out[-2000:] + err[-3000:]
-    assert f"{label} died (exit code 137); restarting it (respawn 1/1)" in err
-    resumed = (out + err).count("resumed from")
-    assert resumed == (2 if hosts else 1) and f"all {nodes} nodes exited 0" in out
-    assert not glob.glob(str(tmp / "multiagent_ptc_resp_*"))  # checkpoints removed at the end
-    assert_equals_simulation(types.SimpleNamespace(sc=scenario.load(path), bag=str(tmp_path / "bags" / "resp")))
+    assert f'{label} died (exit code 137); restarting it (respawn 1/1)' in err
+    resumed = (out + err).count('resumed from')
+    assert resumed == (2 if hosts else 1) and f'all {nodes} nodes exited 0' in out
+    assert not glob.glob(str(tmp / 'multiagent_ptc_resp_*'))  # checkpoints removed at the end
+    assert_equals_simulation(
+        types.SimpleNamespace(sc=scenario.load(path), bag=str(tmp_path / 'bags' / 'resp'))
+    )
 
 
 def test_launch_team_hosts_the_followers_in_fewer_processes(tmp_path):
     needs_entry_points()
-    res = subprocess.run(["bash", SCRIPT, short(tmp_path, 1.0), "--name", "hosted", "--bags", str(tmp_path / "bags"),
-                          "--hosts", "2"], cwd=REPO, env=script_env(), capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [
+            'bash',
+            SCRIPT,
+            short(tmp_path, 1.0),
+            '--name',
+            'hosted',
+            '--bags',
+            str(tmp_path / 'bags'),
+            '--hosts',
+            '2',
+        ],
+        cwd=REPO,
+        env=script_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
-    assert "all 4 nodes exited 0" in res.stdout  # leader, recorder, host_1 (follower 1), host_2 (followers 2, 3)
-    assert "[host_2]" in res.stdout + res.stderr and "tau messages" in res.stdout
-    bad = subprocess.run(["bash", SCRIPT, short(tmp_path, 1.0), "--hosts", "4"], cwd=REPO, env=script_env(),
-                         capture_output=True, text=True, timeout=120)
+    assert (
+        'all 4 nodes exited 0' in res.stdout
+    )  # leader, recorder, host_1 (follower 1), host_2 (followers 2, 3)
+    assert '[host_2]' in res.stdout + res.stderr and 'tau messages' in res.stdout
+    bad = subprocess.run(
+        ['bash', SCRIPT, short(tmp_path, 1.0), '--hosts', '4'],
+        cwd=REPO,
+        env=script_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert bad.returncode == 2 and "at most the scenario's 3 followers" in bad.stderr

@@ -2,12 +2,17 @@
 
 import math
 
+from multiagent_ptc.core.predefined_time import (
+    gamma_algorithm1,
+    gamma_lemma7,
+    settling_time_bound_integrand,
+    sig,
+    varpi_coefficients,
+    VarpiTerm,
+)
+from multiagent_ptc.core.rbf import RBFBasis
 import numpy as np
 import pytest
-
-from multiagent_ptc.core.predefined_time import (VarpiTerm, gamma_algorithm1, gamma_lemma7,
-                                                 settling_time_bound_integrand, sig, varpi_coefficients)
-from multiagent_ptc.core.rbf import RBFBasis
 
 
 def settling_integral(alpha, beta):
@@ -17,7 +22,7 @@ def settling_integral(alpha, beta):
     return np.trapezoid(settling_time_bound_integrand(V, alpha, beta) * V, u)
 
 
-@pytest.mark.parametrize("alpha,beta", [(0.5, 3.0), (0.3, 1.5), (0.8, 5.0), (0.1, 2.0)])
+@pytest.mark.parametrize('alpha,beta', [(0.5, 3.0), (0.3, 1.5), (0.8, 5.0), (0.1, 2.0)])
 def test_gamma_is_the_settling_time_bound(alpha, beta):
     # V' <= -(gamma/T)(V^p + b V^q) reaches 0 from any V(0) within T exactly when gamma equals the integral
     assert gamma_lemma7(alpha, beta) == pytest.approx(settling_integral(alpha, beta), rel=1e-7)
@@ -35,7 +40,7 @@ def test_varpi_coefficients_solve_eq29():
         assert a1 + 2 * a2 == pytest.approx((1 + alpha) / 2)
 
 
-@pytest.mark.parametrize("alpha,lam", [(0.5, 1e-4), (0.3, 0.2), (0.9, 2.0)])
+@pytest.mark.parametrize('alpha,lam', [(0.5, 1e-4), (0.3, 0.2), (0.9, 2.0)])
 def test_varpi_is_c1_at_the_switch(alpha, lam):
     w = VarpiTerm(alpha, lam)
     p = (1 + alpha) / 2
@@ -60,7 +65,9 @@ def test_varpi_ratio_is_finite_at_zero():
 
 
 def test_sig():
-    assert sig(-4.0, 0.5) == -2.0 and sig(8.0, 1 / 3) == pytest.approx(2.0) and sig(0.0, 0.5) == 0.0
+    assert (
+        sig(-4.0, 0.5) == -2.0 and sig(8.0, 1 / 3) == pytest.approx(2.0) and sig(0.0, 0.5) == 0.0
+    )
 
 
 def test_rbf_squared_norm_matches_eq10():
@@ -69,7 +76,9 @@ def test_rbf_squared_norm_matches_eq10():
     for m in (2, 4, 8):
         v = rng.uniform(-3, 3, m)
         direct = sum(
-            math.exp(-float((v - c * np.ones(m)) @ (v - c * np.ones(m))) / 4.0) ** 2 for c in np.linspace(-2, 2, 11))
+            math.exp(-float((v - c * np.ones(m)) @ (v - c * np.ones(m))) / 4.0) ** 2
+            for c in np.linspace(-2, 2, 11)
+        )
         S = rbf.basis(v)
         assert float(S @ S) == pytest.approx(direct, rel=1e-12)
         fast = rbf.squared_norm(v @ v, v.sum(), m)

@@ -1,4 +1,5 @@
-"""A SIGKILLed recorder loses a bounded part of the team's run, measured against the team's clock.
+"""
+A SIGKILLed recorder loses a bounded part of the team's run, measured against the team's clock.
 
 The paper team in lockstep, recorded, at full speed. A witness in the test process hears the
 leader's /clock (the team's step). The recorder is killed mid-run; for the next 0.8 s (less than the
@@ -15,39 +16,40 @@ import subprocess
 import sys
 import time
 
+from conftest import child_env, PAPER, REPO
+from launching import GraphProbe, Team
 import numpy as np
 import pytest
 import yaml
-
-from conftest import PAPER, REPO, child_env
-from launching import GraphProbe, Team
 
 pytestmark = pytest.mark.slow  # a whole recorded team
 
 
 def test_a_killed_recorder_loses_at_most_the_recorder_lead_of_team_time(tmp_path):
-    from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
-
     from multiagent_ptc.core.runahead import RunAhead
     from multiagent_ptc.core.stamps import step_of
     from multiagent_ptc.nodes.common import CLOCK_TOPIC, ns_of, qos_profile
     from multiagent_ptc.recorded_run import load_run
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
 
-    data = yaml.safe_load(open(PAPER, encoding="utf-8"))
-    data["simulation"]["horizon"] = 5.0
-    path = tmp_path / "paper5.yaml"
+    data = yaml.safe_load(open(PAPER, encoding='utf-8'))
+    data['simulation']['horizon'] = 5.0
+    path = tmp_path / 'paper5.yaml'
     path.write_text(yaml.safe_dump(data))
-    team = Team(str(path), str(tmp_path), params={"window": 50})
+    team = Team(str(path), str(tmp_path), params={'window': 50})
     dt = team.sc.simulation.dt
     lead = RunAhead(50, team.sc.agents).recorder_lead(dt)
     assert lead * dt <= 0.5
     team.start()
     probe = GraphProbe(team.domain)
     seen = []  # (wall time, team step) of every /clock the witness gets
-    probe.node.create_subscription(Clock, CLOCK_TOPIC,
-                                   lambda m: seen.append((time.time(), step_of(ns_of(m.clock), dt))),
-                                   qos_profile(RunAhead(50, team.sc.agents).topic_depth))
+    probe.node.create_subscription(
+        Clock,
+        CLOCK_TOPIC,
+        lambda m: seen.append((time.time(), step_of(ns_of(m.clock), dt))),
+        qos_profile(RunAhead(50, team.sc.agents).topic_depth),
+    )
     executor = SingleThreadedExecutor(context=probe.context)
     executor.add_node(probe.node)
     try:
@@ -56,7 +58,7 @@ def test_a_killed_recorder_loses_at_most_the_recorder_lead_of_team_time(tmp_path
             assert time.monotonic() < deadline, {n: team.log(n)[-1500:] for n in team.procs}
             executor.spin_once(timeout_sec=0.05)
         killed_at = time.time()
-        team.procs["recorder"].send_signal(signal.SIGKILL)
+        team.procs['recorder'].send_signal(signal.SIGKILL)
         while time.time() < killed_at + 0.8:
             executor.spin_once(timeout_sec=0.02)
         team_step = max(k for t, k in seen)  # >= the team's step at the kill
@@ -65,11 +67,19 @@ def test_a_killed_recorder_loses_at_most_the_recorder_lead_of_team_time(tmp_path
         executor.shutdown()
         probe.close()
         team.stop()  # whatever still runs after a failure
-    assert codes["recorder"] == -signal.SIGKILL
-    assert all(codes[n] == 0 for n in codes if n != "recorder"), {n: team.log(n)[-1500:] for n in codes}
-    assert "the recorder is gone" in team.log("leader")
-    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "bag", "recover", team.bag], cwd=REPO,
-                         env=child_env(), capture_output=True, text=True, timeout=120)
+    assert codes['recorder'] == -signal.SIGKILL
+    assert all(codes[n] == 0 for n in codes if n != 'recorder'), {
+        n: team.log(n)[-1500:] for n in codes
+    }
+    assert 'the recorder is gone' in team.log('leader')
+    res = subprocess.run(
+        [sys.executable, '-m', 'multiagent_ptc.cli', 'bag', 'recover', team.bag],
+        cwd=REPO,
+        env=child_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     run = load_run(team.bag)
     series = [run.yd[:, 0]] + [run.q[:, i, 0] for i in range(team.sc.agents)]
@@ -80,7 +90,9 @@ def test_a_killed_recorder_loses_at_most_the_recorder_lead_of_team_time(tmp_path
         ends.append(int(gaps[0]) - 1 if gaps.size else len(s) - 1)
     bag_end = min(ends)
     lost = team_step - bag_end
-    print(f"recorder killed at team step >= {team_step}; the bag holds every state up to step {bag_end}: "
-          f"{lost} steps ({lost * dt:.3f} s) of team time lost, bound {lead} ({lead * dt:.3f} s)")
+    print(
+        f'recorder killed at team step >= {team_step}; the bag holds every state up to step {bag_end}: '
+        f'{lost} steps ({lost * dt:.3f} s) of team time lost, bound {lead} ({lead * dt:.3f} s)'
+    )
     assert 0 < bag_end < team_step
     assert lost <= lead, (team_step, bag_end, lead)

@@ -4,12 +4,11 @@ import os
 import subprocess
 import sys
 
+from conftest import child_env, REPO
 import numpy as np
 import pytest
 
-from conftest import REPO, child_env
-
-BAG = os.path.join(REPO, "bags", "reference")
+BAG = os.path.join(REPO, 'bags', 'reference')
 
 
 def test_reference_bag_is_complete_and_rosbags_reads_it():
@@ -21,13 +20,13 @@ def test_reference_bag_is_complete_and_rosbags_reads_it():
     with AnyReader([Path(BAG)]) as reader:
         for conn, _, raw in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
-            if conn.topic == "/follower_2/tau" and counts[conn.topic] == 1:
+            if conn.topic == '/follower_2/tau' and counts[conn.topic] == 1:
                 msg = reader.deserialize(raw, conn.msgtype)
                 assert len(msg.effort) == 2 and np.all(np.isfinite(msg.effort))
-    assert counts["/leader/reference"] == 10001 and counts["/clock"] == 10001
+    assert counts['/leader/reference'] == 10001 and counts['/clock'] == 10001
     for i in (1, 2, 3):
-        assert counts[f"/follower_{i}/joint_states"] == 10001
-        assert 0 < counts[f"/follower_{i}/tau"] < 5000
+        assert counts[f'/follower_{i}/joint_states'] == 10001
+        assert 0 < counts[f'/follower_{i}/tau'] < 5000
 
 
 @pytest.mark.slow
@@ -35,25 +34,32 @@ def test_analyze_scores_the_reference_bag(tmp_path):
     from multiagent_ptc.recorded_run import load_run
 
     run = load_run(BAG)
-    assert run.complete and run.constants["mode"] == "lockstep"
+    assert run.complete and run.constants['mode'] == 'lockstep'
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     assert err[run.times >= 0.2].max() < 0.1
-    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "analyze", BAG, "--out", str(tmp_path)],
-                         cwd=REPO, env=child_env(), capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [sys.executable, '-m', 'multiagent_ptc.cli', 'analyze', BAG, '--out', str(tmp_path)],
+        cwd=REPO,
+        env=child_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
-    assert (tmp_path / "metrics.json").is_file() and (tmp_path / "tracking_error.png").is_file()
+    assert (tmp_path / 'metrics.json').is_file() and (tmp_path / 'tracking_error.png').is_file()
 
 
 def test_reference_bag_offers_the_qos_the_team_reads_with():
-    """Replayed as it is, it matches the followers' readers: every state and reference topic offered
-    reliable and transient local (qos_profile), the QoS a replay restores (nodes/replay.py)."""
-    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
-
+    """
+    Replayed as it is, it matches the followers' readers: every state and reference topic offered
+    reliable and transient local (qos_profile), the QoS a replay restores (nodes/replay.py).
+    """
     from multiagent_ptc.bag import bag_info
     from multiagent_ptc.nodes.replay import qos_from_profiles
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
-    topics = {t["name"]: t for t in bag_info(BAG)["topics"]}
-    for name in ["/leader/reference"] + [f"/follower_{i}/joint_states" for i in (1, 2, 3)]:
-        q = qos_from_profiles(topics[name]["offered_qos_profiles"])
+    topics = {t['name']: t for t in bag_info(BAG)['topics']}
+    for name in ['/leader/reference'] + [f'/follower_{i}/joint_states' for i in (1, 2, 3)]:
+        q = qos_from_profiles(topics[name]['offered_qos_profiles'])
         want = (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
         assert (q.reliability, q.durability) == want, name

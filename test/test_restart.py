@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import time
 
+from launching import assert_equals_simulation, Team
 import numpy as np
 import pytest
-
-from launching import Team, assert_equals_simulation
 from test_launch import short_scenario
 
 pytestmark = pytest.mark.slow  # every test starts ROS node processes
@@ -21,34 +20,48 @@ def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(t
     from multiagent_ptc.recorded_run import load_run
 
     path = short_scenario(tmp_path, 8.0)
-    ckpt = tmp_path / "checkpoints"
+    ckpt = tmp_path / 'checkpoints'
     ckpt.mkdir()
     # checkpoints every 20 steps: the restarted follower recomputes up to 20 steps from its inputs' history
-    team = Team(path, str(tmp_path), params={"timeout": 40.0, "checkpoint_dir": str(ckpt), "checkpoint_every": 20,
-                                             "resume": "true"})
+    team = Team(
+        path,
+        str(tmp_path),
+        params={
+            'timeout': 40.0,
+            'checkpoint_dir': str(ckpt),
+            'checkpoint_every': 20,
+            'resume': 'true',
+        },
+    )
     team.start_stepping(sim_time=1.0)
-    team.procs["follower_1"].kill()  # upstream of followers 2 and 3: they (and the leader) must wait for it
-    team.procs["follower_1"].wait()
+    team.procs[
+        'follower_1'
+    ].kill()  # upstream of followers 2 and 3: they (and the leader) must wait for it
+    team.procs['follower_1'].wait()
     time.sleep(1.0)
-    assert all(p.poll() is None for n, p in team.procs.items() if n != "follower_1")  # waiting, not failed
-    team.start_node("follower_1_restarted", "follower", {"agent_id": 1})  # the same command line
+    assert all(
+        p.poll() is None for n, p in team.procs.items() if n != 'follower_1'
+    )  # waiting, not failed
+    team.start_node('follower_1_restarted', 'follower', {'agent_id': 1})  # the same command line
     codes = team.wait(timeout=180)
-    assert codes.pop("follower_1") == -9
+    assert codes.pop('follower_1') == -9
     assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
-    log = team.log("follower_1_restarted")
-    assert "resumed from" in log, log[-1500:]
-    resumed = int(log.split("resumed from")[1].split("step ")[1].split(",")[0])
+    log = team.log('follower_1_restarted')
+    assert 'resumed from' in log, log[-1500:]
+    resumed = int(log.split('resumed from')[1].split('step ')[1].split(',')[0])
     # it went on from where it was (at most window + agents + 2 + checkpoint_every steps back), not from the start
     assert resumed >= int(1.0 / team.sc.simulation.dt) - (50 + 3 + 2 + 20)
     # nothing was lost or rejected: the run is the in-process simulation's, to 1e-9
     assert_equals_simulation(team)
     run = load_run(team.bag)
     d1 = _final_diagnostics(run, 1)
-    assert int(d1["resumed_from"]) == resumed and int(d1["history_skipped"]) > 0  # the leader's older history
+    assert (
+        int(d1['resumed_from']) == resumed and int(d1['history_skipped']) > 0
+    )  # the leader's older history
     for i in (2, 3):
         d = _final_diagnostics(run, i)
-        assert all(int(v) == 0 for k, v in d.items() if k.startswith("rejected_")), d
-        assert int(d["held_inputs"]) == 0
+        assert all(int(v) == 0 for k, v in d.items() if k.startswith('rejected_')), d
+        assert int(d['held_inputs']) == 0
 
 
 def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_again(tmp_path):
@@ -57,55 +70,94 @@ def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_
     # 250 Hz (five processes at 1 kHz overrun this machine) and a slow leader: the restarted follower's arm
     # stood still for the seconds its process was down, and at 250 Hz the law diverges for a large share of
     # initial errors above ~0.5 rad (README, Reliability); this leader moves < 0.3 rad in that time
-    path = short_scenario(tmp_path, 14.0, simulation={"dt": 0.004, "torque_limit": 300.0},
-                          leader={"amplitude": [0.5, 0.5], "frequency": [0.1, 0.1]})
-    ckpt = tmp_path / "checkpoints"
+    path = short_scenario(
+        tmp_path,
+        14.0,
+        simulation={'dt': 0.004, 'torque_limit': 300.0},
+        leader={'amplitude': [0.5, 0.5], 'frequency': [0.1, 0.1]},
+    )
+    ckpt = tmp_path / 'checkpoints'
     ckpt.mkdir()
     start = time.time() + 10.0
-    team = Team(path, str(tmp_path), mode="realtime",
-                params={"start_at": f"{start:.3f}", "checkpoint_dir": str(ckpt), "resume": "true", "stale_after": 0.3})
+    team = Team(
+        path,
+        str(tmp_path),
+        mode='realtime',
+        params={
+            'start_at': f'{start:.3f}',
+            'checkpoint_dir': str(ckpt),
+            'resume': 'true',
+            'stale_after': 0.3,
+        },
+    )
     team.start()
     time.sleep(max(0.0, start + 3.0 - time.time()))  # 3 s into the run
-    team.procs["follower_1"].kill()
+    team.procs['follower_1'].kill()
     t_kill = time.time() - start
     time.sleep(1.0)
-    team.start_node("follower_1_restarted", "follower", {"agent_id": 1})
+    team.start_node('follower_1_restarted', 'follower', {'agent_id': 1})
     codes = team.wait(timeout=120)
-    assert codes.pop("follower_1") == -9
+    assert codes.pop('follower_1') == -9
     assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
     for i in (2, 3):  # follower_1's out-neighbours: stale, then back
-        log = team.log(f"follower_{i}")
-        assert "follower_1 is stale" in log and "follower_1 is back" in log, log[-2000:]
+        log = team.log(f'follower_{i}')
+        assert 'follower_1 is stale' in log and 'follower_1 is back' in log, log[-2000:]
     run = load_run(team.bag)
     for i in (2, 3):
-        assert int(_final_diagnostics(run, i)["stale_events"]) >= 1
-        assert _final_diagnostics(run, i)["stale_inputs"] == ""  # back at the end
+        assert int(_final_diagnostics(run, i)['stale_events']) >= 1
+        assert _final_diagnostics(run, i)['stale_inputs'] == ''  # back at the end
     d1 = _final_diagnostics(run, 1)
-    back = int(d1["resumed_from"]) * team.sc.simulation.dt
-    assert t_kill < back < team.sc.simulation.horizon - 3.0, (t_kill, back)  # resumed at the wall-clock step, mid-run
+    back = int(d1['resumed_from']) * team.sc.simulation.dt
+    assert t_kill < back < team.sc.simulation.horizon - 3.0, (
+        t_kill,
+        back,
+    )  # resumed at the wall-clock step, mid-run
     # the gap: follower_1 published nothing while it was down
     k_states = np.flatnonzero(np.isfinite(run.q[:, 0, 0]))
     assert np.diff(k_states).max() * team.sc.simulation.dt > 0.5
     # and the team tracks again: the median error of the last second is within the tolerance band
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     last = run.times >= run.times[-1] - 1.0
-    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), np.nanmedian(err[last], axis=0)
+    assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), np.nanmedian(
+        err[last], axis=0
+    )
 
 
-def test_a_follower_resuming_from_a_checkpoint_of_another_run_fails_with_one_line_and_exit_2(tmp_path):
+def test_a_follower_resuming_from_a_checkpoint_of_another_run_fails_with_one_line_and_exit_2(
+    tmp_path,
+):
     import subprocess
     import sys
 
-    from conftest import REPO, child_env
+    from conftest import child_env, REPO
 
     path = short_scenario(tmp_path, 1.0)
-    ckpt = tmp_path / "checkpoints"
+    ckpt = tmp_path / 'checkpoints'
     ckpt.mkdir()
-    (ckpt / "follower_1.ckpt").write_bytes(b"not a checkpoint")
-    base = [sys.executable, "-m", "multiagent_ptc.nodes.follower", "--ros-args", "-p", f"scenario:={path}",
-            "-p", "agent_id:=1", "-p", f"checkpoint_dir:={ckpt}"]
-    for extra, needle in ((["-p", "resume:=true"], "checkpoint"), (["-p", "checkpoint_every:=51"], "checkpoint_every")):
-        res = subprocess.run(base + extra, cwd=REPO, env=child_env(ROS_DOMAIN_ID=231), capture_output=True, text=True,
-                             timeout=60)
-        lines = [ln for ln in res.stderr.splitlines() if ln.strip() and "[INFO]" not in ln]
+    (ckpt / 'follower_1.ckpt').write_bytes(b'not a checkpoint')
+    base = [
+        sys.executable,
+        '-m',
+        'multiagent_ptc.nodes.follower',
+        '--ros-args',
+        '-p',
+        f'scenario:={path}',
+        '-p',
+        'agent_id:=1',
+        '-p',
+        f'checkpoint_dir:={ckpt}',
+    ]
+    for extra, needle in (
+        (['-p', 'resume:=true'], 'checkpoint'),
+        (['-p', 'checkpoint_every:=51'], 'checkpoint_every'),
+    ):
+        res = subprocess.run(
+            base + extra,
+            cwd=REPO,
+            env=child_env(ROS_DOMAIN_ID=231),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        lines = [ln for ln in res.stderr.splitlines() if ln.strip() and '[INFO]' not in ln]
         assert res.returncode == 2 and len(lines) == 1 and needle in lines[0], res.stderr

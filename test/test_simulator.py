@@ -1,12 +1,11 @@
 """The paper scenario in process, the shared agent step, and divergence detection."""
 
-import numpy as np
-import pytest
-
 from multiagent_ptc.core.agent import AgentBatch
 from multiagent_ptc.core.errors import SimulationDiverged
 from multiagent_ptc.core.metrics import result_metrics, tracking_error
 from multiagent_ptc.core.simulator import simulate
+import numpy as np
+import pytest
 
 
 def test_paper_run_tracks_the_leader(paper, paper_run):
@@ -25,7 +24,9 @@ def test_paper_run_tracks_the_leader(paper, paper_run):
 def test_paper_run_theta_bounded(paper, paper_run):
     th = paper_run.theta
     assert np.all(np.isfinite(th))
-    assert np.abs(th).max() <= abs(paper.controller.theta0) + 1e-12  # the leakage of eq. (51) pulls it to ~0
+    assert (
+        np.abs(th).max() <= abs(paper.controller.theta0) + 1e-12
+    )  # the leakage of eq. (51) pulls it to ~0
     assert np.abs(th[paper_run.times > 0.1]).max() < 1e-2
 
 
@@ -65,26 +66,39 @@ def assert_batches_of_one_equal_the_team(sc) -> None:
 
 
 def test_batches_of_one_equal_the_team_batch_bit_for_bit(paper):
-    assert_batches_of_one_equal_the_team(paper.with_changes({
-        "simulation.horizon": 0.3, "initial.q": [[0.05, -0.05], [0.02, 0.03], [-0.04, 0.01]],
-        "initial.dq": [[0.1, 0.0], [0.0, -0.1], [0.05, 0.05]]}))
+    assert_batches_of_one_equal_the_team(
+        paper.with_changes(
+            {
+                'simulation.horizon': 0.3,
+                'initial.q': [[0.05, -0.05], [0.02, 0.03], [-0.04, 0.01]],
+                'initial.dq': [[0.1, 0.0], [0.0, -0.1], [0.05, 0.05]],
+            }
+        )
+    )
 
 
 def test_divergence_is_detected_with_step_and_agent(paper):
     # random-like initial state at a coarse step: the beta = 3 cubic term makes the sampled loop blow up
-    sc = paper.with_changes({"simulation.dt": 0.01, "simulation.horizon": 2.0,
-                             "initial.q": [[1.5, -1.5], [0, 0], [0, 0]]})
+    sc = paper.with_changes(
+        {
+            'simulation.dt': 0.01,
+            'simulation.horizon': 2.0,
+            'initial.q': [[1.5, -1.5], [0, 0], [0, 0]],
+        }
+    )
     with pytest.raises(SimulationDiverged) as exc:
         simulate(sc)
     e = exc.value
     assert 0 < e.step <= sc.steps and e.agent in (0, 1, 2)
     msg = str(e)
-    assert "step" in msg and f"agent {e.agent + 1}" in msg and "dt" in msg and "torque_limit" in msg
-    assert "\n" not in msg
+    assert (
+        'step' in msg and f'agent {e.agent + 1}' in msg and 'dt' in msg and 'torque_limit' in msg
+    )
+    assert '\n' not in msg
 
 
 def test_torque_limit_saturates_and_is_counted(paper):
-    sc = paper.with_changes({"simulation.horizon": 0.5, "simulation.torque_limit": 50.0})
+    sc = paper.with_changes({'simulation.horizon': 0.5, 'simulation.torque_limit': 50.0})
     r = simulate(sc)
     assert np.abs(r.applied).max() <= 50.0 + 1e-12
     assert np.abs(r.tau).max() > 50.0

@@ -4,10 +4,9 @@ import json
 import subprocess
 import sys
 
+from conftest import child_env, PAPER, REPO
 import numpy as np
 import pytest
-
-from conftest import PAPER, REPO, child_env
 
 
 def test_initial_states_are_seeded_and_in_range(paper):
@@ -15,11 +14,11 @@ def test_initial_states_are_seeded_and_in_range(paper):
 
     a = initial_states(paper, 4, 2, 1.5, 2.0, 5.0, seed=3)
     b = initial_states(paper, 4, 2, 1.5, 2.0, 5.0, seed=3)
-    assert [k for k, *_ in a] == ["random"] * 4 + ["large"] * 2
+    assert [k for k, *_ in a] == ['random'] * 4 + ['large'] * 2
     for (_, _, q, dq), (_, _, q2, dq2) in zip(a, b):
         assert np.array_equal(q, q2) and np.array_equal(dq, dq2)
     for kind, _, q, dq in a:
-        if kind == "random":
+        if kind == 'random':
             assert np.abs(q).max() <= 1.5 and np.abs(dq).max() <= 2.0
         else:  # the initial tracking error is exactly the large error, at rest
             err = np.linalg.norm(q - np.asarray(paper.leader.value(0.0)), axis=1)
@@ -31,7 +30,9 @@ def test_sweep_scores_each_run_and_the_torque_limit_holds(paper):
     from multiagent_ptc.core.simulator import simulate
     from multiagent_ptc.sweep import initial_states, summarize, sweep
 
-    runs = sweep(paper, [0.5], [None, 100.0], [0.001], runs=3, large=1, horizon=0.6, nu=0.1, seed=1, jobs=1)
+    runs = sweep(
+        paper, [0.5], [None, 100.0], [0.001], runs=3, large=1, horizon=0.6, nu=0.1, seed=1, jobs=1
+    )
     assert len(runs) == 2 * 4
     for r in runs:
         if r.diverged:
@@ -42,69 +43,132 @@ def test_sweep_scores_each_run_and_the_torque_limit_holds(paper):
     # the share of saturated agent-steps of one run, counted here from the held input |tau| > limit
     kind, index, q0, dq0 = initial_states(paper, 3, 1, 1.5, 2.0, 5.0, seed=1)[0]
     first = next(r for r in runs if (r.limit, r.kind, r.index) == (100.0, kind, index))
-    res = simulate(paper.with_changes({
-        "controller.T_rho": 0.5, "metrics.nu": 0.1, "initial.q": q0.tolist(), "initial.dq": dq0.tolist(),
-        "simulation.dt": 0.001, "simulation.horizon": 0.6, "simulation.torque_limit": 100.0}))
+    res = simulate(
+        paper.with_changes(
+            {
+                'controller.T_rho': 0.5,
+                'metrics.nu': 0.1,
+                'initial.q': q0.tolist(),
+                'initial.dq': dq0.tolist(),
+                'simulation.dt': 0.001,
+                'simulation.horizon': 0.6,
+                'simulation.torque_limit': 100.0,
+            }
+        )
+    )
     share = np.mean(np.any(np.abs(res.tau) > 100.0, axis=-1))
     assert 0 < share < 1 and first.saturated_share == pytest.approx(share, rel=1e-12)
     limited = [r for r in runs if r.limit == 100.0]
     row = summarize(limited)
-    assert row["runs"] == 4 and row["limit"] == "100"
-    assert row["diverged_share"] == sum(r.diverged for r in limited) / 4
+    assert row['runs'] == 4 and row['limit'] == '100'
+    assert row['diverged_share'] == sum(r.diverged for r in limited) / 4
     shares = [r.saturated_share for r in limited if not r.diverged]
-    assert row["saturated_share"] == pytest.approx(np.mean(shares))
+    assert row['saturated_share'] == pytest.approx(np.mean(shares))
     unlimited = [r for r in runs if r.limit is None]
-    assert summarize(unlimited)["diverged_share"] == sum(r.diverged for r in unlimited) / 4
+    assert summarize(unlimited)['diverged_share'] == sum(r.diverged for r in unlimited) / 4
     # the same sweep again gives the same runs (seeded states, deterministic simulation)
-    again = sweep(paper, [0.5], [None, 100.0], [0.001], runs=3, large=1, horizon=0.6, nu=0.1, seed=1, jobs=2)
+    again = sweep(
+        paper, [0.5], [None, 100.0], [0.001], runs=3, large=1, horizon=0.6, nu=0.1, seed=1, jobs=2
+    )
     assert again == runs
 
 
 @pytest.mark.slow
 def test_sweep_command_writes_table_json_and_figure(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "sweep", PAPER, "--runs", "2", "--large", "1",
-                          "--horizon", "0.3", "--T-rho", "0.2", "--torque-limit", "none,200", "--nu", "0.1",
-                          "--jobs", "1", "--out", str(tmp_path)], cwd=REPO, env=child_env(), capture_output=True,
-                         text=True, timeout=300)
+    res = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'multiagent_ptc.cli',
+            'sweep',
+            PAPER,
+            '--runs',
+            '2',
+            '--large',
+            '1',
+            '--horizon',
+            '0.3',
+            '--T-rho',
+            '0.2',
+            '--torque-limit',
+            'none,200',
+            '--nu',
+            '0.1',
+            '--jobs',
+            '1',
+            '--out',
+            str(tmp_path),
+        ],
+        cwd=REPO,
+        env=child_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr[-2000:]
-    assert "diverged" in res.stdout and "by T_rho" in res.stdout and "6 runs in" in res.stdout
-    data = json.loads((tmp_path / "sweep.json").read_text())
-    assert len(data["runs"]) == 6 and len(data["table"]) == 2
-    assert (tmp_path / "sweep_settling.png").stat().st_size > 1000
+    assert 'diverged' in res.stdout and 'by T_rho' in res.stdout and '6 runs in' in res.stdout
+    data = json.loads((tmp_path / 'sweep.json').read_text())
+    assert len(data['runs']) == 6 and len(data['table']) == 2
+    assert (tmp_path / 'sweep_settling.png').stat().st_size > 1000
 
 
 @pytest.mark.slow
 def test_sweep_rejects_bad_lists_with_one_line(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "multiagent_ptc.cli", "sweep", PAPER, "--T-rho", "0.2,abc"], cwd=REPO,
-                         env=child_env(), capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, '-m', 'multiagent_ptc.cli', 'sweep', PAPER, '--T-rho', '0.2,abc'],
+        cwd=REPO,
+        env=child_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert res.returncode == 2 and len(lines) == 1 and "--T-rho" in lines[0]
+    assert res.returncode == 2 and len(lines) == 1 and '--T-rho' in lines[0]
 
 
 def test_mismatched_plant_differs_from_the_model_and_sweeps(paper):
     from multiagent_ptc.core.agent import AgentBatch
     from multiagent_ptc.sweep import sweep
 
-    sc = paper.with_changes({"plant.mass_scale": [1.2, 1.0, 0.8], "plant.length_scale": 0.9})
+    sc = paper.with_changes({'plant.mass_scale': [1.2, 1.0, 0.8], 'plant.length_scale': 0.9})
     batch = AgentBatch(sc, [0, 2])
     q = np.array([0.3, -0.5, 0.1, 0.4])
     Mp = batch.plant.mass_and_inverse_blocks(q)[0]
     Mm = batch.model.mass_and_inverse_blocks(q)[0]
     m, d1, d2 = 1.2, 0.8 * 0.9, 0.7 * 0.9  # eq. (74) with agent 1's scaled masses and lengths
     c2 = np.cos(q[1])
-    np.testing.assert_allclose(Mp[0], [[2 * m * d1**2 + m * d2**2 + 2 * m * d1 * d2 * c2, m * (d2**2 + d1 * d2 * c2)],
-                                       [m * (d2**2 + d1 * d2 * c2), m * d2**2]], rtol=1e-12)
+    np.testing.assert_allclose(
+        Mp[0],
+        [
+            [2 * m * d1**2 + m * d2**2 + 2 * m * d1 * d2 * c2, m * (d2**2 + d1 * d2 * c2)],
+            [m * (d2**2 + d1 * d2 * c2), m * d2**2],
+        ],
+        rtol=1e-12,
+    )
     assert not np.allclose(Mp, Mm)
-    runs = sweep(paper, [0.2], [None], [0.001], runs=2, large=0, horizon=0.3, nu=0.1, jobs=1, mismatch=0.2,
-                 paper_initial=True)
-    assert [r.kind for r in runs] == ["paper", "paper"] and not any(r.diverged for r in runs)
+    runs = sweep(
+        paper,
+        [0.2],
+        [None],
+        [0.001],
+        runs=2,
+        large=0,
+        horizon=0.3,
+        nu=0.1,
+        jobs=1,
+        mismatch=0.2,
+        paper_initial=True,
+    )
+    assert [r.kind for r in runs] == ['paper', 'paper'] and not any(r.diverged for r in runs)
 
 
 @pytest.mark.slow
 def test_settled_within_x_does_not_change_when_only_the_horizon_grows(paper):
-    """Settled within X = inside nu from some t <= X to the end of a run of >= X + 2 s: per follower and
+    """
+    Settled within X = inside nu from some t <= X to the end of a run of >= X + 2 s: per follower and
     per team, at nu = 0.1 and 0.05, the shares of a 3 s and a 5 s sweep of the same states agree
-    (the last exit from nu before the horizon, the old "settling time", does not: its median moves)."""
+    (the last exit from nu before the horizon, the old "settling time", does not: its median moves).
+    """
     from multiagent_ptc.sweep import SETTLE_NU, summarize, sweep
 
     args = dict(runs=4, large=0, nu=0.05, seed=0, jobs=2)
@@ -112,26 +176,47 @@ def test_settled_within_x_does_not_change_when_only_the_horizon_grows(paper):
     long = sweep(paper, [0.2], [200.0], [0.001], horizon=5.0, **args)
     a, b = summarize(short, 1.0, 3), summarize(long, 1.0, 3)
     for v in SETTLE_NU:
-        for key in (f"within_{v:g}", f"agent_within_{v:g}", f"agent_within_{v:g}_by_agent"):
+        for key in (f'within_{v:g}', f'agent_within_{v:g}', f'agent_within_{v:g}_by_agent'):
             assert a[key] == b[key], key
-    assert 0 < a["agent_within_0.1"] <= 1 and a["agent_within_0.05"] <= a["agent_within_0.1"]
+    assert 0 < a['agent_within_0.1'] <= 1 and a['agent_within_0.05'] <= a['agent_within_0.1']
     # the shares count followers: agent k of run r settled within X iff its settling time is <= X
     for r in short:
         if not r.diverged:
             for v in SETTLE_NU:
-                assert len(r.agent_settling[f"{v:g}"]) == 3
-    assert a["agent_within_0.05_by_agent"] == [
-        sum(1 for r in short if r.agent_settling and r.agent_settling["0.05"][k] is not None
-            and r.agent_settling["0.05"][k] <= 1.0) / 4 for k in range(3)]
+                assert len(r.agent_settling[f'{v:g}']) == 3
+    assert a['agent_within_0.05_by_agent'] == [
+        sum(
+            1
+            for r in short
+            if r.agent_settling
+            and r.agent_settling['0.05'][k] is not None
+            and r.agent_settling['0.05'][k] <= 1.0
+        )
+        / 4
+        for k in range(3)
+    ]
 
 
 def test_summarize_counts_a_diverged_run_as_not_settled():
     from multiagent_ptc.sweep import Run, summarize
 
-    ok = Run(0.2, 200.0, 0.001, "random", 0, False, None, 0.3, 200.0, 0.1,
-             {"0.1": [0.2, 0.4, 1.5], "0.05": [0.3, None, 2.0]})
-    bad = Run(0.2, 200.0, 0.001, "random", 1, True, 0.5, None, None, None)
+    ok = Run(
+        0.2,
+        200.0,
+        0.001,
+        'random',
+        0,
+        False,
+        None,
+        0.3,
+        200.0,
+        0.1,
+        {'0.1': [0.2, 0.4, 1.5], '0.05': [0.3, None, 2.0]},
+    )
+    bad = Run(0.2, 200.0, 0.001, 'random', 1, True, 0.5, None, None, None)
     row = summarize([ok, bad], 1.0, 3)
-    assert row["agent_within_0.1_by_agent"] == [0.5, 0.5, 0.0] and row["agent_within_0.1"] == pytest.approx(2 / 6)
-    assert row["within_0.1"] == 0.0 and row["agent_within_0.05"] == pytest.approx(1 / 6)
-    assert "within_0.1" not in summarize([ok, bad], None, 3)
+    assert row['agent_within_0.1_by_agent'] == [0.5, 0.5, 0.0] and row[
+        'agent_within_0.1'
+    ] == pytest.approx(2 / 6)
+    assert row['within_0.1'] == 0.0 and row['agent_within_0.05'] == pytest.approx(1 / 6)
+    assert 'within_0.1' not in summarize([ok, bad], None, 3)

@@ -1,5 +1,7 @@
-"""The package's team launcher (multiagent_ptc.team): argument errors before any node starts, the
-ROS-domain policy, and node processes that die with their launcher (even by SIGKILL)."""
+"""
+The package's team launcher (multiagent_ptc.team): argument errors before any node starts, the
+ROS-domain policy, and node processes that die with their launcher (even by SIGKILL).
+"""
 
 import os
 import signal
@@ -8,26 +10,24 @@ import subprocess
 import sys
 import time
 
+from conftest import child_env, PAPER, REPO
+from multiagent_ptc.team import domain as policy
+from multiagent_ptc.team.launcher import agents_parameter, exit_code, host_blocks
 import pytest
 import yaml
 
-from conftest import PAPER, REPO, child_env
-
-from multiagent_ptc.team import domain as policy
-from multiagent_ptc.team.launcher import agents_parameter, exit_code, host_blocks
-
-SCRIPT = os.path.join(REPO, "scripts", "launch_team.sh")
+SCRIPT = os.path.join(REPO, 'scripts', 'launch_team.sh')
 VENV = os.path.dirname(os.path.dirname(sys.executable))
 
 
 def launcher(*args) -> list[str]:
-    return [sys.executable, "-m", "multiagent_ptc.team", *map(str, args)]
+    return [sys.executable, '-m', 'multiagent_ptc.team', *map(str, args)]
 
 
 def short(tmp_path, horizon: float) -> str:
-    data = yaml.safe_load(open(PAPER, encoding="utf-8"))
-    data["simulation"]["horizon"] = horizon
-    path = tmp_path / "short.yaml"
+    data = yaml.safe_load(open(PAPER, encoding='utf-8'))
+    data['simulation']['horizon'] = horizon
+    path = tmp_path / 'short.yaml'
     path.write_text(yaml.safe_dump(data))
     return str(path)
 
@@ -35,45 +35,57 @@ def short(tmp_path, horizon: float) -> str:
 def alive(pid: int) -> bool:
     """Running (a zombie is gone: it waits only for its exit status to be read)."""
     try:
-        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+        with open(f'/proc/{pid}/stat', encoding='ascii') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
     except OSError:
         return False
 
 
 def session_pids(sid: int) -> list[int]:
-    res = subprocess.run(["pgrep", "-s", str(sid)], capture_output=True, text=True)
+    res = subprocess.run(['pgrep', '-s', str(sid)], capture_output=True, text=True)
     return [int(p) for p in res.stdout.split() if alive(int(p))]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("argv, needle", [
-    (["--name"], "argument --name: expected one argument"),
-    (["--window"], "argument --window: expected one argument"),
-    (["--bogus"], "unrecognized arguments: --bogus"),
-    (["--grace", "soon"], "--grace: must be an integer >= 0"),
-    (["--respawn", "-1"], "--respawn"),
-    (["--mode", "fast"], "--mode: invalid choice"),
-    (["--hosts", "4"], "--hosts: must be at most the scenario's 3 followers"),
-    (["--bags", "/proc/x"], "--bags: cannot create the directory /proc/x"),
-    (["--fastdds-profile", "/nonexistent.xml"], "--fastdds-profile: file not found"),
-], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
+@pytest.mark.parametrize(
+    'argv, needle',
+    [
+        (['--name'], 'argument --name: expected one argument'),
+        (['--window'], 'argument --window: expected one argument'),
+        (['--bogus'], 'unrecognized arguments: --bogus'),
+        (['--grace', 'soon'], '--grace: must be an integer >= 0'),
+        (['--respawn', '-1'], '--respawn'),
+        (['--mode', 'fast'], '--mode: invalid choice'),
+        (['--hosts', '4'], "--hosts: must be at most the scenario's 3 followers"),
+        (['--bags', '/proc/x'], '--bags: cannot create the directory /proc/x'),
+        (['--fastdds-profile', '/nonexistent.xml'], '--fastdds-profile: file not found'),
+    ],
+    ids=lambda v: ' '.join(v) if isinstance(v, list) else None,
+)
 def test_bad_arguments_fail_with_one_line_and_exit_2_before_any_node_starts(argv, needle):
-    for cmd in (launcher(PAPER, *argv), ["bash", SCRIPT, PAPER, *argv]):
-        res = subprocess.run(cmd, cwd=REPO, env=child_env(VIRTUAL_ENV=VENV), capture_output=True, text=True,
-                             timeout=60)
+    for cmd in (launcher(PAPER, *argv), ['bash', SCRIPT, PAPER, *argv]):
+        res = subprocess.run(
+            cmd,
+            cwd=REPO,
+            env=child_env(VIRTUAL_ENV=VENV),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         lines = res.stderr.strip().splitlines()
         assert res.returncode == 2 and len(lines) == 1 and needle in lines[0], (cmd, res.stderr)
-        assert "followers, mode" not in res.stdout  # the line printed as the nodes start
+        assert 'followers, mode' not in res.stdout  # the line printed as the nodes start
 
 
 @pytest.mark.slow
 def test_a_bad_scenario_or_domain_fails_with_one_line_and_exit_2(tmp_path):
-    bad = tmp_path / "bad.yaml"
-    bad.write_text(open(PAPER, encoding="utf-8").read().replace("beta: 3.0", "beta: 0.5"))
-    for cmd, env, needle in ((launcher(bad), child_env(), "controller.beta"),
-                             (launcher(tmp_path / "missing.yaml"), child_env(), "scenario: file not found"),
-                             (launcher(PAPER), child_env(ROS_DOMAIN_ID="x"), "ROS_DOMAIN_ID: must be")):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(open(PAPER, encoding='utf-8').read().replace('beta: 3.0', 'beta: 0.5'))
+    for cmd, env, needle in (
+        (launcher(bad), child_env(), 'controller.beta'),
+        (launcher(tmp_path / 'missing.yaml'), child_env(), 'scenario: file not found'),
+        (launcher(PAPER), child_env(ROS_DOMAIN_ID='x'), 'ROS_DOMAIN_ID: must be'),
+    ):
         res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
         lines = res.stderr.strip().splitlines()
         assert res.returncode == 2 and len(lines) == 1 and needle in lines[0], res.stderr
@@ -82,43 +94,58 @@ def test_a_bad_scenario_or_domain_fails_with_one_line_and_exit_2(tmp_path):
 def test_host_blocks_are_consecutive_and_differ_by_at_most_one():
     assert host_blocks(3, 2) == [[1], [2, 3]]
     assert host_blocks(7, 3) == [[1, 2], [3, 4], [5, 6, 7]]
-    assert [agents_parameter(g) for g in host_blocks(3, 2)] == ["1", "2-3"]
-    assert agents_parameter([1, 2, 5]) == "1,2,5"
+    assert [agents_parameter(g) for g in host_blocks(3, 2)] == ['1', '2-3']
+    assert agents_parameter([1, 2, 5]) == '1,2,5'
     assert exit_code(-9) == 137 and exit_code(1) == 1
 
 
 def test_the_domain_policy():
     d = policy.fresh_domain()
-    assert d in policy.SAFE_DOMAINS and d != int(os.environ["ROS_DOMAIN_ID"])
+    assert d in policy.SAFE_DOMAINS and d != int(os.environ['ROS_DOMAIN_ID'])
     assert policy.fresh_domain() != d  # never the same twice in one process
-    assert policy.resolve_domain({"ROS_DOMAIN_ID": "7"}) == 7
+    assert policy.resolve_domain({'ROS_DOMAIN_ID': '7'}) == 7
     assert policy.resolve_domain({}) in policy.SAFE_DOMAINS
     with pytest.raises(ValueError):
-        policy.resolve_domain({"ROS_DOMAIN_ID": "300"})
-    assert policy.discovery_range({}) == "LOCALHOST"
-    assert policy.discovery_range({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) == "SUBNET"
-    env = policy.node_env(5, base={"LD_LIBRARY_PATH": "/x", "_ROS_WHEELS_BOOTSTRAP_COMPLETE": "1", "A": "b",
-                                   "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, pythonpath="/repo")
-    assert env == {"A": "b", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": "5",
-                   "PYTHONPATH": "/repo" + os.pathsep}
+        policy.resolve_domain({'ROS_DOMAIN_ID': '300'})
+    assert policy.discovery_range({}) == 'LOCALHOST'
+    assert policy.discovery_range({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}) == 'SUBNET'
+    env = policy.node_env(
+        5,
+        base={
+            'LD_LIBRARY_PATH': '/x',
+            '_ROS_WHEELS_BOOTSTRAP_COMPLETE': '1',
+            'A': 'b',
+            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+        },
+        pythonpath='/repo',
+    )
+    assert env == {
+        'A': 'b',
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+        'ROS_DOMAIN_ID': '5',
+        'PYTHONPATH': '/repo' + os.pathsep,
+    }
 
 
 def test_a_domain_with_a_socket_on_its_ports_is_not_free():
     free = [d for d in policy.SAFE_DOMAINS if not policy.domain_in_use(d)]
     d = free[len(free) // 2]
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", policy.PORT_BASE + policy.DOMAIN_GAIN * d + 11))
+        s.bind(('127.0.0.1', policy.PORT_BASE + policy.DOMAIN_GAIN * d + 11))
         assert policy.domain_in_use(d)
         assert not policy.domain_in_use(d + 1) or d + 1 not in free
 
 
 def test_a_child_dies_with_its_launcher_killed_by_sigkill():
-    code = ("import subprocess, sys, time\n"
-            "from multiagent_ptc.team.launcher import die_with_parent\n"
-            "p = subprocess.Popen(['sleep', '300'], preexec_fn=die_with_parent())\n"
-            "print(p.pid, flush=True)\ntime.sleep(300)\n")
-    parent = subprocess.Popen([sys.executable, "-c", code], cwd=REPO, env=child_env(), stdout=subprocess.PIPE,
-                              text=True)
+    code = (
+        'import subprocess, sys, time\n'
+        'from multiagent_ptc.team.launcher import die_with_parent\n'
+        "p = subprocess.Popen(['sleep', '300'], preexec_fn=die_with_parent())\n"
+        'print(p.pid, flush=True)\ntime.sleep(300)\n'
+    )
+    parent = subprocess.Popen(
+        [sys.executable, '-c', code], cwd=REPO, env=child_env(), stdout=subprocess.PIPE, text=True
+    )
     child = int(parent.stdout.readline())
     assert alive(child)
     parent.kill()
@@ -131,13 +158,20 @@ def test_a_child_dies_with_its_launcher_killed_by_sigkill():
 
 @pytest.mark.slow
 def test_the_nodes_of_a_team_die_with_a_launcher_killed_by_sigkill(tmp_path):
-    proc = subprocess.Popen(launcher(short(tmp_path, 60.0), "--no-record", "--timeout", "30"), cwd=REPO,
-                            env=child_env(ROS_DOMAIN_ID=policy.fresh_domain()), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        launcher(short(tmp_path, 60.0), '--no-record', '--timeout', '30'),
+        cwd=REPO,
+        env=child_env(ROS_DOMAIN_ID=policy.fresh_domain()),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + 60
-        while len([p for p in session_pids(proc.pid) if p != proc.pid]) < 4:  # 3 followers and the leader
-            assert time.monotonic() < deadline and proc.poll() is None, "the team did not start"
+        while (
+            len([p for p in session_pids(proc.pid) if p != proc.pid]) < 4
+        ):  # 3 followers and the leader
+            assert time.monotonic() < deadline and proc.poll() is None, 'the team did not start'
             time.sleep(0.2)
         time.sleep(2.0)  # into their start-up (rclpy loaded, nodes created)
         nodes = [p for p in session_pids(proc.pid) if p != proc.pid]

@@ -1,9 +1,13 @@
 """Each trigger fires exactly on its rule, on hand-made sequences of omega."""
 
+from multiagent_ptc.core.triggers import (
+    FixedThreshold,
+    Periodic,
+    RelativeThreshold,
+    SwitchingThreshold,
+)
 import numpy as np
 import pytest
-
-from multiagent_ptc.core.triggers import FixedThreshold, Periodic, RelativeThreshold, SwitchingThreshold
 
 
 def run(trigger, omegas, agents=1):
@@ -40,17 +44,21 @@ def test_switching_fixed_branch_at_and_above_D():
     flags, _ = run(trig, [[[10.0]], [[10.5]], [[10.75]]])
     assert [f[0] for f in flags] == [True, False, True]
     flags, _ = run(trig, [[[9.5]], [[12.0]], [[12.5]]])
-    assert [f[0] for f in flags] == [True, False, True]  # held 9.5 < D: |e| = 2.5 < 2.875, then 3.0 fires
+    assert [f[0] for f in flags] == [
+        True,
+        False,
+        True,
+    ]  # held 9.5 < D: |e| = 2.5 < 2.875, then 3.0 fires
 
 
 def test_switching_per_joint_and_norm_rules():
     omegas = [[[1.0, 1.0]], [[1.5, 1.5]], [[1.5, 2.0]]]
-    per_joint = SwitchingThreshold(0.2, 0.5, 0.7, 10.0, rule="per_joint")
+    per_joint = SwitchingThreshold(0.2, 0.5, 0.7, 10.0, rule='per_joint')
     # joint thresholds 0.7: |e| = 0.5, 0.5 -> no; then 0.5, 1.0 -> joint 2 fires, whole vector sent
     flags, held = run(per_joint, omegas)
     assert [f[0] for f in flags] == [True, False, True]
     np.testing.assert_array_equal(held[2], [[1.5, 2.0]])
-    norm = SwitchingThreshold(0.2, 0.5, 0.7, 10.0, rule="norm")
+    norm = SwitchingThreshold(0.2, 0.5, 0.7, 10.0, rule='norm')
     # ||tau|| = sqrt 2: threshold 0.2 sqrt2 + 0.5 = 0.783; ||e|| = 0.707 -> no; then ||(0.5, 1)|| = 1.118 -> yes
     flags, _ = run(norm, omegas)
     assert [f[0] for f in flags] == [True, False, True]
@@ -83,22 +91,31 @@ def test_time_triggered_and_periodic():
     assert held[5][0, 0] == 3.0
 
 
-@pytest.mark.parametrize("trig", [SwitchingThreshold(0.2, 0.5, 0.7, 10.0), FixedThreshold(0.7),
-                                  RelativeThreshold(0.2, 0.5), Periodic(4)])
+@pytest.mark.parametrize(
+    'trig',
+    [
+        SwitchingThreshold(0.2, 0.5, 0.7, 10.0),
+        FixedThreshold(0.7),
+        RelativeThreshold(0.2, 0.5),
+        Periodic(4),
+    ],
+)
 def test_first_sample_always_transmits(trig):
     flags, held = run(trig, [[[0.0, 0.0]], [[0.0, 0.0]]])
     assert flags[0] == [True] and flags[1] == [False]
 
 
-@pytest.mark.parametrize("make", [lambda: SwitchingThreshold(0.2, 0.5, 1.0, 10.0), lambda: Periodic(1)])
+@pytest.mark.parametrize(
+    'make', [lambda: SwitchingThreshold(0.2, 0.5, 1.0, 10.0), lambda: Periodic(1)]
+)
 def test_a_non_finite_omega_is_never_transmitted(make):
     trig = make()
     trig.reset(2, 2)
     assert trig.update(0, [[1.0, 2.0], [3.0, 4.0]]) == [True, True]
-    flags = trig.update(1, [[float("nan"), 50.0], [30.0, 40.0]])
+    flags = trig.update(1, [[float('nan'), 50.0], [30.0, 40.0]])
     assert flags == [False, True]
     assert trig.held.tolist() == [[1.0, 2.0], [30.0, 40.0]] and trig.refused == [1, 0]
-    flags = trig.update(2, [[float("inf"), 1.0], [30.0, 40.0]])
+    flags = trig.update(2, [[float('inf'), 1.0], [30.0, 40.0]])
     assert flags[0] is False and trig.refused[0] == 2 and trig.held[0].tolist() == [1.0, 2.0]
     assert trig.last_event[0] == 0
 
@@ -110,7 +127,9 @@ def test_dynamic_trigger_is_the_switching_rule_without_credit_and_spends_its_cre
     sw = SwitchingThreshold(0.2, 0.5, 0.7, 10.0)
     for t in (dyn, sw):
         t.reset(1, 2)
-    assert dyn.update(0, [[1.0, 1.0]]) == sw.update(0, [[1.0, 1.0]]) == [True]  # the first sample always
+    assert (
+        dyn.update(0, [[1.0, 1.0]]) == sw.update(0, [[1.0, 1.0]]) == [True]
+    )  # the first sample always
     # after the event, eta gained dt * min bound; e = 0 below the bound: eta grows, nothing fires
     assert dyn.eta[0] == pytest.approx(0.001 * 0.7)
     for k in range(1, 200):
@@ -124,15 +143,17 @@ def test_dynamic_trigger_is_the_switching_rule_without_credit_and_spends_its_cre
     assert fired > 201  # a lasting excursion still fires once the credit is spent
     # with no credit (eta = 0) the rule is the switching threshold's
     dyn.eta[0] = 0.0
-    assert dyn.fires_rows(9999, [1], [[1.0 + 0.71, 1.0]], [[1.0, 1.0]], [sw.limits([1.0, 1.0])]) == [True]
+    assert dyn.fires_rows(
+        9999, [1], [[1.0 + 0.71, 1.0]], [[1.0, 1.0]], [sw.limits([1.0, 1.0])]
+    ) == [True]
 
 
 def test_dynamic_trigger_keys_are_validated(paper):
     from multiagent_ptc.core.errors import ConfigError
 
-    sc = paper.with_changes({"trigger.type": "dynamic", "trigger.dynamic_theta": 0.002})
+    sc = paper.with_changes({'trigger.type': 'dynamic', 'trigger.dynamic_theta': 0.002})
     assert sc.trigger.dynamic_theta == 0.002 and sc.trigger.dynamic_lambda == 10.0
-    with pytest.raises(ConfigError, match="trigger.dynamic_theta"):
-        paper.with_changes({"trigger.dynamic_theta": 0.0})
-    with pytest.raises(ConfigError, match="trigger.dynamic_lambda"):
-        paper.with_changes({"trigger.dynamic_lambda": -1.0})
+    with pytest.raises(ConfigError, match='trigger.dynamic_theta'):
+        paper.with_changes({'trigger.dynamic_theta': 0.0})
+    with pytest.raises(ConfigError, match='trigger.dynamic_lambda'):
+        paper.with_changes({'trigger.dynamic_lambda': -1.0})

@@ -1,4 +1,5 @@
-"""MCAP bags in the rosbag2 (Jazzy) layout, without rclpy.
+"""
+MCAP bags in the rosbag2 (Jazzy) layout, without rclpy.
 
 * :class:`BagWriter` writes ``bag_dir/metadata.yaml`` (version 9) and ``bag_dir/<name>_0.mcap``.
 * :func:`read_bag` yields ``(topic, type_name, log_time_ns, data)`` in log-time order;
@@ -15,5 +16,14 @@ from .reader import bag_info, read_bag
 from .recover import recover
 from .writer import BagWriter
 
-__all__ = ["BagWriter", "BagError", "read_bag", "bag_info", "recover", "message_definition",
-           "qos_profile_yaml", "type_description_hash", "DEFAULT_QOS"]
+__all__ = [
+    'BagWriter',
+    'BagError',
+    'read_bag',
+    'bag_info',
+    'recover',
+    'message_definition',
+    'qos_profile_yaml',
+    'type_description_hash',
+    'DEFAULT_QOS',
+]

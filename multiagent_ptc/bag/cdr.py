@@ -1,4 +1,5 @@
-"""Find where a CDR-serialized ROS 2 message really ends, from its ``ros2msg`` definition.
+"""
+Find where a CDR-serialized ROS 2 message really ends, from its ``ros2msg`` definition.
 
 rclpy's ``serialize_message`` (rmw_fastrtps) sizes its buffer with Fast-CDR's size
 estimate, which counts alignment for empty sequences of 8-byte types; the data then ends in
@@ -14,12 +15,27 @@ from __future__ import annotations
 import re
 import struct
 
-from .definitions import SEPARATOR, normalize_type_name, split_type_name
+from .definitions import normalize_type_name, SEPARATOR, split_type_name
 
-_PRIM_SIZE = {"bool": 1, "byte": 1, "char": 1, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2, "int32": 4,
-              "uint32": 4, "float32": 4, "int64": 8, "uint64": 8, "float64": 8}
-_FIELD_RE = re.compile(r"\s*([A-Za-z][A-Za-z0-9_/]*)(<=\d+)?(\[[^\]]*\])?\s+([A-Za-z][A-Za-z0-9_]*)\s*(=)?")
-_U32 = {True: struct.Struct("<I").unpack_from, False: struct.Struct(">I").unpack_from}
+_PRIM_SIZE = {
+    'bool': 1,
+    'byte': 1,
+    'char': 1,
+    'int8': 1,
+    'uint8': 1,
+    'int16': 2,
+    'uint16': 2,
+    'int32': 4,
+    'uint32': 4,
+    'float32': 4,
+    'int64': 8,
+    'uint64': 8,
+    'float64': 8,
+}
+_FIELD_RE = re.compile(
+    r'\s*([A-Za-z][A-Za-z0-9_/]*)(<=\d+)?(\[[^\]]*\])?\s+([A-Za-z][A-Za-z0-9_]*)\s*(=)?'
+)
+_U32 = {True: struct.Struct('<I').unpack_from, False: struct.Struct('>I').unpack_from}
 
 
 class CdrLayoutError(ValueError):
@@ -30,30 +46,30 @@ def split_definition(text: str, root: str) -> dict[str, str]:
     """``{pkg/msg/Type: .msg text}`` for the sections of a concatenated ros2msg definition."""
     sections: dict[str, list[str]] = {normalize_type_name(root): []}
     current = sections[normalize_type_name(root)]
-    lines = text.split("\n")
+    lines = text.split('\n')
     i = 0
     while i < len(lines):
         line = lines[i]
-        if line.strip() == SEPARATOR and i + 1 < len(lines) and lines[i + 1].startswith("MSG: "):
+        if line.strip() == SEPARATOR and i + 1 < len(lines) and lines[i + 1].startswith('MSG: '):
             name = normalize_type_name(lines[i + 1][5:].strip())
             current = sections.setdefault(name, [])
             i += 2
             continue
         current.append(line)
         i += 1
-    return {k: "\n".join(v) for k, v in sections.items()}
+    return {k: '\n'.join(v) for k, v in sections.items()}
 
 
 def _fields(text: str, package: str, known: set[str]) -> list[tuple]:
     """(kind, base, count) per field: kind is prim/str/wstr/msg; count None, -1 (sequence) or n."""
     out = []
-    for raw in text.split("\n"):
+    for raw in text.split('\n'):
         line = raw.strip()
-        if not line or line.startswith("#"):
+        if not line or line.startswith('#'):
             continue
         m = _FIELD_RE.match(line)
         if not m:
-            raise CdrLayoutError(f"cannot read field line {raw!r}")
+            raise CdrLayoutError(f'cannot read field line {raw!r}')
         base, _bound, array, _name, const = m.groups()
         if const:  # a constant, not on the wire
             continue
@@ -61,23 +77,23 @@ def _fields(text: str, package: str, known: set[str]) -> list[tuple]:
             count = None
         else:
             inner = array[1:-1].strip()
-            count = -1 if inner == "" or inner.startswith("<=") else int(inner)
+            count = -1 if inner == '' or inner.startswith('<=') else int(inner)
         if base in _PRIM_SIZE:
-            out.append(("prim", _PRIM_SIZE[base], count))
-        elif base == "string":
-            out.append(("str", 0, count))
-        elif base == "wstring":
-            out.append(("wstr", 0, count))
+            out.append(('prim', _PRIM_SIZE[base], count))
+        elif base == 'string':
+            out.append(('str', 0, count))
+        elif base == 'wstring':
+            out.append(('wstr', 0, count))
         else:
-            if "/" in base:
+            if '/' in base:
                 name = normalize_type_name(base)
             else:
-                name = f"{package}/msg/{base}"
-                if name not in known and base == "Header":
-                    name = "std_msgs/msg/Header"
-            out.append(("msg", name, count))
+                name = f'{package}/msg/{base}'
+                if name not in known and base == 'Header':
+                    name = 'std_msgs/msg/Header'
+            out.append(('msg', name, count))
     if not out:  # rosidl gives an empty message one uint8 member
-        out.append(("prim", 1, None))
+        out.append(('prim', 1, None))
     return out
 
 
@@ -88,31 +104,33 @@ class CdrTrimmer:
         sections = split_definition(definition, root)
         known = set(sections)
         self.root = normalize_type_name(root)
-        self.layout = {name: _fields(text, split_type_name(name)[0], known) for name, text in sections.items()}
+        self.layout = {
+            name: _fields(text, split_type_name(name)[0], known) for name, text in sections.items()
+        }
         self._check(self.root, set())
 
     def _check(self, name: str, stack: set[str]) -> None:
         if name not in self.layout:
-            raise CdrLayoutError(f"definition has no section for {name}")
+            raise CdrLayoutError(f'definition has no section for {name}')
         if name in stack:
-            raise CdrLayoutError(f"recursive type {name}")
+            raise CdrLayoutError(f'recursive type {name}')
         for kind, base, _count in self.layout[name]:
-            if kind == "wstr":
-                raise CdrLayoutError("wstring fields are not supported")
-            if kind == "msg":
+            if kind == 'wstr':
+                raise CdrLayoutError('wstring fields are not supported')
+            if kind == 'msg':
                 self._check(base, stack | {name})
 
     def end(self, data: bytes) -> int:
         """Offset just after the last field (encapsulation header included)."""
         if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
-            raise CdrLayoutError("not plain CDR (encapsulation 0x0000 or 0x0001)")
+            raise CdrLayoutError('not plain CDR (encapsulation 0x0000 or 0x0001)')
         body = memoryview(data)[4:]
         pos = self._walk(body, 0, self.root, _U32[data[1] == 1], len(body))
         return 4 + pos
 
     def _walk(self, buf, pos: int, name: str, u32, size: int) -> int:
         for kind, base, count in self.layout[name]:
-            if kind == "prim":
+            if kind == 'prim':
                 if count is None:
                     pos = ((pos + base - 1) & -base) + base
                 else:
@@ -120,18 +138,18 @@ class CdrTrimmer:
                         count, pos = _sequence_length(buf, pos, u32, size)
                     if count:
                         pos = ((pos + base - 1) & -base) + base * count
-            elif kind == "str":
+            elif kind == 'str':
                 n = 1 if count is None else count
                 if count == -1:
                     n, pos = _sequence_length(buf, pos, u32, size)
                 for _ in range(n):
                     pos = (pos + 3) & -4
                     if pos + 4 > size:
-                        raise CdrLayoutError("data ends inside a string length")
+                        raise CdrLayoutError('data ends inside a string length')
                     (length,) = u32(buf, pos)
                     pos += 4 + length
                     if pos > size:
-                        raise CdrLayoutError("data ends inside a string")
+                        raise CdrLayoutError('data ends inside a string')
             else:  # msg
                 n = 1 if count is None else count
                 if count == -1:
@@ -139,7 +157,7 @@ class CdrTrimmer:
                 for _ in range(n):
                     pos = self._walk(buf, pos, base, u32, size)
             if pos > size:
-                raise CdrLayoutError("data ends before the message does")
+                raise CdrLayoutError('data ends before the message does')
         return pos
 
     def trim(self, data: bytes) -> bytes:
@@ -156,6 +174,6 @@ def _sequence_length(buf, pos: int, u32, size: int) -> tuple[int, int]:
     """The uint32 length of a sequence at ``pos`` (4-aligned) and the offset after it."""
     pos = (pos + 3) & -4
     if pos + 4 > size:
-        raise CdrLayoutError("data ends inside a sequence length")
+        raise CdrLayoutError('data ends inside a sequence length')
     (n,) = u32(buf, pos)
     return n, pos + 4

@@ -1,4 +1,5 @@
-"""Repair a bag whose writer was killed: no MCAP summary, a partial last chunk, no metadata.yaml.
+"""
+Repair a bag whose writer was killed: no MCAP summary, a partial last chunk, no metadata.yaml.
 
 :func:`recover` reads every complete record of the MCAP (chunks whose data decompresses and
 passes its CRC, and the schemas, channels and messages in them) and stops at the first broken
@@ -21,40 +22,57 @@ import shutil
 import tempfile
 from typing import Any
 
-import yaml
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
+import yaml
 
-from .metadata import (CUSTOM_DATA_RECORD, METADATA_FILE, ROSBAG2_RECORD, BagError, TopicRecord, build_metadata,
-                       fsync_dir, read_metadata, write_metadata)
+from .metadata import (
+    BagError,
+    build_metadata,
+    CUSTOM_DATA_RECORD,
+    fsync_dir,
+    METADATA_FILE,
+    read_metadata,
+    ROSBAG2_RECORD,
+    TopicRecord,
+    write_metadata,
+)
 from .qos import parse_qos_yaml
-from .scan import MAGIC, McapScan, mcap_is_complete
+from .scan import MAGIC, mcap_is_complete, McapScan
 from .writer import BagWriter
 
-ORIG_SUFFIX = ".orig"
+ORIG_SUFFIX = '.orig'
 """The suffix of the sibling folder that keeps the original files of a recovered bag; earlier
 versions of :func:`recover` kept ``<name>.mcap.orig`` inside the bag, which a recovery moves out."""
 
 
 def _pick_file(bag_dir: str) -> str:
-    """The bag's MCAP file name (the one ``<name>.mcap``, or ``<name>.mcap.orig`` left inside by an
-    earlier version of :func:`recover`)."""
-    names = {os.path.basename(p) for p in glob.glob(os.path.join(glob.escape(bag_dir), "*.mcap"))}
-    names |= {os.path.basename(p)[: -len(ORIG_SUFFIX)]
-              for p in glob.glob(os.path.join(glob.escape(bag_dir), "*.mcap" + ORIG_SUFFIX))}
+    """
+    The bag's MCAP file name (the one ``<name>.mcap``, or ``<name>.mcap.orig`` left inside by an
+    earlier version of :func:`recover`).
+    """
+    names = {os.path.basename(p) for p in glob.glob(os.path.join(glob.escape(bag_dir), '*.mcap'))}
+    names |= {
+        os.path.basename(p)[: -len(ORIG_SUFFIX)]
+        for p in glob.glob(os.path.join(glob.escape(bag_dir), '*.mcap' + ORIG_SUFFIX))
+    }
     if not names:
-        raise BagError(f"{bag_dir} holds no .mcap file")
+        raise BagError(f'{bag_dir} holds no .mcap file')
     if len(names) > 1:
-        raise BagError(f"{bag_dir} holds several MCAP files ({', '.join(sorted(names))}); recover expects one")
+        raise BagError(
+            f'{bag_dir} holds several MCAP files ({", ".join(sorted(names))}); recover expects one'
+        )
     return names.pop()
 
 
 def _check_magic(source: str) -> None:
-    with open(source, "rb") as f:
+    with open(source, 'rb') as f:
         head = f.read(8)
     if head != MAGIC:
         if MAGIC.startswith(head):
-            raise BagError(f"{source} holds no complete MCAP record ({len(head)} bytes): nothing to recover")
-        raise BagError(f"{source} is not an MCAP file (bad magic)")
+            raise BagError(
+                f'{source} holds no complete MCAP record ({len(head)} bytes): nothing to recover'
+            )
+        raise BagError(f'{source} is not an MCAP file (bad magic)')
 
 
 def _old_custom_data(bag_dir: str) -> dict[str, str] | None:
@@ -63,23 +81,25 @@ def _old_custom_data(bag_dir: str) -> dict[str, str] | None:
         info = read_metadata(bag_dir)
     except BagError:
         return None
-    custom = (info or {}).get("custom_data")
+    custom = (info or {}).get('custom_data')
     return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else None
 
 
 def _custom_data(records, fallback: dict[str, str] | None) -> dict[str, str] | None:
-    """The bag's ``custom_data`` from its MCAP metadata records: the bag metadata rosbag2 stores at
-    close, else the record the writer stores at open; else ``fallback`` (the old metadata.yaml's)."""
+    """
+    The bag's ``custom_data`` from its MCAP metadata records: the bag metadata rosbag2 stores at
+    close, else the record the writer stores at open; else ``fallback`` (the old metadata.yaml's).
+    """
     found = fallback
     for rec in records:
         if rec.name == CUSTOM_DATA_RECORD:
             found = dict(rec.metadata)
         elif rec.name == ROSBAG2_RECORD:
             try:
-                info = yaml.safe_load(rec.metadata.get("serialized_metadata", "")) or {}
+                info = yaml.safe_load(rec.metadata.get('serialized_metadata', '')) or {}
             except yaml.YAMLError:
                 continue
-            custom = info.get("custom_data") if isinstance(info, dict) else None
+            custom = info.get('custom_data') if isinstance(info, dict) else None
             if isinstance(custom, dict):
                 return {str(k): str(v) for k, v in custom.items()}
     return found
@@ -93,15 +113,28 @@ def _metadata_from_complete(bag_dir: str, name: str) -> dict[str, Any]:
 
     path = os.path.join(bag_dir, name)
     fi = _file_info(path, bag_dir)
-    topics = [TopicRecord(t["name"], t["type"], t["serialization_format"], t["offered_qos_profiles"],
-                          t["type_description_hash"], t["count"]) for t in fi["topics"]]
-    with open(path, "rb") as f:
+    topics = [
+        TopicRecord(
+            t['name'],
+            t['type'],
+            t['serialization_format'],
+            t['offered_qos_profiles'],
+            t['type_description_hash'],
+            t['count'],
+        )
+        for t in fi['topics']
+    ]
+    with open(path, 'rb') as f:
         custom = _custom_data(make_reader(f).iter_metadata(), _old_custom_data(bag_dir))
-    return build_metadata(name, topics, fi["message_count"], fi["start_ns"], fi["end_ns"], custom)
+    return build_metadata(name, topics, fi['message_count'], fi['start_ns'], fi['end_ns'], custom)
 
 
 def _matches(info: dict[str, Any] | None, name: str, message_count: int) -> bool:
-    return bool(info) and info.get("message_count") == message_count and info.get("relative_file_paths") == [name]
+    return (
+        bool(info)
+        and info.get('message_count') == message_count
+        and info.get('relative_file_paths') == [name]
+    )
 
 
 def _backup_dir(bag_dir: str) -> str:
@@ -114,7 +147,7 @@ def _backup_dir(bag_dir: str) -> str:
             return path
         except FileExistsError:
             n += 1
-            path = f"{base}-{n}"
+            path = f'{base}-{n}'
 
 
 def _keep(src: str, dst: str) -> None:
@@ -125,8 +158,11 @@ def _keep(src: str, dst: str) -> None:
         shutil.copy2(src, dst)
 
 
-def recover(bag_dir: str, chunk_size: int = 256 * 1024, compression: str = "zstd") -> dict[str, Any]:
-    """Make the bag in ``bag_dir`` complete again; returns what was recovered and dropped.
+def recover(
+    bag_dir: str, chunk_size: int = 256 * 1024, compression: str = 'zstd'
+) -> dict[str, Any]:
+    """
+    Make the bag in ``bag_dir`` complete again; returns what was recovered and dropped.
 
     The result has ``action`` ("none": the bag was complete; "metadata": only metadata.yaml
     was written; "rewritten": the MCAP was rebuilt), ``file``, ``original`` (the folder that keeps
@@ -136,14 +172,23 @@ def recover(bag_dir: str, chunk_size: int = 256 * 1024, compression: str = "zstd
     """
     bag_dir = os.fspath(bag_dir)
     if not os.path.isdir(bag_dir):
-        raise BagError(f"no bag at {bag_dir} (no such directory)")
+        raise BagError(f'no bag at {bag_dir} (no such directory)')
     name = _pick_file(bag_dir)
     path = os.path.join(bag_dir, name)
     legacy = path + ORIG_SUFFIX  # an earlier version's copy of the original, inside the bag
     meta_path = os.path.join(bag_dir, METADATA_FILE)
-    result: dict[str, Any] = {"bag_dir": bag_dir, "file": name, "original": None, "action": "none",
-                              "dropped": {"bytes": 0, "reason": None, "messages_without_channel": 0,
-                                          "channels_without_schema": []}}
+    result: dict[str, Any] = {
+        'bag_dir': bag_dir,
+        'file': name,
+        'original': None,
+        'action': 'none',
+        'dropped': {
+            'bytes': 0,
+            'reason': None,
+            'messages_without_channel': 0,
+            'channels_without_schema': [],
+        },
+    }
     source = path if os.path.exists(path) else legacy
     _check_magic(source)  # before anything is written or moved
 
@@ -151,22 +196,33 @@ def recover(bag_dir: str, chunk_size: int = 256 * 1024, compression: str = "zstd
         if os.path.exists(legacy):  # the bag folder holds exactly the bag
             backup = _backup_dir(bag_dir)
             os.replace(legacy, os.path.join(backup, name))
-            result["original"] = backup
+            result['original'] = backup
         info = _metadata_from_complete(bag_dir, name)
-        if _matches(read_metadata(bag_dir) if os.path.exists(meta_path) else None, name, info["message_count"]):
+        if _matches(
+            read_metadata(bag_dir) if os.path.exists(meta_path) else None,
+            name,
+            info['message_count'],
+        ):
             return _summarize(result, read_metadata(bag_dir))
         write_metadata(bag_dir, info)
-        result["action"] = "metadata"
+        result['action'] = 'metadata'
         return _summarize(result, info)
 
     custom = _custom_data(_leading_metadata(source), _old_custom_data(bag_dir))
     scan = McapScan(source)
-    dropped = result["dropped"]
+    dropped = result['dropped']
     parent = os.path.dirname(os.path.abspath(bag_dir))
-    work = tempfile.mkdtemp(prefix=f".{os.path.basename(os.path.normpath(bag_dir))}.recover-", dir=parent)
+    work = tempfile.mkdtemp(
+        prefix=f'.{os.path.basename(os.path.normpath(bag_dir))}.recover-', dir=parent
+    )
     try:
-        writer = BagWriter(work, chunk_size=chunk_size, compression=compression, file_name=name,
-                           custom_data=custom)
+        writer = BagWriter(
+            work,
+            chunk_size=chunk_size,
+            compression=compression,
+            file_name=name,
+            custom_data=custom,
+        )
         try:
             _copy(scan, writer, dropped)
         except BaseException:
@@ -174,9 +230,9 @@ def recover(bag_dir: str, chunk_size: int = 256 * 1024, compression: str = "zstd
             raise
         writer.close()
         info = writer.metadata()
-        dropped["bytes"] = scan.dropped_bytes
-        dropped["reason"] = None if scan.complete else scan.stop_reason
-        result["source_complete"] = scan.complete
+        dropped['bytes'] = scan.dropped_bytes
+        dropped['reason'] = None if scan.complete else scan.stop_reason
+        result['source_complete'] = scan.complete
         # keep the originals, then swap each file in with one rename: the folder is never less than a bag
         backup = _backup_dir(bag_dir)
         _keep(source, os.path.join(backup, name))
@@ -190,14 +246,16 @@ def recover(bag_dir: str, chunk_size: int = 256 * 1024, compression: str = "zstd
         fsync_dir(bag_dir)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    result["original"] = backup
-    result["action"] = "rewritten"
+    result['original'] = backup
+    result['action'] = 'rewritten'
     return _summarize(result, info)
 
 
 def _leading_metadata(source: str):
-    """The metadata records before the first schema, channel or message: where the writer stores the
-    bag's ``custom_data`` when it opens the file."""
+    """
+    The metadata records before the first schema, channel or message: where the writer stores the
+    bag's ``custom_data`` when it opens the file.
+    """
     for rec in McapScan(source).records():
         if isinstance(rec, (Schema, Channel, Message)):
             return
@@ -215,14 +273,18 @@ def _copy(scan: McapScan, writer: BagWriter, dropped: dict) -> None:
             if topic is None:
                 topic = _add_channel(writer, channels.get(rec.channel_id), schemas, dropped)
                 if topic is None:
-                    dropped["messages_without_channel"] += 1
+                    dropped['messages_without_channel'] += 1
                     continue
                 topic_of[rec.channel_id] = topic
             writer.write(topic, rec.data, rec.log_time, rec.publish_time, rec.sequence)
         elif isinstance(rec, Metadata) and rec.name not in (ROSBAG2_RECORD, CUSTOM_DATA_RECORD):
-            writer.add_metadata(rec.name, dict(rec.metadata))  # the writer stores its own two again
+            writer.add_metadata(
+                rec.name, dict(rec.metadata)
+            )  # the writer stores its own two again
         elif isinstance(rec, Attachment):
-            writer.add_attachment(rec.name, rec.media_type, rec.data, rec.log_time, rec.create_time)
+            writer.add_attachment(
+                rec.name, rec.media_type, rec.data, rec.log_time, rec.create_time
+            )
     # channels that never got a message still belong in the bag
     for cid, ch in sorted(channels.items()):
         if cid not in topic_of:
@@ -231,38 +293,51 @@ def _copy(scan: McapScan, writer: BagWriter, dropped: dict) -> None:
                 topic_of[cid] = topic
 
 
-def _add_channel(writer: BagWriter, ch: Channel | None, schemas: dict[int, Schema], dropped: dict) -> str | None:
+def _add_channel(
+    writer: BagWriter, ch: Channel | None, schemas: dict[int, Schema], dropped: dict
+) -> str | None:
     if ch is None:
         return None
     schema = schemas.get(ch.schema_id)
     if schema is None or not schema.name:
-        if ch.topic not in dropped["channels_without_schema"]:
-            dropped["channels_without_schema"].append(ch.topic)
+        if ch.topic not in dropped['channels_without_schema']:
+            dropped['channels_without_schema'].append(ch.topic)
         return None
     if ch.topic in writer.topics:
         return ch.topic
     qos = None  # no (readable) profiles: the writer's default
-    if "offered_qos_profiles" in ch.metadata:
+    if 'offered_qos_profiles' in ch.metadata:
         try:
-            qos = parse_qos_yaml(ch.metadata["offered_qos_profiles"])
+            qos = parse_qos_yaml(ch.metadata['offered_qos_profiles'])
         except Exception:
             qos = None
-    writer.add_topic(ch.topic, schema.name, qos,
-                     definition=schema.data.decode("utf-8", errors="replace"),
-                     definition_encoding=schema.encoding, type_hash=ch.metadata.get("topic_type_hash", ""),
-                     serialization_format=ch.message_encoding)
+    writer.add_topic(
+        ch.topic,
+        schema.name,
+        qos,
+        definition=schema.data.decode('utf-8', errors='replace'),
+        definition_encoding=schema.encoding,
+        type_hash=ch.metadata.get('topic_type_hash', ''),
+        serialization_format=ch.message_encoding,
+    )
     return ch.topic
 
 
 def _summarize(result: dict[str, Any], info: dict[str, Any] | None) -> dict[str, Any]:
     info = info or {}
     topics = {}
-    for entry in info.get("topics_with_message_count") or []:
-        tm = entry.get("topic_metadata") or {}
-        topics[tm.get("name")] = {"type": tm.get("type"), "count": entry.get("message_count", 0)}
-    n = info.get("message_count", 0)
-    start = (info.get("starting_time") or {}).get("nanoseconds_since_epoch")
-    duration = (info.get("duration") or {}).get("nanoseconds", 0)
-    result.update({"message_count": n, "topics": topics, "start_ns": start if n else None,
-                   "end_ns": (start + duration) if n and start is not None else None})
+    for entry in info.get('topics_with_message_count') or []:
+        tm = entry.get('topic_metadata') or {}
+        topics[tm.get('name')] = {'type': tm.get('type'), 'count': entry.get('message_count', 0)}
+    n = info.get('message_count', 0)
+    start = (info.get('starting_time') or {}).get('nanoseconds_since_epoch')
+    duration = (info.get('duration') or {}).get('nanoseconds', 0)
+    result.update(
+        {
+            'message_count': n,
+            'topics': topics,
+            'start_ns': start if n else None,
+            'end_ns': (start + duration) if n and start is not None else None,
+        }
+    )
     return result

@@ -1,4 +1,5 @@
-"""Lenient, record-by-record reading of MCAP files, for files a killed writer left behind.
+"""
+Lenient, record-by-record reading of MCAP files, for files a killed writer left behind.
 
 :class:`McapScan` walks the data section from the start and yields the schemas, channels,
 messages (also those inside chunks), metadata and attachments of every *complete* record,
@@ -21,7 +22,7 @@ from mcap.stream_reader import breakup_chunk
 
 from .metadata import BagError
 
-MAGIC = b"\x89MCAP0\r\n"
+MAGIC = b'\x89MCAP0\r\n'
 _FOOTER_LEN = 1 + 8 + 20  # opcode, length, summary_start, summary_offset_start, summary_crc
 
 
@@ -29,13 +30,13 @@ def opcode_name(opcode: int) -> str:
     try:
         return Opcode(opcode).name.lower()
     except ValueError:
-        return f"opcode 0x{opcode:02x}"
+        return f'opcode 0x{opcode:02x}'
 
 
 def mcap_is_complete(path: str) -> bool:
     """True if ``path`` starts with the MCAP magic and ends with a footer and the magic."""
     try:
-        with open(path, "rb") as f:
+        with open(path, 'rb') as f:
             if f.read(8) != MAGIC:
                 return False
             size = os.fstat(f.fileno()).st_size
@@ -45,15 +46,17 @@ def mcap_is_complete(path: str) -> bool:
             tail = f.read(_FOOTER_LEN + 8)
     except OSError:
         return False
-    opcode, length = struct.unpack_from("<BQ", tail, 0)
+    opcode, length = struct.unpack_from('<BQ', tail, 0)
     return opcode == Opcode.FOOTER and length == 20 and tail[-8:] == MAGIC
 
 
 class McapScan:
-    """Iterate with :meth:`records`; then read ``good_bytes``, ``stop_reason``, ``complete``.
+    """
+    Iterate with :meth:`records`; then read ``good_bytes``, ``stop_reason``, ``complete``.
 
     ``schemas`` and ``channels`` (by id) hold every schema and channel seen so far: a message's
-    channel is known by the time the message is yielded (MCAP writes a channel before its messages)."""
+    channel is known by the time the message is yielded (MCAP writes a channel before its messages).
+    """
 
     def __init__(self, path: str):
         self.path = path
@@ -73,36 +76,40 @@ class McapScan:
 
     def records(self) -> Iterator[object]:
         try:
-            f = open(self.path, "rb")
+            f = open(self.path, 'rb')
         except OSError as exc:
-            raise BagError(f"cannot open {self.path}: {exc.strerror}") from None
+            raise BagError(f'cannot open {self.path}: {exc.strerror}') from None
         with f:
             self.file_size = os.fstat(f.fileno()).st_size
             if f.read(8) != MAGIC:
-                raise BagError(f"{self.path} is not an MCAP file (bad magic)")
+                raise BagError(f'{self.path} is not an MCAP file (bad magic)')
             pos = 8
             self.good_bytes = pos
             while True:
                 if pos >= self.file_size:
-                    self.stop_reason = "end of file before the summary and footer"
+                    self.stop_reason = 'end of file before the summary and footer'
                     return
                 if self.file_size - pos < 9:
-                    self.stop_reason = f"record header cut short at offset {pos}"
+                    self.stop_reason = f'record header cut short at offset {pos}'
                     return
-                opcode, length = struct.unpack("<BQ", f.read(9))
+                opcode, length = struct.unpack('<BQ', f.read(9))
                 name = opcode_name(opcode)
                 if opcode == 0 or pos + 9 + length > self.file_size:
                     if opcode == 0:
-                        self.stop_reason = f"invalid record (opcode 0) at offset {pos}"
+                        self.stop_reason = f'invalid record (opcode 0) at offset {pos}'
                     else:
-                        self.stop_reason = (f"{name} record at offset {pos} cut short "
-                                            f"({self.file_size - pos - 9} of {length} bytes)")
+                        self.stop_reason = (
+                            f'{name} record at offset {pos} cut short '
+                            f'({self.file_size - pos - 9} of {length} bytes)'
+                        )
                     return
                 body = f.read(length)
                 try:
                     items = self._parse(opcode, body)
                 except Exception as exc:  # anything that does not parse ends the scan
-                    self.stop_reason = f"{name} record at offset {pos} is corrupt ({type(exc).__name__}: {exc})"
+                    self.stop_reason = (
+                        f'{name} record at offset {pos} is corrupt ({type(exc).__name__}: {exc})'
+                    )
                     return
                 for item in items:
                     if isinstance(item, Schema):
@@ -133,10 +140,15 @@ class McapScan:
             return [Message.read(stream, len(body))]
         if opcode == Opcode.CHUNK:
             chunk = Chunk.read(stream)
-            if len(chunk.data) != len(body) - (8 + 8 + 8 + 4 + 4 + len(chunk.compression.encode()) + 8):
-                raise ValueError("chunk data length does not match the record")
-            out = [r for r in breakup_chunk(chunk, validate_crc=True)
-                   if isinstance(r, (Schema, Channel, Message))]
+            if len(chunk.data) != len(body) - (
+                8 + 8 + 8 + 4 + 4 + len(chunk.compression.encode()) + 8
+            ):
+                raise ValueError('chunk data length does not match the record')
+            out = [
+                r
+                for r in breakup_chunk(chunk, validate_crc=True)
+                if isinstance(r, (Schema, Channel, Message))
+            ]
             self.chunks += 1
             self.messages += sum(isinstance(r, Message) for r in out)
             return out

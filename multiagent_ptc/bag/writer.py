@@ -1,4 +1,5 @@
-"""Write rosbag2 (Jazzy) bags: ``bag_dir/metadata.yaml`` + ``bag_dir/<name>_0.mcap``.
+"""
+Write rosbag2 (Jazzy) bags: ``bag_dir/metadata.yaml`` + ``bag_dir/<name>_0.mcap``.
 
 The MCAP file follows rosbag2_storage_mcap: profile ``ros2``, one schema per message type
 (encoding ``ros2msg``, data = :func:`~.definitions.message_definition`), one channel per
@@ -15,40 +16,54 @@ killed afterwards leaves a file whose chunks up to that flush are complete;
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import os
 import threading
-from dataclasses import dataclass
 from typing import Any
 
 from mcap.writer import CompressionType, IndexType, Writer
 
 from .cdr import CdrTrimmer
 from .definitions import message_definition, normalize_type_name, type_description_hash
-from .metadata import CUSTOM_DATA_RECORD, METADATA_FILE, ROSBAG2_RECORD, BagError, TopicRecord, build_metadata, dump_yaml, fsync_dir, write_metadata
+from .metadata import (
+    BagError,
+    build_metadata,
+    CUSTOM_DATA_RECORD,
+    dump_yaml,
+    fsync_dir,
+    METADATA_FILE,
+    ROSBAG2_RECORD,
+    TopicRecord,
+    write_metadata,
+)
 from .qos import normalize_qos_list, parse_qos_yaml, qos_profile_yaml
 
 try:
     from importlib.metadata import version as _dist_version
 
-    _MCAP_VERSION = _dist_version("mcap")
+    _MCAP_VERSION = _dist_version('mcap')
 except Exception:  # pragma: no cover - mcap installed without metadata
-    _MCAP_VERSION = "unknown"
+    _MCAP_VERSION = 'unknown'
 
 
 def library_string() -> str:
     from .. import __version__
 
-    return f"multiagent_ptc/{__version__} (mcap-python/{_MCAP_VERSION})"
+    return f'multiagent_ptc/{__version__} (mcap-python/{_MCAP_VERSION})'
 
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE,
-                "": CompressionType.NONE}
+_COMPRESSION = {
+    'zstd': CompressionType.ZSTD,
+    'lz4': CompressionType.LZ4,
+    'none': CompressionType.NONE,
+    '': CompressionType.NONE,
+}
 
 
 def mcap_file_name(bag_dir: str) -> str:
     """``<basename(bag_dir)>_0.mcap``, as rosbag2 names the first file of a bag."""
     base = os.path.basename(os.path.normpath(os.path.abspath(bag_dir)))
-    return f"{base}_0.mcap"
+    return f'{base}_0.mcap'
 
 
 @dataclass
@@ -59,7 +74,8 @@ class _Topic:
 
 
 class BagWriter:
-    """A rosbag2 bag with one MCAP file, written message by message.
+    """
+    A rosbag2 bag with one MCAP file, written message by message.
 
     ``chunk_size`` is the uncompressed size at which a chunk is closed; ``compression`` is
     ``"zstd"``, ``"lz4"`` or ``"none"``. ``file_name`` overrides the MCAP file name (default
@@ -70,14 +86,23 @@ class BagWriter:
     a bag already. Thread-safe.
     """
 
-    def __init__(self, bag_dir: str, chunk_size: int = 256 * 1024, compression: str = "zstd", *,
-                 file_name: str | None = None, custom_data: dict[str, str] | None = None,
-                 share_dirs: list[str] | None = None, fsync: bool = True, trim_cdr: bool = True):
-        key = "none" if compression is None else str(compression).lower()
+    def __init__(
+        self,
+        bag_dir: str,
+        chunk_size: int = 256 * 1024,
+        compression: str = 'zstd',
+        *,
+        file_name: str | None = None,
+        custom_data: dict[str, str] | None = None,
+        share_dirs: list[str] | None = None,
+        fsync: bool = True,
+        trim_cdr: bool = True,
+    ):
+        key = 'none' if compression is None else str(compression).lower()
         if key not in _COMPRESSION:
-            raise ValueError(f"compression {compression!r} is not one of zstd, lz4, none")
+            raise ValueError(f'compression {compression!r} is not one of zstd, lz4, none')
         if not isinstance(chunk_size, int) or chunk_size <= 0:
-            raise ValueError(f"chunk_size {chunk_size!r} must be a positive integer")
+            raise ValueError(f'chunk_size {chunk_size!r} must be a positive integer')
         self.bag_dir = os.fspath(bag_dir)
         self.file_name = file_name or mcap_file_name(self.bag_dir)
         self.path = os.path.join(self.bag_dir, self.file_name)
@@ -88,20 +113,31 @@ class BagWriter:
         self._trimmers: dict[str, CdrTrimmer | None] = {}
         os.makedirs(self.bag_dir, exist_ok=True)
         if os.path.exists(os.path.join(self.bag_dir, METADATA_FILE)):
-            raise BagError(f"{self.bag_dir} already holds a bag (metadata.yaml exists)")
+            raise BagError(f'{self.bag_dir} already holds a bag (metadata.yaml exists)')
         try:
-            self._file = open(self.path, "xb")
+            self._file = open(self.path, 'xb')
         except FileExistsError:
-            raise BagError(f"{self.path} exists already; refusing to overwrite it") from None
+            raise BagError(f'{self.path} exists already; refusing to overwrite it') from None
         self._lock = threading.RLock()
         try:
-            self._mcap = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[key],
-                                index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
-                                use_chunking=True, use_statistics=True, use_summary_offsets=True, enable_crcs=True)
-            self._mcap.start(profile="ros2", library=library_string())
+            self._mcap = Writer(
+                self._file,
+                chunk_size=chunk_size,
+                compression=_COMPRESSION[key],
+                index_types=IndexType.ALL,
+                repeat_channels=True,
+                repeat_schemas=True,
+                use_chunking=True,
+                use_statistics=True,
+                use_summary_offsets=True,
+                enable_crcs=True,
+            )
+            self._mcap.start(profile='ros2', library=library_string())
             if self.custom_data:
                 # at the start of the file too: a killed writer's bag keeps it for ``bag recover``
-                self._mcap.add_metadata(CUSTOM_DATA_RECORD, {str(k): str(v) for k, v in self.custom_data.items()})
+                self._mcap.add_metadata(
+                    CUSTOM_DATA_RECORD, {str(k): str(v) for k, v in self.custom_data.items()}
+                )
         except BaseException:
             self._file.close()
             os.unlink(self.path)
@@ -115,10 +151,19 @@ class BagWriter:
         self._file.flush()
 
     # -- topics ---------------------------------------------------------------------------
-    def add_topic(self, name: str, type_name: str, qos_profiles: list[dict] | str | None = None, *,
-                  definition: str | None = None, definition_encoding: str = "ros2msg",
-                  type_hash: str | None = None, serialization_format: str = "cdr") -> int:
-        """Register ``name`` (type e.g. ``sensor_msgs/msg/JointState``); returns its channel id.
+    def add_topic(
+        self,
+        name: str,
+        type_name: str,
+        qos_profiles: list[dict] | str | None = None,
+        *,
+        definition: str | None = None,
+        definition_encoding: str = 'ros2msg',
+        type_hash: str | None = None,
+        serialization_format: str = 'cdr',
+    ) -> int:
+        """
+        Register ``name`` (type e.g. ``sensor_msgs/msg/JointState``); returns its channel id.
 
         ``qos_profiles`` is a list of profile dicts (missing keys default to reliable,
         keep_last 1000, volatile; see :data:`~.qos.DEFAULT_QOS`), an ``offered_qos_profiles``
@@ -127,14 +172,16 @@ class BagWriter:
         with the same type returns the same id.
         """
         if not isinstance(name, str) or not name:
-            raise ValueError(f"topic name {name!r} must be a non-empty string")
+            raise ValueError(f'topic name {name!r} must be a non-empty string')
         type_full = normalize_type_name(type_name)
         with self._lock:
             self._check_open()
             if name in self._topics:
                 known = self._topics[name]
                 if known.record.type != type_full:
-                    raise ValueError(f"topic {name} was added as {known.record.type}, not {type_full}")
+                    raise ValueError(
+                        f'topic {name} was added as {known.record.type}, not {type_full}'
+                    )
                 return known.channel_id
             if isinstance(qos_profiles, str):
                 profiles = parse_qos_yaml(qos_profiles)
@@ -144,21 +191,38 @@ class BagWriter:
                 type_hash = type_description_hash(type_full, self._share_dirs)
             schema_id = self._schemas.get(type_full)
             if schema_id is None:
-                text = message_definition(type_full, self._share_dirs) if definition is None else definition
-                schema_id = self._mcap.register_schema(name=type_full, encoding=definition_encoding,
-                                                       data=text.encode("utf-8"))
+                text = (
+                    message_definition(type_full, self._share_dirs)
+                    if definition is None
+                    else definition
+                )
+                schema_id = self._mcap.register_schema(
+                    name=type_full, encoding=definition_encoding, data=text.encode('utf-8')
+                )
                 self._schemas[type_full] = schema_id
-                self._trimmers[type_full] = self._make_trimmer(text, type_full, definition_encoding)
-            trimmer = self._trimmers.get(type_full) if serialization_format == "cdr" else None
-            metadata = {"offered_qos_profiles": qos_profile_yaml(profiles), "topic_type_hash": type_hash}
-            channel_id = self._mcap.register_channel(topic=name, message_encoding=serialization_format,
-                                                     schema_id=schema_id, metadata=metadata)
-            self._topics[name] = _Topic(channel_id, TopicRecord(name, type_full, serialization_format, profiles,
-                                                                type_hash, 0), trimmer)
+                self._trimmers[type_full] = self._make_trimmer(
+                    text, type_full, definition_encoding
+                )
+            trimmer = self._trimmers.get(type_full) if serialization_format == 'cdr' else None
+            metadata = {
+                'offered_qos_profiles': qos_profile_yaml(profiles),
+                'topic_type_hash': type_hash,
+            }
+            channel_id = self._mcap.register_channel(
+                topic=name,
+                message_encoding=serialization_format,
+                schema_id=schema_id,
+                metadata=metadata,
+            )
+            self._topics[name] = _Topic(
+                channel_id,
+                TopicRecord(name, type_full, serialization_format, profiles, type_hash, 0),
+                trimmer,
+            )
             return channel_id
 
     def _make_trimmer(self, text: str, type_full: str, encoding: str) -> CdrTrimmer | None:
-        if not self._trim_cdr or encoding != "ros2msg":
+        if not self._trim_cdr or encoding != 'ros2msg':
             return None
         try:
             return CdrTrimmer(text, type_full)
@@ -175,31 +239,43 @@ class BagWriter:
         return {n: t.record.message_count for n, t in self._topics.items()}
 
     # -- messages -------------------------------------------------------------------------
-    def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None,
-              sequence: int = 0) -> None:
+    def write(
+        self,
+        topic: str,
+        data: bytes,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+        sequence: int = 0,
+    ) -> None:
         """Append one serialized (CDR) message; ``log_time_ns`` is the receive time."""
         with self._lock:
             self._check_open()
             entry = self._topics.get(topic)
             if entry is None:
-                raise KeyError(f"topic {topic!r} was not added to the bag (add_topic first)")
+                raise KeyError(f'topic {topic!r} was not added to the bag (add_topic first)')
             log_time = int(log_time_ns)
             if log_time < 0:
-                raise ValueError(f"log time {log_time_ns} is negative")
+                raise ValueError(f'log time {log_time_ns} is negative')
             publish = log_time if publish_time_ns is None else int(publish_time_ns)
             if not isinstance(data, bytes):
                 data = bytes(data)
             if entry.trimmer is not None:
                 data = entry.trimmer.trim(data)
-            self._mcap.add_message(channel_id=entry.channel_id, log_time=log_time, data=data,
-                                   publish_time=publish, sequence=int(sequence) & 0xFFFFFFFF)
+            self._mcap.add_message(
+                channel_id=entry.channel_id,
+                log_time=log_time,
+                data=data,
+                publish_time=publish,
+                sequence=int(sequence) & 0xFFFFFFFF,
+            )
             entry.record.message_count += 1
             self.message_count += 1
             self.start_ns = log_time if self.start_ns is None else min(self.start_ns, log_time)
             self.end_ns = log_time if self.end_ns is None else max(self.end_ns, log_time)
 
     def flush(self, fsync: bool | None = None) -> None:
-        """Close the chunk in progress and push the file to the OS (and the disk, if ``fsync``).
+        """
+        Close the chunk in progress and push the file to the OS (and the disk, if ``fsync``).
 
         After it returns, every message written so far is in complete chunks on disk: a
         writer killed later loses only what it wrote after this call.
@@ -212,36 +288,57 @@ class BagWriter:
                 os.fsync(self._file.fileno())
 
     def _finish_chunk(self) -> None:
-        flush = getattr(self._mcap, "flush", None)
+        flush = getattr(self._mcap, 'flush', None)
         if flush is not None:  # mcap >= 1.2: closes the chunk in progress and flushes the stream
             flush()
             return
-        finalize = getattr(self._mcap, "_Writer__finalize_chunk", None)  # older mcap: its private hook
+        finalize = getattr(
+            self._mcap, '_Writer__finalize_chunk', None
+        )  # older mcap: its private hook
         if finalize is None:
-            raise BagError("this mcap version offers no way to close a chunk early")
+            raise BagError('this mcap version offers no way to close a chunk early')
         finalize()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Store an MCAP metadata record (string key/values); the writer's own record names are reserved."""
         if name in (ROSBAG2_RECORD, CUSTOM_DATA_RECORD):
-            raise ValueError(f"metadata name {name!r} is reserved for the bag metadata the writer stores")
+            raise ValueError(
+                f'metadata name {name!r} is reserved for the bag metadata the writer stores'
+            )
         with self._lock:
             self._check_open()
             self._mcap.add_metadata(name, {str(k): str(v) for k, v in data.items()})
 
-    def add_attachment(self, name: str, media_type: str, data: bytes, log_time_ns: int = 0,
-                       create_time_ns: int = 0) -> None:
+    def add_attachment(
+        self,
+        name: str,
+        media_type: str,
+        data: bytes,
+        log_time_ns: int = 0,
+        create_time_ns: int = 0,
+    ) -> None:
         """Store a file (e.g. the scenario YAML) as an MCAP attachment."""
         with self._lock:
             self._check_open()
-            self._mcap.add_attachment(create_time=int(create_time_ns), log_time=int(log_time_ns), name=name,
-                                      media_type=media_type, data=bytes(data))
+            self._mcap.add_attachment(
+                create_time=int(create_time_ns),
+                log_time=int(log_time_ns),
+                name=name,
+                media_type=media_type,
+                data=bytes(data),
+            )
 
     # -- closing --------------------------------------------------------------------------
     def metadata(self) -> dict[str, Any]:
         """The ``rosbag2_bagfile_information`` mapping for what has been written so far."""
-        return build_metadata(self.file_name, [t.record for t in self._topics.values()], self.message_count,
-                              self.start_ns, self.end_ns, self.custom_data)
+        return build_metadata(
+            self.file_name,
+            [t.record for t in self._topics.values()],
+            self.message_count,
+            self.start_ns,
+            self.end_ns,
+            self.custom_data,
+        )
 
     def close(self) -> None:
         """Finish the MCAP (summary, footer) and write ``metadata.yaml`` atomically. Idempotent."""
@@ -253,7 +350,7 @@ class BagWriter:
             try:
                 self._finish_chunk()
                 # rosbag2's MCAP plugin stores the bag metadata in the file as well
-                self._mcap.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump_yaml(info)})
+                self._mcap.add_metadata(ROSBAG2_RECORD, {'serialized_metadata': dump_yaml(info)})
                 self._mcap.finish()
                 self._file.flush()
                 if self._fsync:
@@ -278,14 +375,14 @@ class BagWriter:
 
     def _check_open(self) -> None:
         if self.closed:
-            raise BagError(f"bag {self.bag_dir} is closed")
+            raise BagError(f'bag {self.bag_dir} is closed')
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> 'BagWriter':
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
     def __repr__(self) -> str:
-        state = "closed" if self.closed else "open"
-        return f"BagWriter({self.bag_dir!r}, {len(self._topics)} topics, {self.message_count} messages, {state})"
+        state = 'closed' if self.closed else 'open'
+        return f'BagWriter({self.bag_dir!r}, {len(self._topics)} topics, {self.message_count} messages, {state})'

@@ -1,4 +1,5 @@
-"""The ``multiagent-ptc`` command line: one module per command, each with ``register(sub)`` and
+"""
+The ``multiagent-ptc`` command line: one module per command, each with ``register(sub)`` and
 ``run(args)``; what they share is in :mod:`.common`.
 
 Exit codes: 0 success, 2 bad input (scenario file, arguments; one line on stderr),
@@ -13,16 +14,31 @@ import sys
 from .common import EXIT_DIVERGED, EXIT_INPUT, Parser
 
 # in the order of ``multiagent-ptc --help``
-COMMANDS = ("validate", "bag", "replay", "sweep", "outage_study", "analyze", "rerun", "simulate", "compare")
+COMMANDS = (
+    'validate',
+    'bag',
+    'replay',
+    'sweep',
+    'outage_study',
+    'analyze',
+    'rerun',
+    'simulate',
+    'compare',
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
     import importlib
 
-    p = Parser(prog="multiagent-ptc", description="Adaptive predefined-time event-triggered consensus of robot arms.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for name in COMMANDS:  # imported here: each command's own imports stay out of `import multiagent_ptc.cli`
-        importlib.import_module(f".{name}", __name__).register(sub)
+    p = Parser(
+        prog='multiagent-ptc',
+        description='Adaptive predefined-time event-triggered consensus of robot arms.',
+    )
+    sub = p.add_subparsers(dest='command', required=True, parser_class=Parser)
+    for name in (
+        COMMANDS
+    ):  # imported here: each command's own imports stay out of `import multiagent_ptc.cli`
+        importlib.import_module(f'.{name}', __name__).register(sub)
     return p
 
 
@@ -32,16 +48,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help, or a bad flag (one line on stderr): its exit code, returned
+    except (
+        SystemExit
+    ) as exc:  # --help, or a bad flag (one line on stderr): its exit code, returned
         return exc.code if isinstance(exc.code, int) else EXIT_INPUT
     try:
         return int(args.func(args) or 0)
     except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f'error: {exc}', file=sys.stderr)
         return EXIT_INPUT
     except SimulationDiverged as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f'error: {exc}', file=sys.stderr)
         return EXIT_DIVERGED
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print('interrupted', file=sys.stderr)
         return 130

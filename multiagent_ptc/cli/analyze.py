@@ -8,16 +8,20 @@ from .common import EXIT_OK, load_recorded, out_folder, report
 
 
 def register(sub) -> None:
-    sp = sub.add_parser("analyze", help="metrics and figures of a recorded run, from its bag alone")
-    sp.add_argument("bag", help="bag folder (rosbag2 layout) recorded by scripts/launch_team.sh")
-    sp.add_argument("--out", help="output folder for metrics.json and the figures")
-    sp.add_argument("--no-figures", action="store_true", help="write metrics.json only")
+    sp = sub.add_parser(
+        'analyze', help='metrics and figures of a recorded run, from its bag alone'
+    )
+    sp.add_argument('bag', help='bag folder (rosbag2 layout) recorded by scripts/launch_team.sh')
+    sp.add_argument('--out', help='output folder for metrics.json and the figures')
+    sp.add_argument('--no-figures', action='store_true', help='write metrics.json only')
     sp.set_defaults(func=run)
 
 
 def _bag_outages(bag: str):
-    """The communication outages of the scenario stored in the bag (core/outage.py); None when it has none
-    or the stored scenario does not load here (the scores and figures then go without them)."""
+    """
+    The communication outages of the scenario stored in the bag (core/outage.py); None when it has none
+    or the stored scenario does not load here (the scores and figures then go without them).
+    """
     from ..rerun import scenario_of_bag
 
     try:
@@ -47,25 +51,74 @@ def _run(args, rec, out) -> int:
     present = np.isfinite(rec.q).all(axis=(1, 2)) & np.isfinite(rec.yd).all(axis=1)
     last = K if present.all() else int(np.argmin(present)) - 1
     if last < 1:
-        raise ConfigError("bag", "holds no complete step of the run", args.bag)
+        raise ConfigError('bag', 'holds no complete step of the run', args.bag)
     if last < K:
-        print(f"warning: samples missing after step {last} of {K}; scoring t <= {last * c['dt']:.3f} s", file=sys.stderr)
+        print(
+            f'warning: samples missing after step {last} of {K}; scoring t <= {last * c["dt"]:.3f} s',
+            file=sys.stderr,
+        )
     tau = np.where(np.isnan(rec.tau), rec.applied, rec.tau)[:last]
     applied = rec.applied[:last]
-    rows = agent_metrics(rec.times[: last + 1], rec.q[: last + 1], rec.yd[: last + 1], applied, rec.events[:last],
-                         rec.theta[: last + 1], c["T_rho"], c["nu"], saturated=(tau != applied).any(axis=-1))
+    rows = agent_metrics(
+        rec.times[: last + 1],
+        rec.q[: last + 1],
+        rec.yd[: last + 1],
+        applied,
+        rec.events[:last],
+        rec.theta[: last + 1],
+        c['T_rho'],
+        c['nu'],
+        saturated=(tau != applied).any(axis=-1),
+    )
     total = sum(rec.counts.values())
     span = rec.wall_span_s
-    speed = f"{last * c['dt'] / span:.2f}x real time over {span:.2f} s of wall time" if span > 0 else "no wall span"
-    print(f"{args.bag}: {c['name']}, {c['mode']}, {c['agents']} followers, {last} steps of {c['dt']:g} s "
-          f"({speed}); {total} messages; tau messages {sum(r.events for r in rows)} for {last * c['agents']} "
-          f"agent-steps ({100 * (1 - sum(r.events for r in rows) / (last * c['agents'])):.1f}% saved)")
+    speed = (
+        f'{last * c["dt"] / span:.2f}x real time over {span:.2f} s of wall time'
+        if span > 0
+        else 'no wall span'
+    )
+    print(
+        f'{args.bag}: {c["name"]}, {c["mode"]}, {c["agents"]} followers, {last} steps of {c["dt"]:g} s '
+        f'({speed}); {total} messages; tau messages {sum(r.events for r in rows)} for {last * c["agents"]} '
+        f'agent-steps ({100 * (1 - sum(r.events for r in rows) / (last * c["agents"])):.1f}% saved)'
+    )
     outages = _bag_outages(args.bag)
-    outage_rows = metrics_mod.outage_metrics(rec.times[: last + 1], rec.q[: last + 1], rec.yd[: last + 1],
-                                             rec.events[:last], outages, c["nu"]) if outages else []
-    report(args, out, rows,
-           {"bag": args.bag, "run": c, "steps_scored": last, "wall_span_s": span, "messages": rec.counts},
-           (rec.times[: last + 1], rec.q[: last + 1], rec.yd[: last + 1], applied, rec.events[:last],
-            rec.theta[: last + 1], c["T_rho"], c["nu"], c["joint_names"]), c["name"] + " (bag)",
-           outages=outages, outage_rows=outage_rows)
+    outage_rows = (
+        metrics_mod.outage_metrics(
+            rec.times[: last + 1],
+            rec.q[: last + 1],
+            rec.yd[: last + 1],
+            rec.events[:last],
+            outages,
+            c['nu'],
+        )
+        if outages
+        else []
+    )
+    report(
+        args,
+        out,
+        rows,
+        {
+            'bag': args.bag,
+            'run': c,
+            'steps_scored': last,
+            'wall_span_s': span,
+            'messages': rec.counts,
+        },
+        (
+            rec.times[: last + 1],
+            rec.q[: last + 1],
+            rec.yd[: last + 1],
+            applied,
+            rec.events[:last],
+            rec.theta[: last + 1],
+            c['T_rho'],
+            c['nu'],
+            c['joint_names'],
+        ),
+        c['name'] + ' (bag)',
+        outages=outages,
+        outage_rows=outage_rows,
+    )
     return EXIT_OK

@@ -1,4 +1,5 @@
-"""What every ``multiagent-ptc`` command shares: the parser and the checks of flag values, loading a
+"""
+What every ``multiagent-ptc`` command shares: the parser and the checks of flag values, loading a
 scenario with ``--set`` overrides, the output folder and file checked before anything runs, the memory
 a run needs, the progress line, JSON output, and the report of a run (table, metrics.json, figures).
 
@@ -26,19 +27,22 @@ EXIT_OK, EXIT_INPUT, EXIT_DIVERGED = 0, 2, 3
 
 class Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, like every other input error
-        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
+        self.exit(EXIT_INPUT, f'{self.prog}: error: {message}\n')
 
 
 def flag_value(kind, rule: str, ok):
-    """An argparse ``type``: ``kind(text)`` when it satisfies ``ok``, else the one-line error
-    ``argument --flag: RULE (got 'text')`` and exit 2, before the command computes anything."""
+    """
+    An argparse ``type``: ``kind(text)`` when it satisfies ``ok``, else the one-line error
+    ``argument --flag: RULE (got 'text')`` and exit 2, before the command computes anything.
+    """
+
     def parse(text: str):
         try:
             value = kind(text)
         except (TypeError, ValueError, OverflowError):
             value = None
         if value is None or not ok(value):
-            raise argparse.ArgumentTypeError(f"{rule} (got {text!r})")
+            raise argparse.ArgumentTypeError(f'{rule} (got {text!r})')
         return value
 
     parse.__name__ = rule
@@ -46,27 +50,32 @@ def flag_value(kind, rule: str, ok):
 
 
 # the rules of numeric flags, each in one place
-POSITIVE_INT = flag_value(int, "must be an integer >= 1", lambda x: x >= 1)
-COUNT = flag_value(int, "must be an integer >= 0", lambda x: x >= 0)
-NONNEG = flag_value(float, "must be a finite number >= 0", lambda x: math.isfinite(x) and x >= 0)
-POSITIVE = flag_value(float, "must be a finite number > 0", lambda x: math.isfinite(x) and x > 0)
+POSITIVE_INT = flag_value(int, 'must be an integer >= 1', lambda x: x >= 1)
+COUNT = flag_value(int, 'must be an integer >= 0', lambda x: x >= 0)
+NONNEG = flag_value(float, 'must be a finite number >= 0', lambda x: math.isfinite(x) and x >= 0)
+POSITIVE = flag_value(float, 'must be a finite number > 0', lambda x: math.isfinite(x) and x > 0)
 
 
 def size_text(n: float) -> str:
     """A byte count for people: 512 B, 1.5 KiB, 74.5 GiB, 11.2 TiB."""
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
-        if n < 1024 or unit == "TiB":
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+    for unit in ('B', 'KiB', 'MiB', 'GiB', 'TiB'):
+        if n < 1024 or unit == 'TiB':
+            return f'{n:.0f} {unit}' if unit == 'B' else f'{n:.1f} {unit}'
         n /= 1024
-    return f"{n} B"  # pragma: no cover
+    return f'{n} B'  # pragma: no cover
 
 
 def scenario_args(sp) -> None:
     """The scenario file and its ``--set`` overrides, as every command that runs a scenario takes them."""
-    sp.add_argument("scenario", help="scenario YAML file (e.g. config/paper.yaml)")
-    sp.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                    help="override one scenario value (repeatable), e.g. --set simulation.horizon=2; "
-                         "the outages list as a whole: --set 'outages=[{start: 3, end: 4, links: all}]'")
+    sp.add_argument('scenario', help='scenario YAML file (e.g. config/paper.yaml)')
+    sp.add_argument(
+        '--set',
+        action='append',
+        default=[],
+        metavar='SECTION.KEY=VALUE',
+        help='override one scenario value (repeatable), e.g. --set simulation.horizon=2; '
+        "the outages list as a whole: --set 'outages=[{start: 3, end: 4, links: all}]'",
+    )
 
 
 def progress(label: str):
@@ -78,11 +87,11 @@ def progress(label: str):
         frac = k / total if total else 1.0
         el = time.perf_counter() - start
         eta = el / frac - el if frac > 0 else 0.0
-        msg = f"{label}: {100 * frac:5.1f}%  step {k}/{total}  {el:5.1f} s elapsed, ~{eta:4.1f} s left"
+        msg = f'{label}: {100 * frac:5.1f}%  step {k}/{total}  {el:5.1f} s elapsed, ~{eta:4.1f} s left'
         if tty:
-            sys.stderr.write("\r" + msg + ("\n" if k >= total else ""))
+            sys.stderr.write('\r' + msg + ('\n' if k >= total else ''))
         elif k >= total or (k * 10 // total) != ((k - 1) * 10 // total):
-            sys.stderr.write(msg + "\n")
+            sys.stderr.write(msg + '\n')
         sys.stderr.flush()
 
     return show
@@ -96,8 +105,10 @@ def _parse_value(key: str, text: str):
     try:
         return parse_yaml(text)
     except ConfigError as exc:  # a duplicate key inside the value
-        raise ConfigError(f"--set {key}", f"{exc.field}: {exc.rule}", text) from None
-    except Exception:  # not YAML (PyYAML raises more than YAMLError, e.g. on "!!float abc"): the text itself
+        raise ConfigError(f'--set {key}', f'{exc.field}: {exc.rule}', text) from None
+    except (
+        Exception
+    ):  # not YAML (PyYAML raises more than YAMLError, e.g. on "!!float abc"): the text itself
         return text
 
 
@@ -109,22 +120,24 @@ def load_scenario(path: str, overrides: list[str]):
     scen = sc_mod.load(path)
     changes: dict = {}
     for item in overrides:
-        if item.startswith("outages="):  # a list, replaced as a whole: --set 'outages=[{start: 3, end: 4, links: all}]'
-            changes["outages"] = _parse_value("outages", item.split("=", 1)[1])
+        if item.startswith(
+            'outages='
+        ):  # a list, replaced as a whole: --set 'outages=[{start: 3, end: 4, links: all}]'
+            changes['outages'] = _parse_value('outages', item.split('=', 1)[1])
             continue
-        if "=" not in item or "." not in item.split("=", 1)[0]:
-            raise ConfigError("--set", "must look like section.key=value (or outages=[...])", item)
-        key, value = item.split("=", 1)
+        if '=' not in item or '.' not in item.split('=', 1)[0]:
+            raise ConfigError('--set', 'must look like section.key=value (or outages=[...])', item)
+        key, value = item.split('=', 1)
         changes[key] = _parse_value(key, value)
     return scen.with_changes(changes) if changes else scen
 
 
 def write_json(path: str, data) -> None:
     """``data`` as indented JSON, written to a temporary file first so that ``path`` is never half written."""
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as f:
+    tmp = path + '.tmp'
+    with open(tmp, 'w', encoding='utf-8') as f:
         json.dump(data, f, indent=2)
-        f.write("\n")
+        f.write('\n')
     os.replace(tmp, path)
 
 
@@ -133,29 +146,33 @@ def check_file(path: str, flag: str) -> None:
     from ..core.errors import ConfigError
 
     if os.path.isdir(path):
-        raise ConfigError(flag, "names a folder, not a file", path)
+        raise ConfigError(flag, 'names a folder, not a file', path)
     try:
         with tempfile.TemporaryFile(dir=os.path.dirname(os.path.abspath(path))):
             pass
     except OSError as exc:
-        raise ConfigError(flag, f"cannot write a file there ({exc.strerror or type(exc).__name__})", path) from None
+        raise ConfigError(
+            flag, f'cannot write a file there ({exc.strerror or type(exc).__name__})', path
+        ) from None
 
 
 class OutFolder:
-    """An ``--out`` folder written whole or not at all. Made (and so checked) before the run computes
+    """
+    An ``--out`` folder written whole or not at all. Made (and so checked) before the run computes
     anything: the files go to a fresh hidden folder, inside the target when it exists (the same file
     system, so the moves are renames), else beside it. :meth:`commit` moves them in, each by one rename
     (a new target: the folder itself), and removes the files an earlier run left that have the name of
     one this run wrote with other numbers (``tau_agent5.png`` of a larger team; nothing else is
     touched). An exception or Ctrl-C before that removes the hidden folder and leaves the target as it
-    was. As a context manager: commit on success, discard on an exception."""
+    was. As a context manager: commit on success, discard on an exception.
+    """
 
-    def __init__(self, target: str, flag: str = "--out"):
+    def __init__(self, target: str, flag: str = '--out'):
         from ..core.errors import ConfigError
 
         self.target, self.done, self._made = target, False, None
         if os.path.exists(target) and not os.path.isdir(target):
-            raise ConfigError(flag, "names an existing file, not a folder", target)
+            raise ConfigError(flag, 'names an existing file, not a folder', target)
         full = os.path.abspath(target)
         parent = full if os.path.isdir(full) else os.path.dirname(full)
         made = parent
@@ -165,11 +182,14 @@ class OutFolder:
             if not os.path.exists(parent):
                 self._made = made  # the first folder this creates: removed again by discard()
                 os.makedirs(parent)
-            self.path = tempfile.mkdtemp(prefix=f".{os.path.basename(full) or 'out'}.", suffix=".tmp", dir=parent)
+            self.path = tempfile.mkdtemp(
+                prefix=f'.{os.path.basename(full) or "out"}.', suffix='.tmp', dir=parent
+            )
         except OSError as exc:
             self._remove_made()
-            raise ConfigError(flag, f"cannot write a folder there ({exc.strerror or type(exc).__name__})",
-                                target) from None
+            raise ConfigError(
+                flag, f'cannot write a folder there ({exc.strerror or type(exc).__name__})', target
+            ) from None
 
     def file(self, name: str) -> str:
         """Where to write the output file ``name`` until :meth:`commit`."""
@@ -180,8 +200,8 @@ class OutFolder:
         if not os.path.isdir(self.target):
             os.rename(self.path, self.target)
         else:
-            forms = [re.sub("[0-9]+", "[0-9]+", re.escape(n)) for n in names]
-            stale = re.compile("|".join(forms)) if forms else None
+            forms = [re.sub('[0-9]+', '[0-9]+', re.escape(n)) for n in names]
+            stale = re.compile('|'.join(forms)) if forms else None
             for old in os.listdir(self.target):
                 path = os.path.join(self.target, old)
                 if stale and old not in names and stale.fullmatch(old) and os.path.isfile(path):
@@ -210,7 +230,7 @@ class OutFolder:
                 return
             folder = os.path.dirname(folder)
 
-    def __enter__(self) -> "OutFolder":
+    def __enter__(self) -> 'OutFolder':
         return self
 
     def __exit__(self, kind, exc, tb) -> None:
@@ -220,7 +240,7 @@ class OutFolder:
             self.commit()
 
 
-def out_folder(path: str | None, flag: str = "--out"):
+def out_folder(path: str | None, flag: str = '--out'):
     """An :class:`OutFolder` for ``path``, or a context that gives None when there is no ``--out``."""
     import contextlib
 
@@ -230,30 +250,35 @@ def out_folder(path: str | None, flag: str = "--out"):
 def available_memory() -> int | None:
     """Bytes a new allocation can take: MemAvailable of /proc/meminfo, else the physical memory."""
     try:
-        with open("/proc/meminfo", encoding="ascii") as f:
+        with open('/proc/meminfo', encoding='ascii') as f:
             for line in f:
-                if line.startswith("MemAvailable:"):
+                if line.startswith('MemAvailable:'):
                     return int(line.split()[1]) * 1024
     except (OSError, ValueError, IndexError):
         pass
     try:
-        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        return os.sysconf('SC_PHYS_PAGES') * os.sysconf('SC_PAGE_SIZE')
     except (ValueError, OSError, AttributeError):
         return None
 
 
-def check_memory(scen, copies: int = 1, what: str = "the run") -> None:
-    """Refuse, before it starts, a run whose arrays cannot fit (``copies`` of them held at once):
-    the estimate of core/simulator.py memory_estimate against :func:`available_memory`."""
+def check_memory(scen, copies: int = 1, what: str = 'the run') -> None:
+    """
+    Refuse, before it starts, a run whose arrays cannot fit (``copies`` of them held at once):
+    the estimate of core/simulator.py memory_estimate against :func:`available_memory`.
+    """
     from ..core.errors import ConfigError
     from ..core.simulator import memory_estimate
 
     need, have = memory_estimate(scen) * copies, available_memory()
     if have is not None and need > have:
-        raise ConfigError("simulation.horizon", f"{what} needs about {size_text(need)} of memory for "
-                            f"{scen.steps} steps of {scen.agents} followers, more than the {size_text(have)} "
-                            "available (a shorter simulation.horizon or a larger simulation.dt)",
-                            scen.simulation.horizon)
+        raise ConfigError(
+            'simulation.horizon',
+            f'{what} needs about {size_text(need)} of memory for '
+            f'{scen.steps} steps of {scen.agents} followers, more than the {size_text(have)} '
+            'available (a shorter simulation.horizon or a larger simulation.dt)',
+            scen.simulation.horizon,
+        )
 
 
 def simulate_with_progress(scen, label: str):
@@ -263,25 +288,36 @@ def simulate_with_progress(scen, label: str):
     return run(scen, progress=progress(label), progress_every=max(1, scen.steps // 50))
 
 
-def report(args, out, rows, payload: dict, samples: tuple, title: str, outages=None, outage_rows=()) -> None:
-    """The per-agent table; with ``--out`` (``out``: its :class:`OutFolder`), metrics.json (``payload`` +
+def report(
+    args, out, rows, payload: dict, samples: tuple, title: str, outages=None, outage_rows=()
+) -> None:
+    """
+    The per-agent table; with ``--out`` (``out``: its :class:`OutFolder`), metrics.json (``payload`` +
     the scores) and, unless ``--no-figures``, the paper's figures from ``samples`` (the arguments of
     plots.run_figures). With outages (core/outage.py): their table too, ``outages`` in metrics.json,
-    shaded figures."""
+    shaded figures.
+    """
     from ..core import metrics as metrics_mod
     from ..core.metrics import AGENT_COLUMNS, format_table, team_summary
 
     print(format_table([r.as_dict() for r in rows], AGENT_COLUMNS))
     if outage_rows:
-        print("communication outages (tracking error ||y_i - y_d||, recovery into nu and staying there):")
+        print(
+            'communication outages (tracking error ||y_i - y_d||, recovery into nu and staying there):'
+        )
         print(format_table(metrics_mod.outage_rows(outage_rows), metrics_mod.OUTAGE_COLUMNS))
     if out is None:
         return
     extra = {}
     if outages:
-        extra = {"outages": [e.as_dict() for e in outages], "outage_metrics": [r.as_dict() for r in outage_rows]}
-    write_json(out.file("metrics.json"), {**payload, "agents": [r.as_dict() for r in rows], "team": team_summary(rows),
-                                          **extra})
+        extra = {
+            'outages': [e.as_dict() for e in outages],
+            'outage_metrics': [r.as_dict() for r in outage_rows],
+        }
+    write_json(
+        out.file('metrics.json'),
+        {**payload, 'agents': [r.as_dict() for r in rows], 'team': team_summary(rows), **extra},
+    )
     figs = []
     if not args.no_figures:
         from .. import plots
@@ -290,7 +326,9 @@ def report(args, out, rows, payload: dict, samples: tuple, title: str, outages=N
         figs = plots.run_figures(out.path, *samples, title=title, outages=spans)
     out.commit()
     if figs:
-        print(f"wrote {os.path.join(out.target, 'metrics.json')} and {len(figs)} figures to {out.target}")
+        print(
+            f'wrote {os.path.join(out.target, "metrics.json")} and {len(figs)} figures to {out.target}'
+        )
 
 
 def load_recorded(bag: str):
@@ -302,4 +340,6 @@ def load_recorded(bag: str):
     try:
         return load_run(bag)
     except (BagError, FileNotFoundError, OSError) as exc:
-        raise ConfigError("bag", str(exc).splitlines()[0] if str(exc) else type(exc).__name__, bag) from None
+        raise ConfigError(
+            'bag', str(exc).splitlines()[0] if str(exc) else type(exc).__name__, bag
+        ) from None

@@ -5,24 +5,52 @@ from __future__ import annotations
 import os
 import sys
 
-from .common import EXIT_OK, check_memory, load_scenario, out_folder, scenario_args, simulate_with_progress, write_json
+from .common import (
+    check_memory,
+    EXIT_OK,
+    load_scenario,
+    out_folder,
+    scenario_args,
+    simulate_with_progress,
+    write_json,
+)
 
 COMPARE_COLUMNS = [
-    ("trigger", "trigger", "s"), ("events", "events", "d"), ("saved", "transmissions_saved", "%"),
-    ("ss max err", "steady_max_error", ".4f"), ("ss rms err", "steady_rms_error", ".4f"),
-    ("max|tau|", "max_tau", ".1f"), ("TV(tau)", "tau_total_variation", ".0f"),
-    ("min gap [s]", "min_inter_event", ".4f"), ("burst", "longest_burst", "d"), ("settle [s]", "settling_time", "t"),
-    ("note", "note", "s"),
+    ('trigger', 'trigger', 's'),
+    ('events', 'events', 'd'),
+    ('saved', 'transmissions_saved', '%'),
+    ('ss max err', 'steady_max_error', '.4f'),
+    ('ss rms err', 'steady_rms_error', '.4f'),
+    ('max|tau|', 'max_tau', '.1f'),
+    ('TV(tau)', 'tau_total_variation', '.0f'),
+    ('min gap [s]', 'min_inter_event', '.4f'),
+    ('burst', 'longest_burst', 'd'),
+    ('settle [s]', 'settling_time', 't'),
+    ('note', 'note', 's'),
 ]
-DEFAULT_TRIGGERS = ["switching", "dynamic", "fixed", "relative", "time", "periodic:5", "periodic:10", "periodic:20"]
+DEFAULT_TRIGGERS = [
+    'switching',
+    'dynamic',
+    'fixed',
+    'relative',
+    'time',
+    'periodic:5',
+    'periodic:10',
+    'periodic:20',
+]
 
 
 def register(sub) -> None:
-    sp = sub.add_parser("compare", help="run the triggers side by side on one scenario and print one table")
+    sp = sub.add_parser(
+        'compare', help='run the triggers side by side on one scenario and print one table'
+    )
     scenario_args(sp)
-    sp.add_argument("--out", help="output folder for compare.json and compare_triggers.png")
-    sp.add_argument("--triggers", help="comma-separated: switching,dynamic,fixed,relative,time,periodic:P (default: all, "
-                                       "periodic at 5, 10 and 20 steps)")
+    sp.add_argument('--out', help='output folder for compare.json and compare_triggers.png')
+    sp.add_argument(
+        '--triggers',
+        help='comma-separated: switching,dynamic,fixed,relative,time,periodic:P (default: all, '
+        'periodic at 5, 10 and 20 steps)',
+    )
     sp.set_defaults(func=run)
 
 
@@ -32,26 +60,40 @@ def trigger_variants(scen, names: list[str]):
 
     out = []
     for name in names:
-        if name.startswith("periodic"):
-            _, _, p = name.partition(":")
+        if name.startswith('periodic'):
+            _, _, p = name.partition(':')
             try:
                 period = int(p) if p else scen.trigger.period_steps
             except ValueError:
                 period = 0
             if period < 1:
-                raise ConfigError("--triggers", "periodic takes a whole number of steps >= 1, e.g. periodic:10", name)
-            out.append((f"periodic {1.0 / (period * scen.simulation.dt):g} Hz",
-                        scen.with_changes({"trigger.type": "periodic", "trigger.period_steps": period})))
+                raise ConfigError(
+                    '--triggers',
+                    'periodic takes a whole number of steps >= 1, e.g. periodic:10',
+                    name,
+                )
+            out.append(
+                (
+                    f'periodic {1.0 / (period * scen.simulation.dt):g} Hz',
+                    scen.with_changes(
+                        {'trigger.type': 'periodic', 'trigger.period_steps': period}
+                    ),
+                )
+            )
         else:
-            if name not in ("switching", "dynamic", "fixed", "relative", "time"):
-                raise ConfigError("--triggers", "names are switching, dynamic, fixed, relative, time, periodic:P", name)
-            out.append((name, scen.with_changes({"trigger.type": name})))
+            if name not in ('switching', 'dynamic', 'fixed', 'relative', 'time'):
+                raise ConfigError(
+                    '--triggers',
+                    'names are switching, dynamic, fixed, relative, time, periodic:P',
+                    name,
+                )
+            out.append((name, scen.with_changes({'trigger.type': name})))
     return out
 
 
 def run(args) -> int:
     scen = load_scenario(args.scenario, args.set)
-    names = args.triggers.split(",") if args.triggers else DEFAULT_TRIGGERS
+    names = args.triggers.split(',') if args.triggers else DEFAULT_TRIGGERS
     variants = trigger_variants(scen, names)
     for _, variant in variants:  # one at a time: each must fit
         check_memory(variant)
@@ -67,24 +109,30 @@ def _run(scen, variants, out) -> int:
     table = []
     for label, variant in variants:
         try:
-            result = simulate_with_progress(variant, f"compare {label}")
+            result = simulate_with_progress(variant, f'compare {label}')
         except SimulationDiverged as exc:  # one diverging baseline does not end the comparison
-            print(f"{label}: {exc}", file=sys.stderr)
-            table.append({"trigger": label, "note": f"diverged at t = {exc.time:.3f} s (step {exc.step})"})
+            print(f'{label}: {exc}', file=sys.stderr)
+            table.append(
+                {'trigger': label, 'note': f'diverged at t = {exc.time:.3f} s (step {exc.step})'}
+            )
             continue
         rows = result_metrics(result)
         summary = team_summary(rows)
-        summary["trigger"] = label
-        summary["note"] = ""
-        summary["wall_time_s"] = result.wall_time
-        summary["agents"] = [r.as_dict() for r in rows]
+        summary['trigger'] = label
+        summary['note'] = ''
+        summary['wall_time_s'] = result.wall_time
+        summary['agents'] = [r.as_dict() for r in rows]
         table.append(summary)
-    print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.simulation.dt:g} s per run "
-          f"(time-triggered sends {scen.steps * scen.agents} messages)")
+    print(
+        f'{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.simulation.dt:g} s per run '
+        f'(time-triggered sends {scen.steps * scen.agents} messages)'
+    )
     print(format_table(table, COMPARE_COLUMNS))
     if out is not None:
-        write_json(out.file("compare.json"), {"scenario": scen.summary(), "triggers": table})
-        path = plots.compare_figure(out.path, [row for row in table if "events" in row])
+        write_json(out.file('compare.json'), {'scenario': scen.summary(), 'triggers': table})
+        path = plots.compare_figure(out.path, [row for row in table if 'events' in row])
         out.commit()
-        print(f"wrote {os.path.join(out.target, 'compare.json')} and {os.path.join(out.target, os.path.basename(path))}")
+        print(
+            f'wrote {os.path.join(out.target, "compare.json")} and {os.path.join(out.target, os.path.basename(path))}'
+        )
     return EXIT_OK

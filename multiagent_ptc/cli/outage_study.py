@@ -1,4 +1,5 @@
-"""``multiagent-ptc outage-study``: tracking under communication outages of several lengths and links
+"""
+``multiagent-ptc outage-study``: tracking under communication outages of several lengths and links
 (the runs and their figure: :mod:`multiagent_ptc.outage_study`).
 
 ``--links`` takes comma-separated link sets: ``all`` (every edge), or ``+``-joined
@@ -13,71 +14,101 @@ import time
 
 import numpy as np
 
+from .common import check_memory, EXIT_OK, load_scenario, out_folder, scenario_args, write_json
 from ..core.errors import ConfigError
-from .common import EXIT_OK, check_memory, load_scenario, out_folder, scenario_args, write_json
 
 STUDY_COLUMNS = [
-    ("start [s]", "start", "g"), ("links", "links", "s"), ("length [s]", "length", "g"),
-    ("peak during [rad]", "peak_during", "s"), ("peak after [rad]", "peak_after", "s"),
-    ("recovery [s]", "recovery", "s"), ("events during", "events_during", "d"),
-    ("(no outage)", "nominal_events_during", "d"), ("events", "events", "d"),
-    ("max|tau|", "max_tau", ".0f"), ("note", "note", "s"),
+    ('start [s]', 'start', 'g'),
+    ('links', 'links', 's'),
+    ('length [s]', 'length', 'g'),
+    ('peak during [rad]', 'peak_during', 's'),
+    ('peak after [rad]', 'peak_after', 's'),
+    ('recovery [s]', 'recovery', 's'),
+    ('events during', 'events_during', 'd'),
+    ('(no outage)', 'nominal_events_during', 'd'),
+    ('events', 'events', 'd'),
+    ('max|tau|', 'max_tau', '.0f'),
+    ('note', 'note', 's'),
 ]
 
 
 def register(sub) -> None:
-    sp = sub.add_parser("outage-study", help="tracking under communication outages of several lengths and links: "
-                                             "peak error, recovery time, events")
+    sp = sub.add_parser(
+        'outage-study',
+        help='tracking under communication outages of several lengths and links: '
+        'peak error, recovery time, events',
+    )
     scenario_args(sp)
-    sp.add_argument("--start", default="3.0", help="comma-separated outage start times [s] (default 3.0)")
-    sp.add_argument("--lengths", default="0.1,0.25,0.5,1,2", help="comma-separated outage lengths [s] "
-                                                                   "(default 0.1,0.25,0.5,1,2)")
-    sp.add_argument("--links", default="all", help="comma-separated link sets: all, or SENDER-RECEIVER pairs joined "
-                                                   "by '+' (1-based), e.g. all,leader-1,1-2+1-3 (default all)")
-    sp.add_argument("--figure", help="the run shown in outage_error.png: START:LINKS:LENGTH (e.g. 3:all:0.5)")
-    sp.add_argument("--out", help="output folder for outage_study.json, outage_peak.png, outage_error.png")
+    sp.add_argument(
+        '--start', default='3.0', help='comma-separated outage start times [s] (default 3.0)'
+    )
+    sp.add_argument(
+        '--lengths',
+        default='0.1,0.25,0.5,1,2',
+        help='comma-separated outage lengths [s] (default 0.1,0.25,0.5,1,2)',
+    )
+    sp.add_argument(
+        '--links',
+        default='all',
+        help='comma-separated link sets: all, or SENDER-RECEIVER pairs joined '
+        "by '+' (1-based), e.g. all,leader-1,1-2+1-3 (default all)",
+    )
+    sp.add_argument(
+        '--figure', help='the run shown in outage_error.png: START:LINKS:LENGTH (e.g. 3:all:0.5)'
+    )
+    sp.add_argument(
+        '--out', help='output folder for outage_study.json, outage_peak.png, outage_error.png'
+    )
     sp.set_defaults(func=run)
 
 
 def parse_links(text: str) -> list:
     """``all`` or ``S-R+S-R...`` -> the ``links`` value of an outage entry (1-based, as in a scenario file)."""
     text = text.strip()
-    if text == "all":
-        return "all"
+    if text == 'all':
+        return 'all'
     pairs = []
-    for item in text.split("+"):
-        s, sep, r = item.strip().partition("-")
+    for item in text.split('+'):
+        s, sep, r = item.strip().partition('-')
         try:
-            pair = [s if s == "leader" else int(s), int(r)]
+            pair = [s if s == 'leader' else int(s), int(r)]
         except ValueError:
             pair = None
         if not sep or pair is None:
-            raise ConfigError("--links", "link sets are 'all' or SENDER-RECEIVER pairs joined by '+', "
-                                           "e.g. leader-1 or 1-2+1-3", text)
+            raise ConfigError(
+                '--links',
+                "link sets are 'all' or SENDER-RECEIVER pairs joined by '+', "
+                'e.g. leader-1 or 1-2+1-3',
+                text,
+            )
         pairs.append(pair)
     return pairs
 
 
 def _floats(text: str, what: str) -> list[float]:
     try:
-        out = [float(x) for x in text.split(",") if x.strip()]
+        out = [float(x) for x in text.split(',') if x.strip()]
     except ValueError:
-        raise ConfigError(what, "must be comma-separated numbers (seconds)", text) from None
+        raise ConfigError(what, 'must be comma-separated numbers (seconds)', text) from None
     if not out or not all(np.isfinite(out)) or min(out) < 0:
-        raise ConfigError(what, "must be comma-separated numbers >= 0 (seconds)", text)
+        raise ConfigError(what, 'must be comma-separated numbers >= 0 (seconds)', text)
     return out
 
 
 def run(args) -> int:
     scen = load_scenario(args.scenario, args.set)
-    starts = _floats(args.start, "--start")
-    lengths = _floats(args.lengths, "--lengths")
-    link_sets = [(t.strip(), parse_links(t)) for t in args.links.split(",") if t.strip()]
+    starts = _floats(args.start, '--start')
+    lengths = _floats(args.lengths, '--lengths')
+    link_sets = [(t.strip(), parse_links(t)) for t in args.links.split(',') if t.strip()]
     figure = _figure(args.figure, starts, [text for text, _ in link_sets], lengths)
     # every entry checked by the loader before anything runs; every run's result is kept (the figure's pick)
-    variants = [scen.with_changes({"outages": [{"start": start, "end": start + length, "links": links}]})
-                for start in starts for _, links in link_sets for length in lengths]
-    check_memory(variants[0], 1 + len(variants), f"the study ({1 + len(variants)} runs kept)")
+    variants = [
+        scen.with_changes({'outages': [{'start': start, 'end': start + length, 'links': links}]})
+        for start in starts
+        for _, links in link_sets
+        for length in lengths
+    ]
+    check_memory(variants[0], 1 + len(variants), f'the study ({1 + len(variants)} runs kept)')
     with out_folder(args.out) as out:
         return _run(args, scen, starts, link_sets, lengths, figure, out)
 
@@ -91,59 +122,88 @@ def _run(args, scen, starts, link_sets, lengths, figure, out) -> int:
     base, rows = study(scen, starts, link_sets, lengths)
     wall = time.perf_counter() - t0
     dt, nu = scen.simulation.dt, scen.metrics.nu
-    print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s per run, {len(rows) + 1} runs "
-          f"in {wall:.1f} s; nu = {nu:g} rad; per follower 1/2/.../N; 'never': not back within nu for good")
+    print(
+        f'{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s per run, {len(rows) + 1} runs '
+        f"in {wall:.1f} s; nu = {nu:g} rad; per follower 1/2/.../N; 'never': not back within nu for good"
+    )
     bm = base.q - base.yd[:, None, :]
-    print(f"no outage: {int(base.events.sum())} events, peak ||y_i - y_d|| after T_rho "
-          f"{per_agent(np.linalg.norm(bm, axis=-1)[base.times >= scen.controller.T_rho].max(axis=0), '.3f')} rad")
+    print(
+        f'no outage: {int(base.events.sum())} events, peak ||y_i - y_d|| after T_rho '
+        f'{per_agent(np.linalg.norm(bm, axis=-1)[base.times >= scen.controller.T_rho].max(axis=0), ".3f")} rad'
+    )
     print(format_table(rows, STUDY_COLUMNS))
     if out is not None:
-        data = {"scenario": scen.summary(), "command": " ".join(sys.argv[1:]) if sys.argv else "",
-                "baseline": {"events": int(base.events.sum())},
-                "runs": [{k: v for k, v in r.items() if k != "result"} for r in rows]}
-        write_json(out.file("outage_study.json"), data)
+        data = {
+            'scenario': scen.summary(),
+            'command': ' '.join(sys.argv[1:]) if sys.argv else '',
+            'baseline': {'events': int(base.events.sum())},
+            'runs': [{k: v for k, v in r.items() if k != 'result'} for r in rows],
+        }
+        write_json(out.file('outage_study.json'), data)
         paths = [peak_figure(out.path, rows, nu, scen)]
         pick = _pick(rows, figure, args.figure)
         if pick is not None:
-            r = pick["result"]
-            paths.append(plots.outage_figure(out.path, r.times, r.q, r.yd, [(e.start, e.end) for e in r.scenario.outages],
-                                             nu, f"{scen.name}, outage of {pick['links']} at "
-                                             f"[{pick['start']:g}, {pick['start'] + pick['length']:g}) s"))
+            r = pick['result']
+            paths.append(
+                plots.outage_figure(
+                    out.path,
+                    r.times,
+                    r.q,
+                    r.yd,
+                    [(e.start, e.end) for e in r.scenario.outages],
+                    nu,
+                    f'{scen.name}, outage of {pick["links"]} at '
+                    f'[{pick["start"]:g}, {pick["start"] + pick["length"]:g}) s',
+                )
+            )
         out.commit()
-        names = ", ".join(os.path.basename(p) for p in paths)
-        print(f"wrote {os.path.join(out.target, 'outage_study.json')} and {names}")
+        names = ', '.join(os.path.basename(p) for p in paths)
+        print(f'wrote {os.path.join(out.target, "outage_study.json")} and {names}')
     return EXIT_OK
 
 
 def _figure(spec, starts, links, lengths):
-    """``--figure START:LINKS:LENGTH`` as (start, links, length), checked against the study's runs before
-    anything runs; None without the flag."""
+    """
+    ``--figure START:LINKS:LENGTH`` as (start, links, length), checked against the study's runs before
+    anything runs; None without the flag.
+    """
     if not spec:
         return None
-    parts = spec.split(":")
+    parts = spec.split(':')
     try:
         start, link, length = float(parts[0]), parts[1], float(parts[2])
         if len(parts) != 3:
             raise ValueError(spec)
     except (ValueError, IndexError):
-        raise ConfigError("--figure", "must look like START:LINKS:LENGTH, e.g. 3:all:0.5", spec) from None
+        raise ConfigError(
+            '--figure', 'must look like START:LINKS:LENGTH, e.g. 3:all:0.5', spec
+        ) from None
     if start not in starts or link not in links or length not in lengths:
-        raise ConfigError("--figure", "names no run of the study (its START, LINKS and LENGTH must be among "
-                                        "--start, --links and --lengths)", spec)
+        raise ConfigError(
+            '--figure',
+            'names no run of the study (its START, LINKS and LENGTH must be among '
+            '--start, --links and --lengths)',
+            spec,
+        )
     return start, link, length
 
 
 def _pick(rows, figure, spec):
-    """The run the figure shows: ``figure`` (from :func:`_figure`) or the default (see the module docstring);
-    None when there is none that finished (the figure is then left out, with a warning for ``--figure``)."""
-    ok = [r for r in rows if r["result"] is not None]
+    """
+    The run the figure shows: ``figure`` (from :func:`_figure`) or the default (see the module docstring);
+    None when there is none that finished (the figure is then left out, with a warning for ``--figure``).
+    """
+    ok = [r for r in rows if r['result'] is not None]
     if figure is not None:
-        match = [r for r in ok if (r["start"], r["links"], r["length"]) == figure]
+        match = [r for r in ok if (r['start'], r['links'], r['length']) == figure]
         if not match:
-            print(f"warning: --figure {spec}: that run diverged; no outage_error.png", file=sys.stderr)
+            print(
+                f'warning: --figure {spec}: that run diverged; no outage_error.png',
+                file=sys.stderr,
+            )
             return None
         return match[0]
     if not ok:
         return None
-    first = [r for r in ok if r["start"] == ok[0]["start"] and r["links"] == ok[0]["links"]]
-    return max(first, key=lambda r: r["length"])
+    first = [r for r in ok if r['start'] == ok[0]['start'] and r['links'] == ok[0]['links']]
+    return max(first, key=lambda r: r['length'])

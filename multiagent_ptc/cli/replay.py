@@ -1,18 +1,25 @@
-"""``multiagent-ptc replay``: republish a bag's messages at the recorded pace (the node and its flags:
-:mod:`multiagent_ptc.nodes.replay`)."""
+"""
+``multiagent-ptc replay``: republish a bag's messages at the recorded pace (the node and its flags:
+:mod:`multiagent_ptc.nodes.replay`).
+"""
 
 from __future__ import annotations
 
 
 def register(sub) -> None:
-    """Add ``replay BAG [--rate R] [--loop] [--topics T1,T2] [--start S] [--clock] [--wait-subscribers N]
+    """
+    Add ``replay BAG [--rate R] [--loop] [--topics T1,T2] [--start S] [--clock] [--wait-subscribers N]
     [--qos-profile-overrides-path FILE]``
-    to an argparse subparsers object (its handler is ``args.func(args)``, returning the exit code)."""
+    to an argparse subparsers object (its handler is ``args.func(args)``, returning the exit code).
+    """
     from ..nodes.replay import add_arguments
 
-    sp = sub.add_parser("replay", help="republish a bag's messages at the recorded pace",
-                        description="Republish every message of a bag on its topic, with its type and QoS, "
-                                    "as recorded (raw CDR), paced by the recorded receive times.")
+    sp = sub.add_parser(
+        'replay',
+        help="republish a bag's messages at the recorded pace",
+        description='Republish every message of a bag on its topic, with its type and QoS, '
+        'as recorded (raw CDR), paced by the recorded receive times.',
+    )
     add_arguments(sp)
     sp.set_defaults(func=run)
 

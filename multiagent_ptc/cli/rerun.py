@@ -2,17 +2,24 @@
 
 from __future__ import annotations
 
-from .common import EXIT_OK, NONNEG, POSITIVE_INT, check_file, load_recorded, write_json
+from .common import check_file, EXIT_OK, load_recorded, NONNEG, POSITIVE_INT, write_json
 
 
 def register(sub) -> None:
-    sp = sub.add_parser("rerun", help="re-run one follower in process against a bag's inputs and compare")
-    sp.add_argument("bag", help="bag folder recorded by scripts/launch_team.sh")
-    sp.add_argument("--agent", type=POSITIVE_INT, required=True, help="the follower to re-run, 1..N")
-    sp.add_argument("--scenario", help="scenario file (default: the copy stored in the bag)")
-    sp.add_argument("--tolerance", type=NONNEG,
-                    help="agreement tolerance (default 1e-9 lockstep, 1e-3 realtime)")
-    sp.add_argument("--json", help="write the report to this JSON file")
+    sp = sub.add_parser(
+        'rerun', help="re-run one follower in process against a bag's inputs and compare"
+    )
+    sp.add_argument('bag', help='bag folder recorded by scripts/launch_team.sh')
+    sp.add_argument(
+        '--agent', type=POSITIVE_INT, required=True, help='the follower to re-run, 1..N'
+    )
+    sp.add_argument('--scenario', help='scenario file (default: the copy stored in the bag)')
+    sp.add_argument(
+        '--tolerance',
+        type=NONNEG,
+        help='agreement tolerance (default 1e-9 lockstep, 1e-3 realtime)',
+    )
+    sp.add_argument('--json', help='write the report to this JSON file')
     sp.set_defaults(func=run)
 
 
@@ -20,12 +27,20 @@ def check_match(scen, constants: dict, source: str) -> None:
     """The scenario a bag is re-run with must have the bag's followers and joints (and its dt)."""
     from ..core.errors import ConfigError
 
-    got = {"agents": scen.agents, "joints": scen.dof, "dt": scen.simulation.dt}
-    want = {"agents": constants.get("agents"), "joints": constants.get("dof"), "dt": constants.get("dt")}
+    got = {'agents': scen.agents, 'joints': scen.dof, 'dt': scen.simulation.dt}
+    want = {
+        'agents': constants.get('agents'),
+        'joints': constants.get('dof'),
+        'dt': constants.get('dt'),
+    }
     bad = [k for k in got if want[k] is not None and got[k] != want[k]]
     if bad:
-        raise ConfigError("--scenario", "the scenario does not match the bag: " + ", ".join(
-            f"{k} {got[k]:g} in the scenario, {want[k]:g} in the bag" for k in bad), source)
+        raise ConfigError(
+            '--scenario',
+            'the scenario does not match the bag: '
+            + ', '.join(f'{k} {got[k]:g} in the scenario, {want[k]:g} in the bag' for k in bad),
+            source,
+        )
 
 
 def run(args) -> int:
@@ -33,16 +48,16 @@ def run(args) -> int:
     from ..rerun import rerun, scenario_of_bag
 
     if args.json:
-        check_file(args.json, "--json")
+        check_file(args.json, '--json')
     recorded = load_recorded(args.bag)
     scen = scenario_of_bag(args.bag, args.scenario)
     check_match(scen, recorded.constants, args.scenario or args.bag)
-    lockstep = recorded.constants.get("mode") == "lockstep"
+    lockstep = recorded.constants.get('mode') == 'lockstep'
     tol = args.tolerance if args.tolerance is not None else (1e-9 if lockstep else 1e-3)
     rep = rerun(recorded, scen, args.agent, tol)
     print(rep.summary())
     for note in rep.notes:
-        print(f"note: {note}")
+        print(f'note: {note}')
     if args.json:
         from dataclasses import asdict
 

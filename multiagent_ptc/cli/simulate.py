@@ -2,14 +2,24 @@
 
 from __future__ import annotations
 
-from .common import EXIT_OK, check_memory, load_scenario, out_folder, report, scenario_args, simulate_with_progress
+from .common import (
+    check_memory,
+    EXIT_OK,
+    load_scenario,
+    out_folder,
+    report,
+    scenario_args,
+    simulate_with_progress,
+)
 
 
 def register(sub) -> None:
-    sp = sub.add_parser("simulate", help="run a scenario in process; print metrics, write metrics.json and figures")
+    sp = sub.add_parser(
+        'simulate', help='run a scenario in process; print metrics, write metrics.json and figures'
+    )
     scenario_args(sp)
-    sp.add_argument("--out", help="output folder for metrics.json and the figures")
-    sp.add_argument("--no-figures", action="store_true", help="write metrics.json only")
+    sp.add_argument('--out', help='output folder for metrics.json and the figures')
+    sp.add_argument('--no-figures', action='store_true', help='write metrics.json only')
     sp.set_defaults(func=run)
 
 
@@ -24,15 +34,33 @@ def _run(args, scen, out) -> int:
     from ..core import metrics as metrics_mod
     from ..core.metrics import result_metrics
 
-    result = simulate_with_progress(scen, f"simulate {scen.name}")
+    result = simulate_with_progress(scen, f'simulate {scen.name}')
     rows = result_metrics(result)
     dt, horizon = scen.simulation.dt, scen.simulation.horizon
-    rtf = horizon / result.wall_time if result.wall_time > 0 else float("inf")
-    print(f"{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s, trigger {result.trigger_name}; "
-          f"{result.wall_time:.2f} s wall, {rtf:.1f}x real time, "
-          f"{1e6 * result.wall_time / (scen.steps * scen.agents):.1f} us per agent-step")
-    report(args, out, rows, {"scenario": scen.summary(), "wall_time_s": result.wall_time, "real_time_factor": rtf},
-           (result.times, result.q, result.yd, result.applied, result.events, result.theta, scen.controller.T_rho,
-            scen.metrics.nu, list(scen.joint_names)), scen.name,
-           outages=scen.outages, outage_rows=metrics_mod.result_outage_metrics(result))
+    rtf = horizon / result.wall_time if result.wall_time > 0 else float('inf')
+    print(
+        f'{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s, trigger {result.trigger_name}; '
+        f'{result.wall_time:.2f} s wall, {rtf:.1f}x real time, '
+        f'{1e6 * result.wall_time / (scen.steps * scen.agents):.1f} us per agent-step'
+    )
+    report(
+        args,
+        out,
+        rows,
+        {'scenario': scen.summary(), 'wall_time_s': result.wall_time, 'real_time_factor': rtf},
+        (
+            result.times,
+            result.q,
+            result.yd,
+            result.applied,
+            result.events,
+            result.theta,
+            scen.controller.T_rho,
+            scen.metrics.nu,
+            list(scen.joint_names),
+        ),
+        scen.name,
+        outages=scen.outages,
+        outage_rows=metrics_mod.result_outage_metrics(result),
+    )
     return EXIT_OK

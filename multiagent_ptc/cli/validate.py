@@ -6,9 +6,9 @@ from .common import EXIT_OK, load_scenario, scenario_args
 
 
 def register(sub) -> None:
-    sp = sub.add_parser("validate", help="check a scenario file and print a summary")
+    sp = sub.add_parser('validate', help='check a scenario file and print a summary')
     scenario_args(sp)
-    sp.add_argument("--agents", action="store_true", help="print only the number of followers")
+    sp.add_argument('--agents', action='store_true', help='print only the number of followers')
     sp.set_defaults(func=run)
 
 
@@ -18,7 +18,10 @@ def run(args) -> int:
         print(scen.agents)
         return EXIT_OK
     g, dt = scen.graph, scen.simulation.dt
-    print(f"{args.scenario}: ok ({scen.agents} followers, {scen.dof} joints, {scen.steps} steps of {dt:g} s, "
-          f"trigger {scen.trigger.type}, gamma {scen.controller.gamma:.4f}, sigma(L+B) {g.min_singular_value():.4f}"
-          + (f"; outages: {'; '.join(e.label() for e in scen.outages)}" if scen.outages else "") + ")")
+    print(
+        f'{args.scenario}: ok ({scen.agents} followers, {scen.dof} joints, {scen.steps} steps of {dt:g} s, '
+        f'trigger {scen.trigger.type}, gamma {scen.controller.gamma:.4f}, sigma(L+B) {g.min_singular_value():.4f}'
+        + (f'; outages: {"; ".join(e.label() for e in scen.outages)}' if scen.outages else '')
+        + ')'
+    )
     return EXIT_OK

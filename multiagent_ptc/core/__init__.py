@@ -1,4 +1,5 @@
-"""The pure core: no rclpy import anywhere below this package.
+"""
+The pure core: no rclpy import anywhere below this package.
 
 Modules, one concept each: :mod:`.scenario` (load and validate a scenario file),
 :mod:`.graph` (A, B, L, reachability, Lemma 1), :mod:`.arm` (Pinocchio plant),

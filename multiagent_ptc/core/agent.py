@@ -1,4 +1,5 @@
-"""One control step of a batch of followers: the code every run executes.
+"""
+One control step of a batch of followers: the code every run executes.
 
 The in-process simulator steps all N followers as one batch; a follower node steps a batch
 of one. Both call :meth:`AgentBatch.step`, so a lockstep distributed run and the simulator
@@ -22,7 +23,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .arm import Integrator, Team, load_arm, scaled_arm
+from .arm import Integrator, load_arm, scaled_arm, Team
 from .controller import Controller, ControlOutput
 from .rbf import RBFBasis
 from .scenario import Scenario
@@ -30,13 +31,14 @@ from .triggers import make_trigger
 
 
 class StepResult:
-    """What one step computed at t_k, per agent of the batch.
+    """
+    What one step computed at t_k, per agent of the batch.
 
     ``q``, ``v``, ``z1`` and ``omega`` are views made on access (the hot loop reads only theta, tau,
     applied and events); the arrays are not modified afterwards.
     """
 
-    __slots__ = ("_x", "_out", "theta", "tau", "applied", "events")
+    __slots__ = ('_x', '_out', 'theta', 'tau', 'applied', 'events')
 
     def __init__(self, x, out: ControlOutput, theta, tau, applied, events):
         self._x, self._out = x, out
@@ -77,8 +79,16 @@ class AgentBatch:
         sim, arm, rbf = sc.simulation, sc.arm, sc.rbf
         self.size, self.dof, self.dt = N, n, sim.dt
         # the arms (eq. 2), with the masses and lengths of the scenario's plant section (1: the URDF's)
-        self.plant = Team([scaled_arm(load_arm(arm.urdf, arm.gravity), float(sc.plant.mass_scale[i]),
-                                      float(sc.plant.length_scale[i])) for i in self.ids])
+        self.plant = Team(
+            [
+                scaled_arm(
+                    load_arm(arm.urdf, arm.gravity),
+                    float(sc.plant.mass_scale[i]),
+                    float(sc.plant.length_scale[i]),
+                )
+                for i in self.ids
+            ]
+        )
         # the controller's model of M_i (eq. 46): always the URDF's arm
         self.model = Team([load_arm(arm.urdf, arm.gravity) for _ in self.ids])
         self.integrator = Integrator(self.plant, sc.disturbance, sim.dt, sim.integrator)
@@ -92,25 +102,46 @@ class AgentBatch:
         self.neighbours = [graph.in_neighbours[i] for i in self.ids]
         S = max((len(x) for x in graph.in_neighbours), default=0)
         self.slots = S
-        self.slot_sources = np.array([[x[s] if s < len(x) else i for s in range(S)] for x, i in zip(self.neighbours, self.ids)], dtype=int).reshape(N, S)
-        weights = [[graph.adjacency[i, x[s]] if s < len(x) else 0.0 for s in range(S)] for x, i in zip(self.neighbours, self.ids)]
+        self.slot_sources = np.array(
+            [
+                [x[s] if s < len(x) else i for s in range(S)]
+                for x, i in zip(self.neighbours, self.ids)
+            ],
+            dtype=int,
+        ).reshape(N, S)
+        weights = [
+            [graph.adjacency[i, x[s]] if s < len(x) else 0.0 for s in range(S)]
+            for x, i in zip(self.neighbours, self.ids)
+        ]
         masks = [[1.0 if s < len(x) else 0.0 for s in range(S)] for x in self.neighbours]
         # dim v_{i,1} (eq. 25): own position, the in-neighbours', the leader's if pinned
         m1 = [n * (1 + len(x) + (1 if p else 0)) for x, p in zip(self.neighbours, self.pinned)]
         db = (graph.in_degree + graph.pinning)[self.ids]
         # one row per agent: slot weights a_ij, slot masks, b_i, d_i + b_i, m (see controller.control_batch)
-        self.graph_rows = np.array([w + mk + [float(bi), float(d), float(m)]
-                                    for w, mk, bi, d, m in zip(weights, masks, b, db, m1)]).reshape(N, 2 * S + 3)
+        self.graph_rows = np.array(
+            [
+                w + mk + [float(bi), float(d), float(m)]
+                for w, mk, bi, d, m in zip(weights, masks, b, db, m1)
+            ]
+        ).reshape(N, 2 * S + 3)
         # flat indices into x of the (N, S, 2, n) slot array when every in-neighbour is in this batch
         rows = {i: a for a, i in enumerate(self.ids)}
         self._team_slots = None
         if all(j in rows for x in self.neighbours for j in x):
-            src = np.array([[rows.get(int(j), a) for j in r] for a, r in enumerate(self.slot_sources)], dtype=int).reshape(N, S)
-            self._team_slots = (np.arange(2)[None, None, :, None] * (N * n) + src[:, :, None, None] * n
-                                + np.arange(n)[None, None, None, :])
+            src = np.array(
+                [[rows.get(int(j), a) for j in r] for a, r in enumerate(self.slot_sources)],
+                dtype=int,
+            ).reshape(N, S)
+            self._team_slots = (
+                np.arange(2)[None, None, :, None] * (N * n)
+                + src[:, :, None, None] * n
+                + np.arange(n)[None, None, None, :]
+            )
         self.limit = sim.torque_limit
         # the state x = [q; q'] of every arm of the batch, flat (see Integrator)
-        self.x = np.concatenate((sc.initial.q[self.ids].reshape(-1), sc.initial.dq[self.ids].reshape(-1))).astype(float)
+        self.x = np.concatenate(
+            (sc.initial.q[self.ids].reshape(-1), sc.initial.dq[self.ids].reshape(-1))
+        ).astype(float)
         self.theta = np.full(N, float(sc.controller.theta0))
         self.step_index = 0
         self._last = None  # (omega, tau) of the last step
@@ -123,7 +154,7 @@ class AgentBatch:
     @property
     def v(self) -> np.ndarray:
         """x_{i,2} of every agent, flat (N n)."""
-        return self.x[self.size * self.dof:]
+        return self.x[self.size * self.dof :]
 
     def state(self) -> np.ndarray:
         """(N, 2, n): (q_i, q_i') per agent, the layout of neighbour slots."""
@@ -139,10 +170,12 @@ class AgentBatch:
         return out
 
     def team_neighbour_array(self) -> np.ndarray:
-        """The (N, S, 2, n) slot array from this batch's own states (every in-neighbour in the batch,
-        as in the in-process simulator); padding slots repeat the agent's own state (masked in :meth:`step`)."""
+        """
+        The (N, S, 2, n) slot array from this batch's own states (every in-neighbour in the batch,
+        as in the in-process simulator); padding slots repeat the agent's own state (masked in :meth:`step`).
+        """
         if self._team_slots is None:
-            raise ValueError("some in-neighbour is not in this batch")
+            raise ValueError('some in-neighbour is not in this batch')
         return self.x.take(self._team_slots)
 
     @property
@@ -155,12 +188,23 @@ class AgentBatch:
         self._theta = np.array(value, dtype=float).reshape(self.size)
 
     def control(self, nbr, leader) -> ControlOutput:
-        """The controller's output at the current state: steps 1-2 of :meth:`step` (eqs. 16, 10, 27, 46,
-        40, 51; :func:`~.controller.control_batch`)."""
+        """
+        The controller's output at the current state: steps 1-2 of :meth:`step` (eqs. 16, 10, 27, 46,
+        40, 51; :func:`~.controller.control_batch`).
+        """
         q = self.x[: self.size * self.dof]
         M, Minv = self.model.mass_and_inverse(q)
-        out = self.controller.compute(self.x, nbr, leader, self.graph_rows, self.rbf.centres, self.rbf.inv_w2,
-                                      self._theta, M, Minv)
+        out = self.controller.compute(
+            self.x,
+            nbr,
+            leader,
+            self.graph_rows,
+            self.rbf.centres,
+            self.rbf.inv_w2,
+            self._theta,
+            M,
+            Minv,
+        )
         p = self.controller.p
         if p.gravity_compensation or p.torque_scaling:  # not in the paper: see ControllerParams
             omega = out.omega
@@ -172,14 +216,17 @@ class AgentBatch:
         return out
 
     def warm_up(self) -> None:
-        """Load (or compile) the control law and the integrator once, without changing any state:
-        a realtime node calls it at start-up so that its first step is not 0.2 s late."""
+        """
+        Load (or compile) the control law and the integrator once, without changing any state:
+        a realtime node calls it at start-up so that its first step is not 0.2 s late.
+        """
         nbr = np.zeros((self.size, self.slots, 2, self.dof))
         self.control(nbr, np.zeros((2, self.dof)))
         self.integrator.step(self.x, np.zeros(self.size * self.dof), 0)
 
     def step(self, k: int, nbr: np.ndarray, leader: np.ndarray) -> StepResult:
-        """Advance every agent from t_k to t_{k+1}; return what was computed at t_k.
+        """
+        Advance every agent from t_k to t_{k+1}; return what was computed at t_k.
 
         ``nbr`` (N, S, 2, n): slot s of agent i holds (q_j, v_j) of its s-th in-neighbour at t_k.
         ``leader`` (2, n) or (1, 2, n): (y_d, y_d') at t_k, shared by the batch; or (N, 2, n): the sample each agent
@@ -200,10 +247,12 @@ class AgentBatch:
         return result
 
     def check(self) -> tuple[int, str] | None:
-        """(batch index, what) of the first agent whose state is non-finite or runaway, else None.
+        """
+        (batch index, what) of the first agent whose state is non-finite or runaway, else None.
 
         ``what`` names the first bad quantity and its value (q, q' per joint, theta_hat), and the
-        agent's last omega_i and held tau_i beside it."""
+        agent's last omega_i and held tau_i beside it.
+        """
         lim = self.scenario.simulation.max_state
         # fast path: ||x||^2 < lim^2 implies every |x_j| < lim; NaN and inf fail the comparison
         if float(self.x @ self.x) < lim * lim and float(self._theta @ self._theta) < lim * lim:
@@ -215,22 +264,25 @@ class AgentBatch:
             return None  # large norm, but every component within the limit
         i = int(np.flatnonzero(bad)[0])
         j = int(np.flatnonzero(~np.isfinite(x[i]) | (np.abs(x[i]) > lim))[0])
-        name = ("q", "q'")[j // n] + f" of joint {j % n + 1}" if j < 2 * n else "theta_hat"
+        name = ('q', "q'")[j // n] + f' of joint {j % n + 1}' if j < 2 * n else 'theta_hat'
         value = x[i, j]
-        what = (f"{name} = {value:.3g} is not finite" if not math.isfinite(value)
-                else f"{name} = {value:.3g} exceeds simulation.max_state = {lim:g}")
+        what = (
+            f'{name} = {value:.3g} is not finite'
+            if not math.isfinite(value)
+            else f'{name} = {value:.3g} exceeds simulation.max_state = {lim:g}'
+        )
         if self._last is not None:
             omega, tau = self._last
-            what += f" (last max |omega| = {np.abs(omega[i]).max():.3g}, max |tau| = {np.abs(tau[i]).max():.3g})"
+            what += f' (last max |omega| = {np.abs(omega[i]).max():.3g}, max |tau| = {np.abs(tau[i]).max():.3g})'
         return i, what
 
     def divergence_hint(self, what: str) -> str:
         """The remedy that fits a divergence :meth:`check` reported as ``what``."""
         p = self.controller.p
-        if what.startswith("theta_hat") and p.theta_update == "euler":
-            return "forward Euler of eq. (51) is unstable for a large theta_hat: set controller.theta_update: implicit"
+        if what.startswith('theta_hat') and p.theta_update == 'euler':
+            return 'forward Euler of eq. (51) is unstable for a large theta_hat: set controller.theta_update: implicit'
         if self.limit is None:
-            return "use a smaller simulation.dt or set simulation.torque_limit"
+            return 'use a smaller simulation.dt or set simulation.torque_limit'
         if p.beta_region is None:
-            return "use a smaller simulation.dt or bound the beta-term (controller.beta_region: torque_limit)"
-        return "use a smaller simulation.dt or a smaller controller.beta_region"
+            return 'use a smaller simulation.dt or bound the beta-term (controller.beta_region: torque_limit)'
+        return 'use a smaller simulation.dt or a smaller controller.beta_region'

@@ -1,4 +1,5 @@
-"""The arm: a Pinocchio model from a URDF, and the plant dynamics of eqs. (1)-(2).
+"""
+The arm: a Pinocchio model from a URDF, and the plant dynamics of eqs. (1)-(2).
 
 M(q), C(q, q')q' + G(q) and forward dynamics all come from Pinocchio. A :class:`Team`
 holds several arms in one Pinocchio model (each arm its own kinematic tree under the
@@ -13,14 +14,17 @@ import contextlib
 import os
 import sys
 import tempfile
+
+from numba import njit
 import numpy as np
 import pinocchio as pin
-from numba import njit
 
 from .errors import ConfigError
 from .signals import Sinusoid
 
-PACKAGE_URDF_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "urdf")
+PACKAGE_URDF_DIR = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'urdf'
+)
 
 
 def resolve_urdf(path: str, base_dir: str | None = None) -> str:
@@ -34,7 +38,9 @@ def resolve_urdf(path: str, base_dir: str | None = None) -> str:
     for c in candidates:
         if os.path.isfile(c):
             return os.path.abspath(c)
-    raise ConfigError("arm.urdf", "file not found (absolute, relative to the scenario, or a packaged URDF)", path)
+    raise ConfigError(
+        'arm.urdf', 'file not found (absolute, relative to the scenario, or a packaged URDF)', path
+    )
 
 
 @contextlib.contextmanager
@@ -52,15 +58,18 @@ def _stderr_captured():
 
 
 def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
-    """A fixed-base Pinocchio model from a URDF, gravity ``-gravity`` along z.
+    """
+    A fixed-base Pinocchio model from a URDF, gravity ``-gravity`` along z.
 
     A file Pinocchio cannot parse gives one ConfigError line; urdfdom's own messages are folded into it.
     """
     try:
-        with open(urdf_path, encoding="utf-8") as f:
+        with open(urdf_path, encoding='utf-8') as f:
             xml = f.read()
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError("arm.urdf", f"cannot read the file ({type(exc).__name__})", urdf_path) from None
+        raise ConfigError(
+            'arm.urdf', f'cannot read the file ({type(exc).__name__})', urdf_path
+        ) from None
     with _stderr_captured() as err:
         try:
             model = pin.buildModelFromXML(xml)
@@ -68,32 +77,41 @@ def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
         except Exception as exc:  # Pinocchio raises a bare RuntimeError / ValueError on bad XML
             failure = str(exc).strip()
         err.seek(0)
-        printed = err.read().decode("utf-8", "replace").strip()
-    if failure is None and "Error:" in printed:  # urdfdom drops some bad values (a mass "abc") and goes on
-        failure = ""
+        printed = err.read().decode('utf-8', 'replace').strip()
+    if (
+        failure is None and 'Error:' in printed
+    ):  # urdfdom drops some bad values (a mass "abc") and goes on
+        failure = ''
     if failure is not None:
-        lines = [ln.strip() for ln in (printed + "\n" + failure).splitlines() if ln.strip()]
-        detail = lines[0] if lines else "unknown error"
-        raise ConfigError("arm.urdf", f"not a valid URDF ({detail})", urdf_path) from None
+        lines = [ln.strip() for ln in (printed + '\n' + failure).splitlines() if ln.strip()]
+        detail = lines[0] if lines else 'unknown error'
+        raise ConfigError('arm.urdf', f'not a valid URDF ({detail})', urdf_path) from None
     if model.nq != model.nv:
-        raise ConfigError("arm.urdf", "only joints with nq == nv (revolute, prismatic) are supported", urdf_path)
+        raise ConfigError(
+            'arm.urdf', 'only joints with nq == nv (revolute, prismatic) are supported', urdf_path
+        )
     if model.nv < 1:
-        raise ConfigError("arm.urdf", "the URDF has no movable joint", urdf_path)
+        raise ConfigError('arm.urdf', 'the URDF has no movable joint', urdf_path)
     model.gravity = pin.Motion(np.array([0.0, 0.0, -float(gravity)]), np.zeros(3))
     return model
 
 
 def scaled_arm(model: pin.Model, mass_scale: float = 1.0, length_scale: float = 1.0) -> pin.Model:
-    """A copy of ``model`` with every link's mass scaled by ``mass_scale`` and every length (joint
+    """
+    A copy of ``model`` with every link's mass scaled by ``mass_scale`` and every length (joint
     placements, centres of mass) by ``length_scale``; rotational inertia about the COM scales with
-    mass x length^2. The plant of a robustness study: the controller keeps the nominal model for M_i."""
+    mass x length^2. The plant of a robustness study: the controller keeps the nominal model for M_i.
+    """
     arm = pin.Model(model)
     for j in range(1, arm.njoints):
         placement = arm.jointPlacements[j]
         arm.jointPlacements[j] = pin.SE3(placement.rotation, placement.translation * length_scale)
         inertia = arm.inertias[j]
-        arm.inertias[j] = pin.Inertia(inertia.mass * mass_scale, inertia.lever * length_scale,
-                                      inertia.inertia * (mass_scale * length_scale**2))
+        arm.inertias[j] = pin.Inertia(
+            inertia.mass * mass_scale,
+            inertia.lever * length_scale,
+            inertia.inertia * (mass_scale * length_scale**2),
+        )
     return arm
 
 
@@ -106,16 +124,21 @@ class Team:
 
     def __init__(self, arms: list[pin.Model]):
         if not arms:
-            raise ValueError("a team needs at least one arm")
+            raise ValueError('a team needs at least one arm')
         n = arms[0].nv
         if any(a.nv != n for a in arms):
-            raise ConfigError("arm", "every arm of a team must have the same number of joints")
+            raise ConfigError('arm', 'every arm of a team must have the same number of joints')
         model = pin.Model()
         model.gravity = arms[0].gravity
         for k, arm in enumerate(arms):
             idmap = {0: 0}
             for jid in range(1, arm.njoints):
-                new = model.addJoint(idmap[arm.parents[jid]], arm.joints[jid], arm.jointPlacements[jid], f"arm{k}/{arm.names[jid]}")
+                new = model.addJoint(
+                    idmap[arm.parents[jid]],
+                    arm.joints[jid],
+                    arm.jointPlacements[jid],
+                    f'arm{k}/{arm.names[jid]}',
+                )
                 model.appendBodyToJoint(new, arm.inertias[jid], pin.SE3.Identity())
                 idmap[jid] = new
         self.model = model
@@ -125,7 +148,9 @@ class Team:
         base = np.arange(self.size)[:, None, None] * n
         r = np.arange(n)
         # flat indices of the diagonal blocks of an (N n) x (N n) matrix
-        self._blocks = (base + r[None, :, None]) * (self.size * n) + base + r[None, None, :]  # (N, n, n)
+        self._blocks = (
+            (base + r[None, :, None]) * (self.size * n) + base + r[None, None, :]
+        )  # (N, n, n)
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
         """q'' = M^-1 (u - C q' - G) for flat state (eq. 2); u already includes -f_dis."""
@@ -154,7 +179,8 @@ class Team:
 
 
 class Integrator:
-    """One fixed step of the arms under a held input (zero-order hold over [t_k, t_k+1)).
+    """
+    One fixed step of the arms under a held input (zero-order hold over [t_k, t_k+1)).
 
     The state is one flat array x = [q; q'] (q of every arm, then q' of every arm). ``method``
     is ``rk4`` (classic Runge-Kutta; f_dis evaluated at the stage times t_k, t_k + dt/2,
@@ -165,9 +191,9 @@ class Integrator:
 
     CHUNK = 4096  # half-steps of f_dis tabulated at a time
 
-    def __init__(self, team: Team, disturbance: Sinusoid, dt: float, method: str = "rk4"):
-        if method not in ("rk4", "euler"):
-            raise ValueError(f"unknown integrator {method!r}")
+    def __init__(self, team: Team, disturbance: Sinusoid, dt: float, method: str = 'rk4'):
+        if method not in ('rk4', 'euler'):
+            raise ValueError(f'unknown integrator {method!r}')
         self.team = team
         self.disturbance = disturbance
         self.dt = dt
@@ -180,7 +206,8 @@ class Integrator:
         self._weights = (dt / 6.0, dt / 3.0, dt / 3.0, dt / 6.0)
 
     def disturbance_rows(self, j: int, count: int = 3) -> np.ndarray:
-        """f_dis at the half-step times (j + r) dt/2, r < count, for every arm: shape (count, N n).
+        """
+        f_dis at the half-step times (j + r) dt/2, r < count, for every arm: shape (count, N n).
 
         Each value is computed once with scalar math (tabulated in chunks), so every process agrees.
         """
@@ -189,19 +216,22 @@ class Integrator:
             self._table_start = j
             h = 0.5 * self.dt
             cols = self.disturbance.value_columns([(j + r) * h for r in range(self.CHUNK + count)])
-            self._table = np.tile(np.array(cols).reshape(-1, self.CHUNK + count).T, (1, self.team.size))
+            self._table = np.tile(
+                np.array(cols).reshape(-1, self.CHUNK + count).T, (1, self.team.size)
+            )
             i = 0
-        return self._table[i:i + count]
+        return self._table[i : i + count]
 
     def step(self, x: np.ndarray, u: np.ndarray, k: int) -> np.ndarray:
-        """x at t_{k+1} from x at t_k = k dt with the input u (flat, N n) held; f_dis enters as u - f_dis.
+        """
+        x at t_{k+1} from x at t_k = k dt with the input u (flat, N n) held; f_dis enters as u - f_dis.
 
         RK4: x_{k+1} = x + dt/6 k_1 + dt/3 k_2 + dt/3 k_3 + dt/6 k_4 with k_s = [q'_s; q''_s], q''_s from
         Pinocchio's ABA at the stage state; the stage states and the weighted sum are elementwise
         (:func:`_stage`, :func:`_rk4_sum`), so a batch of arms integrates bit-identically to the arms one by one.
         """
         model, data, aba, m = self.team.model, self.team.data, pin.aba, self._m
-        if self.method == "euler":
+        if self.method == 'euler':
             U = _inputs(u, self.disturbance_rows(2 * k, 1))
             return _euler(x, aba(model, data, x[:m], x[m:], U[0]), self.dt)
         U = _inputs(u, self.disturbance_rows(2 * k, 3))  # inputs at t_k, t_k + dt/2, t_k+1

@@ -1,4 +1,5 @@
-"""The adaptive predefined-time controller of Section III, for a batch of agents.
+"""
+The adaptive predefined-time controller of Section III, for a batch of agents.
 
 The control law is one compiled function (:func:`control_batch`, numba) that loops over the agents
 of a batch and, per agent, over joints and neighbour slots with scalar arithmetic: eqs. (16), (10)
@@ -9,14 +10,14 @@ a batch of one (a follower node) and a batch of N (the simulator) give bit-ident
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import NamedTuple
 
-import numpy as np
 from numba import njit
+import numpy as np
 
-from .predefined_time import VarpiTerm, gamma_algorithm1, gamma_lemma7, sig, varpi_ratio
+from .predefined_time import gamma_algorithm1, gamma_lemma7, sig, varpi_ratio, VarpiTerm
 from .rbf import squared_norm_diagonal
 
 # columns of the per-agent graph row G (see Controller.graph_rows): S slot weights a_ij, S slot masks,
@@ -40,7 +41,7 @@ class ControllerParams:
     epsilon: float
     rho: float
     n_bar: float
-    gamma_rule: str = "lemma7"  # or "algorithm1"
+    gamma_rule: str = 'lemma7'  # or "algorithm1"
     # Not in the paper (the initial-state study, docs/studies): with a bound R, the beta-term of eqs. (27)/(46) uses
     # min(z^T z, R) in s^((beta-1)/2), so the law is the paper's inside z^T z <= R and its gain stops
     # growing outside (beta = 3: linear instead of cubic in z there). None: the paper's law everywhere.
@@ -49,10 +50,10 @@ class ControllerParams:
     # how eq. (51) is stepped from t_k to t_k+1: "implicit" (the leakage at t_k+1, one scalar root:
     # theta_hat stays >= 0 and the step is stable for any dt) or "euler" (forward Euler, which
     # oscillates about 0 and blows up for large theta_hat; kept to re-run recorded runs)
-    theta_update: str = "implicit"
+    theta_update: str = 'implicit'
     # the n_bar term of eq. (40): "scalar" tanh(n_bar z2^T M^-1 1 / eps) 1 (fits the 0.557 eps of
     # eq. 45) or "per_joint" tanh(n_bar (M^-1 z2)_j / eps) (eq. 40 as printed, with scalar n_bar)
-    nbar_term: str = "scalar"
+    nbar_term: str = 'scalar'
     # not in the paper: alpha_{i,1} of eq. (27) plus (sum_j a_ij q_j' + b_i y_d')/(d_i + b_i), the
     # velocity the consensus error needs from what follower i hears (its in-neighbours, y_d' if pinned)
     velocity_feedforward: bool = False
@@ -66,22 +67,29 @@ class ControllerParams:
     @property
     def gamma(self) -> float:
         """gamma of eq. (14): Lemma 7 by default (docs/paper.md), Algorithm 1 on request."""
-        if self.gamma_rule == "lemma7":
+        if self.gamma_rule == 'lemma7':
             return gamma_lemma7(self.alpha, self.beta)
         return gamma_algorithm1(self.alpha, self.beta)
 
 
 def beta_region_for_torque(params: ControllerParams, limit: float, mass: float) -> float:
-    """The bound R of ``beta_region`` (not in the paper) at which eq. (46) asks for the torque limit:
+    """
+    The bound R of ``beta_region`` (not in the paper) at which eq. (46) asks for the torque limit:
     the R with (1 + rho) mass |k(R)| sqrt(R) = limit, where k(s) = -(1+sigma)/2 + the predefined-time
     gain (the scalar that multiplies z_{i,2} in eq. 46; eq. 40 multiplies by 1 + rho), ``mass`` the
     largest eigenvalue of M_i and |z_{i,2}| = sqrt(R). Beyond it the cubic gain only drives the arm
-    harder into its limit, so it stops growing there. Found by bisection (|k(s)| sqrt(s) grows with s)."""
+    harder into its limit, so it stops growing there. Found by bisection (|k(s)| sqrt(s) grows with s).
+    """
     ctl = Controller(params)
     varpi = ctl.varpi2
 
     def torque(s):
-        return (1.0 + params.rho) * mass * ((1.0 + params.sigma) / 2.0 - ctl.predefined_time_gain(s, varpi)) * math.sqrt(s)
+        return (
+            (1.0 + params.rho)
+            * mass
+            * ((1.0 + params.sigma) / 2.0 - ctl.predefined_time_gain(s, varpi))
+            * math.sqrt(s)
+        )
 
     lo, hi = 0.0, 1.0
     while torque(hi) < limit:
@@ -93,32 +101,44 @@ def beta_region_for_torque(params: ControllerParams, limit: float, mass: float) 
 
 
 class ControlOutput:
-    """The controller's quantities at one sample, for every agent of the batch: views of the block
-    that :func:`control_batch` fills, made on access."""
+    """
+    The controller's quantities at one sample, for every agent of the batch: views of the block
+    that :func:`control_batch` fills, made on access.
+    """
 
-    __slots__ = ("W", "theta_next", "n")
+    __slots__ = ('W', 'theta_next', 'n')
 
     def __init__(self, N: int, n: int):
         self.W = np.empty((N, 5 * n + 3))
-        self.theta_next = np.empty(N)  # theta_hat_i(t_k+1), eq. (51) stepped (ControllerParams.theta_update)
+        self.theta_next = np.empty(
+            N
+        )  # theta_hat_i(t_k+1), eq. (51) stepped (ControllerParams.theta_update)
         self.n = n
 
     def _cols(self, j: int) -> np.ndarray:
-        return self.W[:, j * self.n:(j + 1) * self.n]
+        return self.W[:, j * self.n : (j + 1) * self.n]
 
-    z1 = property(lambda self: self._cols(0), doc="z_{i,1} (N, n), eq. (16)")
-    z2 = property(lambda self: self._cols(1), doc="z_{i,2} (N, n), eq. (16)")
-    alpha1 = property(lambda self: self._cols(2), doc="alpha_{i,1} (N, n), eq. (27)")
-    alpha2 = property(lambda self: self._cols(3), doc="alpha_{i,2} (N, n), eq. (46)")
-    omega = property(lambda self: self._cols(4), doc="omega_i (N, n), eq. (40)")
-    theta_rate = property(lambda self: self.W[:, 5 * self.n], doc="d theta_hat_i / dt (N,), eq. (51)")
-    S1_sq = property(lambda self: self.W[:, 5 * self.n + 1], doc="||S_{i,1}||^2 (N,), eqs. (10), (25)")
-    S2_sq = property(lambda self: self.W[:, 5 * self.n + 2], doc="||S_{i,2}||^2 (N,), eqs. (10), (38)")
+    z1 = property(lambda self: self._cols(0), doc='z_{i,1} (N, n), eq. (16)')
+    z2 = property(lambda self: self._cols(1), doc='z_{i,2} (N, n), eq. (16)')
+    alpha1 = property(lambda self: self._cols(2), doc='alpha_{i,1} (N, n), eq. (27)')
+    alpha2 = property(lambda self: self._cols(3), doc='alpha_{i,2} (N, n), eq. (46)')
+    omega = property(lambda self: self._cols(4), doc='omega_i (N, n), eq. (40)')
+    theta_rate = property(
+        lambda self: self.W[:, 5 * self.n], doc='d theta_hat_i / dt (N,), eq. (51)'
+    )
+    S1_sq = property(
+        lambda self: self.W[:, 5 * self.n + 1], doc='||S_{i,1}||^2 (N,), eqs. (10), (25)'
+    )
+    S2_sq = property(
+        lambda self: self.W[:, 5 * self.n + 2], doc='||S_{i,2}||^2 (N,), eqs. (10), (38)'
+    )
 
 
 class Constants(NamedTuple):
-    """The constant vector of :func:`control_batch`, slot by slot (numba reads it as a flat float
-    array; :data:`C` names each slot's index)."""
+    """
+    The constant vector of :func:`control_batch`, slot by slot (numba reads it as a flat float
+    array; :data:`C` names each slot's index).
+    """
 
     ca: float  # gamma/(sqrt2 T_rho) 2^(-alpha/2): multiplies z/s varpi(s)
     cb: float  # gamma/(sqrt2 T_rho) 2^(-beta/2): multiplies z/s s^((1+beta)/2) = z s^((beta-1)/2)
@@ -148,7 +168,9 @@ class Constants(NamedTuple):
     ff: float  # 1: velocity_feedforward
 
 
-C = Constants(*range(len(Constants._fields)))  # the index of each slot, by name (numba folds them in)
+C = Constants(
+    *range(len(Constants._fields))
+)  # the index of each slot, by name (numba folds them in)
 
 
 class Controller:
@@ -162,66 +184,139 @@ class Controller:
         self.varpi2 = VarpiTerm(p.alpha, p.lambda20)
         lam1, pw1, c01, c11 = self.varpi1.constants()
         lam2, pw2, c02, c12 = self.varpi2.constants()
-        self.constants = np.array(Constants(
-            ca=c * 2.0 ** (-p.alpha / 2.0), cb=c * 2.0 ** (-p.beta / 2.0), pb=(p.beta - 1.0) / 2.0,
-            k0=-(1.0 + p.sigma) / 2.0, h1=1.0 / (2.0 * p.l1 * p.l1), h2=1.0 / (2.0 * p.l2 * p.l2),
-            leak_a=2.0 ** ((1.0 + p.alpha) / 2.0) * g / p.T_rho, leak_b=2.0 ** ((1.0 + p.beta) / 2.0) * g / p.T_rho,
-            alpha=p.alpha, beta=p.beta, lam1=lam1, pw1=pw1, c01=c01, c11=c11, lam2=lam2, pw2=pw2, c02=c02, c12=c12,
-            n_bar=p.n_bar, inv_eps=1.0 / p.epsilon, omf=-(1.0 + p.rho), dt=float(dt),
-            region=math.inf if p.beta_region is None else float(p.beta_region),
-            implicit=float(p.theta_update == "implicit"), nbar_joint=float(p.nbar_term == "per_joint"),
-            ff=float(p.velocity_feedforward)))
+        self.constants = np.array(
+            Constants(
+                ca=c * 2.0 ** (-p.alpha / 2.0),
+                cb=c * 2.0 ** (-p.beta / 2.0),
+                pb=(p.beta - 1.0) / 2.0,
+                k0=-(1.0 + p.sigma) / 2.0,
+                h1=1.0 / (2.0 * p.l1 * p.l1),
+                h2=1.0 / (2.0 * p.l2 * p.l2),
+                leak_a=2.0 ** ((1.0 + p.alpha) / 2.0) * g / p.T_rho,
+                leak_b=2.0 ** ((1.0 + p.beta) / 2.0) * g / p.T_rho,
+                alpha=p.alpha,
+                beta=p.beta,
+                lam1=lam1,
+                pw1=pw1,
+                c01=c01,
+                c11=c11,
+                lam2=lam2,
+                pw2=pw2,
+                c02=c02,
+                c12=c12,
+                n_bar=p.n_bar,
+                inv_eps=1.0 / p.epsilon,
+                omf=-(1.0 + p.rho),
+                dt=float(dt),
+                region=math.inf if p.beta_region is None else float(p.beta_region),
+                implicit=float(p.theta_update == 'implicit'),
+                nbar_joint=float(p.nbar_term == 'per_joint'),
+                ff=float(p.velocity_feedforward),
+            )
+        )
 
     def predefined_time_gain(self, s: float, varpi: VarpiTerm) -> float:
-        """-gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)), s = z^T z:
-        the scalar that multiplies z in eqs. (27) and (46)."""
+        """
+        -gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)), s = z^T z:
+        the scalar that multiplies z in eqs. (27) and (46).
+        """
         c = self.constants
-        return float(predefined_time_gain(s, float(c[C.ca]), float(c[C.cb]), float(c[C.pb]), *varpi.constants(),
-                                          float(c[C.region])))
+        return float(
+            predefined_time_gain(
+                s,
+                float(c[C.ca]),
+                float(c[C.cb]),
+                float(c[C.pb]),
+                *varpi.constants(),
+                float(c[C.region]),
+            )
+        )
 
-    def adaptive_rate(self, theta: float, s1: float, S1_sq: float, s2: float, S2_sq: float) -> float:
+    def adaptive_rate(
+        self, theta: float, s1: float, S1_sq: float, s2: float, S2_sq: float
+    ) -> float:
         """d theta_hat_i / dt of eq. (51)."""
         c = self.constants
-        return float(adaptive_rate(theta, s1, S1_sq, s2, S2_sq, c[C.h1], c[C.h2], c[C.leak_a], c[C.leak_b],
-                                   c[C.alpha], c[C.beta]))
+        return float(
+            adaptive_rate(
+                theta,
+                s1,
+                S1_sq,
+                s2,
+                S2_sq,
+                c[C.h1],
+                c[C.h2],
+                c[C.leak_a],
+                c[C.leak_b],
+                c[C.alpha],
+                c[C.beta],
+            )
+        )
 
     def theta_step(self, theta: float, drive: float) -> float:
         """theta_hat_i(t_k+1) by the implicit update of eq. (51) (see :func:`theta_implicit`)."""
         c = self.constants
-        return float(theta_implicit(theta, drive, c[C.dt], c[C.leak_a], c[C.leak_b], c[C.alpha], c[C.beta]))
+        return float(
+            theta_implicit(theta, drive, c[C.dt], c[C.leak_a], c[C.leak_b], c[C.alpha], c[C.beta])
+        )
 
     def compute(self, x, nbr, leader, G, centres, inv_w2, theta, M, Minv) -> ControlOutput:
         """One evaluation of the control law for a batch (see :func:`control_batch`)."""
         out = ControlOutput(nbr.shape[0], nbr.shape[3])
         if leader.ndim == 2:  # one sample shared by the batch: a (1, 2, n) view
             leader = leader.reshape(1, leader.shape[0], leader.shape[1])
-        control_batch(x, nbr, leader, G, centres, inv_w2, self.constants, theta, M, Minv, out.W, out.theta_next)
+        control_batch(
+            x,
+            nbr,
+            leader,
+            G,
+            centres,
+            inv_w2,
+            self.constants,
+            theta,
+            M,
+            Minv,
+            out.W,
+            out.theta_next,
+        )
         return out
 
 
 @njit(cache=True)
 def predefined_time_gain(s, ca, cb, pb, lam, power, c0, c1, region):
-    """-gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)) of eqs. (27) and (46)
+    """
+    -gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)) of eqs. (27) and (46)
     (ca, cb and pb from :class:`Controller`, the varpi constants from :class:`VarpiTerm`); ``region``
-    (``ControllerParams.beta_region``, inf for the paper's law) bounds s in the beta-term."""
+    (``ControllerParams.beta_region``, inf for the paper's law) bounds s in the beta-term.
+    """
     return -(ca * varpi_ratio(s, lam, power, c0, c1) + cb * min(s, region) ** pb)
 
 
 @njit(cache=True)
 def adaptive_rate(theta, s1, S1_sq, s2, S2_sq, h1, h2, leak_a, leak_b, alpha, beta):
-    """d theta_hat_i / dt of eq. (51): z1^T z1 ||S1||^2/(2 l1^2) + z2^T z2 ||S2||^2/(2 l2^2) - theta
-    - 2^((1+alpha)/2) gamma/T_rho sig^alpha(theta) - 2^((1+beta)/2) gamma/T_rho sig^beta(theta)."""
-    return s1 * S1_sq * h1 + s2 * S2_sq * h2 - theta - leak_a * sig(theta, alpha) - leak_b * sig(theta, beta)
+    """
+    d theta_hat_i / dt of eq. (51): z1^T z1 ||S1||^2/(2 l1^2) + z2^T z2 ||S2||^2/(2 l2^2) - theta
+    - 2^((1+alpha)/2) gamma/T_rho sig^alpha(theta) - 2^((1+beta)/2) gamma/T_rho sig^beta(theta).
+    """
+    return (
+        s1 * S1_sq * h1
+        + s2 * S2_sq * h2
+        - theta
+        - leak_a * sig(theta, alpha)
+        - leak_b * sig(theta, beta)
+    )
 
 
 @njit(cache=True)
 def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
-    """theta_hat_i(t_k+1) = x solving x = theta + dt (drive - x - leak_a sig^alpha(x) - leak_b sig^beta(x)):
+    """
+    theta_hat_i(t_k+1) = x solving x = theta + dt (drive - x - leak_a sig^alpha(x) - leak_b sig^beta(x)):
     eq. (51) with its data term ``drive`` = z1^T z1 ||S1||^2/(2 l1^2) + z2^T z2 ||S2||^2/(2 l2^2) at t_k
     and its leakage at t_k+1. The left side minus the right is odd and strictly increasing in x, so
     the root is unique, has the sign of c = theta + dt drive and |x| <= |c|/(1 + dt): from
     theta >= 0 (drive >= 0) it stays >= 0, and the step is stable for any dt. Found by Newton steps
-    kept inside a shrinking bracket (bisection when a step would leave it)."""
+    kept inside a shrinking bracket (bisection when a step would leave it).
+    """
     c = theta + dt * drive
     u = abs(c)
     if u == 0.0:
@@ -236,7 +331,9 @@ def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
             lo = x
         else:
             break
-        d = (1.0 + dt) + dt * (leak_a * alpha * x ** (alpha - 1.0) + leak_b * beta * x ** (beta - 1.0))
+        d = (1.0 + dt) + dt * (
+            leak_a * alpha * x ** (alpha - 1.0) + leak_b * beta * x ** (beta - 1.0)
+        )
         xn = x - f / d
         if not (lo < xn < hi):
             xn = 0.5 * (lo + hi)
@@ -249,7 +346,8 @@ def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
 
 @njit(cache=True)
 def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, theta_next):
-    """The control law for every agent of a batch, written into ``W`` and ``theta_next`` (see
+    """
+    The control law for every agent of a batch, written into ``W`` and ``theta_next`` (see
     :class:`ControlOutput`).
 
     ``x`` = [q; q'] of the batch, flat (N n q's, then N n q''s); ``nbr`` (N, S, 2, n): (q_j, q_j') of
@@ -259,7 +357,16 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
     basis (:class:`~.rbf.RBFBasis`); ``c``: :attr:`Controller.constants` (slots :class:`Constants`);
     ``theta`` (N,); ``M``, ``Minv`` (N n, N n): the controller model's mass matrix and its inverse (block diagonal).
     """
-    ca, cb, pb, k0, h1, h2, la, lb = c[C.ca], c[C.cb], c[C.pb], c[C.k0], c[C.h1], c[C.h2], c[C.leak_a], c[C.leak_b]
+    ca, cb, pb, k0, h1, h2, la, lb = (
+        c[C.ca],
+        c[C.cb],
+        c[C.pb],
+        c[C.k0],
+        c[C.h1],
+        c[C.h2],
+        c[C.leak_a],
+        c[C.leak_b],
+    )
     alpha, beta = c[C.alpha], c[C.beta]
     lam1, pw1, c01, c11 = c[C.lam1], c[C.pw1], c[C.c01], c[C.c11]
     lam2, pw2, c02, c12 = c[C.lam2], c[C.pw2], c[C.c02], c[C.c12]
@@ -309,7 +416,9 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
         for j in range(n):
             s1 += W[i, j] * W[i, j]
         # eq. (27): alpha_{i,1} = ((-(1+sigma)/2 + gain(s1)) z_{i,1} - theta r1 z_{i,1}) / (d_i + b_i)
-        k1 = (k0 + predefined_time_gain(s1, ca, cb, pb, lam1, pw1, c01, c11, region) - th * S1 * h1) / db
+        k1 = (
+            k0 + predefined_time_gain(s1, ca, cb, pb, lam1, pw1, c01, c11, region) - th * S1 * h1
+        ) / db
         # eq. (16): z_{i,2} = x_{i,2} - alpha_{i,1}
         s2 = 0.0
         for j in range(n):
@@ -337,12 +446,16 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
             zm += W[i, n + r] * row
         # eq. (40): omega_i = -(1+rho) (tanh(z2^T M^-1 alpha2 / eps) alpha2 + n_bar tanh(n_bar z2^T M^-1 1 / eps) 1)
         f1 = omf * math.tanh(za * inv_eps)
-        if nbar_joint:  # the per-joint reading: tanh(n_bar (M^-1 z2)_j / eps) (ControllerParams.nbar_term)
+        if (
+            nbar_joint
+        ):  # the per-joint reading: tanh(n_bar (M^-1 z2)_j / eps) (ControllerParams.nbar_term)
             for r in range(n):
                 mz = 0.0
                 for col in range(n):
                     mz += Minv[base + r, base + col] * W[i, n + col]
-                W[i, 4 * n + r] = W[i, 3 * n + r] * f1 + omf * nbar * math.tanh(nbar * mz * inv_eps)
+                W[i, 4 * n + r] = W[i, 3 * n + r] * f1 + omf * nbar * math.tanh(
+                    nbar * mz * inv_eps
+                )
         else:
             f2 = omf * nbar * math.tanh(nbar * zm * inv_eps)
             for j in range(n):
@@ -351,7 +464,11 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
         W[i, 5 * n] = rate
         W[i, 5 * n + 1] = S1
         W[i, 5 * n + 2] = S2
-        if implicit:  # the leakage at t_k+1: theta_hat keeps the continuous law's sign (theta_implicit)
-            theta_next[i] = theta_implicit(th, s1 * S1 * h1 + s2 * S2 * h2, dt, la, lb, alpha, beta)
+        if (
+            implicit
+        ):  # the leakage at t_k+1: theta_hat keeps the continuous law's sign (theta_implicit)
+            theta_next[i] = theta_implicit(
+                th, s1 * S1 * h1 + s2 * S2 * h2, dt, la, lb, alpha, beta
+            )
         else:  # forward Euler (ControllerParams.theta_update "euler")
             theta_next[i] = th + dt * rate

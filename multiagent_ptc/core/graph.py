@@ -1,4 +1,5 @@
-"""The communication graph of the team (Section II.A of the paper).
+"""
+The communication graph of the team (Section II.A of the paper).
 
 Followers are numbered 0..N-1 in code (1..N in the paper and in user-facing text).
 ``adjacency[i][j] = a_ij > 0`` means follower i hears follower j (edge e_ji);
@@ -26,24 +27,35 @@ class CommunicationGraph:
         A = np.array(self.adjacency, dtype=float)
         b = np.array(self.pinning, dtype=float)
         if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1:
-            raise ConfigError("graph.adjacency", "must be a square N x N matrix", A.shape)
+            raise ConfigError('graph.adjacency', 'must be a square N x N matrix', A.shape)
         N = A.shape[0]
         if b.shape != (N,):
-            raise ConfigError("graph.pinning", f"must be a list of {N} weights (one per follower)", b.tolist())
+            raise ConfigError(
+                'graph.pinning', f'must be a list of {N} weights (one per follower)', b.tolist()
+            )
         if not np.all(np.isfinite(A)) or np.any(A < 0):
-            raise ConfigError("graph.adjacency", "weights must be finite and >= 0", A.tolist())
+            raise ConfigError('graph.adjacency', 'weights must be finite and >= 0', A.tolist())
         if not np.all(np.isfinite(b)) or np.any(b < 0):
-            raise ConfigError("graph.pinning", "weights must be finite and >= 0", b.tolist())
+            raise ConfigError('graph.pinning', 'weights must be finite and >= 0', b.tolist())
         if np.any(np.diag(A) != 0):
-            raise ConfigError("graph.adjacency", "self-loops are not allowed (diagonal must be 0)", np.diag(A).tolist())
-        object.__setattr__(self, "adjacency", A)
-        object.__setattr__(self, "pinning", b)
-        object.__setattr__(self, "in_neighbours", tuple(tuple(int(j) for j in np.flatnonzero(A[i] > 0)) for i in range(N)))
+            raise ConfigError(
+                'graph.adjacency',
+                'self-loops are not allowed (diagonal must be 0)',
+                np.diag(A).tolist(),
+            )
+        object.__setattr__(self, 'adjacency', A)
+        object.__setattr__(self, 'pinning', b)
+        object.__setattr__(
+            self,
+            'in_neighbours',
+            tuple(tuple(int(j) for j in np.flatnonzero(A[i] > 0)) for i in range(N)),
+        )
         unreachable = self.unreachable_followers()
         if unreachable:
-            names = ", ".join(str(i + 1) for i in unreachable)
+            names = ', '.join(str(i + 1) for i in unreachable)
             raise ConfigError(
-                "graph", f"every follower must be reachable from the leader; follower(s) {names} are not"
+                'graph',
+                f'every follower must be reachable from the leader; follower(s) {names} are not',
             )
 
     @property

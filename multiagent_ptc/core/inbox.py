@@ -1,4 +1,5 @@
-"""A follower's inbox: every message it receives, from arrival to "the input of step k". Pure.
+"""
+A follower's inbox: every message it receives, from arrival to "the input of step k". Pure.
 
 One :class:`Link` per incoming link (in-neighbour j, or the leader: sender :data:`~.outage.LEADER`)
 takes each message through the same pipeline, in this order:
@@ -41,20 +42,20 @@ import math
 
 import numpy as np
 
-from .inputs import REASONS, InputCheck
+from .inputs import InputCheck, REASONS
 from .loss import Dropper
-from .outage import LEADER, hold, initial_sample
+from .outage import hold, initial_sample, LEADER
 from .runahead import RunAhead
 from .stamps import step_of
 
-LOCKSTEP, REALTIME, BAG = "lockstep", "realtime", "bag"
-COUNTERS = ("dropped", "cut", "held", "repeated", "history_skipped", "late", "stale")
+LOCKSTEP, REALTIME, BAG = 'lockstep', 'realtime', 'bag'
+COUNTERS = ('dropped', 'cut', 'held', 'repeated', 'history_skipped', 'late', 'stale')
 """The counters of a link (and, summed, of an inbox) besides ``rejected`` (one per reason)."""
 
 
 def sender_name(sender: int) -> str:
     """The frame_id a sender stamps on its messages: ``follower_<j + 1>`` or ``leader``."""
-    return "leader" if sender == LEADER else f"follower_{sender + 1}"
+    return 'leader' if sender == LEADER else f'follower_{sender + 1}'
 
 
 def newest_step(steps, k: int) -> int | None:
@@ -67,7 +68,8 @@ def newest_step(steps, k: int) -> int | None:
 
 
 class Link:
-    """One incoming link of one follower: its messages, its rule for the input of step k, its counters.
+    """
+    One incoming link of one follower: its messages, its rule for the input of step k, its counters.
 
     ``sender``: 0-based follower index or LEADER; ``initial``: the (2, n) sample before any;
     ``mode``: LOCKSTEP, REALTIME or BAG; ``runahead``: the run's bounds (the samples kept);
@@ -76,11 +78,22 @@ class Link:
     process's first step; ``repeats``: recognise a restarted sender's repeats (lockstep).
     """
 
-    def __init__(self, sender: int, initial, mode: str, runahead: RunAhead, *, outages=None, receiver: int = 0,
-                 check: InputCheck | None = None, dropper: Dropper | None = None, start_step: int = 0,
-                 repeats: bool = False):
+    def __init__(
+        self,
+        sender: int,
+        initial,
+        mode: str,
+        runahead: RunAhead,
+        *,
+        outages=None,
+        receiver: int = 0,
+        check: InputCheck | None = None,
+        dropper: Dropper | None = None,
+        start_step: int = 0,
+        repeats: bool = False,
+    ):
         if mode not in (LOCKSTEP, REALTIME, BAG):
-            raise ValueError(f"mode must be {LOCKSTEP!r}, {REALTIME!r} or {BAG!r}, not {mode!r}")
+            raise ValueError(f'mode must be {LOCKSTEP!r}, {REALTIME!r} or {BAG!r}, not {mode!r}')
         self.sender, self.name, self.mode = int(sender), sender_name(sender), mode
         self.initial = self.last = np.asarray(initial, dtype=float)
         self.check, self.dropper, self.start_step = check, dropper, start_step
@@ -89,7 +102,9 @@ class Link:
         self.keep, self.prune = runahead.consumed_keep, runahead.prune
         self.buf: dict = {}  # step -> (2, n) sample
         self.bad: set = set()  # lockstep: steps whose message was rejected for its content
-        self.consumed = {} if repeats and mode == LOCKSTEP else None  # step -> the sample used there
+        self.consumed = (
+            {} if repeats and mode == LOCKSTEP else None
+        )  # step -> the sample used there
         self.newest = -1  # the newest step received
         self.stale_since = None  # realtime: the step it went stale at, while it is
         self.held_run = 0  # lockstep: the steps held in a row since the last good sample used
@@ -103,9 +118,11 @@ class Link:
 
     # -- arrival
     def receive(self, stamp_ns: int, frame_id: str, names, position, velocity, now: int):
-        """One received message through the pipeline (module docstring); ``now``: the step the
+        """
+        One received message through the pipeline (module docstring); ``now``: the step the
         follower is at. Returns the check's verdict (Accepted, or a Rejected it counted), or None
-        when the message was dropped, cut, or recognised as a harmless old one."""
+        when the message was dropped, cut, or recognised as a harmless old one.
+        """
         if self.dropper is not None and self.dropper.drop():
             self.dropped += 1
             return None
@@ -121,7 +138,9 @@ class Link:
             return None
         self.rejected[r.reason] += 1
         if r.step is not None and self.mode == LOCKSTEP:
-            self.bad.add(r.step)  # that step's message will not come: hold the last good sample there
+            self.bad.add(
+                r.step
+            )  # that step's message will not come: hold the last good sample there
         return r
 
     def put(self, k: int, sample) -> None:
@@ -141,9 +160,11 @@ class Link:
             self.newest = k
 
     def _harmless(self, r, stamp_ns: int, position, velocity) -> bool:
-        """Whether a stale-stamp rejection is history from before this process's first step, or a
-        restarted sender's repeat of a sample already used (counted, not rejected)."""
-        if r.reason != "stale_stamp":
+        """
+        Whether a stale-stamp rejection is history from before this process's first step, or a
+        restarted sender's repeat of a sample already used (counted, not rejected).
+        """
+        if r.reason != 'stale_stamp':
             return False
         k = step_of(stamp_ns, self.check.dt)
         if k is None:
@@ -152,20 +173,28 @@ class Link:
             self.history_skipped += 1
             return True
         seen = self.consumed.get(k) if self.consumed is not None else None
-        if seen is not None and np.array_equal(seen[0], position) and np.array_equal(seen[1], velocity):
+        if (
+            seen is not None
+            and np.array_equal(seen[0], position)
+            and np.array_equal(seen[1], velocity)
+        ):
             self.repeated += 1
             return True
         return False
 
     # -- the input of step k
     def ready(self, k: int) -> bool:
-        """Lockstep: whether the input of step k is known (its message is here, or will not come:
-        rejected for its content, or the link is cut)."""
+        """
+        Lockstep: whether the input of step k is known (its message is here, or will not come:
+        rejected for its content, or the link is cut).
+        """
         return k in self.buf or k in self.bad or self.cut_at(k)
 
     def input(self, k: int) -> np.ndarray:
-        """The (2, n) input of step k by the mode's rule (module docstring); call once per step, in
-        step order (lockstep: when :meth:`ready`)."""
+        """
+        The (2, n) input of step k by the mode's rule (module docstring); call once per step, in
+        step order (lockstep: when :meth:`ready`).
+        """
         if self.mode == LOCKSTEP:
             self.bad.discard(k)
             cut = self.cut_at(k)
@@ -189,13 +218,15 @@ class Link:
     def rejections(self) -> str:
         """The rejections of this link so far, e.g. ``500 messages rejected (non_finite 500)``."""
         n = sum(self.rejected.values())
-        per = ", ".join(f"{reason} {m}" for reason, m in self.rejected.items() if m)
-        return f"{n} messages rejected ({per})" if n else "no message rejected"
+        per = ', '.join(f'{reason} {m}' for reason, m in self.rejected.items() if m)
+        return f'{n} messages rejected ({per})' if n else 'no message rejected'
 
     def _newest(self, k: int) -> np.ndarray:
-        """The newest sample of step <= k, counted late if it is not step k's; the initial one if none.
+        """
+        The newest sample of step <= k, counted late if it is not step k's; the initial one if none.
         Samples more than ``prune`` steps old are dropped (bounded memory), but never the newest one nor
-        the one used now (a silent link holds it, also when a sender's clock is ahead)."""
+        the one used now (a silent link holds it, also when a sender's clock is ahead).
+        """
         buf = self.buf
         used = k if k in buf else newest_step(buf, k)
         if used != k:
@@ -209,16 +240,30 @@ class Link:
 
 
 class Inbox:
-    """Every incoming link of one follower: ``batch`` (its AgentBatch of one), ``mode`` (LOCKSTEP,
+    """
+    Every incoming link of one follower: ``batch`` (its AgentBatch of one), ``mode`` (LOCKSTEP,
     REALTIME or BAG), the run's ``window``; ``horizon`` (realtime: the checks' stamp horizon, s),
     ``stale_after`` (s of simulated time without a good sample: realtime reports the link stale,
     lockstep stops holding it, :attr:`max_held`), ``start_step``, ``drop_rate`` / ``drop_seed`` (injected loss);
     ``log``: an object with ``warning`` and ``info`` (a node's logger) for the first rejection of each
     reason, the first held input and stale links, or None; ``topics``: {sender: the name to log for
-    its link} (default the sender's name)."""
+    its link} (default the sender's name).
+    """
 
-    def __init__(self, batch, mode: str, window: int = 1, *, horizon: float = 5.0, stale_after: float = math.inf,
-                 start_step: int = 0, drop_rate: float = 0.0, drop_seed: int = 0, log=None, topics=None):
+    def __init__(
+        self,
+        batch,
+        mode: str,
+        window: int = 1,
+        *,
+        horizon: float = 5.0,
+        stale_after: float = math.inf,
+        start_step: int = 0,
+        drop_rate: float = 0.0,
+        drop_seed: int = 0,
+        log=None,
+        topics=None,
+    ):
         sc = batch.scenario
         i = batch.ids[0]
         self.batch, self.mode, self.dt, self.log = batch, mode, sc.simulation.dt, log
@@ -226,19 +271,46 @@ class Inbox:
         # Lockstep bounds the held steps by simulated time, not by the wall clock: the outcome of a
         # lockstep run must not depend on the machine's speed (on a wall-clock bound a fast run could
         # finish on invented input where a slow one fails); realtime's stale bound is the same time.
-        self.max_held = math.ceil(stale_after / self.dt - 1e-9) if math.isfinite(stale_after) else math.inf
+        self.max_held = (
+            math.ceil(stale_after / self.dt - 1e-9) if math.isfinite(stale_after) else math.inf
+        )
         self.runahead = ahead = RunAhead(int(window), sc.agents)
         self.pinned = sc.graph.pinning[i] > 0
         senders = list(sc.graph.in_neighbours[i]) + ([LEADER] if self.pinned else [])
         self.links: dict[int, Link] = {}
         for s in senders:
             name = sender_name(s)
-            check = None if mode == BAG else InputCheck(sc.joint_names, dt=sc.simulation.dt, window=window, sender=name,
-                                                        mode=mode, agents=sc.agents, horizon=horizon,
-                                                        limit=sc.simulation.max_state)
-            dropper = Dropper(drop_rate, drop_seed, f"{sender_name(i)}<-{name}") if drop_rate > 0 else None
-            self.links[s] = Link(s, initial_sample(sc, s), mode, ahead, outages=sc.outages, receiver=i, check=check,
-                                 dropper=dropper, start_step=start_step, repeats=s != LEADER)
+            check = (
+                None
+                if mode == BAG
+                else InputCheck(
+                    sc.joint_names,
+                    dt=sc.simulation.dt,
+                    window=window,
+                    sender=name,
+                    mode=mode,
+                    agents=sc.agents,
+                    horizon=horizon,
+                    limit=sc.simulation.max_state,
+                )
+            )
+            dropper = (
+                Dropper(drop_rate, drop_seed, f'{sender_name(i)}<-{name}')
+                if drop_rate > 0
+                else None
+            )
+            self.links[s] = Link(
+                s,
+                initial_sample(sc, s),
+                mode,
+                ahead,
+                outages=sc.outages,
+                receiver=i,
+                check=check,
+                dropper=dropper,
+                start_step=start_step,
+                repeats=s != LEADER,
+            )
         self.topics = {s: (topics or {}).get(s, link.name) for s, link in self.links.items()}
         self._neighbours = [self.links[j] for j in sc.graph.in_neighbours[i]]
         self._leader = self.links.get(LEADER)
@@ -246,21 +318,29 @@ class Inbox:
         self._held_told = False
 
     def begin(self, k0: int) -> None:
-        """This process's first step is k0: older history is skipped, and a link is stale only after
-        ``stale_after`` seconds of this process's run."""
+        """
+        This process's first step is k0: older history is skipped, and a link is stale only after
+        ``stale_after`` seconds of this process's run.
+        """
         for link in self.links.values():
             link.start_step = k0
             link.newest = max(link.newest, k0)
 
-    def receive(self, sender: int, stamp_ns: int, frame_id: str, names, position, velocity, now: int) -> bool:
-        """A message on the link of ``sender``; whether it counts as heard from (for a node's timeout):
-        accepted, or (lockstep) rejected for its content with a good stamp (its step does not wait)."""
+    def receive(
+        self, sender: int, stamp_ns: int, frame_id: str, names, position, velocity, now: int
+    ) -> bool:
+        """
+        A message on the link of ``sender``; whether it counts as heard from (for a node's timeout):
+        accepted, or (lockstep) rejected for its content with a good stamp (its step does not wait).
+        """
         r = self.links[sender].receive(stamp_ns, frame_id, names, position, velocity, now)
         if r is None or r.ok:
             return r is not None
         if self.log is not None and self.rejected[r.reason] == 1:
-            self.log.warning(f"rejected a message on {self.topics[sender]} ({r.reason}: {r.detail}); further "
-                             f"{r.reason} rejections are only counted (diagnostics rejected_{r.reason})")
+            self.log.warning(
+                f'rejected a message on {self.topics[sender]} ({r.reason}: {r.detail}); further '
+                f'{r.reason} rejections are only counted (diagnostics rejected_{r.reason})'
+            )
         return r.step is not None and self.mode == LOCKSTEP
 
     def put(self, sender: int, k: int, sample) -> None:
@@ -275,8 +355,10 @@ class Inbox:
         return [link.name for link in self.links.values() if not link.ready(k)]
 
     def inputs(self, k: int):
-        """(nbr (1, S, 2, n), leader (2, n)) of step k for :meth:`~.agent.AgentBatch.step`; the leader
-        input is zeros when the follower is not pinned (b_i = 0)."""
+        """
+        (nbr (1, S, 2, n), leader (2, n)) of step k for :meth:`~.agent.AgentBatch.step`; the leader
+        input is zeros when the follower is not pinned (b_i = 0).
+        """
         states = {link.sender: link.input(k) for link in self._neighbours}
         leader = self._no_leader if self._leader is None else self._leader.input(k)
         if not self._held_told and self.mode == LOCKSTEP:
@@ -284,42 +366,61 @@ class Inbox:
             if held:
                 self._held_told = True
                 if self.log is not None:
-                    self.log.warning(f"step {k}: the message of {held[0].name} for this step was rejected; using "
-                                     "its last good value (further held inputs are only counted: diagnostics "
-                                     "held_inputs)")
+                    self.log.warning(
+                        f'step {k}: the message of {held[0].name} for this step was rejected; using '
+                        'its last good value (further held inputs are only counted: diagnostics '
+                        'held_inputs)'
+                    )
         return self.batch.neighbour_array(states), leader
 
     def starved(self) -> str | None:
-        """Lockstep: why the run cannot go on, when a link has been held for more than
-        :attr:`max_held` steps in a row (its sender sends only rejected messages), else None."""
+        """
+        Lockstep: why the run cannot go on, when a link has been held for more than
+        :attr:`max_held` steps in a row (its sender sends only rejected messages), else None.
+        """
         for link in self.links.values():
             if link.held_run > self.max_held:
-                return (f"no good input from {link.name} for {link.held_run} steps (more than stale_after = "
-                        f"{self.stale_after:g} s), its last good sample held meanwhile; {link.rejections()}")
+                return (
+                    f'no good input from {link.name} for {link.held_run} steps (more than stale_after = '
+                    f'{self.stale_after:g} s), its last good sample held meanwhile; {link.rejections()}'
+                )
         return None
 
     def watch(self, k: int) -> None:
-        """Realtime: report a link stale when it has had no new sample for ``stale_after`` seconds,
-        and back when it has one again (its newest sample is held meanwhile)."""
+        """
+        Realtime: report a link stale when it has had no new sample for ``stale_after`` seconds,
+        and back when it has one again (its newest sample is held meanwhile).
+        """
         for link in self.links.values():
             if (k - link.newest) * self.dt > self.stale_after:
                 if link.stale_since is None:
                     link.stale_since = k
                     link.stale += 1
-                    held = "its last sample (step %d)" % link.newest if link.newest >= 0 else "the initial value"
+                    held = (
+                        'its last sample (step %d)' % link.newest
+                        if link.newest >= 0
+                        else 'the initial value'
+                    )
                     if self.log is not None:
-                        self.log.warning(f"step {k}: {link.name} is stale (no new good sample for "
-                                         f"{self.stale_after:g} s; {link.rejections()}); holding {held}")
+                        self.log.warning(
+                            f'step {k}: {link.name} is stale (no new good sample for '
+                            f'{self.stale_after:g} s; {link.rejections()}); holding {held}'
+                        )
             elif link.stale_since is not None:
                 since, link.stale_since = link.stale_since, None
                 if self.log is not None:
-                    self.log.info(f"step {k}: {link.name} is back after "
-                                  f"{(k - since) * self.dt + self.stale_after:.2f} s without samples")
+                    self.log.info(
+                        f'step {k}: {link.name} is back after '
+                        f'{(k - since) * self.dt + self.stale_after:.2f} s without samples'
+                    )
 
     # -- the counters, summed over the links (the diagnostics)
     @property
     def rejected(self) -> dict:
-        return {reason: sum(link.rejected[reason] for link in self.links.values()) for reason in REASONS}
+        return {
+            reason: sum(link.rejected[reason] for link in self.links.values())
+            for reason in REASONS
+        }
 
     def total(self, counter: str) -> int:
         """One of :data:`COUNTERS`, summed over the links."""
@@ -328,5 +429,10 @@ class Inbox:
     @property
     def stale(self) -> list[str]:
         """The links stale now, in the order they went stale."""
-        return [link.name for link in sorted((x for x in self.links.values() if x.stale_since is not None),
-                                             key=lambda x: x.stale_since)]
+        return [
+            link.name
+            for link in sorted(
+                (x for x in self.links.values() if x.stale_since is not None),
+                key=lambda x: x.stale_since,
+            )
+        ]

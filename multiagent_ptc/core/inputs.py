@@ -1,4 +1,5 @@
-"""Validation of the inputs a follower receives: a neighbour's joint state or the leader's reference.
+"""
+Validation of the inputs a follower receives: a neighbour's joint state or the leader's reference.
 
 Pure (no rclpy): each received ``sensor_msgs/JointState`` goes to :meth:`InputCheck.check` as plain
 values (from the follower's inbox, :class:`~.inbox.Link`), which gives back either :class:`Accepted` ``(k, q, v)`` or
@@ -46,18 +47,26 @@ real sender's step, so the follower goes on waiting for it (and fails with a cle
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
 from .runahead import RunAhead
 from .stamps import step_of
 
-REASONS = ("non_finite", "out_of_range", "joint_count", "joint_names", "stale_stamp", "future_stamp", "sender")
+REASONS = (
+    'non_finite',
+    'out_of_range',
+    'joint_count',
+    'joint_names',
+    'stale_stamp',
+    'future_stamp',
+    'sender',
+)
 """Every reason a message can be rejected for (the diagnostics report one counter per reason)."""
 
-CONTENT_REASONS = ("joint_count", "joint_names", "non_finite", "out_of_range")
+CONTENT_REASONS = ('joint_count', 'joint_names', 'non_finite', 'out_of_range')
 
 
 @dataclass(frozen=True)
@@ -73,13 +82,16 @@ class Accepted:
 class Rejected:
     reason: str  # one of REASONS
     detail: str  # for the log line, e.g. "position[1] = nan"
-    step: int | None = None  # content rejections with a good stamp: the step the message was meant for
+    step: int | None = (
+        None  # content rejections with a good stamp: the step the message was meant for
+    )
 
     ok = False
 
 
 class InputCheck:
-    """The checks for one input stream (one neighbour's joint states, or the leader's reference).
+    """
+    The checks for one input stream (one neighbour's joint states, or the leader's reference).
 
     ``joint_names``: the scenario's joint names, in order; ``dt``: the step [s]; ``window``: the
     lockstep run-ahead window [steps]; ``sender``: the frame_id this stream's messages must carry;
@@ -87,19 +99,28 @@ class InputCheck:
     bound); ``horizon``: realtime only, seconds a stamp may be behind or ahead of the follower's clock.
     """
 
-    def __init__(self, joint_names, dt: float, window: int, sender: str, mode: str = "lockstep", agents: int = 1,
-                 horizon: float = 5.0, limit: float = math.inf):
-        if mode not in ("lockstep", "realtime"):
+    def __init__(
+        self,
+        joint_names,
+        dt: float,
+        window: int,
+        sender: str,
+        mode: str = 'lockstep',
+        agents: int = 1,
+        horizon: float = 5.0,
+        limit: float = math.inf,
+    ):
+        if mode not in ('lockstep', 'realtime'):
             raise ValueError(f"mode must be 'lockstep' or 'realtime', not {mode!r}")
         if not dt > 0 or window < 1 or not horizon > 0:
-            raise ValueError("dt and horizon must be > 0 and window >= 1")
+            raise ValueError('dt and horizon must be > 0 and window >= 1')
         self.names = list(joint_names)
         self.n = len(self.names)
         self.dt = float(dt)
         self.sender = sender
         self.mode = mode
         self.limit = float(limit)
-        if mode == "lockstep":
+        if mode == 'lockstep':
             self.behind, self.ahead = 0, RunAhead(int(window), int(agents)).future
         else:
             self.behind = self.ahead = max(1, int(math.ceil(horizon / self.dt)))
@@ -107,40 +128,64 @@ class InputCheck:
     def _stamp(self, stamp_ns: int, now: int) -> tuple[int | None, Rejected | None]:
         k = step_of(stamp_ns, self.dt)
         if k is None:
-            return None, Rejected("stale_stamp", f"stamp {stamp_ns} ns is not on the {self.dt:g} s step grid")
+            return None, Rejected(
+                'stale_stamp', f'stamp {stamp_ns} ns is not on the {self.dt:g} s step grid'
+            )
         if k < now - self.behind:
-            return None, Rejected("stale_stamp", f"step {k} is older than step {now - self.behind} "
-                                  + ("(already consumed)" if self.mode == "lockstep" else f"(follower at step {now})"))
+            return None, Rejected(
+                'stale_stamp',
+                f'step {k} is older than step {now - self.behind} '
+                + (
+                    '(already consumed)'
+                    if self.mode == 'lockstep'
+                    else f'(follower at step {now})'
+                ),
+            )
         if k > now + self.ahead:
-            return None, Rejected("future_stamp", f"step {k} is more than {self.ahead} steps ahead of step {now}")
+            return None, Rejected(
+                'future_stamp', f'step {k} is more than {self.ahead} steps ahead of step {now}'
+            )
         return k, None
 
     def check(self, stamp_ns: int, frame_id: str, names, position, velocity, now: int):
-        """Accepted(k, q, v) or Rejected(reason, detail, step); ``now``: the step the follower is at
-        (lockstep: the step it waits for or computes; realtime: its wall-clock step)."""
+        """
+        Accepted(k, q, v) or Rejected(reason, detail, step); ``now``: the step the follower is at
+        (lockstep: the step it waits for or computes; realtime: its wall-clock step).
+        """
         if frame_id != self.sender:
-            return Rejected("sender", f"frame_id {frame_id!r}, expected {self.sender!r}")
+            return Rejected('sender', f'frame_id {frame_id!r}, expected {self.sender!r}')
         names = list(names)
         if len(names) != self.n or len(position) != self.n or len(velocity) != self.n:
-            why = Rejected("joint_count", f"{len(names)} names, {len(position)} positions, {len(velocity)} velocities; "
-                           f"expected {self.n} of each")
+            why = Rejected(
+                'joint_count',
+                f'{len(names)} names, {len(position)} positions, {len(velocity)} velocities; '
+                f'expected {self.n} of each',
+            )
         elif names != self.names:
-            why = Rejected("joint_names", f"names {names}, expected {self.names}")
+            why = Rejected('joint_names', f'names {names}, expected {self.names}')
         else:
             q = np.array(position, dtype=float)
             v = np.array(velocity, dtype=float)
             finite = np.isfinite(q).all() and np.isfinite(v).all()
-            if finite and np.abs(q).max(initial=0.0) <= self.limit and np.abs(v).max(initial=0.0) <= self.limit:
+            if (
+                finite
+                and np.abs(q).max(initial=0.0) <= self.limit
+                and np.abs(v).max(initial=0.0) <= self.limit
+            ):
                 k, bad = self._stamp(stamp_ns, now)
                 return bad if bad is not None else Accepted(k, q, v)
             if not finite:
-                field, arr = ("position", q) if not np.isfinite(q).all() else ("velocity", v)
+                field, arr = ('position', q) if not np.isfinite(q).all() else ('velocity', v)
                 idx = int(np.flatnonzero(~np.isfinite(arr))[0])
-                why = Rejected("non_finite", f"{field}[{idx}] = {float(arr[idx])}")
+                why = Rejected('non_finite', f'{field}[{idx}] = {float(arr[idx])}')
             else:
-                field, arr = ("position", q) if np.abs(q).max(initial=0.0) > self.limit else ("velocity", v)
+                field, arr = (
+                    ('position', q) if np.abs(q).max(initial=0.0) > self.limit else ('velocity', v)
+                )
                 idx = int(np.argmax(np.abs(arr)))
-                why = Rejected("out_of_range", f"{field}[{idx}] = {float(arr[idx]):.3g} exceeds {self.limit:g}")
+                why = Rejected(
+                    'out_of_range',
+                    f'{field}[{idx}] = {float(arr[idx]):.3g} exceeds {self.limit:g}',
+                )
         k, bad = self._stamp(stamp_ns, now)
         return why if bad is not None else Rejected(why.reason, why.detail, k)
-

@@ -1,4 +1,5 @@
-"""Injected message loss (a test and fault-injection option of the follower node, no rclpy).
+"""
+Injected message loss (a test and fault-injection option of the follower node, no rclpy).
 
 ``follower --ros-args -p drop_rate:=0.2 -p drop_seed:=7`` drops each received neighbour state and
 leader reference with probability 0.2, independently, before anything looks at it: a dropped message
@@ -18,20 +19,29 @@ from .errors import ConfigError
 
 def check_drop_parameters(rate, seed) -> None:
     """``drop_rate`` a probability in [0, 1), ``drop_seed`` an integer >= 0; one-line error otherwise."""
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or not 0 <= rate < 1:
-        raise ConfigError("drop_rate", "must be a number in [0, 1) (the share of received messages to drop)", rate)
+    if (
+        isinstance(rate, bool)
+        or not isinstance(rate, (int, float))
+        or not math.isfinite(rate)
+        or not 0 <= rate < 1
+    ):
+        raise ConfigError(
+            'drop_rate',
+            'must be a number in [0, 1) (the share of received messages to drop)',
+            rate,
+        )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError("drop_seed", "must be an integer >= 0", seed)
+        raise ConfigError('drop_seed', 'must be an integer >= 0', seed)
 
 
 class Dropper:
     """A seeded Bernoulli process: :meth:`drop` is True with probability ``rate``, independently."""
 
-    def __init__(self, rate: float, seed: int = 0, link: str = ""):
+    def __init__(self, rate: float, seed: int = 0, link: str = ''):
         check_drop_parameters(rate, seed)
         self.rate = float(rate)
         # a string seed is hashed with SHA-512 by random.seed: stable across runs and Python versions
-        self._random = random.Random(f"{seed}/{link}").random
+        self._random = random.Random(f'{seed}/{link}').random
         self.seen = 0
         self.dropped = 0
 

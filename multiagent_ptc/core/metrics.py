@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
+import math
 
 import numpy as np
 
@@ -46,8 +46,10 @@ def _longest_run(flags: np.ndarray) -> int:
 
 
 def settling_times(times, err, nu: float) -> list[float | None]:
-    """Per follower, the first t after which ||y_i - y_d|| <= nu up to the last sample (None if the
-    last sample is outside): ``err`` (K+1, N) from :func:`tracking_error`."""
+    """
+    Per follower, the first t after which ||y_i - y_d|| <= nu up to the last sample (None if the
+    last sample is outside): ``err`` (K+1, N) from :func:`tracking_error`.
+    """
     out = []
     for i in range(err.shape[1]):
         outside = np.flatnonzero(err[:, i] > nu)
@@ -61,14 +63,19 @@ def settling_times(times, err, nu: float) -> list[float | None]:
 
 
 def settled_within(settle: float | None, within: float) -> bool:
-    """Whether a follower with settling time ``settle`` (:func:`settling_times`) settled by ``within``
+    """
+    Whether a follower with settling time ``settle`` (:func:`settling_times`) settled by ``within``
     seconds: inside nu from some t <= within to the end of the run (the sweep asks for a run of at least
-    within + 2 s, so that a later exit is seen)."""
+    within + 2 s, so that a later exit is seen).
+    """
     return settle is not None and settle <= within + 1e-12
 
 
-def agent_metrics(times, q, yd, tau, events, theta, T_rho: float, nu: float, saturated=None) -> list[AgentMetrics]:
-    """Scores of every follower.
+def agent_metrics(
+    times, q, yd, tau, events, theta, T_rho: float, nu: float, saturated=None
+) -> list[AgentMetrics]:
+    """
+    Scores of every follower.
 
     ``times`` (K+1,), ``q`` (K+1, N, n), ``yd`` (K+1, n), ``tau`` (K, N, n) applied over
     [t_k, t_k+1), ``events`` (K, N) bool, ``theta`` (K+1, N), ``saturated`` (K, N) bool or None.
@@ -85,36 +92,52 @@ def agent_metrics(times, q, yd, tau, events, theta, T_rho: float, nu: float, sat
         ev = np.flatnonzero(np.asarray(events)[:, i])
         gaps = np.diff(ev) * dt
         ti = np.asarray(tau)[:, i, :]
-        out.append(AgentMetrics(
-            agent=i + 1,
-            settling_time=settle,
-            steady_max_error=float(es.max()),
-            steady_rms_error=float(math.sqrt(float((es * es).mean()))),
-            max_tau=float(np.abs(ti).max()) if ti.size else 0.0,
-            tau_total_variation=float(np.abs(np.diff(ti, axis=0)).sum()) if len(ti) > 1 else 0.0,
-            theta_min=float(np.min(theta[:, i])),
-            theta_max=float(np.max(theta[:, i])),
-            events=int(ev.size),
-            steps=K,
-            transmissions_saved=float(1.0 - ev.size / K) if K else 0.0,
-            min_inter_event=float(gaps.min()) if gaps.size else None,
-            mean_inter_event=float(gaps.mean()) if gaps.size else None,
-            longest_burst=_longest_run(np.asarray(events)[:, i]),
-            saturated_steps=int(np.asarray(saturated)[:, i].sum()) if saturated is not None else 0,
-        ))
+        out.append(
+            AgentMetrics(
+                agent=i + 1,
+                settling_time=settle,
+                steady_max_error=float(es.max()),
+                steady_rms_error=float(math.sqrt(float((es * es).mean()))),
+                max_tau=float(np.abs(ti).max()) if ti.size else 0.0,
+                tau_total_variation=float(np.abs(np.diff(ti, axis=0)).sum())
+                if len(ti) > 1
+                else 0.0,
+                theta_min=float(np.min(theta[:, i])),
+                theta_max=float(np.max(theta[:, i])),
+                events=int(ev.size),
+                steps=K,
+                transmissions_saved=float(1.0 - ev.size / K) if K else 0.0,
+                min_inter_event=float(gaps.min()) if gaps.size else None,
+                mean_inter_event=float(gaps.mean()) if gaps.size else None,
+                longest_burst=_longest_run(np.asarray(events)[:, i]),
+                saturated_steps=int(np.asarray(saturated)[:, i].sum())
+                if saturated is not None
+                else 0,
+            )
+        )
     return out
 
 
 def result_metrics(result) -> list[AgentMetrics]:
     """:func:`agent_metrics` of a :class:`~multiagent_ptc.core.simulator.Result`."""
     sc = result.scenario
-    return agent_metrics(result.times, result.q, result.yd, result.applied, result.events, result.theta,
-                         sc.controller.T_rho, sc.metrics.nu, result.saturated)
+    return agent_metrics(
+        result.times,
+        result.q,
+        result.yd,
+        result.applied,
+        result.events,
+        result.theta,
+        sc.controller.T_rho,
+        sc.metrics.nu,
+        result.saturated,
+    )
 
 
 @dataclass
 class OutageMetrics:
-    """One follower's tracking around one outage entry (core/outage.py). Times in s, errors in rad.
+    """
+    One follower's tracking around one outage entry (core/outage.py). Times in s, errors in rad.
 
     *During*: the samples t_k with start <= t_k < end. *After*: end <= t_k < the start of the next
     outage entry that starts at or after ``end`` (or up to the last sample). ``recovery_time``: from
@@ -128,7 +151,9 @@ class OutageMetrics:
     start: float
     end: float
     links: str
-    peak_error_before: float | None  # max ||y_i - y_d|| over the window of the outage's length just before it
+    peak_error_before: (
+        float | None
+    )  # max ||y_i - y_d|| over the window of the outage's length just before it
     peak_error_during: float | None
     peak_error_after: float | None
     recovery_time: float | None
@@ -140,9 +165,11 @@ class OutageMetrics:
 
 
 def outage_metrics(times, q, yd, events, outages, nu: float) -> list[OutageMetrics]:
-    """:class:`OutageMetrics` of every follower for every entry of ``outages`` (a
+    """
+    :class:`OutageMetrics` of every follower for every entry of ``outages`` (a
     :class:`~.outage.Outages`), from the samples alone: ``times`` (K+1,), ``q`` (K+1, N, n),
-    ``yd`` (K+1, n), ``events`` (K, N)."""
+    ``yd`` (K+1, n), ``events`` (K, N).
+    """
     times = np.asarray(times)
     err = tracking_error(np.asarray(q), np.asarray(yd))
     events = np.asarray(events)
@@ -155,7 +182,7 @@ def outage_metrics(times, q, yd, events, outages, nu: float) -> list[OutageMetri
         before = (times >= e.start - (e.end - e.start)) & (times < e.start)
         after = (times >= e.end) & (times < stop)
         if not later:
-            after |= (times >= e.end)  # the last sample included
+            after |= times >= e.end  # the last sample included
         idx_after = np.flatnonzero(after)
         window = float(times[idx_after[-1]] - e.end) if idx_after.size else 0.0
         ev_during = during[: events.shape[0]]  # event k is sent at t_k
@@ -168,30 +195,47 @@ def outage_metrics(times, q, yd, events, outages, nu: float) -> list[OutageMetri
                     recovery = 0.0
                 elif outside[-1] < idx_after.size - 1:
                     recovery = float(times[idx_after[outside[-1] + 1]] - e.end)
-            out.append(OutageMetrics(
-                outage=m + 1, agent=i + 1, start=e.start, end=e.end, links=e.label().split(": ", 1)[1],
-                peak_error_before=float(ei[before].max()) if before.any() else None,
-                peak_error_during=float(ei[during].max()) if during.any() else None,
-                peak_error_after=float(ei[idx_after].max()) if idx_after.size else None,
-                recovery_time=recovery, after_window=window,
-                events_during=int(events[ev_during, i].sum()),
-            ))
+            out.append(
+                OutageMetrics(
+                    outage=m + 1,
+                    agent=i + 1,
+                    start=e.start,
+                    end=e.end,
+                    links=e.label().split(': ', 1)[1],
+                    peak_error_before=float(ei[before].max()) if before.any() else None,
+                    peak_error_during=float(ei[during].max()) if during.any() else None,
+                    peak_error_after=float(ei[idx_after].max()) if idx_after.size else None,
+                    recovery_time=recovery,
+                    after_window=window,
+                    events_during=int(events[ev_during, i].sum()),
+                )
+            )
     return out
 
 
 def result_outage_metrics(result) -> list[OutageMetrics]:
-    """:func:`outage_metrics` of a simulation :class:`~multiagent_ptc.core.simulator.Result` (empty
-    without outages)."""
+    """
+    :func:`outage_metrics` of a simulation :class:`~multiagent_ptc.core.simulator.Result` (empty
+    without outages).
+    """
     sc = result.scenario
     if not sc.outages:
         return []
-    return outage_metrics(result.times, result.q, result.yd, result.events, sc.outages, sc.metrics.nu)
+    return outage_metrics(
+        result.times, result.q, result.yd, result.events, sc.outages, sc.metrics.nu
+    )
 
 
 OUTAGE_COLUMNS = [
-    ("outage", "outage", "d"), ("interval [s]", "interval", "s"), ("links", "links", "s"), ("agent", "agent", "d"),
-    ("peak before", "peak_error_before", ".4f"), ("peak during", "peak_error_during", ".4f"),
-    ("peak after", "peak_error_after", ".4f"), ("recovery [s]", "recovery", "s"), ("events during", "events_during", "d"),
+    ('outage', 'outage', 'd'),
+    ('interval [s]', 'interval', 's'),
+    ('links', 'links', 's'),
+    ('agent', 'agent', 'd'),
+    ('peak before', 'peak_error_before', '.4f'),
+    ('peak during', 'peak_error_during', '.4f'),
+    ('peak after', 'peak_error_after', '.4f'),
+    ('recovery [s]', 'recovery', 's'),
+    ('events during', 'events_during', 'd'),
 ]
 
 
@@ -200,11 +244,11 @@ def outage_rows(rows: list[OutageMetrics]) -> list[dict]:
     out = []
     for r in rows:
         d = r.as_dict()
-        d["interval"] = f"[{r.start:g}, {r.end:g})"
+        d['interval'] = f'[{r.start:g}, {r.end:g})'
         if r.recovery_time is not None:
-            d["recovery"] = f"{r.recovery_time:.3f}"
+            d['recovery'] = f'{r.recovery_time:.3f}'
         else:
-            d["recovery"] = "not recovered" if r.after_window > 0 else "(run ends)"
+            d['recovery'] = 'not recovered' if r.after_window > 0 else '(run ends)'
         out.append(d)
     return out
 
@@ -216,49 +260,64 @@ def team_summary(rows: list[AgentMetrics]) -> dict:
     steps = rows[0].steps if rows else 0
     events = sum(r.events for r in rows)
     return {
-        "settling_time": None if any(s is None for s in settle) else max(settle),
-        "steady_max_error": max(r.steady_max_error for r in rows),
-        "steady_rms_error": max(r.steady_rms_error for r in rows),
-        "max_tau": max(r.max_tau for r in rows),
-        "tau_total_variation": sum(r.tau_total_variation for r in rows),
-        "events": events,
-        "steps": steps,
-        "transmissions_saved": 1.0 - events / (steps * len(rows)) if steps else 0.0,
-        "min_inter_event": min(gaps) if gaps else None,
-        "longest_burst": max(r.longest_burst for r in rows),
-        "saturated_steps": sum(r.saturated_steps for r in rows),
+        'settling_time': None if any(s is None for s in settle) else max(settle),
+        'steady_max_error': max(r.steady_max_error for r in rows),
+        'steady_rms_error': max(r.steady_rms_error for r in rows),
+        'max_tau': max(r.max_tau for r in rows),
+        'tau_total_variation': sum(r.tau_total_variation for r in rows),
+        'events': events,
+        'steps': steps,
+        'transmissions_saved': 1.0 - events / (steps * len(rows)) if steps else 0.0,
+        'min_inter_event': min(gaps) if gaps else None,
+        'longest_burst': max(r.longest_burst for r in rows),
+        'saturated_steps': sum(r.saturated_steps for r in rows),
     }
 
 
 def _fmt(x, spec: str) -> str:
     if x is None:
-        return "never" if spec == "t" else "-"
-    if spec == "s":
+        return 'never' if spec == 't' else '-'
+    if spec == 's':
         return str(x)
-    if spec == "t":
-        return f"{x:.3f}"
-    if spec == "%":
-        return f"{100 * x:.1f}%"
-    if spec == "d":
+    if spec == 't':
+        return f'{x:.3f}'
+    if spec == '%':
+        return f'{100 * x:.1f}%'
+    if spec == 'd':
         return str(int(x))
     return format(x, spec)
 
 
 AGENT_COLUMNS = [
-    ("agent", "agent", "d"), ("settle [s]", "settling_time", "t"), ("ss max err", "steady_max_error", ".4f"),
-    ("ss rms err", "steady_rms_error", ".4f"), ("max|tau|", "max_tau", ".1f"), ("theta min", "theta_min", ".2e"),
-    ("theta max", "theta_max", ".3g"), ("events", "events", "d"), ("saved", "transmissions_saved", "%"),
-    ("min gap [s]", "min_inter_event", ".4f"), ("mean gap [s]", "mean_inter_event", ".4f"),
-    ("burst", "longest_burst", "d"), ("sat", "saturated_steps", "d"),
+    ('agent', 'agent', 'd'),
+    ('settle [s]', 'settling_time', 't'),
+    ('ss max err', 'steady_max_error', '.4f'),
+    ('ss rms err', 'steady_rms_error', '.4f'),
+    ('max|tau|', 'max_tau', '.1f'),
+    ('theta min', 'theta_min', '.2e'),
+    ('theta max', 'theta_max', '.3g'),
+    ('events', 'events', 'd'),
+    ('saved', 'transmissions_saved', '%'),
+    ('min gap [s]', 'min_inter_event', '.4f'),
+    ('mean gap [s]', 'mean_inter_event', '.4f'),
+    ('burst', 'longest_burst', 'd'),
+    ('sat', 'saturated_steps', 'd'),
 ]
 
 
 def format_table(rows: list[dict], columns) -> str:
     """A plain text table; ``columns`` are (header, key, format) triples."""
-    cells = [[h for h, _, _ in columns]] + [[_fmt(r.get(k), f) if k in r else "" for _, k, f in columns] for r in rows]
+    cells = [[h for h, _, _ in columns]] + [
+        [_fmt(r.get(k), f) if k in r else '' for _, k, f in columns] for r in rows
+    ]
     widths = [max(len(c[j]) for c in cells) for j in range(len(columns))]
-    left = [f == "s" for _, _, f in columns]
-    lines = ["  ".join(c[j].ljust(widths[j]) if left[j] else c[j].rjust(widths[j]) for j in range(len(columns))).rstrip()
-             for c in cells]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    left = [f == 's' for _, _, f in columns]
+    lines = [
+        '  '.join(
+            c[j].ljust(widths[j]) if left[j] else c[j].rjust(widths[j])
+            for j in range(len(columns))
+        ).rstrip()
+        for c in cells
+    ]
+    lines.insert(1, '  '.join('-' * w for w in widths))
+    return '\n'.join(lines)

@@ -1,4 +1,5 @@
-"""Communication outages (denial of service): chosen links cut for chosen intervals. Pure (no rclpy).
+"""
+Communication outages (denial of service): chosen links cut for chosen intervals. Pure (no rclpy).
 
 The paper leaves communication failures to future work; this module is the project's model of one.
 
@@ -35,8 +36,8 @@ Semantics (choices the paper leaves open, made here):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -45,11 +46,12 @@ from .errors import ConfigError
 LEADER = -1
 """The sender index of the leader link in :class:`Outages` (followers are 0..N-1)."""
 
-ENTRY_KEYS = ("start", "end", "links")
+ENTRY_KEYS = ('start', 'end', 'links')
 
 
 def step_range(start: float, end: float, dt: float) -> tuple[int, int]:
     """(k0, k1): the steps k with ``start <= k * dt < end`` are k0 <= k < k1 (float products, exactly)."""
+
     def first_at_or_after(t: float) -> int:
         k = max(0, int(math.ceil(t / dt)))
         while k > 0 and (k - 1) * dt >= t:
@@ -64,8 +66,10 @@ def step_range(start: float, end: float, dt: float) -> tuple[int, int]:
 
 @dataclass(frozen=True)
 class Outage:
-    """One entry of the ``outages`` section: links (sender, receiver), 0-based, sender LEADER for the
-    leader, cut for start <= t_k < end."""
+    """
+    One entry of the ``outages`` section: links (sender, receiver), 0-based, sender LEADER for the
+    leader, cut for start <= t_k < end.
+    """
 
     start: float
     end: float
@@ -75,19 +79,27 @@ class Outage:
     def label(self) -> str:
         """The entry as a user reads it (1-based)."""
         if self.everything:
-            what = "all links"
+            what = 'all links'
         else:
-            what = ", ".join(f"{'leader' if s == LEADER else s + 1}->{r + 1}" for s, r in self.links)
-        return f"[{self.start:g}, {self.end:g}) s: {what}"
+            what = ', '.join(
+                f'{"leader" if s == LEADER else s + 1}->{r + 1}' for s, r in self.links
+            )
+        return f'[{self.start:g}, {self.end:g}) s: {what}'
 
     def as_dict(self) -> dict:
         """1-based, as in the file."""
-        return {"start": self.start, "end": self.end,
-                "links": "all" if self.everything else [["leader" if s == LEADER else s + 1, r + 1] for s, r in self.links]}
+        return {
+            'start': self.start,
+            'end': self.end,
+            'links': 'all'
+            if self.everything
+            else [['leader' if s == LEADER else s + 1, r + 1] for s, r in self.links],
+        }
 
 
 class Outages:
-    """The cut steps of every link of a scenario.
+    """
+    The cut steps of every link of a scenario.
 
     ``entries``: :class:`Outage` (0-based links); ``dt``: the step [s]. A follower's inbox asks
     (core/inbox.py) :meth:`cut` per received sample (receiver = its own 0-based index, sender = the in-neighbour's
@@ -121,11 +133,13 @@ class Outages:
         return isinstance(other, Outages) and self.entries == other.entries and self.dt == other.dt
 
     def __repr__(self) -> str:
-        return f"Outages({[e.label() for e in self.entries]}, dt={self.dt:g})"
+        return f'Outages({[e.label() for e in self.entries]}, dt={self.dt:g})'
 
     def cut(self, receiver: int, sender: int, k: int) -> bool:
-        """Whether follower ``receiver`` (0-based) misses the sample of step ``k`` from ``sender``
-        (0-based follower index, or :data:`LEADER`)."""
+        """
+        Whether follower ``receiver`` (0-based) misses the sample of step ``k`` from ``sender``
+        (0-based follower index, or :data:`LEADER`).
+        """
         spans = self._spans.get((receiver, sender))
         if not spans:
             return False
@@ -141,9 +155,11 @@ class Outages:
         return self._spans.get((receiver, sender), ())
 
     def neighbour_masks(self, receivers, slot_sources, slot_masks, steps: int) -> np.ndarray:
-        """(steps, N, S) bool: step k of slot s of batch agent a (follower ``receivers[a]``) is cut.
+        """
+        (steps, N, S) bool: step k of slot s of batch agent a (follower ``receivers[a]``) is cut.
         ``slot_sources`` (N, S): the in-neighbour of each slot (0-based); ``slot_masks`` (N, S): 1 on
-        real slots, 0 on padding (never cut)."""
+        real slots, 0 on padding (never cut).
+        """
         src = np.asarray(slot_sources)
         N, S = src.shape
         out = np.zeros((steps, N, S), dtype=bool)
@@ -179,29 +195,30 @@ def _is_number(x) -> bool:
 
 def _time(entry: dict, key: str, where: str) -> float:
     if key not in entry:
-        raise ConfigError(f"{where}.{key}", "is required (seconds)")
+        raise ConfigError(f'{where}.{key}', 'is required (seconds)')
     x = entry[key]
     if not _is_number(x):
-        raise ConfigError(f"{where}.{key}", "must be a number (seconds)", x)
+        raise ConfigError(f'{where}.{key}', 'must be a number (seconds)', x)
     try:
         f = float(x)
     except OverflowError:
-        raise ConfigError(f"{where}.{key}", "must be a finite number (seconds)", x) from None
+        raise ConfigError(f'{where}.{key}', 'must be a finite number (seconds)', x) from None
     if not math.isfinite(f):
-        raise ConfigError(f"{where}.{key}", "must be a finite number (seconds)", f)
+        raise ConfigError(f'{where}.{key}', 'must be a finite number (seconds)', f)
     return f
 
 
 def _follower(x, N: int, where: str, role: str) -> int:
     """A 1-based follower number -> 0-based index."""
     if not (isinstance(x, int) and not isinstance(x, bool)) or not 1 <= x <= N:
-        extra = " or 'leader'" if role == "sender" else ""
-        raise ConfigError(where, f"{role} must be a follower number 1..{N}{extra}", x)
+        extra = " or 'leader'" if role == 'sender' else ''
+        raise ConfigError(where, f'{role} must be a follower number 1..{N}{extra}', x)
     return x - 1
 
 
 def parse_outages(data, graph, horizon: float, dt: float, key=None) -> Outages:
-    """Validate the ``outages`` section (the parsed YAML) against the graph and the horizon.
+    """
+    Validate the ``outages`` section (the parsed YAML) against the graph and the horizon.
 
     One :class:`ConfigError` naming the field (``outages``, ``outages[1].links[0]``, ...; list
     positions 0-based as in the YAML list) for the first bad value.
@@ -209,79 +226,113 @@ def parse_outages(data, graph, horizon: float, dt: float, key=None) -> Outages:
     if data is None:
         return Outages((), dt)
     if not isinstance(data, list):
-        raise ConfigError("outages", "must be a list of {start, end, links} entries (or absent)", data)
+        raise ConfigError(
+            'outages', 'must be a list of {start, end, links} entries (or absent)', data
+        )
     A, b, N = graph.adjacency, graph.pinning, graph.size
-    every = tuple([(LEADER, i) for i in range(N) if b[i] > 0]
-                  + [(j, i) for i in range(N) for j in graph.in_neighbours[i]])
+    every = tuple(
+        [(LEADER, i) for i in range(N) if b[i] > 0]
+        + [(j, i) for i in range(N) for j in graph.in_neighbours[i]]
+    )
     entries = []
     for m, entry in enumerate(data):
-        where = f"outages[{m}]"
+        where = f'outages[{m}]'
         if not isinstance(entry, dict):
-            raise ConfigError(where, "must be a mapping with start, end, links", entry)
+            raise ConfigError(where, 'must be a mapping with start, end, links', entry)
         for k in entry:
             if k not in ENTRY_KEYS:
                 text = str(k)  # as scenario._key shows a key
                 name = text if text and text.isprintable() and text.strip() == text else repr(text)
-                raise ConfigError(f"{where}.{name}", "unknown key (allowed: " + ", ".join(ENTRY_KEYS) + ")")
-        start = _time(entry, "start", where)
-        end = _time(entry, "end", where)
+                raise ConfigError(
+                    f'{where}.{name}', 'unknown key (allowed: ' + ', '.join(ENTRY_KEYS) + ')'
+                )
+        start = _time(entry, 'start', where)
+        end = _time(entry, 'end', where)
         if start < 0:
-            raise ConfigError(f"{where}.start", "must be >= 0 (seconds)", start)
+            raise ConfigError(f'{where}.start', 'must be >= 0 (seconds)', start)
         if not end > start:
-            raise ConfigError(f"{where}.end", f"must be greater than start = {start:g} (seconds)", end)
+            raise ConfigError(
+                f'{where}.end', f'must be greater than start = {start:g} (seconds)', end
+            )
         if not start < horizon:
-            raise ConfigError(f"{where}.start", f"must be before the end of the run (simulation.horizon = {horizon:g} s)",
-                                start)
-        if "links" not in entry:
-            raise ConfigError(f"{where}.links", "is required ('all' or a list of [sender, receiver] pairs)")
-        links = entry["links"]
-        if links == "all":
+            raise ConfigError(
+                f'{where}.start',
+                f'must be before the end of the run (simulation.horizon = {horizon:g} s)',
+                start,
+            )
+        if 'links' not in entry:
+            raise ConfigError(
+                f'{where}.links', "is required ('all' or a list of [sender, receiver] pairs)"
+            )
+        links = entry['links']
+        if links == 'all':
             entries.append(Outage(start, end, every, True))
             continue
         if not isinstance(links, list) or not links:
-            raise ConfigError(f"{where}.links", "must be 'all' or a non-empty list of [sender, receiver] pairs", links)
+            raise ConfigError(
+                f'{where}.links',
+                "must be 'all' or a non-empty list of [sender, receiver] pairs",
+                links,
+            )
         pairs = []
         for p, pair in enumerate(links):
-            lw = f"{where}.links[{p}]"
+            lw = f'{where}.links[{p}]'
             if not isinstance(pair, list) or len(pair) != 2:
-                raise ConfigError(lw, "must be a pair [sender, receiver] (sender a follower number or 'leader')", pair)
+                raise ConfigError(
+                    lw,
+                    "must be a pair [sender, receiver] (sender a follower number or 'leader')",
+                    pair,
+                )
             sender, receiver = pair
-            r = _follower(receiver, N, lw, "receiver")
-            if sender == "leader":
+            r = _follower(receiver, N, lw, 'receiver')
+            if sender == 'leader':
                 if not b[r] > 0:
-                    raise ConfigError(lw, f"not an edge of the graph: follower {r + 1} does not hear the leader "
-                                            f"(graph.pinning[{r}] = 0)", pair)
+                    raise ConfigError(
+                        lw,
+                        f'not an edge of the graph: follower {r + 1} does not hear the leader '
+                        f'(graph.pinning[{r}] = 0)',
+                        pair,
+                    )
                 pairs.append((LEADER, r))
                 continue
-            s = _follower(sender, N, lw, "sender")
+            s = _follower(sender, N, lw, 'sender')
             if not A[r, s] > 0:
-                raise ConfigError(lw, f"not an edge of the graph: follower {r + 1} does not hear follower {s + 1} "
-                                        f"(graph.adjacency[{r}][{s}] = 0)", pair)
+                raise ConfigError(
+                    lw,
+                    f'not an edge of the graph: follower {r + 1} does not hear follower {s + 1} '
+                    f'(graph.adjacency[{r}][{s}] = 0)',
+                    pair,
+                )
             pairs.append((s, r))
         entries.append(Outage(start, end, tuple(pairs), False))
     return Outages(entries, dt)
 
 
 def initial_sample(scenario, sender: int) -> np.ndarray:
-    """(2, n): what a receiver holds on a link before it has received anything (the hold rule's
+    """
+    (2, n): what a receiver holds on a link before it has received anything (the hold rule's
     sample of step 0): (q_j(0), q_j'(0)) of follower ``sender`` (0-based) from the scenario, or
-    (y_d(0), y_d'(0)) for :data:`LEADER` (the same scalar arithmetic as the simulator's samples)."""
+    (y_d(0), y_d'(0)) for :data:`LEADER` (the same scalar arithmetic as the simulator's samples).
+    """
     if sender == LEADER:
         return np.array([scenario.leader.value(0.0), scenario.leader.rate(0.0)], dtype=float)
     return np.array([scenario.initial.q[sender], scenario.initial.dq[sender]], dtype=float)
 
 
 def hold(cut, held, fresh):
-    """The hold rule (module docstring), the one implementation for one link and for a batch: the
+    """
+    The hold rule (module docstring), the one implementation for one link and for a batch: the
     sample a receiver uses at a step is ``held`` (the one it used at the step before) where its link is
     cut, else ``fresh``; what it uses becomes its next ``held``. ``cut``: a bool (one link; ``fresh``
     may then be None: a lockstep node does not wait for a cut step's message) or a bool mask that
-    broadcasts against the samples (a batch of slots or agents)."""
+    broadcasts against the samples (a batch of slots or agents).
+    """
     return np.where(cut, held, held if fresh is None else fresh)
 
 
 class HeldInputs:
-    """The hold rule for a batch whose inputs all come from one process (the simulator).
+    """
+    The hold rule for a batch whose inputs all come from one process (the simulator).
 
     Built once from the :class:`Outages`, the batch's slots (:class:`~.agent.AgentBatch`
     ``ids``, ``slot_sources``, ``graph_rows`` masks) and the inputs of step 0; then called once per
@@ -292,12 +343,20 @@ class HeldInputs:
     follower node (a batch of one) applies the same rule per link (:class:`~.inbox.Link`).
     """
 
-    def __init__(self, outages: Outages, receivers, slot_sources, slot_masks, steps: int, nbr0, leader0):
-        self.neighbour_cut = outages.neighbour_masks(receivers, slot_sources, slot_masks, steps)  # (K, N, S)
+    def __init__(
+        self, outages: Outages, receivers, slot_sources, slot_masks, steps: int, nbr0, leader0
+    ):
+        self.neighbour_cut = outages.neighbour_masks(
+            receivers, slot_sources, slot_masks, steps
+        )  # (K, N, S)
         self.leader_cut = outages.leader_masks(receivers, steps)  # (K, N)
         self.any_cut = self.neighbour_cut.any(axis=(1, 2)) | self.leader_cut.any(axis=1)  # (K,)
-        self.held_nbr = np.asarray(nbr0, dtype=float)  # (N, S, 2, n): the last received slot samples
-        self.held_leader = np.asarray(leader0, dtype=float)  # (2, n) shared or (N, 2, n): the last received y_d, y_d'
+        self.held_nbr = np.asarray(
+            nbr0, dtype=float
+        )  # (N, S, 2, n): the last received slot samples
+        self.held_leader = np.asarray(
+            leader0, dtype=float
+        )  # (2, n) shared or (N, 2, n): the last received y_d, y_d'
 
     def __call__(self, k: int, nbr: np.ndarray, leader: np.ndarray):
         if not self.any_cut[k]:

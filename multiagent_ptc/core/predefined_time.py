@@ -1,4 +1,5 @@
-"""The predefined-time pieces: gamma (Lemma 7, eq. 14), varpi (eqs. 28-29, 47), sig^a.
+"""
+The predefined-time pieces: gamma (Lemma 7, eq. 14), varpi (eqs. 28-29, 47), sig^a.
 
 See docs/paper.md ("Misprints and ambiguities") for the two misprints corrected here: eq. (28) uses
 ``lambda10^(-j+(1+alpha)/2)`` (not ``(lambda10^2)^...``), and gamma follows Lemma 7
@@ -13,7 +14,8 @@ from numba import njit
 
 
 def gamma_lemma7(alpha: float, beta: float) -> float:
-    """gamma of Lemma 7 (eq. 14) for the bound of eq. (63).
+    """
+    gamma of Lemma 7 (eq. 14) for the bound of eq. (63).
 
     With V' <= -(gamma/T)(V^p + b V^q), p = (1+alpha)/2, q = (1+beta)/2, k = a = 1,
     b = 3^((1-beta)/2):  gamma = Gamma(m1) Gamma(m2) / (q - p) * (1/b)^m1 with
@@ -22,7 +24,9 @@ def gamma_lemma7(alpha: float, beta: float) -> float:
     """
     m1 = (1.0 - alpha) / (beta - alpha)
     m2 = (beta - 1.0) / (beta - alpha)
-    return math.gamma(m1) * math.gamma(m2) / ((beta - alpha) / 2.0) * 3.0 ** ((beta - 1.0) * m1 / 2.0)
+    return (
+        math.gamma(m1) * math.gamma(m2) / ((beta - alpha) / 2.0) * 3.0 ** ((beta - 1.0) * m1 / 2.0)
+    )
 
 
 def gamma_algorithm1(alpha: float, beta: float) -> float:
@@ -44,7 +48,8 @@ def varpi_coefficients(alpha: float) -> tuple[float, float]:
 
 
 class VarpiTerm:
-    """The singularity-free power term of eqs. (28)/(47), used as the ratio varpi(s)/s.
+    """
+    The singularity-free power term of eqs. (28)/(47), used as the ratio varpi(s)/s.
 
     varpi(s) = s^((1+alpha)/2) for s >= lam, and a1 s lam^((alpha-1)/2) + a2 s^2 lam^((alpha-3)/2)
     below (s = z^T z, corrected eq. 28), which matches value and slope at s = lam.
@@ -79,8 +84,10 @@ class VarpiTerm:
 
 @njit(cache=True)
 def varpi_ratio(s, lam, power, c0, c1):
-    """varpi(s) / s of eq. (28) (corrected, see :class:`VarpiTerm`): s^((alpha-1)/2) for s >= lam,
-    c0 + c1 s below. Compiled: the control law (:func:`~.controller.control_batch`) calls it."""
+    """
+    varpi(s) / s of eq. (28) (corrected, see :class:`VarpiTerm`): s^((alpha-1)/2) for s >= lam,
+    c0 + c1 s below. Compiled: the control law (:func:`~.controller.control_batch`) calls it.
+    """
     if s >= lam:
         return s**power
     return c0 + c1 * s

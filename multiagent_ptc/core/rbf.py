@@ -1,4 +1,5 @@
-"""The Gaussian RBF basis of eq. (10); the controller needs only ||S(v)||^2 (eqs. 25, 38).
+"""
+The Gaussian RBF basis of eq. (10); the controller needs only ||S(v)||^2 (eqs. 25, 38).
 
 Centres are placed on the diagonal of the input space, u_k = c_k * (1, ..., 1), with the
 c_k evenly spaced over a range (the choice documented in the README): then
@@ -10,8 +11,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
+import numpy as np
 
 
 class RBFBasis:
@@ -23,7 +24,7 @@ class RBFBasis:
         self.inv_w2 = 1.0 / self.width**2
 
     @classmethod
-    def evenly_spaced(cls, nodes: int, low: float, high: float, width: float) -> "RBFBasis":
+    def evenly_spaced(cls, nodes: int, low: float, high: float, width: float) -> 'RBFBasis':
         return cls(np.linspace(low, high, nodes), width)
 
     def basis(self, v) -> np.ndarray:
@@ -34,13 +35,19 @@ class RBFBasis:
 
     def squared_norm(self, norm2: float, total: float, dim: float) -> float:
         """||S(v)||^2 from ||v||^2, sum(v) and m = dim v (see :func:`squared_norm_diagonal`)."""
-        return float(squared_norm_diagonal(float(norm2), float(total), float(dim), self.centres, self.inv_w2))
+        return float(
+            squared_norm_diagonal(
+                float(norm2), float(total), float(dim), self.centres, self.inv_w2
+            )
+        )
 
 
 @njit(cache=True)
 def squared_norm_diagonal(norm2, total, m, centres, inv_w2):
-    """||S(v)||^2 = sum_k exp(-2 ||v - c_k 1||^2 / zeta^2) of eq. (10) with centres on the diagonal,
-    from ||v||^2 = ``norm2``, sum(v) = ``total`` and m = dim v: ||v - c 1||^2 = ||v||^2 - 2 c sum(v) + m c^2."""
+    """
+    ||S(v)||^2 = sum_k exp(-2 ||v - c_k 1||^2 / zeta^2) of eq. (10) with centres on the diagonal,
+    from ||v||^2 = ``norm2``, sum(v) = ``total`` and m = dim v: ||v - c 1||^2 = ||v||^2 - 2 c sum(v) + m c^2.
+    """
     acc = 0.0
     for k in range(centres.shape[0]):
         c = centres[k]

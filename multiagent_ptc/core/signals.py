@@ -1,4 +1,5 @@
-"""Time signals: the leader reference y_d(t) (eq. 3) and the disturbance f_dis(t) (eq. 1).
+"""
+Time signals: the leader reference y_d(t) (eq. 3) and the disturbance f_dis(t) (eq. 1).
 
 Both are per-joint sinusoids ``offset + amplitude * sin(frequency * t + phase)``, evaluated
 with scalar ``math.sin`` so that every process computes bit-identical values for the same t.
@@ -6,8 +7,8 @@ with scalar ``math.sin`` so that every process computes bit-identical values for
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -22,7 +23,7 @@ class Sinusoid:
     offset: tuple[float, ...]
 
     @classmethod
-    def zero(cls, n: int) -> "Sinusoid":
+    def zero(cls, n: int) -> 'Sinusoid':
         z = (0.0,) * n
         return cls(z, z, z, z)
 
@@ -33,13 +34,18 @@ class Sinusoid:
     def value_columns(self, times) -> list[list[float]]:
         """The value on a list of times, one list per joint."""
         sin = math.sin
-        return [[o + a * sin(w * t + p) for t in times]
-                for a, w, p, o in zip(self.amplitude, self.frequency, self.phase, self.offset)]
+        return [
+            [o + a * sin(w * t + p) for t in times]
+            for a, w, p, o in zip(self.amplitude, self.frequency, self.phase, self.offset)
+        ]
 
     def rate_columns(self, times) -> list[list[float]]:
         """d/dt of :meth:`value_columns`."""
         cos = math.cos
-        return [[a * w * cos(w * t + p) for t in times] for a, w, p in zip(self.amplitude, self.frequency, self.phase)]
+        return [
+            [a * w * cos(w * t + p) for t in times]
+            for a, w, p in zip(self.amplitude, self.frequency, self.phase)
+        ]
 
     def value_list(self, t: float) -> list[float]:
         return [c[0] for c in self.value_columns((t,))]
@@ -58,5 +64,7 @@ class Sinusoid:
         """value and rate on a time grid, shapes (K, n), with the same scalar arithmetic."""
         ts = [float(t) for t in times]
         K = len(ts)
-        return (np.array(self.value_columns(ts)).reshape(self.dim, K).T.copy(),
-                np.array(self.rate_columns(ts)).reshape(self.dim, K).T.copy())
+        return (
+            np.array(self.value_columns(ts)).reshape(self.dim, K).T.copy(),
+            np.array(self.rate_columns(ts)).reshape(self.dim, K).T.copy(),
+        )

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
+import time
 from typing import Callable
 
 import numpy as np
@@ -16,8 +16,10 @@ from .scenario import Scenario
 
 @dataclass
 class Result:
-    """A run's samples: q, dq (K+1, N, n) at t_0..t_K; tau (held, before saturation) and applied
-    (K, N, n) over [t_k, t_k+1); events (K, N); theta (K+1, N); yd, yd_rate (K+1, n)."""
+    """
+    A run's samples: q, dq (K+1, N, n) at t_0..t_K; tau (held, before saturation) and applied
+    (K, N, n) over [t_k, t_k+1); events (K, N); theta (K+1, N); yd, yd_rate (K+1, n).
+    """
 
     scenario: Scenario
     times: np.ndarray
@@ -30,7 +32,7 @@ class Result:
     events: np.ndarray
     theta: np.ndarray
     wall_time: float = 0.0
-    trigger_name: str = ""
+    trigger_name: str = ''
 
     @property
     def saturated(self) -> np.ndarray:
@@ -38,8 +40,11 @@ class Result:
         return (self.tau != self.applied).any(axis=-1)
 
 
-def simulate(scenario: Scenario, progress: Callable[[int, int], None] | None = None,
-             progress_every: int = 1000) -> Result:
+def simulate(
+    scenario: Scenario,
+    progress: Callable[[int, int], None] | None = None,
+    progress_every: int = 1000,
+) -> Result:
     """Run the scenario in process; raise SimulationDiverged at the first bad step."""
     batch = AgentBatch(scenario, range(scenario.agents))
     K, N, n, dt = scenario.steps, scenario.agents, scenario.dof, scenario.simulation.dt
@@ -50,7 +55,9 @@ def simulate(scenario: Scenario, progress: Callable[[int, int], None] | None = N
     xs, theta, tau, applied, events = [], [], [], [], []
     leader = np.stack((yd, ydr), axis=1)[:, None]  # (K+1, 1, 2, n): one sample shared by the batch
     step, check, nbrs = batch.step, batch.check, batch.team_neighbour_array
-    if scenario.outages:  # cut links hold their last received sample (core/outage.py); else the plain loop
+    if (
+        scenario.outages
+    ):  # cut links hold their last received sample (core/outage.py); else the plain loop
         step = _held_step(batch, scenario, leader[0])
     limited = batch.limit is not None
     start = time.perf_counter()
@@ -64,7 +71,9 @@ def simulate(scenario: Scenario, progress: Callable[[int, int], None] | None = N
             applied.append(r.applied)
         bad = check()
         if bad is not None:
-            raise SimulationDiverged(k + 1, (k + 1) * dt, batch.ids[bad[0]], bad[1], batch.divergence_hint(bad[1]))
+            raise SimulationDiverged(
+                k + 1, (k + 1) * dt, batch.ids[bad[0]], bad[1], batch.divergence_hint(bad[1])
+            )
         if progress is not None and (k + 1) % progress_every == 0:
             progress(k + 1, K)
     xs.append(batch.x)
@@ -76,14 +85,23 @@ def simulate(scenario: Scenario, progress: Callable[[int, int], None] | None = N
     applied = np.array(applied, dtype=float).reshape(K, N, n) if limited else tau
     events = np.array(events, dtype=bool).reshape(K, N)
     wall = time.perf_counter() - start
-    return Result(scenario, times, q, dq, yd, ydr, tau, applied, events, theta, wall, batch.trigger.name)
+    return Result(
+        scenario, times, q, dq, yd, ydr, tau, applied, events, theta, wall, batch.trigger.name
+    )
 
 
 def _held_step(batch: AgentBatch, scenario: Scenario, leader0: np.ndarray):
     """``batch.step`` with the inputs of cut links replaced by their held samples (core/outage.py)."""
-    slot_masks = batch.graph_rows[:, batch.slots:2 * batch.slots]
-    hold = HeldInputs(scenario.outages, batch.ids, batch.slot_sources, slot_masks, scenario.steps,
-                      batch.team_neighbour_array(), leader0)
+    slot_masks = batch.graph_rows[:, batch.slots : 2 * batch.slots]
+    hold = HeldInputs(
+        scenario.outages,
+        batch.ids,
+        batch.slot_sources,
+        slot_masks,
+        scenario.steps,
+        batch.team_neighbour_array(),
+        leader0,
+    )
     step = batch.step
 
     def held_step(k, nbr, leader):
@@ -99,17 +117,23 @@ ARRAY_OVERHEAD = 160
 
 
 def memory_estimate(scenario: Scenario) -> int:
-    """Bytes :func:`simulate` holds at its peak for ``scenario`` (some 5-15 % above what it
+    """
+    Bytes :func:`simulate` holds at its peak for ``scenario`` (some 5-15 % above what it
     measures): per step the arrays the loop keeps (x, theta, tau, events, applied with a torque
     limit, a list slot each), the stacked result (q, dq, theta, tau, applied, events), the leader's
     samples and times, and with outages the cut masks of core/outage.py (K x N x slots, bool).
-    Lets a caller refuse a run that cannot fit before it starts."""
+    Lets a caller refuse a run that cannot fit before it starts.
+    """
     K, N, n = scenario.steps, scenario.agents, scenario.dof
     f, o = 8, ARRAY_OVERHEAD
     limited = scenario.simulation.torque_limit is not None
     inputs = 2 if limited else 1  # tau, and applied when it differs from tau
-    kept = (2 * N * n * f + o) + (N * f + o) + inputs * (N * n * f + o) + (N + o) + (3 + inputs) * 8
-    stacked = 2 * (2 * N * n * f) + N * f + inputs * N * n * f + N  # XV, then q and dq copied out of it
+    kept = (
+        (2 * N * n * f + o) + (N * f + o) + inputs * (N * n * f + o) + (N + o) + (3 + inputs) * 8
+    )
+    stacked = (
+        2 * (2 * N * n * f) + N * f + inputs * N * n * f + N
+    )  # XV, then q and dq copied out of it
     leader = (1 + 4 * n) * f  # times, y_d, y_d', and both stacked for the batch
     masks = (N * N + N) if scenario.outages else 0
     return int((K + 1) * (kept + stacked + leader + masks))

@@ -1,4 +1,5 @@
-"""Stamps and steps: every message of a run is stamped with simulated time t_k = k dt (both modes).
+"""
+Stamps and steps: every message of a run is stamped with simulated time t_k = k dt (both modes).
 
 The one conversion each way, used by the nodes, the input checks and the bag readers.
 """
@@ -15,8 +16,10 @@ def stamp_ns(k: int, dt: float) -> int:
 
 
 def step_of(ns: int, dt: float) -> int | None:
-    """The step of a stamp, or None if it is negative or more than :data:`GRID_TOLERANCE_NS` away
-    from the grid (a received message: it may come from anywhere)."""
+    """
+    The step of a stamp, or None if it is negative or more than :data:`GRID_TOLERANCE_NS` away
+    from the grid (a received message: it may come from anywhere).
+    """
     if ns < 0:
         return None
     k = int(round(ns / (dt * 1e9)))

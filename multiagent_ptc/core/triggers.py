@@ -1,4 +1,5 @@
-"""Event triggers behind one interface, per agent of a batch (eq. 40 and the baselines).
+"""
+Event triggers behind one interface, per agent of a batch (eq. 40 and the baselines).
 
 A trigger holds, per agent, the transmitted (held) input tau_i(t) = omega_i(t_k) and the
 step of the last event. At every sample it is handed omega_i and decides, once per step,
@@ -14,9 +15,9 @@ cheaper than NumPy calls, and it reads like the paper.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import operator
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,25 +37,29 @@ class TriggerParams:
     relative_offset: float  # the relative threshold's m (default n1)
     period_steps: int  # the periodic trigger's period (default 1)
     dynamic_lambda: float = 10.0  # the dynamic trigger's decay rate of eta (1/s)
-    dynamic_theta: float = 0.01  # the dynamic trigger's weight of eta (s): fire when excess >= eta / theta
+    dynamic_theta: float = (
+        0.01  # the dynamic trigger's weight of eta (s): fire when excess >= eta / theta
+    )
 
 
 class Trigger:
     """Base class: held input, last event step, and the loop over agents; subclasses define :meth:`fires`."""
 
-    name = "trigger"
+    name = 'trigger'
 
     def state(self) -> dict:
-        """The trigger's own state beyond the held input and the event steps (a checkpoint keeps it):
-        none for a static rule."""
+        """
+        The trigger's own state beyond the held input and the event steps (a checkpoint keeps it):
+        none for a static rule.
+        """
         return {}
 
     def load_state(self, state: dict) -> None:
         """Put back what :meth:`state` gave."""
 
-    def __init__(self, rule: str = "per_joint"):
-        if rule not in ("per_joint", "norm"):
-            raise ValueError(f"unknown trigger rule {rule!r}")
+    def __init__(self, rule: str = 'per_joint'):
+        if rule not in ('per_joint', 'norm'):
+            raise ValueError(f'unknown trigger rule {rule!r}')
         self.rule = rule
         self._held: list[list[float]] = []
         self.last_event: list[int] = []
@@ -68,9 +73,11 @@ class Trigger:
 
     @property
     def held(self) -> np.ndarray:
-        """The held (last transmitted) input tau_i of every agent, (N, n).
+        """
+        The held (last transmitted) input tau_i of every agent, (N, n).
 
-        Rebuilt only after an event; the array is never modified in place (treat it as read-only)."""
+        Rebuilt only after an event; the array is never modified in place (treat it as read-only).
+        """
         if self._held_array is None:
             self._held_array = np.array(self._held)
             self._held_array.flags.writeable = False
@@ -81,36 +88,50 @@ class Trigger:
         raise NotImplementedError
 
     def limits(self, held: list[float]) -> list[float]:
-        """The thresholds on |e| for a held input: bound(|tau_j|) per joint, or [bound(||tau||)] for the
-        norm rule. They change only with tau, i.e. at events, so :meth:`update` keeps them per agent."""
-        if self.rule == "norm":
+        """
+        The thresholds on |e| for a held input: bound(|tau_j|) per joint, or [bound(||tau||)] for the
+        norm rule. They change only with tau, i.e. at events, so :meth:`update` keeps them per agent.
+        """
+        if self.rule == 'norm':
             return [self.bound(math.sqrt(sum(t * t for t in held)))]
         return [self.bound(abs(t)) for t in held]
 
-    def fires(self, step: int, last_event: int, omega: list[float], held: list[float], limits=None) -> bool:
-        """Whether one agent transmits, given its omega_i and held tau_i (per joint), and
-        ``limits`` = :meth:`limits` of ``held`` if already known."""
+    def fires(
+        self, step: int, last_event: int, omega: list[float], held: list[float], limits=None
+    ) -> bool:
+        """
+        Whether one agent transmits, given its omega_i and held tau_i (per joint), and
+        ``limits`` = :meth:`limits` of ``held`` if already known.
+        """
         if limits is None:
             limits = self.limits(held)
         return self.fires_rows(step, [last_event], [omega], [held], [limits])[0]
 
     def fires_rows(self, step: int, last_events, omegas, helds, limits) -> list[bool]:
-        """:meth:`fires` for every agent (rows of floats): |e_j| = |omega_j - tau_j| >= limit_j for some
-        joint j (per_joint), or ||e|| >= limit (norm). An agent that never transmitted always does."""
-        if self.rule == "norm":
-            return [last < 0 or math.sqrt(sum((w - t) * (w - t) for w, t in zip(om, h))) >= lim[0]
-                    for last, om, h, lim in zip(last_events, omegas, helds, limits)]
+        """
+        :meth:`fires` for every agent (rows of floats): |e_j| = |omega_j - tau_j| >= limit_j for some
+        joint j (per_joint), or ||e|| >= limit (norm). An agent that never transmitted always does.
+        """
+        if self.rule == 'norm':
+            return [
+                last < 0 or math.sqrt(sum((w - t) * (w - t) for w, t in zip(om, h))) >= lim[0]
+                for last, om, h, lim in zip(last_events, omegas, helds, limits)
+            ]
         ge, sub = operator.ge, operator.sub
-        return [last < 0 or any(map(ge, map(abs, map(sub, om, h)), lim))
-                for last, om, h, lim in zip(last_events, omegas, helds, limits)]
+        return [
+            last < 0 or any(map(ge, map(abs, map(sub, om, h)), lim))
+            for last, om, h, lim in zip(last_events, omegas, helds, limits)
+        ]
 
     def update(self, step: int, omega) -> list[bool]:
-        """Decide this step's events for every agent, update the held input, return the event flags.
+        """
+        Decide this step's events for every agent, update the held input, return the event flags.
 
         An event whose omega_i has a NaN or inf is refused: no transmission, the held tau_i stays the
         last finite one, and ``refused[i]`` counts it.
 
-        ``omega``: (N, n) array or N lists of n floats."""
+        ``omega``: (N, n) array or N lists of n floats.
+        """
         if isinstance(omega, np.ndarray):
             omega = omega.tolist()
         held, last, lim = self._held, self.last_event, self._limits
@@ -130,14 +151,15 @@ class Trigger:
 
 
 class SwitchingThreshold(Trigger):
-    """The paper's switching threshold (eq. 40, cited as 41), with e = omega - tau:
+    """
+    The paper's switching threshold (eq. 40, cited as 41), with e = omega - tau:
 
     fire when |e| >= rho |tau| + n1 while |tau| < D (relative), or |e| >= n2 while |tau| >= D (fixed).
     """
 
-    name = "switching"
+    name = 'switching'
 
-    def __init__(self, rho: float, n1: float, n2: float, D: float, rule: str = "per_joint"):
+    def __init__(self, rho: float, n1: float, n2: float, D: float, rule: str = 'per_joint'):
         super().__init__(rule)
         self.rho, self.n1, self.n2, self.D = rho, n1, n2, D
 
@@ -148,9 +170,9 @@ class SwitchingThreshold(Trigger):
 class FixedThreshold(Trigger):
     """Fixed threshold: fire when |e| >= m (the paper's Ref. [21])."""
 
-    name = "fixed"
+    name = 'fixed'
 
-    def __init__(self, threshold: float, rule: str = "per_joint"):
+    def __init__(self, threshold: float, rule: str = 'per_joint'):
         super().__init__(rule)
         self.threshold = threshold
 
@@ -161,9 +183,9 @@ class FixedThreshold(Trigger):
 class RelativeThreshold(Trigger):
     """Relative threshold: fire when |e| >= delta |tau| + m (the paper's Ref. [22])."""
 
-    name = "relative"
+    name = 'relative'
 
-    def __init__(self, delta: float, offset: float, rule: str = "per_joint"):
+    def __init__(self, delta: float, offset: float, rule: str = 'per_joint'):
         super().__init__(rule)
         self.delta, self.offset = delta, offset
 
@@ -175,9 +197,9 @@ class Periodic(Trigger):
     """Time-triggered: transmit every ``period`` steps (period 1: every step, the classic baseline)."""
 
     def __init__(self, period: int = 1):
-        super().__init__("per_joint")
+        super().__init__('per_joint')
         self.period = int(period)
-        self.name = "time" if self.period == 1 else f"periodic_{self.period}"
+        self.name = 'time' if self.period == 1 else f'periodic_{self.period}'
 
     def limits(self, held):
         return None
@@ -187,7 +209,8 @@ class Periodic(Trigger):
 
 
 class DynamicThreshold(SwitchingThreshold):
-    """A dynamic event trigger (not in the paper; the dynamic rule of Girard, IEEE TAC 60(7), 2015, on
+    """
+    A dynamic event trigger (not in the paper; the dynamic rule of Girard, IEEE TAC 60(7), 2015, on
     the switching threshold of eq. (40)): agent i keeps an internal variable eta_i >= 0 and fires when
 
         theta_d * x_k >= eta_k,   x_k = max_j (|e_j| - b_j)   (per_joint; ||e|| - b for ``norm``),
@@ -200,11 +223,14 @@ class DynamicThreshold(SwitchingThreshold):
     grows (a credit of ~ b / lambda_d), and an excess of e beyond it is spent from the credit before
     an event is sent: the short excursions that a static threshold answers with a burst of events
     are absorbed, a lasting one still fires once eta is spent (eta = 0 is the static rule). The
-    filter state eta lives in the trigger, so the nodes and the simulator run it alike."""
+    filter state eta lives in the trigger, so the nodes and the simulator run it alike.
+    """
 
-    name = "dynamic"
+    name = 'dynamic'
 
-    def __init__(self, rho, n1, n2, D, lam: float, theta: float, dt: float, rule: str = "per_joint"):
+    def __init__(
+        self, rho, n1, n2, D, lam: float, theta: float, dt: float, rule: str = 'per_joint'
+    ):
         super().__init__(rho, n1, n2, D, rule)
         self.lam, self.theta_d, self.dt = lam, theta, dt
 
@@ -214,12 +240,12 @@ class DynamicThreshold(SwitchingThreshold):
         self._excess = [0.0] * agents
 
     def state(self) -> dict:
-        return {"eta": [float(e) for e in self.eta]}
+        return {'eta': [float(e) for e in self.eta]}
 
     def load_state(self, state: dict) -> None:
-        eta = [float(e) for e in state["eta"]]
+        eta = [float(e) for e in state['eta']]
         if len(eta) != len(self.eta):
-            raise ValueError(f"{len(eta)} values of eta for {len(self.eta)} agents")
+            raise ValueError(f'{len(eta)} values of eta for {len(self.eta)} agents')
         self.eta = eta
 
     def fires_rows(self, step, last_events, omegas, helds, limits) -> list[bool]:
@@ -228,7 +254,7 @@ class DynamicThreshold(SwitchingThreshold):
             if last < 0:
                 out.append(True)
                 continue
-            if self.rule == "norm":
+            if self.rule == 'norm':
                 x = math.sqrt(sum((w - t) * (w - t) for w, t in zip(om, h))) - lim[0]
             else:
                 x = max(abs(w - t) - b for w, t, b in zip(om, h, lim))
@@ -246,19 +272,23 @@ class DynamicThreshold(SwitchingThreshold):
 
 
 def make_trigger(spec: TriggerParams, dt: float = 0.001) -> Trigger:
-    """A trigger from a validated ``trigger`` section of a scenario (``dt``: the control period, which
-    the dynamic trigger's filter steps with)."""
+    """
+    A trigger from a validated ``trigger`` section of a scenario (``dt``: the control period, which
+    the dynamic trigger's filter steps with).
+    """
     kind, rule = spec.type, spec.rule
-    if kind == "switching":
+    if kind == 'switching':
         return SwitchingThreshold(spec.rho, spec.n1, spec.n2, spec.D, rule)
-    if kind == "fixed":
+    if kind == 'fixed':
         return FixedThreshold(spec.fixed_threshold, rule)
-    if kind == "relative":
+    if kind == 'relative':
         return RelativeThreshold(spec.relative_delta, spec.relative_offset, rule)
-    if kind == "time":
+    if kind == 'time':
         return Periodic(1)
-    if kind == "periodic":
+    if kind == 'periodic':
         return Periodic(spec.period_steps)
-    if kind == "dynamic":
-        return DynamicThreshold(spec.rho, spec.n1, spec.n2, spec.D, spec.dynamic_lambda, spec.dynamic_theta, dt, rule)
-    raise ValueError(f"unknown trigger type {kind!r}")
+    if kind == 'dynamic':
+        return DynamicThreshold(
+            spec.rho, spec.n1, spec.n2, spec.D, spec.dynamic_lambda, spec.dynamic_theta, dt, rule
+        )
+    raise ValueError(f'unknown trigger type {kind!r}')

@@ -1,4 +1,5 @@
-"""What the nodes share: topic names, QoS, stamps, parameters, and the process wrapper.
+"""
+What the nodes share: topic names, QoS, stamps, parameters, and the process wrapper.
 
 Topic names, relative to the node's namespace (users and tools rely on them; followers are numbered
 1..N as in the paper); with no namespace (the default) they are these, under ``NS`` (``team
@@ -27,50 +28,58 @@ import time
 
 from ..core.errors import ConfigError
 
-LEADER_TOPIC = "leader/reference"
-CLOCK_TOPIC = "clock"
-RECORDER_PROGRESS_TOPIC = "recorder/progress"
-MODES = ("lockstep", "realtime")
-ROOT_NAMESPACE = "/"
+LEADER_TOPIC = 'leader/reference'
+CLOCK_TOPIC = 'clock'
+RECORDER_PROGRESS_TOPIC = 'recorder/progress'
+MODES = ('lockstep', 'realtime')
+ROOT_NAMESPACE = '/'
 
 
 def state_topic(i: int) -> str:
     """Joint states of follower i (1-based)."""
-    return f"follower_{i}/joint_states"
+    return f'follower_{i}/joint_states'
 
 
 def tau_topic(i: int) -> str:
-    return f"follower_{i}/tau"
+    return f'follower_{i}/tau'
 
 
 def diagnostics_topic(i: int) -> str:
-    return f"follower_{i}/diagnostics"
+    return f'follower_{i}/diagnostics'
 
 
 def in_namespace(topic: str, namespace: str = ROOT_NAMESPACE) -> str:
-    """The absolute name of a relative ``topic`` of a node in ``namespace`` (as rclpy resolves it: the
+    """
+    The absolute name of a relative ``topic`` of a node in ``namespace`` (as rclpy resolves it: the
     names above have no ``~`` and no substitution), for whoever reads the names without a node: a
-    bag, a test, the launcher."""
-    return namespace.rstrip("/") + "/" + topic
+    bag, a test, the launcher.
+    """
+    return namespace.rstrip('/') + '/' + topic
 
 
-_NAMESPACE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
+_NAMESPACE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
 
 
 def check_namespace(text: str | None) -> str:
-    """A team's namespace as ``__ns`` takes it: absolute (a missing leading ``/`` is added), or the
+    """
+    A team's namespace as ``__ns`` takes it: absolute (a missing leading ``/`` is added), or the
     root for None, "" and "/"; ConfigError unless it is ``/``-separated tokens of letters, digits
-    and underscores, none starting with a digit (ROS's rule)."""
-    if text is None or text.strip() in ("", ROOT_NAMESPACE):
+    and underscores, none starting with a digit (ROS's rule).
+    """
+    if text is None or text.strip() in ('', ROOT_NAMESPACE):
         return ROOT_NAMESPACE
-    ns = text.strip() if text.strip().startswith("/") else "/" + text.strip()
+    ns = text.strip() if text.strip().startswith('/') else '/' + text.strip()
     if not _NAMESPACE.match(ns):
-        raise ConfigError("namespace", "must be names of letters, digits and _ separated by /, none "
-                            "starting with a digit (e.g. /team_a)", text)
+        raise ConfigError(
+            'namespace',
+            'must be names of letters, digits and _ separated by /, none '
+            'starting with a digit (e.g. /team_a)',
+            text,
+        )
     return ns
 
 
-_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
+_STAMP = struct.Struct('<iI')  # builtin_interfaces/Time right after the 4-byte CDR header
 
 
 def stamp_of_cdr(data: bytes) -> int:
@@ -83,8 +92,8 @@ def message_class(type_name: str):
     """The Python class of an installed message type such as ``sensor_msgs/msg/JointState``."""
     import importlib
 
-    pkg, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    pkg, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
 
 
 def set_stamp(stamp, ns: int) -> None:
@@ -105,7 +114,8 @@ LIVELINESS_LEASE = 1.0
 
 
 def qos_profile(depth: int, lease: float | None = None):
-    """Reliable, transient-local, keep-last ``depth``: the QoS of every topic of a run. ``lease``:
+    """
+    Reliable, transient-local, keep-last ``depth``: the QoS of every topic of a run. ``lease``:
     automatic liveliness with this lease in seconds (offered by a publisher, asked for by a
     subscription, which needs lease >= the offered one to match); None keeps the infinite default.
 
@@ -115,10 +125,20 @@ def qos_profile(depth: int, lease: float | None = None):
     reach it. With transient local the late reader gets the writer's history (``depth`` samples,
     :attr:`~multiagent_ptc.core.runahead.RunAhead.topic_depth`). The run-ahead window bounds every queue in lockstep.
     """
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import (
+        DurabilityPolicy,
+        HistoryPolicy,
+        LivelinessPolicy,
+        QoSProfile,
+        ReliabilityPolicy,
+    )
 
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
     if lease is not None:
         from rclpy.duration import Duration
 
@@ -128,59 +148,80 @@ def qos_profile(depth: int, lease: float | None = None):
 
 
 def subscription_qos_for(offered, depth: int):
-    """The QoS to record a topic with, adapted to its publishers' offered QoS (as rosbag2 does):
-    reliable if every publisher is, transient local if every publisher is, keep-last ``depth``."""
+    """
+    The QoS to record a topic with, adapted to its publishers' offered QoS (as rosbag2 does):
+    reliable if every publisher is, transient local if every publisher is, keep-last ``depth``.
+    """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
     local = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if local else DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if local else DurabilityPolicy.VOLATILE,
+    )
 
 
 def resolve_scenario(path: str) -> str:
     """A scenario path as given, or a file name under the installed share/config or the source config/."""
     if not path:
-        raise ConfigError("scenario", "parameter is required (a scenario YAML file)")
+        raise ConfigError('scenario', 'parameter is required (a scenario YAML file)')
     if os.path.isfile(path):
         return path
     candidates = []
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        candidates.append(os.path.join(get_package_share_directory("multiagent_ptc"), "config", path))
+        candidates.append(
+            os.path.join(get_package_share_directory('multiagent_ptc'), 'config', path)
+        )
     except Exception:  # not installed in an ament prefix: fall back to the source tree
         pass
-    candidates.append(os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "config", path))
+    candidates.append(
+        os.path.join(
+            os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
+            'config',
+            path,
+        )
+    )
     for c in candidates:
         if os.path.isfile(c):
             return c
-    raise ConfigError("scenario", "file not found (a path, or a name under the package's config/)", path)
+    raise ConfigError(
+        'scenario', "file not found (a path, or a name under the package's config/)", path
+    )
 
 
 def peek_parameter(argv: list[str], name: str):
-    """The value of ``-p name:=V`` / ``--param name:=V`` after --ros-args (a string, as given), or in a
-    --params-file (as parsed), before any node exists; None if it is not given."""
+    """
+    The value of ``-p name:=V`` / ``--param name:=V`` after --ros-args (a string, as given), or in a
+    --params-file (as parsed), before any node exists; None if it is not given.
+    """
     import yaml
 
     value = None
     in_ros = False
     for idx, a in enumerate(argv):
-        if a == "--ros-args":
+        if a == '--ros-args':
             in_ros = True
-        elif a == "--":
+        elif a == '--':
             in_ros = False
-        elif in_ros and a in ("-p", "--param") and idx + 1 < len(argv):
-            key, _, val = argv[idx + 1].partition(":=")
+        elif in_ros and a in ('-p', '--param') and idx + 1 < len(argv):
+            key, _, val = argv[idx + 1].partition(':=')
             if key == name:
                 value = val
-        elif in_ros and a == "--params-file" and idx + 1 < len(argv):
+        elif in_ros and a == '--params-file' and idx + 1 < len(argv):
             try:
-                with open(argv[idx + 1], encoding="utf-8") as f:
+                with open(argv[idx + 1], encoding='utf-8') as f:
                     data = yaml.safe_load(f) or {}
                 for section in data.values():
-                    params = (section or {}).get("ros__parameters", {}) if isinstance(section, dict) else {}
+                    params = (
+                        (section or {}).get('ros__parameters', {})
+                        if isinstance(section, dict)
+                        else {}
+                    )
                     if name in params and value is None:
                         value = params[name]
             except (OSError, yaml.YAMLError, AttributeError):
@@ -208,7 +249,8 @@ class Stopped(Exception):
 
 
 class Teardown:
-    """A deadline on a node's teardown (executor, node, rclpy shutdown).
+    """
+    A deadline on a node's teardown (executor, node, rclpy shutdown).
 
     Everything the node owns (the bag, the last messages, acknowledged) is done before teardown
     starts; what is left is rclpy's and Fast DDS's own clean-up, which was seen to hang in
@@ -230,8 +272,11 @@ class Teardown:
             self._timer.start()
 
     def _expire(self) -> None:
-        print(f"{self.name}: ROS teardown still running after {self.LIMIT:g} s; exiting (exit code {self.code})",
-              file=sys.stderr, flush=True)
+        print(
+            f'{self.name}: ROS teardown still running after {self.LIMIT:g} s; exiting (exit code {self.code})',
+            file=sys.stderr,
+            flush=True,
+        )
         sys.stdout.flush()
         os._exit(self.code)
 
@@ -241,7 +286,8 @@ class Teardown:
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM; the nodes' wait loops check it every few tens of milliseconds.
+    """
+    Set by SIGINT/SIGTERM; the nodes' wait loops check it every few tens of milliseconds.
 
     While ``immediate`` is true (start-up: imports, the scenario, the arms, compiling the control law
     on a cold cache) a signal also raises :class:`Stopped` at once, so a stop never waits for a slow
@@ -273,7 +319,8 @@ class StopFlag:
 
 
 def run_process(body, name: str, argv: list[str] | None = None) -> int:
-    """Run ``body(args, stop)`` inside an rclpy context; map outcomes to exit codes.
+    """
+    Run ``body(args, stop)`` inside an rclpy context; map outcomes to exit codes.
 
     0: finished or stopped by SIGINT/SIGTERM; 1: NodeFailure; 2: bad scenario or parameter.
     """
@@ -283,7 +330,7 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
     # Fast DDS publishes synchronously by default in Jazzy (the publishing thread delivers to every
     # matched reader); asynchronous publication measured 1.4x faster for the lockstep team here
     # (benchmarks/lockstep_speed.py). Reliable delivery is the same; a user's setting wins.
-    os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
+    os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'ASYNCHRONOUS')
     try:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
@@ -294,8 +341,10 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
         except Stopped:
             raise
         except Exception as exc:  # malformed --ros-args
-            print(f"{name}: error: bad ROS arguments ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})",
-                  file=sys.stderr)
+            print(
+                f'{name}: error: bad ROS arguments ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})',
+                file=sys.stderr,
+            )
             return 2
     except Stopped:  # before rclpy was up: nothing to shut down
         return 0
@@ -306,10 +355,10 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
     except (Stopped, KeyboardInterrupt):
         code = 0
     except ConfigError as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr)
+        print(f'{name}: error: {exc}', file=sys.stderr)
         code = 2
     except NodeFailure as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr)
+        print(f'{name}: error: {exc}', file=sys.stderr)
         code = 1
     finally:
         teardown.code = code
@@ -323,55 +372,77 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
     return code
 
 
-def declare(node, name, default, description=""):
+def declare(node, name, default, description=''):
     """Declare a parameter; the value must have the default's type (an int is accepted for a float)."""
     from rcl_interfaces.msg import ParameterDescriptor
 
-    value = node.declare_parameter(name, default, ParameterDescriptor(description=description, dynamic_typing=True)).value
+    value = node.declare_parameter(
+        name, default, ParameterDescriptor(description=description, dynamic_typing=True)
+    ).value
     if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if type(value) is not type(default):
-        kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}[type(default)]
-        raise ConfigError(name, f"parameter must be {kind}", value)
+        kind = {bool: 'a boolean', int: 'an integer', float: 'a number', str: 'a string'}[
+            type(default)
+        ]
+        raise ConfigError(name, f'parameter must be {kind}', value)
     return value
 
 
-def declare_seconds(node, name, default: float, description="", zero: bool = False) -> float:
-    """Declare a duration or time parameter (a number): finite and > 0, or >= 0 when ``zero`` (then
-    0 means "not set"); anything else fails at once with one line (exit code 2)."""
+def declare_seconds(node, name, default: float, description='', zero: bool = False) -> float:
+    """
+    Declare a duration or time parameter (a number): finite and > 0, or >= 0 when ``zero`` (then
+    0 means "not set"); anything else fails at once with one line (exit code 2).
+    """
     import math
 
     value = declare(node, name, float(default), description)
     if not math.isfinite(value) or value < 0 or (value == 0 and not zero):
-        raise ConfigError(name, f"must be a finite number of seconds {'>=' if zero else '>'} 0", value)
+        raise ConfigError(
+            name, f'must be a finite number of seconds {">=" if zero else ">"} 0', value
+        )
     return value
 
 
 def declare_run_parameters(obj, timeout_help: str) -> str:
     """The parameters every team node shares, set on ``obj``; returns the scenario path given."""
     node = obj.node
-    path = declare(node, "scenario", "", "scenario YAML file (a path, or a name under the package's config/)")
-    obj.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
-    obj.window = declare(node, "window", 50, "steps the leader may run ahead of the slowest follower")
-    obj.record = declare(node, "record", False, "a recorder will subscribe: wait for it")
-    obj.startup_timeout = declare_seconds(node, "startup_timeout", 60.0, "seconds to wait for peers at start")
-    obj.timeout = declare_seconds(node, "timeout", 10.0, timeout_help)
-    obj.start_at = declare_seconds(node, "start_at", 0.0, "realtime: wall-clock epoch seconds to start (0: when "
-                                   "matched)", zero=True)
+    path = declare(
+        node, 'scenario', '', "scenario YAML file (a path, or a name under the package's config/)"
+    )
+    obj.mode = declare(node, 'mode', 'lockstep', 'lockstep or realtime')
+    obj.window = declare(
+        node, 'window', 50, 'steps the leader may run ahead of the slowest follower'
+    )
+    obj.record = declare(node, 'record', False, 'a recorder will subscribe: wait for it')
+    obj.startup_timeout = declare_seconds(
+        node, 'startup_timeout', 60.0, 'seconds to wait for peers at start'
+    )
+    obj.timeout = declare_seconds(node, 'timeout', 10.0, timeout_help)
+    obj.start_at = declare_seconds(
+        node,
+        'start_at',
+        0.0,
+        'realtime: wall-clock epoch seconds to start (0: when matched)',
+        zero=True,
+    )
     if obj.mode not in MODES:
-        raise ConfigError("mode", "must be 'lockstep' or 'realtime'", obj.mode)
+        raise ConfigError('mode', "must be 'lockstep' or 'realtime'", obj.mode)
     if obj.window < 1:
-        raise ConfigError("window", "must be >= 1", obj.window)
+        raise ConfigError('window', 'must be >= 1', obj.window)
     return path
 
 
 class IdentityClash(ConfigError):
-    """Another node of this node's role (a second follower_i, a second leader) runs in its ROS domain
-    and namespace: one line naming the clash and the way out, exit code 2."""
+    """
+    Another node of this node's role (a second follower_i, a second leader) runs in its ROS domain
+    and namespace: one line naming the clash and the way out, exit code 2.
+    """
 
 
 class IdentityCheck:
-    """One node of a role per (ROS domain, namespace): the role's topic (a follower's joint states,
+    """
+    One node of a role per (ROS domain, namespace): the role's topic (a follower's joint states,
     the leader's reference) has exactly one publisher, its node's.
 
     Looked at during the node's start-up wait, before it publishes anything (so the team already
@@ -405,9 +476,11 @@ class IdentityCheck:
         self.matched = False
 
     def look(self, executor, peers_ready: bool = True) -> bool:
-        """Raise :class:`IdentityClash` on a clash; True once nothing is left undecided. ``executor``:
+        """
+        Raise :class:`IdentityClash` on a clash; True once nothing is left undecided. ``executor``:
         the node's (it delivers the probe's liveliness events); ``peers_ready``: whether every peer
-        this node waits for has matched."""
+        this node waits for has matched.
+        """
         topic = self.publisher.topic_name
         infos = self.node.get_publishers_info_by_topic(topic)
         now = time.monotonic()
@@ -416,8 +489,9 @@ class IdentityCheck:
         if peers_ready and self.peers_at is None:
             self.peers_at = now
         if len(infos) < 2:
-            return self.peers_at is not None and now - self.peers_at >= max(self.SETTLE,
-                                                                             self.peers_at - self.first_look)
+            return self.peers_at is not None and now - self.peers_at >= max(
+                self.SETTLE, self.peers_at - self.first_look
+            )
         if self.lease is not None:
             if self.probe is None:
                 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -425,47 +499,67 @@ class IdentityCheck:
                 def heard(info) -> None:
                     self.alive = info.alive_count
 
-                def sample(_msg) -> None:  # a writer that delivers (its transient-local history) is alive
+                def sample(
+                    _msg,
+                ) -> None:  # a writer that delivers (its transient-local history) is alive
                     self.alive = max(self.alive, 1)
 
                 self.since = now
                 self.probe = self.node.create_subscription(
-                    message_class(infos[0].topic_type), topic, sample,
-                    qos_profile(1, self.lease), raw=True, event_callbacks=SubscriptionEventCallbacks(liveliness=heard))
-                executor.add_node(self.node)  # an EventsExecutor takes a node's new entities so (no-op otherwise)
+                    message_class(infos[0].topic_type),
+                    topic,
+                    sample,
+                    qos_profile(1, self.lease),
+                    raw=True,
+                    event_callbacks=SubscriptionEventCallbacks(liveliness=heard),
+                )
+                executor.add_node(
+                    self.node
+                )  # an EventsExecutor takes a node's new entities so (no-op otherwise)
             if not self.matched and self.probe.get_publisher_count() > 0:
-                self.matched, self.since = True, now  # a live writer now has two leases to be heard
+                self.matched, self.since = (
+                    True,
+                    now,
+                )  # a live writer now has two leases to be heard
             if self.alive < 1:
                 return now - self.since > 2 * self.lease
         raise IdentityClash(topic, self.clash_line(infos))
 
     def recheck(self) -> None:
-        """Raise :class:`IdentityClash` if the graph now lists another writer of the role's topic: for a
+        """
+        Raise :class:`IdentityClash` if the graph now lists another writer of the role's topic: for a
         node that has waited in vain for its first input (a team already far ahead of it is the likely
-        reason, its writer discovered only after the start-up look settled)."""
+        reason, its writer discovered only after the start-up look settled).
+        """
         infos = self.node.get_publishers_info_by_topic(self.publisher.topic_name)
         if len(infos) >= 2:
             raise IdentityClash(self.publisher.topic_name, self.clash_line(infos))
 
     def clash_line(self, infos) -> str:
-        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
-        own = f"{self.node.get_namespace().rstrip('/')}/{self.node.get_name()}"
+        names = [f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos]
+        own = f'{self.node.get_namespace().rstrip("/")}/{self.node.get_name()}'
         if own in names:
             names.remove(own)  # one of them is this node's (the other one may have the same name)
-        where = f"ROS domain {self.node.context.get_domain_id()}, namespace {self.node.get_namespace()}"
-        return (f"already published by {', '.join(names)}: another {self.role} runs in {where}; start this "
-                "one (its team) in another ROS_DOMAIN_ID or under another --namespace")
+        where = f'ROS domain {self.node.context.get_domain_id()}, namespace {self.node.get_namespace()}'
+        return (
+            f'already published by {", ".join(names)}: another {self.role} runs in {where}; start this '
+            'one (its team) in another ROS_DOMAIN_ID or under another --namespace'
+        )
 
 
 class ProcessNode:
-    """One rclpy node per process, driven from the main thread with an EventsExecutor (the fastest
-    executor measured here; its spin() in a thread hung, so it is spun from the run loop)."""
+    """
+    One rclpy node per process, driven from the main thread with an EventsExecutor (the fastest
+    executor measured here; its spin() in a thread hung, so it is spun from the run loop).
+    """
 
-    process_name = "node"
+    process_name = 'node'
 
     def __init__(self, stop: StopFlag, node_name: str, node=None, executor=None):
-        """``node``, ``executor``: given when several nodes share one process (nodes/host.py); the
-        executor is then the host's (spun by the host, shut down by it)."""
+        """
+        ``node``, ``executor``: given when several nodes share one process (nodes/host.py); the
+        executor is then the host's (spun by the host, shut down by it).
+        """
         import rclpy
 
         self.stop = stop
@@ -486,39 +580,50 @@ class ProcessNode:
         self.executor.spin_once(timeout_sec=timeout)
 
     def wait_matched(self, subscriptions, publishers, timeout: float, identity=None) -> None:
-        """Wait until each subscription has a publisher and each (publisher, n) has n subscribers:
+        """
+        Wait until each subscription has a publisher and each (publisher, n) has n subscribers:
         only then is every message of the run delivered (volatile, reliable). ``identity``: an
         :class:`IdentityCheck` looked at on every pass (a clash raises it) and settled before this
-        returns."""
+        returns.
+        """
         deadline = time.monotonic() + timeout
         while True:
             missing = [s.topic_name for s in subscriptions if s.get_publisher_count() < 1]
-            missing += [f"{p.topic_name} subscribers ({p.get_subscription_count()}/{n})"
-                        for p, n in publishers if p.get_subscription_count() < n]
+            missing += [
+                f'{p.topic_name} subscribers ({p.get_subscription_count()}/{n})'
+                for p, n in publishers
+                if p.get_subscription_count() < n
+            ]
             settled = identity is None or identity.look(self.executor, not missing)
             if not missing and settled:
                 return
             if time.monotonic() > deadline:
-                raise NodeFailure(f"{self.node.get_name()}: peers missing after {timeout:g} s: " + ", ".join(missing))
+                raise NodeFailure(
+                    f'{self.node.get_name()}: peers missing after {timeout:g} s: '
+                    + ', '.join(missing)
+                )
             self.spin(0.02)
 
     def wait_acked(self, publishers, seconds: float = 5.0) -> None:
-        """Before exiting: until every subscriber has every message (reliable delivery done); says so
-        when that did not happen in time (unrepaired losses leave with this process)."""
+        """
+        Before exiting: until every subscriber has every message (reliable delivery done); says so
+        when that did not happen in time (unrepaired losses leave with this process).
+        """
         from rclpy.duration import Duration
 
         for pub in publishers:
             if pub is not None and not pub.wait_for_all_acked(Duration(seconds=seconds)):
                 self.node.get_logger().warning(
-                    f"{pub.topic_name}: not acknowledged by every subscriber within {seconds:g} s; messages lost on the "
-                    "way may never arrive (lossy link? see config/fastdds_fast_recovery.xml)")
+                    f'{pub.topic_name}: not acknowledged by every subscriber within {seconds:g} s; messages lost on the '
+                    'way may never arrive (lossy link? see config/fastdds_fast_recovery.xml)'
+                )
 
     def run(self) -> None:
         raise NotImplementedError
 
     def close(self) -> None:
         """Shut the executor and the node down (subclasses finish their own work first)."""
-        teardown = getattr(self.stop, "teardown", None)
+        teardown = getattr(self.stop, 'teardown', None)
         if teardown is not None:
             teardown.arm()  # rclpy/DDS clean-up was seen to hang in destroy_node: bounded
         if self.executor is not None and self._own_executor:
@@ -532,8 +637,10 @@ class ProcessNode:
 
 
 def run_node(make, name: str, argv: list[str] | None = None) -> int:
-    """Run ``make(stop, argv)`` (an object with ``run()`` and ``close()``: a node, or a host of several)
-    in an rclpy context: construct, run, close; exit codes as :func:`run_process`."""
+    """
+    Run ``make(stop, argv)`` (an object with ``run()`` and ``close()``: a node, or a host of several)
+    in an rclpy context: construct, run, close; exit codes as :func:`run_process`.
+    """
 
     def body(args, stop):
         node = make(stop, args)

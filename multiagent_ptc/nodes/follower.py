@@ -1,4 +1,5 @@
-"""Follower node: one arm (Pinocchio) and its controller, stepped by the core's AgentBatch.
+"""
+Follower node: one arm (Pinocchio) and its controller, stepped by the core's AgentBatch.
 
   ros2 run multiagent_ptc follower --ros-args -p scenario:=paper.yaml -p agent_id:=2
 
@@ -17,22 +18,38 @@ import time
 
 import numpy as np
 
+from .common import (
+    declare,
+    declare_run_parameters,
+    declare_seconds,
+    diagnostics_topic,
+    LEADER_TOPIC,
+    LIVELINESS_LEASE,
+    NodeFailure,
+    ns_of,
+    peek_int_parameter,
+    ProcessNode,
+    qos_profile,
+    resolve_scenario,
+    set_stamp,
+    state_topic,
+    tau_topic,
+)
 from ..core import checkpoint
 from ..core.outage import LEADER
 from ..core.stamps import stamp_ns
-from .common import (LEADER_TOPIC, LIVELINESS_LEASE, NodeFailure, ProcessNode, declare, declare_run_parameters,
-                     declare_seconds, diagnostics_topic, ns_of, peek_int_parameter, qos_profile, resolve_scenario,
-                     set_stamp, state_topic, tau_topic)
 
 
 class Follower(ProcessNode):
     """The rclpy side of one follower; every control computation is ``AgentBatch.step``."""
 
-    process_name = "follower"
+    process_name = 'follower'
 
     def __init__(self, stop, node=None, executor=None):
-        """``node``, ``executor``: a node made by a host for this follower and the host's executor
-        (several followers in one process, nodes/host.py); by default its own."""
+        """
+        ``node``, ``executor``: a node made by a host for this follower and the host's executor
+        (several followers in one process, nodes/host.py); by default its own.
+        """
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
 
@@ -43,40 +60,84 @@ class Follower(ProcessNode):
         from ..core.loss import check_drop_parameters
         from ..core.runahead import RunAhead
 
-        ident = peek_int_parameter(sys.argv, "agent_id") if node is None else None
-        super().__init__(stop, f"follower_{ident}" if ident and ident > 0 else "follower", node, executor)
+        ident = peek_int_parameter(sys.argv, 'agent_id') if node is None else None
+        super().__init__(
+            stop, f'follower_{ident}' if ident and ident > 0 else 'follower', node, executor
+        )
         node = self.node
-        path = declare_run_parameters(self, "seconds to wait for a neighbour before failing")
-        agent_id = declare(node, "agent_id", 0, "this follower's number, 1..N")
-        diag_period = declare_seconds(node, "diagnostics_period", 0.1, "simulated seconds between diagnostics")
-        horizon = declare_seconds(node, "stamp_horizon", 5.0, "realtime: seconds an input's stamp may be behind or "
-                                  "ahead of this follower's clock")
-        drop_rate = declare(node, "drop_rate", 0.0, "fault injection (realtime): share of received neighbour and "
-                            "leader messages to drop, in [0, 1)")
-        drop_seed = declare(node, "drop_seed", 0, "fault injection: seed of the drops (an integer >= 0)")
+        path = declare_run_parameters(self, 'seconds to wait for a neighbour before failing')
+        agent_id = declare(node, 'agent_id', 0, "this follower's number, 1..N")
+        diag_period = declare_seconds(
+            node, 'diagnostics_period', 0.1, 'simulated seconds between diagnostics'
+        )
+        horizon = declare_seconds(
+            node,
+            'stamp_horizon',
+            5.0,
+            "realtime: seconds an input's stamp may be behind or ahead of this follower's clock",
+        )
+        drop_rate = declare(
+            node,
+            'drop_rate',
+            0.0,
+            'fault injection (realtime): share of received neighbour and '
+            'leader messages to drop, in [0, 1)',
+        )
+        drop_seed = declare(
+            node, 'drop_seed', 0, 'fault injection: seed of the drops (an integer >= 0)'
+        )
         check_drop_parameters(drop_rate, drop_seed)
-        stale_after = declare_seconds(node, "stale_after", 0.5, "simulated seconds without a new good sample "
-                                      "before an input is stale: reported (realtime) or the run stops (lockstep)")
-        ckpt_dir = declare(node, "checkpoint_dir", "", "directory of the crash-restart checkpoints (empty: none)")
-        ckpt_every = declare(node, "checkpoint_every", 1, "steps between checkpoints (1..window)")
-        resume = declare(node, "resume", False, "start from this follower's checkpoint if there is one")
-        if drop_rate > 0 and self.mode != "realtime":
-            raise ConfigError("drop_rate", "is for realtime mode only (lockstep waits for every message; drop "
-                                "packets in a network namespace instead)", drop_rate)
+        stale_after = declare_seconds(
+            node,
+            'stale_after',
+            0.5,
+            'simulated seconds without a new good sample '
+            'before an input is stale: reported (realtime) or the run stops (lockstep)',
+        )
+        ckpt_dir = declare(
+            node, 'checkpoint_dir', '', 'directory of the crash-restart checkpoints (empty: none)'
+        )
+        ckpt_every = declare(node, 'checkpoint_every', 1, 'steps between checkpoints (1..window)')
+        resume = declare(
+            node, 'resume', False, "start from this follower's checkpoint if there is one"
+        )
+        if drop_rate > 0 and self.mode != 'realtime':
+            raise ConfigError(
+                'drop_rate',
+                'is for realtime mode only (lockstep waits for every message; drop '
+                'packets in a network namespace instead)',
+                drop_rate,
+            )
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         if not isinstance(agent_id, int) or not 1 <= agent_id <= sc.agents:
-            raise ConfigError("agent_id", f"must be an integer in 1..{sc.agents} (the scenario's followers)", agent_id)
+            raise ConfigError(
+                'agent_id',
+                f"must be an integer in 1..{sc.agents} (the scenario's followers)",
+                agent_id,
+            )
         checkpoint.Checkpointer.check_every(ckpt_every, self.window)
         if resume and not ckpt_dir:
-            raise ConfigError("resume", "needs checkpoint_dir (where the checkpoint to resume from is)", resume)
+            raise ConfigError(
+                'resume', 'needs checkpoint_dir (where the checkpoint to resume from is)', resume
+            )
         self.number = agent_id  # 1-based, as in names and topics
         self.index = agent_id - 1  # 0-based, as in the scenario's arrays
         self.runahead = ahead = RunAhead(self.window, sc.agents)
         self.batch = AgentBatch(sc, [self.index])
         self.batch.warm_up()  # the compiled control law is loaded now, not at the first (timed) step
-        self.ckpt = checkpoint.Checkpointer(ckpt_dir, agent_id, resolve_scenario(path), self.batch, ckpt_every,
-                                            ahead.checkpoint_lag if self.mode == "lockstep" else 0,
-                                            self.window) if ckpt_dir else None
+        self.ckpt = (
+            checkpoint.Checkpointer(
+                ckpt_dir,
+                agent_id,
+                resolve_scenario(path),
+                self.batch,
+                ckpt_every,
+                ahead.checkpoint_lag if self.mode == 'lockstep' else 0,
+                self.window,
+            )
+            if ckpt_dir
+            else None
+        )
         self.start_step = 0  # the first step this process computes (> 0 when resumed)
         self.effort0 = np.zeros(self.batch.dof)  # the effort of the first state it publishes
         self.resumed = None  # the step restored from a checkpoint
@@ -88,32 +149,61 @@ class Follower(ProcessNode):
         self.diag_every = max(1, int(round(diag_period / sc.simulation.dt)))
         self.joint_names = list(sc.joint_names)
         self.JointState, self.DiagnosticArray = JointState, DiagnosticArray
-        senders = list(sc.graph.in_neighbours[self.index]) + ([LEADER] if sc.graph.pinning[self.index] > 0 else [])
+        senders = list(sc.graph.in_neighbours[self.index]) + (
+            [LEADER] if sc.graph.pinning[self.index] > 0 else []
+        )
         # resolved against this node's namespace (the names the inbox logs)
-        topics = {s: node.resolve_topic_name(LEADER_TOPIC if s == LEADER else state_topic(s + 1)) for s in senders}
-        self.inbox = Inbox(self.batch, self.mode, self.window, horizon=horizon, stale_after=stale_after,
-                           start_step=self.start_step, drop_rate=drop_rate, drop_seed=drop_seed,
-                           log=node.get_logger(), topics=topics)
+        topics = {
+            s: node.resolve_topic_name(LEADER_TOPIC if s == LEADER else state_topic(s + 1))
+            for s in senders
+        }
+        self.inbox = Inbox(
+            self.batch,
+            self.mode,
+            self.window,
+            horizon=horizon,
+            stale_after=stale_after,
+            start_step=self.start_step,
+            drop_rate=drop_rate,
+            drop_seed=drop_seed,
+            log=node.get_logger(),
+            topics=topics,
+        )
         if drop_rate > 0:
-            node.get_logger().warning(f"fault injection: dropping {100 * drop_rate:g} % of the received neighbour and "
-                                      f"leader messages (drop_rate {drop_rate:g}, drop_seed {drop_seed}; "
-                                      "diagnostics dropped_inputs)")
+            node.get_logger().warning(
+                f'fault injection: dropping {100 * drop_rate:g} % of the received neighbour and '
+                f'leader messages (drop_rate {drop_rate:g}, drop_seed {drop_seed}; '
+                'diagnostics dropped_inputs)'
+            )
         self._refused_seen = 0  # trigger refusals (non-finite tau) already reported
         self.now = self.start_step  # lockstep: the step being waited for / computed
-        self.rt_start = self.ckpt_start if self.ckpt_start is not None else (
-            self.start_at if self.mode == "realtime" and self.start_at > 0 else None)
+        self.rt_start = (
+            self.ckpt_start
+            if self.ckpt_start is not None
+            else (self.start_at if self.mode == 'realtime' and self.start_at > 0 else None)
+        )
         qos = qos_profile(ahead.topic_depth)
-        self.subs = [node.create_subscription(JointState, topics[s], self._on_input(s), qos) for s in senders]
+        self.subs = [
+            node.create_subscription(JointState, topics[s], self._on_input(s), qos)
+            for s in senders
+        ]
         # the state offers a liveliness lease: the leader tells a dead follower from a blocked one by it
-        self.state_pub = node.create_publisher(JointState, state_topic(self.number),
-                                               qos_profile(ahead.topic_depth, LIVELINESS_LEASE))
-        from .common import IdentityCheck  # a second follower_<i> of the domain and namespace refuses to start
+        self.state_pub = node.create_publisher(
+            JointState, state_topic(self.number), qos_profile(ahead.topic_depth, LIVELINESS_LEASE)
+        )
+        from .common import (
+            IdentityCheck,  # a second follower_<i> of the domain and namespace refuses to start
+        )
 
-        self.identity = IdentityCheck(node, self.state_pub, f"follower_{self.number}", LIVELINESS_LEASE)
+        self.identity = IdentityCheck(
+            node, self.state_pub, f'follower_{self.number}', LIVELINESS_LEASE
+        )
         self.tau_pub = node.create_publisher(JointState, tau_topic(self.number), qos)
         self.diag_pub = node.create_publisher(DiagnosticArray, diagnostics_topic(self.number), qos)
         out = len(sc.graph.out_neighbours(self.index))
-        self.expect_state_subs = out + (1 if self.mode == "lockstep" else 0) + (1 if self.record else 0)
+        self.expect_state_subs = (
+            out + (1 if self.mode == 'lockstep' else 0) + (1 if self.record else 0)
+        )
         self.expect_tau_subs = 1 if self.record else 0
         self.start_executor()
         self.overruns = 0
@@ -124,27 +214,37 @@ class Follower(ProcessNode):
         log = self.node.get_logger()
         snap = self.ckpt.resume()
         if snap is None:
-            log.info(f"resume: no checkpoint at {self.ckpt.path} yet; starting at step 0")
+            log.info(f'resume: no checkpoint at {self.ckpt.path} yet; starting at step 0')
             return
-        self.start_step = self.resumed = int(snap["step"])
-        extra = snap["extra"]
-        self.events = int(extra.get("events", 0))
-        self.last_event_step = extra.get("last_event_step")
-        self.last_gap = float(extra.get("last_gap", 0.0))
-        self.effort0 = np.array(extra.get("effort", self.effort0), dtype=float)
-        if extra.get("start") is not None:
-            self.ckpt_start = float(extra["start"])
-        log.info(f"resumed from {self.ckpt.path}: step {self.start_step}, {self.events} events so far")
+        self.start_step = self.resumed = int(snap['step'])
+        extra = snap['extra']
+        self.events = int(extra.get('events', 0))
+        self.last_event_step = extra.get('last_event_step')
+        self.last_gap = float(extra.get('last_gap', 0.0))
+        self.effort0 = np.array(extra.get('effort', self.effort0), dtype=float)
+        if extra.get('start') is not None:
+            self.ckpt_start = float(extra['start'])
+        log.info(
+            f'resumed from {self.ckpt.path}: step {self.start_step}, {self.events} events so far'
+        )
 
     def save_checkpoint(self, step: int, effort) -> None:
         """A snapshot of step ``step`` with this node's bookkeeping (core.checkpoint.Checkpointer)."""
-        self.ckpt.save(step, {"events": self.events, "last_event_step": self.last_event_step,
-                              "last_gap": self.last_gap, "effort": [float(e) for e in effort], "start": self.rt_start})
+        self.ckpt.save(
+            step,
+            {
+                'events': self.events,
+                'last_event_step': self.last_event_step,
+                'last_gap': self.last_gap,
+                'effort': [float(e) for e in effort],
+                'start': self.rt_start,
+            },
+        )
 
     # -- receiving
     def _step_now(self) -> int:
         """The step this follower is at: lockstep, the one it waits for; realtime, its wall-clock step."""
-        if self.mode == "lockstep":
+        if self.mode == 'lockstep':
             return self.now
         if self.rt_start is None:
             return 0
@@ -154,16 +254,24 @@ class Follower(ProcessNode):
         receive = self.inbox.receive
 
         def cb(msg):
-            if receive(sender, ns_of(msg.header.stamp), msg.header.frame_id, msg.name, msg.position, msg.velocity,
-                       self._step_now()):
+            if receive(
+                sender,
+                ns_of(msg.header.stamp),
+                msg.header.frame_id,
+                msg.name,
+                msg.position,
+                msg.velocity,
+                self._step_now(),
+            ):
                 self._last_rx = time.monotonic()
+
         return cb
 
     # -- publishing
     def _joint_state(self, k: int, q=None, v=None, effort=None):
         msg = self.JointState()
         set_stamp(msg.header.stamp, stamp_ns(k, self.dt))
-        msg.header.frame_id = f"follower_{self.number}"
+        msg.header.frame_id = f'follower_{self.number}'
         msg.name = self.joint_names
         if q is not None:
             msg.position = q
@@ -180,21 +288,37 @@ class Follower(ProcessNode):
         inbox = self.inbox
         msg = self.DiagnosticArray()
         set_stamp(msg.header.stamp, stamp_ns(k, self.dt))
-        rejected, held, stale = inbox.rejected, inbox.total("held"), inbox.stale
+        rejected, held, stale = inbox.rejected, inbox.total('held'), inbox.stale
         n_bad = sum(rejected.values())
         refused = self.batch.trigger.refused[0]
         level = DiagnosticStatus.WARN if n_bad or held or refused or stale else DiagnosticStatus.OK
-        values = {"step": k, "theta_hat": repr(float(self.batch.theta[0])), "events": self.events,
-                  "last_inter_event_s": repr(self.last_gap), "late_inputs": inbox.total("late"),
-                  "overruns": self.overruns, "mode": self.mode}
-        values.update({f"rejected_{reason}": n for reason, n in rejected.items()})
-        values.update(held_inputs=held, refused_tau=refused, dropped_inputs=inbox.total("dropped"),
-                      cut_inputs=inbox.total("cut"), stale_inputs=",".join(stale),
-                      stale_events=inbox.total("stale"), repeated_inputs=inbox.total("repeated"),
-                      history_skipped=inbox.total("history_skipped"),
-                      resumed_from=-1 if self.resumed is None else self.start_step)
-        st = DiagnosticStatus(level=level, name=f"follower_{self.number}", hardware_id=f"arm_{self.number}",
-                              message=f"step {k}/{self.K}" + (f", {n_bad} inputs rejected" if n_bad else ""))
+        values = {
+            'step': k,
+            'theta_hat': repr(float(self.batch.theta[0])),
+            'events': self.events,
+            'last_inter_event_s': repr(self.last_gap),
+            'late_inputs': inbox.total('late'),
+            'overruns': self.overruns,
+            'mode': self.mode,
+        }
+        values.update({f'rejected_{reason}': n for reason, n in rejected.items()})
+        values.update(
+            held_inputs=held,
+            refused_tau=refused,
+            dropped_inputs=inbox.total('dropped'),
+            cut_inputs=inbox.total('cut'),
+            stale_inputs=','.join(stale),
+            stale_events=inbox.total('stale'),
+            repeated_inputs=inbox.total('repeated'),
+            history_skipped=inbox.total('history_skipped'),
+            resumed_from=-1 if self.resumed is None else self.start_step,
+        )
+        st = DiagnosticStatus(
+            level=level,
+            name=f'follower_{self.number}',
+            hardware_id=f'arm_{self.number}',
+            message=f'step {k}/{self.K}' + (f', {n_bad} inputs rejected' if n_bad else ''),
+        )
         st.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
         msg.status = [st]
         self.diag_pub.publish(msg)
@@ -204,8 +328,9 @@ class Follower(ProcessNode):
         if refused != self._refused_seen:
             if self._refused_seen == 0:
                 self.node.get_logger().warning(
-                    f"step {k}: the control law gave a non-finite tau; not sent, the last finite tau is held "
-                    "(further refusals are only counted: diagnostics refused_tau)")
+                    f'step {k}: the control law gave a non-finite tau; not sent, the last finite tau is held '
+                    '(further refusals are only counted: diagnostics refused_tau)'
+                )
             self._refused_seen = refused
         if r.events[0]:
             self.events += 1
@@ -215,10 +340,14 @@ class Follower(ProcessNode):
             self.tau_pub.publish(self._joint_state(k, effort=r.tau[0]))
         bad = self.batch.check()
         if bad is not None:
-            raise NodeFailure(f"follower_{self.number}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} s): "
-                              f"{bad[1]}; hint: {self.batch.divergence_hint(bad[1])}")
+            raise NodeFailure(
+                f'follower_{self.number}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} s): '
+                f'{bad[1]}; hint: {self.batch.divergence_hint(bad[1])}'
+            )
         if self.ckpt is not None and self.ckpt.due(k + 1):
-            self.save_checkpoint(k + 1, r.applied[0])  # before the state goes out: a restart never skips a step
+            self.save_checkpoint(
+                k + 1, r.applied[0]
+            )  # before the state goes out: a restart never skips a step
         self.publish_state(k + 1, r.applied[0])
         if (k + 1) % self.diag_every == 0:
             self.publish_diagnostics(k + 1)
@@ -230,7 +359,9 @@ class Follower(ProcessNode):
         k0 = self.now = self.start_step
         self.inbox.begin(k0)
         if self.ckpt is not None and self.resumed is None:
-            self.save_checkpoint(k0, self.effort0)  # a crash before the first step resumes from here
+            self.save_checkpoint(
+                k0, self.effort0
+            )  # a crash before the first step resumes from here
         self.publish_state(k0, self.effort0)
         self._last_rx = time.monotonic()
 
@@ -242,12 +373,14 @@ class Follower(ProcessNode):
         """Fail (NodeFailure naming who is missing) after ``timeout`` seconds without an input."""
         if time.monotonic() - self._last_rx <= self.timeout:
             return
-        if self.now == self.start_step and self.inbox.rejected.get("future_stamp"):
+        if self.now == self.start_step and self.inbox.rejected.get('future_stamp'):
             self.identity.recheck()  # stamps far ahead of a new node: a team runs already, maybe its twin
         n_bad = sum(self.inbox.rejected.values())
-        raise NodeFailure(f"follower_{self.number}: no input for step {self.now} from "
-                          f"{', '.join(self.inbox.missing(self.now))} within {self.timeout:g} s (node gone?)"
-                          + (f"; {n_bad} messages rejected: {self._rejected_summary()}" if n_bad else ""))
+        raise NodeFailure(
+            f'follower_{self.number}: no input for step {self.now} from '
+            f'{", ".join(self.inbox.missing(self.now))} within {self.timeout:g} s (node gone?)'
+            + (f'; {n_bad} messages rejected: {self._rejected_summary()}' if n_bad else '')
+        )
 
     def lockstep_step(self) -> None:
         """Compute step ``self.now`` from its inputs (lockstep_ready must be true), publish, go to the next."""
@@ -255,7 +388,7 @@ class Follower(ProcessNode):
         inputs = self.inbox.inputs(k)
         starved = self.inbox.starved()
         if starved is not None:
-            raise NodeFailure(f"follower_{self.number}: step {k}: {starved}")
+            raise NodeFailure(f'follower_{self.number}: step {k}: {starved}')
         self.after_step(k, self.batch.step(k, *inputs))
         self.now = k + 1
         self._last_rx = time.monotonic()
@@ -269,20 +402,26 @@ class Follower(ProcessNode):
             self.lockstep_step()
 
     def realtime_begin(self) -> float:
-        """Fix the team's start time and this follower's first step (later when resumed: the wall clock
-        went on meanwhile); publish the first state. Returns the wall-clock start (epoch seconds)."""
+        """
+        Fix the team's start time and this follower's first step (later when resumed: the wall clock
+        went on meanwhile); publish the first state. Returns the wall-clock start (epoch seconds).
+        """
         start = self.rt_start if self.rt_start is not None else time.time()
         self.rt_start = start
         k0 = self.start_step
         if self.resumed is not None:  # the wall clock went on while this follower was down
             late = int((time.time() - start) / self.dt) + 1
             if late > k0:
-                self.node.get_logger().info(f"resuming at step {late} (checkpoint of step {k0}; the arm's state is "
-                                            "the checkpoint's)")
+                self.node.get_logger().info(
+                    f"resuming at step {late} (checkpoint of step {k0}; the arm's state is "
+                    "the checkpoint's)"
+                )
                 k0 = self.start_step = late
         elif self.ckpt is not None:
             self.save_checkpoint(k0, self.effort0)
-        self.inbox.begin(k0)  # an input is stale after stale_after seconds of this process's run, not before
+        self.inbox.begin(
+            k0
+        )  # an input is stale after stale_after seconds of this process's run, not before
         self.publish_state(k0, self.effort0)
         return start
 
@@ -290,7 +429,9 @@ class Follower(ProcessNode):
         """Step k at wall-clock time ``now`` (>= its target), with the newest inputs of step <= k."""
         if now > self.rt_start + (k + 1) * self.dt:
             self.overruns += 1
-        for _ in range(len(self.batch.neighbours[0]) + 2):  # take what has just arrived, without blocking
+        for _ in range(
+            len(self.batch.neighbours[0]) + 2
+        ):  # take what has just arrived, without blocking
             self.executor.spin_once(timeout_sec=0)
         self.inbox.watch(k)
         self.after_step(k, self.batch.step(k, *self.inbox.inputs(k)))
@@ -308,31 +449,45 @@ class Follower(ProcessNode):
         """Wait until every subscription and publisher of this follower has matched its peers."""
         # the recorder's diagnostics subscription too: a follower that finished before the recorder had
         # matched it would take its diagnostics with it (seen under 20 % packet loss, where discovery is slow)
-        self.wait_matched(self.subs, [(self.state_pub, self.expect_state_subs), (self.tau_pub, self.expect_tau_subs),
-                                      (self.diag_pub, self.expect_tau_subs)], self.startup_timeout, self.identity)
+        self.wait_matched(
+            self.subs,
+            [
+                (self.state_pub, self.expect_state_subs),
+                (self.tau_pub, self.expect_tau_subs),
+                (self.diag_pub, self.expect_tau_subs),
+            ],
+            self.startup_timeout,
+            self.identity,
+        )
 
     def finish(self) -> None:
         """The last diagnostics, every message acknowledged, the summary line."""
         self.publish_diagnostics(self.K)
         self.wait_acked((self.state_pub, self.tau_pub, self.diag_pub))
         n_bad = sum(self.inbox.rejected.values())
-        dropped = self.inbox.total("dropped")
-        self.node.get_logger().info(f"done: {self.K} steps, {self.events} events"
-                                    + (f"; {n_bad} inputs rejected ({self._rejected_summary()}), "
-                                       f"{self.inbox.total('held')} held" if n_bad else "")
-                                    + (f"; {dropped} inputs dropped (drop_rate)" if dropped else ""))
+        dropped = self.inbox.total('dropped')
+        self.node.get_logger().info(
+            f'done: {self.K} steps, {self.events} events'
+            + (
+                f'; {n_bad} inputs rejected ({self._rejected_summary()}), '
+                f'{self.inbox.total("held")} held'
+                if n_bad
+                else ''
+            )
+            + (f'; {dropped} inputs dropped (drop_rate)' if dropped else '')
+        )
 
     def run(self) -> None:
         self.prepare()
-        (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)()
+        (self.run_lockstep if self.mode == 'lockstep' else self.run_realtime)()
         self.finish()
 
     def _rejected_summary(self) -> str:
-        return ", ".join(f"{reason} {n}" for reason, n in self.inbox.rejected.items() if n)
+        return ', '.join(f'{reason} {n}' for reason, n in self.inbox.rejected.items() if n)
 
 
 main = Follower.main
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

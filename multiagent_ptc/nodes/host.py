@@ -1,4 +1,5 @@
-"""Several followers in one process, like composable nodes in one container.
+"""
+Several followers in one process, like composable nodes in one container.
 
   ros2 run multiagent_ptc follower_host --ros-args -p scenario:=paper.yaml -p agents:=1-3
 
@@ -27,33 +28,40 @@ from __future__ import annotations
 import sys
 import time
 
+from .common import peek_parameter, resolve_scenario, run_node, StopFlag
 from ..core.errors import ConfigError
-from .common import StopFlag, peek_parameter, resolve_scenario, run_node
 
-PROCESS_NAME = "follower_host"
+PROCESS_NAME = 'follower_host'
 
 
 def parse_agents(text, agents: int) -> list[int]:
     """The 1-based follower numbers of an ``agents`` parameter: ``all``, ``1,2,5-8``, or a list."""
-    if text is None or text == "":
-        raise ConfigError("agents", "parameter is required: the followers to host, e.g. 1-3 or 1,4 or all")
+    if text is None or text == '':
+        raise ConfigError(
+            'agents', 'parameter is required: the followers to host, e.g. 1-3 or 1,4 or all'
+        )
     if isinstance(text, (list, tuple)):
         parts = [str(x) for x in text]
     else:
         body = str(text).strip()
-        if body == "all":
+        if body == 'all':
             return list(range(1, agents + 1))
-        parts = [p.strip() for p in body.strip("[]").split(",")]
+        parts = [p.strip() for p in body.strip('[]').split(',')]
     out = []
     for part in parts:
-        lo, sep, hi = part.partition("-")
+        lo, sep, hi = part.partition('-')
         try:
             a, b = (int(lo), int(hi)) if sep else (int(part), int(part))
         except ValueError:
-            raise ConfigError("agents", "must be follower numbers and ranges such as 1,2,5-8 (or all)", text) from None
+            raise ConfigError(
+                'agents', 'must be follower numbers and ranges such as 1,2,5-8 (or all)', text
+            ) from None
         if not 1 <= a <= b <= agents:
-            raise ConfigError("agents", f"numbers must be in 1..{agents} (the scenario's followers), ranges low-high",
-                                text)
+            raise ConfigError(
+                'agents',
+                f"numbers must be in 1..{agents} (the scenario's followers), ranges low-high",
+                text,
+            )
         out += [i for i in range(a, b + 1) if i not in out]
     return out
 
@@ -66,17 +74,19 @@ class FollowerHost:
         from rclpy.experimental import EventsExecutor
         from rclpy.parameter import Parameter
 
-        from ..core import scenario as scenario_mod
         from .follower import Follower
+        from ..core import scenario as scenario_mod
 
         self.stop = stop
-        path = peek_parameter(argv, "scenario")
-        sc = scenario_mod.load(resolve_scenario("" if path is None else str(path)))
-        ids = parse_agents(peek_parameter(argv, "agents"), sc.agents)
+        path = peek_parameter(argv, 'scenario')
+        sc = scenario_mod.load(resolve_scenario('' if path is None else str(path)))
+        ids = parse_agents(peek_parameter(argv, 'agents'), sc.agents)
         self.executor = EventsExecutor()
         self.followers = []
         for i in ids:
-            node = rclpy.create_node(f"follower_{i}", parameter_overrides=[Parameter("agent_id", value=i)])
+            node = rclpy.create_node(
+                f'follower_{i}', parameter_overrides=[Parameter('agent_id', value=i)]
+            )
             self.followers.append(Follower(stop, node=node, executor=self.executor))
         self.mode = self.followers[0].mode
         self.K = sc.steps
@@ -89,7 +99,7 @@ class FollowerHost:
     def run(self) -> None:
         for f in self.followers:
             f.prepare()
-        (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)()
+        (self.run_lockstep if self.mode == 'lockstep' else self.run_realtime)()
         for f in self.followers:
             f.finish()
 
@@ -137,5 +147,5 @@ def main(argv: list[str] | None = None) -> int:
     return run_node(FollowerHost, PROCESS_NAME, argv)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

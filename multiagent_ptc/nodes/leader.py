@@ -1,4 +1,5 @@
-"""Leader node: publishes the reference y_d, y_d' (sensor_msgs/JointState) at every step.
+"""
+Leader node: publishes the reference y_d, y_d' (sensor_msgs/JointState) at every step.
 
   ros2 run multiagent_ptc leader --ros-args -p scenario:=paper.yaml
 
@@ -19,13 +20,25 @@ from __future__ import annotations
 import sys
 import time
 
+from .common import (
+    CLOCK_TOPIC,
+    declare_run_parameters,
+    LEADER_TOPIC,
+    LIVELINESS_LEASE,
+    NodeFailure,
+    ProcessNode,
+    qos_profile,
+    RECORDER_PROGRESS_TOPIC,
+    resolve_scenario,
+    set_stamp,
+    stamp_of_cdr,
+    state_topic,
+)
 from ..core.stamps import stamp_ns, step_of
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, LIVELINESS_LEASE, RECORDER_PROGRESS_TOPIC, NodeFailure, ProcessNode,
-                     declare_run_parameters, qos_profile, resolve_scenario, set_stamp, stamp_of_cdr, state_topic)
 
 
 class Leader(ProcessNode):
-    process_name = "leader"
+    process_name = 'leader'
 
     def __init__(self, stop):
         from rosgraph_msgs.msg import Clock
@@ -34,9 +47,9 @@ class Leader(ProcessNode):
         from ..core import scenario as scenario_mod
         from ..core.runahead import RunAhead
 
-        super().__init__(stop, "leader")
+        super().__init__(stop, 'leader')
         node = self.node
-        path = declare_run_parameters(self, "seconds without follower progress before failing")
+        path = declare_run_parameters(self, 'seconds without follower progress before failing')
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.dt, self.K, self.N = sc.simulation.dt, sc.steps, sc.agents
         self.JointState, self.Clock = JointState, Clock
@@ -46,22 +59,34 @@ class Leader(ProcessNode):
         self.pub = node.create_publisher(JointState, LEADER_TOPIC, qos)
         from .common import IdentityCheck  # a second team's leader refuses to start
 
-        self.identity = IdentityCheck(node, self.pub, "leader")
-        self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == "lockstep" else None
+        self.identity = IdentityCheck(node, self.pub, 'leader')
+        self.clock_pub = (
+            node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == 'lockstep' else None
+        )
         self.progress = [-1] * self.N
-        self.gone = [False] * self.N  # the follower's liveliness lapsed (killed, or starved for a lease)
+        self.gone = [
+            False
+        ] * self.N  # the follower's liveliness lapsed (killed, or starved for a lease)
         self.subs = []
-        if self.mode == "lockstep":
+        if self.mode == 'lockstep':
             from rclpy.event_handler import SubscriptionEventCallbacks
 
             state_qos = qos_profile(depth, LIVELINESS_LEASE)
             for i in range(self.N):
                 # raw: only the stamp is read, straight from the CDR bytes (no Python message per step)
                 events = SubscriptionEventCallbacks(liveliness=self._on_liveliness(i))
-                self.subs.append(node.create_subscription(JointState, state_topic(i + 1), self._on_state(i),
-                                                          state_qos, raw=True, event_callbacks=events))
+                self.subs.append(
+                    node.create_subscription(
+                        JointState,
+                        state_topic(i + 1),
+                        self._on_state(i),
+                        state_qos,
+                        raw=True,
+                        event_callbacks=events,
+                    )
+                )
         # the recorder's flushed step: -1 before its first report; None when it is not waited for
-        self.recorder = -1 if self.mode == "lockstep" and self.record else None
+        self.recorder = -1 if self.mode == 'lockstep' and self.record else None
         self.recorder_lead = ahead.recorder_lead(self.dt)
         self.recorder_lag = 0  # the largest (step published - recorder's flushed step) seen
         if self.recorder is not None:
@@ -69,9 +94,14 @@ class Leader(ProcessNode):
             from rosgraph_msgs.msg import Clock as ClockMsg
 
             events = SubscriptionEventCallbacks(liveliness=self._on_recorder_liveliness)
-            self.recorder_sub = node.create_subscription(ClockMsg, RECORDER_PROGRESS_TOPIC, self._on_recorder,
-                                                         qos_profile(1, LIVELINESS_LEASE), raw=True,
-                                                         event_callbacks=events)
+            self.recorder_sub = node.create_subscription(
+                ClockMsg,
+                RECORDER_PROGRESS_TOPIC,
+                self._on_recorder,
+                qos_profile(1, LIVELINESS_LEASE),
+                raw=True,
+                event_callbacks=events,
+            )
             self.subs.append(self.recorder_sub)
         self.expect_subs = int((sc.graph.pinning > 0).sum()) + (1 if self.record else 0)
         self.start_executor()
@@ -87,6 +117,7 @@ class Leader(ProcessNode):
             if k is not None and k > self.progress[i]:
                 self.progress[i] = k
                 self._last_rx = time.monotonic()
+
         return cb
 
     def _on_recorder(self, data: bytes) -> None:
@@ -98,18 +129,22 @@ class Leader(ProcessNode):
     def _on_recorder_liveliness(self, info) -> None:
         if self.recorder is not None and info.alive_count == 0 and info.not_alive_count > 0:
             self.node.get_logger().warning(
-                f"the recorder is gone (no liveliness for {LIVELINESS_LEASE:g} s; its bag is flushed up to step "
-                f"{self.recorder}): the run goes on unrecorded")
+                f'the recorder is gone (no liveliness for {LIVELINESS_LEASE:g} s; its bag is flushed up to step '
+                f'{self.recorder}): the run goes on unrecorded'
+            )
             self.recorder = None
 
     def recorder_behind(self, k: int) -> bool:
-        """Whether publishing step k would put the team more than recorder_lead steps ahead of the
-        recorder's flushed step."""
+        """
+        Whether publishing step k would put the team more than recorder_lead steps ahead of the
+        recorder's flushed step.
+        """
         return self.recorder is not None and self.recorder < k - self.recorder_lead
 
     def _on_liveliness(self, i):
         def cb(info) -> None:
             self.gone[i] = info.alive_count == 0 and info.not_alive_count > 0
+
         return cb
 
     def publish(self, k: int) -> None:
@@ -120,43 +155,59 @@ class Leader(ProcessNode):
             self.clock_pub.publish(c)
         msg = self.JointState()
         set_stamp(msg.header.stamp, ns)
-        msg.header.frame_id = "leader"
+        msg.header.frame_id = 'leader'
         msg.name = self.names
         msg.position = self.values[k]
         msg.velocity = self.rates[k]
         self.pub.publish(msg)
 
     def wait_progress(self, k: int, what: str) -> None:
-        """Until every follower has reported step >= k; fail if none moves for ``timeout`` seconds,
+        """
+        Until every follower has reported step >= k; fail if none moves for ``timeout`` seconds,
         naming first the followers that are gone (liveliness lapsed), then those it waits for. A
-        follower blocked by a dead in-neighbour is slow but alive; the dead one may well be ahead."""
+        follower blocked by a dead in-neighbour is slow but alive; the dead one may well be ahead.
+        """
         self._last_rx = time.monotonic()
         while min(self.progress) < k or self.recorder_behind(k + self.window):
             self.spin()
             if time.monotonic() - self._last_rx > self.timeout:
-                raise NodeFailure(f"leader: no progress for {self.timeout:g} s {what}: {self.stall_report(k)}")
+                raise NodeFailure(
+                    f'leader: no progress for {self.timeout:g} s {what}: {self.stall_report(k)}'
+                )
 
     def stall_report(self, k: int) -> str:
-        gone = [f"follower_{i + 1} (last at step {p})" for i, p in enumerate(self.progress) if self.gone[i]]
-        slow = [f"follower_{i + 1} (at step {p})" for i, p in enumerate(self.progress) if p < k and not self.gone[i]]
+        gone = [
+            f'follower_{i + 1} (last at step {p})'
+            for i, p in enumerate(self.progress)
+            if self.gone[i]
+        ]
+        slow = [
+            f'follower_{i + 1} (at step {p})'
+            for i, p in enumerate(self.progress)
+            if p < k and not self.gone[i]
+        ]
         if self.recorder_behind(k + self.window):
-            slow.append(f"the recorder (flushed up to step {self.recorder})")
-        parts = [f"gone (no liveliness for {LIVELINESS_LEASE:g} s): {', '.join(gone)}"] if gone else []
-        return "; ".join(parts + ([f"waiting for {', '.join(slow)}"] if slow else []))
+            slow.append(f'the recorder (flushed up to step {self.recorder})')
+        parts = (
+            [f'gone (no liveliness for {LIVELINESS_LEASE:g} s): {", ".join(gone)}'] if gone else []
+        )
+        return '; '.join(parts + ([f'waiting for {", ".join(slow)}'] if slow else []))
 
     def run(self) -> None:
-        pubs = [(self.pub, self.expect_subs)] + ([(self.clock_pub, 1)] if self.clock_pub is not None and self.record else [])
+        pubs = [(self.pub, self.expect_subs)] + (
+            [(self.clock_pub, 1)] if self.clock_pub is not None and self.record else []
+        )
         self.wait_matched(self.subs, pubs, self.startup_timeout, self.identity)
-        if self.mode == "lockstep":
+        if self.mode == 'lockstep':
             for k in range(self.K + 1):
                 if min(self.progress) < k - self.window or self.recorder_behind(k):
-                    self.wait_progress(k - self.window, f"before step {k}")
+                    self.wait_progress(k - self.window, f'before step {k}')
                 if self.recorder is not None:
                     self.recorder_lag = max(self.recorder_lag, k - self.recorder)
                 self.publish(k)
                 if k % 64 == 0:
                     self.executor.spin_once(timeout_sec=0)  # keep up with the followers' progress
-            self.wait_progress(self.K, "at the end of the run")
+            self.wait_progress(self.K, 'at the end of the run')
         else:
             start = self.start_at if self.start_at > 0 else time.time()
             for k in range(self.K + 1):
@@ -164,15 +215,17 @@ class Leader(ProcessNode):
                     self.spin(min(0.05, start + k * self.dt - now))
                 self.publish(k)
         self.wait_acked((self.pub, self.clock_pub))
-        lag = ""
-        if self.mode == "lockstep" and self.record:
-            lag = (f"; the recorder's flushed step was at most {self.recorder_lag} steps "
-                   f"({self.recorder_lag * self.dt:.3f} s) behind (bound {self.recorder_lead})")
-        self.node.get_logger().info(f"done: {self.K + 1} reference samples" + lag)
+        lag = ''
+        if self.mode == 'lockstep' and self.record:
+            lag = (
+                f"; the recorder's flushed step was at most {self.recorder_lag} steps "
+                f'({self.recorder_lag * self.dt:.3f} s) behind (bound {self.recorder_lead})'
+            )
+        self.node.get_logger().info(f'done: {self.K + 1} reference samples' + lag)
 
 
 main = Leader.main
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Recorder node: every topic of a run, as received (raw CDR), into an MCAP bag in rosbag2's layout.
+"""
+Recorder node: every topic of a run, as received (raw CDR), into an MCAP bag in rosbag2's layout.
 
   ros2 run multiagent_ptc recorder --ros-args -p scenario:=paper.yaml -p bag:=bags/run1
 
@@ -23,23 +24,44 @@ import os
 import sys
 import time
 
-from .common import (CLOCK_TOPIC, LEADER_TOPIC, LIVELINESS_LEASE, MODES, RECORDER_PROGRESS_TOPIC, NodeFailure,
-                     ProcessNode, declare, declare_seconds, diagnostics_topic, message_class, qos_profile,
-                     resolve_scenario, set_stamp, stamp_of_cdr, state_topic, subscription_qos_for, tau_topic)
+from .common import (
+    CLOCK_TOPIC,
+    declare,
+    declare_seconds,
+    diagnostics_topic,
+    LEADER_TOPIC,
+    LIVELINESS_LEASE,
+    message_class,
+    MODES,
+    NodeFailure,
+    ProcessNode,
+    qos_profile,
+    RECORDER_PROGRESS_TOPIC,
+    resolve_scenario,
+    set_stamp,
+    stamp_of_cdr,
+    state_topic,
+    subscription_qos_for,
+    tau_topic,
+)
+
 
 def run_topics(scenario, mode: str) -> list[tuple[str, str]]:
     """(topic, type) of every topic a run publishes (names relative to the team's namespace)."""
-    topics = [(LEADER_TOPIC, "sensor_msgs/msg/JointState")]
-    if mode == "lockstep":
-        topics.append((CLOCK_TOPIC, "rosgraph_msgs/msg/Clock"))
+    topics = [(LEADER_TOPIC, 'sensor_msgs/msg/JointState')]
+    if mode == 'lockstep':
+        topics.append((CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock'))
     for i in range(1, scenario.agents + 1):
-        topics += [(state_topic(i), "sensor_msgs/msg/JointState"), (tau_topic(i), "sensor_msgs/msg/JointState"),
-                   (diagnostics_topic(i), "diagnostic_msgs/msg/DiagnosticArray")]
+        topics += [
+            (state_topic(i), 'sensor_msgs/msg/JointState'),
+            (tau_topic(i), 'sensor_msgs/msg/JointState'),
+            (diagnostics_topic(i), 'diagnostic_msgs/msg/DiagnosticArray'),
+        ]
     return topics
 
 
 class Recorder(ProcessNode):
-    process_name = "recorder"
+    process_name = 'recorder'
 
     def __init__(self, stop):
         from ..bag import BagWriter
@@ -48,22 +70,30 @@ class Recorder(ProcessNode):
         from ..core.runahead import RunAhead
         from ..core.stamps import stamp_ns
 
-        super().__init__(stop, "recorder")
+        super().__init__(stop, 'recorder')
         node = self.node
         self.writer = None
-        path = declare(node, "scenario", "", "scenario YAML file")
-        bag = declare(node, "bag", "", "bag folder to create (rosbag2 layout)")
-        self.mode = declare(node, "mode", "lockstep", "lockstep or realtime")
-        window = int(declare(node, "window", 50, "run-ahead window of the run (sets queue depths)"))
-        self.flush_period = declare_seconds(node, "flush_period", 0.1, "seconds between flushes of complete chunks")
-        self.stop_when_done = bool(declare(node, "stop_when_done", True, "stop after the last step of the run"))
-        self.timeout = declare_seconds(node, "timeout", 120.0, "seconds without any message before failing")
+        path = declare(node, 'scenario', '', 'scenario YAML file')
+        bag = declare(node, 'bag', '', 'bag folder to create (rosbag2 layout)')
+        self.mode = declare(node, 'mode', 'lockstep', 'lockstep or realtime')
+        window = int(
+            declare(node, 'window', 50, 'run-ahead window of the run (sets queue depths)')
+        )
+        self.flush_period = declare_seconds(
+            node, 'flush_period', 0.1, 'seconds between flushes of complete chunks'
+        )
+        self.stop_when_done = bool(
+            declare(node, 'stop_when_done', True, 'stop after the last step of the run')
+        )
+        self.timeout = declare_seconds(
+            node, 'timeout', 120.0, 'seconds without any message before failing'
+        )
         if self.mode not in MODES:
-            raise ConfigError("mode", "must be 'lockstep' or 'realtime'", self.mode)
+            raise ConfigError('mode', "must be 'lockstep' or 'realtime'", self.mode)
         if not bag:
-            raise ConfigError("bag", "parameter is required (the bag folder to create)")
+            raise ConfigError('bag', 'parameter is required (the bag folder to create)')
         if os.path.exists(bag) and os.listdir(bag):
-            raise ConfigError("bag", "folder exists and is not empty", bag)
+            raise ConfigError('bag', 'folder exists and is not empty', bag)
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.bag_dir = bag
         self.depth = RunAhead(window, sc.agents).recorder_depth
@@ -72,31 +102,41 @@ class Recorder(ProcessNode):
         from ..recorded_run import CUSTOM_KEY
 
         # the namespace too: a bag is read back by its topics' absolute names (recorded_run.load_run)
-        constants = {CUSTOM_KEY: json.dumps({**sc.summary(self.mode), "namespace": node.get_namespace()})}
+        constants = {
+            CUSTOM_KEY: json.dumps({**sc.summary(self.mode), 'namespace': node.get_namespace()})
+        }
         self.writer = BagWriter(bag, custom_data=constants)
         # also inside the MCAP (written at once), so that a recovered bag still knows its run
         self.writer.add_metadata(CUSTOM_KEY, constants)
-        with open(sc.source, "rb") as f:
-            self.writer.add_attachment("scenario.yaml", "application/yaml", f.read())
+        with open(sc.source, 'rb') as f:
+            self.writer.add_attachment('scenario.yaml', 'application/yaml', f.read())
         self.counts = {}
         self.last_stamp = {}
         self.subs = []
         # its team's topics: resolved against this node's namespace; subscribed once a publisher appears
-        self.pending = [(node.resolve_topic_name(t), type_name) for t, type_name in run_topics(sc, self.mode)]
+        self.pending = [
+            (node.resolve_topic_name(t), type_name) for t, type_name in run_topics(sc, self.mode)
+        ]
         for topic, _ in self.pending:
             self.counts[topic] = 0
         self.end_ns = stamp_ns(sc.steps, sc.simulation.dt)
         resolve = node.resolve_topic_name
-        self.done_topics = [resolve(t) for t in [LEADER_TOPIC] + [diagnostics_topic(i) for i in range(1, sc.agents + 1)]]
-        self.paced_topics = [resolve(t) for t in [LEADER_TOPIC] + [state_topic(i) for i in range(1, sc.agents + 1)]]
+        self.done_topics = [
+            resolve(t)
+            for t in [LEADER_TOPIC] + [diagnostics_topic(i) for i in range(1, sc.agents + 1)]
+        ]
+        self.paced_topics = [
+            resolve(t) for t in [LEADER_TOPIC] + [state_topic(i) for i in range(1, sc.agents + 1)]
+        ]
         self.progress_pub = None
-        if self.mode == "lockstep":
+        if self.mode == 'lockstep':
             from rosgraph_msgs.msg import Clock
 
             self.Clock = Clock
             # liveliness: the leader stops waiting for a recorder that is gone (killed)
-            self.progress_pub = node.create_publisher(Clock, RECORDER_PROGRESS_TOPIC,
-                                                      qos_profile(1, LIVELINESS_LEASE))
+            self.progress_pub = node.create_publisher(
+                Clock, RECORDER_PROGRESS_TOPIC, qos_profile(1, LIVELINESS_LEASE)
+            )
         self.start_executor()
         self._last_rx = time.monotonic()
 
@@ -109,10 +149,17 @@ class Recorder(ProcessNode):
                 still.append((topic, type_name))
                 continue
             self.writer.add_topic(topic, type_name, offered)
-            sub = self.node.create_subscription(message_class(type_name), topic, self._on_raw(topic),
-                                                subscription_qos_for(offered, self.depth), raw=True)
+            sub = self.node.create_subscription(
+                message_class(type_name),
+                topic,
+                self._on_raw(topic),
+                subscription_qos_for(offered, self.depth),
+                raw=True,
+            )
             self.subs.append(sub)
-            self.executor.add_node(self.node)  # no-op if present; new entities are picked up on the next spin
+            self.executor.add_node(
+                self.node
+            )  # no-op if present; new entities are picked up on the next spin
         self.pending = still
 
     def _on_raw(self, topic: str):
@@ -125,11 +172,14 @@ class Recorder(ProcessNode):
             counts[topic] += 1
             last[topic] = stamp_of_cdr(data)
             self._last_rx = time.monotonic()
+
         return cb
 
     def flush(self) -> None:
-        """Flush the bag; in lockstep then publish the step up to which every state and reference is
-        on disk (each topic arrives in step order: reliable, one writer)."""
+        """
+        Flush the bag; in lockstep then publish the step up to which every state and reference is
+        on disk (each topic arrives in step order: reliable, one writer).
+        """
         newest = [self.last_stamp.get(t) for t in self.paced_topics]
         self.writer.flush()
         if self.progress_pub is None or None in newest:
@@ -143,7 +193,7 @@ class Recorder(ProcessNode):
 
     def run(self) -> None:
         next_flush = time.monotonic() + self.flush_period
-        self.node.get_logger().info(f"recording {len(self.pending)} topics to {self.bag_dir}")
+        self.node.get_logger().info(f'recording {len(self.pending)} topics to {self.bag_dir}')
         quiet_since = None
         while True:
             self.stop.check()
@@ -161,18 +211,23 @@ class Recorder(ProcessNode):
                 elif now - quiet_since > 0.3:
                     return
             elif now - self._last_rx > self.timeout:
-                raise NodeFailure(f"recorder: no message for {self.timeout:g} s; bag closed at {self.bag_dir}")
+                raise NodeFailure(
+                    f'recorder: no message for {self.timeout:g} s; bag closed at {self.bag_dir}'
+                )
 
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
             total = sum(self.counts.values())
-            print(f"recorder: wrote {total} messages on {len(self.counts)} topics to {self.bag_dir}", file=sys.stderr)
+            print(
+                f'recorder: wrote {total} messages on {len(self.counts)} topics to {self.bag_dir}',
+                file=sys.stderr,
+            )
         super().close()
 
 
 main = Recorder.main
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Replay a bag: every message on its original topic, type and QoS, at the recorded pace.
+"""
+Replay a bag: every message on its original topic, type and QoS, at the recorded pace.
 
   multiagent-ptc replay bags/reference --rate 4 --wait-subscribers 1
   python -m multiagent_ptc.nodes.replay bags/reference --topics /leader/reference --start 2 --loop
@@ -51,22 +52,24 @@ type, bad option), one line on stderr.
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass, field
 import math
 import struct
 import sys
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
+from .common import CLOCK_TOPIC, in_namespace, ProcessNode, run_process, StopFlag, Stopped
 from ..cli.common import Parser
 from ..core.errors import ConfigError
-from .common import CLOCK_TOPIC, ProcessNode, StopFlag, Stopped, in_namespace, run_process
 
-CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 DEFAULT_CLOCK_PERIOD = 0.001  # seconds of bag time between generated /clock ticks
 ACK_TIMEOUT = 5.0  # seconds, in total, for reliable subscribers to acknowledge the last messages
-_CLOCK_CDR = struct.Struct("<4siI")  # CDR little-endian header, builtin_interfaces/Time {int32 sec, uint32 nanosec}
-_CDR_LE = b"\x00\x01\x00\x00"
+_CLOCK_CDR = struct.Struct(
+    '<4siI'
+)  # CDR little-endian header, builtin_interfaces/Time {int32 sec, uint32 nanosec}
+_CDR_LE = b'\x00\x01\x00\x00'
 
 
 def clock_cdr(ns: int) -> bytes:
@@ -77,8 +80,9 @@ def clock_cdr(ns: int) -> bytes:
 
 # --- QoS --------------------------------------------------------------------------------------
 
+
 def _agreed(profiles: list[dict], key: str):
-    values = {(p[key]["sec"], p[key]["nsec"]) for p in profiles}
+    values = {(p[key]['sec'], p[key]['nsec']) for p in profiles}
     if len(values) != 1:
         return None
     sec, nsec = values.pop()
@@ -89,18 +93,29 @@ def _agreed(profiles: list[dict], key: str):
 
 
 def qos_from_profiles(profiles: list[dict[str, Any]], override: dict[str, Any] | None = None):
-    """An rclpy QoSProfile offering what the recorded publishers offered (see the module doc), with
-    the policies ``override`` names (:func:`load_qos_overrides`) replaced."""
+    """
+    An rclpy QoSProfile offering what the recorded publishers offered (see the module doc), with
+    the policies ``override`` names (:func:`load_qos_overrides`) replaced.
+    """
     from rclpy.duration import Duration
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import (
+        DurabilityPolicy,
+        HistoryPolicy,
+        LivelinessPolicy,
+        QoSProfile,
+        ReliabilityPolicy,
+    )
 
     from ..bag.qos import DEFAULT_QOS, INFINITE_NS, normalize_qos
 
     profiles = [normalize_qos(p) for p in profiles] or [normalize_qos(DEFAULT_QOS)]
-    reliable = all(p["reliability"] == "reliable" for p in profiles)
-    transient = all(p["durability"] == "transient_local" for p in profiles)
-    keep_all = all(p["history"] == "keep_all" for p in profiles)
-    depth = max((p["depth"] for p in profiles if p["history"] != "keep_all"), default=0) or DEFAULT_QOS["depth"]
+    reliable = all(p['reliability'] == 'reliable' for p in profiles)
+    transient = all(p['durability'] == 'transient_local' for p in profiles)
+    keep_all = all(p['history'] == 'keep_all' for p in profiles)
+    depth = (
+        max((p['depth'] for p in profiles if p['history'] != 'keep_all'), default=0)
+        or DEFAULT_QOS['depth']
+    )
     kwargs = dict(
         history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
         depth=depth,
@@ -108,17 +123,21 @@ def qos_from_profiles(profiles: list[dict[str, Any]], override: dict[str, Any] |
         durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
         liveliness=LivelinessPolicy.AUTOMATIC,
     )
-    for key in ("deadline", "lifespan", "liveliness_lease_duration"):
+    for key in ('deadline', 'lifespan', 'liveliness_lease_duration'):
         ns = _agreed(profiles, key)
         if ns is not None:
             kwargs[key] = Duration(nanoseconds=ns)
-    enums = {"history": HistoryPolicy, "reliability": ReliabilityPolicy, "durability": DurabilityPolicy,
-             "liveliness": LivelinessPolicy}
+    enums = {
+        'history': HistoryPolicy,
+        'reliability': ReliabilityPolicy,
+        'durability': DurabilityPolicy,
+        'liveliness': LivelinessPolicy,
+    }
     for key, value in (override or {}).items():
         if key in enums:
             kwargs[key] = enums[key][value.upper()]
         elif isinstance(value, dict):  # a duration {sec, nsec}; infinite is rclpy's default
-            ns = value["sec"] * 1_000_000_000 + value["nsec"]
+            ns = value['sec'] * 1_000_000_000 + value['nsec']
             kwargs.pop(key, None)
             if ns < INFINITE_NS:
                 kwargs[key] = Duration(nanoseconds=ns)
@@ -127,54 +146,70 @@ def qos_from_profiles(profiles: list[dict[str, Any]], override: dict[str, Any] |
     return QoSProfile(**kwargs)
 
 
-OVERRIDE_POLICIES = {"history": ("keep_last", "keep_all", "system_default"),
-                     "reliability": ("reliable", "best_effort", "system_default"),
-                     "durability": ("transient_local", "volatile", "system_default"),
-                     "liveliness": ("automatic", "manual_by_topic", "system_default")}
+OVERRIDE_POLICIES = {
+    'history': ('keep_last', 'keep_all', 'system_default'),
+    'reliability': ('reliable', 'best_effort', 'system_default'),
+    'durability': ('transient_local', 'volatile', 'system_default'),
+    'liveliness': ('automatic', 'manual_by_topic', 'system_default'),
+}
 """The policy values an override may name (those rclpy can offer)."""
 
 
 def load_qos_overrides(source, topics) -> dict[str, dict[str, Any]]:
-    """The QoS overrides of a YAML file (a path) or a dict, for the bag's ``topics``: {topic: the
+    """
+    The QoS overrides of a YAML file (a path) or a dict, for the bag's ``topics``: {topic: the
     policies it names, in rosbag2's form}. A topic not in the bag, an unknown key or a bad value
-    raises ConfigError naming it."""
+    raises ConfigError naming it.
+    """
     import yaml
 
     from ..bag.qos import KEYS, normalize_qos
 
-    field_name = "qos-profile-overrides-path"
+    field_name = 'qos-profile-overrides-path'
     data = source
     if not isinstance(source, dict):
         try:
-            with open(source, encoding="utf-8") as f:
+            with open(source, encoding='utf-8') as f:
                 data = yaml.safe_load(f)
         except OSError as exc:
-            raise ConfigError(field_name, f"cannot read it ({exc.strerror or exc})", source) from None
+            raise ConfigError(
+                field_name, f'cannot read it ({exc.strerror or exc})', source
+            ) from None
         except yaml.YAMLError as exc:
-            raise ConfigError(field_name, f"is not YAML ({' '.join(str(exc).split())})", source) from None
+            raise ConfigError(
+                field_name, f'is not YAML ({" ".join(str(exc).split())})', source
+            ) from None
     if not isinstance(data, dict) or not all(isinstance(p, dict) for p in data.values()):
-        raise ConfigError(field_name, "must map topic names to QoS policies (topic: {reliability: ..., ...})",
-                            source)
+        raise ConfigError(
+            field_name,
+            'must map topic names to QoS policies (topic: {reliability: ..., ...})',
+            source,
+        )
     out = {}
     for topic, policies in data.items():
-        where = f"{field_name}: {topic}"
+        where = f'{field_name}: {topic}'
         if topic not in topics:
-            raise ConfigError(where, f"is not a topic of the bag (it has {', '.join(sorted(topics))})")
+            raise ConfigError(
+                where, f'is not a topic of the bag (it has {", ".join(sorted(topics))})'
+            )
         unknown = sorted(set(policies) - set(KEYS))
         if unknown:
-            raise ConfigError(where, f"unknown QoS key {unknown[0]!r} (keys: {', '.join(KEYS)})")
+            raise ConfigError(where, f'unknown QoS key {unknown[0]!r} (keys: {", ".join(KEYS)})')
         try:
             full = normalize_qos(policies)
         except ValueError as exc:
             raise ConfigError(where, str(exc)) from None
         for key, allowed in OVERRIDE_POLICIES.items():
             if key in policies and full[key] not in allowed:
-                raise ConfigError(where, f"QoS {key} must be one of {', '.join(allowed)}", policies[key])
+                raise ConfigError(
+                    where, f'QoS {key} must be one of {", ".join(allowed)}', policies[key]
+                )
         out[topic] = {key: full[key] for key in policies}
     return out
 
 
 # --- what to replay -----------------------------------------------------------------------------
+
 
 @dataclass
 class ReplayTopic:
@@ -182,7 +217,9 @@ class ReplayTopic:
     type_name: str
     count: int
     qos_profiles: list[dict[str, Any]] = field(default_factory=list)
-    qos_override: dict[str, Any] = field(default_factory=dict)  # policies replaced (load_qos_overrides)
+    qos_override: dict[str, Any] = field(
+        default_factory=dict
+    )  # policies replaced (load_qos_overrides)
 
     def qos(self):
         """The QoS this topic is replayed with."""
@@ -201,7 +238,9 @@ class ReplayPlan:
     end_ns: int  # the bag's last log time
     generate_clock: bool
     clock_period_ns: int
-    clock_topic: str = in_namespace(CLOCK_TOPIC)  # the clock of the bag's namespace (recorded or generated)
+    clock_topic: str = in_namespace(
+        CLOCK_TOPIC
+    )  # the clock of the bag's namespace (recorded or generated)
 
     @property
     def inv_rate(self) -> float:
@@ -212,44 +251,65 @@ class ReplayPlan:
         return [t.name for t in self.topics] + ([self.clock_topic] if self.generate_clock else [])
 
 
-def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None, start_offset: float = 0.0,
-                clock: bool = False, clock_period: float = DEFAULT_CLOCK_PERIOD, qos_overrides=None) -> ReplayPlan:
-    """Check the bag and the options without touching ROS; bad input raises ConfigError (exit 2).
-    ``qos_overrides``: a YAML file or a dict (:func:`load_qos_overrides`), or None."""
-    from ..bag import BagError, bag_info
+def plan_replay(
+    bag_dir: str,
+    rate: float = 1.0,
+    loop: bool = False,
+    topics=None,
+    start_offset: float = 0.0,
+    clock: bool = False,
+    clock_period: float = DEFAULT_CLOCK_PERIOD,
+    qos_overrides=None,
+) -> ReplayPlan:
+    """
+    Check the bag and the options without touching ROS; bad input raises ConfigError (exit 2).
+    ``qos_overrides``: a YAML file or a dict (:func:`load_qos_overrides`), or None.
+    """
     from .common import message_class
+    from ..bag import bag_info, BagError
 
     try:
         rate = float(rate)
         start_offset = float(start_offset)
         clock_period = float(clock_period)
     except (TypeError, ValueError):
-        raise ConfigError("rate/start/clock_period", "must be numbers", (rate, start_offset, clock_period)) from None
+        raise ConfigError(
+            'rate/start/clock_period', 'must be numbers', (rate, start_offset, clock_period)
+        ) from None
     if math.isnan(rate) or rate < 0:
-        raise ConfigError("rate", "must be >= 0 (0 or inf: as fast as possible)", rate)
+        raise ConfigError('rate', 'must be >= 0 (0 or inf: as fast as possible)', rate)
     if not math.isfinite(start_offset) or start_offset < 0:
-        raise ConfigError("start", "must be a finite number of seconds >= 0", start_offset)
+        raise ConfigError('start', 'must be a finite number of seconds >= 0', start_offset)
     if not math.isfinite(clock_period) or clock_period <= 0:
-        raise ConfigError("clock_period", "must be a positive number of seconds", clock_period)
+        raise ConfigError('clock_period', 'must be a positive number of seconds', clock_period)
     try:
         info = bag_info(bag_dir)
     except (BagError, OSError, ValueError) as exc:
-        raise ConfigError("bag", " ".join(str(exc).split()) or type(exc).__name__) from None
-    if not info["complete"]:
-        raise ConfigError("bag", f"{bag_dir} is incomplete (its writer did not close it); "
-                                   f"run 'multiagent-ptc bag recover {bag_dir}'")
-    in_bag = {t["name"]: t for t in info["topics"]}
+        raise ConfigError('bag', ' '.join(str(exc).split()) or type(exc).__name__) from None
+    if not info['complete']:
+        raise ConfigError(
+            'bag',
+            f'{bag_dir} is incomplete (its writer did not close it); '
+            f"run 'multiagent-ptc bag recover {bag_dir}'",
+        )
+    in_bag = {t['name']: t for t in info['topics']}
     if topics is not None:
         wanted = [topics] if isinstance(topics, str) else list(topics)
         unknown = [t for t in wanted if t not in in_bag]
         if unknown:
-            raise ConfigError("topics", f"not in the bag (it has {', '.join(sorted(in_bag))})", ", ".join(unknown))
+            raise ConfigError(
+                'topics',
+                f'not in the bag (it has {", ".join(sorted(in_bag))})',
+                ', '.join(unknown),
+            )
         names = list(dict.fromkeys(wanted))
     else:
         names = sorted(in_bag)
     from ..recorded_run import namespace_of
 
-    clock_topic = in_namespace(CLOCK_TOPIC, namespace_of(bag_dir))  # a team's bag: its clock's absolute name
+    clock_topic = in_namespace(
+        CLOCK_TOPIC, namespace_of(bag_dir)
+    )  # a team's bag: its clock's absolute name
     has_clock = clock_topic in in_bag
     overrides = load_qos_overrides(qos_overrides, in_bag) if qos_overrides is not None else {}
     if clock and has_clock and clock_topic not in names:
@@ -257,35 +317,66 @@ def plan_replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None
     selected = []
     for name in names:
         t = in_bag[name]
-        if t.get("serialization_format", "cdr") != "cdr":
-            raise ConfigError("bag", f"{name} is stored as {t['serialization_format']!r}, only cdr can be replayed")
+        if t.get('serialization_format', 'cdr') != 'cdr':
+            raise ConfigError(
+                'bag',
+                f'{name} is stored as {t["serialization_format"]!r}, only cdr can be replayed',
+            )
         try:
-            message_class(t["type"])
+            message_class(t['type'])
         except (ImportError, AttributeError, ValueError):
-            raise ConfigError("bag", f"{name}: message type {t['type']!r} is not installed") from None
-        selected.append(ReplayTopic(name, t["type"], int(t["count"]), list(t["offered_qos_profiles"]),
-                                    overrides.get(name, {})))
-    start = info["start_ns"]
-    end = info["end_ns"]
+            raise ConfigError(
+                'bag', f'{name}: message type {t["type"]!r} is not installed'
+            ) from None
+        selected.append(
+            ReplayTopic(
+                name,
+                t['type'],
+                int(t['count']),
+                list(t['offered_qos_profiles']),
+                overrides.get(name, {}),
+            )
+        )
+    start = info['start_ns']
+    end = info['end_ns']
     if start is None:  # an empty bag: nothing to send
         start = end = 0
     window = int(round(start_offset * 1e9))
     if start_offset > 0 and start + window > end:
-        raise ConfigError("start", f"is beyond the end of the bag ({(end - start) / 1e9:.3f} s long)", start_offset)
-    return ReplayPlan(bag_dir=bag_dir, topics=selected, rate=rate, loop=bool(loop), start_ns=start + window,
-                      end_ns=end, generate_clock=bool(clock) and not has_clock,
-                      clock_period_ns=max(1, int(round(clock_period * 1e9))), clock_topic=clock_topic)
+        raise ConfigError(
+            'start',
+            f'is beyond the end of the bag ({(end - start) / 1e9:.3f} s long)',
+            start_offset,
+        )
+    return ReplayPlan(
+        bag_dir=bag_dir,
+        topics=selected,
+        rate=rate,
+        loop=bool(loop),
+        start_ns=start + window,
+        end_ns=end,
+        generate_clock=bool(clock) and not has_clock,
+        clock_period_ns=max(1, int(round(clock_period * 1e9))),
+        clock_topic=clock_topic,
+    )
 
 
 # --- the node -----------------------------------------------------------------------------------
 
+
 class Replayer(ProcessNode):
     """Publishers for a :class:`ReplayPlan`; :meth:`run` sends it and returns the counts per topic."""
 
-    process_name = "replay"
+    process_name = 'replay'
 
-    def __init__(self, stop: StopFlag, plan: ReplayPlan, wait_for_subscribers: dict[str, int] | None = None,
-                 startup_timeout: float = 30.0, node_name: str = "replay"):
+    def __init__(
+        self,
+        stop: StopFlag,
+        plan: ReplayPlan,
+        wait_for_subscribers: dict[str, int] | None = None,
+        startup_timeout: float = 30.0,
+        node_name: str = 'replay',
+    ):
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         from .common import message_class
@@ -295,16 +386,26 @@ class Replayer(ProcessNode):
         self.startup_timeout = float(startup_timeout)
         self.pubs = {}
         for t in plan.topics:
-            self.pubs[t.name] = self.node.create_publisher(message_class(t.type_name), t.name, t.qos())
+            self.pubs[t.name] = self.node.create_publisher(
+                message_class(t.type_name), t.name, t.qos()
+            )
         if plan.generate_clock:
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=1000,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.VOLATILE,
+            )
             clock_type = message_class(CLOCK_TYPE)
-            self.pubs[plan.clock_topic] = self.node.create_publisher(clock_type, plan.clock_topic, qos)
+            self.pubs[plan.clock_topic] = self.node.create_publisher(
+                clock_type, plan.clock_topic, qos
+            )
         wait = dict(wait_for_subscribers or {})
         unknown = [t for t in wait if t not in self.pubs]
         if unknown:
-            raise ConfigError("wait_for_subscribers", "names topics that are not replayed", ", ".join(unknown))
+            raise ConfigError(
+                'wait_for_subscribers', 'names topics that are not replayed', ', '.join(unknown)
+            )
         self.wait = [(self.pubs[t], int(n)) for t, n in wait.items() if int(n) > 0]
         self.counts = {name: 0 for name in self.pubs}
         self.passes = 0
@@ -333,7 +434,7 @@ class Replayer(ProcessNode):
                 if t >= plan.start_ns:
                     yield topic, t, data
         except BagError as exc:
-            raise ConfigError("bag", " ".join(str(exc).split())) from None
+            raise ConfigError('bag', ' '.join(str(exc).split())) from None
 
     def _pass(self) -> int:
         """One pass over the window, paced from the first message's arrival on; returns the messages sent."""
@@ -350,7 +451,9 @@ class Replayer(ProcessNode):
         next_tick = base
         last_t = None
         messages = self._messages()
-        first = next(messages, None)  # the seek to start_offset happens here, before the clock starts
+        first = next(
+            messages, None
+        )  # the seek to start_offset happens here, before the clock starts
         t0 = monotonic()
         if first is None:
             return 0
@@ -414,7 +517,9 @@ def _chain(first, rest):
     yield from rest
 
 
-def _run_plan(plan: ReplayPlan, stop: StopFlag, wait_for_subscribers, startup_timeout, report=None) -> dict[str, int]:
+def _run_plan(
+    plan: ReplayPlan, stop: StopFlag, wait_for_subscribers, startup_timeout, report=None
+) -> dict[str, int]:
     replayer = Replayer(stop, plan, wait_for_subscribers, startup_timeout)
     try:
         try:
@@ -428,18 +533,30 @@ def _run_plan(plan: ReplayPlan, stop: StopFlag, wait_for_subscribers, startup_ti
         replayer.close()
 
 
-def replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None, start_offset: float = 0.0,
-           clock: bool = False, wait_for_subscribers: dict[str, int] | None = None, startup_timeout: float = 30.0,
-           stop: StopFlag | None = None, clock_period: float = DEFAULT_CLOCK_PERIOD,
-           qos_overrides=None) -> dict[str, int]:
-    """Republish a bag (see the module doc); return the messages sent per topic.
+def replay(
+    bag_dir: str,
+    rate: float = 1.0,
+    loop: bool = False,
+    topics=None,
+    start_offset: float = 0.0,
+    clock: bool = False,
+    wait_for_subscribers: dict[str, int] | None = None,
+    startup_timeout: float = 30.0,
+    stop: StopFlag | None = None,
+    clock_period: float = DEFAULT_CLOCK_PERIOD,
+    qos_overrides=None,
+) -> dict[str, int]:
+    """
+    Republish a bag (see the module doc); return the messages sent per topic.
 
     Uses rclpy's default context, initialising it (and shutting it down afterwards) if nobody did;
     the environment must then already name the domain (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE).
     ``stop`` (a :class:`~.common.StopFlag`) ends the replay early: the counts so far are returned.
     Bad input raises ConfigError; subscribers missing after ``startup_timeout`` raise NodeFailure.
     """
-    plan = plan_replay(bag_dir, rate, loop, topics, start_offset, clock, clock_period, qos_overrides)
+    plan = plan_replay(
+        bag_dir, rate, loop, topics, start_offset, clock, clock_period, qos_overrides
+    )
     stop = stop or StopFlag()
     import rclpy
 
@@ -457,10 +574,11 @@ def replay(bag_dir: str, rate: float = 1.0, loop: bool = False, topics=None, sta
 
 # --- command line -------------------------------------------------------------------------------
 
+
 def _topics_arg(text: str) -> list[str]:
-    names = [t.strip() for t in text.split(",") if t.strip()]
+    names = [t.strip() for t in text.split(',') if t.strip()]
     if not names:
-        raise argparse.ArgumentTypeError("give topic names separated by commas")
+        raise argparse.ArgumentTypeError('give topic names separated by commas')
     return names
 
 
@@ -468,9 +586,9 @@ def _nonneg_int(text: str) -> int:
     try:
         n = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid count {text!r}") from None
+        raise argparse.ArgumentTypeError(f'invalid count {text!r}') from None
     if n < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0 (got {n})")
+        raise argparse.ArgumentTypeError(f'must be >= 0 (got {n})')
     return n
 
 
@@ -478,73 +596,119 @@ def _seconds(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid number {text!r}") from None
+        raise argparse.ArgumentTypeError(f'invalid number {text!r}') from None
     if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0 (got {text})")
+        raise argparse.ArgumentTypeError(f'must be a finite number of seconds > 0 (got {text})')
     return value
 
 
 def add_arguments(sp) -> None:
-    sp.add_argument("bag", metavar="BAG", help="bag directory (metadata.yaml + .mcap) or an .mcap file")
-    sp.add_argument("--rate", type=float, default=1.0, metavar="R",
-                    help="speed factor on the recorded receive times (2: twice as fast; 0 or inf: as fast as possible)")
-    sp.add_argument("--loop", action="store_true", help="repeat until SIGINT/SIGTERM (the pacing restarts each pass)")
-    sp.add_argument("--topics", type=_topics_arg, default=None, metavar="T1,T2",
-                    help="replay only these topics (exact names, comma separated)")
-    sp.add_argument("--start", type=float, default=0.0, metavar="S", help="start S seconds into the bag")
-    sp.add_argument("--clock", action="store_true",
-                    help="publish /clock from the recorded times (every 1 ms of bag time); a recorded /clock is "
-                         "replayed instead")
-    sp.add_argument("--wait-subscribers", type=_nonneg_int, default=0, metavar="N",
-                    help="send nothing until every replayed topic has N subscribers (default 0: start at once, "
-                         "so the first messages may reach nobody while subscribers are still being discovered)")
-    sp.add_argument("--startup-timeout", type=_seconds, default=30.0, metavar="S",
-                    help="seconds to wait for --wait-subscribers before failing (exit 1)")
-    sp.add_argument("--qos-profile-overrides-path", metavar="FILE", default=None,
-                    help="YAML of QoS policies per topic that replace the recorded ones, as for ros2 bag play "
-                         "(e.g. '/leader/reference: {durability: transient_local}')")
+    sp.add_argument(
+        'bag', metavar='BAG', help='bag directory (metadata.yaml + .mcap) or an .mcap file'
+    )
+    sp.add_argument(
+        '--rate',
+        type=float,
+        default=1.0,
+        metavar='R',
+        help='speed factor on the recorded receive times (2: twice as fast; 0 or inf: as fast as possible)',
+    )
+    sp.add_argument(
+        '--loop',
+        action='store_true',
+        help='repeat until SIGINT/SIGTERM (the pacing restarts each pass)',
+    )
+    sp.add_argument(
+        '--topics',
+        type=_topics_arg,
+        default=None,
+        metavar='T1,T2',
+        help='replay only these topics (exact names, comma separated)',
+    )
+    sp.add_argument(
+        '--start', type=float, default=0.0, metavar='S', help='start S seconds into the bag'
+    )
+    sp.add_argument(
+        '--clock',
+        action='store_true',
+        help='publish /clock from the recorded times (every 1 ms of bag time); a recorded /clock is '
+        'replayed instead',
+    )
+    sp.add_argument(
+        '--wait-subscribers',
+        type=_nonneg_int,
+        default=0,
+        metavar='N',
+        help='send nothing until every replayed topic has N subscribers (default 0: start at once, '
+        'so the first messages may reach nobody while subscribers are still being discovered)',
+    )
+    sp.add_argument(
+        '--startup-timeout',
+        type=_seconds,
+        default=30.0,
+        metavar='S',
+        help='seconds to wait for --wait-subscribers before failing (exit 1)',
+    )
+    sp.add_argument(
+        '--qos-profile-overrides-path',
+        metavar='FILE',
+        default=None,
+        help='YAML of QoS policies per topic that replace the recorded ones, as for ros2 bag play '
+        "(e.g. '/leader/reference: {durability: transient_local}')",
+    )
 
 
-def format_counts(counts: dict[str, int], replayer: Replayer | None = None, bag: str = "") -> str:
+def format_counts(counts: dict[str, int], replayer: Replayer | None = None, bag: str = '') -> str:
     total = sum(counts.values())
-    head = f"replay: sent {total} messages on {len(counts)} topics"
+    head = f'replay: sent {total} messages on {len(counts)} topics'
     if bag:
-        head += f" from {bag}"
+        head += f' from {bag}'
     if replayer is not None:
         plan = replayer.plan
-        head += f" in {replayer.sent_s:.2f} s ({replayer.passes} pass{'es' if replayer.passes != 1 else ''}"
+        head += f' in {replayer.sent_s:.2f} s ({replayer.passes} pass{"es" if replayer.passes != 1 else ""}'
         if plan.inv_rate:
-            head += (f", rate {plan.rate:g}; late by {1e3 * replayer.mean_late():.2f} ms on average, "
-                     f"{1e3 * replayer.max_late:.1f} ms at most)")
+            head += (
+                f', rate {plan.rate:g}; late by {1e3 * replayer.mean_late():.2f} ms on average, '
+                f'{1e3 * replayer.max_late:.1f} ms at most)'
+            )
         else:
-            head += ", as fast as possible)"
+            head += ', as fast as possible)'
     width = max((len(t) for t in counts), default=0)
-    return "\n".join([head] + [f"  {t.ljust(width)}  {n}" for t, n in sorted(counts.items())])
+    return '\n'.join([head] + [f'  {t.ljust(width)}  {n}' for t, n in sorted(counts.items())])
 
 
 def cmd_replay(args, ros_args: list[str] | None = None) -> int:
-    """A replay of the flags of :func:`add_arguments` (``multiagent-ptc replay``, :func:`main`): runs in
-    this process (rclpy initialised by :func:`run_process`)."""
+    """
+    A replay of the flags of :func:`add_arguments` (``multiagent-ptc replay``, :func:`main`): runs in
+    this process (rclpy initialised by :func:`run_process`).
+    """
     try:
-        plan = plan_replay(args.bag, args.rate, args.loop, args.topics, args.start, args.clock,
-                           qos_overrides=args.qos_profile_overrides_path)
+        plan = plan_replay(
+            args.bag,
+            args.rate,
+            args.loop,
+            args.topics,
+            args.start,
+            args.clock,
+            qos_overrides=args.qos_profile_overrides_path,
+        )
     except ConfigError as exc:
-        print(f"replay: error: {exc}", file=sys.stderr)
+        print(f'replay: error: {exc}', file=sys.stderr)
         return 2
     wait = {t.name: args.wait_subscribers for t in plan.topics} if args.wait_subscribers else None
     result = {}
 
     def report(replayer):
-        result["replayer"] = replayer
+        result['replayer'] = replayer
 
     def body(_argv, stop):
         stop.immediate = False  # the replay loop polls the flag (and reports what it sent)
         stop.check()
-        result["counts"] = _run_plan(plan, stop, wait, args.startup_timeout, report)
+        result['counts'] = _run_plan(plan, stop, wait, args.startup_timeout, report)
 
-    code = run_process(body, "replay", ["replay", *(ros_args or [])])
-    if "counts" in result:
-        print(format_counts(result["counts"], result.get("replayer"), args.bag), flush=True)
+    code = run_process(body, 'replay', ['replay', *(ros_args or [])])
+    if 'counts' in result:
+        print(format_counts(result['counts'], result.get('replayer'), args.bag), flush=True)
     return code
 
 
@@ -553,10 +717,10 @@ def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
     own, ros = [], []
     in_ros = False
     for a in argv:
-        if a == "--ros-args":
+        if a == '--ros-args':
             in_ros = True
             ros.append(a)
-        elif in_ros and a == "--":
+        elif in_ros and a == '--':
             in_ros = False
         elif in_ros:
             ros.append(a)
@@ -568,11 +732,14 @@ def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     own, ros = split_ros_args(argv)
-    parser = Parser(prog="replay", description="Republish a bag at the recorded pace (see multiagent-ptc replay).")
+    parser = Parser(
+        prog='replay',
+        description='Republish a bag at the recorded pace (see multiagent-ptc replay).',
+    )
     add_arguments(parser)
     args = parser.parse_args(own)
     return cmd_replay(args, ros)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 
-def assert_equals_simulation(team: "Team") -> None:
-    """The recorded lockstep run of ``team`` equals the in-process simulation of its scenario to 1e-9:
-    states, reference, events, tau (held and applied) and every theta_hat sample of the diagnostics."""
-    import numpy as np
-
+def assert_equals_simulation(team: 'Team') -> None:
+    """
+    The recorded lockstep run of ``team`` equals the in-process simulation of its scenario to 1e-9:
+    states, reference, events, tau (held and applied) and every theta_hat sample of the diagnostics.
+    """
     from multiagent_ptc.core.simulator import simulate
     from multiagent_ptc.recorded_run import load_run
+    import numpy as np
 
     ref = simulate(team.sc)
     run = load_run(team.bag)
@@ -25,4 +26,3 @@ def assert_equals_simulation(team: "Team") -> None:
         assert samples
         for step, value in samples:
             assert abs(value - ref.theta[step, i]) <= 1e-9
-

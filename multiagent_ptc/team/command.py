@@ -1,4 +1,5 @@
-"""The ``team`` command (``ros2 run multiagent_ptc team``, ``python -m multiagent_ptc.team``,
+"""
+The ``team`` command (``ros2 run multiagent_ptc team``, ``python -m multiagent_ptc.team``,
 scripts/launch_team.sh): a whole team from one scenario as separate processes — the recorder, one
 follower per agent (or follower hosts) and the leader; wait for the run to end; stop everything on
 Ctrl-C; print the bag and the metrics.
@@ -23,41 +24,80 @@ import sys
 import tempfile
 import time
 
-from ..cli.common import COUNT, EXIT_INPUT, POSITIVE, POSITIVE_INT, Parser
-from ..core.errors import ConfigError
 from .domain import discovery_range, node_env, resolve_domain
-from .launcher import Team, find_executables, host_blocks, own_pythonpath
+from .launcher import find_executables, host_blocks, own_pythonpath, Team
+from ..cli.common import COUNT, EXIT_INPUT, Parser, POSITIVE, POSITIVE_INT
+from ..core.errors import ConfigError
 
-PROG = "team"
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130  # and EXIT_INPUT (2), as every command of the package
-START_DELAY = 5  # realtime: every node starts at the same wall-clock second, this long after the launch
+PROG = 'team'
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = (
+    0,
+    1,
+    130,
+)  # and EXIT_INPUT (2), as every command of the package
+START_DELAY = (
+    5  # realtime: every node starts at the same wall-clock second, this long after the launch
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = Parser(prog=PROG, allow_abbrev=False,
-                 description="Start a whole team from one scenario as separate processes (recorder, followers, "
-                             "leader), wait for the run to end, print the bag and the metrics.")
-    ap.add_argument("scenario", help="scenario YAML file (a path, or a name under the package's config/)")
-    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    ap.add_argument("--name", help="run name: the bag is BAGS/NAME (default: <scenario>_<date>_<time>)")
-    ap.add_argument("--bags", help="directory of the bags (default: ./bags)")
-    ap.add_argument("--no-record", dest="record", action="store_false", help="no recorder, no bag")
-    ap.add_argument("--window", type=POSITIVE_INT, default=50, help="steps the leader may run ahead (lockstep)")
-    ap.add_argument("--timeout", type=POSITIVE, default=10.0, help="seconds a node waits for a peer")
-    ap.add_argument("--no-analyze", dest="analyze", action="store_false", help="do not score the recorded run")
-    ap.add_argument("--out", help="directory of metrics.json and the figures of the recorded run")
-    ap.add_argument("--grace", type=COUNT, default=20,
-                    help="after a stop: SIGKILL what still runs after this many seconds (default 20)")
-    ap.add_argument("--fastdds-profile", metavar="FILE",
-                    help="Fast DDS XML for every node, e.g. config/fastdds_fast_recovery.xml")
-    ap.add_argument("--respawn", type=COUNT, default=0, metavar="N",
-                    help="restart a follower (or host) killed by a signal, up to N times each; it resumes "
-                         "from its checkpoint")
-    ap.add_argument("--namespace", metavar="NS",
-                    help="start the whole team under the ROS namespace NS (its topics /NS/leader/reference, ...), "
-                         "so that two teams can share a ROS domain")
-    ap.add_argument("--hosts", type=COUNT, default=0, metavar="H",
-                    help="run the followers in H follower_host processes, blocks of consecutive numbers")
+    ap = Parser(
+        prog=PROG,
+        allow_abbrev=False,
+        description='Start a whole team from one scenario as separate processes (recorder, followers, '
+        'leader), wait for the run to end, print the bag and the metrics.',
+    )
+    ap.add_argument(
+        'scenario', help="scenario YAML file (a path, or a name under the package's config/)"
+    )
+    ap.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    ap.add_argument(
+        '--name', help='run name: the bag is BAGS/NAME (default: <scenario>_<date>_<time>)'
+    )
+    ap.add_argument('--bags', help='directory of the bags (default: ./bags)')
+    ap.add_argument('--no-record', dest='record', action='store_false', help='no recorder, no bag')
+    ap.add_argument(
+        '--window', type=POSITIVE_INT, default=50, help='steps the leader may run ahead (lockstep)'
+    )
+    ap.add_argument(
+        '--timeout', type=POSITIVE, default=10.0, help='seconds a node waits for a peer'
+    )
+    ap.add_argument(
+        '--no-analyze', dest='analyze', action='store_false', help='do not score the recorded run'
+    )
+    ap.add_argument('--out', help='directory of metrics.json and the figures of the recorded run')
+    ap.add_argument(
+        '--grace',
+        type=COUNT,
+        default=20,
+        help='after a stop: SIGKILL what still runs after this many seconds (default 20)',
+    )
+    ap.add_argument(
+        '--fastdds-profile',
+        metavar='FILE',
+        help='Fast DDS XML for every node, e.g. config/fastdds_fast_recovery.xml',
+    )
+    ap.add_argument(
+        '--respawn',
+        type=COUNT,
+        default=0,
+        metavar='N',
+        help='restart a follower (or host) killed by a signal, up to N times each; it resumes '
+        'from its checkpoint',
+    )
+    ap.add_argument(
+        '--namespace',
+        metavar='NS',
+        help='start the whole team under the ROS namespace NS (its topics /NS/leader/reference, ...), '
+        'so that two teams can share a ROS domain',
+    )
+    ap.add_argument(
+        '--hosts',
+        type=COUNT,
+        default=0,
+        metavar='H',
+        help='run the followers in H follower_host processes, blocks of consecutive numbers',
+    )
     return ap
 
 
@@ -67,16 +107,15 @@ def _directory(option: str, path: str) -> str:
     try:
         os.makedirs(path, exist_ok=True)
     except OSError as exc:
-        raise ConfigError(option, f"cannot create the directory {path}: {exc.strerror}") from None
+        raise ConfigError(option, f'cannot create the directory {path}: {exc.strerror}') from None
     if not os.access(path, os.W_OK | os.X_OK):
-        raise ConfigError(option, f"the directory {path} is not writable")
+        raise ConfigError(option, f'the directory {path} is not writable')
     return path
 
 
 def prepare(args) -> dict:
     """Everything checked and settled before any node starts (ConfigError otherwise)."""
     from multiagent_ptc.core import scenario as scenario_mod
-
     from multiagent_ptc.nodes.common import resolve_scenario
 
     # a path, or a name under the installed share/multiagent_ptc/config (as the nodes take it)
@@ -84,10 +123,10 @@ def prepare(args) -> dict:
     env = {}
     if args.fastdds_profile:
         if not os.path.isfile(args.fastdds_profile):
-            raise ConfigError("--fastdds-profile", "file not found", args.fastdds_profile)
+            raise ConfigError('--fastdds-profile', 'file not found', args.fastdds_profile)
         profile = os.path.abspath(args.fastdds_profile)
         # Fast DDS 2.x (Jazzy) reads the first, Fast DDS 3.x (Kilted on) the second
-        env = {"FASTRTPS_DEFAULT_PROFILES_FILE": profile, "FASTDDS_DEFAULT_PROFILES_FILE": profile}
+        env = {'FASTRTPS_DEFAULT_PROFILES_FILE': profile, 'FASTDDS_DEFAULT_PROFILES_FILE': profile}
     domain = resolve_domain()
     sc = scenario_mod.load(scenario)
     from multiagent_ptc.nodes.common import check_namespace
@@ -95,28 +134,49 @@ def prepare(args) -> dict:
     try:
         namespace = check_namespace(args.namespace)
     except ConfigError as exc:
-        raise ConfigError(f"--{exc.field}", exc.rule, exc.got) from None
+        raise ConfigError(f'--{exc.field}', exc.rule, exc.got) from None
     if args.hosts > sc.agents:
-        raise ConfigError("--hosts", f"must be at most the scenario's {sc.agents} followers", args.hosts)
-    name = args.name or f"{os.path.splitext(os.path.basename(scenario))[0]}_{time.strftime('%Y%m%d_%H%M%S')}"
-    bags = _directory("--bags", args.bags or "bags")
+        raise ConfigError(
+            '--hosts', f"must be at most the scenario's {sc.agents} followers", args.hosts
+        )
+    name = (
+        args.name
+        or f'{os.path.splitext(os.path.basename(scenario))[0]}_{time.strftime("%Y%m%d_%H%M%S")}'
+    )
+    bags = _directory('--bags', args.bags or 'bags')
     bag = os.path.join(bags, name)
     if args.record and os.path.exists(bag):
-        raise ConfigError("--name", f"{bag} exists already (choose another name)")
-    out = _directory("--out", args.out) if args.out and args.record and args.analyze else None
-    return {"scenario": scenario, "agents": sc.agents, "domain": domain, "env": env, "name": name, "bag": bag,
-            "out": out, "profile": env.get("FASTRTPS_DEFAULT_PROFILES_FILE"), "namespace": namespace}
+        raise ConfigError('--name', f'{bag} exists already (choose another name)')
+    out = _directory('--out', args.out) if args.out and args.record and args.analyze else None
+    return {
+        'scenario': scenario,
+        'agents': sc.agents,
+        'domain': domain,
+        'env': env,
+        'name': name,
+        'bag': bag,
+        'out': out,
+        'profile': env.get('FASTRTPS_DEFAULT_PROFILES_FILE'),
+        'namespace': namespace,
+    }
 
 
 def _say(text: str) -> None:
     sys.stdout.flush()
-    print(f"{PROG}: {text}", file=sys.stderr, flush=True)
+    print(f'{PROG}: {text}', file=sys.stderr, flush=True)
 
 
 def analyze(bag: str, out: str | None, domain: int) -> int:
     """``multiagent-ptc analyze BAG [--out OUT]`` with this interpreter; its exit code."""
     sys.stdout.flush()
-    argv = [sys.executable, "-m", "multiagent_ptc.cli", "analyze", bag, *(["--out", out] if out else [])]
+    argv = [
+        sys.executable,
+        '-m',
+        'multiagent_ptc.cli',
+        'analyze',
+        bag,
+        *(['--out', out] if out else []),
+    ]
     return subprocess.run(argv, env=node_env(domain, pythonpath=own_pythonpath())).returncode
 
 
@@ -125,22 +185,32 @@ def main(argv: list[str] | None = None) -> int:
     try:
         run = prepare(args)
     except ConfigError as exc:
-        print(f"{PROG}: {exc}", file=sys.stderr)
+        print(f'{PROG}: {exc}', file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:  # before any node started
         return EXIT_INTERRUPTED
     discovery = discovery_range()
-    params = {"window": args.window, "timeout": args.timeout}
-    if args.mode == "realtime":  # everyone starts together once discovery is done
-        params["start_at"] = f"{int(time.time()) + START_DELAY}.0"
+    params = {'window': args.window, 'timeout': args.timeout}
+    if args.mode == 'realtime':  # everyone starts together once discovery is done
+        params['start_at'] = f'{int(time.time()) + START_DELAY}.0'
     ckpt_dir = None
     if args.respawn > 0:  # every follower keeps a checkpoint and resumes from it when restarted
-        ckpt_dir = tempfile.mkdtemp(prefix=f"multiagent_ptc_{run['name']}_")
-        params.update(checkpoint_dir=ckpt_dir, resume="true")
-    team = Team(run["scenario"], mode=args.mode, record=args.record, domain=run["domain"], params=params,
-                hosts=host_blocks(run["agents"], args.hosts) if args.hosts else None, bag=run["bag"],
-                output="prefix", executables=find_executables(), discovery=discovery, env=run["env"],
-                namespace=run["namespace"])
+        ckpt_dir = tempfile.mkdtemp(prefix=f'multiagent_ptc_{run["name"]}_')
+        params.update(checkpoint_dir=ckpt_dir, resume='true')
+    team = Team(
+        run['scenario'],
+        mode=args.mode,
+        record=args.record,
+        domain=run['domain'],
+        params=params,
+        hosts=host_blocks(run['agents'], args.hosts) if args.hosts else None,
+        bag=run['bag'],
+        output='prefix',
+        executables=find_executables(),
+        discovery=discovery,
+        env=run['env'],
+        namespace=run['namespace'],
+    )
 
     interrupted = []
 
@@ -152,9 +222,12 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    profile = f", Fast DDS profile {run['profile']}" if run["profile"] else ""
-    print(f"{PROG}: {run['agents']} followers, mode {args.mode}, ROS_DOMAIN_ID={run['domain']}, "
-          f"namespace {run['namespace']}, discovery {discovery}{profile}", flush=True)
+    profile = f', Fast DDS profile {run["profile"]}' if run['profile'] else ''
+    print(
+        f'{PROG}: {run["agents"]} followers, mode {args.mode}, ROS_DOMAIN_ID={run["domain"]}, '
+        f'namespace {run["namespace"]}, discovery {discovery}{profile}',
+        flush=True,
+    )
     try:
         team.start_recorder()
         team.start_followers()
@@ -166,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         if ckpt_dir:
             shutil.rmtree(ckpt_dir, ignore_errors=True)
     if failed:
-        _say(f"failed: {' '.join(failed)}")
+        _say(f'failed: {" ".join(failed)}')
         # every failure a refusal at start-up (bad input, another node of the same identity): exit 2;
         # the nodes this launcher stopped after it (SIGINT/SIGTERM) are no failures of their own
         stopped = {-signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM}
@@ -174,15 +247,15 @@ def main(argv: list[str] | None = None) -> int:
         refused = EXIT_INPUT in codes and all(code in (0, EXIT_INPUT) for code in codes)
         return EXIT_INPUT if refused else EXIT_FAILED
     if interrupted:
-        _say(f"interrupted; every node stopped cleanly (bag, if recording: {run['bag']})")
+        _say(f'interrupted; every node stopped cleanly (bag, if recording: {run["bag"]})')
         return EXIT_INTERRUPTED
-    print(f"{PROG}: all {len(team.procs)} nodes exited 0 in {t1 - t0:.1f} s", flush=True)
+    print(f'{PROG}: all {len(team.procs)} nodes exited 0 in {t1 - t0:.1f} s', flush=True)
     if args.record:
-        print(f"{PROG}: bag {run['bag']}", flush=True)
-        if args.analyze and analyze(run["bag"], run["out"], run["domain"]) != 0:
+        print(f'{PROG}: bag {run["bag"]}', flush=True)
+        if args.analyze and analyze(run['bag'], run['out'], run['domain']) != 0:
             return EXIT_FAILED
     return EXIT_OK
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""The ROS-domain policy of everything this package starts: which domain, which discovery range,
+"""
+The ROS-domain policy of everything this package starts: which domain, which discovery range,
 which environment a node process gets.
 
 - Discovery stays on this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, unless the user set
@@ -20,7 +21,7 @@ import random
 import sys
 import time
 
-DISCOVERY_RANGE = "LOCALHOST"
+DISCOVERY_RANGE = 'LOCALHOST'
 
 # Fast DDS's (and the RTPS standard's) port mapping: domain d owns the UDP ports
 # PORT_BASE + DOMAIN_GAIN * d ... + DOMAIN_GAIN - 1 (discovery and user traffic of its participants)
@@ -32,7 +33,7 @@ PORT_BASE, DOMAIN_GAIN = 7400, 250
 SAFE_DOMAINS = tuple(range(1, 102)) + tuple(range(215, 233))
 
 # the variables a child must not inherit (see the module docstring)
-BOOTSTRAP_VARIABLES = ("LD_LIBRARY_PATH", "_ROS_WHEELS_BOOTSTRAP_COMPLETE")
+BOOTSTRAP_VARIABLES = ('LD_LIBRARY_PATH', '_ROS_WHEELS_BOOTSTRAP_COMPLETE')
 
 _used: set[int] = set()
 
@@ -40,14 +41,14 @@ _used: set[int] = set()
 def bound_udp_ports() -> set[int]:
     """The local UDP ports with a socket bound on this machine (this network namespace)."""
     ports = set()
-    for table in ("/proc/net/udp", "/proc/net/udp6"):
+    for table in ('/proc/net/udp', '/proc/net/udp6'):
         try:
-            with open(table, encoding="ascii") as f:
+            with open(table, encoding='ascii') as f:
                 next(f, None)
                 for line in f:
                     fields = line.split()
-                    if len(fields) > 1 and ":" in fields[1]:
-                        ports.add(int(fields[1].rsplit(":", 1)[1], 16))
+                    if len(fields) > 1 and ':' in fields[1]:
+                        ports.add(int(fields[1].rsplit(':', 1)[1], 16))
         except OSError:
             continue
     return ports
@@ -61,12 +62,14 @@ def domain_in_use(domain: int, ports: set[int] | None = None) -> bool:
 
 
 def fresh_domain() -> int:
-    """A free domain of :data:`SAFE_DOMAINS`: not the session's ``ROS_DOMAIN_ID``, not one this
+    """
+    A free domain of :data:`SAFE_DOMAINS`: not the session's ``ROS_DOMAIN_ID``, not one this
     process handed out before, no socket on its ports; random among those (so that processes
-    choosing at the same moment rarely collide)."""
+    choosing at the same moment rarely collide).
+    """
     rng = random.Random(os.getpid() * 1000 + time.time_ns() % 1000)
     taken = set(_used)
-    session = os.environ.get("ROS_DOMAIN_ID", "")
+    session = os.environ.get('ROS_DOMAIN_ID', '')
     if session.strip().isdigit():
         taken.add(int(session))
     ports = bound_udp_ports()
@@ -78,34 +81,45 @@ def fresh_domain() -> int:
 
 def resolve_domain(environ=None) -> int:
     """The user's ``ROS_DOMAIN_ID`` if set (ConfigError if it is no domain), else :func:`fresh_domain`."""
-    text = (os.environ if environ is None else environ).get("ROS_DOMAIN_ID", "").strip()
+    text = (os.environ if environ is None else environ).get('ROS_DOMAIN_ID', '').strip()
     if not text:
         return fresh_domain()
     if not text.isdigit() or not 0 <= int(text) <= SAFE_DOMAINS[-1]:
         from ..core.errors import ConfigError
 
-        raise ConfigError("ROS_DOMAIN_ID", f"must be a whole number in 0..{SAFE_DOMAINS[-1]}", text)
+        raise ConfigError(
+            'ROS_DOMAIN_ID', f'must be a whole number in 0..{SAFE_DOMAINS[-1]}', text
+        )
     return int(text)
 
 
 def discovery_range(environ=None) -> str:
     """The user's ``ROS_AUTOMATIC_DISCOVERY_RANGE`` if set, else LOCALHOST."""
-    return (os.environ if environ is None else environ).get("ROS_AUTOMATIC_DISCOVERY_RANGE") or DISCOVERY_RANGE
+    return (os.environ if environ is None else environ).get(
+        'ROS_AUTOMATIC_DISCOVERY_RANGE'
+    ) or DISCOVERY_RANGE
 
 
-def node_env(domain: int | None = None, base: dict | None = None, discovery: str = DISCOVERY_RANGE,
-             pythonpath: str | None = None, **extra) -> dict:
-    """The environment of a process started here: ``base`` (default: ours) without the bootstrap
+def node_env(
+    domain: int | None = None,
+    base: dict | None = None,
+    discovery: str = DISCOVERY_RANGE,
+    pythonpath: str | None = None,
+    **extra,
+) -> dict:
+    """
+    The environment of a process started here: ``base`` (default: ours) without the bootstrap
     variables, in ``domain`` (default: as in ``base``) with the ``discovery`` range, ``pythonpath``
-    (a directory holding this package) first on PYTHONPATH, then ``extra``."""
+    (a directory holding this package) first on PYTHONPATH, then ``extra``.
+    """
     env = dict(os.environ if base is None else base)
     for var in BOOTSTRAP_VARIABLES:
         env.pop(var, None)
     if pythonpath:
-        env["PYTHONPATH"] = pythonpath + os.pathsep + env.get("PYTHONPATH", "")
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
+        env['PYTHONPATH'] = pythonpath + os.pathsep + env.get('PYTHONPATH', '')
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery
     if domain is not None:
-        env["ROS_DOMAIN_ID"] = str(domain)
+        env['ROS_DOMAIN_ID'] = str(domain)
     env.update({k: str(v) for k, v in extra.items()})
     return env
 
@@ -117,10 +131,10 @@ def main() -> int:
     try:
         print(resolve_domain())
     except ConfigError as exc:
-        print(f"ros domain: {exc}", file=sys.stderr)
+        print(f'ros domain: {exc}', file=sys.stderr)
         return 2
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     raise SystemExit(main())

@@ -1,4 +1,5 @@
-"""The ROS graph as a team's launcher or a test sees it: a probe node for ready checks (rclpy).
+"""
+The ROS graph as a team's launcher or a test sees it: a probe node for ready checks (rclpy).
 
 Kept apart from :mod:`multiagent_ptc.team.launcher`, which starts processes and loads no ROS library.
 """
@@ -12,7 +13,8 @@ from .domain import DISCOVERY_RANGE
 
 
 class GraphProbe:
-    """An rclpy node of the launching process (a test, a launcher) in the team's domain, to see the
+    """
+    An rclpy node of the launching process (a test, a launcher) in the team's domain, to see the
     ROS graph (ready and active checks).
 
     Discovery through localhost unicast peers takes up to ~3.5 s here (one announcement period)
@@ -21,26 +23,28 @@ class GraphProbe:
 
     def __init__(self, domain: int):
         self.domain = domain
-        os.environ["ROS_DOMAIN_ID"] = str(self.domain)
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DISCOVERY_RANGE
+        os.environ['ROS_DOMAIN_ID'] = str(self.domain)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGE
         import rclpy
         from rclpy.context import Context
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain)
-        self.node = rclpy.create_node("graph_probe", context=self.context)
+        self.node = rclpy.create_node('graph_probe', context=self.context)
 
-    def node_names(self, namespace: str = "/") -> set[str]:
+    def node_names(self, namespace: str = '/') -> set[str]:
         """The names of the nodes in ``namespace``."""
         return {name for name, ns in self.node.get_node_names_and_namespaces() if ns == namespace}
 
-    def wait_for_nodes(self, names, timeout: float = 30.0, namespace: str = "/") -> None:
+    def wait_for_nodes(self, names, timeout: float = 30.0, namespace: str = '/') -> None:
         """Until every node is visible in ``namespace`` (ready)."""
         deadline = time.monotonic() + timeout
         while not set(names) <= self.node_names(namespace):
             if time.monotonic() > deadline:
-                raise TimeoutError(f"nodes not visible after {timeout} s in domain {self.domain}, namespace "
-                                   f"{namespace}: {sorted(set(names) - self.node_names(namespace))}")
+                raise TimeoutError(
+                    f'nodes not visible after {timeout} s in domain {self.domain}, namespace '
+                    f'{namespace}: {sorted(set(names) - self.node_names(namespace))}'
+                )
             time.sleep(0.05)
 
     def wait_for_stamp(self, topic: str, seconds: float, timeout: float) -> None:
@@ -50,25 +54,31 @@ class GraphProbe:
 
         seen = []
         sub = self.node.create_subscription(
-            JointState, topic, lambda m: seen.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec), 10)
+            JointState,
+            topic,
+            lambda m: seen.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec),
+            10,
+        )
         executor = SingleThreadedExecutor(context=self.context)
         executor.add_node(self.node)
         deadline = time.monotonic() + timeout
         try:
             while not seen or max(seen) < seconds:
                 if time.monotonic() > deadline:
-                    raise TimeoutError(f"no message on {topic} with stamp >= {seconds} s after {timeout} s "
-                                       f"(newest: {max(seen) if seen else 'none'})")
+                    raise TimeoutError(
+                        f'no message on {topic} with stamp >= {seconds} s after {timeout} s '
+                        f'(newest: {max(seen) if seen else "none"})'
+                    )
                 executor.spin_once(timeout_sec=0.05)
         finally:
             executor.remove_node(self.node)
             executor.shutdown()
             self.node.destroy_subscription(sub)
 
-    def subscriptions(self, node: str, namespace: str = "/") -> set[str]:
+    def subscriptions(self, node: str, namespace: str = '/') -> set[str]:
         return {t for t, _ in self.node.get_subscriber_names_and_types_by_node(node, namespace)}
 
-    def publications(self, node: str, namespace: str = "/") -> set[str]:
+    def publications(self, node: str, namespace: str = '/') -> set[str]:
         return {t for t, _ in self.node.get_publisher_names_and_types_by_node(node, namespace)}
 
     def close(self) -> None:

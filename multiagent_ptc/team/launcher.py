@@ -1,4 +1,5 @@
-"""Start a team's real node processes from one scenario, watch them, stop them.
+"""
+Start a team's real node processes from one scenario, watch them, stop them.
 
 A :class:`Team` starts the recorder, the followers (one process each, or blocks of them in
 follower_host processes) and the leader as separate processes, in one ROS domain (the policy:
@@ -36,7 +37,12 @@ import time
 from .domain import DISCOVERY_RANGE, fresh_domain, node_env
 
 # node module (multiagent_ptc.nodes.<module>) -> its console script (setup.py)
-NODE_EXECUTABLES = {"leader": "leader", "follower": "follower", "host": "follower_host", "recorder": "recorder"}
+NODE_EXECUTABLES = {
+    'leader': 'leader',
+    'follower': 'follower',
+    'host': 'follower_host',
+    'recorder': 'recorder',
+}
 
 # the directory that holds this copy of the package: first on the nodes' PYTHONPATH (unless it is
 # the interpreter's own site-packages), so that the nodes run the launcher's code
@@ -47,7 +53,11 @@ POLL = 0.05  # seconds between two looks at the processes
 
 
 def own_pythonpath() -> str | None:
-    return None if os.path.basename(PACKAGE_ROOT) in ("site-packages", "dist-packages") else PACKAGE_ROOT
+    return (
+        None
+        if os.path.basename(PACKAGE_ROOT) in ('site-packages', 'dist-packages')
+        else PACKAGE_ROOT
+    )
 
 
 def exit_code(returncode: int) -> int:
@@ -56,11 +66,13 @@ def exit_code(returncode: int) -> int:
 
 
 def die_with_parent(sig: int = signal.SIGTERM, node: bool = False):
-    """A ``preexec_fn`` that makes the child receive ``sig`` when the thread that started it ends
+    """
+    A ``preexec_fn`` that makes the child receive ``sig`` when the thread that started it ends
     (Linux; None elsewhere); for a ``node`` also a process group of its own and SIGINT ignored
     (see the module docstring). libc's functions are looked up here, before the fork: the child
-    only calls them."""
-    if not sys.platform.startswith("linux"):
+    only calls them.
+    """
+    if not sys.platform.startswith('linux'):
         return None
     libc = ctypes.CDLL(None, use_errno=True)
     prctl, set_handler, setpgid = libc.prctl, libc.signal, libc.setpgid
@@ -81,9 +93,9 @@ def die_with_parent(sig: int = signal.SIGTERM, node: bool = False):
 def ignores(pid: int, sig: int) -> bool:
     """Whether process ``pid`` ignores ``sig`` now (Linux: /proc; False where unknown)."""
     try:
-        with open(f"/proc/{pid}/status", encoding="ascii") as f:
+        with open(f'/proc/{pid}/status', encoding='ascii') as f:
             for line in f:
-                if line.startswith("SigIgn:"):
+                if line.startswith('SigIgn:'):
                     return bool(int(line.split()[1], 16) >> (int(sig) - 1) & 1)
     except (OSError, ValueError):
         pass
@@ -91,14 +103,16 @@ def ignores(pid: int, sig: int) -> bool:
 
 
 def find_executables() -> str | None:
-    """The directory of the package's node console scripts that belong to this launcher: next to the
+    """
+    The directory of the package's node console scripts that belong to this launcher: next to the
     running ``team`` script (an install space's lib/multiagent_ptc, a venv's bin) or in the running
-    venv's bin. None: run the nodes as modules of this interpreter."""
+    venv's bin. None: run the nodes as modules of this interpreter.
+    """
     candidates = []
     if sys.argv and sys.argv[0]:
         candidates.append(os.path.dirname(os.path.abspath(sys.argv[0])))
     if sys.prefix != sys.base_prefix:
-        candidates.append(os.path.join(sys.prefix, "bin"))
+        candidates.append(os.path.join(sys.prefix, 'bin'))
     for d in candidates:
         if all(os.access(os.path.join(d, exe), os.X_OK) for exe in NODE_EXECUTABLES.values()):
             return d
@@ -107,14 +121,17 @@ def find_executables() -> str | None:
 
 def host_blocks(agents: int, hosts: int) -> list[list[int]]:
     """Followers 1..agents in ``hosts`` blocks of consecutive numbers, sizes differing by at most one."""
-    return [list(range((g - 1) * agents // hosts + 1, g * agents // hosts + 1)) for g in range(1, hosts + 1)]
+    return [
+        list(range((g - 1) * agents // hosts + 1, g * agents // hosts + 1))
+        for g in range(1, hosts + 1)
+    ]
 
 
 def agents_parameter(group: list[int]) -> str:
     """A follower_host's ``agents`` parameter for ``group``: ``lo-hi`` for consecutive numbers."""
     if len(group) > 1 and group == list(range(group[0], group[-1] + 1)):
-        return f"{group[0]}-{group[-1]}"
-    return ",".join(map(str, group))
+        return f'{group[0]}-{group[-1]}'
+    return ','.join(map(str, group))
 
 
 class _Prefixer:
@@ -123,20 +140,21 @@ class _Prefixer:
     lock = threading.Lock()
 
     def __init__(self, name: str, stream, sink):
-        self.prefix = f"[{name}] ".encode()
+        self.prefix = f'[{name}] '.encode()
         self.thread = threading.Thread(target=self._pump, args=(stream, sink), daemon=True)
         self.thread.start()
 
     def _pump(self, stream, sink) -> None:
         with stream:
-            for line in iter(stream.readline, b""):
+            for line in iter(stream.readline, b''):
                 with self.lock:
                     sink.write(self.prefix + line)
                     sink.flush()
 
 
 class Team:
-    """One team of node processes from ``scenario``.
+    """
+    One team of node processes from ``scenario``.
 
     ``workdir``: where the logs (``<name>.log``) and, unless ``bag`` is given, the bag (``bag``) go.
     ``output``: ``"logs"`` (each node's stdout and stderr to its log) or ``"prefix"`` (to ours, each
@@ -149,14 +167,26 @@ class Team:
     (``nodes.common.check_namespace``: ``team_a`` is ``/team_a``; None: the root, today's names).
     """
 
-    def __init__(self, scenario: str, workdir: str | None = None, mode: str = "lockstep", record: bool = True,
-                 domain: int | None = None, params: dict | None = None, hosts: list[list[int]] | None = None,
-                 bag: str | None = None, output: str = "logs", executables: str | None = None,
-                 discovery: str = DISCOVERY_RANGE, env: dict | None = None, namespace: str | None = None):
+    def __init__(
+        self,
+        scenario: str,
+        workdir: str | None = None,
+        mode: str = 'lockstep',
+        record: bool = True,
+        domain: int | None = None,
+        params: dict | None = None,
+        hosts: list[list[int]] | None = None,
+        bag: str | None = None,
+        output: str = 'logs',
+        executables: str | None = None,
+        discovery: str = DISCOVERY_RANGE,
+        env: dict | None = None,
+        namespace: str | None = None,
+    ):
         from multiagent_ptc.core import scenario as scenario_mod
         from multiagent_ptc.nodes.common import check_namespace
 
-        if output not in ("logs", "prefix") or (output == "logs" and workdir is None):
+        if output not in ('logs', 'prefix') or (output == 'logs' and workdir is None):
             raise ValueError("output must be 'prefix', or 'logs' with a workdir")
         self.scenario = scenario
         self.workdir = workdir
@@ -164,7 +194,7 @@ class Team:
         self.record = record
         self.domain = domain or fresh_domain()
         self.params = dict(params or {})
-        self.bag = bag or os.path.join(workdir, "bag")
+        self.bag = bag or os.path.join(workdir, 'bag')
         self.hosts = hosts
         self.output = output
         self.executables = executables
@@ -173,7 +203,9 @@ class Team:
         self.namespace = check_namespace(namespace)
         self.procs: dict[str, subprocess.Popen] = {}
         self.codes: dict[str, int] = {}
-        self.launches: dict[str, tuple[list[str], dict]] = {}  # name -> (argv, env), to start it again
+        self.launches: dict[
+            str, tuple[list[str], dict]
+        ] = {}  # name -> (argv, env), to start it again
         self._prefixers: list[_Prefixer] = []
         self.stop_requested = False
         self._signalled: set[tuple[int, int]] = set()  # (pid, signal) delivered
@@ -183,7 +215,9 @@ class Team:
 
     def env(self) -> dict:
         """The environment of every node (the domain policy's, plus ``env``)."""
-        return node_env(self.domain, discovery=self.discovery, pythonpath=own_pythonpath(), **self.extra_env)
+        return node_env(
+            self.domain, discovery=self.discovery, pythonpath=own_pythonpath(), **self.extra_env
+        )
 
     def node_env(self, name: str) -> dict:
         """The environment of node process ``name`` (subclasses: per node)."""
@@ -194,21 +228,32 @@ class Team:
         return argv
 
     def _args(self, module: str, extra: dict) -> list[str]:
-        p = {**extra, "scenario": self.scenario, "mode": self.mode, **self.params,
-             "record": "true" if self.record else "false"}
-        out = ["--ros-args"]
-        if self.namespace != "/":  # global: every node of the process, a host's followers too
-            out += ["-r", f"__ns:={self.namespace}"]
-        if module != "host":  # one node: its name on the command line (a host's are follower_<i>)
-            out += ["-r", "__node:=" + (f"follower_{extra['agent_id']}" if module == "follower" else module)]
+        p = {
+            **extra,
+            'scenario': self.scenario,
+            'mode': self.mode,
+            **self.params,
+            'record': 'true' if self.record else 'false',
+        }
+        out = ['--ros-args']
+        if self.namespace != '/':  # global: every node of the process, a host's followers too
+            out += ['-r', f'__ns:={self.namespace}']
+        if module != 'host':  # one node: its name on the command line (a host's are follower_<i>)
+            out += [
+                '-r',
+                '__node:=' + (f'follower_{extra["agent_id"]}' if module == 'follower' else module),
+            ]
         for k, v in p.items():
-            out += ["-p", f"{k}:={v}"]
+            out += ['-p', f'{k}:={v}']
         return out
 
     def command(self, module: str, extra: dict) -> list[str]:
         if self.executables:
-            return [os.path.join(self.executables, NODE_EXECUTABLES[module]), *self._args(module, extra)]
-        return [sys.executable, "-m", f"multiagent_ptc.nodes.{module}", *self._args(module, extra)]
+            return [
+                os.path.join(self.executables, NODE_EXECUTABLES[module]),
+                *self._args(module, extra),
+            ]
+        return [sys.executable, '-m', f'multiagent_ptc.nodes.{module}', *self._args(module, extra)]
 
     # -- starting -------------------------------------------------------------------------------
 
@@ -220,32 +265,34 @@ class Team:
     def _spawn(self, name: str, again: bool = False) -> subprocess.Popen:
         argv, env = self.launches[name]
         common = dict(env=env, stdin=subprocess.DEVNULL, preexec_fn=die_with_parent(node=True))
-        if self.output == "logs":
-            with open(os.path.join(self.workdir, f"{name}.log"), "ab" if again else "wb") as log:
+        if self.output == 'logs':
+            with open(os.path.join(self.workdir, f'{name}.log'), 'ab' if again else 'wb') as log:
                 proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, **common)
         else:
             proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **common)
-            self._prefixers += [_Prefixer(name, proc.stdout, sys.stdout.buffer),
-                                _Prefixer(name, proc.stderr, sys.stderr.buffer)]
+            self._prefixers += [
+                _Prefixer(name, proc.stdout, sys.stdout.buffer),
+                _Prefixer(name, proc.stderr, sys.stderr.buffer),
+            ]
         self.procs[name] = proc
         return proc
 
     def start_recorder(self) -> None:
         if self.record:
-            self.start_node("recorder", "recorder", {"bag": self.bag})
+            self.start_node('recorder', 'recorder', {'bag': self.bag})
 
     def start_followers(self) -> None:
         if self.hosts:
             for g, group in enumerate(self.hosts, 1):
-                self.start_node(f"host_{g}", "host", {"agents": agents_parameter(group)})
+                self.start_node(f'host_{g}', 'host', {'agents': agents_parameter(group)})
         else:
             for i in range(1, self.sc.agents + 1):
-                self.start_node(f"follower_{i}", "follower", {"agent_id": i})
+                self.start_node(f'follower_{i}', 'follower', {'agent_id': i})
 
     def start_leader(self) -> None:
-        self.start_node("leader", "leader")
+        self.start_node('leader', 'leader')
 
-    def start(self) -> "Team":
+    def start(self) -> 'Team':
         self.start_recorder()
         self.start_followers()
         self.start_leader()
@@ -255,12 +302,15 @@ class Team:
         """The ROS node names of the team (a host's followers are nodes follower_<i>)."""
         if not self.hosts:
             return list(self.procs)
-        return [n for n in self.procs if not n.startswith("host_")] + [f"follower_{i}" for g in self.hosts for i in g]
+        return [n for n in self.procs if not n.startswith('host_')] + [
+            f'follower_{i}' for g in self.hosts for i in g
+        ]
 
     # -- ready checks (rclpy) -----------------------------------------------------------------
 
     def start_ready(self, inspect=None, timeout: float = 60.0):
-        """Start the team and wait until every node is visible in the ROS graph (ready).
+        """
+        Start the team and wait until every node is visible in the ROS graph (ready).
 
         ``inspect(probe)`` runs while the team runs and the probe is open (active checks); its
         result is returned.
@@ -276,8 +326,10 @@ class Team:
             probe.close()
 
     def start_stepping(self, sim_time: float = 0.2, timeout: float = 120.0) -> None:
-        """Start the team and wait until it runs: every follower has published a state of simulated
-        time >= ``sim_time`` (discovery and matching are over; on a loaded machine that takes a while)."""
+        """
+        Start the team and wait until it runs: every follower has published a state of simulated
+        time >= ``sim_time`` (discovery and matching are over; on a loaded machine that takes a while).
+        """
         from multiagent_ptc.nodes.common import in_namespace, state_topic
 
         from .graph import GraphProbe
@@ -286,14 +338,18 @@ class Team:
         probe = GraphProbe(self.domain)
         try:
             for i in range(1, self.sc.agents + 1):
-                probe.wait_for_stamp(in_namespace(state_topic(i), self.namespace), sim_time, timeout)
+                probe.wait_for_stamp(
+                    in_namespace(state_topic(i), self.namespace), sim_time, timeout
+                )
         finally:
             probe.close()
 
     # -- watching and stopping ----------------------------------------------------------------
 
     def log(self, name: str) -> str:
-        with open(os.path.join(self.workdir, f"{name}.log"), encoding="utf-8", errors="replace") as f:
+        with open(
+            os.path.join(self.workdir, f'{name}.log'), encoding='utf-8', errors='replace'
+        ) as f:
             return f.read()
 
     def wait(self, timeout: float) -> dict[str, int]:
@@ -310,16 +366,24 @@ class Team:
         return self.codes
 
     def signal_all(self, sig=signal.SIGINT) -> None:
-        """``sig`` to every live process that has not had it and does not ignore it now (a node
-        still starting up: see the module docstring); call again for the others."""
+        """
+        ``sig`` to every live process that has not had it and does not ignore it now (a node
+        still starting up: see the module docstring); call again for the others.
+        """
         for proc in self.procs.values():
-            if proc.poll() is None and (proc.pid, sig) not in self._signalled and not ignores(proc.pid, sig):
+            if (
+                proc.poll() is None
+                and (proc.pid, sig) not in self._signalled
+                and not ignores(proc.pid, sig)
+            ):
                 proc.send_signal(sig)
                 self._signalled.add((proc.pid, sig))
 
     def stop(self, sig=signal.SIGINT, grace: float = 15.0) -> dict[str, int]:
-        """``sig`` to every live process (:meth:`signal_all`), wait, then SIGKILL what still hangs
-        after ``grace`` seconds (exit code -9 recorded)."""
+        """
+        ``sig`` to every live process (:meth:`signal_all`), wait, then SIGKILL what still hangs
+        after ``grace`` seconds (exit code -9 recorded).
+        """
         deadline = time.monotonic() + grace
         while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
             self.signal_all(sig)
@@ -335,7 +399,8 @@ class Team:
         self.stop_requested = True
 
     def supervise(self, respawn: int = 0, grace: float = 20.0, report=None) -> list[str]:
-        """Watch the started team until every process has exited; return the failures
+        """
+        Watch the started team until every process has exited; return the failures
         (``"<name> (exit code <c>)"``).
 
         A follower or host killed by a signal is started again with the same command line, up to
@@ -352,7 +417,7 @@ class Team:
 
         def stop_all():
             nonlocal kill_at
-            say("stopping the team")
+            say('stopping the team')
             kill_at = time.monotonic() + grace
 
         while True:
@@ -366,17 +431,26 @@ class Team:
                     continue
                 if name in self.codes:
                     continue
-                if (rc < 0 and name.startswith(("follower_", "host_")) and respawned.get(name, 0) < respawn
-                        and kill_at is None and not self.stop_requested):
+                if (
+                    rc < 0
+                    and name.startswith(('follower_', 'host_'))
+                    and respawned.get(name, 0) < respawn
+                    and kill_at is None
+                    and not self.stop_requested
+                ):
                     respawned[name] = respawned.get(name, 0) + 1
-                    say(f"{name} died (exit code {exit_code(rc)}); "
-                        f"restarting it (respawn {respawned[name]}/{respawn})")
-                    self._spawn(name, again=True)  # the same command line: it resumes from its checkpoint
+                    say(
+                        f'{name} died (exit code {exit_code(rc)}); '
+                        f'restarting it (respawn {respawned[name]}/{respawn})'
+                    )
+                    self._spawn(
+                        name, again=True
+                    )  # the same command line: it resumes from its checkpoint
                     live += 1
                     continue
                 self.codes[name] = rc
                 if rc != 0:
-                    failed.append(f"{name} (exit code {exit_code(rc)})")
+                    failed.append(f'{name} (exit code {exit_code(rc)})')
                     if kill_at is None:
                         stop_all()
             if not live:
@@ -386,9 +460,9 @@ class Team:
             if kill_at is not None and time.monotonic() > kill_at:
                 for name, proc in self.procs.items():
                     if proc.poll() is None:
-                        say(f"{name} still running {grace:g} s after the stop: killed")
+                        say(f'{name} still running {grace:g} s after the stop: killed')
                         proc.kill()
-                kill_at = float("inf")
+                kill_at = float('inf')
             time.sleep(POLL)
         self.close()
         return failed

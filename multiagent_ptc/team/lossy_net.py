@@ -1,4 +1,5 @@
-"""A lossy network for real DDS traffic: a network namespace of our own, with nftables dropping UDP.
+"""
+A lossy network for real DDS traffic: a network namespace of our own, with nftables dropping UDP.
 
 netem is not in this kernel, so the loss is an nftables rule, ``numgen random mod 100 < P drop``, on
 the output hook of a network namespace that has nothing but its loopback interface. Every process of
@@ -27,35 +28,37 @@ import subprocess
 from .launcher import Team
 from .netns import pid_alive
 
-PREFIX = "mptc-lossy-"
+PREFIX = 'mptc-lossy-'
 _count = itertools.count()
 
 
 def _run(args, check=True, input=None) -> subprocess.CompletedProcess:
-    return subprocess.run(args, check=check, capture_output=True, text=True, input=input, timeout=30)
+    return subprocess.run(
+        args, check=check, capture_output=True, text=True, input=input, timeout=30
+    )
 
 
 def _remove_stale() -> None:
     """Namespaces of this helper left behind by a process that died (SIGKILL) before its clean-up."""
-    res = _run(["ip", "netns", "list"], check=False)
+    res = _run(['ip', 'netns', 'list'], check=False)
     for line in res.stdout.splitlines():
-        name = line.split()[0] if line.split() else ""
-        m = re.fullmatch(re.escape(PREFIX) + r"(\d+)-\d+", name)
+        name = line.split()[0] if line.split() else ''
+        m = re.fullmatch(re.escape(PREFIX) + r'(\d+)-\d+', name)
         if m and not pid_alive(int(m.group(1))):
-            _run(["ip", "netns", "del", name], check=False)
+            _run(['ip', 'netns', 'del', name], check=False)
 
 
 def unavailable() -> str | None:
     """None if a lossy namespace can be made here, else the reason (for pytest.skip)."""
-    for tool, package in (("ip", "iproute2"), ("nft", "nftables")):
+    for tool, package in (('ip', 'iproute2'), ('nft', 'nftables')):
         if shutil.which(tool) is None:
             return f"'{tool}' is not installed (Debian: apt-get install {package})"
     try:
         with LossyNamespace(loss_percent=0):
             pass
     except (OSError, subprocess.SubprocessError) as exc:
-        detail = getattr(exc, "stderr", "") or str(exc)
-        return f"cannot create a network namespace with an nftables rule here: {detail.strip().splitlines()[-1:]}"
+        detail = getattr(exc, 'stderr', '') or str(exc)
+        return f'cannot create a network namespace with an nftables rule here: {detail.strip().splitlines()[-1:]}'
     return None
 
 
@@ -75,20 +78,20 @@ class LossyNamespace:
 
     def __init__(self, loss_percent: int = 20):
         if not 0 <= int(loss_percent) < 100:
-            raise ValueError("loss_percent must be in 0..99")
+            raise ValueError('loss_percent must be in 0..99')
         self.percent = int(loss_percent)
-        self.name = f"{PREFIX}{os.getpid()}-{next(_count)}"
+        self.name = f'{PREFIX}{os.getpid()}-{next(_count)}'
         self.created = False
 
-    def __enter__(self) -> "LossyNamespace":
+    def __enter__(self) -> 'LossyNamespace':
         _remove_stale()
-        _run(["ip", "netns", "add", self.name])
+        _run(['ip', 'netns', 'add', self.name])
         self.created = True
         try:
             # loopback only, with multicast (SPDP) routed to it: SUBNET discovery never leaves the namespace
-            _run(["ip", "-n", self.name, "link", "set", "lo", "up", "multicast", "on"])
-            _run(["ip", "-n", self.name, "route", "add", "224.0.0.0/4", "dev", "lo"])
-            self._nft(["-f", "-"], input=RULESET.format(percent=self.percent))
+            _run(['ip', '-n', self.name, 'link', 'set', 'lo', 'up', 'multicast', 'on'])
+            _run(['ip', '-n', self.name, 'route', 'add', '224.0.0.0/4', 'dev', 'lo'])
+            self._nft(['-f', '-'], input=RULESET.format(percent=self.percent))
         except BaseException:
             self.close()
             raise
@@ -100,49 +103,53 @@ class LossyNamespace:
     def close(self) -> None:
         """Kill what still runs inside (processes a test started there) and delete the namespace."""
         if self.created:
-            res = _run(["ip", "netns", "pids", self.name], check=False)
+            res = _run(['ip', 'netns', 'pids', self.name], check=False)
             for pid in (int(p) for p in res.stdout.split() if p.isdigit()):
                 try:
                     os.kill(pid, signal.SIGKILL)
                 except ProcessLookupError:
                     pass
-            _run(["ip", "netns", "del", self.name], check=False)
+            _run(['ip', 'netns', 'del', self.name], check=False)
             self.created = False
 
     def _nft(self, args, input=None) -> str:
-        return _run(["ip", "netns", "exec", self.name, "nft", *args], input=input).stdout
+        return _run(['ip', 'netns', 'exec', self.name, 'nft', *args], input=input).stdout
 
     def command(self, argv: list[str]) -> list[str]:
         """``argv`` run inside the namespace."""
-        return ["ip", "netns", "exec", self.name, *argv]
+        return ['ip', 'netns', 'exec', self.name, *argv]
 
     @staticmethod
     def env(base: dict, shm: bool = False) -> dict:
-        """``base`` with Fast DDS on UDPv4 only (unless ``shm``), discovering the namespace's subnet.
+        """
+        ``base`` with Fast DDS on UDPv4 only (unless ``shm``), discovering the namespace's subnet.
 
         Not LOCALHOST: for that range rmw_fastrtps installs its own transports, UDPv4 on 127.0.0.1
         *and* shared memory, whatever FASTDDS_BUILTIN_TRANSPORTS says (measured: with LOCALHOST not one
         data packet crossed the filter). SUBNET inside this namespace is as confined: its only
-        interface is the loopback."""
+        interface is the loopback.
+        """
         env = dict(base)
-        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
-        env.pop("ROS_STATIC_PEERS", None)
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
+        env.pop('ROS_STATIC_PEERS', None)
         if shm:
-            env.pop("FASTDDS_BUILTIN_TRANSPORTS", None)
+            env.pop('FASTDDS_BUILTIN_TRANSPORTS', None)
         else:
-            env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+            env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
         return env
 
     def counters(self) -> dict:
         """UDP packets seen on the output hook and how many the rule dropped, so far."""
-        text = self._nft(["list", "table", "inet", "mptc_lossy"])
-        counts = [int(n) for n in re.findall(r"counter packets (\d+)", text)]
-        return {"udp_packets": counts[0], "dropped": counts[1]}
+        text = self._nft(['list', 'table', 'inet', 'mptc_lossy'])
+        counts = [int(n) for n in re.findall(r'counter packets (\d+)', text)]
+        return {'udp_packets': counts[0], 'dropped': counts[1]}
 
 
 class NamespacedTeam(Team):
-    """A Team with every process inside ``ns`` (a LossyNamespace), on UDP only, with the Fast DDS
-    XML ``profile`` (None: Fast DDS's defaults)."""
+    """
+    A Team with every process inside ``ns`` (a LossyNamespace), on UDP only, with the Fast DDS
+    XML ``profile`` (None: Fast DDS's defaults).
+    """
 
     def __init__(self, *args, ns: LossyNamespace, profile: str | None = None, **kwargs):
         super().__init__(*args, **kwargs)
@@ -150,10 +157,10 @@ class NamespacedTeam(Team):
         self.profile = profile
 
     def env(self) -> dict:
-        env = self.ns.env({**super().env(), "SKIP_DEFAULT_XML_FILE": "1"})
-        env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+        env = self.ns.env({**super().env(), 'SKIP_DEFAULT_XML_FILE': '1'})
+        env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
         if self.profile:
-            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = self.profile
+            env['FASTRTPS_DEFAULT_PROFILES_FILE'] = self.profile
         return env
 
     def wrap(self, name: str, argv: list[str], env: dict) -> list[str]:
