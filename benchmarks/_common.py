@@ -1,6 +1,8 @@
 """
-What the benchmark scripts share: the environment of the node processes they start, and writing a
-result table as JSON under benchmarks/results/.
+What the benchmark scripts share.
+
+The environment of the node processes they start, and writing a result table as JSON under
+benchmarks/results/.
 """
 
 from __future__ import annotations
@@ -18,8 +20,10 @@ from multiagent_ptc.team.domain import node_env  # noqa: E402
 
 def team_env(domain: int, **extra) -> dict:
     """
-    The environment for scripts/launch_team.sh: the domain policy's (localhost-only discovery in
-    ``domain``, this repo's package first) with this venv's entry points.
+    Return the environment for scripts/launch_team.sh.
+
+    The domain policy's (localhost-only discovery in ``domain``, this repo's package first) with
+    this venv's entry points.
     """
     return node_env(
         domain,
@@ -30,7 +34,11 @@ def team_env(domain: int, **extra) -> dict:
 
 
 def write_result(name: str, payload: dict) -> str:
-    """benchmarks/results/<name>.json with ``payload`` and the time of the measurement; returns the path."""
+    """
+    benchmarks/results/<name>.json with ``payload`` and the time of the measurement.
+
+    Returns the path.
+    """
     os.makedirs(os.path.join(REPO, 'benchmarks', 'results'), exist_ok=True)
     path = os.path.join(REPO, 'benchmarks', 'results', f'{name}.json')
     with open(path, 'w', encoding='utf-8') as f:

@@ -53,7 +53,7 @@ QUIET_S = 0.3  # the recorder stops after this much quiet once it has every topi
 
 
 def qos(cfg: dict, depth: int, lease: float | None = None):
-    """The project's QoS, with the variant's durability."""
+    """Return the project's QoS, with the variant's durability."""
     from rclpy.qos import DurabilityPolicy
 
     q = qos_profile(depth, lease)
@@ -81,8 +81,10 @@ def write_result(cfg: dict, name: str, payload: dict) -> None:
 
 class StateMessage:
     """
-    A follower's JointState of step k: a Python message filled per step (``message``), or the
-    CDR of one serialised once, with the stamp patched in place (``bytes``).
+    A follower's JointState of step k.
+
+    A Python message filled per step (``message``), or the CDR of one serialised once, with the
+    stamp patched in place (``bytes``).
     """
 
     def __init__(self, cfg: dict, frame: str):
@@ -212,8 +214,10 @@ class ProbeFollower:
 
 class ProbeRecorder:
     """
-    Every topic of the run, raw, appended to one file (length-prefixed); the receive times of
-    the states give the stepping span, as the project's bag does (recorded_run.wall_span_s).
+    Every topic of the run, raw, appended to one file (length-prefixed).
+
+    The receive times of the states give the stepping span, as the project's bag does
+    (recorded_run.wall_span_s).
     """
 
     def __init__(self, cfg: dict, executor):

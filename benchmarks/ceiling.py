@@ -1,6 +1,8 @@
 """
-The team's ceiling: a bare probe of the team's shape (benchmarks/_probe.py) against the project's
-own team, alternating, in one invocation.
+The team's ceiling.
+
+A bare probe of the team's shape (benchmarks/_probe.py) against the project's own team,
+alternating, in one invocation.
 
 For a scenario's graph the probe runs a leader process (reference and /clock every step, paced by
 every follower's state with the window), one follower per graph node (a JointState with the
@@ -84,7 +86,7 @@ def loadavg() -> list[float]:
 
 
 def scenario_file(path: str, steps: int, work: str) -> str:
-    """A copy of the scenario with the horizon of ``steps`` steps."""
+    """Return a copy of the scenario with the horizon of ``steps`` steps."""
     with open(path, encoding='utf-8') as f:
         data = yaml.safe_load(f)
     data['simulation']['horizon'] = steps * float(data['simulation']['dt'])
@@ -96,8 +98,10 @@ def scenario_file(path: str, steps: int, work: str) -> str:
 
 def probe_config(path: str, tau_share: float | None) -> dict:
     """
-    The probe's view of the scenario: graph, joints, steps, and each follower's tau steps (its
-    events in an in-process simulation, or an even pattern of ``tau_share``).
+    Return the probe's view of the scenario.
+
+    Graph, joints, steps, and each follower's tau steps (its events in an in-process simulation, or
+    an even pattern of ``tau_share``).
     """
     from multiagent_ptc.core import scenario as scenario_mod
 
@@ -196,8 +200,9 @@ def run_probe(cfg: dict, shape: dict, work: str) -> dict:
 
 def state_times(bag: str, agents: int) -> list[int]:
     """
-    The receive times (ns) of the follower states in the bag; first to last is the stepping span
-    (recorded_run.RecordedRun.wall_span_s).
+    Return the receive times (ns) of the follower states in the bag.
+
+    First to last is the stepping span (recorded_run.RecordedRun.wall_span_s).
     """
     from multiagent_ptc.bag import read_bag
 
@@ -207,7 +212,7 @@ def state_times(bag: str, agents: int) -> list[int]:
 def run_project(
     path: str, hosted: bool, work: str, steps: int, agents: int, on_start=None, keep: bool = False
 ) -> dict:
-    """The project's team on ``path``: lockstep, recorded; its steps/s from the bag."""
+    """Run the project's team on ``path``, lockstep, recorded; return its steps/s from the bag."""
     out = tempfile.mkdtemp(prefix='team_', dir=work)
     team = Team(path, out, hosts=[list(range(1, agents + 1))] if hosted else None)
     t0 = time.perf_counter()
@@ -392,7 +397,9 @@ def categorise(stack: str) -> str:
 
 
 def thread_cpu(pid: int) -> dict[str, float]:
-    """CPU seconds of each thread of ``pid`` by thread name (/proc/<pid>/task; {} once it is gone)."""
+    """
+    CPU seconds of each thread of ``pid`` by thread name (/proc/<pid>/task; {} once it is gone).
+    """
     tick = os.sysconf('SC_CLK_TCK')
     out: dict[str, float] = {}
     try:
@@ -413,9 +420,10 @@ def thread_cpu(pid: int) -> dict[str, float]:
 
 def profile(args) -> int:
     """
-    py-spy on the project's follower_host while its team steps: first ``--profile-seconds`` of
-    its threads' CPU unsampled (the clean CPU per follower-step), then as long sampled (where the
-    main thread's CPU goes); follower_profile.md gets both.
+    py-spy on the project's follower_host while its team steps.
+
+    First ``--profile-seconds`` of its threads' CPU unsampled (the clean CPU per follower-step),
+    then as long sampled (where the main thread's CPU goes); follower_profile.md gets both.
     """
     spy = shutil.which('py-spy') or os.path.join(os.path.dirname(sys.executable), 'py-spy')
     if not os.access(spy, os.X_OK):

@@ -2,9 +2,9 @@
 Distributed lockstep speed: the paper team as separate ROS 2 processes, with and without recording.
 
 Runs scripts/launch_team.sh (leader, one process per follower, recorder) on config/paper.yaml and
-reports simulated seconds per wall second over the stepping phase (from the recorder's receive times),
-the whole wall time including start-up and discovery, the tau messages against the steps, and the
-memory of each process. Target: the paper team at >= 2x real time including control and
+reports simulated seconds per wall second over the stepping phase (from the recorder's receive
+times), the whole wall time including start-up and discovery, the tau messages against the steps,
+and the memory of each process. Target: the paper team at >= 2x real time including control and
 recording, dt = 1 ms. Prints a table, writes benchmarks/results/lockstep_speed.json.
 
 With ``--hosts H`` the three followers run in H follower_host processes (nodes/host.py) instead of

@@ -110,7 +110,9 @@ def role_sub(count: int, out: str, ready: str) -> int:
 
 
 def heartbeat_variant(ms: int) -> str:
-    """The shipped profile with another heartbeat period, in a temporary file named after it."""
+    """
+    Return the shipped profile with another heartbeat period, in a temporary file named after it.
+    """
     with open(PROFILE, encoding='utf-8') as f:
         text = f.read()
     old = '<heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>'

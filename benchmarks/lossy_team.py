@@ -1,13 +1,16 @@
 """
-The lockstep paper team under packet loss: what reliable QoS delivers, and how long it takes, with
-Fast DDS's default timing and with config/fastdds_fast_recovery.xml.
+The lockstep paper team under packet loss.
+
+What reliable QoS delivers, and how long it takes, with Fast DDS's default timing and with
+config/fastdds_fast_recovery.xml.
 
 Every process of the team (leader, 3 followers, recorder) runs inside one network namespace where
-nftables drops a share of all UDP packets (multiagent_ptc/team/lossy_net.py; Fast DDS on UDPv4 only). Per case:
-the team's exit codes, the wall time from start to the last exit, the stepping time (the recorder's
-first to last receive of a joint state), the messages missing from the bag against what the run
-published (every step's states, references and clock; every tau event of the in-process simulation,
-which a lockstep run equals; every diagnostics sample), and whether the run equals the simulation.
+nftables drops a share of all UDP packets (multiagent_ptc/team/lossy_net.py; Fast DDS on UDPv4
+only). Per case: the team's exit codes, the wall time from start to the last exit, the stepping
+time (the recorder's first to last receive of a joint state), the messages missing from the bag
+against what the run published (every step's states, references and clock; every tau event of the
+in-process simulation, which a lockstep run equals; every diagnostics sample), and whether the run
+equals the simulation.
 
 Needs root, iproute2 and nftables. Prints a table, writes benchmarks/results/lossy_team.json.
 

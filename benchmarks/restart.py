@@ -1,21 +1,24 @@
 """
-A follower killed with SIGKILL mid-run and started again: what the team does, measured from the bag.
+A follower killed with SIGKILL mid-run and started again.
 
-The paper team as real processes (leader, 3 followers, recorder) with checkpoints (follower parameters
-checkpoint_dir, resume:=true); follower_1, upstream of the other two, is killed with SIGKILL and
-started again ``--down`` seconds later with the same command line.
+What the team does, measured from the bag.
 
-lockstep (the paper scenario, dt 1 ms): the stall (longest gap between two of follower_2's states in
-the recorder's receive times), the time from the restart to follower_1's first state, the steps it
-recomputed (kill step - checkpoint step, from its duplicates in the bag), and whether the run still
-equals the in-process simulation (to 1e-9).
+The paper team as real processes (leader, 3 followers, recorder) with checkpoints (follower
+parameters checkpoint_dir, resume:=true); follower_1, upstream of the other two, is killed with
+SIGKILL and started again ``--down`` seconds later with the same command line.
+
+lockstep (the paper scenario, dt 1 ms): the stall (longest gap between two of follower_2's states
+in the recorder's receive times), the time from the restart to follower_1's first state, the steps
+it recomputed (kill step - checkpoint step, from its duplicates in the bag), and whether the run
+still equals the in-process simulation (to 1e-9).
 
 realtime (dt 4 ms, torque limit 300, as the tests run it): the time follower_1's neighbours went
 without its samples (their own "back after" log line), the simulated time at which it resumed, the
 peak tracking error after that, the recovery time (from the resume until every follower's error is
 within metrics.nu and stays there), the median error of the last second, and the exit codes. Two
 leaders: the paper's y_d = sin(pi t / 2) and a slow one (0.5 sin(0.1 t)): the restarted arm stood
-still while its process was down, so it rejoins with an error of the size the leader moved meanwhile.
+still while its process was down, so it rejoins with an error of the size the leader moved
+meanwhile.
 
 Usage: python benchmarks/restart.py [--repeat 3] [--down 1.0] [--modes lockstep,realtime]
 Prints a table, writes benchmarks/results/restart.json.

@@ -1,8 +1,9 @@
 """
-Distributed lockstep at scale: 10 and 30 followers on a chain, a star and a
-random directed graph with a spanning tree, one process per follower (``--hosts 0``) or the followers
-in H follower_host processes (``--hosts H``, several followers per process), plus the leader and the
-recorder.
+Distributed lockstep at scale.
+
+10 and 30 followers on a chain, a star and a random directed graph with a spanning tree, one
+process per follower (``--hosts 0``) or the followers in H follower_host processes (``--hosts H``,
+several followers per process), plus the leader and the recorder.
 
 For each team it reports the stepping speed (simulated seconds per wall second, from the bag's
 receive times, as ``multiagent-ptc analyze`` prints it), the start-up time (from launching the
@@ -42,8 +43,10 @@ TICK = os.sysconf('SC_CLK_TCK')
 
 def graph(kind: str, N: int, seed: int = 0) -> dict:
     """
-    Adjacency and pinning: ``chain`` (i hears i-1), ``star`` (every follower hears follower 1),
-    ``random`` (a random spanning tree from follower 1 plus N/2 extra random edges).
+    Adjacency and pinning.
+
+    ``chain`` (i hears i-1), ``star`` (every follower hears follower 1), ``random`` (a random
+    spanning tree from follower 1 plus N/2 extra random edges).
     """
     A = np.zeros((N, N))
     if kind == 'chain':

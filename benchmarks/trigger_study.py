@@ -1,6 +1,8 @@
 """
-Event-triggering study: can the paper's switching trigger save >= 90 % of the
-transmissions at a steady-state error no worse than 1.2x the time-triggered controller's?
+Event-triggering study.
+
+Can the paper's switching trigger save >= 90 % of the transmissions at a steady-state error no
+worse than 1.2x the time-triggered controller's?
 
 Runs the paper scenario in process over a grid of the values the paper leaves open (epsilon of
 eq. (40), rho) with the paper's n1, n2, D (Table 1), then over a wider grid that also changes n1,
@@ -10,8 +12,8 @@ run to benchmarks/results/trigger_study.json.
 
 With ``--dynamic``, only the dynamic trigger (``trigger.type: dynamic``, core/triggers.py) against
 the periodic rates, on the paper scenario and on config/practical.yaml: the target is >= 90 % saved
-at <= 1.2x the time-triggered error, with fewer messages than every periodic rate that meets the same
-error bound (benchmarks/results/trigger_study_dynamic.json).
+at <= 1.2x the time-triggered error, with fewer messages than every periodic rate that meets the
+same error bound (benchmarks/results/trigger_study_dynamic.json).
 
 Usage: python benchmarks/trigger_study.py [--quick] [--dynamic] [--jobs J]
 """

@@ -1,6 +1,8 @@
 """
-The outage study: how tracking degrades under a communication outage and how fast it recovers
-(``multiagent-ptc outage-study``).
+The outage study.
+
+How tracking degrades under a communication outage and how fast it recovers (``multiagent-ptc
+outage-study``).
 
 For every outage start time (``--start``), set of cut links (``--links``) and outage length
 (``--lengths``), the scenario is simulated in process with one outage entry (core/outage.py: the
@@ -12,8 +14,8 @@ any outage is the baseline. Runs that diverge are reported with the time they di
 
 Results: one table on stdout; with ``--out``, ``outage_study.json`` (every run, every follower),
 ``outage_peak.png`` (peak error during the outage against its length) and ``outage_error.png``
-(||y_i - y_d|| against time for the run ``--figure START:LINKS:LENGTH``, default the first start, the
-first link set, the longest length that did not diverge).
+(||y_i - y_d|| against time for the run ``--figure START:LINKS:LENGTH``, default the first start,
+the first link set, the longest length that did not diverge).
 """
 
 from __future__ import annotations
@@ -32,8 +34,10 @@ def per_agent(values, spec: str) -> str:
 
 def study(scen, starts, link_sets, lengths, progress=None):
     """
-    (baseline, rows): the run without outages, and one row per (start, links, length) with the scores
-    (``agents``: :class:`~.core.metrics.OutageMetrics` as dicts) and the Result (``result``, None if it
+    (baseline, rows).
+
+    The run without outages, and one row per (start, links, length) with the scores (``agents``:
+    :class:`~.core.metrics.OutageMetrics` as dicts) and the Result (``result``, None if it
     diverged).
     """
     from .core.metrics import outage_metrics, result_metrics, team_summary
@@ -91,8 +95,10 @@ def study(scen, starts, link_sets, lengths, progress=None):
 
 def leader_motion(scen, start: float, length: float) -> float:
     """
-    max ||y_d(t) - y_d(start)|| over the outage: how far the leader moves from the sample the followers
-    hold (the tracking error a follower that held y_d(start) perfectly would have).
+    Return max ||y_d(t) - y_d(start)|| over the outage.
+
+    How far the leader moves from the sample the followers hold (the tracking error a follower that
+    held y_d(start) perfectly would have).
     """
     ts = np.linspace(start, start + length, 2001)
     yd, _ = scen.leader.sample(ts)
@@ -101,8 +107,10 @@ def leader_motion(scen, start: float, length: float) -> float:
 
 def peak_figure(out_dir: str, rows: list[dict], nu: float, scen) -> str:
     """
-    Peak error during the outage (worst follower) against the outage length: one panel per start time,
-    one line per link set, diverged runs marked x at the top; dashed: how far the leader moved.
+    Peak error during the outage (worst follower) against the outage length.
+
+    One panel per start time, one line per link set, diverged runs marked x at the top; dashed: how
+    far the leader moved.
     """
     from . import plots
 

@@ -21,7 +21,7 @@ MAX_POINTS = 20000  # per plotted line
 
 
 def _stride(m: int) -> np.ndarray:
-    """Indices of at most ~MAX_POINTS samples out of m, first and last included."""
+    """Return indices of at most ~MAX_POINTS samples out of m, first and last included."""
     idx = np.arange(0, m, max(1, -(-m // MAX_POINTS)))
     return idx if idx[-1] == m - 1 else np.append(idx, m - 1)
 
@@ -58,7 +58,11 @@ def _check(**arrays) -> None:
 
 
 def shade_outages(ax, outages, t0: float = -np.inf, t1: float = np.inf) -> int:
-    """Shade the (start, end) outage intervals that overlap [t0, t1] (one legend entry); return how many."""
+    """
+    Shade the (start, end) outage intervals that overlap [t0, t1] (one legend entry).
+
+    Return how many.
+    """
     shown = 0
     for a, b in outages or ():
         if b < t0 or a > t1:
@@ -87,7 +91,7 @@ def outage_figure(
 
 
 def build_outage_figure(times, q, yd, outages, nu: float, title: str = ''):
-    """The Figure that :func:`outage_figure` saves."""
+    """Return the Figure that :func:`outage_figure` saves."""
     times, q, yd = (np.asarray(a, dtype=float) for a in (times, q, yd))
     _check(times=times, q=q, yd=yd, nu=nu)
     err = np.linalg.norm(q - yd[:, None, :], axis=-1)
@@ -133,12 +137,14 @@ def run_figures(
     outages=None,
 ) -> list[str]:
     """
-    Write the PNG figures that reproduce the paper's Figs. 3-13 for any team size N and joint count n; return their paths.
+    Write the PNG figures that reproduce the paper's Figs.
+
+    3-13 for any team size N and joint count n; return their paths.
 
     trajectory_agent{i}.png (Figs. 3-5), tracking_error.png (Fig. 6), theta.png (Fig. 7),
     tau_agent{i}.png (Figs. 8-10), inter_event_agent{i}.png (Figs. 11-13); i is 1-based.
-    ``outages``: (start, end) intervals [s] of communication outages (core/outage.py), shaded in the
-    tracking error figure.
+    ``outages``: (start, end) intervals [s] of communication outages (core/outage.py), shaded in
+    the tracking error figure.
     """
     return [
         _save(fig, out_dir, name)
@@ -162,8 +168,10 @@ def build_run_figures(
     outages=None,
 ):
     """
-    The (file name, Figure) pairs that :func:`run_figures` saves, in its order. Each is built
-    when the one before has been taken (one open figure at a time); the data are checked first.
+    Return the (file name, Figure) pairs that :func:`run_figures` saves, in its order.
+
+    Each is built when the one before has been taken (one open figure at a time); the data are
+    checked first.
     """
     times, q, yd, tau = (np.asarray(a, dtype=float) for a in (times, q, yd, tau))
     events, theta = np.asarray(events, dtype=bool), np.asarray(theta, dtype=float)
@@ -303,7 +311,7 @@ def compare_figure(out_dir: str, rows: list[dict]) -> str:
 
 
 def build_compare_figure(rows: list[dict]):
-    """The Figure that :func:`compare_figure` saves."""
+    """Return the Figure that :func:`compare_figure` saves."""
     keys = (
         'events',
         'transmissions_saved',

@@ -2,9 +2,9 @@
 A recorded run as arrays: read a bag of the project's topics back into the samples the core scores.
 
 Uses rclpy's deserializer (the messages are CDR as received). The layout of a run is described in
-:mod:`multiagent_ptc.nodes.common`; the recorder stores the run's constants (``Scenario.summary`` and the
-team's namespace, under which its topics are) in the bag's custom data (``multiagent_ptc.*`` keys), so a
-bag is enough to score it.
+:mod:`multiagent_ptc.nodes.common`; the recorder stores the run's constants (``Scenario.summary``
+and the team's namespace, under which its topics are) in the bag's custom data
+(``multiagent_ptc.*`` keys), so a bag is enough to score it.
 """
 
 from __future__ import annotations
@@ -23,9 +23,11 @@ CUSTOM_KEY = 'multiagent_ptc.run'
 
 def check_files(bag_dir: str) -> list[str]:
     """
-    The bag's MCAP files, each checked to be a whole MCAP: an empty file, one that is no MCAP, and one a
-    killed recorder left without its summary are each a one-line BagError (the last: run ``bag recover``,
-    which keeps the original and rebuilds the summary from the complete chunks).
+    Return the bag's MCAP files, each checked to be a whole MCAP.
+
+    An empty file, one that is no MCAP, and one a killed recorder left without its summary are each
+    a one-line BagError (the last: run ``bag recover``, which keeps the original and rebuilds the
+    summary from the complete chunks).
     """
     from .bag.reader import _recover_hint, bag_files
     from .bag.scan import MAGIC, mcap_is_complete
@@ -50,7 +52,9 @@ def check_files(bag_dir: str) -> list[str]:
 
 
 def run_constants_of(bag_dir: str) -> dict:
-    """The run constants from metadata.yaml's custom data, or from the MCAP's metadata record."""
+    """
+    Return the run constants from metadata.yaml's custom data, or from the MCAP's metadata record.
+    """
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -78,8 +82,10 @@ def run_constants_of(bag_dir: str) -> dict:
 
 def namespace_of(bag_dir: str) -> str:
     """
-    The namespace a run's topics were recorded under: the root for a bag recorded before
-    namespaces, and for one that is no multiagent_ptc run (nothing to say).
+    Return the namespace a run's topics were recorded under.
+
+    The root for a bag recorded before namespaces, and for one that is no multiagent_ptc run
+    (nothing to say).
     """
     from .nodes.common import ROOT_NAMESPACE
 
@@ -148,7 +154,9 @@ def load_run(bag_dir: str) -> RecordedRun:
     first_rx = last_rx = None
 
     def step(msg) -> int:
-        """The message's step; -1 (outside every range below) for a stamp off the step grid."""
+        """
+        Return the message's step; -1 (outside every range below) for a stamp off the step grid.
+        """
         k = step_of(ns_of(msg.header.stamp), dt)
         return -1 if k is None else k
 

@@ -88,7 +88,11 @@ class RerunReport:
 
 
 def scenario_of_bag(bag_dir: str, override: str | None = None):
-    """The scenario a bag was recorded with: ``override`` if given, else the copy stored in the bag."""
+    """
+    Return the scenario a bag was recorded with.
+
+    ``override`` if given, else the copy stored in the bag.
+    """
     if override:
         return scenario_mod.load(override)
     from mcap.reader import make_reader
@@ -113,16 +117,22 @@ def scenario_of_bag(bag_dir: str, override: str | None = None):
 
 
 def last_recorded(samples) -> int:
-    """The last step of a (K+1, ...) array of recorded samples that holds one (not NaN); -1 if none."""
+    """
+    Return the last step of a (K+1, ...) array of recorded samples that holds one (not NaN).
+
+    -1 if none.
+    """
     held = np.flatnonzero(np.isfinite(samples.reshape(len(samples), -1)).all(axis=1))
     return int(held[-1]) if held.size else -1
 
 
 def recorded_end(own, inputs) -> int:
     """
-    The last step a re-run can be compared up to: follower i's state of step k is computed from
-    the inputs of step k - 1, so the last recorded own state, at most one step after the last
-    recorded sample of any input; -1 when the bag holds no state of the follower.
+    Return the last step a re-run can be compared up to.
+
+    Follower i's state of step k is computed from the inputs of step k - 1, so the last recorded
+    own state, at most one step after the last recorded sample of any input; -1 when the bag holds
+    no state of the follower.
     """
     end = last_recorded(own)
     for samples in inputs:

@@ -1,19 +1,22 @@
 """
-The sweep: the predefined-time claim put to the test over many initial states (``multiagent-ptc sweep``).
+The sweep.
+
+The predefined-time claim put to the test over many initial states (``multiagent-ptc sweep``).
 
 For every combination of T_rho, torque limit and dt given on the command line, the scenario is run
-in process from ``--runs`` random initial states (each follower's q0 uniform in [-q_range, q_range]^n
-and q0' uniform in [-dq_range, dq_range]^n) and ``--large`` states whose initial tracking error is
-``--large-error`` rad (q0 = y_d(0) + e u with u a random unit vector per follower, at rest). Every run
-is scored on what the theorem promises: the settling time into ||y_i - y_d|| <= nu (first t after which
-every follower stays inside, eq. (66)), whether it settles by T_rho, whether it diverges (the simulator
-stops at a non-finite or runaway state), and the torque it costs (max |tau| applied to the arm, and
-the share of agent-steps in which the torque limit saturated a joint).
+in process from ``--runs`` random initial states (each follower's q0 uniform in [-q_range,
+q_range]^n and q0' uniform in [-dq_range, dq_range]^n) and ``--large`` states whose initial
+tracking error is ``--large-error`` rad (q0 = y_d(0) + e u with u a random unit vector per
+follower, at rest). Every run is scored on what the theorem promises: the settling time into ||y_i
+- y_d|| <= nu (first t after which every follower stays inside, eq. (66)), whether it settles by
+T_rho, whether it diverges (the simulator stops at a non-finite or runaway state), and the torque
+it costs (max |tau| applied to the arm, and the share of agent-steps in which the torque limit
+saturated a joint).
 
 With ``--mismatch m`` every run's plant also differs from the model the controller assumes for M_i
-(eq. 46): each follower's masses and lengths are scaled by factors drawn uniformly in [1 - m, 1 + m]
-(``plant`` section of the scenario); ``--paper-initial`` keeps the scenario's own initial state for
-every run, so that only the plant varies (the robustness study).
+(eq. 46): each follower's masses and lengths are scaled by factors drawn uniformly in [1 - m, 1 +
+m] (``plant`` section of the scenario); ``--paper-initial`` keeps the scenario's own initial state
+for every run, so that only the plant varies (the robustness study).
 
 Each run is one ``simulate`` of the same core as every other command; runs are spread over the
 machine's cores (``--jobs``). The random states come from one seeded generator, so a sweep is
@@ -56,7 +59,9 @@ class Run:
 def initial_states(
     scen, runs: int, large: int, q_range: float, dq_range: float, large_error: float, seed: int
 ):
-    """[(kind, index, q0 (N, n), dq0 (N, n))]: ``runs`` random states and ``large`` large-error ones."""
+    """
+    [(kind, index, q0 (N, n), dq0 (N, n))]: ``runs`` random states and ``large`` large-error ones.
+    """
     rng = np.random.default_rng(seed)
     N, n = scen.agents, scen.dof
     out = []
@@ -121,9 +126,11 @@ def _one(args) -> Run:
 
 def settled_shares(runs: list[Run], within: float, agents: int) -> dict:
     """
-    For each tolerance of SETTLE_NU: the share of runs whose every follower settled within
-    ``within`` s (``within_<nu>``), of agent-runs (``agent_within_<nu>``) and per follower
-    (``agent_within_<nu>_by_agent``, agent 1 first); a diverged run's followers did not settle.
+    For each tolerance of SETTLE_NU.
+
+    The share of runs whose every follower settled within ``within`` s (``within_<nu>``), of
+    agent-runs (``agent_within_<nu>``) and per follower (``agent_within_<nu>_by_agent``, agent 1
+    first); a diverged run's followers did not settle.
     """
     from .core.metrics import settled_within
 
@@ -146,8 +153,9 @@ def settled_shares(runs: list[Run], within: float, agents: int) -> dict:
 
 def summarize(runs: list[Run], within: float | None = 1.0, agents: int | None = None) -> dict:
     """
-    The row of the table for the runs of one configuration (``within``: see :func:`settled_shares`;
-    None: a horizon too short for them, not reported).
+    Return the row of the table for the runs of one configuration (``within``.
+
+    See :func:`settled_shares`; None: a horizon too short for them, not reported).
     """
     first = runs[0]
     if agents is None:
@@ -199,7 +207,7 @@ def sweep(
     mismatch: float = 0.0,
     paper_initial: bool = False,
 ) -> list[Run]:
-    """Every run of the sweep (see the module doc)."""
+    """Return every run of the sweep; the module docstring describes it."""
     if paper_initial:
         states = [('paper', r, None, None) for r in range(runs)]
     else:

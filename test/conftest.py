@@ -1,6 +1,8 @@
 """
-Shared fixtures. Every process a test starts runs localhost-only in a ROS domain of its own
-(the package's policy: multiagent_ptc/team/domain.py).
+Shared fixtures.
+
+Every process a test starts runs localhost-only in a ROS domain of its own (the package's policy:
+multiagent_ptc/team/domain.py).
 """
 
 import os
@@ -18,8 +20,10 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(fresh_domain()))
 
 def child_env(**extra) -> dict:
     """
-    Environment for a subprocess: the repo importable, DDS isolated (localhost-only discovery),
-    none of the ROS wheels' bootstrap variables (see multiagent_ptc.team.domain).
+    Environment for a subprocess.
+
+    The repo importable, DDS isolated (localhost-only discovery), none of the ROS wheels' bootstrap
+    variables (see multiagent_ptc.team.domain).
     """
     return node_env(pythonpath=REPO, **extra)
 
@@ -33,7 +37,7 @@ def paper():
 
 @pytest.fixture(scope='session')
 def paper_run(paper):
-    """The paper scenario simulated once (10 s, dt 1 ms) for the tests that score it."""
+    """Return the paper scenario simulated once (10 s, dt 1 ms) for the tests that score it."""
     from multiagent_ptc.core.simulator import simulate
 
     return simulate(paper)

@@ -24,9 +24,10 @@ __all__ = [
 
 def assert_follower_topics_are_the_graph(team: 'Team', graph: dict) -> None:
     """
-    ``graph``: {node: (subscribed topics, published topics)} probed while ``team`` ran. Each follower
-    subscribes to exactly its in-neighbours' states (and the leader's reference if pinned) and
-    publishes its own state, tau and diagnostics, under the team's namespace.
+    ``graph``: {node: (subscribed topics, published topics)} probed while ``team`` ran.
+
+    Each follower subscribes to exactly its in-neighbours' states (and the leader's reference if
+    pinned) and publishes its own state, tau and diagnostics, under the team's namespace.
     """
     from multiagent_ptc.nodes.common import in_namespace
 

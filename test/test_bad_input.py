@@ -1,6 +1,8 @@
 """
-Bad input with a real publisher: a follower process rejects, counts and reports every kind of bad
-neighbour or leader message, keeps its last good value and goes on.
+Bad input with a real publisher.
+
+A follower process rejects, counts and reports every kind of bad neighbour or leader message, keeps
+its last good value and goes on.
 
 One run, shared by every test here: a two-follower scenario where follower 2 hears follower 1 and
 the leader (adjacency [[0, 0], [1, 0]], pinning [1, 1]). Only follower 2 runs, as its own process,
@@ -146,7 +148,9 @@ class Rogue:
 
 
 def _bad(rogue, who, reason, how, k, good_q, good_v):
-    """The bad message of a kind, for stream ``who`` (``f1`` or ``leader``) around step k."""
+    """
+    Return the bad message of a kind, for stream ``who`` (``f1`` or ``leader``) around step k.
+    """
     from multiagent_ptc.core.stamps import stamp_ns
 
     frame = 'follower_1' if who == 'f1' else 'leader'
@@ -362,8 +366,10 @@ def test_realtime_the_same_bad_messages_are_rejected_counted_and_the_follower_go
     bad_input_realtime_run,
 ):
     """
-    Realtime: every bad message is rejected for the same reason (the stale stamp 0 is 0.6 s behind
-    the follower's clock, beyond stamp_horizon = 0.5 s); the newest good input is used meanwhile, so
+    Realtime.
+
+    Every bad message is rejected for the same reason (the stale stamp 0 is 0.6 s behind the
+    follower's clock, beyond stamp_horizon = 0.5 s); the newest good input is used meanwhile, so
     nothing is held (the replaced steps count as late inputs instead).
     """
     r = bad_input_realtime_run
@@ -392,9 +398,11 @@ def test_lockstep_a_neighbour_that_sends_only_bad_stamps_stops_the_run_with_a_cl
     tmp_path,
 ):
     """
-    Rejected messages are not "heard from": a neighbour whose every message after step 50 has a bad
-    stamp (nothing names its step 50) makes the follower fail after ``timeout``, naming it and the
-    rejections, not hang and not go on with invented input.
+    Rejected messages are not "heard from".
+
+    A neighbour whose every message after step 50 has a bad stamp (nothing names its step 50) makes
+    the follower fail after ``timeout``, naming it and the rejections, not hang and not go on with
+    invented input.
     """
     from multiagent_ptc.core import scenario as scenario_mod
     from multiagent_ptc.core.stamps import stamp_ns
@@ -444,7 +452,7 @@ def test_lockstep_a_neighbour_that_sends_only_bad_stamps_stops_the_run_with_a_cl
 
 
 def _stop(proc, rogue) -> None:
-    """The follower process killed if it still runs, and reaped; the rogue closed."""
+    """Kill the follower process if it still runs and reap it; close the rogue."""
     if proc.poll() is None:
         proc.kill()
     proc.wait()
@@ -506,8 +514,10 @@ def _nan_neighbour(tmp, mode: str, stale_after: float):
 
 def test_lockstep_a_neighbour_that_sends_only_nan_stops_the_run_after_stale_after(tmp_path):
     """
-    Content rejections are held, but not for ever: after stale_after seconds of steps without a
-    good message from follower 1 the follower stops with one line naming it and the rejections.
+    Content rejections are held, but not for ever.
+
+    After stale_after seconds of steps without a good message from follower 1 the follower stops
+    with one line naming it and the rejections.
     """
     code, log, _ = _nan_neighbour(tmp_path, 'lockstep', 0.1)
     assert code == 1, log[-3000:]

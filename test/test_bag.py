@@ -1,5 +1,7 @@
 """
-MCAP bags in the rosbag2 Jazzy layout (multiagent_ptc.bag): definitions, writer, reader, recovery, CLI.
+MCAP bags in the rosbag2 Jazzy layout (multiagent_ptc.bag).
+
+Definitions, writer, reader, recovery, CLI.
 
 Messages are compared by value (rosbags' deserialize_cdr), never by serialized bytes.
 """
@@ -64,7 +66,7 @@ ROS_ENV = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_DOMAIN_ID': '91'}
 
 # -- helpers --------------------------------------------------------------------------------------
 def plain(obj):
-    """rosbags message (dataclass, numpy arrays) -> dicts, lists and scalars."""
+    """Turn a rosbags message (dataclass, numpy arrays) -> dicts, lists and scalars."""
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     if dataclasses.is_dataclass(obj):
@@ -125,7 +127,7 @@ def multiarray(k):
 
 
 def rosbags_msg(type_name, value):
-    """A rosbags message object of ``type_name`` built from plain values."""
+    """Return a rosbags message object of ``type_name`` built from plain values."""
     cls = TS.types[type_name]
     _consts, fields = TS.fielddefs[type_name]
     kwargs = {}
@@ -154,7 +156,11 @@ def ser_rosbags(type_name, value):
 
 @pytest.fixture(scope='module')
 def ser_rclpy():
-    """serialize(type_name, plain value) with rclpy (no context, no node: nothing goes on the network)."""
+    """
+    serialize(type_name, plain value) with rclpy (no context, no node.
+
+    Nothing goes on the network).
+    """
     saved = {k: os.environ.get(k) for k in ROS_ENV}
     os.environ.update(ROS_ENV)
     try:
@@ -342,7 +348,9 @@ T0 = 1_700_000_000_000_000_000
 
 
 def make_events(duration_s=1.5):
-    """(publish_ns, log_ns, topic, type, value, serializer) in publish order; log = publish + 0..4 ms."""
+    """
+    (publish_ns, log_ns, topic, type, value, serializer) in publish order; log = publish + 0..4 ms.
+    """
     rng = random.Random(7)
     events = []
     for arm in (1, 2, 3):
@@ -554,7 +562,11 @@ def test_read_bag_and_info(written_bag):
 
 
 def test_rclpy_padding_is_trimmed(tmp_path, ser_rclpy):
-    """rclpy leaves uninitialised bytes after an empty trailing float64[]; rosbags refuses them."""
+    """
+    Check that rclpy leaves uninitialised bytes after an empty trailing float64[].
+
+    Rosbags refuses them.
+    """
     value = joint_state(T0, 1, 1)  # k=1: empty effort
     assert value['effort'] == []
     raw = ser_rclpy('sensor_msgs/msg/JointState', value)
@@ -705,7 +717,11 @@ def test_recover_complete_file_without_metadata(tmp_path):
 
 
 def _custom_bag(path, messages=300, chunk_size=1024):
-    """A complete bag with custom_data, a metadata record and an attachment; returns its MCAP bytes."""
+    """
+    Write a complete bag with custom_data, a metadata record and an attachment.
+
+    Return its MCAP bytes.
+    """
     with BagWriter(str(path), chunk_size=chunk_size, custom_data={'run': '{"agents": 3}'}) as w:
         w.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
         w.add_metadata('scenario', {'name': 'paper'})
@@ -718,8 +734,9 @@ def _custom_bag(path, messages=300, chunk_size=1024):
 
 def test_recover_truncated_file_with_its_metadata_yaml(tmp_path):
     """
-    A bag cut short whose metadata.yaml is still there (it describes more than the file holds): the
-    repaired bag replaces both, custom_data comes back, the originals are kept outside the bag.
+    A bag cut short whose metadata.yaml is still there (it describes more than the file holds).
+
+    The repaired bag replaces both, custom_data comes back, the originals are kept outside the bag.
     """
     bag = tmp_path / 't'
     raw = _custom_bag(bag)
@@ -742,7 +759,9 @@ def test_recover_truncated_file_with_its_metadata_yaml(tmp_path):
 
 
 def test_recover_restores_custom_data_of_a_bag_without_metadata_yaml(tmp_path):
-    """A killed writer leaves no metadata.yaml: custom_data comes from the record stored at open."""
+    """
+    A killed writer leaves no metadata.yaml: custom_data comes from the record stored at open.
+    """
     bag = tmp_path / 'k'
     raw = _custom_bag(bag)
     os.unlink(bag / 'metadata.yaml')

@@ -1,6 +1,8 @@
 """
-Bad input to the command line and the scenario loader: one line on stderr naming the flag or field and
-the rule, exit 2, nothing computed and nothing written; and the output folder written whole or not at all.
+Bad input to the command line and the scenario loader.
+
+One line on stderr naming the flag or field and the rule, exit 2, nothing computed and nothing
+written; and the output folder written whole or not at all.
 """
 
 import glob
@@ -223,7 +225,9 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_with_its_size(capsys, monkey
 
 @pytest.mark.slow
 def test_memory_estimate_grows_with_the_run_a_little_faster_than_its_peak():
-    """What a run holds beyond the fixed cost of its batch, per step, against the estimate's growth."""
+    """
+    What a run holds beyond the fixed cost of its batch, per step, against the estimate's growth.
+    """
     import tracemalloc
 
     from multiagent_ptc.core import scenario

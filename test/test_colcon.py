@@ -1,7 +1,9 @@
 """
-The package as a ROS user builds it: colcon into a workspace of its own, then a team from the install
-space alone, found the way ``ros2 run`` finds executables (the ament index gives the package's prefix,
-the executable is ``<prefix>/lib/multiagent_ptc/<name>``).
+The package as a ROS user builds it.
+
+Colcon into a workspace of its own, then a team from the install space alone, found the way ``ros2
+run`` finds executables (the ament index gives the package's prefix, the executable is
+``<prefix>/lib/multiagent_ptc/<name>``).
 
 The workspace holds a copy of the repository's files, the team runs from a folder outside the
 repository with only the install space on PYTHONPATH, so nothing here can be read from the source
@@ -153,7 +155,11 @@ def test_a_team_runs_from_the_install_space_alone(workspace, tmp_path):
 
 
 def test_colcon_test_runs_pytest(workspace):
-    """``colcon test`` runs the suite with pytest (not unittest's 'Ran 0 tests'): here one module of it."""
+    """
+    ``colcon test`` runs the suite with pytest (not unittest's 'Ran 0 tests').
+
+    Here one module of it.
+    """
     colcon = _colcon()
     env = child_env()
     env.pop('PYTHONPATH', None)

@@ -1,10 +1,10 @@
 """
 The controller against a plain NumPy transcription of the paper (the oracle is written here only).
 
-Eqs. (16), (27)-(29) (corrected, docs/paper.md), (46)-(47), (40) and (51), with M from the closed form of
-eq. (74) and M^-1 by numpy.linalg.inv, the RBF basis of eq. (10) evaluated node by node, and gamma of
-Lemma 7. Random states, several agents of the paper graph (pinned and not), and a second graph where an
-agent has two in-neighbours.
+Eqs. (16), (27)-(29) (corrected, docs/paper.md), (46)-(47), (40) and (51), with M from the closed
+form of eq. (74) and M^-1 by numpy.linalg.inv, the RBF basis of eq. (10) evaluated node by node,
+and gamma of Lemma 7. Random states, several agents of the paper graph (pinned and not), and a
+second graph where an agent has two in-neighbours.
 """
 
 import math
@@ -24,8 +24,10 @@ def M_eq74(q, m1=1.0, m2=1.0, d1=0.8, d2=0.7):
 
 def oracle(sc, i, q, v, nbr_q, nbr_v, yd, ydr, theta):
     """
-    omega_i and d theta_i/dt, transcribed from the paper for follower i (0-based); with the
-    options of the scenario's controller section that change them (nbar_term, velocity_feedforward).
+    omega_i and d theta_i/dt, transcribed from the paper for follower i (0-based).
+
+    With the options of the scenario's controller section that change them (nbar_term,
+    velocity_feedforward).
     """
     p = sc.controller
     g = sc.graph
@@ -205,7 +207,11 @@ def test_nbar_term_readings_differ_and_the_default_is_the_scalar_one(paper):
 
 
 def _implicit_residual(ctl, theta, drive, x):
-    """x - theta - dt (drive - x - leak_a sig^alpha(x) - leak_b sig^beta(x)): zero at the implicit step."""
+    """
+    Return x - theta - dt (drive - x - leak_a sig^alpha(x) - leak_b sig^beta(x)).
+
+    Zero at the implicit step.
+    """
     from multiagent_ptc.core.controller import C
     from multiagent_ptc.core.predefined_time import sig
 
@@ -238,8 +244,9 @@ def test_implicit_theta_step_solves_eq51_and_keeps_theta_nonnegative(paper, dt):
 
 def test_euler_theta_step_is_what_the_implicit_one_fixes(paper):
     """
-    Forward Euler of eq. (51) flips the sign of a small theta_hat and blows up a large one; the
-    implicit step does neither (the same rate, the same dt).
+    Forward Euler of eq. (51) flips the sign of a small theta_hat and blows up a large one.
+
+    The implicit step does neither (the same rate, the same dt).
     """
     from dataclasses import replace
 

@@ -31,7 +31,9 @@ INITIAL = np.array([[0.5, -0.5], [0.0, 0.0]])
 
 
 def sample(s: int, variant: int = 0) -> np.ndarray:
-    """The (2, n) sample the sender sends for step s (a variant: the same step, other values)."""
+    """
+    Return the (2, n) sample the sender sends for step s (a variant: the same step, other values).
+    """
     return np.array([[s + 0.25 * variant, -s], [0.5 * s, 1.0 + variant]])
 
 
@@ -91,8 +93,10 @@ step_st = st.tuples(
 
 def schedule(plan, K):
     """
-    {arrival step: [(step, kind, variant)]}: the messages that arrive before the receiver computes
-    that step, in the plan's order (out-of-order arrival: early steps mixed with late repeats).
+    {arrival step.
+
+    [(step, kind, variant)]}: the messages that arrive before the receiver computes that step, in
+    the plan's order (out-of-order arrival: early steps mixed with late repeats).
     """
     arrivals = {k: [] for k in range(K)}
     for s, (kind, early, repeat, back) in enumerate(plan):
@@ -113,10 +117,12 @@ def schedule(plan, K):
 
 def reference_lockstep(arrivals, K, cut, start_step=0):
     """
-    The lockstep rule, plainly: per message, in the checks' order: its step cut -> dropped; a wrong
-    sender -> rejected; NaN -> rejected (its step held if the stamp is fine); a step already consumed ->
-    history (before start_step), a repeat of the sample used there, or rejected; too far ahead ->
-    rejected; else buffered. Input of step k: cut -> the last used; buffered -> it; else the last used.
+    Apply the lockstep rule, plainly.
+
+    Per message, in the checks' order: its step cut -> dropped; a wrong sender -> rejected; NaN ->
+    rejected (its step held if the stamp is fine); a step already consumed -> history (before
+    start_step), a repeat of the sample used there, or rejected; too far ahead -> rejected; else
+    buffered. Input of step k: cut -> the last used; buffered -> it; else the last used.
     """
     ahead = RunAhead(WINDOW, AGENTS).future
     last, buf, bad, used = INITIAL, {}, set(), {}
@@ -225,7 +231,9 @@ def test_a_resumed_link_skips_the_history_before_its_first_step(plan, start):
     st.integers(0, 3),
 )
 def test_realtime_link_uses_the_newest_sample_at_or_before_k(arrivals, spans, seed):
-    """Messages of random steps arrive in random order between the receiver's steps (some dropped)."""
+    """
+    Messages of random steps arrive in random order between the receiver's steps (some dropped).
+    """
     link = make_link(REALTIME, spans, dropper=Dropper(0.3, seed, 'test'))
     shadow = Dropper(0.3, seed, 'test')  # the same seeded stream: which arrivals are dropped
     cut, received, late = cut_steps(spans), {}, 0
@@ -252,8 +260,9 @@ def test_realtime_link_uses_the_newest_sample_at_or_before_k(arrivals, spans, se
 
 def test_a_silent_realtime_link_holds_its_newest_sample_also_beside_a_future_one():
     """
-    Old samples are pruned (bounded memory), never the one in use: here samples 0..9 and one of a
-    sender whose clock is ahead (step 60), then silence.
+    Old samples are pruned (bounded memory), never the one in use.
+
+    Here samples 0..9 and one of a sender whose clock is ahead (step 60), then silence.
     """
     link = make_link(REALTIME)
     for s in list(range(10)) + [60]:
@@ -267,8 +276,10 @@ def test_a_silent_realtime_link_holds_its_newest_sample_also_beside_a_future_one
 @given(st.lists(st.booleans(), min_size=1, max_size=60), spans_st)
 def test_bag_link_holds_cut_steps_else_the_newest_sample(present, spans):
     """
-    ``rerun``'s rule: cut -> the sample used at the step before, else step k's own, or the newest
-    one before it (not a cut step's: the node never received those), or the initial one.
+    ``rerun``'s rule.
+
+    Cut -> the sample used at the step before, else step k's own, or the newest one before it (not
+    a cut step's: the node never received those), or the initial one.
     """
     link = make_link(BAG, spans)
     cut, received, last, late = cut_steps(spans), {}, INITIAL, 0
@@ -305,7 +316,11 @@ def test_the_hold_rule_is_one_function_for_a_link_and_a_batch():
 
 @pytest.fixture(scope='module')
 def paper():
-    """The paper's team with follower 2 pinned as well: a follower that hears a neighbour and the leader."""
+    """
+    Return the paper's team with follower 2 pinned as well.
+
+    A follower that hears a neighbour and the leader.
+    """
     sc = scenario.load(os.path.join(REPO, 'config', 'paper.yaml'))
     return sc.with_changes({'graph.pinning': [1, 1, 0]})
 

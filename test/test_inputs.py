@@ -1,4 +1,6 @@
-"""core.inputs: the checks a follower applies to every neighbour and leader message (no ROS here)."""
+"""
+core.inputs: the checks a follower applies to every neighbour and leader message (no ROS here).
+"""
 
 import math
 

@@ -1,4 +1,8 @@
-"""The team as real processes (launch_testing style): ready, active checks, shutdown, post-shutdown checks."""
+"""
+The team as real processes (launch_testing style).
+
+Ready, active checks, shutdown, post-shutdown checks.
+"""
 
 from __future__ import annotations
 
@@ -29,7 +33,9 @@ def short_scenario(tmp_path, horizon: float, **sections) -> str:
 
 @pytest.fixture(scope='module')
 def lockstep_team(tmp_path_factory):
-    """The paper team (6 s) in lockstep with a recorder; the graph is probed while it runs."""
+    """
+    Return the paper team (6 s) in lockstep with a recorder; the graph is probed while it runs.
+    """
     tmp = tmp_path_factory.mktemp('lockstep')
     path = short_scenario(
         tmp, 6.0
@@ -266,8 +272,10 @@ def test_rerun_and_replay_work_on_a_freshly_recorded_bag(lockstep_team):
 
 def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
     """
-    Scenario outages: the followers drop what a cut link carries and hold its last sample, as the
-    in-process simulator does, so the distributed run still equals it (and differs from the plain run).
+    Scenario outages.
+
+    The followers drop what a cut link carries and hold its last sample, as the in-process
+    simulator does, so the distributed run still equals it (and differs from the plain run).
     """
     from launching import assert_equals_simulation
     from multiagent_ptc.recorded_run import load_run

@@ -125,8 +125,10 @@ SS_FROM = 1.0  # steady state: t >= 1 s, the last two thirds of the run (well af
 
 def _ss_error(q, yd, times, t0):
     """
-    Per agent: the median over t >= t0 of the tracking error ||q_i - y_d|| (at least 95 % of the
-    samples must be there; the recorder hears every message of a run).
+    Per agent.
+
+    The median over t >= t0 of the tracking error ||q_i - y_d|| (at least 95 % of the samples must
+    be there; the recorder hears every message of a run).
     """
     err = np.linalg.norm(q - yd[:, None, :], axis=-1)[times >= t0]
     assert np.isfinite(err).mean() > 0.95
@@ -157,8 +159,8 @@ def test_realtime_team_with_20_percent_loss_on_every_link_tracks_within_2x_nomin
     Nominal: a lossless realtime run of the same scenario, measured here just before.
 
     Both runs are realtime on a loaded 2-core machine, where overrun bursts perturb the loop for a
-    while (the RMS error of lossless runs varied 3x between runs here), so the steady-state error is
-    the median over the last two thirds of the run, per agent: a burst moves it little (lossless
+    while (the RMS error of lossless runs varied 3x between runs here), so the steady-state error
+    is the median over the last two thirds of the run, per agent: a burst moves it little (lossless
     medians varied by ~40 %). Measured here, against a lossless run just before: 20 % loss 0.8-1.5x
     (10 pairs); 50 % loss 1.6x, 80 % loss 2.2-3.2x, which this test would reject, as it would a
     team that diverges or lags.

@@ -1,8 +1,10 @@
 """
-Many hosts: the paper team with every node in its own network namespace, so that DDS
-really crosses a network (veth pairs on a private bridge, see multiagent_ptc/team/netns.py), with each discovery
-mode: multicast (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET), static peers without multicast
-(ROS_STATIC_PEERS) and the Fast DDS discovery server without multicast (ROS_DISCOVERY_SERVER).
+Many hosts.
+
+The paper team with every node in its own network namespace, so that DDS really crosses a network
+(veth pairs on a private bridge, see multiagent_ptc/team/netns.py), with each discovery mode:
+multicast (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET), static peers without multicast (ROS_STATIC_PEERS)
+and the Fast DDS discovery server without multicast (ROS_DISCOVERY_SERVER).
 
 Nothing leaves this machine: the namespaces have no route off it and no link to the machine's own
 network namespace. Where namespaces cannot be created (not root, no CAP_NET_ADMIN, no ``ip``, no
@@ -102,7 +104,7 @@ class NamespacedTeam(Team):
 
 
 def host_state() -> dict:
-    """The machine's own interfaces, addresses and routes (must not change)."""
+    """Return the machine's own interfaces, addresses and routes (must not change)."""
 
     def ip(*a):
         return subprocess.run(['ip', *a], capture_output=True, text=True, timeout=30).stdout
@@ -220,9 +222,11 @@ def test_the_bag_is_complete_and_the_run_equals_the_in_process_simulation(multih
 
 def test_the_samples_crossed_the_bridge(multihost):
     """
-    Every sample a node received came over its veth, not through shared memory: the bytes the
-    bridge delivered to each host are at least the serialized payloads (as recorded) of the topics
-    its node subscribes to, and the bytes each host sent at least those of what its node publishes.
+    Every sample a node received came over its veth, not through shared memory.
+
+    The bytes the bridge delivered to each host are at least the serialized payloads (as recorded)
+    of the topics its node subscribes to, and the bytes each host sent at least those of what its
+    node publishes.
     """
     team, counters = multihost['team'], multihost['counters']
     size: dict[str, int] = {}
@@ -272,8 +276,10 @@ def test_the_hosts_have_no_way_off_the_machine_and_the_machine_is_untouched(mult
 
 def test_multicast_is_possible_only_where_the_variant_allows_it(multihost):
     """
-    The variants without multicast really have none: a datagram to the DDS discovery group
-    (239.255.0.1) cannot even be sent from their hosts; with multicast one host's reaches another.
+    The variants without multicast really have none.
+
+    A datagram to the DDS discovery group (239.255.0.1) cannot even be sent from their hosts; with
+    multicast one host's reaches another.
     """
     net = multihost['net']
     code = (
@@ -329,8 +335,10 @@ def test_close_kills_what_still_runs_and_deletes_every_namespace():
 
 def test_launch_team_keeps_a_discovery_range_already_set(tmp_path):
     """
-    scripts/launch_team.sh sets LOCALHOST only when ROS_AUTOMATIC_DISCOVERY_RANGE is unset: with
-    SUBNET set it runs the team with SUBNET (here inside one private namespace, so still sealed).
+    scripts/launch_team.sh sets LOCALHOST only when ROS_AUTOMATIC_DISCOVERY_RANGE is unset.
+
+    With SUBNET set it runs the team with SUBNET (here inside one private namespace, so still
+    sealed).
     """
     reason = netns.unavailable()
     if reason:

@@ -141,8 +141,9 @@ def test_team_command_refuses_a_bad_namespace_with_one_line(tmp_path):
 @pytest.mark.slow
 def test_two_namespaced_teams_share_a_domain(tmp_path):
     """
-    /team_a (one process per follower) and /team_b (follower hosts) at once in one domain: each
-    equals its simulation bit for bit, each bag holds exactly its own team's topics, and the
+    /team_a (one process per follower) and /team_b (follower hosts) at once in one domain.
+
+    Each equals its simulation bit for bit, each bag holds exactly its own team's topics, and the
     recorded-run tools read the namespaced bags.
     """
     from multiagent_ptc.nodes.common import in_namespace
@@ -260,8 +261,10 @@ def follower_argv(scenario: str, agent: int, namespace: str | None = None) -> li
 @pytest.fixture(scope='module')
 def clashes(tmp_path_factory):
     """
-    A team (root namespace) stepping; meanwhile a second follower_1 and a second whole team (the
-    ``team`` command) start in its domain and namespace. Each must refuse while the first runs on.
+    Return a team (root namespace) stepping.
+
+    Meanwhile a second follower_1 and a second whole team (the ``team`` command) start in its
+    domain and namespace. Each must refuse while the first runs on.
     """
     tmp = tmp_path_factory.mktemp('clash')
     path = short_scenario(
@@ -349,8 +352,10 @@ def test_the_running_team_is_untouched(clashes):
 @pytest.mark.slow
 def test_a_listed_writer_that_is_not_alive_is_no_clash(tmp_path):
     """
-    A writer still in the graph whose process asserts no liveliness (stopped here; a killed one a
-    discovery server still lists) is no clash, so a respawned follower starts; a live one is.
+    A writer still in the graph whose process asserts no liveliness (stopped here.
+
+    A killed one a discovery server still lists) is no clash, so a respawned follower starts; a
+    live one is.
     """
     from multiagent_ptc.nodes.common import (
         IdentityCheck,

@@ -1,5 +1,7 @@
 """
-n-link arms from URDF: Pinocchio against a plain NumPy point-mass oracle, and a team of three-link arms.
+n-link arms from URDF.
+
+Pinocchio against a plain NumPy point-mass oracle, and a team of three-link arms.
 
 The oracle: for planar arms with point masses m_k at the link tips (the packaged URDFs), the tip of
 link k is p_k(q) = sum_{j<=k} l_j (cos phi_j, sin phi_j) with phi_j = q_1 + ... + q_j, so

@@ -1,6 +1,8 @@
 """
-Every duration parameter of the nodes is checked at start: a negative, zero, NaN or infinite
-value fails at once with one line naming the parameter and exit code 2 (real node processes).
+Every duration parameter of the nodes is checked at start.
+
+A negative, zero, NaN or infinite value fails at once with one line naming the parameter and exit
+code 2 (real node processes).
 """
 
 import os

@@ -1,4 +1,6 @@
-"""scripts/launch_team.sh end to end, the ROS parameter conventions, and clean stops of single nodes."""
+"""
+scripts/launch_team.sh end to end, the ROS parameter conventions, and clean stops of single nodes.
+"""
 
 import os
 import signal
@@ -36,7 +38,11 @@ def short(tmp_path, horizon):
 
 
 def communicate(proc, timeout):
-    """proc.communicate, but on a timeout: say which of the run's processes still live, then kill them."""
+    """
+    proc.communicate, but on a timeout.
+
+    Say which of the run's processes still live, then kill them.
+    """
     try:
         return proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:

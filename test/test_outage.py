@@ -1,6 +1,8 @@
 """
-Communication outages: the ``outages`` scenario section, the hold
-rule of core/outage.py in the simulator, the outage metrics, the CLI output and the figure.
+Communication outages.
+
+The ``outages`` scenario section, the hold rule of core/outage.py in the simulator, the outage
+metrics, the CLI output and the figure.
 """
 
 from __future__ import annotations
@@ -282,7 +284,7 @@ def test_outage_run_equals_nominal_until_the_first_cut_step_then_differs(paper, 
 
 
 def _last_uncut(entries, receiver, sender, k, dt):
-    """The hold rule, from the entries' definition alone (1-based links as in the file)."""
+    """Apply the hold rule, from the entries' definition alone (1-based links as in the file)."""
 
     def cut(m):
         return any(
@@ -298,8 +300,10 @@ def _last_uncut(entries, receiver, sender, k, dt):
 
 def test_simulator_equals_a_loop_reference_of_the_hold_rule():
     """
-    Step independent single-agent batches (what the nodes run) with inputs built by a plain loop: on a
-    cut step, the sender's state at the last uncut step of the simulated run. Bit for bit the simulator.
+    Step independent single-agent batches (what the nodes run) with inputs built by a plain loop.
+
+    On a cut step, the sender's state at the last uncut step of the simulated run. Bit for bit the
+    simulator.
     """
     base = scenario.load(os.path.join(REPO, 'config', 'three_link_team.yaml'))
     N = base.agents
@@ -659,8 +663,10 @@ def test_held_links_per_agent_equal_the_simulator_bit_for_bit():
 
 def test_rerun_applies_the_hold_rule():
     """
-    ``multiagent-ptc rerun``'s core against a simulated outage run shaped like a lockstep bag: every
-    follower agrees bit for bit; without the hold rule (no outages in the re-run's scenario) it parts.
+    ``multiagent-ptc rerun``'s core against a simulated outage run shaped like a lockstep bag.
+
+    Every follower agrees bit for bit; without the hold rule (no outages in the re-run's scenario)
+    it parts.
     """
     from types import SimpleNamespace
 
@@ -696,8 +702,10 @@ def test_rerun_applies_the_hold_rule():
 @pytest.mark.slow
 def test_analyze_scores_and_shades_the_outages_of_the_bags_scenario(tmp_path, capsys, monkeypatch):
     """
-    ``analyze`` takes the outages from the scenario stored in the bag (here: a RecordedRun made from a
-    simulation, and the scenario handed over in place of the bag's attachment).
+    ``analyze`` takes the outages from the scenario stored in the bag (here.
+
+    A RecordedRun made from a simulation, and the scenario handed over in place of the bag's
+    attachment).
     """
     from multiagent_ptc import cli
     from multiagent_ptc.cli import analyze

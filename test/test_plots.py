@@ -1,6 +1,8 @@
 """
-Figures of Figs. 3-13, the outages, the trigger comparison and the sweep: written as valid PNGs,
-never from NaN data, and showing the data they were given (axes, labels, lines, their values).
+Figures of Figs.
+
+3-13, the outages, the trigger comparison and the sweep: written as valid PNGs, never from NaN
+data, and showing the data they were given (axes, labels, lines, their values).
 """
 
 from multiagent_ptc.plots import (
@@ -288,7 +290,9 @@ def test_the_comparison_bars_are_the_rows_values(closing):
 
 @pytest.fixture
 def saved_figures(monkeypatch):
-    """The Figure objects that the writers outside plots.py save (they return only the path)."""
+    """
+    Return the Figure objects that the writers outside plots.py save (they return only the path).
+    """
     from matplotlib.figure import Figure
 
     saved, savefig = [], Figure.savefig

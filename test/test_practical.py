@@ -1,6 +1,8 @@
 """
-The options beyond the paper (config/practical.yaml) and the theta_hat update: each does what its
-docstring says, the paper's law is unchanged without them, and a batch of one still equals the team.
+The options beyond the paper (config/practical.yaml) and the theta_hat update.
+
+Each does what its docstring says, the paper's law is unchanged without them, and a batch of one
+still equals the team.
 """
 
 import os
@@ -55,7 +57,11 @@ def test_options_off_by_default(paper):
 
 
 def test_beta_region_from_the_torque_limit(paper):
-    """R solves (1 + rho) lambda_max(M(0)) |k(R)| sqrt(R) = limit, k the gain of eq. (46); it grows with the limit."""
+    """
+    R solves (1 + rho) lambda_max(M(0)) |k(R)| sqrt(R) = limit, k the gain of eq. (46).
+
+    It grows with the limit.
+    """
     from multiagent_ptc.core.controller import Controller
 
     regions = []
@@ -135,8 +141,10 @@ def test_batches_of_one_equal_the_team_with_every_option(paper):
 @pytest.mark.slow
 def test_practical_scenario_meets_its_targets(practical):
     """
-    The issue's targets for the paper's initial state: steady max error <= 0.01 rad after T_rho,
-    max |tau| <= 250 N m (the table: docs/studies/practical/).
+    The issue's targets for the paper's initial state.
+
+    Steady max error <= 0.01 rad after T_rho, max |tau| <= 250 N m (the table:
+    docs/studies/practical/).
     """
     from multiagent_ptc.core.metrics import result_metrics
 

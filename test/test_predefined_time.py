@@ -1,4 +1,6 @@
-"""gamma (Lemma 7), varpi (eqs. 28-29), sig, and the RBF basis (eq. 10) against plain references."""
+"""
+gamma (Lemma 7), varpi (eqs. 28-29), sig, and the RBF basis (eq. 10) against plain references.
+"""
 
 import math
 
@@ -16,7 +18,9 @@ import pytest
 
 
 def settling_integral(alpha, beta):
-    """integral_0^inf dV / (V^p + b V^q) by the substitution V = e^u (trapezoid on a wide, fine grid)."""
+    """
+    integral_0^inf dV / (V^p + b V^q) by the substitution V = e^u (trapezoid on a wide, fine grid).
+    """
     u = np.linspace(-400.0, 200.0, 600001)
     V = np.exp(u)
     return np.trapezoid(settling_time_bound_integrand(V, alpha, beta) * V, u)

@@ -2,9 +2,9 @@
 A SIGKILLed recorder loses a bounded part of the team's run, measured against the team's clock.
 
 The paper team in lockstep, recorded, at full speed. A witness in the test process hears the
-leader's /clock (the team's step). The recorder is killed mid-run; for the next 0.8 s (less than the
-recorder's 1 s liveliness lease, during which the leader still waits for it) the witness notes the
-newest step the team reached: at least the team's step at the kill. The recovered bag must hold
+leader's /clock (the team's step). The recorder is killed mid-run; for the next 0.8 s (less than
+the recorder's 1 s liveliness lease, during which the leader still waits for it) the witness notes
+the newest step the team reached: at least the team's step at the kill. The recovered bag must hold
 every state and reference up to that step minus ``RunAhead.recorder_lead`` (0.25 s here): the loss
 against the team's clock is at most that, within the 0.5 s the recorder promises.
 """

@@ -1,4 +1,8 @@
-"""The committed reference bag: readable by rosbags, complete, and scored by `analyze` like a simulation."""
+"""
+The committed reference bag.
+
+Readable by rosbags, complete, and scored by `analyze` like a simulation.
+"""
 
 import os
 import subprocess
@@ -51,8 +55,10 @@ def test_analyze_scores_the_reference_bag(tmp_path):
 
 def test_reference_bag_offers_the_qos_the_team_reads_with():
     """
-    Replayed as it is, it matches the followers' readers: every state and reference topic offered
-    reliable and transient local (qos_profile), the QoS a replay restores (nodes/replay.py).
+    Replayed as it is, it matches the followers' readers.
+
+    Every state and reference topic offered reliable and transient local (qos_profile), the QoS a
+    replay restores (nodes/replay.py).
     """
     from multiagent_ptc.bag import bag_info
     from multiagent_ptc.nodes.replay import qos_from_profiles

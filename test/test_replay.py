@@ -1,7 +1,8 @@
 """
 `replay`: a bag republished as recorded (raw CDR, topic, type, QoS), at the recorded pace.
 
-Real processes, each test in a ROS domain of its own (localhost only). Messages are compared by value.
+Real processes, each test in a ROS domain of its own (localhost only). Messages are compared by
+value.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ def start(cmd, domain, **kw) -> subprocess.Popen:
 
 @contextlib.contextmanager
 def running(cmd, domain, **kw):
-    """A started process that is killed (and reaped) if it is still alive when the block ends."""
+    """Start a process that is killed (and reaped) if it is still alive when the block ends."""
     proc = start(cmd, domain, **kw)
     try:
         yield proc
@@ -77,12 +78,12 @@ def run(cmd, domain, timeout=120) -> subprocess.CompletedProcess:
 
 
 def printed_counts(stdout: str) -> dict[str, int]:
-    """The per-topic table replay prints at the end."""
+    """Return the per-topic table replay prints at the end."""
     return {m.group(1): int(m.group(2)) for m in re.finditer(r'^  (/\S+)\s+(\d+)$', stdout, re.M)}
 
 
 def bag_seconds(bag=BAG) -> float:
-    """The bag's length in receive time (the recording's wall-clock span)."""
+    """Return the bag's length in receive time (the recording's wall-clock span)."""
     info = bag_info(bag)
     return (info['end_ns'] - info['start_ns']) / 1e9
 
@@ -108,7 +109,9 @@ def read_values(bag) -> dict[str, list]:
 
 
 def same(a, b) -> bool:
-    """Equal by value: same message type, every field equal, float arrays exactly (NaN where NaN)."""
+    """
+    Equal by value: same message type, every field equal, float arrays exactly (NaN where NaN).
+    """
     if getattr(a, '__msgtype__', type(a)) != getattr(b, '__msgtype__', type(b)):
         return False
     if isinstance(a, np.ndarray):
@@ -125,7 +128,11 @@ def same(a, b) -> bool:
 
 
 class Listener:
-    """Subscriptions of the test process (raw), in the replay's domain; arrival times on the monotonic clock."""
+    """
+    Subscriptions of the test process (raw), in the replay's domain.
+
+    Arrival times on the monotonic clock.
+    """
 
     def __init__(self, domain: int, topics: dict[str, str]):
         from multiagent_ptc.nodes.common import message_class
@@ -177,9 +184,10 @@ def stamp_ns(msg) -> int:
 @pytest.fixture(scope='module')
 def round_trip(tmp_path_factory):
     """
-    The reference bag replayed at rate 2 into the project's recorder (paper scenario).
+    Return the reference bag replayed at rate 2 into the project's recorder (paper scenario).
 
-    Rate 2 (22 k messages/s at rate 4 is near what the recorder's Python callbacks take on 2 shared cores).
+    Rate 2 (22 k messages/s at rate 4 is near what the recorder's Python callbacks take on 2 shared
+    cores).
     """
     tmp = tmp_path_factory.mktemp('round_trip')
     domain = fresh_domain()
@@ -255,8 +263,9 @@ def pacing_errors(arrivals: list[tuple[float, int]], log_of: dict[int, int], rat
     """
     (span received, span recorded / rate, |arrival - recorded pace| per message).
 
-    The deviations are taken after aligning both time lines by their median offset, so that one late
-    first message (this VM stalls a process for 15-30 ms now and then even when idle) does not shift them all.
+    The deviations are taken after aligning both time lines by their median offset, so that one
+    late first message (this VM stalls a process for 15-30 ms now and then even when idle) does not
+    shift them all.
     """
     arr = np.array([a for a, _ in arrivals])
     log = np.array([log_of[s] for _, s in arrivals], dtype=np.int64)
@@ -656,7 +665,9 @@ def test_topics_and_start_select_what_is_sent():
 
 @pytest.mark.slow
 def test_library_call_with_clock_replays_the_recorded_clock_instead_of_making_one():
-    """``replay()`` initialises rclpy itself; --clock on a bag with /clock adds the recorded /clock."""
+    """
+    ``replay()`` initialises rclpy itself; --clock on a bag with /clock adds the recorded /clock.
+    """
     code = (
         'import json, sys\n'
         'from multiagent_ptc.nodes.replay import replay\n'

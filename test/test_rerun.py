@@ -1,4 +1,8 @@
-"""Re-running one follower against a bag's inputs: exact on a lockstep bag, and a doctored input is found."""
+"""
+Re-running one follower against a bag's inputs.
+
+Exact on a lockstep bag, and a doctored input is found.
+"""
 
 import json
 import os
@@ -38,8 +42,10 @@ def test_rerun_of_a_lockstep_bag_agrees_to_1e9(reference_run):
 
 def copy_bag(src: str, dst: str, keep=None, change=None) -> int:
     """
-    Copy a bag message by message: only those with ``keep(topic, step)`` (default all), each
-    passed through ``change(topic, step, msg)`` (True: it was changed); returns the changes made.
+    Copy a bag message by message.
+
+    Only those with ``keep(topic, step)`` (default all), each passed through ``change(topic, step,
+    msg)`` (True: it was changed); returns the changes made.
     """
     from mcap.reader import make_reader
     from multiagent_ptc.bag import BagWriter, read_bag
@@ -168,7 +174,11 @@ def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
 
 
 def cut_short(topic: str, step: int, ends: dict) -> bool:
-    """A run stopped early: the messages of each node up to its own last step (``ends``: by node)."""
+    """
+    Return a run stopped early.
+
+    The messages of each node up to its own last step (``ends``: by node).
+    """
     node = topic.split('/')[1] if topic.startswith('/follower_') else 'leader'
     return step <= ends[node]
 
@@ -178,8 +188,10 @@ ENDS = {'leader': 1700, 'follower_1': 1652, 'follower_2': 1650, 'follower_3': 16
 
 def test_rerun_of_a_bag_that_ends_early_compares_up_to_its_end(tmp_path):
     """
-    A bag of a run stopped at step ~1650 of 10000: each follower agrees up to the last step the bag
-    holds its state for (and the inputs it came from), and the summary says where the bag ends.
+    A bag of a run stopped at step ~1650 of 10000.
+
+    Each follower agrees up to the last step the bag holds its state for (and the inputs it came
+    from), and the summary says where the bag ends.
     """
     short = str(tmp_path / 'short')
     copy_bag(REFERENCE, short, lambda t, k: cut_short(t, k, ENDS))

@@ -1,4 +1,6 @@
-"""Scenario files: the shipped paper.yaml, one-line rejection of every bad value, and `validate`."""
+"""
+Scenario files: the shipped paper.yaml, one-line rejection of every bad value, and `validate`.
+"""
 
 import copy
 import math

@@ -360,7 +360,7 @@ REQUIRED_KEYS = {
 
 
 def _breaks_rule(path, x, d) -> bool:
-    """A number certainly rejected by the rule of `path` alone."""
+    """Return a number certainly rejected by the rule of `path` alone."""
     rule, integer = SCALARS[path][:2]
     try:
         f = float(x)
@@ -638,7 +638,11 @@ def _unreachable(A, b):
 
 
 def graph_edit(draw, case):
-    """A random graph of 1 to 6 followers: valid when the leader reaches everyone, else rejected naming them."""
+    """
+    Draw a random graph of 1 to 6 followers.
+
+    Valid when the leader reaches everyone, else rejected naming them.
+    """
     if not case.free('graph'):
         return
     N = draw(st.integers(1, 6))
@@ -755,7 +759,7 @@ def section_edit(draw, case):
 
 
 def _mutated_urdf(draw, text):
-    """A valid URDF with one to three random edits (may still be valid)."""
+    """Draw a valid URDF with one to three random edits (may still be valid)."""
     import re
 
     for _ in range(draw(st.integers(1, 3))):
@@ -934,7 +938,9 @@ def urdf_edit(draw, case):
 
 
 def _edges(base):
-    """Every edge of a base scenario's graph as [sender, receiver], 1-based ('leader' for b_i > 0)."""
+    """
+    Every edge of a base scenario's graph as [sender, receiver], 1-based ('leader' for b_i > 0).
+    """
     g = BASES[base]['graph']
     A, b = g['adjacency'], g['pinning']
     N = len(A)
@@ -945,8 +951,10 @@ def _edges(base):
 
 def outage_edit(draw, case):
     """
-    A random ``outages`` list: valid entries (on the base graph, inside the horizon) with at most one bad
-    entry, whose error must name its field (``outages[m].start``, ``outages[m].links[p]``, ...).
+    Draw a random ``outages`` list.
+
+    Valid entries (on the base graph, inside the horizon) with at most one bad entry, whose error
+    must name its field (``outages[m].start``, ``outages[m].links[p]``, ...).
     """
     if not case.free('outages'):
         return
@@ -1100,7 +1108,7 @@ EDITS = [
 
 @st.composite
 def corrupted(draw, edits=tuple(EDITS), most=3):
-    """A base scenario with one to `most` parts corrupted."""
+    """Draw a base scenario with one to `most` parts corrupted."""
     base = draw(st.sampled_from(sorted(BASES)))
     case = Case(base, copy.deepcopy(BASES[base]))
     for _ in range(draw(st.integers(1, most))):
@@ -1116,7 +1124,9 @@ def _dump(data) -> str:
 
 @st.composite
 def broken_file(draw):
-    """The whole file replaced: not a mapping, malformed YAML, not UTF-8, cut short, or random."""
+    """
+    Draw the whole file replaced: not a mapping, malformed YAML, not UTF-8, cut short, or random.
+    """
     base = draw(st.sampled_from(sorted(BASES)))
     text = _dump(BASES[base])
     kind = draw(
@@ -1434,7 +1444,7 @@ def test_out_of_range_constant_rejected_naming_it(workdir, path):
 
 
 def _yaml_with(data: dict, path: str, value: str) -> str:
-    """`data` as YAML with the value at `path` written as the YAML text `value`."""
+    """Return `data` as YAML with the value at `path` written as the YAML text `value`."""
     d = copy.deepcopy(data)
     marker = '@@VALUE@@'
     if '.' in path:
@@ -1446,7 +1456,11 @@ def _yaml_with(data: dict, path: str, value: str) -> str:
 
 
 def _alias_bomb(levels: int = 9) -> str:
-    """A YAML list of 10^levels numbers in a few hundred bytes: each level ten aliases of the one below."""
+    """
+    Return a YAML list of 10^levels numbers in a few hundred bytes.
+
+    Each level ten aliases of the one below.
+    """
     expr = '&a0 [' + ', '.join(['1'] * 10) + ']'
     for i in range(1, levels):
         expr = f'&a{i} [{expr}, ' + ', '.join([f'*a{i - 1}'] * 9) + ']'
@@ -1454,7 +1468,7 @@ def _alias_bomb(levels: int = 9) -> str:
 
 
 def _wide_rows(width: int = 4000) -> str:
-    """A width x width matrix of zeros from one written row and width - 1 aliases of it."""
+    """Return a width x width matrix of zeros from one written row and width - 1 aliases of it."""
     return '[&r [' + ', '.join(['0'] * width) + '], ' + ', '.join(['*r'] * (width - 1)) + ']'
 
 
@@ -1475,7 +1489,11 @@ def _wide_rows(width: int = 4000) -> str:
     ids=lambda v: v if len(v) < 40 else f'{len(v)} bytes',
 )
 def test_yaml_alias_bomb_rejected_at_once(workdir, path, value):
-    """Aliases of aliases (10^9 entries from 500 bytes): one line naming the field, in well under a second."""
+    """
+    Aliases of aliases (10^9 entries from 500 bytes).
+
+    One line naming the field, in well under a second.
+    """
     case = Case('paper', _yaml_with(BASES['paper'], path, value))
     case.add(Edit(path, 'alias bomb', invalid=True, exact=path))
     start = time.perf_counter()
@@ -1563,7 +1581,11 @@ CLI_CASES = {
 
 @pytest.mark.slow
 def test_cli_validate_fixed_bad_files(workdir):
-    """One file of each kind through `multiagent-ptc validate` (two at a time: each is a Python start, ~0.6 s)."""
+    """
+    One file of each kind through `multiagent-ptc validate` (two at a time.
+
+    Each is a Python start, ~0.6 s).
+    """
     jobs = {}
     for name, (case, target) in CLI_CASES.items():
         folder = tempfile.mkdtemp(dir=workdir)

@@ -165,9 +165,11 @@ def test_mismatched_plant_differs_from_the_model_and_sweeps(paper):
 @pytest.mark.slow
 def test_settled_within_x_does_not_change_when_only_the_horizon_grows(paper):
     """
-    Settled within X = inside nu from some t <= X to the end of a run of >= X + 2 s: per follower and
-    per team, at nu = 0.1 and 0.05, the shares of a 3 s and a 5 s sweep of the same states agree
-    (the last exit from nu before the horizon, the old "settling time", does not: its median moves).
+    Settled within X = inside nu from some t <= X to the end of a run of >= X + 2 s.
+
+    Per follower and per team, at nu = 0.1 and 0.05, the shares of a 3 s and a 5 s sweep of the
+    same states agree (the last exit from nu before the horizon, the old "settling time", does not:
+    its median moves).
     """
     from multiagent_ptc.sweep import SETTLE_NU, summarize, sweep
 

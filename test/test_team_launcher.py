@@ -1,6 +1,8 @@
 """
-The package's team launcher (multiagent_ptc.team): argument errors before any node starts, the
-ROS-domain policy, and node processes that die with their launcher (even by SIGKILL).
+The package's team launcher (multiagent_ptc.team).
+
+Argument errors before any node starts, the ROS-domain policy, and node processes that die with
+their launcher (even by SIGKILL).
 """
 
 import os
@@ -33,7 +35,7 @@ def short(tmp_path, horizon: float) -> str:
 
 
 def alive(pid: int) -> bool:
-    """Running (a zombie is gone: it waits only for its exit status to be read)."""
+    """Tell whether it runs (a zombie is gone: it waits only for its exit status to be read)."""
     try:
         with open(f'/proc/{pid}/stat', encoding='ascii') as f:
             return f.read().rsplit(')', 1)[1].split()[0] != 'Z'

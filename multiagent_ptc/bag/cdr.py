@@ -161,7 +161,11 @@ class CdrTrimmer:
         return pos
 
     def trim(self, data: bytes) -> bytes:
-        """``data`` without the bytes past its end (rounded up to 4); unchanged if it cannot be walked."""
+        """
+        Return ``data`` without the bytes past its end (rounded up to 4).
+
+        Unchanged if it cannot be walked.
+        """
         try:
             end = self.end(data)
         except (CdrLayoutError, struct.error, IndexError):
@@ -171,7 +175,7 @@ class CdrTrimmer:
 
 
 def _sequence_length(buf, pos: int, u32, size: int) -> tuple[int, int]:
-    """The uint32 length of a sequence at ``pos`` (4-aligned) and the offset after it."""
+    """Return the uint32 length of a sequence at ``pos`` (4-aligned) and the offset after it."""
     pos = (pos + 3) & -4
     if pos + 4 > size:
         raise CdrLayoutError('data ends inside a sequence length')

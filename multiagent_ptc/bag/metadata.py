@@ -49,7 +49,7 @@ def build_metadata(
     end_ns: int | None,
     custom_data: dict[str, str] | None = None,
 ) -> dict[str, Any]:
-    """The mapping under ``rosbag2_bagfile_information``."""
+    """Return the mapping under ``rosbag2_bagfile_information``."""
     if message_count and start_ns is not None and end_ns is not None:
         start, duration = int(start_ns), int(end_ns) - int(start_ns)
     else:

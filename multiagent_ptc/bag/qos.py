@@ -110,7 +110,9 @@ def _as_mapping(profile: Any) -> dict[str, Any]:
 
 
 def normalize_qos(profile: Any) -> dict[str, Any]:
-    """A complete profile dict in rosbag2's v9 form (missing keys from :data:`DEFAULT_QOS`)."""
+    """
+    Return a complete profile dict in rosbag2's v9 form (missing keys from :data:`DEFAULT_QOS`).
+    """
     given = _as_mapping(profile)
     unknown = sorted(set(given) - set(KEYS))
     if unknown:
@@ -142,7 +144,7 @@ def normalize_qos_list(profiles: Any) -> list[dict[str, Any]]:
 
 def qos_profile_yaml(profiles: list[dict]) -> str:
     """
-    The ``offered_qos_profiles`` string rosbag2 puts in MCAP channel metadata.
+    Return the ``offered_qos_profiles`` string rosbag2 puts in MCAP channel metadata.
 
     Block-style YAML as ``YAML::Dump`` writes it (two-space indents, no trailing newline)::
 

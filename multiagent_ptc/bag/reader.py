@@ -194,7 +194,7 @@ def _file_info(path: str, bag_dir: str) -> dict[str, Any]:
 
 def bag_info(bag_dir: str) -> dict[str, Any]:
     """
-    What a bag holds: topics (name, type, count, QoS), message count, start, end, duration.
+    Return what a bag holds: topics (name, type, count, QoS), message count, start, end, duration.
 
     Counts come from the MCAP summary; for a file without one (writer killed) they come from
     the complete chunks, and ``complete`` is False. ``metadata`` tells whether metadata.yaml

@@ -87,8 +87,10 @@ def _old_custom_data(bag_dir: str) -> dict[str, str] | None:
 
 def _custom_data(records, fallback: dict[str, str] | None) -> dict[str, str] | None:
     """
-    The bag's ``custom_data`` from its MCAP metadata records: the bag metadata rosbag2 stores at
-    close, else the record the writer stores at open; else ``fallback`` (the old metadata.yaml's).
+    Return the bag's ``custom_data`` from its MCAP metadata records.
+
+    The bag metadata rosbag2 stores at close, else the record the writer stores at open; else
+    ``fallback`` (the old metadata.yaml's).
     """
     found = fallback
     for rec in records:
@@ -138,7 +140,11 @@ def _matches(info: dict[str, Any] | None, name: str, message_count: int) -> bool
 
 
 def _backup_dir(bag_dir: str) -> str:
-    """A new sibling folder for the original files: ``<bag>.orig``, or ``<bag>.orig-2``, ... if taken."""
+    """
+    Return a new sibling folder for the original files: ``<bag>.orig``, or ``<bag>.orig-2``, ...
+
+    if taken.
+    """
     base = os.path.normpath(bag_dir) + ORIG_SUFFIX
     path, n = base, 1
     while True:
@@ -151,7 +157,9 @@ def _backup_dir(bag_dir: str) -> str:
 
 
 def _keep(src: str, dst: str) -> None:
-    """Put ``src`` at ``dst`` without touching ``src``: a hard link (same file system), else a copy."""
+    """
+    Put ``src`` at ``dst`` without touching ``src``: a hard link (same file system), else a copy.
+    """
     try:
         os.link(src, dst)
     except OSError:
@@ -253,8 +261,9 @@ def recover(
 
 def _leading_metadata(source: str):
     """
-    The metadata records before the first schema, channel or message: where the writer stores the
-    bag's ``custom_data`` when it opens the file.
+    Return the metadata records before the first schema, channel or message.
+
+    Where the writer stores the bag's ``custom_data`` when it opens the file.
     """
     for rec in McapScan(source).records():
         if isinstance(rec, (Schema, Channel, Message)):

@@ -34,7 +34,7 @@ def opcode_name(opcode: int) -> str:
 
 
 def mcap_is_complete(path: str) -> bool:
-    """True if ``path`` starts with the MCAP magic and ends with a footer and the magic."""
+    """Return True if ``path`` starts with the MCAP magic and ends with a footer and the magic."""
     try:
         with open(path, 'rb') as f:
             if f.read(8) != MAGIC:
@@ -55,7 +55,8 @@ class McapScan:
     Iterate with :meth:`records`; then read ``good_bytes``, ``stop_reason``, ``complete``.
 
     ``schemas`` and ``channels`` (by id) hold every schema and channel seen so far: a message's
-    channel is known by the time the message is yielded (MCAP writes a channel before its messages).
+    channel is known by the time the message is yielded (MCAP writes a channel before its
+    messages).
     """
 
     def __init__(self, path: str):

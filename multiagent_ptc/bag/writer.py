@@ -300,7 +300,11 @@ class BagWriter:
         finalize()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        """Store an MCAP metadata record (string key/values); the writer's own record names are reserved."""
+        """
+        Store an MCAP metadata record (string key/values).
+
+        The writer's own record names are reserved.
+        """
         if name in (ROSBAG2_RECORD, CUSTOM_DATA_RECORD):
             raise ValueError(
                 f'metadata name {name!r} is reserved for the bag metadata the writer stores'
@@ -330,7 +334,7 @@ class BagWriter:
 
     # -- closing --------------------------------------------------------------------------
     def metadata(self) -> dict[str, Any]:
-        """The ``rosbag2_bagfile_information`` mapping for what has been written so far."""
+        """Return the ``rosbag2_bagfile_information`` mapping for what has been written so far."""
         return build_metadata(
             self.file_name,
             [t.record for t in self._topics.values()],

@@ -1,6 +1,8 @@
 """
-The ``multiagent-ptc`` command line: one module per command, each with ``register(sub)`` and
-``run(args)``; what they share is in :mod:`.common`.
+The ``multiagent-ptc`` command line.
+
+One module per command, each with ``register(sub)`` and ``run(args)``; what they share is in
+:mod:`.common`.
 
 Exit codes: 0 success, 2 bad input (scenario file, arguments; one line on stderr),
 3 the simulation diverged (one line naming the step and agent).

@@ -19,8 +19,10 @@ def register(sub) -> None:
 
 def _bag_outages(bag: str):
     """
-    The communication outages of the scenario stored in the bag (core/outage.py); None when it has none
-    or the stored scenario does not load here (the scores and figures then go without them).
+    Return the communication outages of the scenario stored in the bag (core/outage.py).
+
+    None when it has none or the stored scenario does not load here (the scores and figures then go
+    without them).
     """
     from ..rerun import scenario_of_bag
 

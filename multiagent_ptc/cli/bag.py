@@ -94,7 +94,9 @@ def format_recover(res: dict) -> str:
 
 
 def _show(args, action, formatter) -> int:
-    """``action(bag_dir)``, printed as JSON or with ``formatter``; a bad bag is one line and exit 2."""
+    """
+    ``action(bag_dir)``, printed as JSON or with ``formatter``; a bad bag is one line and exit 2.
+    """
     from ..bag.metadata import BagError
 
     try:

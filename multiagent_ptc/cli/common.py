@@ -1,7 +1,9 @@
 """
-What every ``multiagent-ptc`` command shares: the parser and the checks of flag values, loading a
-scenario with ``--set`` overrides, the output folder and file checked before anything runs, the memory
-a run needs, the progress line, JSON output, and the report of a run (table, metrics.json, figures).
+What every ``multiagent-ptc`` command shares.
+
+The parser and the checks of flag values, loading a scenario with ``--set`` overrides, the output
+folder and file checked before anything runs, the memory a run needs, the progress line, JSON
+output, and the report of a run (table, metrics.json, figures).
 
 Every command checks all its flags, its output destinations and the memory its runs need before it
 computes anything, so that a bad value costs no run and never leaves half an output behind.
@@ -32,8 +34,10 @@ class Parser(argparse.ArgumentParser):
 
 def flag_value(kind, rule: str, ok):
     """
-    An argparse ``type``: ``kind(text)`` when it satisfies ``ok``, else the one-line error
-    ``argument --flag: RULE (got 'text')`` and exit 2, before the command computes anything.
+    Return an argparse ``type``.
+
+    ``kind(text)`` when it satisfies ``ok``, else the one-line error ``argument --flag: RULE (got
+    'text')`` and exit 2, before the command computes anything.
     """
 
     def parse(text: str):
@@ -57,7 +61,7 @@ POSITIVE = flag_value(float, 'must be a finite number > 0', lambda x: math.isfin
 
 
 def size_text(n: float) -> str:
-    """A byte count for people: 512 B, 1.5 KiB, 74.5 GiB, 11.2 TiB."""
+    """Return a byte count for people: 512 B, 1.5 KiB, 74.5 GiB, 11.2 TiB."""
     for unit in ('B', 'KiB', 'MiB', 'GiB', 'TiB'):
         if n < 1024 or unit == 'TiB':
             return f'{n:.0f} {unit}' if unit == 'B' else f'{n:.1f} {unit}'
@@ -79,7 +83,9 @@ def scenario_args(sp) -> None:
 
 
 def progress(label: str):
-    """A ``progress(k, total)`` callback that shows the share done and the time left on stderr."""
+    """
+    Return a callback ``(k, total) -> None`` that shows the share done and the time left on stderr.
+    """
     start = time.perf_counter()
     tty = sys.stderr.isatty()
 
@@ -98,7 +104,11 @@ def progress(label: str):
 
 
 def _parse_value(key: str, text: str):
-    """A ``--set`` value read as the scenario file is (core/scenario.py parse_yaml: 1e-3 is a number)."""
+    """
+    Return a ``--set`` value read as the scenario file is (core/scenario.py parse_yaml.
+
+    1e-3 is a number).
+    """
     from ..core.errors import ConfigError
     from ..core.scenario import parse_yaml
 
@@ -158,13 +168,15 @@ def check_file(path: str, flag: str) -> None:
 
 class OutFolder:
     """
-    An ``--out`` folder written whole or not at all. Made (and so checked) before the run computes
-    anything: the files go to a fresh hidden folder, inside the target when it exists (the same file
-    system, so the moves are renames), else beside it. :meth:`commit` moves them in, each by one rename
-    (a new target: the folder itself), and removes the files an earlier run left that have the name of
-    one this run wrote with other numbers (``tau_agent5.png`` of a larger team; nothing else is
-    touched). An exception or Ctrl-C before that removes the hidden folder and leaves the target as it
-    was. As a context manager: commit on success, discard on an exception.
+    An ``--out`` folder written whole or not at all.
+
+    Made (and so checked) before the run computes anything: the files go to a fresh hidden folder,
+    inside the target when it exists (the same file system, so the moves are renames), else beside
+    it. :meth:`commit` moves them in, each by one rename (a new target: the folder itself), and
+    removes the files an earlier run left that have the name of one this run wrote with other
+    numbers (``tau_agent5.png`` of a larger team; nothing else is touched). An exception or Ctrl-C
+    before that removes the hidden folder and leaves the target as it was. As a context manager:
+    commit on success, discard on an exception.
     """
 
     def __init__(self, target: str, flag: str = '--out'):
@@ -216,7 +228,9 @@ class OutFolder:
         self._remove_made()
 
     def _remove_made(self) -> None:
-        """Remove the folders __init__ created for the target's parent, innermost first, while empty."""
+        """
+        Remove the folders __init__ created for the target's parent, innermost first, while empty.
+        """
         if self._made is None:
             return
         folder = os.path.dirname(os.path.abspath(self.target))
@@ -264,8 +278,9 @@ def available_memory() -> int | None:
 
 def check_memory(scen, copies: int = 1, what: str = 'the run') -> None:
     """
-    Refuse, before it starts, a run whose arrays cannot fit (``copies`` of them held at once):
-    the estimate of core/simulator.py memory_estimate against :func:`available_memory`.
+    Refuse, before it starts, a run whose arrays cannot fit (``copies`` of them held at once).
+
+    The estimate of core/simulator.py memory_estimate against :func:`available_memory`.
     """
     from ..core.errors import ConfigError
     from ..core.simulator import memory_estimate
@@ -282,7 +297,7 @@ def check_memory(scen, copies: int = 1, what: str = 'the run') -> None:
 
 
 def simulate_with_progress(scen, label: str):
-    """The in-process run of ``scen``, with a progress line labelled ``label``."""
+    """Return the in-process run of ``scen``, with a progress line labelled ``label``."""
     from ..core.simulator import simulate as run
 
     return run(scen, progress=progress(label), progress_every=max(1, scen.steps // 50))
@@ -292,10 +307,12 @@ def report(
     args, out, rows, payload: dict, samples: tuple, title: str, outages=None, outage_rows=()
 ) -> None:
     """
-    The per-agent table; with ``--out`` (``out``: its :class:`OutFolder`), metrics.json (``payload`` +
-    the scores) and, unless ``--no-figures``, the paper's figures from ``samples`` (the arguments of
-    plots.run_figures). With outages (core/outage.py): their table too, ``outages`` in metrics.json,
-    shaded figures.
+    Return the per-agent table.
+
+    With ``--out`` (``out``: its :class:`OutFolder`), metrics.json (``payload`` + the scores) and,
+    unless ``--no-figures``, the paper's figures from ``samples`` (the arguments of
+    plots.run_figures). With outages (core/outage.py): their table too, ``outages`` in
+    metrics.json, shaded figures.
     """
     from ..core import metrics as metrics_mod
     from ..core.metrics import AGENT_COLUMNS, format_table, team_summary
@@ -332,7 +349,7 @@ def report(
 
 
 def load_recorded(bag: str):
-    """A bag as a RecordedRun; a missing or foreign bag is a one-line input error."""
+    """Return a bag as a RecordedRun; a missing or foreign bag is a one-line input error."""
     from ..bag.metadata import BagError
     from ..core.errors import ConfigError
     from ..recorded_run import load_run

@@ -1,4 +1,6 @@
-"""``multiagent-ptc compare``: run the triggers side by side on one scenario and print one table."""
+"""
+``multiagent-ptc compare``: run the triggers side by side on one scenario and print one table.
+"""
 
 from __future__ import annotations
 

@@ -1,6 +1,8 @@
 """
-``multiagent-ptc outage-study``: tracking under communication outages of several lengths and links
-(the runs and their figure: :mod:`multiagent_ptc.outage_study`).
+``multiagent-ptc outage-study``.
+
+Tracking under communication outages of several lengths and links (the runs and their figure:
+:mod:`multiagent_ptc.outage_study`).
 
 ``--links`` takes comma-separated link sets: ``all`` (every edge), or ``+``-joined
 ``SENDER-RECEIVER`` pairs, 1-based as in the scenario file: ``leader-1``, ``1-2+1-3``.
@@ -190,8 +192,10 @@ def _figure(spec, starts, links, lengths):
 
 def _pick(rows, figure, spec):
     """
-    The run the figure shows: ``figure`` (from :func:`_figure`) or the default (see the module docstring);
-    None when there is none that finished (the figure is then left out, with a warning for ``--figure``).
+    Return the run the figure shows.
+
+    ``figure`` (from :func:`_figure`) or the default (see the module docstring); None when there is
+    none that finished (the figure is then left out, with a warning for ``--figure``).
     """
     ok = [r for r in rows if r['result'] is not None]
     if figure is not None:

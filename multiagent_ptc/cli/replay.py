@@ -1,5 +1,7 @@
 """
-``multiagent-ptc replay``: republish a bag's messages at the recorded pace (the node and its flags:
+``multiagent-ptc replay``.
+
+Republish a bag's messages at the recorded pace (the node and its flags:
 :mod:`multiagent_ptc.nodes.replay`).
 """
 

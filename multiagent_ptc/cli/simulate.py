@@ -1,4 +1,8 @@
-"""``multiagent-ptc simulate``: run a scenario in process; print metrics, write metrics.json and figures."""
+"""
+``multiagent-ptc simulate``.
+
+Run a scenario in process; print metrics, write metrics.json and figures.
+"""
 
 from __future__ import annotations
 

@@ -1,6 +1,8 @@
 """
-``multiagent-ptc sweep``: the predefined-time claim over many random initial states, for several
-T_rho, torque limits and dt (the runs: :mod:`multiagent_ptc.sweep`).
+``multiagent-ptc sweep``.
+
+The predefined-time claim over many random initial states, for several T_rho, torque limits and dt
+(the runs: :mod:`multiagent_ptc.sweep`).
 """
 
 from __future__ import annotations

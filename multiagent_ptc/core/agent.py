@@ -34,8 +34,8 @@ class StepResult:
     """
     What one step computed at t_k, per agent of the batch.
 
-    ``q``, ``v``, ``z1`` and ``omega`` are views made on access (the hot loop reads only theta, tau,
-    applied and events); the arrays are not modified afterwards.
+    ``q``, ``v``, ``z1`` and ``omega`` are views made on access (the hot loop reads only theta,
+    tau, applied and events); the arrays are not modified afterwards.
     """
 
     __slots__ = ('_x', '_out', 'theta', 'tau', 'applied', 'events')
@@ -69,7 +69,9 @@ class StepResult:
 
 
 class AgentBatch:
-    """The followers ``agents`` (0-based ids) of a scenario with their arms, controllers and triggers."""
+    """
+    The followers ``agents`` (0-based ids) of a scenario with their arms, controllers and triggers.
+    """
 
     def __init__(self, scenario: Scenario, agents: Sequence[int]):
         self.scenario = sc = scenario
@@ -161,7 +163,9 @@ class AgentBatch:
         return self.x.reshape(2, self.size, self.dof).transpose(1, 0, 2)
 
     def neighbour_array(self, states: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-        """The (N, S, 2, n) slot array from {neighbour id: (q_j, v_j)} (a node's messages)."""
+        """
+        Return the (N, S, 2, n) slot array from {neighbour id: (q_j, v_j)} (a node's messages).
+        """
         out = np.zeros((self.size, self.slots, 2, self.dof))
         for a, nbrs in enumerate(self.neighbours):
             for s, j in enumerate(nbrs):
@@ -189,8 +193,10 @@ class AgentBatch:
 
     def control(self, nbr, leader) -> ControlOutput:
         """
-        The controller's output at the current state: steps 1-2 of :meth:`step` (eqs. 16, 10, 27, 46,
-        40, 51; :func:`~.controller.control_batch`).
+        Return the controller's output at the current state.
+
+        Steps 1-2 of :meth:`step` (eqs. 16, 10, 27, 46, 40, 51;
+        :func:`~.controller.control_batch`).
         """
         q = self.x[: self.size * self.dof]
         M, Minv = self.model.mass_and_inverse(q)
@@ -217,8 +223,9 @@ class AgentBatch:
 
     def warm_up(self) -> None:
         """
-        Load (or compile) the control law and the integrator once, without changing any state:
-        a realtime node calls it at start-up so that its first step is not 0.2 s late.
+        Load (or compile) the control law and the integrator once, without changing any state.
+
+        A realtime node calls it at start-up so that its first step is not 0.2 s late.
         """
         nbr = np.zeros((self.size, self.slots, 2, self.dof))
         self.control(nbr, np.zeros((2, self.dof)))
@@ -229,9 +236,10 @@ class AgentBatch:
         Advance every agent from t_k to t_{k+1}; return what was computed at t_k.
 
         ``nbr`` (N, S, 2, n): slot s of agent i holds (q_j, v_j) of its s-th in-neighbour at t_k.
-        ``leader`` (2, n) or (1, 2, n): (y_d, y_d') at t_k, shared by the batch; or (N, 2, n): the sample each agent
-        received (row a for batch agent a: with a communication outage, core/outage.py, one pinned
-        agent may hold an older y_d than another). Only read by pinned agents; may be zeros elsewhere.
+        ``leader`` (2, n) or (1, 2, n): (y_d, y_d') at t_k, shared by the batch; or (N, 2, n): the
+        sample each agent received (row a for batch agent a: with a communication outage,
+        core/outage.py, one pinned agent may hold an older y_d than another). Only read by pinned
+        agents; may be zeros elsewhere.
         """
         out = self.control(nbr, leader)
         trigger = self.trigger
@@ -277,7 +285,7 @@ class AgentBatch:
         return i, what
 
     def divergence_hint(self, what: str) -> str:
-        """The remedy that fits a divergence :meth:`check` reported as ``what``."""
+        """Return the remedy that fits a divergence :meth:`check` reported as ``what``."""
         p = self.controller.p
         if what.startswith('theta_hat') and p.theta_update == 'euler':
             return 'forward Euler of eq. (51) is unstable for a large theta_hat: set controller.theta_update: implicit'

@@ -28,7 +28,11 @@ PACKAGE_URDF_DIR = os.path.join(
 
 
 def resolve_urdf(path: str, base_dir: str | None = None) -> str:
-    """A URDF path as given in a scenario: absolute, relative to the scenario file, or a packaged name."""
+    """
+    Return a URDF path as given in a scenario.
+
+    Absolute, relative to the scenario file, or a packaged name.
+    """
     candidates = [path] if os.path.isabs(path) else []
     if not os.path.isabs(path):
         if base_dir:
@@ -45,7 +49,9 @@ def resolve_urdf(path: str, base_dir: str | None = None) -> str:
 
 @contextlib.contextmanager
 def _stderr_captured():
-    """Collect what C++ code writes to file descriptor 2 (urdfdom prints its own error lines there)."""
+    """
+    Collect what C++ code writes to file descriptor 2 (urdfdom prints its own error lines there).
+    """
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as tmp:
@@ -59,9 +65,10 @@ def _stderr_captured():
 
 def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
     """
-    A fixed-base Pinocchio model from a URDF, gravity ``-gravity`` along z.
+    Return a fixed-base Pinocchio model from a URDF, gravity ``-gravity`` along z.
 
-    A file Pinocchio cannot parse gives one ConfigError line; urdfdom's own messages are folded into it.
+    A file Pinocchio cannot parse gives one ConfigError line; urdfdom's own messages are folded
+    into it.
     """
     try:
         with open(urdf_path, encoding='utf-8') as f:
@@ -153,7 +160,7 @@ class Team:
         )  # (N, n, n)
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """q'' = M^-1 (u - C q' - G) for flat state (eq. 2); u already includes -f_dis."""
+        """Return q'' = M^-1 (u - C q' - G) for flat state (eq. 2); u already includes -f_dis."""
         return pin.aba(self.model, self.data, q, v, u)
 
     def mass_blocks(self, q: np.ndarray) -> np.ndarray:
@@ -166,7 +173,9 @@ class Team:
         return M.take(self._blocks), Minv.take(self._blocks)
 
     def mass_and_inverse(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(M(q), M(q)^-1) of the team, (N n, N n) block diagonal, from Pinocchio (fresh arrays)."""
+        """
+        (M(q), M(q)^-1) of the team, (N n, N n) block diagonal, from Pinocchio (fresh arrays).
+        """
         return pin.crba(self.model, self.data, q), pin.computeMinverse(self.model, self.data, q)
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -209,7 +218,8 @@ class Integrator:
         """
         f_dis at the half-step times (j + r) dt/2, r < count, for every arm: shape (count, N n).
 
-        Each value is computed once with scalar math (tabulated in chunks), so every process agrees.
+        Each value is computed once with scalar math (tabulated in chunks), so every process
+        agrees.
         """
         i = j - self._table_start
         if i < 0 or i + count > len(self._table):
@@ -224,11 +234,14 @@ class Integrator:
 
     def step(self, x: np.ndarray, u: np.ndarray, k: int) -> np.ndarray:
         """
-        x at t_{k+1} from x at t_k = k dt with the input u (flat, N n) held; f_dis enters as u - f_dis.
+        Return x at t_{k+1} from x at t_k = k dt with the input u (flat, N n) held.
 
-        RK4: x_{k+1} = x + dt/6 k_1 + dt/3 k_2 + dt/3 k_3 + dt/6 k_4 with k_s = [q'_s; q''_s], q''_s from
-        Pinocchio's ABA at the stage state; the stage states and the weighted sum are elementwise
-        (:func:`_stage`, :func:`_rk4_sum`), so a batch of arms integrates bit-identically to the arms one by one.
+        f_dis enters as u - f_dis.
+
+        RK4: x_{k+1} = x + dt/6 k_1 + dt/3 k_2 + dt/3 k_3 + dt/6 k_4 with k_s = [q'_s; q''_s],
+        q''_s from Pinocchio's ABA at the stage state; the stage states and the weighted sum are
+        elementwise (:func:`_stage`, :func:`_rk4_sum`), so a batch of arms integrates
+        bit-identically to the arms one by one.
         """
         model, data, aba, m = self.team.model, self.team.data, pin.aba, self._m
         if self.method == 'euler':
@@ -248,7 +261,9 @@ class Integrator:
 
 @njit(cache=True)
 def _inputs(u, fdis):
-    """u - f_dis(t) for each row of tabulated disturbances (eq. 2: the input the arm sees)."""
+    """
+    Return u - f_dis(t) for each row of tabulated disturbances (eq. 2: the input the arm sees).
+    """
     out = np.empty(fdis.shape)
     for r in range(fdis.shape[0]):
         for j in range(u.shape[0]):
@@ -258,7 +273,7 @@ def _inputs(u, fdis):
 
 @njit(cache=True)
 def _stage(x, v, a, h):
-    """The RK4 stage state x + h k with k = [v; a] (the previous stage's q' and q'')."""
+    """Return the RK4 stage state x + h k with k = [v; a] (the previous stage's q' and q'')."""
     m = v.shape[0]
     out = np.empty(2 * m)
     for j in range(m):
@@ -269,7 +284,7 @@ def _stage(x, v, a, h):
 
 @njit(cache=True)
 def _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, w):
-    """x + w1 k1 + w2 k2 + w3 k3 + w4 k4, k_s = [q'_s; q''_s] (q'_1 = x's velocities)."""
+    """Return x + w1 k1 + w2 k2 + w3 k3 + w4 k4, k_s = [q'_s; q''_s] (q'_1 = x's velocities)."""
     m = a1.shape[0]
     w1, w2, w3, w4 = w
     out = np.empty(2 * m)
@@ -281,7 +296,7 @@ def _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, w):
 
 @njit(cache=True)
 def _euler(x, a, dt):
-    """x + dt [q'; q'']."""
+    """Return x + dt [q'; q'']."""
     m = a.shape[0]
     out = np.empty(2 * m)
     for j in range(m):

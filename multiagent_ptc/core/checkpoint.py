@@ -97,7 +97,9 @@ class CheckpointFile:
 
 
 def _slots(path: str) -> list[tuple[int, bytes]]:
-    """(sequence number, payload) of every valid slot of a checkpoint file; none if it does not exist."""
+    """
+    (sequence number, payload) of every valid slot of a checkpoint file; none if it does not exist.
+    """
     try:
         with open(path, 'rb') as f:
             raw = f.read(2 * SLOT)
@@ -116,7 +118,9 @@ def _slots(path: str) -> list[tuple[int, bytes]]:
 
 
 def load(path: str, scenario_digest: str, agent_id: int) -> dict:
-    """Read and check a checkpoint; a wrong or broken file is a ConfigError naming ``checkpoint``."""
+    """
+    Read and check a checkpoint; a wrong or broken file is a ConfigError naming ``checkpoint``.
+    """
     try:
         slots = _slots(path)
     except OSError as exc:
@@ -145,7 +149,9 @@ def load(path: str, scenario_digest: str, agent_id: int) -> dict:
 
 
 def restore(batch, snap: dict) -> int:
-    """Put a checkpoint's state into a fresh batch of one follower; returns the step to compute next."""
+    """
+    Put a checkpoint's state into a fresh batch of one follower; returns the step to compute next.
+    """
     x = [float(v) for v in snap['x']]
     if len(x) != batch.x.size or len(snap['held']) != 1 or len(snap['held'][0]) != batch.dof:
         raise ConfigError(
@@ -176,13 +182,15 @@ def restore(batch, snap: dict) -> int:
 
 class Checkpointer:
     """
-    One follower's checkpoints: a snapshot every ``every`` steps, and a file that holds the newest
-    snapshot at least ``lag`` steps old (:attr:`~.runahead.RunAhead.checkpoint_lag` in lockstep:
-    published is not delivered, so a restart recomputes and sends again whatever may have been
-    lost; 0 in realtime, which does not recompute because the wall clock went on).
+    One follower's checkpoints.
 
-    ``directory``: where ``follower_<number>.ckpt`` lives; ``scenario_path``: the scenario file (its
-    digest names the run); ``batch``: the follower's batch of one.
+    A snapshot every ``every`` steps, and a file that holds the newest snapshot at least ``lag``
+    steps old (:attr:`~.runahead.RunAhead.checkpoint_lag` in lockstep: published is not delivered,
+    so a restart recomputes and sends again whatever may have been lost; 0 in realtime, which does
+    not recompute because the wall clock went on).
+
+    ``directory``: where ``follower_<number>.ckpt`` lives; ``scenario_path``: the scenario file
+    (its digest names the run); ``batch``: the follower's batch of one.
     """
 
     def __init__(
@@ -206,7 +214,9 @@ class Checkpointer:
 
     @staticmethod
     def check_every(every: int, window: int) -> None:
-        """``checkpoint_every`` must be in 1..window (checked whether or not checkpoints are kept)."""
+        """
+        ``checkpoint_every`` must be in 1..window (checked whether or not checkpoints are kept).
+        """
         if not 1 <= every <= window:
             raise ConfigError(
                 'checkpoint_every',
@@ -217,8 +227,10 @@ class Checkpointer:
 
     def resume(self) -> dict | None:
         """
-        Restore the file's snapshot into the batch; returns it (``step``: the step to compute next,
-        ``extra``: the node's bookkeeping), or None if there is no file yet.
+        Restore the file's snapshot into the batch.
+
+        Returns it (``step``: the step to compute next, ``extra``: the node's bookkeeping), or None
+        if there is no file yet.
         """
         if not os.path.exists(self.path):
             return None
@@ -230,7 +242,11 @@ class Checkpointer:
         return step % self.every == 0
 
     def save(self, step: int, extra: dict) -> None:
-        """Take a snapshot of step ``step`` (before computing it); write the file when its snapshot changes."""
+        """
+        Take a snapshot of step ``step`` (before computing it).
+
+        Write the file when its snapshot changes.
+        """
         snaps = self._snaps
         snaps.append(snapshot(self.batch, step, self.digest, self.number, extra))
         changed = len(snaps) == 1

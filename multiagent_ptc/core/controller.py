@@ -3,9 +3,10 @@ The adaptive predefined-time controller of Section III, for a batch of agents.
 
 The control law is one compiled function (:func:`control_batch`, numba) that loops over the agents
 of a batch and, per agent, over joints and neighbour slots with scalar arithmetic: eqs. (16), (10)
-with (25)/(38), (27)-(29), (46)-(47), (40) and (51) in that order. Each agent's numbers depend only on
-its own inputs and are computed by the same operations in the same order whatever the batch size, so
-a batch of one (a follower node) and a batch of N (the simulator) give bit-identical results.
+with (25)/(38), (27)-(29), (46)-(47), (40) and (51) in that order. Each agent's numbers depend only
+on its own inputs and are computed by the same operations in the same order whatever the batch
+size, so a batch of one (a follower node) and a batch of N (the simulator) give bit-identical
+results.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ class ControllerParams:
 
     @property
     def gamma(self) -> float:
-        """gamma of eq. (14): Lemma 7 by default (docs/paper.md), Algorithm 1 on request."""
+        """Return gamma of eq. (14): Lemma 7 by default (docs/paper.md), Algorithm 1 on request."""
         if self.gamma_rule == 'lemma7':
             return gamma_lemma7(self.alpha, self.beta)
         return gamma_algorithm1(self.alpha, self.beta)
@@ -102,8 +103,9 @@ def beta_region_for_torque(params: ControllerParams, limit: float, mass: float) 
 
 class ControlOutput:
     """
-    The controller's quantities at one sample, for every agent of the batch: views of the block
-    that :func:`control_batch` fills, made on access.
+    The controller's quantities at one sample, for every agent of the batch.
+
+    Views of the block that :func:`control_batch` fills, made on access.
     """
 
     __slots__ = ('W', 'theta_next', 'n')
@@ -174,7 +176,9 @@ C = Constants(
 
 
 class Controller:
-    """alpha_{i,1} (eq. 27), alpha_{i,2} (eq. 46), omega_i (eq. 40) and the adaptive law (eq. 51)."""
+    """
+    alpha_{i,1} (eq. 27), alpha_{i,2} (eq. 46), omega_i (eq. 40) and the adaptive law (eq. 51).
+    """
 
     def __init__(self, params: ControllerParams, dt: float = 0.0):
         self.p = p = params

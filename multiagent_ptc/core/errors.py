@@ -18,9 +18,11 @@ def _one_line(text: str) -> str:
 
 class ConfigError(ValueError):
     """
-    A value the user gave breaks a rule: a scenario file's, a command-line flag's, a ROS parameter's,
-    or a file the user points at. ``str()`` is one line: ``field: rule (got value)``; every entry
-    point prints it and exits with code 2.
+    A value the user gave breaks a rule.
+
+    A scenario file's, a command-line flag's, a ROS parameter's, or a file the user points at.
+    ``str()`` is one line: ``field: rule (got value)``; every entry point prints it and exits with
+    code 2.
     """
 
     def __init__(self, field: str, rule: str, got=None, source: str | None = None):

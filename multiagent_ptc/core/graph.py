@@ -60,7 +60,7 @@ class CommunicationGraph:
 
     @property
     def size(self) -> int:
-        """Number of followers N."""
+        """Return number of followers N."""
         return self.adjacency.shape[0]
 
     @property
@@ -99,7 +99,9 @@ class CommunicationGraph:
         return [i for i in range(self.size) if i not in reached]
 
     def has_cycle(self) -> bool:
-        """True if the follower graph has a directed cycle (then lockstep needs round trips)."""
+        """
+        Return True if the follower graph has a directed cycle (then lockstep needs round trips).
+        """
         N = self.size
         state = [0] * N  # 0 new, 1 on stack, 2 done
 

@@ -54,12 +54,12 @@ COUNTERS = ('dropped', 'cut', 'held', 'repeated', 'history_skipped', 'late', 'st
 
 
 def sender_name(sender: int) -> str:
-    """The frame_id a sender stamps on its messages: ``follower_<j + 1>`` or ``leader``."""
+    """Return the frame_id a sender stamps on its messages: ``follower_<j + 1>`` or ``leader``."""
     return 'leader' if sender == LEADER else f'follower_{sender + 1}'
 
 
 def newest_step(steps, k: int) -> int | None:
-    """The newest of ``steps`` (any order) that is <= k, or None if there is none."""
+    """Return the newest of ``steps`` (any order) that is <= k, or None if there is none."""
     best = None
     for s in steps:
         if s <= k and (best is None or s > best):
@@ -69,7 +69,9 @@ def newest_step(steps, k: int) -> int | None:
 
 class Link:
     """
-    One incoming link of one follower: its messages, its rule for the input of step k, its counters.
+    One incoming link of one follower.
+
+    Its messages, its rule for the input of step k, its counters.
 
     ``sender``: 0-based follower index or LEADER; ``initial``: the (2, n) sample before any;
     ``mode``: LOCKSTEP, REALTIME or BAG; ``runahead``: the run's bounds (the samples kept);
@@ -119,9 +121,11 @@ class Link:
     # -- arrival
     def receive(self, stamp_ns: int, frame_id: str, names, position, velocity, now: int):
         """
-        One received message through the pipeline (module docstring); ``now``: the step the
-        follower is at. Returns the check's verdict (Accepted, or a Rejected it counted), or None
-        when the message was dropped, cut, or recognised as a harmless old one.
+        Pass one received message through the pipeline (module docstring).
+
+        ``now``: the step the follower is at. Returns the check's verdict (Accepted, or a Rejected
+        it counted), or None when the message was dropped, cut, or recognised as a harmless old
+        one.
         """
         if self.dropper is not None and self.dropper.drop():
             self.dropped += 1
@@ -144,7 +148,11 @@ class Link:
         return r
 
     def put(self, k: int, sample) -> None:
-        """A sample of step k that needs no check (a recorded one); dropped if the link is cut at k."""
+        """
+        Store a sample of step k that needs no check (a recorded one).
+
+        It is dropped if the link is cut at k.
+        """
         if not self._cut(k):
             self._store(k, np.asarray(sample, dtype=float))
 
@@ -185,15 +193,18 @@ class Link:
     # -- the input of step k
     def ready(self, k: int) -> bool:
         """
-        Lockstep: whether the input of step k is known (its message is here, or will not come:
-        rejected for its content, or the link is cut).
+        Lockstep.
+
+        Whether the input of step k is known (its message is here, or will not come: rejected for
+        its content, or the link is cut).
         """
         return k in self.buf or k in self.bad or self.cut_at(k)
 
     def input(self, k: int) -> np.ndarray:
         """
-        The (2, n) input of step k by the mode's rule (module docstring); call once per step, in
-        step order (lockstep: when :meth:`ready`).
+        Return the (2, n) input of step k by the mode's rule (module docstring).
+
+        Call once per step, in step order (lockstep: when :meth:`ready`).
         """
         if self.mode == LOCKSTEP:
             self.bad.discard(k)
@@ -216,16 +227,20 @@ class Link:
         return value
 
     def rejections(self) -> str:
-        """The rejections of this link so far, e.g. ``500 messages rejected (non_finite 500)``."""
+        """
+        Return the rejections of this link so far, e.g. ``500 messages rejected (non_finite 500)``.
+        """
         n = sum(self.rejected.values())
         per = ', '.join(f'{reason} {m}' for reason, m in self.rejected.items() if m)
         return f'{n} messages rejected ({per})' if n else 'no message rejected'
 
     def _newest(self, k: int) -> np.ndarray:
         """
-        The newest sample of step <= k, counted late if it is not step k's; the initial one if none.
-        Samples more than ``prune`` steps old are dropped (bounded memory), but never the newest one nor
-        the one used now (a silent link holds it, also when a sender's clock is ahead).
+        Return the newest sample of step <= k, counted late if it is not step k's.
+
+        The initial one if none. Samples more than ``prune`` steps old are dropped (bounded
+        memory), but never the newest one nor the one used now (a silent link holds it, also when a
+        sender's clock is ahead).
         """
         buf = self.buf
         used = k if k in buf else newest_step(buf, k)
@@ -241,13 +256,15 @@ class Link:
 
 class Inbox:
     """
-    Every incoming link of one follower: ``batch`` (its AgentBatch of one), ``mode`` (LOCKSTEP,
-    REALTIME or BAG), the run's ``window``; ``horizon`` (realtime: the checks' stamp horizon, s),
-    ``stale_after`` (s of simulated time without a good sample: realtime reports the link stale,
-    lockstep stops holding it, :attr:`max_held`), ``start_step``, ``drop_rate`` / ``drop_seed`` (injected loss);
-    ``log``: an object with ``warning`` and ``info`` (a node's logger) for the first rejection of each
-    reason, the first held input and stale links, or None; ``topics``: {sender: the name to log for
-    its link} (default the sender's name).
+    Every incoming link of one follower.
+
+    ``batch`` (its AgentBatch of one), ``mode`` (LOCKSTEP, REALTIME or BAG), the run's ``window``;
+    ``horizon`` (realtime: the checks' stamp horizon, s), ``stale_after`` (s of simulated time
+    without a good sample: realtime reports the link stale, lockstep stops holding it,
+    :attr:`max_held`), ``start_step``, ``drop_rate`` / ``drop_seed`` (injected loss); ``log``: an
+    object with ``warning`` and ``info`` (a node's logger) for the first rejection of each reason,
+    the first held input and stale links, or None; ``topics``: {sender: the name to log for its
+    link} (default the sender's name).
     """
 
     def __init__(
@@ -319,8 +336,10 @@ class Inbox:
 
     def begin(self, k0: int) -> None:
         """
-        This process's first step is k0: older history is skipped, and a link is stale only after
-        ``stale_after`` seconds of this process's run.
+        Make k0 this process's first step.
+
+        Older history is skipped, and a link is stale only after ``stale_after`` seconds of this
+        process's run.
         """
         for link in self.links.values():
             link.start_step = k0
@@ -330,8 +349,10 @@ class Inbox:
         self, sender: int, stamp_ns: int, frame_id: str, names, position, velocity, now: int
     ) -> bool:
         """
-        A message on the link of ``sender``; whether it counts as heard from (for a node's timeout):
-        accepted, or (lockstep) rejected for its content with a good stamp (its step does not wait).
+        A message on the link of ``sender``.
+
+        Whether it counts as heard from (for a node's timeout): accepted, or (lockstep) rejected
+        for its content with a good stamp (its step does not wait).
         """
         r = self.links[sender].receive(stamp_ns, frame_id, names, position, velocity, now)
         if r is None or r.ok:
@@ -351,13 +372,14 @@ class Inbox:
         return all(link.ready(k) for link in self.links.values())
 
     def missing(self, k: int) -> list[str]:
-        """The names of the links whose input of step k is not known yet (lockstep)."""
+        """Return the names of the links whose input of step k is not known yet (lockstep)."""
         return [link.name for link in self.links.values() if not link.ready(k)]
 
     def inputs(self, k: int):
         """
-        (nbr (1, S, 2, n), leader (2, n)) of step k for :meth:`~.agent.AgentBatch.step`; the leader
-        input is zeros when the follower is not pinned (b_i = 0).
+        (nbr (1, S, 2, n), leader (2, n)) of step k for :meth:`~.agent.AgentBatch.step`.
+
+        The leader input is zeros when the follower is not pinned (b_i = 0).
         """
         states = {link.sender: link.input(k) for link in self._neighbours}
         leader = self._no_leader if self._leader is None else self._leader.input(k)
@@ -375,8 +397,10 @@ class Inbox:
 
     def starved(self) -> str | None:
         """
-        Lockstep: why the run cannot go on, when a link has been held for more than
-        :attr:`max_held` steps in a row (its sender sends only rejected messages), else None.
+        Lockstep.
+
+        Why the run cannot go on, when a link has been held for more than :attr:`max_held` steps in
+        a row (its sender sends only rejected messages), else None.
         """
         for link in self.links.values():
             if link.held_run > self.max_held:
@@ -388,8 +412,10 @@ class Inbox:
 
     def watch(self, k: int) -> None:
         """
-        Realtime: report a link stale when it has had no new sample for ``stale_after`` seconds,
-        and back when it has one again (its newest sample is held meanwhile).
+        Realtime.
+
+        Report a link stale when it has had no new sample for ``stale_after`` seconds, and back
+        when it has one again (its newest sample is held meanwhile).
         """
         for link in self.links.values():
             if (k - link.newest) * self.dt > self.stale_after:
@@ -428,7 +454,7 @@ class Inbox:
 
     @property
     def stale(self) -> list[str]:
-        """The links stale now, in the order they went stale."""
+        """Return the links stale now, in the order they went stale."""
         return [
             link.name
             for link in sorted(

@@ -2,9 +2,9 @@
 Validation of the inputs a follower receives: a neighbour's joint state or the leader's reference.
 
 Pure (no rclpy): each received ``sensor_msgs/JointState`` goes to :meth:`InputCheck.check` as plain
-values (from the follower's inbox, :class:`~.inbox.Link`), which gives back either :class:`Accepted` ``(k, q, v)`` or
-:class:`Rejected` with one reason out of a fixed set, checked in this order (the first that applies
-is the one counted):
+values (from the follower's inbox, :class:`~.inbox.Link`), which gives back either
+:class:`Accepted` ``(k, q, v)`` or :class:`Rejected` with one reason out of a fixed set, checked in
+this order (the first that applies is the one counted):
 
 ``sender``
     ``header.frame_id`` is not the sender this topic belongs to (``follower_<j>`` on
@@ -37,12 +37,12 @@ is the one counted):
 So a stamp is accepted iff it is on the grid and ``now - behind <= k <= now + ahead``, with
 (behind, ahead) = (0, RunAhead.future) in lockstep and (horizon/dt, horizon/dt) in realtime.
 
-A content rejection (``joint_count``, ``joint_names``, ``non_finite``, ``out_of_range``) of a message whose frame_id
-and stamp are fine still names the step it was meant for (:attr:`Rejected.step`): in lockstep the
-follower then uses the sender's last good sample for that step instead of waiting for a message
-that will not come (:class:`~.inbox.Link`). A ``sender`` or stamp rejection says nothing about the
-real sender's step, so the follower goes on waiting for it (and fails with a clear error after its
-``timeout`` if it never comes).
+A content rejection (``joint_count``, ``joint_names``, ``non_finite``, ``out_of_range``) of a
+message whose frame_id and stamp are fine still names the step it was meant for
+(:attr:`Rejected.step`): in lockstep the follower then uses the sender's last good sample for that
+step instead of waiting for a message that will not come (:class:`~.inbox.Link`). A ``sender`` or
+stamp rejection says nothing about the real sender's step, so the follower goes on waiting for it
+(and fails with a clear error after its ``timeout`` if it never comes).
 """
 
 from __future__ import annotations
@@ -96,7 +96,8 @@ class InputCheck:
     ``joint_names``: the scenario's joint names, in order; ``dt``: the step [s]; ``window``: the
     lockstep run-ahead window [steps]; ``sender``: the frame_id this stream's messages must carry;
     ``mode``: ``lockstep`` or ``realtime``; ``agents``: the team size (widens the lockstep future
-    bound); ``horizon``: realtime only, seconds a stamp may be behind or ahead of the follower's clock.
+    bound); ``horizon``: realtime only, seconds a stamp may be behind or ahead of the follower's
+    clock.
     """
 
     def __init__(
@@ -149,8 +150,10 @@ class InputCheck:
 
     def check(self, stamp_ns: int, frame_id: str, names, position, velocity, now: int):
         """
-        Accepted(k, q, v) or Rejected(reason, detail, step); ``now``: the step the follower is at
-        (lockstep: the step it waits for or computes; realtime: its wall-clock step).
+        Accepted(k, q, v) or Rejected(reason, detail, step).
+
+        ``now``: the step the follower is at (lockstep: the step it waits for or computes;
+        realtime: its wall-clock step).
         """
         if frame_id != self.sender:
             return Rejected('sender', f'frame_id {frame_id!r}, expected {self.sender!r}')

@@ -2,11 +2,12 @@
 Injected message loss (a test and fault-injection option of the follower node, no rclpy).
 
 ``follower --ros-args -p drop_rate:=0.2 -p drop_seed:=7`` drops each received neighbour state and
-leader reference with probability 0.2, independently, before anything looks at it: a dropped message
-is as if it never arrived (not checked, not buffered, not "heard from"). Each link (follower i
-hearing neighbour j, or the leader) has its own seeded stream, so a run's drop pattern depends only
-on (drop_seed, i, sender, order of arrival) and a second run with the same seed drops the same
-arrivals. For loss that reliable DDS can repair, drop packets instead (multiagent_ptc/team/lossy_net.py).
+leader reference with probability 0.2, independently, before anything looks at it: a dropped
+message is as if it never arrived (not checked, not buffered, not "heard from"). Each link
+(follower i hearing neighbour j, or the leader) has its own seeded stream, so a run's drop pattern
+depends only on (drop_seed, i, sender, order of arrival) and a second run with the same seed drops
+the same arrivals. For loss that reliable DDS can repair, drop packets instead
+(multiagent_ptc/team/lossy_net.py).
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ from .errors import ConfigError
 
 
 def check_drop_parameters(rate, seed) -> None:
-    """``drop_rate`` a probability in [0, 1), ``drop_seed`` an integer >= 0; one-line error otherwise."""
+    """
+    ``drop_rate`` a probability in [0, 1), ``drop_seed`` an integer >= 0; one-line error otherwise.
+    """
     if (
         isinstance(rate, bool)
         or not isinstance(rate, (int, float))
@@ -35,7 +38,9 @@ def check_drop_parameters(rate, seed) -> None:
 
 
 class Dropper:
-    """A seeded Bernoulli process: :meth:`drop` is True with probability ``rate``, independently."""
+    """
+    A seeded Bernoulli process: :meth:`drop` is True with probability ``rate``, independently.
+    """
 
     def __init__(self, rate: float, seed: int = 0, link: str = ''):
         check_drop_parameters(rate, seed)

@@ -1,4 +1,6 @@
-"""Metrics of a run, from its samples alone (so a simulation and a recorded bag are scored alike)."""
+"""
+Metrics of a run, from its samples alone (so a simulation and a recorded bag are scored alike).
+"""
 
 from __future__ import annotations
 
@@ -254,7 +256,7 @@ def outage_rows(rows: list[OutageMetrics]) -> list[dict]:
 
 
 def team_summary(rows: list[AgentMetrics]) -> dict:
-    """The team's worst case (errors, torque, settling) and totals (events)."""
+    """Return the team's worst case (errors, torque, settling) and totals (events)."""
     settle = [r.settling_time for r in rows]
     gaps = [r.min_inter_event for r in rows if r.min_inter_event is not None]
     steps = rows[0].steps if rows else 0
@@ -306,7 +308,7 @@ AGENT_COLUMNS = [
 
 
 def format_table(rows: list[dict], columns) -> str:
-    """A plain text table; ``columns`` are (header, key, format) triples."""
+    """Return a plain text table; ``columns`` are (header, key, format) triples."""
     cells = [[h for h, _, _ in columns]] + [
         [_fmt(r.get(k), f) if k in r else '' for _, k, f in columns] for r in rows
     ]

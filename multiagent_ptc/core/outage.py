@@ -50,7 +50,11 @@ ENTRY_KEYS = ('start', 'end', 'links')
 
 
 def step_range(start: float, end: float, dt: float) -> tuple[int, int]:
-    """(k0, k1): the steps k with ``start <= k * dt < end`` are k0 <= k < k1 (float products, exactly)."""
+    """
+    (k0, k1).
+
+    The steps k with ``start <= k * dt < end`` are k0 <= k < k1 (float products, exactly).
+    """
 
     def first_at_or_after(t: float) -> int:
         k = max(0, int(math.ceil(t / dt)))
@@ -67,8 +71,9 @@ def step_range(start: float, end: float, dt: float) -> tuple[int, int]:
 @dataclass(frozen=True)
 class Outage:
     """
-    One entry of the ``outages`` section: links (sender, receiver), 0-based, sender LEADER for the
-    leader, cut for start <= t_k < end.
+    One entry of the ``outages`` section.
+
+    Links (sender, receiver), 0-based, sender LEADER for the leader, cut for start <= t_k < end.
     """
 
     start: float
@@ -77,7 +82,7 @@ class Outage:
     everything: bool = False  # the file said ``links: all``
 
     def label(self) -> str:
-        """The entry as a user reads it (1-based)."""
+        """Return the entry as a user reads it (1-based)."""
         if self.everything:
             what = 'all links'
         else:
@@ -102,8 +107,8 @@ class Outages:
     The cut steps of every link of a scenario.
 
     ``entries``: :class:`Outage` (0-based links); ``dt``: the step [s]. A follower's inbox asks
-    (core/inbox.py) :meth:`cut` per received sample (receiver = its own 0-based index, sender = the in-neighbour's
-    0-based index or :data:`LEADER`); the simulator asks :meth:`neighbour_masks` and
+    (core/inbox.py) :meth:`cut` per received sample (receiver = its own 0-based index, sender = the
+    in-neighbour's 0-based index or :data:`LEADER`); the simulator asks :meth:`neighbour_masks` and
     :meth:`leader_masks` once. Falsy when there is no entry (then nothing is ever cut).
     """
 
@@ -151,14 +156,16 @@ class Outages:
         return False
 
     def intervals(self, receiver: int, sender: int) -> tuple[tuple[int, int], ...]:
-        """The merged cut steps [k0, k1) of one link, sorted."""
+        """Return the merged cut steps [k0, k1) of one link, sorted."""
         return self._spans.get((receiver, sender), ())
 
     def neighbour_masks(self, receivers, slot_sources, slot_masks, steps: int) -> np.ndarray:
         """
-        (steps, N, S) bool: step k of slot s of batch agent a (follower ``receivers[a]``) is cut.
-        ``slot_sources`` (N, S): the in-neighbour of each slot (0-based); ``slot_masks`` (N, S): 1 on
-        real slots, 0 on padding (never cut).
+        Return the (steps, N, S) bool masks.
+
+        Step k of slot s of batch agent a (follower ``receivers[a]``) is cut. ``slot_sources`` (N,
+        S): the in-neighbour of each slot (0-based); ``slot_masks`` (N, S): 1 on real slots, 0 on
+        padding (never cut).
         """
         src = np.asarray(slot_sources)
         N, S = src.shape
@@ -171,7 +178,7 @@ class Outages:
         return out
 
     def leader_masks(self, receivers, steps: int) -> np.ndarray:
-        """(steps, N) bool: step k of the leader link of batch agent a is cut."""
+        """Return the (steps, N) bool masks: step k of the leader link of batch agent a is cut."""
         out = np.zeros((steps, len(receivers)), dtype=bool)
         for a, i in enumerate(receivers):
             for k0, k1 in self.intervals(int(i), LEADER):
@@ -209,7 +216,7 @@ def _time(entry: dict, key: str, where: str) -> float:
 
 
 def _follower(x, N: int, where: str, role: str) -> int:
-    """A 1-based follower number -> 0-based index."""
+    """Turn a 1-based follower number into a 0-based index."""
     if not (isinstance(x, int) and not isinstance(x, bool)) or not 1 <= x <= N:
         extra = " or 'leader'" if role == 'sender' else ''
         raise ConfigError(where, f'{role} must be a follower number 1..{N}{extra}', x)
@@ -310,9 +317,11 @@ def parse_outages(data, graph, horizon: float, dt: float, key=None) -> Outages:
 
 def initial_sample(scenario, sender: int) -> np.ndarray:
     """
-    (2, n): what a receiver holds on a link before it has received anything (the hold rule's
-    sample of step 0): (q_j(0), q_j'(0)) of follower ``sender`` (0-based) from the scenario, or
-    (y_d(0), y_d'(0)) for :data:`LEADER` (the same scalar arithmetic as the simulator's samples).
+    (2, n).
+
+    What a receiver holds on a link before it has received anything (the hold rule's sample of step
+    0): (q_j(0), q_j'(0)) of follower ``sender`` (0-based) from the scenario, or (y_d(0), y_d'(0))
+    for :data:`LEADER` (the same scalar arithmetic as the simulator's samples).
     """
     if sender == LEADER:
         return np.array([scenario.leader.value(0.0), scenario.leader.rate(0.0)], dtype=float)
@@ -321,11 +330,12 @@ def initial_sample(scenario, sender: int) -> np.ndarray:
 
 def hold(cut, held, fresh):
     """
-    The hold rule (module docstring), the one implementation for one link and for a batch: the
-    sample a receiver uses at a step is ``held`` (the one it used at the step before) where its link is
-    cut, else ``fresh``; what it uses becomes its next ``held``. ``cut``: a bool (one link; ``fresh``
-    may then be None: a lockstep node does not wait for a cut step's message) or a bool mask that
-    broadcasts against the samples (a batch of slots or agents).
+    Apply the hold rule (module docstring), the one implementation for one link and for a batch.
+
+    The sample a receiver uses at a step is ``held`` (the one it used at the step before) where its
+    link is cut, else ``fresh``; what it uses becomes its next ``held``. ``cut``: a bool (one link;
+    ``fresh`` may then be None: a lockstep node does not wait for a cut step's message) or a bool
+    mask that broadcasts against the samples (a batch of slots or agents).
     """
     return np.where(cut, held, held if fresh is None else fresh)
 
@@ -334,13 +344,13 @@ class HeldInputs:
     """
     The hold rule for a batch whose inputs all come from one process (the simulator).
 
-    Built once from the :class:`Outages`, the batch's slots (:class:`~.agent.AgentBatch`
-    ``ids``, ``slot_sources``, ``graph_rows`` masks) and the inputs of step 0; then called once per
-    step with the fresh inputs of step k (every sender's sample of step k) and returns what the
-    agents received (:func:`hold`): on an uncut step the fresh arrays themselves (the same objects, so
-    such a step executes exactly what a run without outages does), on a cut step a (N, S, 2, n) slot
-    array and a (N, 2, n) leader array in which every cut slot holds its last received sample. A
-    follower node (a batch of one) applies the same rule per link (:class:`~.inbox.Link`).
+    Built once from the :class:`Outages`, the batch's slots (:class:`~.agent.AgentBatch` ``ids``,
+    ``slot_sources``, ``graph_rows`` masks) and the inputs of step 0; then called once per step
+    with the fresh inputs of step k (every sender's sample of step k) and returns what the agents
+    received (:func:`hold`): on an uncut step the fresh arrays themselves (the same objects, so
+    such a step executes exactly what a run without outages does), on a cut step a (N, S, 2, n)
+    slot array and a (N, 2, n) leader array in which every cut slot holds its last received sample.
+    A follower node (a batch of one) applies the same rule per link (:class:`~.inbox.Link`).
     """
 
     def __init__(

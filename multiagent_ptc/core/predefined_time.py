@@ -15,7 +15,7 @@ from numba import njit
 
 def gamma_lemma7(alpha: float, beta: float) -> float:
     """
-    gamma of Lemma 7 (eq. 14) for the bound of eq. (63).
+    Return gamma of Lemma 7 (eq. 14) for the bound of eq. (63).
 
     With V' <= -(gamma/T)(V^p + b V^q), p = (1+alpha)/2, q = (1+beta)/2, k = a = 1,
     b = 3^((1-beta)/2):  gamma = Gamma(m1) Gamma(m2) / (q - p) * (1/b)^m1 with
@@ -30,12 +30,18 @@ def gamma_lemma7(alpha: float, beta: float) -> float:
 
 
 def gamma_algorithm1(alpha: float, beta: float) -> float:
-    """gamma as printed in Algorithm 1: (beta - alpha) instead of (beta - alpha)/2, half of Lemma 7's."""
+    """
+    Return gamma as printed in Algorithm 1.
+
+    (beta - alpha) instead of (beta - alpha)/2, half of Lemma 7's.
+    """
     return gamma_lemma7(alpha, beta) / 2.0
 
 
 def settling_time_bound_integrand(V, alpha: float, beta: float):
-    """1 / (V^p + 3^((1-beta)/2) V^q): integrating it over V in (0, inf) gives gamma (eq. 63-64)."""
+    """
+    1 / (V^p + 3^((1-beta)/2) V^q): integrating it over V in (0, inf) gives gamma (eq. 63-64).
+    """
     p = (1.0 + alpha) / 2.0
     q = (1.0 + beta) / 2.0
     return 1.0 / (V**p + 3.0 ** ((1.0 - beta) / 2.0) * V**q)
@@ -85,8 +91,10 @@ class VarpiTerm:
 @njit(cache=True)
 def varpi_ratio(s, lam, power, c0, c1):
     """
-    varpi(s) / s of eq. (28) (corrected, see :class:`VarpiTerm`): s^((alpha-1)/2) for s >= lam,
-    c0 + c1 s below. Compiled: the control law (:func:`~.controller.control_batch`) calls it.
+    varpi(s) / s of eq. (28) (corrected, see :class:`VarpiTerm`).
+
+    s^((alpha-1)/2) for s >= lam, c0 + c1 s below. Compiled: the control law
+    (:func:`~.controller.control_batch`) calls it.
     """
     if s >= lam:
         return s**power

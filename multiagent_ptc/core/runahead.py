@@ -1,6 +1,8 @@
 """
-The run-ahead rules: how far apart in steps the nodes of a lockstep run can be, and every bound
-derived from that (queue depths, the checkpoint lag, the samples a follower keeps). Pure.
+The run-ahead rules.
+
+How far apart in steps the nodes of a lockstep run can be, and every bound derived from that (queue
+depths, the checkpoint lag, the samples a follower keeps). Pure.
 
 The one bound is :attr:`RunAhead.lead` = window + agents: how many steps a legitimate in-neighbour
 (or the leader) can be ahead of a follower: the leader publishes step k only when every follower
@@ -25,10 +27,12 @@ MIN_TOPIC_DEPTH = 1000
 
 def topic_depth(window: int) -> int:
     """
-    The keep-last depth of a run's topics (transient local): 4 windows, the window part of the
-    future bound (:attr:`RunAhead.future`), at least :data:`MIN_TOPIC_DEPTH`; so a late or restarted
-    reader gets the history it recomputes from (:attr:`RunAhead.restart_reach` steps back, as long as
-    that is below this depth: agents <= 2 window - 2, or agents <= 1000 - 2 window - 2).
+    Return the keep-last depth of a run's topics (transient local).
+
+    4 windows, the window part of the future bound (:attr:`RunAhead.future`), at least
+    :data:`MIN_TOPIC_DEPTH`; so a late or restarted reader gets the history it recomputes from
+    (:attr:`RunAhead.restart_reach` steps back, as long as that is below this depth: agents <= 2
+    window - 2, or agents <= 1000 - 2 window - 2).
     """
     return max(MIN_TOPIC_DEPTH, 4 * int(window))
 
@@ -51,43 +55,52 @@ class RunAhead:
     @property
     def future(self) -> int:
         """
-        Lockstep: a received stamp more than this many steps ahead of the follower's step is
-        rejected (``future_stamp``, core/inputs.py): the lead plus three windows of slack, so that only
-        a sender that is not playing by the rules is ever rejected, never a legitimate one.
+        Lockstep.
+
+        A received stamp more than this many steps ahead of the follower's step is rejected
+        (``future_stamp``, core/inputs.py): the lead plus three windows of slack, so that only a
+        sender that is not playing by the rules is ever rejected, never a legitimate one.
         """
         return self.lead + 3 * self.window
 
     @property
     def checkpoint_lag(self) -> int:
         """
-        Lockstep: a follower's checkpoint file holds its newest snapshot at least this many steps old.
-        Published is not delivered (the last messages of a killed process may never have left it); an
-        out-neighbour is at most ``lead`` steps behind and has used every state before its own step,
-        so everything older than ``lead`` + 1 steps was delivered; + 1 step of margin.
+        Lockstep.
+
+        A follower's checkpoint file holds its newest snapshot at least this many steps old.
+        Published is not delivered (the last messages of a killed process may never have left it);
+        an out-neighbour is at most ``lead`` steps behind and has used every state before its own
+        step, so everything older than ``lead`` + 1 steps was delivered; + 1 step of margin.
         """
         return self.lead + 2
 
     @property
     def restart_reach(self) -> int:
         """
-        How far back a restarted follower recomputes (and sends again): its checkpoint is up to
-        ``checkpoint_lag`` plus ``checkpoint_every`` (<= window) steps old.
+        How far back a restarted follower recomputes (and sends again).
+
+        Its checkpoint is up to ``checkpoint_lag`` plus ``checkpoint_every`` (<= window) steps old.
         """
         return self.checkpoint_lag + self.window
 
     @property
     def consumed_keep(self) -> int:
         """
-        Lockstep: the steps of used samples a follower keeps to recognise a restarted in-neighbour's
-        repeats by value: ``restart_reach`` plus 2 steps of margin.
+        Lockstep.
+
+        The steps of used samples a follower keeps to recognise a restarted in-neighbour's repeats
+        by value: ``restart_reach`` plus 2 steps of margin.
         """
         return self.restart_reach + 2
 
     @property
     def prune(self) -> int:
         """
-        Realtime: a follower keeps the received samples of the last 2 windows of steps (bounded
-        memory; the newest sample is always kept, a silent input holds it).
+        Realtime.
+
+        A follower keeps the received samples of the last 2 windows of steps (bounded memory; the
+        newest sample is always kept, a silent input holds it).
         """
         return 2 * self.window
 
@@ -98,17 +111,21 @@ class RunAhead:
 
     def recorder_lead(self, dt: float) -> int:
         """
-        Lockstep, recorded: the leader publishes step k only when the recorder has flushed every
-        state and reference up to step k - this (so a SIGKILLed recorder loses at most this many steps
-        of the team's time): :data:`RECORDER_LAG` seconds, and at least 2 windows (the followers' own
-        spread behind the leader, with a window of slack, so the recorder alone rarely holds the team).
+        Lockstep, recorded.
+
+        The leader publishes step k only when the recorder has flushed every state and reference up
+        to step k - this (so a SIGKILLed recorder loses at most this many steps of the team's
+        time): :data:`RECORDER_LAG` seconds, and at least 2 windows (the followers' own spread
+        behind the leader, with a window of slack, so the recorder alone rarely holds the team).
         """
         return max(math.ceil(RECORDER_LAG / dt - 1e-9), 2 * self.window)
 
     @property
     def recorder_depth(self) -> int:
         """
-        The recorder's keep-last depth: 10 times the topics' (it writes every message to disk while
-        it receives; a slow write must not cost it a message).
+        Return the recorder's keep-last depth.
+
+        10 times the topics' (it writes every message to disk while it receives; a slow write must
+        not cost it a message).
         """
         return 10 * self.topic_depth

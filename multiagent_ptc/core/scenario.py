@@ -155,7 +155,11 @@ def _check_gains(p: ControllerParams) -> None:
 
 
 def _check_arm(arm, urdf: str) -> None:
-    """A URDF Pinocchio accepted can still describe no physical arm: bad masses, or a joint that moves nothing."""
+    """
+    Reject a URDF that Pinocchio accepted but that describes no physical arm.
+
+    Bad masses, or a joint that moves nothing.
+    """
     import pinocchio as pin
 
     for j in range(1, arm.njoints):
@@ -195,7 +199,11 @@ def _check_arm(arm, urdf: str) -> None:
 
 
 def _mass_max(arm) -> float:
-    """The largest eigenvalue of the arm's M(q) at q = 0 (for a chain of revolute joints: stretched out)."""
+    """
+    Return the largest eigenvalue of the arm's M(q) at q = 0 (for a chain of revolute joints.
+
+    Stretched out).
+    """
     import pinocchio as pin
 
     M = pin.crba(arm, arm.createData(), pin.neutral(arm))
@@ -229,7 +237,11 @@ MAX_ENTRIES = (
 
 
 def _matrix(x, where: str, shape_rule: str) -> np.ndarray:
-    """A vector or matrix of numbers: a list, or a list of equally long lists, of numbers (nothing deeper)."""
+    """
+    Return a vector or matrix of numbers.
+
+    A list, or a list of equally long lists, of numbers (nothing deeper).
+    """
     if not isinstance(x, list):
         raise ConfigError(where, shape_rule, x)
     # checked by hand before NumPy sees it: NumPy would turn "1.5" or None into a float, a self-referencing
@@ -304,7 +316,9 @@ class InitialState:
 
 @dataclass(frozen=True)
 class SimulationParams:
-    """The ``simulation`` section: the control period dt, the horizon and the plant's integration."""
+    """
+    The ``simulation`` section: the control period dt, the horizon and the plant's integration.
+    """
 
     dt: float
     horizon: float
@@ -323,8 +337,10 @@ class MetricsParams:
 @dataclass(frozen=True)
 class PlantParams:
     """
-    The ``plant`` section: the plant's masses and lengths relative to the URDF the controller assumes
-    for M_i (eq. 46), per follower, (N,) each (a robustness study; 1 = the same arm).
+    The ``plant`` section.
+
+    The plant's masses and lengths relative to the URDF the controller assumes for M_i (eq. 46),
+    per follower, (N,) each (a robustness study; 1 = the same arm).
     """
 
     mass_scale: np.ndarray
@@ -334,8 +350,9 @@ class PlantParams:
 @dataclass(frozen=True)
 class Scenario:
     """
-    A validated scenario, one typed section per section of the file; every value has been checked
-    against its rule.
+    A validated scenario, one typed section per section of the file.
+
+    Every value has been checked against its rule.
     """
 
     name: str
@@ -364,13 +381,15 @@ class Scenario:
 
     @property
     def steps(self) -> int:
-        """Number of control steps K: samples at t_k = k dt, k = 0..K."""
+        """Return number of control steps K: samples at t_k = k dt, k = 0..K."""
         return int(round(self.simulation.horizon / self.simulation.dt))
 
     def with_changes(self, changes: dict) -> 'Scenario':
         """
-        The same scenario with ``{"section.key": value}`` changed (``"outages"``: the list replaced
-        as a whole), validated again like a file.
+        Return the same scenario with ``{"section.key".
+
+        value}`` changed (``"outages"``: the list replaced as a whole), validated again like a
+        file.
         """
         raw = copy.deepcopy(self.raw)
         for path, value in changes.items():
@@ -439,8 +458,10 @@ Loader = _with_floats(yaml.CSafeLoader) if getattr(yaml, '__with_libyaml__', Fal
 
 def _check_duplicates(root) -> None:
     """
-    Refuse a mapping that holds one key twice (PyYAML keeps the last silently): the key's path and lines.
-    Walks the node graph once per node, so that aliases (also of themselves) cost nothing.
+    Refuse a mapping that holds one key twice (PyYAML keeps the last silently).
+
+    The key's path and lines. Walks the node graph once per node, so that aliases (also of
+    themselves) cost nothing.
     """
     seen, stack = set(), [(root, '')]
     while stack:
@@ -468,8 +489,10 @@ def _check_duplicates(root) -> None:
 
 def parse_yaml(text: str, loader=None):
     """
-    ``text`` as YAML, read the way every scenario and user YAML file is read: safe tags only, YAML 1.2
-    floats, no duplicate keys (ConfigError naming the key). YAML errors are PyYAML's.
+    ``text`` as YAML, read the way every scenario and user YAML file is read.
+
+    Safe tags only, YAML 1.2 floats, no duplicate keys (ConfigError naming the key). YAML errors
+    are PyYAML's.
     """
     reader = (loader or Loader)(text)
     try:

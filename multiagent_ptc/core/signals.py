@@ -32,7 +32,7 @@ class Sinusoid:
         return len(self.amplitude)
 
     def value_columns(self, times) -> list[list[float]]:
-        """The value on a list of times, one list per joint."""
+        """Return the value on a list of times, one list per joint."""
         sin = math.sin
         return [
             [o + a * sin(w * t + p) for t in times]
@@ -61,7 +61,9 @@ class Sinusoid:
         return np.array(self.rate_list(t))
 
     def sample(self, times) -> tuple[np.ndarray, np.ndarray]:
-        """value and rate on a time grid, shapes (K, n), with the same scalar arithmetic."""
+        """
+        Return the value and rate on a time grid, shapes (K, n), with the same scalar arithmetic.
+        """
         ts = [float(t) for t in times]
         K = len(ts)
         return (

@@ -17,8 +17,10 @@ from .scenario import Scenario
 @dataclass
 class Result:
     """
-    A run's samples: q, dq (K+1, N, n) at t_0..t_K; tau (held, before saturation) and applied
-    (K, N, n) over [t_k, t_k+1); events (K, N); theta (K+1, N); yd, yd_rate (K+1, n).
+    A run's samples.
+
+    q, dq (K+1, N, n) at t_0..t_K; tau (held, before saturation) and applied (K, N, n) over [t_k,
+    t_k+1); events (K, N); theta (K+1, N); yd, yd_rate (K+1, n).
     """
 
     scenario: Scenario
@@ -91,7 +93,9 @@ def simulate(
 
 
 def _held_step(batch: AgentBatch, scenario: Scenario, leader0: np.ndarray):
-    """``batch.step`` with the inputs of cut links replaced by their held samples (core/outage.py)."""
+    """
+    ``batch.step`` with the inputs of cut links replaced by their held samples (core/outage.py).
+    """
     slot_masks = batch.graph_rows[:, batch.slots : 2 * batch.slots]
     hold = HeldInputs(
         scenario.outages,
@@ -118,11 +122,12 @@ ARRAY_OVERHEAD = 160
 
 def memory_estimate(scenario: Scenario) -> int:
     """
-    Bytes :func:`simulate` holds at its peak for ``scenario`` (some 5-15 % above what it
-    measures): per step the arrays the loop keeps (x, theta, tau, events, applied with a torque
-    limit, a list slot each), the stacked result (q, dq, theta, tau, applied, events), the leader's
-    samples and times, and with outages the cut masks of core/outage.py (K x N x slots, bool).
-    Lets a caller refuse a run that cannot fit before it starts.
+    Bytes :func:`simulate` holds at its peak for ``scenario`` (some 5-15 % above what it measures).
+
+    Per step the arrays the loop keeps (x, theta, tau, events, applied with a torque limit, a list
+    slot each), the stacked result (q, dq, theta, tau, applied, events), the leader's samples and
+    times, and with outages the cut masks of core/outage.py (K x N x slots, bool). Lets a caller
+    refuse a run that cannot fit before it starts.
     """
     K, N, n = scenario.steps, scenario.agents, scenario.dof
     f, o = 8, ARRAY_OVERHEAD

@@ -11,7 +11,7 @@ GRID_TOLERANCE_NS = 1000
 
 
 def stamp_ns(k: int, dt: float) -> int:
-    """Simulated time of step k in nanoseconds."""
+    """Return simulated time of step k in nanoseconds."""
     return int(round(k * dt * 1e9))
 
 

@@ -43,7 +43,11 @@ class TriggerParams:
 
 
 class Trigger:
-    """Base class: held input, last event step, and the loop over agents; subclasses define :meth:`fires`."""
+    """
+    Base class.
+
+    Held input, last event step, and the loop over agents; subclasses define :meth:`fires`.
+    """
 
     name = 'trigger'
 
@@ -74,7 +78,7 @@ class Trigger:
     @property
     def held(self) -> np.ndarray:
         """
-        The held (last transmitted) input tau_i of every agent, (N, n).
+        Return the last transmitted (held) input tau_i of every agent, (N, n).
 
         Rebuilt only after an event; the array is never modified in place (treat it as read-only).
         """
@@ -84,13 +88,15 @@ class Trigger:
         return self._held_array
 
     def bound(self, t: float) -> float:
-        """The threshold on |e| for a held input of size t (threshold rules)."""
+        """Return the threshold on |e| for a held input of size t (threshold rules)."""
         raise NotImplementedError
 
     def limits(self, held: list[float]) -> list[float]:
         """
-        The thresholds on |e| for a held input: bound(|tau_j|) per joint, or [bound(||tau||)] for the
-        norm rule. They change only with tau, i.e. at events, so :meth:`update` keeps them per agent.
+        Return the thresholds on |e| for a held input.
+
+        bound(|tau_j|) per joint, or [bound(||tau||)] for the norm rule. They change only with tau,
+        i.e. at events, so :meth:`update` keeps them per agent.
         """
         if self.rule == 'norm':
             return [self.bound(math.sqrt(sum(t * t for t in held)))]
@@ -109,8 +115,10 @@ class Trigger:
 
     def fires_rows(self, step: int, last_events, omegas, helds, limits) -> list[bool]:
         """
-        :meth:`fires` for every agent (rows of floats): |e_j| = |omega_j - tau_j| >= limit_j for some
-        joint j (per_joint), or ||e|| >= limit (norm). An agent that never transmitted always does.
+        :meth:`fires` for every agent (rows of floats).
+
+        |e_j| = |omega_j - tau_j| >= limit_j for some joint j (per_joint), or ||e|| >= limit
+        (norm). An agent that never transmitted always does.
         """
         if self.rule == 'norm':
             return [
@@ -127,8 +135,8 @@ class Trigger:
         """
         Decide this step's events for every agent, update the held input, return the event flags.
 
-        An event whose omega_i has a NaN or inf is refused: no transmission, the held tau_i stays the
-        last finite one, and ``refused[i]`` counts it.
+        An event whose omega_i has a NaN or inf is refused: no transmission, the held tau_i stays
+        the last finite one, and ``refused[i]`` counts it.
 
         ``omega``: (N, n) array or N lists of n floats.
         """
@@ -152,9 +160,10 @@ class Trigger:
 
 class SwitchingThreshold(Trigger):
     """
-    The paper's switching threshold (eq. 40, cited as 41), with e = omega - tau:
+    The paper's switching threshold (eq. 40, cited as 41), with e = omega - tau.
 
-    fire when |e| >= rho |tau| + n1 while |tau| < D (relative), or |e| >= n2 while |tau| >= D (fixed).
+    fire when |e| >= rho |tau| + n1 while |tau| < D (relative), or |e| >= n2 while |tau| >= D
+    (fixed).
     """
 
     name = 'switching'
@@ -194,7 +203,9 @@ class RelativeThreshold(Trigger):
 
 
 class Periodic(Trigger):
-    """Time-triggered: transmit every ``period`` steps (period 1: every step, the classic baseline)."""
+    """
+    Time-triggered: transmit every ``period`` steps (period 1: every step, the classic baseline).
+    """
 
     def __init__(self, period: int = 1):
         super().__init__('per_joint')
@@ -210,8 +221,10 @@ class Periodic(Trigger):
 
 class DynamicThreshold(SwitchingThreshold):
     """
-    A dynamic event trigger (not in the paper; the dynamic rule of Girard, IEEE TAC 60(7), 2015, on
-    the switching threshold of eq. (40)): agent i keeps an internal variable eta_i >= 0 and fires when
+    A dynamic event trigger (not in the paper.
+
+    The dynamic rule of Girard, IEEE TAC 60(7), 2015, on the switching threshold of eq. (40)):
+    agent i keeps an internal variable eta_i >= 0 and fires when
 
         theta_d * x_k >= eta_k,   x_k = max_j (|e_j| - b_j)   (per_joint; ||e|| - b for ``norm``),
 
@@ -220,10 +233,10 @@ class DynamicThreshold(SwitchingThreshold):
         eta_k+1 = max(0, (1 - lambda_d dt) eta_k - dt x_k),
 
     with x_k = -min_j b_j at an event (e is 0 after it). While |e| stays below the threshold eta
-    grows (a credit of ~ b / lambda_d), and an excess of e beyond it is spent from the credit before
-    an event is sent: the short excursions that a static threshold answers with a burst of events
-    are absorbed, a lasting one still fires once eta is spent (eta = 0 is the static rule). The
-    filter state eta lives in the trigger, so the nodes and the simulator run it alike.
+    grows (a credit of ~ b / lambda_d), and an excess of e beyond it is spent from the credit
+    before an event is sent: the short excursions that a static threshold answers with a burst of
+    events are absorbed, a lasting one still fires once eta is spent (eta = 0 is the static rule).
+    The filter state eta lives in the trigger, so the nodes and the simulator run it alike.
     """
 
     name = 'dynamic'
@@ -273,8 +286,9 @@ class DynamicThreshold(SwitchingThreshold):
 
 def make_trigger(spec: TriggerParams, dt: float = 0.001) -> Trigger:
     """
-    A trigger from a validated ``trigger`` section of a scenario (``dt``: the control period, which
-    the dynamic trigger's filter steps with).
+    Return a trigger from a validated ``trigger`` section of a scenario (``dt``.
+
+    The control period, which the dynamic trigger's filter steps with).
     """
     kind, rule = spec.type, spec.rule
     if kind == 'switching':

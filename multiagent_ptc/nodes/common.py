@@ -62,9 +62,11 @@ _NAMESPACE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
 
 def check_namespace(text: str | None) -> str:
     """
-    A team's namespace as ``__ns`` takes it: absolute (a missing leading ``/`` is added), or the
-    root for None, "" and "/"; ConfigError unless it is ``/``-separated tokens of letters, digits
-    and underscores, none starting with a digit (ROS's rule).
+    Return a team's namespace as ``__ns`` takes it.
+
+    Absolute (a missing leading ``/`` is added), or the root for None, "" and "/"; ConfigError
+    unless it is ``/``-separated tokens of letters, digits and underscores, none starting with a
+    digit (ROS's rule).
     """
     if text is None or text.strip() in ('', ROOT_NAMESPACE):
         return ROOT_NAMESPACE
@@ -83,13 +85,17 @@ _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time right after the 4-byte 
 
 
 def stamp_of_cdr(data: bytes) -> int:
-    """Nanoseconds of the first field's stamp (std_msgs/Header or builtin_interfaces/Time first)."""
+    """
+    Nanoseconds of the first field's stamp (std_msgs/Header or builtin_interfaces/Time first).
+    """
     sec, nsec = _STAMP.unpack_from(data, 4)
     return sec * 1_000_000_000 + nsec
 
 
 def message_class(type_name: str):
-    """The Python class of an installed message type such as ``sensor_msgs/msg/JointState``."""
+    """
+    Return the Python class of an installed message type such as ``sensor_msgs/msg/JointState``.
+    """
     import importlib
 
     pkg, kind, name = type_name.split('/')
@@ -101,7 +107,7 @@ def set_stamp(stamp, ns: int) -> None:
 
 
 def ns_of(stamp) -> int:
-    """A builtin_interfaces/Time in nanoseconds."""
+    """Return a builtin_interfaces/Time in nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
@@ -115,15 +121,18 @@ LIVELINESS_LEASE = 1.0
 
 def qos_profile(depth: int, lease: float | None = None):
     """
-    Reliable, transient-local, keep-last ``depth``: the QoS of every topic of a run. ``lease``:
-    automatic liveliness with this lease in seconds (offered by a publisher, asked for by a
-    subscription, which needs lease >= the offered one to match); None keeps the infinite default.
+    Reliable, transient-local, keep-last ``depth``: the QoS of every topic of a run.
+
+    ``lease``: automatic liveliness with this lease in seconds (offered by a publisher, asked for
+    by a subscription, which needs lease >= the offered one to match); None keeps the infinite
+    default.
 
     Transient local because a publisher's matched-subscriber count cannot tell who matched: an
     outside subscriber (``ros2 topic echo``, a test's probe) can make the count complete while an
-    in-neighbour's reader has not matched yet, and a volatile writer's first samples would then never
-    reach it. With transient local the late reader gets the writer's history (``depth`` samples,
-    :attr:`~multiagent_ptc.core.runahead.RunAhead.topic_depth`). The run-ahead window bounds every queue in lockstep.
+    in-neighbour's reader has not matched yet, and a volatile writer's first samples would then
+    never reach it. With transient local the late reader gets the writer's history (``depth``
+    samples, :attr:`~multiagent_ptc.core.runahead.RunAhead.topic_depth`). The run-ahead window
+    bounds every queue in lockstep.
     """
     from rclpy.qos import (
         DurabilityPolicy,
@@ -230,7 +239,9 @@ def peek_parameter(argv: list[str], name: str):
 
 
 def peek_int_parameter(argv: list[str], name: str) -> int | None:
-    """:func:`peek_parameter` as an integer (to name the node), None if absent or not an integer."""
+    """
+    :func:`peek_parameter` as an integer (to name the node), None if absent or not an integer.
+    """
     value = peek_parameter(argv, name)
     if value is None:
         return None
@@ -254,8 +265,8 @@ class Teardown:
 
     Everything the node owns (the bag, the last messages, acknowledged) is done before teardown
     starts; what is left is rclpy's and Fast DDS's own clean-up, which was seen to hang in
-    ``destroy_node`` on a loaded machine. If it takes longer than ``LIMIT`` seconds the process says so
-    on stderr and exits with the exit code it would have had.
+    ``destroy_node`` on a loaded machine. If it takes longer than ``LIMIT`` seconds the process
+    says so on stderr and exits with the exit code it would have had.
     """
 
     LIMIT = 5.0
@@ -289,9 +300,9 @@ class StopFlag:
     """
     Set by SIGINT/SIGTERM; the nodes' wait loops check it every few tens of milliseconds.
 
-    While ``immediate`` is true (start-up: imports, the scenario, the arms, compiling the control law
-    on a cold cache) a signal also raises :class:`Stopped` at once, so a stop never waits for a slow
-    start-up; the run loops set it false and poll the flag instead.
+    While ``immediate`` is true (start-up: imports, the scenario, the arms, compiling the control
+    law on a cold cache) a signal also raises :class:`Stopped` at once, so a stop never waits for a
+    slow start-up; the run loops set it false and poll the flag instead.
     """
 
     def __init__(self):
@@ -373,7 +384,9 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
 
 
 def declare(node, name, default, description=''):
-    """Declare a parameter; the value must have the default's type (an int is accepted for a float)."""
+    """
+    Declare a parameter; the value must have the default's type (an int is accepted for a float).
+    """
     from rcl_interfaces.msg import ParameterDescriptor
 
     value = node.declare_parameter(
@@ -391,8 +404,10 @@ def declare(node, name, default, description=''):
 
 def declare_seconds(node, name, default: float, description='', zero: bool = False) -> float:
     """
-    Declare a duration or time parameter (a number): finite and > 0, or >= 0 when ``zero`` (then
-    0 means "not set"); anything else fails at once with one line (exit code 2).
+    Declare a duration or time parameter (a number).
+
+    Finite and > 0, or >= 0 when ``zero`` (then 0 means "not set"); anything else fails at once
+    with one line (exit code 2).
     """
     import math
 
@@ -405,7 +420,7 @@ def declare_seconds(node, name, default: float, description='', zero: bool = Fal
 
 
 def declare_run_parameters(obj, timeout_help: str) -> str:
-    """The parameters every team node shares, set on ``obj``; returns the scenario path given."""
+    """Declare the parameters every team node shares on ``obj``; return the scenario path given."""
     node = obj.node
     path = declare(
         node, 'scenario', '', "scenario YAML file (a path, or a name under the package's config/)"
@@ -442,8 +457,10 @@ class IdentityClash(ConfigError):
 
 class IdentityCheck:
     """
-    One node of a role per (ROS domain, namespace): the role's topic (a follower's joint states,
-    the leader's reference) has exactly one publisher, its node's.
+    One node of a role per (ROS domain, namespace).
+
+    The role's topic (a follower's joint states, the leader's reference) has exactly one publisher,
+    its node's.
 
     Looked at during the node's start-up wait, before it publishes anything (so the team already
     running never hears it): another publisher of the topic in the graph is a clash; looked at
@@ -454,10 +471,10 @@ class IdentityCheck:
     list them until the dead participant's lease ends. So where the role's writers offer a
     liveliness ``lease`` (the followers' states, which a respawned follower takes over), another
     writer is a clash only once a probe subscription with that lease hears it alive (a liveliness
-    event, or a sample of its transient-local history); one that stays silent for twice its lease is
-    gone. The probe (created only when another writer is
-    listed) stays: an EventsExecutor cannot drop one subscription of a node. This node's own writer
-    has published nothing yet, so it is not alive to the probe.
+    event, or a sample of its transient-local history); one that stays silent for twice its lease
+    is gone. The probe (created only when another writer is listed) stays: an EventsExecutor cannot
+    drop one subscription of a node. This node's own writer has published nothing yet, so it is not
+    alive to the probe.
     """
 
     SETTLE = 1.0
@@ -477,9 +494,10 @@ class IdentityCheck:
 
     def look(self, executor, peers_ready: bool = True) -> bool:
         """
-        Raise :class:`IdentityClash` on a clash; True once nothing is left undecided. ``executor``:
-        the node's (it delivers the probe's liveliness events); ``peers_ready``: whether every peer
-        this node waits for has matched.
+        Raise :class:`IdentityClash` on a clash; True once nothing is left undecided.
+
+        ``executor``: the node's (it delivers the probe's liveliness events); ``peers_ready``:
+        whether every peer this node waits for has matched.
         """
         topic = self.publisher.topic_name
         infos = self.node.get_publishers_info_by_topic(topic)
@@ -527,9 +545,10 @@ class IdentityCheck:
 
     def recheck(self) -> None:
         """
-        Raise :class:`IdentityClash` if the graph now lists another writer of the role's topic: for a
-        node that has waited in vain for its first input (a team already far ahead of it is the likely
-        reason, its writer discovered only after the start-up look settled).
+        Raise :class:`IdentityClash` if the graph now lists another writer of the role's topic.
+
+        For a node that has waited in vain for its first input (a team already far ahead of it is
+        the likely reason, its writer discovered only after the start-up look settled).
         """
         infos = self.node.get_publishers_info_by_topic(self.publisher.topic_name)
         if len(infos) >= 2:
@@ -557,8 +576,10 @@ class ProcessNode:
 
     def __init__(self, stop: StopFlag, node_name: str, node=None, executor=None):
         """
-        ``node``, ``executor``: given when several nodes share one process (nodes/host.py); the
-        executor is then the host's (spun by the host, shut down by it).
+        ``node``, ``executor``.
+
+        Given when several nodes share one process (nodes/host.py); the executor is then the host's
+        (spun by the host, shut down by it).
         """
         import rclpy
 
@@ -581,8 +602,9 @@ class ProcessNode:
 
     def wait_matched(self, subscriptions, publishers, timeout: float, identity=None) -> None:
         """
-        Wait until each subscription has a publisher and each (publisher, n) has n subscribers:
-        only then is every message of the run delivered (volatile, reliable). ``identity``: an
+        Wait until each subscription has a publisher and each (publisher, n) has n subscribers.
+
+        Only then is every message of the run delivered (volatile, reliable). ``identity``: an
         :class:`IdentityCheck` looked at on every pass (a clash raises it) and settled before this
         returns.
         """
@@ -606,8 +628,10 @@ class ProcessNode:
 
     def wait_acked(self, publishers, seconds: float = 5.0) -> None:
         """
-        Before exiting: until every subscriber has every message (reliable delivery done); says so
-        when that did not happen in time (unrepaired losses leave with this process).
+        Before exiting.
+
+        Until every subscriber has every message (reliable delivery done); says so when that did
+        not happen in time (unrepaired losses leave with this process).
         """
         from rclpy.duration import Duration
 
@@ -638,8 +662,10 @@ class ProcessNode:
 
 def run_node(make, name: str, argv: list[str] | None = None) -> int:
     """
-    Run ``make(stop, argv)`` (an object with ``run()`` and ``close()``: a node, or a host of several)
-    in an rclpy context: construct, run, close; exit codes as :func:`run_process`.
+    Run ``make(stop, argv)`` (an object with ``run()`` and ``close()``.
+
+    A node, or a host of several) in an rclpy context: construct, run, close; exit codes as
+    :func:`run_process`.
     """
 
     def body(args, stop):

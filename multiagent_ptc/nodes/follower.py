@@ -7,8 +7,8 @@ Subscribes only to its in-neighbours' joint states (a_ij > 0) and, if b_i > 0, t
 received message goes through its inbox (:class:`multiagent_ptc.core.inbox.Inbox`: injected loss,
 outages, input checks, the input of step k and the counters). Publishes its own joint states every
 step, tau_i only at trigger instants, diagnostics every ``diagnostics_period``; keeps crash-restart
-checkpoints (``checkpoint_dir``, ``resume``). The parameters, the two time modes, crash and restart,
-outages, lossy links and bad input are described in docs/nodes.md.
+checkpoints (``checkpoint_dir``, ``resume``). The parameters, the two time modes, crash and
+restart, outages, lossy links and bad input are described in docs/nodes.md.
 """
 
 from __future__ import annotations
@@ -47,8 +47,10 @@ class Follower(ProcessNode):
 
     def __init__(self, stop, node=None, executor=None):
         """
-        ``node``, ``executor``: a node made by a host for this follower and the host's executor
-        (several followers in one process, nodes/host.py); by default its own.
+        ``node``, ``executor``.
+
+        A node made by a host for this follower and the host's executor (several followers in one
+        process, nodes/host.py); by default its own.
         """
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
@@ -243,7 +245,11 @@ class Follower(ProcessNode):
 
     # -- receiving
     def _step_now(self) -> int:
-        """The step this follower is at: lockstep, the one it waits for; realtime, its wall-clock step."""
+        """
+        Return the step this follower is at.
+
+        Lockstep, the one it waits for; realtime, its wall-clock step.
+        """
         if self.mode == 'lockstep':
             return self.now
         if self.rt_start is None:
@@ -355,7 +361,9 @@ class Follower(ProcessNode):
     # -- the two time modes, each as begin / ready / step so that a host can run several followers
     #    cooperatively in one process (nodes/host.py); run_lockstep and run_realtime run one
     def lockstep_begin(self) -> None:
-        """Publish the first state (and the first checkpoint); ``self.now`` is the step to compute."""
+        """
+        Publish the first state (and the first checkpoint); ``self.now`` is the step to compute.
+        """
         k0 = self.now = self.start_step
         self.inbox.begin(k0)
         if self.ckpt is not None and self.resumed is None:
@@ -366,7 +374,9 @@ class Follower(ProcessNode):
         self._last_rx = time.monotonic()
 
     def lockstep_ready(self) -> bool:
-        """Whether every input of step ``self.now`` is here (or known not to come: rejected or cut)."""
+        """
+        Whether every input of step ``self.now`` is here (or known not to come: rejected or cut).
+        """
         return self.inbox.ready(self.now)
 
     def lockstep_check_timeout(self) -> None:
@@ -403,8 +413,10 @@ class Follower(ProcessNode):
 
     def realtime_begin(self) -> float:
         """
-        Fix the team's start time and this follower's first step (later when resumed: the wall clock
-        went on meanwhile); publish the first state. Returns the wall-clock start (epoch seconds).
+        Fix the team's start time and this follower's first step (later when resumed.
+
+        The wall clock went on meanwhile); publish the first state. Returns the wall-clock start
+        (epoch seconds).
         """
         start = self.rt_start if self.rt_start is not None else time.time()
         self.rt_start = start
@@ -426,7 +438,9 @@ class Follower(ProcessNode):
         return start
 
     def realtime_step(self, k: int, now: float) -> None:
-        """Step k at wall-clock time ``now`` (>= its target), with the newest inputs of step <= k."""
+        """
+        Step k at wall-clock time ``now`` (>= its target), with the newest inputs of step <= k.
+        """
         if now > self.rt_start + (k + 1) * self.dt:
             self.overruns += 1
         for _ in range(
@@ -461,7 +475,7 @@ class Follower(ProcessNode):
         )
 
     def finish(self) -> None:
-        """The last diagnostics, every message acknowledged, the summary line."""
+        """Send the last diagnostics, every message acknowledged, the summary line."""
         self.publish_diagnostics(self.K)
         self.wait_acked((self.state_pub, self.tau_pub, self.diag_pub))
         n_bad = sum(self.inbox.rejected.values())

@@ -13,11 +13,11 @@ publishers, so the ROS graph, the topics and the bag are the same as with one pr
 and a lockstep run still equals the in-process simulation. They share one EventsExecutor, spun by
 this process's loop: in lockstep every follower computes its next step as soon as its inputs are
 there (cooperatively, in the order given: along a chain, one pass computes one step of each); in
-realtime every hosted follower steps at each tick of the common clock. Messages between followers of
-one process are still DDS messages (Fast DDS hands them over within the process). What a host saves
-is a process per follower: the interpreter, rclpy, Pinocchio and numba are loaded once
-(``benchmarks/scale_speed.py --hosts`` and ``benchmarks/lockstep_speed.py --hosts`` measure speed and
-memory against one process per follower).
+realtime every hosted follower steps at each tick of the common clock. Messages between followers
+of one process are still DDS messages (Fast DDS hands them over within the process). What a host
+saves is a process per follower: the interpreter, rclpy, Pinocchio and numba are loaded once
+(``benchmarks/scale_speed.py --hosts`` and ``benchmarks/lockstep_speed.py --hosts`` measure speed
+and memory against one process per follower).
 
 A failure of any hosted follower (no input within ``timeout``, divergence) stops the host with exit
 code 1 naming it; a bad scenario, agent list or parameter, exit code 2.
@@ -35,7 +35,11 @@ PROCESS_NAME = 'follower_host'
 
 
 def parse_agents(text, agents: int) -> list[int]:
-    """The 1-based follower numbers of an ``agents`` parameter: ``all``, ``1,2,5-8``, or a list."""
+    """
+    Return the 1-based follower numbers of an ``agents`` parameter.
+
+    ``all``, ``1,2,5-8``, or a list.
+    """
     if text is None or text == '':
         raise ConfigError(
             'agents', 'parameter is required: the followers to host, e.g. 1-3 or 1,4 or all'

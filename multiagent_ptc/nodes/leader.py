@@ -7,9 +7,9 @@ lockstep: publishes step k, and /clock = t_k, only when every follower has repor
 or later (it hears their joint states), so no node runs more than ``window`` steps ahead and every
 queue stays bounded; it ends when every follower has reached the last step. Recorded (``record``),
 it also waits for the recorder: step k only when the recorder has flushed every state and reference
-up to step k - ``RunAhead.recorder_lead`` (its /recorder/progress), so that a killed recorder loses a
-bounded part of the run; a recorder whose liveliness lapses (killed) is no longer waited for, and the
-run goes on unrecorded. It logs the recorder's largest lag at the end. realtime: publishes at
+up to step k - ``RunAhead.recorder_lead`` (its /recorder/progress), so that a killed recorder loses
+a bounded part of the run; a recorder whose liveliness lapses (killed) is no longer waited for, and
+the run goes on unrecorded. It logs the recorder's largest lag at the end. realtime: publishes at
 wall-clock pace from ``start_at``. When no follower moves for ``timeout`` seconds it stops with one
 line naming the followers that are gone (their state's liveliness lease lapsed: killed) apart from
 those merely waiting.
@@ -163,9 +163,11 @@ class Leader(ProcessNode):
 
     def wait_progress(self, k: int, what: str) -> None:
         """
-        Until every follower has reported step >= k; fail if none moves for ``timeout`` seconds,
-        naming first the followers that are gone (liveliness lapsed), then those it waits for. A
-        follower blocked by a dead in-neighbour is slow but alive; the dead one may well be ahead.
+        Until every follower has reported step >= k.
+
+        Fail if none moves for ``timeout`` seconds, naming first the followers that are gone
+        (liveliness lapsed), then those it waits for. A follower blocked by a dead in-neighbour is
+        slow but alive; the dead one may well be ahead.
         """
         self._last_rx = time.monotonic()
         while min(self.progress) < k or self.recorder_behind(k + self.window):

@@ -6,14 +6,14 @@ Recorder node: every topic of a run, as received (raw CDR), into an MCAP bag in 
 It subscribes to the leader's, every follower's and (lockstep) the clock topic, each as soon as a
 publisher of it appears, with the QoS adapted to what the publishers offer (transient local for the
 team's nodes, so nothing published before the match is missed; volatile for a replayed old bag) and
-records their offered QoS in the bag, as rosbag2 does. It writes each message
-with its receive time, flushes small chunks every ``flush_period`` seconds (so a SIGKILL loses at
-most what it received since; ``multiagent-ptc bag recover`` completes such a file), and stops by itself once the
+records their offered QoS in the bag, as rosbag2 does. It writes each message with its receive
+time, flushes small chunks every ``flush_period`` seconds (so a SIGKILL loses at most what it
+received since; ``multiagent-ptc bag recover`` completes such a file), and stops by itself once the
 leader and every follower have reported the last step (``stop_when_done``), or on SIGINT/SIGTERM,
 closing a complete bag either way.
 
-In lockstep, after each flush it publishes on /recorder/progress the newest step p up to which every
-state and reference is flushed; the leader holds the team when p falls more than
+In lockstep, after each flush it publishes on /recorder/progress the newest step p up to which
+every state and reference is flushed; the leader holds the team when p falls more than
 :meth:`~multiagent_ptc.core.runahead.RunAhead.recorder_lead` steps behind it, so a SIGKILL loses at
 most that much of the team's time, however slowly this process keeps up (docs/reliability.md).
 """
@@ -177,8 +177,10 @@ class Recorder(ProcessNode):
 
     def flush(self) -> None:
         """
-        Flush the bag; in lockstep then publish the step up to which every state and reference is
-        on disk (each topic arrives in step order: reliable, one writer).
+        Flush the bag.
+
+        In lockstep then publish the step up to which every state and reference is on disk (each
+        topic arrives in step order: reliable, one writer).
         """
         newest = [self.last_stamp.get(t) for t in self.paced_topics]
         self.writer.flush()

@@ -21,22 +21,23 @@ them: reliable only if every recorded publisher offered reliable (else best effo
 local only if every one did (else volatile), history keep_all if every one did, else keep_last with
 the largest recorded depth (1000 if none); deadline, lifespan and liveliness lease are copied when
 every profile agrees on a finite value; liveliness is always automatic (the replayer asserts
-nothing by hand). A topic without profiles gets :data:`~multiagent_ptc.bag.DEFAULT_QOS`.
-Overrides (``qos_overrides``, the CLI's ``--qos-profile-overrides-path FILE``, the YAML of
-``ros2 bag play --qos-profile-overrides-path``: topic name -> policy keys as rosbag2 writes them,
-durations as ``{sec, nsec}``) replace the policies they name; the others stay as adapted. They let a
-bag recorded with older QoS (volatile) play into readers that ask for more (transient local).
+nothing by hand). A topic without profiles gets :data:`~multiagent_ptc.bag.DEFAULT_QOS`. Overrides
+(``qos_overrides``, the CLI's ``--qos-profile-overrides-path FILE``, the YAML of ``ros2 bag play
+--qos-profile-overrides-path``: topic name -> policy keys as rosbag2 writes them, durations as
+``{sec, nsec}``) replace the policies they name; the others stay as adapted. They let a bag
+recorded with older QoS (volatile) play into readers that ask for more (transient local).
 
 Clock (``clock=True``): if the bag has a /clock topic (NS/clock for a team's bag recorded under NS)
 it is simply replayed (also when ``topics`` leaves it out), no second clock is made. Otherwise the
-replayer publishes ``rosgraph_msgs/Clock`` on that topic at a fixed step of *bag* time (``clock_period``, default 1 ms,
-i.e. 1 kHz at rate 1), merged into the schedule: ticks at ``bag_start + start_offset + k *
-clock_period`` up to the last message, plus one final tick at the last message's log time. Each
-tick carries the recorded time itself (the absolute log time, epoch nanoseconds), as ``ros2 bag
-play --clock`` does, so a node with ``use_sim_time`` sees a clock that is never more than one
-period behind the message being delivered. Each loop pass starts the clock again (a jump back in
-time, which rclpy's time source reports as a time jump). Generated /clock is reliable, volatile,
-keep_last 1000 (reliable matches both reliable and best-effort subscribers such as rclpy's).
+replayer publishes ``rosgraph_msgs/Clock`` on that topic at a fixed step of *bag* time
+(``clock_period``, default 1 ms, i.e. 1 kHz at rate 1), merged into the schedule: ticks at
+``bag_start + start_offset + k * clock_period`` up to the last message, plus one final tick at the
+last message's log time. Each tick carries the recorded time itself (the absolute log time, epoch
+nanoseconds), as ``ros2 bag play --clock`` does, so a node with ``use_sim_time`` sees a clock that
+is never more than one period behind the message being delivered. Each loop pass starts the clock
+again (a jump back in time, which rclpy's time source reports as a time jump). Generated /clock is
+reliable, volatile, keep_last 1000 (reliable matches both reliable and best-effort subscribers such
+as rclpy's).
 
 Subscribers: with ``wait_for_subscribers`` ({topic: n}; the CLI's ``--wait-subscribers N`` is n
 for every replayed bag topic) nothing is sent until each topic has its subscribers (else exit 1
@@ -44,9 +45,9 @@ after ``startup_timeout``). With 0 (the default) sending starts at once, and the
 may reach nobody while subscribers are still being discovered (up to ~3.5 s here). At the end the
 replayer waits (5 s at most) until reliable subscribers have acknowledged everything.
 
-Exit codes (:func:`~.common.run_process`): 0 done or SIGINT/SIGTERM (the counts so far are printed),
-1 subscribers missing after ``startup_timeout``, 2 bad input (no or broken bag, unknown topic or
-type, bad option), one line on stderr.
+Exit codes (:func:`~.common.run_process`): 0 done or SIGINT/SIGTERM (the counts so far are
+printed), 1 subscribers missing after ``startup_timeout``, 2 bad input (no or broken bag, unknown
+topic or type, bad option), one line on stderr.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ _CDR_LE = b'\x00\x01\x00\x00'
 
 
 def clock_cdr(ns: int) -> bytes:
-    """Serialized ``rosgraph_msgs/Clock`` for ``ns`` nanoseconds (12 bytes of CDR)."""
+    """Return serialized ``rosgraph_msgs/Clock`` for ``ns`` nanoseconds (12 bytes of CDR)."""
     sec, nsec = divmod(int(ns), 1_000_000_000)
     return _CLOCK_CDR.pack(_CDR_LE, sec, nsec)
 
@@ -157,9 +158,10 @@ OVERRIDE_POLICIES = {
 
 def load_qos_overrides(source, topics) -> dict[str, dict[str, Any]]:
     """
-    The QoS overrides of a YAML file (a path) or a dict, for the bag's ``topics``: {topic: the
-    policies it names, in rosbag2's form}. A topic not in the bag, an unknown key or a bad value
-    raises ConfigError naming it.
+    Return the QoS overrides of a YAML file (a path) or a dict, for the bag's ``topics``.
+
+    {topic: the policies it names, in rosbag2's form}. A topic not in the bag, an unknown key or a
+    bad value raises ConfigError naming it.
     """
     import yaml
 
@@ -222,7 +224,7 @@ class ReplayTopic:
     )  # policies replaced (load_qos_overrides)
 
     def qos(self):
-        """The QoS this topic is replayed with."""
+        """Return the QoS this topic is replayed with."""
         return qos_from_profiles(self.qos_profiles, self.qos_override)
 
 
@@ -263,6 +265,7 @@ def plan_replay(
 ) -> ReplayPlan:
     """
     Check the bag and the options without touching ROS; bad input raises ConfigError (exit 2).
+
     ``qos_overrides``: a YAML file or a dict (:func:`load_qos_overrides`), or None.
     """
     from .common import message_class
@@ -365,7 +368,9 @@ def plan_replay(
 
 
 class Replayer(ProcessNode):
-    """Publishers for a :class:`ReplayPlan`; :meth:`run` sends it and returns the counts per topic."""
+    """
+    Publishers for a :class:`ReplayPlan`; :meth:`run` sends it and returns the counts per topic.
+    """
 
     process_name = 'replay'
 
@@ -437,7 +442,11 @@ class Replayer(ProcessNode):
             raise ConfigError('bag', ' '.join(str(exc).split())) from None
 
     def _pass(self) -> int:
-        """One pass over the window, paced from the first message's arrival on; returns the messages sent."""
+        """
+        One pass over the window, paced from the first message's arrival on.
+
+        Returns the messages sent.
+        """
         plan = self.plan
         scale = plan.inv_rate / 1e9  # wall seconds per bag nanosecond
         base = plan.start_ns
@@ -550,9 +559,10 @@ def replay(
     Republish a bag (see the module doc); return the messages sent per topic.
 
     Uses rclpy's default context, initialising it (and shutting it down afterwards) if nobody did;
-    the environment must then already name the domain (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE).
-    ``stop`` (a :class:`~.common.StopFlag`) ends the replay early: the counts so far are returned.
-    Bad input raises ConfigError; subscribers missing after ``startup_timeout`` raise NodeFailure.
+    the environment must then already name the domain (ROS_DOMAIN_ID,
+    ROS_AUTOMATIC_DISCOVERY_RANGE). ``stop`` (a :class:`~.common.StopFlag`) ends the replay early:
+    the counts so far are returned. Bad input raises ConfigError; subscribers missing after
+    ``startup_timeout`` raise NodeFailure.
     """
     plan = plan_replay(
         bag_dir, rate, loop, topics, start_offset, clock, clock_period, qos_overrides

@@ -1,7 +1,9 @@
 """
-A team of real node processes from one scenario: the launcher (:class:`Team`), the ROS-domain
-policy (:mod:`.domain`), the ``team`` command (:mod:`.command`), and private networks for tests and
-benchmarks (:mod:`.netns`, :mod:`.lossy_net`). Importing this loads no ROS library.
+A team of real node processes from one scenario.
+
+The launcher (:class:`Team`), the ROS-domain policy (:mod:`.domain`), the ``team`` command
+(:mod:`.command`), and private networks for tests and benchmarks (:mod:`.netns`,
+:mod:`.lossy_net`). Importing this loads no ROS library.
 """
 
 from .domain import fresh_domain, node_env, resolve_domain

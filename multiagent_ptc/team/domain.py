@@ -1,6 +1,7 @@
 """
-The ROS-domain policy of everything this package starts: which domain, which discovery range,
-which environment a node process gets.
+The ROS-domain policy of everything this package starts.
+
+Which domain, which discovery range, which environment a node process gets.
 
 - Discovery stays on this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, unless the user set
   a range explicitly (:func:`discovery_range`).
@@ -39,7 +40,7 @@ _used: set[int] = set()
 
 
 def bound_udp_ports() -> set[int]:
-    """The local UDP ports with a socket bound on this machine (this network namespace)."""
+    """Return the local UDP ports with a socket bound on this machine (this network namespace)."""
     ports = set()
     for table in ('/proc/net/udp', '/proc/net/udp6'):
         try:
@@ -63,9 +64,10 @@ def domain_in_use(domain: int, ports: set[int] | None = None) -> bool:
 
 def fresh_domain() -> int:
     """
-    A free domain of :data:`SAFE_DOMAINS`: not the session's ``ROS_DOMAIN_ID``, not one this
-    process handed out before, no socket on its ports; random among those (so that processes
-    choosing at the same moment rarely collide).
+    Return a free domain of :data:`SAFE_DOMAINS`.
+
+    Not the session's ``ROS_DOMAIN_ID``, not one this process handed out before, no socket on its
+    ports; random among those (so that processes choosing at the same moment rarely collide).
     """
     rng = random.Random(os.getpid() * 1000 + time.time_ns() % 1000)
     taken = set(_used)
@@ -94,7 +96,7 @@ def resolve_domain(environ=None) -> int:
 
 
 def discovery_range(environ=None) -> str:
-    """The user's ``ROS_AUTOMATIC_DISCOVERY_RANGE`` if set, else LOCALHOST."""
+    """Return the user's ``ROS_AUTOMATIC_DISCOVERY_RANGE`` if set, else LOCALHOST."""
     return (os.environ if environ is None else environ).get(
         'ROS_AUTOMATIC_DISCOVERY_RANGE'
     ) or DISCOVERY_RANGE
@@ -108,9 +110,11 @@ def node_env(
     **extra,
 ) -> dict:
     """
-    The environment of a process started here: ``base`` (default: ours) without the bootstrap
-    variables, in ``domain`` (default: as in ``base``) with the ``discovery`` range, ``pythonpath``
-    (a directory holding this package) first on PYTHONPATH, then ``extra``.
+    Return the environment of a process started here.
+
+    ``base`` (default: ours) without the bootstrap variables, in ``domain`` (default: as in
+    ``base``) with the ``discovery`` range, ``pythonpath`` (a directory holding this package) first
+    on PYTHONPATH, then ``extra``.
     """
     env = dict(os.environ if base is None else base)
     for var in BOOTSTRAP_VARIABLES:

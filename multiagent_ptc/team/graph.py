@@ -1,7 +1,8 @@
 """
 The ROS graph as a team's launcher or a test sees it: a probe node for ready checks (rclpy).
 
-Kept apart from :mod:`multiagent_ptc.team.launcher`, which starts processes and loads no ROS library.
+Kept apart from :mod:`multiagent_ptc.team.launcher`, which starts processes and loads no ROS
+library.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ class GraphProbe:
         self.node = rclpy.create_node('graph_probe', context=self.context)
 
     def node_names(self, namespace: str = '/') -> set[str]:
-        """The names of the nodes in ``namespace``."""
+        """Return the names of the nodes in ``namespace``."""
         return {name for name, ns in self.node.get_node_names_and_namespaces() if ns == namespace}
 
     def wait_for_nodes(self, names, timeout: float = 30.0, namespace: str = '/') -> None:

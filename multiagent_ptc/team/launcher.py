@@ -61,7 +61,7 @@ def own_pythonpath() -> str | None:
 
 
 def exit_code(returncode: int) -> int:
-    """A Popen return code as a shell shows it: 128 + N for a death by signal N."""
+    """Return a Popen return code as a shell shows it: 128 + N for a death by signal N."""
     return 128 - returncode if returncode < 0 else returncode
 
 
@@ -104,9 +104,10 @@ def ignores(pid: int, sig: int) -> bool:
 
 def find_executables() -> str | None:
     """
-    The directory of the package's node console scripts that belong to this launcher: next to the
-    running ``team`` script (an install space's lib/multiagent_ptc, a venv's bin) or in the running
-    venv's bin. None: run the nodes as modules of this interpreter.
+    Return the directory of the package's node console scripts that belong to this launcher.
+
+    Next to the running ``team`` script (an install space's lib/multiagent_ptc, a venv's bin) or in
+    the running venv's bin. None: run the nodes as modules of this interpreter.
     """
     candidates = []
     if sys.argv and sys.argv[0]:
@@ -120,7 +121,9 @@ def find_executables() -> str | None:
 
 
 def host_blocks(agents: int, hosts: int) -> list[list[int]]:
-    """Followers 1..agents in ``hosts`` blocks of consecutive numbers, sizes differing by at most one."""
+    """
+    Followers 1..agents in ``hosts`` blocks of consecutive numbers, sizes differing by at most one.
+    """
     return [
         list(range((g - 1) * agents // hosts + 1, g * agents // hosts + 1))
         for g in range(1, hosts + 1)
@@ -128,7 +131,9 @@ def host_blocks(agents: int, hosts: int) -> list[list[int]]:
 
 
 def agents_parameter(group: list[int]) -> str:
-    """A follower_host's ``agents`` parameter for ``group``: ``lo-hi`` for consecutive numbers."""
+    """
+    Return a follower_host's ``agents`` parameter for ``group``: ``lo-hi`` for consecutive numbers.
+    """
     if len(group) > 1 and group == list(range(group[0], group[-1] + 1)):
         return f'{group[0]}-{group[-1]}'
     return ','.join(map(str, group))
@@ -156,15 +161,16 @@ class Team:
     """
     One team of node processes from ``scenario``.
 
-    ``workdir``: where the logs (``<name>.log``) and, unless ``bag`` is given, the bag (``bag``) go.
-    ``output``: ``"logs"`` (each node's stdout and stderr to its log) or ``"prefix"`` (to ours, each
-    line prefixed with ``[name] ``). ``hosts``: run the followers in follower_host processes, one per
-    group of follower numbers (``host_<g>``, g = 1, 2, ...), instead of one process each.
+    ``workdir``: where the logs (``<name>.log``) and, unless ``bag`` is given, the bag (``bag``)
+    go. ``output``: ``"logs"`` (each node's stdout and stderr to its log) or ``"prefix"`` (to ours,
+    each line prefixed with ``[name] ``). ``hosts``: run the followers in follower_host processes,
+    one per group of follower numbers (``host_<g>``, g = 1, 2, ...), instead of one process each.
     ``params``: ROS parameters of every node. ``executables``: the directory of the node console
     scripts (:func:`find_executables`); None runs ``python -m multiagent_ptc.nodes.<module>``.
     ``discovery``: the ROS discovery range; ``env``: more environment variables for every node.
-    ``namespace``: the ROS namespace of every node (``-r __ns:=``), hence of every topic of the team
-    (``nodes.common.check_namespace``: ``team_a`` is ``/team_a``; None: the root, today's names).
+    ``namespace``: the ROS namespace of every node (``-r __ns:=``), hence of every topic of the
+    team (``nodes.common.check_namespace``: ``team_a`` is ``/team_a``; None: the root, today's
+    names).
     """
 
     def __init__(
@@ -214,17 +220,21 @@ class Team:
     # -- what a node process runs -------------------------------------------------------------
 
     def env(self) -> dict:
-        """The environment of every node (the domain policy's, plus ``env``)."""
+        """Return the environment of every node (the domain policy's, plus ``env``)."""
         return node_env(
             self.domain, discovery=self.discovery, pythonpath=own_pythonpath(), **self.extra_env
         )
 
     def node_env(self, name: str) -> dict:
-        """The environment of node process ``name`` (subclasses: per node)."""
+        """Return the environment of node process ``name`` (subclasses: per node)."""
         return self.env()
 
     def wrap(self, name: str, argv: list[str], env: dict) -> list[str]:
-        """The command line that runs ``argv`` for node process ``name`` (subclasses: in a namespace)."""
+        """
+        Return the command line that runs ``argv`` for node process ``name`` (subclasses.
+
+        In a namespace).
+        """
         return argv
 
     def _args(self, module: str, extra: dict) -> list[str]:
@@ -299,7 +309,7 @@ class Team:
         return self
 
     def node_names(self) -> list[str]:
-        """The ROS node names of the team (a host's followers are nodes follower_<i>)."""
+        """Return the ROS node names of the team (a host's followers are nodes follower_<i>)."""
         if not self.hosts:
             return list(self.procs)
         return [n for n in self.procs if not n.startswith('host_')] + [
@@ -327,8 +337,10 @@ class Team:
 
     def start_stepping(self, sim_time: float = 0.2, timeout: float = 120.0) -> None:
         """
-        Start the team and wait until it runs: every follower has published a state of simulated
-        time >= ``sim_time`` (discovery and matching are over; on a loaded machine that takes a while).
+        Start the team and wait until it runs.
+
+        Every follower has published a state of simulated time >= ``sim_time`` (discovery and
+        matching are over; on a loaded machine that takes a while).
         """
         from multiagent_ptc.nodes.common import in_namespace, state_topic
 
@@ -353,7 +365,11 @@ class Team:
             return f.read()
 
     def wait(self, timeout: float) -> dict[str, int]:
-        """Wait for every process to exit by itself; kill the rest after ``timeout``; return exit codes."""
+        """
+        Wait for every process to exit by itself.
+
+        Kill the rest after ``timeout``; return exit codes.
+        """
         deadline = time.monotonic() + timeout
         for name, proc in self.procs.items():
             try:
@@ -395,13 +411,16 @@ class Team:
         return self.codes
 
     def request_stop(self) -> None:
-        """Ask :meth:`supervise` to stop the team (safe in a signal handler: it only sets a flag)."""
+        """
+        Ask :meth:`supervise` to stop the team (safe in a signal handler: it only sets a flag).
+        """
         self.stop_requested = True
 
     def supervise(self, respawn: int = 0, grace: float = 20.0, report=None) -> list[str]:
         """
-        Watch the started team until every process has exited; return the failures
-        (``"<name> (exit code <c>)"``).
+        Watch the started team until every process has exited.
+
+        Return the failures (``"<name> (exit code <c>)"``).
 
         A follower or host killed by a signal is started again with the same command line, up to
         ``respawn`` times each (it resumes from its checkpoint), unless the team is stopping. The

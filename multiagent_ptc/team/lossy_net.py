@@ -1,19 +1,21 @@
 """
 A lossy network for real DDS traffic: a network namespace of our own, with nftables dropping UDP.
 
-netem is not in this kernel, so the loss is an nftables rule, ``numgen random mod 100 < P drop``, on
-the output hook of a network namespace that has nothing but its loopback interface. Every process of
-the run is started inside it (``ip netns exec``) with Fast DDS restricted to its UDPv4 transport
-(``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``; processes on one host otherwise exchange data through shared
-memory, which no packet filter sees, and /dev/shm is common to all namespaces) and SUBNET discovery
-(for LOCALHOST rmw_fastrtps installs shared memory itself; see :meth:`LossyNamespace.env`). So every
-DDS packet between two processes — discovery, data, heartbeats, acknacks — crosses the rule once,
-and nothing can leave the machine: the namespace has no other interface and no route out.
+netem is not in this kernel, so the loss is an nftables rule, ``numgen random mod 100 < P drop``,
+on the output hook of a network namespace that has nothing but its loopback interface. Every
+process of the run is started inside it (``ip netns exec``) with Fast DDS restricted to its UDPv4
+transport (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``; processes on one host otherwise exchange data
+through shared memory, which no packet filter sees, and /dev/shm is common to all namespaces) and
+SUBNET discovery (for LOCALHOST rmw_fastrtps installs shared memory itself; see
+:meth:`LossyNamespace.env`). So every DDS packet between two processes — discovery, data,
+heartbeats, acknacks — crosses the rule once, and nothing can leave the machine: the namespace has
+no other interface and no route out.
 
 Needs root (CAP_NET_ADMIN), ``ip`` (iproute2) and ``nft`` (Debian: ``apt-get install nftables``);
 :func:`unavailable` says why not, for a clean skip. :class:`NamespacedTeam` is the launcher's Team
-with every process inside a namespace. Used by test/test_lossy_links.py, benchmarks/lossy_latency.py
-and benchmarks/lossy_team.py; it touches only the namespaces it creates (``mptc-lossy-<pid>-<n>``).
+with every process inside a namespace. Used by test/test_lossy_links.py,
+benchmarks/lossy_latency.py and benchmarks/lossy_team.py; it touches only the namespaces it creates
+(``mptc-lossy-<pid>-<n>``).
 """
 
 from __future__ import annotations
@@ -39,7 +41,9 @@ def _run(args, check=True, input=None) -> subprocess.CompletedProcess:
 
 
 def _remove_stale() -> None:
-    """Namespaces of this helper left behind by a process that died (SIGKILL) before its clean-up."""
+    """
+    Namespaces of this helper left behind by a process that died (SIGKILL) before its clean-up.
+    """
     res = _run(['ip', 'netns', 'list'], check=False)
     for line in res.stdout.splitlines():
         name = line.split()[0] if line.split() else ''
@@ -101,7 +105,9 @@ class LossyNamespace:
         self.close()
 
     def close(self) -> None:
-        """Kill what still runs inside (processes a test started there) and delete the namespace."""
+        """
+        Kill what still runs inside (processes a test started there) and delete the namespace.
+        """
         if self.created:
             res = _run(['ip', 'netns', 'pids', self.name], check=False)
             for pid in (int(p) for p in res.stdout.split() if p.isdigit()):

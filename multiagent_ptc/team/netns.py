@@ -1,5 +1,7 @@
 """
-A private network of Linux network namespaces for tests: "hosts" joined by a bridge, on this machine.
+A private network of Linux network namespaces for tests.
+
+"hosts" joined by a bridge, on this machine.
 
 ``PrivateNet(n)`` creates n host namespaces and one hub namespace that holds a bridge; each host
 has one veth pair, ``eth0`` in the host (address 10.231.<subnet>.<k+1>/24) and ``p<k>`` on the
@@ -12,7 +14,8 @@ other prefixes). :meth:`PrivateNet.close` kills what still runs in the namespace
 :func:`clean_leftovers` deletes the namespaces of an earlier run whose process is gone (a crashed
 or killed pytest). ``unavailable()`` says why namespaces cannot be made here (not root, no
 CAP_NET_ADMIN or CAP_SYS_ADMIN, no ``ip``, no veth or bridge support), or None. With
-``multicast=False`` the hosts' links cannot send multicast at all (the flag off, no multicast route).
+``multicast=False`` the hosts' links cannot send multicast at all (the flag off, no multicast
+route).
 """
 
 from __future__ import annotations
@@ -108,7 +111,9 @@ _unavailable: list[str | None] = []
 
 
 def unavailable() -> str | None:
-    """Why private namespaces cannot be made here (the reason to skip with), or None. Tried once."""
+    """
+    Why private namespaces cannot be made here (the reason to skip with), or None. Tried once.
+    """
     if _unavailable:
         return _unavailable[0]
     reason = None
@@ -201,8 +206,9 @@ class PrivateNet:
 
     def counters(self, k: int) -> dict[str, int]:
         """
-        Counters of host k's port on the bridge: ``rx_*`` what host k sent into the bridge,
-        ``tx_*`` what the bridge delivered to host k.
+        Counters of host k's port on the bridge.
+
+        ``rx_*`` what host k sent into the bridge, ``tx_*`` what the bridge delivered to host k.
         """
         info = json.loads(_ip('-j', '-s', '-n', self.hub, 'link', 'show', f'p{k}').stdout)[0][
             'stats64'
@@ -215,7 +221,9 @@ class PrivateNet:
         }
 
     def exec_argv(self, k: int, argv: list[str], env: dict) -> list[str]:
-        """argv running ``argv`` in host k with exactly ``env`` (nothing inherited)."""
+        """
+        Return the argv that runs ``argv`` in host k with exactly ``env`` (nothing inherited).
+        """
         return [
             'ip',
             'netns',
