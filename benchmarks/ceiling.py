@@ -398,7 +398,9 @@ def categorise(stack: str) -> str:
 
 def thread_cpu(pid: int) -> dict[str, float]:
     """
-    CPU seconds of each thread of ``pid`` by thread name (/proc/<pid>/task; {} once it is gone).
+    CPU seconds of each thread of ``pid`` by name.
+
+    From /proc/<pid>/task; {} once the process is gone.
     """
     tick = os.sysconf('SC_CLK_TCK')
     out: dict[str, float] = {}

@@ -111,7 +111,9 @@ def role_sub(count: int, out: str, ready: str) -> int:
 
 def heartbeat_variant(ms: int) -> str:
     """
-    Return the shipped profile with another heartbeat period, in a temporary file named after it.
+    Write the shipped profile with another heartbeat period to a temporary file named after it.
+
+    Returns the file's path.
     """
     with open(PROFILE, encoding='utf-8') as f:
         text = f.read()

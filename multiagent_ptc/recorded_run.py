@@ -53,7 +53,9 @@ def check_files(bag_dir: str) -> list[str]:
 
 def run_constants_of(bag_dir: str) -> dict:
     """
-    Return the run constants from metadata.yaml's custom data, or from the MCAP's metadata record.
+    Return the run constants.
+
+    From metadata.yaml's custom data, or from the MCAP's metadata record.
     """
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
@@ -155,7 +157,9 @@ def load_run(bag_dir: str) -> RecordedRun:
 
     def step(msg) -> int:
         """
-        Return the message's step; -1 (outside every range below) for a stamp off the step grid.
+        Return the message's step.
+
+        -1 (outside every range below) for a stamp off the step grid.
         """
         k = step_of(ns_of(msg.header.stamp), dt)
         return -1 if k is None else k

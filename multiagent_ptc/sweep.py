@@ -60,7 +60,9 @@ def initial_states(
     scen, runs: int, large: int, q_range: float, dq_range: float, large_error: float, seed: int
 ):
     """
-    [(kind, index, q0 (N, n), dq0 (N, n))]: ``runs`` random states and ``large`` large-error ones.
+    Return [(kind, index, q0 (N, n), dq0 (N, n))].
+
+    ``runs`` random states and ``large`` large-error ones.
     """
     rng = np.random.default_rng(seed)
     N, n = scen.agents, scen.dof

@@ -149,7 +149,9 @@ class Rogue:
 
 def _bad(rogue, who, reason, how, k, good_q, good_v):
     """
-    Return the bad message of a kind, for stream ``who`` (``f1`` or ``leader``) around step k.
+    Return the bad message of a kind around step k.
+
+    For stream ``who``: ``f1`` or ``leader``.
     """
     from multiagent_ptc.core.stamps import stamp_ns
 

@@ -349,7 +349,9 @@ T0 = 1_700_000_000_000_000_000
 
 def make_events(duration_s=1.5):
     """
-    (publish_ns, log_ns, topic, type, value, serializer) in publish order; log = publish + 0..4 ms.
+    Return (publish_ns, log_ns, topic, type, value, serializer) in publish order.
+
+    log = publish + 0..4 ms.
     """
     rng = random.Random(7)
     events = []
@@ -760,7 +762,9 @@ def test_recover_truncated_file_with_its_metadata_yaml(tmp_path):
 
 def test_recover_restores_custom_data_of_a_bag_without_metadata_yaml(tmp_path):
     """
-    A killed writer leaves no metadata.yaml: custom_data comes from the record stored at open.
+    A killed writer leaves no metadata.yaml.
+
+    Its custom_data comes from the record stored at open.
     """
     bag = tmp_path / 'k'
     raw = _custom_bag(bag)

@@ -30,7 +30,9 @@ def short(tmp_path_factory, request):
 
 def _feed(batch, ref, k):
     """
-    Agent 2 (index 1) hears agent 1 (index 0) only; its inputs of step k from the reference run.
+    Feed agent 2 (index 1), which hears agent 1 (index 0) only.
+
+    Its inputs of step k come from the reference run.
     """
     nbr = batch.neighbour_array({0: (ref.q[k, 0], ref.dq[k, 0])})
     return batch.step(k, nbr, np.array([ref.yd[k], ref.yd_rate[k]]))

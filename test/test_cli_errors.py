@@ -226,7 +226,9 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_with_its_size(capsys, monkey
 @pytest.mark.slow
 def test_memory_estimate_grows_with_the_run_a_little_faster_than_its_peak():
     """
-    What a run holds beyond the fixed cost of its batch, per step, against the estimate's growth.
+    What a run holds beyond the fixed cost of its batch, per step.
+
+    Against the estimate's growth.
     """
     import tracemalloc
 

@@ -18,7 +18,9 @@ def paper_graph():
 
 def random_spanning_graph(rng, N, extra=0.3, cycles=True):
     """
-    Return a random weighted digraph with a directed spanning tree rooted at a pinned follower.
+    Return a random weighted digraph.
+
+    With a directed spanning tree rooted at a pinned follower.
     """
     order = rng.permutation(N)
     A = np.zeros((N, N))

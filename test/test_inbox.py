@@ -32,7 +32,9 @@ INITIAL = np.array([[0.5, -0.5], [0.0, 0.0]])
 
 def sample(s: int, variant: int = 0) -> np.ndarray:
     """
-    Return the (2, n) sample the sender sends for step s (a variant: the same step, other values).
+    Return the (2, n) sample the sender sends for step s.
+
+    A variant: the same step, other values.
     """
     return np.array([[s + 0.25 * variant, -s], [0.5 * s, 1.0 + variant]])
 
@@ -232,7 +234,9 @@ def test_a_resumed_link_skips_the_history_before_its_first_step(plan, start):
 )
 def test_realtime_link_uses_the_newest_sample_at_or_before_k(arrivals, spans, seed):
     """
-    Messages of random steps arrive in random order between the receiver's steps (some dropped).
+    Messages of random steps arrive in random order between the receiver's steps.
+
+    Some are dropped.
     """
     link = make_link(REALTIME, spans, dropper=Dropper(0.3, seed, 'test'))
     shadow = Dropper(0.3, seed, 'test')  # the same seeded stream: which arrivals are dropped

@@ -1,5 +1,7 @@
 """
-core.inputs: the checks a follower applies to every neighbour and leader message (no ROS here).
+core.inputs: the checks a follower applies to every neighbour and leader message.
+
+No ROS here.
 """
 
 import math

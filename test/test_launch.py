@@ -34,7 +34,9 @@ def short_scenario(tmp_path, horizon: float, **sections) -> str:
 @pytest.fixture(scope='module')
 def lockstep_team(tmp_path_factory):
     """
-    Return the paper team (6 s) in lockstep with a recorder; the graph is probed while it runs.
+    Return the paper team (6 s) in lockstep with a recorder.
+
+    The graph is probed while it runs.
     """
     tmp = tmp_path_factory.mktemp('lockstep')
     path = short_scenario(

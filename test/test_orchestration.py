@@ -1,5 +1,7 @@
 """
-scripts/launch_team.sh end to end, the ROS parameter conventions, and clean stops of single nodes.
+scripts/launch_team.sh end to end.
+
+The ROS parameter conventions, and clean stops of single nodes.
 """
 
 import os

@@ -291,7 +291,9 @@ def test_the_comparison_bars_are_the_rows_values(closing):
 @pytest.fixture
 def saved_figures(monkeypatch):
     """
-    Return the Figure objects that the writers outside plots.py save (they return only the path).
+    Return the Figure objects that the writers outside plots.py save.
+
+    Those writers return only the path.
     """
     from matplotlib.figure import Figure
 

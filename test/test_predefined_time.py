@@ -1,5 +1,7 @@
 """
-gamma (Lemma 7), varpi (eqs. 28-29), sig, and the RBF basis (eq. 10) against plain references.
+Gamma (Lemma 7), varpi (eqs. 28-29), sig, and the RBF basis (eq. 10).
+
+Against plain references.
 """
 
 import math
@@ -19,7 +21,9 @@ import pytest
 
 def settling_integral(alpha, beta):
     """
-    integral_0^inf dV / (V^p + b V^q) by the substitution V = e^u (trapezoid on a wide, fine grid).
+    Return integral_0^inf dV / (V^p + b V^q).
+
+    By the substitution V = e^u (trapezoid on a wide, fine grid).
     """
     u = np.linspace(-400.0, 200.0, 600001)
     V = np.exp(u)

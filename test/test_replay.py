@@ -110,7 +110,9 @@ def read_values(bag) -> dict[str, list]:
 
 def same(a, b) -> bool:
     """
-    Equal by value: same message type, every field equal, float arrays exactly (NaN where NaN).
+    Tell whether two messages are equal by value.
+
+    Same message type, every field equal, float arrays exactly (NaN where NaN).
     """
     if getattr(a, '__msgtype__', type(a)) != getattr(b, '__msgtype__', type(b)):
         return False
@@ -666,7 +668,9 @@ def test_topics_and_start_select_what_is_sent():
 @pytest.mark.slow
 def test_library_call_with_clock_replays_the_recorded_clock_instead_of_making_one():
     """
-    ``replay()`` initialises rclpy itself; --clock on a bag with /clock adds the recorded /clock.
+    Check that ``replay()`` initialises rclpy itself.
+
+    --clock on a bag with /clock adds the recorded /clock.
     """
     code = (
         'import json, sys\n'

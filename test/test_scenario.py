@@ -1,5 +1,7 @@
 """
-Scenario files: the shipped paper.yaml, one-line rejection of every bad value, and `validate`.
+Scenario files.
+
+The shipped paper.yaml, one-line rejection of every bad value, and `validate`.
 """
 
 import copy

@@ -939,7 +939,9 @@ def urdf_edit(draw, case):
 
 def _edges(base):
     """
-    Every edge of a base scenario's graph as [sender, receiver], 1-based ('leader' for b_i > 0).
+    Return every edge of a base scenario's graph as [sender, receiver].
+
+    1-based; 'leader' for b_i > 0.
     """
     g = BASES[base]['graph']
     A, b = g['adjacency'], g['pinning']
@@ -1125,7 +1127,9 @@ def _dump(data) -> str:
 @st.composite
 def broken_file(draw):
     """
-    Draw the whole file replaced: not a mapping, malformed YAML, not UTF-8, cut short, or random.
+    Draw a whole file to replace the scenario.
+
+    Not a mapping, malformed YAML, not UTF-8, cut short, or random.
     """
     base = draw(st.sampled_from(sorted(BASES)))
     text = _dump(BASES[base])

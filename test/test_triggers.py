@@ -12,7 +12,9 @@ import pytest
 
 def run(trigger, omegas, agents=1):
     """
-    Feed omega_k (lists of per-agent vectors); return the event flags per step and the held inputs.
+    Feed omega_k (lists of per-agent vectors).
+
+    Return the event flags per step and the held inputs.
     """
     trigger.reset(agents, len(omegas[0][0]))
     flags, held = [], []

@@ -111,7 +111,9 @@ def _as_mapping(profile: Any) -> dict[str, Any]:
 
 def normalize_qos(profile: Any) -> dict[str, Any]:
     """
-    Return a complete profile dict in rosbag2's v9 form (missing keys from :data:`DEFAULT_QOS`).
+    Return a complete profile dict in rosbag2's v9 form.
+
+    Missing keys come from :data:`DEFAULT_QOS`.
     """
     given = _as_mapping(profile)
     unknown = sorted(set(given) - set(KEYS))

@@ -158,7 +158,9 @@ def _backup_dir(bag_dir: str) -> str:
 
 def _keep(src: str, dst: str) -> None:
     """
-    Put ``src`` at ``dst`` without touching ``src``: a hard link (same file system), else a copy.
+    Put ``src`` at ``dst`` without touching ``src``.
+
+    A hard link on the same file system, else a copy.
     """
     try:
         os.link(src, dst)

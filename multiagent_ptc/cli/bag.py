@@ -95,7 +95,9 @@ def format_recover(res: dict) -> str:
 
 def _show(args, action, formatter) -> int:
     """
-    ``action(bag_dir)``, printed as JSON or with ``formatter``; a bad bag is one line and exit 2.
+    Print ``action(bag_dir)`` as JSON or with ``formatter``.
+
+    A bad bag is one line and exit 2.
     """
     from ..bag.metadata import BagError
 

@@ -84,7 +84,9 @@ def scenario_args(sp) -> None:
 
 def progress(label: str):
     """
-    Return a callback ``(k, total) -> None`` that shows the share done and the time left on stderr.
+    Return a callback ``(k, total) -> None``.
+
+    It shows the share done and the time left on stderr.
     """
     start = time.perf_counter()
     tty = sys.stderr.isatty()
@@ -229,7 +231,9 @@ class OutFolder:
 
     def _remove_made(self) -> None:
         """
-        Remove the folders __init__ created for the target's parent, innermost first, while empty.
+        Remove the folders __init__ created for the target's parent.
+
+        Innermost first, while they are empty.
         """
         if self._made is None:
             return

@@ -1,6 +1,4 @@
-"""
-``multiagent-ptc compare``: run the triggers side by side on one scenario and print one table.
-"""
+"""``multiagent-ptc compare``: the triggers side by side on one scenario, in one table."""
 
 from __future__ import annotations
 

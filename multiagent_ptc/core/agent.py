@@ -70,7 +70,9 @@ class StepResult:
 
 class AgentBatch:
     """
-    The followers ``agents`` (0-based ids) of a scenario with their arms, controllers and triggers.
+    The followers ``agents`` (0-based ids) of a scenario.
+
+    With their arms, controllers and triggers.
     """
 
     def __init__(self, scenario: Scenario, agents: Sequence[int]):
@@ -164,7 +166,9 @@ class AgentBatch:
 
     def neighbour_array(self, states: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
         """
-        Return the (N, S, 2, n) slot array from {neighbour id: (q_j, v_j)} (a node's messages).
+        Return the (N, S, 2, n) slot array.
+
+        From {neighbour id: (q_j, v_j)}, a node's messages.
         """
         out = np.zeros((self.size, self.slots, 2, self.dof))
         for a, nbrs in enumerate(self.neighbours):

@@ -50,7 +50,9 @@ def resolve_urdf(path: str, base_dir: str | None = None) -> str:
 @contextlib.contextmanager
 def _stderr_captured():
     """
-    Collect what C++ code writes to file descriptor 2 (urdfdom prints its own error lines there).
+    Collect what C++ code writes to file descriptor 2.
+
+    Urdfdom prints its own error lines there.
     """
     sys.stderr.flush()
     saved = os.dup(2)
@@ -174,7 +176,9 @@ class Team:
 
     def mass_and_inverse(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """
-        (M(q), M(q)^-1) of the team, (N n, N n) block diagonal, from Pinocchio (fresh arrays).
+        Return (M(q), M(q)^-1) of the team.
+
+        (N n, N n) block diagonal, from Pinocchio, in fresh arrays.
         """
         return pin.crba(self.model, self.data, q), pin.computeMinverse(self.model, self.data, q)
 
@@ -262,7 +266,9 @@ class Integrator:
 @njit(cache=True)
 def _inputs(u, fdis):
     """
-    Return u - f_dis(t) for each row of tabulated disturbances (eq. 2: the input the arm sees).
+    Return u - f_dis(t) for each row of tabulated disturbances.
+
+    Eq. 2: the input the arm sees.
     """
     out = np.empty(fdis.shape)
     for r in range(fdis.shape[0]):

@@ -98,7 +98,9 @@ class CheckpointFile:
 
 def _slots(path: str) -> list[tuple[int, bytes]]:
     """
-    (sequence number, payload) of every valid slot of a checkpoint file; none if it does not exist.
+    Return (sequence number, payload) of every valid slot of a checkpoint file.
+
+    None if the file does not exist.
     """
     try:
         with open(path, 'rb') as f:
@@ -119,7 +121,9 @@ def _slots(path: str) -> list[tuple[int, bytes]]:
 
 def load(path: str, scenario_digest: str, agent_id: int) -> dict:
     """
-    Read and check a checkpoint; a wrong or broken file is a ConfigError naming ``checkpoint``.
+    Read and check a checkpoint.
+
+    A wrong or broken file is a ConfigError naming ``checkpoint``.
     """
     try:
         slots = _slots(path)
@@ -150,7 +154,9 @@ def load(path: str, scenario_digest: str, agent_id: int) -> dict:
 
 def restore(batch, snap: dict) -> int:
     """
-    Put a checkpoint's state into a fresh batch of one follower; returns the step to compute next.
+    Put a checkpoint's state into a fresh batch of one follower.
+
+    Returns the step to compute next.
     """
     x = [float(v) for v in snap['x']]
     if len(x) != batch.x.size or len(snap['held']) != 1 or len(snap['held'][0]) != batch.dof:
@@ -215,7 +221,9 @@ class Checkpointer:
     @staticmethod
     def check_every(every: int, window: int) -> None:
         """
-        ``checkpoint_every`` must be in 1..window (checked whether or not checkpoints are kept).
+        Check that ``checkpoint_every`` is in 1..window.
+
+        Checked whether or not checkpoints are kept.
         """
         if not 1 <= every <= window:
             raise ConfigError(

@@ -177,7 +177,9 @@ C = Constants(
 
 class Controller:
     """
-    alpha_{i,1} (eq. 27), alpha_{i,2} (eq. 46), omega_i (eq. 40) and the adaptive law (eq. 51).
+    Return alpha_{i,1} (eq. 27), alpha_{i,2} (eq. 46), omega_i (eq. 40).
+
+    And the adaptive law (eq. 51).
     """
 
     def __init__(self, params: ControllerParams, dt: float = 0.0):

@@ -100,7 +100,9 @@ class CommunicationGraph:
 
     def has_cycle(self) -> bool:
         """
-        Return True if the follower graph has a directed cycle (then lockstep needs round trips).
+        Return True if the follower graph has a directed cycle.
+
+        Then lockstep needs round trips.
         """
         N = self.size
         state = [0] * N  # 0 new, 1 on stack, 2 done

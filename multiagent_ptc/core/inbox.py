@@ -228,7 +228,9 @@ class Link:
 
     def rejections(self) -> str:
         """
-        Return the rejections of this link so far, e.g. ``500 messages rejected (non_finite 500)``.
+        Return the rejections of this link so far.
+
+        E.g. ``500 messages rejected (non_finite 500)``.
         """
         n = sum(self.rejected.values())
         per = ', '.join(f'{reason} {m}' for reason, m in self.rejected.items() if m)

@@ -20,7 +20,9 @@ from .errors import ConfigError
 
 def check_drop_parameters(rate, seed) -> None:
     """
-    ``drop_rate`` a probability in [0, 1), ``drop_seed`` an integer >= 0; one-line error otherwise.
+    Check ``drop_rate`` (a probability in [0, 1)) and ``drop_seed`` (an integer >= 0).
+
+    A one-line error otherwise.
     """
     if (
         isinstance(rate, bool)
@@ -39,7 +41,9 @@ def check_drop_parameters(rate, seed) -> None:
 
 class Dropper:
     """
-    A seeded Bernoulli process: :meth:`drop` is True with probability ``rate``, independently.
+    A seeded Bernoulli process.
+
+    :meth:`drop` is True with probability ``rate``, independently.
     """
 
     def __init__(self, rate: float, seed: int = 0, link: str = ''):

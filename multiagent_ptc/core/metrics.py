@@ -1,5 +1,7 @@
 """
-Metrics of a run, from its samples alone (so a simulation and a recorded bag are scored alike).
+Metrics of a run, from its samples alone.
+
+So a simulation and a recorded bag are scored alike.
 """
 
 from __future__ import annotations

@@ -40,7 +40,9 @@ def gamma_algorithm1(alpha: float, beta: float) -> float:
 
 def settling_time_bound_integrand(V, alpha: float, beta: float):
     """
-    1 / (V^p + 3^((1-beta)/2) V^q): integrating it over V in (0, inf) gives gamma (eq. 63-64).
+    Return 1 / (V^p + 3^((1-beta)/2) V^q).
+
+    Integrating it over V in (0, inf) gives gamma (eq. 63-64).
     """
     p = (1.0 + alpha) / 2.0
     q = (1.0 + beta) / 2.0

@@ -317,7 +317,9 @@ class InitialState:
 @dataclass(frozen=True)
 class SimulationParams:
     """
-    The ``simulation`` section: the control period dt, the horizon and the plant's integration.
+    The ``simulation`` section.
+
+    The control period dt, the horizon and the plant's integration.
     """
 
     dt: float

@@ -62,7 +62,9 @@ class Sinusoid:
 
     def sample(self, times) -> tuple[np.ndarray, np.ndarray]:
         """
-        Return the value and rate on a time grid, shapes (K, n), with the same scalar arithmetic.
+        Return the value and rate on a time grid, shapes (K, n).
+
+        With the same scalar arithmetic.
         """
         ts = [float(t) for t in times]
         K = len(ts)

@@ -94,7 +94,9 @@ def simulate(
 
 def _held_step(batch: AgentBatch, scenario: Scenario, leader0: np.ndarray):
     """
-    ``batch.step`` with the inputs of cut links replaced by their held samples (core/outage.py).
+    Run ``batch.step`` with the inputs of cut links replaced by their held samples.
+
+    See core/outage.py.
     """
     slot_masks = batch.graph_rows[:, batch.slots : 2 * batch.slots]
     hold = HeldInputs(

@@ -204,7 +204,9 @@ class RelativeThreshold(Trigger):
 
 class Periodic(Trigger):
     """
-    Time-triggered: transmit every ``period`` steps (period 1: every step, the classic baseline).
+    Time-triggered: transmit every ``period`` steps.
+
+    Period 1: every step, the classic baseline.
     """
 
     def __init__(self, period: int = 1):

@@ -86,7 +86,9 @@ _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time right after the 4-byte 
 
 def stamp_of_cdr(data: bytes) -> int:
     """
-    Nanoseconds of the first field's stamp (std_msgs/Header or builtin_interfaces/Time first).
+    Return the nanoseconds of the first field's stamp.
+
+    A std_msgs/Header or builtin_interfaces/Time first.
     """
     sec, nsec = _STAMP.unpack_from(data, 4)
     return sec * 1_000_000_000 + nsec
@@ -94,7 +96,9 @@ def stamp_of_cdr(data: bytes) -> int:
 
 def message_class(type_name: str):
     """
-    Return the Python class of an installed message type such as ``sensor_msgs/msg/JointState``.
+    Return the Python class of an installed message type.
+
+    Such as ``sensor_msgs/msg/JointState``.
     """
     import importlib
 
@@ -240,7 +244,9 @@ def peek_parameter(argv: list[str], name: str):
 
 def peek_int_parameter(argv: list[str], name: str) -> int | None:
     """
-    :func:`peek_parameter` as an integer (to name the node), None if absent or not an integer.
+    Return :func:`peek_parameter` as an integer (to name the node).
+
+    None if absent or not an integer.
     """
     value = peek_parameter(argv, name)
     if value is None:
@@ -385,7 +391,9 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
 
 def declare(node, name, default, description=''):
     """
-    Declare a parameter; the value must have the default's type (an int is accepted for a float).
+    Declare a parameter.
+
+    The value must have the default's type (an int is accepted for a float).
     """
     from rcl_interfaces.msg import ParameterDescriptor
 

@@ -362,7 +362,9 @@ class Follower(ProcessNode):
     #    cooperatively in one process (nodes/host.py); run_lockstep and run_realtime run one
     def lockstep_begin(self) -> None:
         """
-        Publish the first state (and the first checkpoint); ``self.now`` is the step to compute.
+        Publish the first state (and the first checkpoint).
+
+        ``self.now`` is the step to compute.
         """
         k0 = self.now = self.start_step
         self.inbox.begin(k0)
@@ -375,7 +377,9 @@ class Follower(ProcessNode):
 
     def lockstep_ready(self) -> bool:
         """
-        Whether every input of step ``self.now`` is here (or known not to come: rejected or cut).
+        Tell whether every input of step ``self.now`` is here.
+
+        Or known not to come: rejected or cut.
         """
         return self.inbox.ready(self.now)
 
@@ -439,7 +443,9 @@ class Follower(ProcessNode):
 
     def realtime_step(self, k: int, now: float) -> None:
         """
-        Step k at wall-clock time ``now`` (>= its target), with the newest inputs of step <= k.
+        Step k at wall-clock time ``now`` (>= its target).
+
+        With the newest inputs of step <= k.
         """
         if now > self.rt_start + (k + 1) * self.dt:
             self.overruns += 1

@@ -369,7 +369,9 @@ def plan_replay(
 
 class Replayer(ProcessNode):
     """
-    Publishers for a :class:`ReplayPlan`; :meth:`run` sends it and returns the counts per topic.
+    Publishers for a :class:`ReplayPlan`.
+
+    :meth:`run` sends it and returns the counts per topic.
     """
 
     process_name = 'replay'

@@ -122,7 +122,9 @@ def find_executables() -> str | None:
 
 def host_blocks(agents: int, hosts: int) -> list[list[int]]:
     """
-    Followers 1..agents in ``hosts`` blocks of consecutive numbers, sizes differing by at most one.
+    Split followers 1..agents into ``hosts`` blocks of consecutive numbers.
+
+    The sizes differ by at most one.
     """
     return [
         list(range((g - 1) * agents // hosts + 1, g * agents // hosts + 1))
@@ -132,7 +134,9 @@ def host_blocks(agents: int, hosts: int) -> list[list[int]]:
 
 def agents_parameter(group: list[int]) -> str:
     """
-    Return a follower_host's ``agents`` parameter for ``group``: ``lo-hi`` for consecutive numbers.
+    Return a follower_host's ``agents`` parameter for ``group``.
+
+    ``lo-hi`` for consecutive numbers.
     """
     if len(group) > 1 and group == list(range(group[0], group[-1] + 1)):
         return f'{group[0]}-{group[-1]}'
@@ -412,7 +416,9 @@ class Team:
 
     def request_stop(self) -> None:
         """
-        Ask :meth:`supervise` to stop the team (safe in a signal handler: it only sets a flag).
+        Ask :meth:`supervise` to stop the team.
+
+        Safe in a signal handler: it only sets a flag.
         """
         self.stop_requested = True
 

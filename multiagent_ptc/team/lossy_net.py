@@ -42,7 +42,9 @@ def _run(args, check=True, input=None) -> subprocess.CompletedProcess:
 
 def _remove_stale() -> None:
     """
-    Namespaces of this helper left behind by a process that died (SIGKILL) before its clean-up.
+    Remove the namespaces of this helper that a process left behind.
+
+    The process died (SIGKILL) before its clean-up.
     """
     res = _run(['ip', 'netns', 'list'], check=False)
     for line in res.stdout.splitlines():
@@ -106,7 +108,9 @@ class LossyNamespace:
 
     def close(self) -> None:
         """
-        Kill what still runs inside (processes a test started there) and delete the namespace.
+        Kill what still runs inside and delete the namespace.
+
+        What runs inside: processes a test started there.
         """
         if self.created:
             res = _run(['ip', 'netns', 'pids', self.name], check=False)

@@ -112,7 +112,9 @@ _unavailable: list[str | None] = []
 
 def unavailable() -> str | None:
     """
-    Why private namespaces cannot be made here (the reason to skip with), or None. Tried once.
+    Why private namespaces cannot be made here, or None.
+
+    The reason to skip with. Tried once.
     """
     if _unavailable:
         return _unavailable[0]
@@ -222,7 +224,9 @@ class PrivateNet:
 
     def exec_argv(self, k: int, argv: list[str], env: dict) -> list[str]:
         """
-        Return the argv that runs ``argv`` in host k with exactly ``env`` (nothing inherited).
+        Return the argv that runs ``argv`` in host k.
+
+        With exactly ``env``: nothing inherited.
         """
         return [
             'ip',
