@@ -1,6 +1,7 @@
 """
-Delivery latency of a reliable topic under packet loss, with Fast DDS's default timing and with
-config/fastdds_fast_recovery.xml.
+Delivery latency of a reliable topic under packet loss.
+
+With Fast DDS's default timing and with config/fastdds_fast_recovery.xml.
 
 A publisher and a subscriber process (rclpy, the team's QoS: reliable, transient local, keep-last
 1000; sensor_msgs/JointState of a two-link arm) run inside a network namespace of their own where

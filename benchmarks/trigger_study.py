@@ -87,7 +87,11 @@ def _score_in(args):
 
 
 def dynamic_study(jobs: int) -> int:
-    """The dynamic trigger against time-triggered and every periodic rate, per scenario and epsilon."""
+    """
+    Compare the dynamic trigger with time-triggered and every periodic rate.
+
+    Per scenario and epsilon.
+    """
     cases = []
     for path in (PAPER, PRACTICAL):
         for eps, thresholds in ((0.1, {}), (50.0, {'n1': 2.0, 'n2': 3.0, 'D': 30.0})):

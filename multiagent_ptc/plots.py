@@ -83,9 +83,11 @@ def outage_figure(
     out_dir: str, times, q, yd, outages, nu: float, title: str = '', name: str = 'outage_error.png'
 ) -> str:
     """
-    ||y_i - y_d|| of every follower against time, the (start, end) outage intervals shaded and the band
-    nu marked: the whole run (log scale, left) and a zoom on the first outage and the 1.5 s after it
-    (linear, right). Return the PNG's path.
+    Plot ||y_i - y_d|| of every follower against time, with the outages.
+
+    The (start, end) outage intervals shaded and the band nu marked: the whole run (log scale,
+    left) and a zoom on the first outage and the 1.5 s after it (linear, right). Return the PNG's
+    path.
     """
     return _save(build_outage_figure(times, q, yd, outages, nu, title), out_dir, name)
 

@@ -332,8 +332,10 @@ def test_one_warning_per_kind_of_rejection_not_one_per_message(bad_input_run):
 
 def test_the_follower_held_its_last_good_input_and_ignored_every_bad_message(bad_input_run):
     """
-    The trajectory equals the core's, fed the good inputs, with the last good one where a bad one
-    replaced it: no bad value was used, and no accepted message was dropped.
+    The trajectory equals the core's, fed the good inputs.
+
+    With the last good one where a bad one replaced it: no bad value was used, and no accepted
+    message was dropped.
     """
     from multiagent_ptc.core.agent import AgentBatch
 
@@ -463,8 +465,10 @@ def _stop(proc, rogue) -> None:
 
 def _nan_neighbour(tmp, mode: str, stale_after: float):
     """
-    Follower 2 alone against a follower 1 whose every message is NaN (good stamps and frame_id) and
-    a good leader, in ``mode``; returns (exit code, log, the diagnostics received).
+    Run follower 2 alone against a follower 1 whose every message is NaN.
+
+    With good stamps and frame_id, and a good leader, in ``mode``; returns (exit code, log, the
+    diagnostics received).
     """
     from multiagent_ptc.core import scenario as scenario_mod
     from multiagent_ptc.core.stamps import stamp_ns
@@ -535,8 +539,9 @@ def test_lockstep_a_neighbour_that_sends_only_nan_stops_the_run_after_stale_afte
 
 def test_realtime_a_neighbour_that_sends_only_nan_is_reported_stale(tmp_path):
     """
-    Realtime goes on (it holds a silent input too), and reports follower 1 stale with its
-    rejections: its rejected messages are no new samples.
+    Realtime goes on (it holds a silent input too), and reports follower 1 stale.
+
+    With its rejections: its rejected messages are no new samples.
     """
     code, log, diags = _nan_neighbour(tmp_path, 'realtime', 0.1)
     assert code == 0, log[-3000:]

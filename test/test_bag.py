@@ -799,8 +799,10 @@ def test_a_failed_recovery_leaves_the_bag_as_it_was(tmp_path, monkeypatch):
 
 def test_recover_moves_an_earlier_versions_orig_file_out_of_the_bag(tmp_path):
     """
-    Earlier versions kept ``<name>.mcap.orig`` inside the bag (and may have been interrupted with only
-    that file there): it becomes the source, and the bag folder ends holding exactly the bag.
+    Earlier versions kept ``<name>.mcap.orig`` inside the bag.
+
+    And may have been interrupted with only that file there: it becomes the source, and the bag
+    folder ends holding exactly the bag.
     """
     bag = tmp_path / 'o'
     raw = _custom_bag(bag)

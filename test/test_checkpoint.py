@@ -13,8 +13,9 @@ import yaml
 @pytest.fixture(scope='module', params=['switching', 'dynamic'])
 def short(tmp_path_factory, request):
     """
-    The paper scenario, 0.6 s, with the paper's trigger and with the dynamic trigger (whose filter
-    state the checkpoint must keep too).
+    Return the paper scenario, 0.6 s, with the paper's trigger and with the dynamic trigger.
+
+    The checkpoint must keep the dynamic trigger's filter state too.
     """
     from multiagent_ptc.core import scenario
     from multiagent_ptc.core.simulator import simulate

@@ -33,7 +33,11 @@ def _colcon():
 
 
 def _copy_sources(dst: str) -> None:
-    """The files git tracks (the package as it is committed, plus uncommitted edits of those files)."""
+    """
+    Copy the files git tracks to ``dst``.
+
+    The package as it is committed, plus uncommitted edits of those files.
+    """
     listed = subprocess.run(['git', 'ls-files', '-z'], cwd=REPO, capture_output=True)
     if listed.returncode != 0:  # not a git checkout: everything but the usual outputs
         shutil.copytree(
@@ -92,8 +96,10 @@ def test_the_install_space_has_what_ros2_run_and_the_ament_index_need(workspace)
 
 def test_a_team_runs_from_the_install_space_alone(workspace, tmp_path):
     """
-    ``team`` and the nodes found through the ament index, the scenario by its name under
-    share/multiagent_ptc/config, a short lockstep run recorded and exited 0.
+    ``team`` and the nodes are found through the ament index.
+
+    The scenario by its name under share/multiagent_ptc/config, a short lockstep run recorded and
+    exited 0.
     """
     prefix = workspace / 'install' / 'multiagent_ptc'
     env = child_env()

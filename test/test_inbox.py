@@ -424,9 +424,11 @@ def test_inbox_reports_a_silent_link_stale_and_back_in_order(paper):
 
 def test_lockstep_holding_a_rejected_input_is_bounded_by_stale_after(paper):
     """
-    A sender whose messages are all rejected for their content is held for at most stale_after
-    seconds of steps in a row; then :meth:`Inbox.starved` names it and its rejections. A good sample
-    starts the count again; the steps of a scenario's outage are not rejections and do not count.
+    A sender whose messages are all rejected is held for at most stale_after seconds.
+
+    Rejected for their content; stale_after seconds of steps in a row; then :meth:`Inbox.starved`
+    names it and its rejections. A good sample starts the count again; the steps of a scenario's
+    outage are not rejections and do not count.
     """
     sc = paper
     dt = sc.simulation.dt

@@ -341,8 +341,10 @@ def test_lockstep_run_with_the_dynamic_trigger_and_the_practical_options_equals_
     tmp_path,
 ):
     """
-    config/practical.yaml's options and the dynamic trigger (its filter state eta lives in the
-    trigger, inside AgentBatch.step): the distributed run equals the in-process simulation bit for bit.
+    config/practical.yaml's options and the dynamic trigger: distributed equals in-process.
+
+    The dynamic trigger's filter state eta lives in the trigger, inside AgentBatch.step: the
+    distributed run equals the in-process simulation bit for bit.
     """
     from launching import assert_equals_simulation
 

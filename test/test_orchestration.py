@@ -217,9 +217,10 @@ def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exa
     tmp_path, hosts
 ):
     """
-    --respawn: a follower (or the host of followers 2 and 3) killed with SIGKILL is started again,
-    resumes from its checkpoint(s), and the lockstep run still equals the in-process simulation (the
-    checkpoints live under TMPDIR).
+    --respawn: a follower killed with SIGKILL is started again and resumes.
+
+    A follower (or the host of followers 2 and 3) resumes from its checkpoint(s), and the lockstep
+    run still equals the in-process simulation (the checkpoints live under TMPDIR).
     """
     import glob
     import types

@@ -161,8 +161,10 @@ def test_theta_hat_nonnegative_in_the_paper_scenario(paper_run):
 @pytest.mark.slow
 def test_theta_hat_nonnegative_on_the_sweeps_random_states(paper):
     """
-    The sweep's first random states (seed 0) at 200 N m, where forward Euler sent theta_hat to
-    -15 and then 1e6: with the implicit update it stays >= 0 and no run diverges.
+    The sweep's first random states (seed 0) at 200 N m: theta_hat stays >= 0.
+
+    Forward Euler sent theta_hat to -15 and then 1e6: with the implicit update it stays >= 0 and no
+    run diverges.
     """
     from multiagent_ptc.sweep import initial_states
 

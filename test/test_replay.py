@@ -570,10 +570,12 @@ def test_qos_overrides_replace_only_the_policies_they_name(tmp_path):
 @pytest.mark.slow
 def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_path):
     """
+    An old volatile bag plays into real followers with a QoS override.
+
     A bag recorded before the state topics became transient local (its follower_1 states offered
     volatile, as the first reference bag did) plays into followers 2 and 3 with
-    ``--qos-profile-overrides-path`` asking for transient local, their readers' durability; they run
-    the whole run on the replayed states and end where the recorded followers ended, to 1e-9.
+    ``--qos-profile-overrides-path`` asking for transient local, their readers' durability; they
+    run the whole run on the replayed states and end where the recorded followers ended, to 1e-9.
     """
     from launching import Team
     from multiagent_ptc.bag import BagWriter

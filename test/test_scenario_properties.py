@@ -570,8 +570,10 @@ extreme = st.one_of(
 
 def extreme_edit(draw, case):
     """
-    A number at or near the ends of the float range in a numeric field or one entry of a vector or matrix:
-    rejected by its own rule, by a derived one (a gain that overflows), or loaded, and then the core builds.
+    Draw a number at or near the ends of the float range.
+
+    In a numeric field or one entry of a vector or matrix: rejected by its own rule, by a derived
+    one (a gain that overflows), or loaded, and then the core builds.
     """
     d = case.data
     path = draw(st.sampled_from(sorted(SCALARS) + MATRICES))
@@ -1242,7 +1244,11 @@ def broken_file(draw):
 
 @contextlib.contextmanager
 def _fd2_captured(out: list):
-    """What anything (C++ included) writes to file descriptor 2, appended to `out` as bytes."""
+    """
+    Capture what anything (C++ included) writes to file descriptor 2, appending to `out`.
+
+    As bytes.
+    """
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as tmp:
@@ -1311,7 +1317,11 @@ def _load_case(case: Case, folder: str):
 
 
 def _builds(s):
-    """What the loader accepted, the core can build (the first thing simulate and every follower do)."""
+    """
+    Check that what the loader accepted, the core can build.
+
+    The first thing simulate and every follower do.
+    """
     if s.rbf.nodes > 1000:
         return  # only memory bounds that
     with warnings.catch_warnings():

@@ -46,7 +46,11 @@ def test_paper_run_events_sparse_and_no_zeno(paper, paper_run):
 
 
 def assert_batches_of_one_equal_the_team(sc) -> None:
-    """The in-process team and N separate single-agent batches (what the nodes run) agree exactly."""
+    """
+    Assert that the in-process team and N separate single-agent batches agree exactly.
+
+    The batches are what the nodes run.
+    """
     team = AgentBatch(sc, range(3))
     singles = [AgentBatch(sc, [i]) for i in range(3)]
     times = np.arange(sc.steps + 1) * sc.simulation.dt

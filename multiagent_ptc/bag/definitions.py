@@ -148,7 +148,9 @@ def _resolve_short(dep: str, share_dirs: tuple[str, ...]) -> str:
 
 def message_definition(type_name: str, share_dirs: list[str] | None = None) -> str:
     """
-    The ``ros2msg`` schema text rosbag2 stores for ``type_name`` (e.g. ``sensor_msgs/msg/JointState``).
+    Return the ``ros2msg`` schema text rosbag2 stores for ``type_name``.
+
+    E.g. for ``sensor_msgs/msg/JointState``.
 
     ``share_dirs`` are directories holding ``<pkg>/msg/<Type>.msg`` (default: ``<prefix>/share``
     for ``AMENT_PREFIX_PATH`` and ``sys.prefix``). Raises ValueError naming the type when a
@@ -179,7 +181,11 @@ def message_definition(type_name: str, share_dirs: list[str] | None = None) -> s
 
 
 def type_description_hash(type_name: str, share_dirs: list[str] | None = None) -> str:
-    """The ``RIHS01_...`` type hash rosidl generated for ``type_name`` (from ``<Type>.json``), or ""."""
+    """
+    Return the ``RIHS01_...`` type hash rosidl generated for ``type_name``, or "".
+
+    From ``<Type>.json``.
+    """
     try:
         path = find_interface_file(type_name, '.json', share_dirs)
         if path is None:

@@ -150,7 +150,11 @@ def fsync_dir(path: str) -> None:
 
 
 def read_metadata(bag_dir: str) -> dict[str, Any] | None:
-    """The ``rosbag2_bagfile_information`` mapping of ``bag_dir/metadata.yaml``, or None if absent."""
+    """
+    Return the ``rosbag2_bagfile_information`` mapping of ``bag_dir/metadata.yaml``.
+
+    None if absent.
+    """
     path = os.path.join(bag_dir, METADATA_FILE)
     if not os.path.isfile(path):
         return None

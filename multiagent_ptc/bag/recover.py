@@ -47,8 +47,10 @@ versions of :func:`recover` kept ``<name>.mcap.orig`` inside the bag, which a re
 
 def _pick_file(bag_dir: str) -> str:
     """
-    The bag's MCAP file name (the one ``<name>.mcap``, or ``<name>.mcap.orig`` left inside by an
-    earlier version of :func:`recover`).
+    Return the bag's MCAP file name.
+
+    The one ``<name>.mcap``, or ``<name>.mcap.orig`` left inside by an earlier version of
+    :func:`recover`.
     """
     names = {os.path.basename(p) for p in glob.glob(os.path.join(glob.escape(bag_dir), '*.mcap'))}
     names |= {

@@ -70,7 +70,11 @@ def size_text(n: float) -> str:
 
 
 def scenario_args(sp) -> None:
-    """The scenario file and its ``--set`` overrides, as every command that runs a scenario takes them."""
+    """
+    Add the scenario file and its ``--set`` overrides.
+
+    As every command that runs a scenario takes them.
+    """
     sp.add_argument('scenario', help='scenario YAML file (e.g. config/paper.yaml)')
     sp.add_argument(
         '--set',
@@ -145,7 +149,11 @@ def load_scenario(path: str, overrides: list[str]):
 
 
 def write_json(path: str, data) -> None:
-    """``data`` as indented JSON, written to a temporary file first so that ``path`` is never half written."""
+    """
+    Write ``data`` to ``path`` as indented JSON.
+
+    To a temporary file first, so that ``path`` is never half written.
+    """
     tmp = path + '.tmp'
     with open(tmp, 'w', encoding='utf-8') as f:
         json.dump(data, f, indent=2)
@@ -259,7 +267,11 @@ class OutFolder:
 
 
 def out_folder(path: str | None, flag: str = '--out'):
-    """An :class:`OutFolder` for ``path``, or a context that gives None when there is no ``--out``."""
+    """
+    Return an :class:`OutFolder` for ``path``.
+
+    Or a context that gives None when there is no ``--out``.
+    """
     import contextlib
 
     return OutFolder(path, flag) if path else contextlib.nullcontext(None)

@@ -166,8 +166,9 @@ def _run(args, scen, starts, link_sets, lengths, figure, out) -> int:
 
 def _figure(spec, starts, links, lengths):
     """
-    ``--figure START:LINKS:LENGTH`` as (start, links, length), checked against the study's runs before
-    anything runs; None without the flag.
+    Read ``--figure START:LINKS:LENGTH`` as (start, links, length).
+
+    Checked against the study's runs before anything runs; None without the flag.
     """
     if not spec:
         return None

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 def register(sub) -> None:
     """
-    Add ``replay BAG [--rate R] [--loop] [--topics T1,T2] [--start S] [--clock] [--wait-subscribers N]
-    [--qos-profile-overrides-path FILE]``
-    to an argparse subparsers object (its handler is ``args.func(args)``, returning the exit code).
+    Add ``replay`` to an argparse subparsers object.
+
+    ``replay BAG [--rate R] [--loop] [--topics T1,T2] [--start S] [--clock] [--wait-subscribers N]
+    [--qos-profile-overrides-path FILE]``; its handler is ``args.func(args)``, returning the exit
+    code.
     """
     from ..nodes.replay import add_arguments
 

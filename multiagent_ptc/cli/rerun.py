@@ -24,7 +24,7 @@ def register(sub) -> None:
 
 
 def check_match(scen, constants: dict, source: str) -> None:
-    """The scenario a bag is re-run with must have the bag's followers and joints (and its dt)."""
+    """Check that the scenario a bag is re-run with has the bag's followers and joints (and dt)."""
     from ..core.errors import ConfigError
 
     got = {'agents': scen.agents, 'joints': scen.dof, 'dt': scen.simulation.dt}

@@ -179,8 +179,10 @@ class AgentBatch:
 
     def team_neighbour_array(self) -> np.ndarray:
         """
-        The (N, S, 2, n) slot array from this batch's own states (every in-neighbour in the batch,
-        as in the in-process simulator); padding slots repeat the agent's own state (masked in :meth:`step`).
+        Return the (N, S, 2, n) slot array from this batch's own states.
+
+        Every in-neighbour is in the batch, as in the in-process simulator; padding slots repeat
+        the agent's own state (masked in :meth:`step`).
         """
         if self._team_slots is None:
             raise ValueError('some in-neighbour is not in this batch')

@@ -107,9 +107,11 @@ def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
 
 def scaled_arm(model: pin.Model, mass_scale: float = 1.0, length_scale: float = 1.0) -> pin.Model:
     """
-    A copy of ``model`` with every link's mass scaled by ``mass_scale`` and every length (joint
-    placements, centres of mass) by ``length_scale``; rotational inertia about the COM scales with
-    mass x length^2. The plant of a robustness study: the controller keeps the nominal model for M_i.
+    Return a copy of ``model`` with scaled masses and lengths.
+
+    Every link's mass is scaled by ``mass_scale`` and every length (joint placements, centres of
+    mass) by ``length_scale``; rotational inertia about the COM scales with mass x length^2. The
+    plant of a robustness study: the controller keeps the nominal model for M_i.
     """
     arm = pin.Model(model)
     for j in range(1, arm.njoints):

@@ -49,7 +49,9 @@ def snapshot(
     batch, step: int, scenario_digest: str, agent_id: int, extra: dict | None = None
 ) -> dict:
     """
-    The state of a batch of ONE follower at step ``step`` (before computing it), as plain data.
+    Return the state of a batch of ONE follower at step ``step``, as plain data.
+
+    The state before computing that step.
 
     ``extra``: the node's own bookkeeping (event counts, the team's start time, ...), stored as given.
     """

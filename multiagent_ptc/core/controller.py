@@ -75,11 +75,13 @@ class ControllerParams:
 
 def beta_region_for_torque(params: ControllerParams, limit: float, mass: float) -> float:
     """
-    The bound R of ``beta_region`` (not in the paper) at which eq. (46) asks for the torque limit:
-    the R with (1 + rho) mass |k(R)| sqrt(R) = limit, where k(s) = -(1+sigma)/2 + the predefined-time
-    gain (the scalar that multiplies z_{i,2} in eq. 46; eq. 40 multiplies by 1 + rho), ``mass`` the
-    largest eigenvalue of M_i and |z_{i,2}| = sqrt(R). Beyond it the cubic gain only drives the arm
-    harder into its limit, so it stops growing there. Found by bisection (|k(s)| sqrt(s) grows with s).
+    Return the bound R of ``beta_region`` at which eq. (46) asks for the torque limit.
+
+    Not in the paper. The R with (1 + rho) mass |k(R)| sqrt(R) = limit, where k(s) = -(1+sigma)/2 +
+    the predefined-time gain (the scalar that multiplies z_{i,2} in eq. 46; eq. 40 multiplies by 1
+    + rho), ``mass`` the largest eigenvalue of M_i and |z_{i,2}| = sqrt(R). Beyond it the cubic
+    gain only drives the arm harder into its limit, so it stops growing there. Found by bisection
+    (|k(s)| sqrt(s) grows with s).
     """
     ctl = Controller(params)
     varpi = ctl.varpi2
@@ -138,8 +140,9 @@ class ControlOutput:
 
 class Constants(NamedTuple):
     """
-    The constant vector of :func:`control_batch`, slot by slot (numba reads it as a flat float
-    array; :data:`C` names each slot's index).
+    The constant vector of :func:`control_batch`, slot by slot.
+
+    Numba reads it as a flat float array; :data:`C` names each slot's index.
     """
 
     ca: float  # gamma/(sqrt2 T_rho) 2^(-alpha/2): multiplies z/s varpi(s)
@@ -223,8 +226,9 @@ class Controller:
 
     def predefined_time_gain(self, s: float, varpi: VarpiTerm) -> float:
         """
-        -gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)), s = z^T z:
-        the scalar that multiplies z in eqs. (27) and (46).
+        Return the scalar that multiplies z in eqs. (27) and (46).
+
+        -gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)), s = z^T z.
         """
         c = self.constants
         return float(
@@ -241,7 +245,7 @@ class Controller:
     def adaptive_rate(
         self, theta: float, s1: float, S1_sq: float, s2: float, S2_sq: float
     ) -> float:
-        """d theta_hat_i / dt of eq. (51)."""
+        """Return d theta_hat_i / dt of eq. (51)."""
         c = self.constants
         return float(
             adaptive_rate(
@@ -291,8 +295,10 @@ class Controller:
 @njit(cache=True)
 def predefined_time_gain(s, ca, cb, pb, lam, power, c0, c1, region):
     """
-    -gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)) of eqs. (27) and (46)
-    (ca, cb and pb from :class:`Controller`, the varpi constants from :class:`VarpiTerm`); ``region``
+    Return the predefined-time gain of eqs. (27) and (46).
+
+    -gamma/(sqrt2 T_rho) (2^(-alpha/2) varpi(s)/s + 2^(-beta/2) s^((beta-1)/2)) (ca, cb and pb from
+    :class:`Controller`, the varpi constants from :class:`VarpiTerm`); ``region``
     (``ControllerParams.beta_region``, inf for the paper's law) bounds s in the beta-term.
     """
     return -(ca * varpi_ratio(s, lam, power, c0, c1) + cb * min(s, region) ** pb)
@@ -301,7 +307,9 @@ def predefined_time_gain(s, ca, cb, pb, lam, power, c0, c1, region):
 @njit(cache=True)
 def adaptive_rate(theta, s1, S1_sq, s2, S2_sq, h1, h2, leak_a, leak_b, alpha, beta):
     """
-    d theta_hat_i / dt of eq. (51): z1^T z1 ||S1||^2/(2 l1^2) + z2^T z2 ||S2||^2/(2 l2^2) - theta
+    Return d theta_hat_i / dt of eq. (51).
+
+    z1^T z1 ||S1||^2/(2 l1^2) + z2^T z2 ||S2||^2/(2 l2^2) - theta
     - 2^((1+alpha)/2) gamma/T_rho sig^alpha(theta) - 2^((1+beta)/2) gamma/T_rho sig^beta(theta).
     """
     return (
@@ -316,12 +324,14 @@ def adaptive_rate(theta, s1, S1_sq, s2, S2_sq, h1, h2, leak_a, leak_b, alpha, be
 @njit(cache=True)
 def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
     """
-    theta_hat_i(t_k+1) = x solving x = theta + dt (drive - x - leak_a sig^alpha(x) - leak_b sig^beta(x)):
-    eq. (51) with its data term ``drive`` = z1^T z1 ||S1||^2/(2 l1^2) + z2^T z2 ||S2||^2/(2 l2^2) at t_k
-    and its leakage at t_k+1. The left side minus the right is odd and strictly increasing in x, so
-    the root is unique, has the sign of c = theta + dt drive and |x| <= |c|/(1 + dt): from
-    theta >= 0 (drive >= 0) it stays >= 0, and the step is stable for any dt. Found by Newton steps
-    kept inside a shrinking bracket (bisection when a step would leave it).
+    Return theta_hat_i(t_k+1) by the implicit step of eq. (51).
+
+    The x solving x = theta + dt (drive - x - leak_a sig^alpha(x) - leak_b sig^beta(x)): eq. (51)
+    with its data term ``drive`` = z1^T z1 ||S1||^2/(2 l1^2) + z2^T z2 ||S2||^2/(2 l2^2) at t_k and
+    its leakage at t_k+1. The left side minus the right is odd and strictly increasing in x, so the
+    root is unique, has the sign of c = theta + dt drive and |x| <= |c|/(1 + dt): from theta >= 0
+    (drive >= 0) it stays >= 0, and the step is stable for any dt. Found by Newton steps kept
+    inside a shrinking bracket (bisection when a step would leave it).
     """
     c = theta + dt * drive
     u = abs(c)
@@ -353,8 +363,9 @@ def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
 @njit(cache=True)
 def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, theta_next):
     """
-    The control law for every agent of a batch, written into ``W`` and ``theta_next`` (see
-    :class:`ControlOutput`).
+    Apply the control law to every agent of a batch, writing ``W`` and ``theta_next``.
+
+    See :class:`ControlOutput`.
 
     ``x`` = [q; q'] of the batch, flat (N n q's, then N n q''s); ``nbr`` (N, S, 2, n): (q_j, q_j') of
     each agent's S in-neighbour slots; ``leader`` (L, 2, n): (y_d, y_d') as agent i received it, row i

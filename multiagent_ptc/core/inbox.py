@@ -169,8 +169,10 @@ class Link:
 
     def _harmless(self, r, stamp_ns: int, position, velocity) -> bool:
         """
-        Whether a stale-stamp rejection is history from before this process's first step, or a
-        restarted sender's repeat of a sample already used (counted, not rejected).
+        Tell whether a stale-stamp rejection is harmless.
+
+        Harmless: history from before this process's first step, or a restarted sender's repeat of
+        a sample already used (counted, not rejected).
         """
         if r.reason != 'stale_stamp':
             return False
@@ -351,7 +353,7 @@ class Inbox:
         self, sender: int, stamp_ns: int, frame_id: str, names, position, velocity, now: int
     ) -> bool:
         """
-        A message on the link of ``sender``.
+        Receive a message on the link of ``sender``.
 
         Whether it counts as heard from (for a node's timeout): accepted, or (lockstep) rejected
         for its content with a good stamp (its step does not wait).
@@ -367,7 +369,7 @@ class Inbox:
         return r.step is not None and self.mode == LOCKSTEP
 
     def put(self, sender: int, k: int, sample) -> None:
-        """A recorded sample of step k on the link of ``sender`` (:meth:`Link.put`)."""
+        """Store a recorded sample of step k on the link of ``sender`` (:meth:`Link.put`)."""
         self.links[sender].put(k, sample)
 
     def ready(self, k: int) -> bool:

@@ -51,8 +51,10 @@ def _longest_run(flags: np.ndarray) -> int:
 
 def settling_times(times, err, nu: float) -> list[float | None]:
     """
-    Per follower, the first t after which ||y_i - y_d|| <= nu up to the last sample (None if the
-    last sample is outside): ``err`` (K+1, N) from :func:`tracking_error`.
+    Return the settling time of every follower.
+
+    The first t after which ||y_i - y_d|| <= nu up to the last sample (None if the last sample is
+    outside): ``err`` (K+1, N) from :func:`tracking_error`.
     """
     out = []
     for i in range(err.shape[1]):
@@ -68,9 +70,10 @@ def settling_times(times, err, nu: float) -> list[float | None]:
 
 def settled_within(settle: float | None, within: float) -> bool:
     """
-    Whether a follower with settling time ``settle`` (:func:`settling_times`) settled by ``within``
-    seconds: inside nu from some t <= within to the end of the run (the sweep asks for a run of at least
-    within + 2 s, so that a later exit is seen).
+    Tell whether a follower with settling time ``settle`` settled by ``within`` seconds.
+
+    ``settle`` from :func:`settling_times`. Settled: inside nu from some t <= within to the end of
+    the run (the sweep asks for a run of at least within + 2 s, so that a later exit is seen).
     """
     return settle is not None and settle <= within + 1e-12
 
@@ -170,9 +173,10 @@ class OutageMetrics:
 
 def outage_metrics(times, q, yd, events, outages, nu: float) -> list[OutageMetrics]:
     """
-    :class:`OutageMetrics` of every follower for every entry of ``outages`` (a
-    :class:`~.outage.Outages`), from the samples alone: ``times`` (K+1,), ``q`` (K+1, N, n),
-    ``yd`` (K+1, n), ``events`` (K, N).
+    Return the :class:`OutageMetrics` of every follower for every entry of ``outages``.
+
+    ``outages`` is a :class:`~.outage.Outages`. From the samples alone: ``times`` (K+1,), ``q``
+    (K+1, N, n), ``yd`` (K+1, n), ``events`` (K, N).
     """
     times = np.asarray(times)
     err = tracking_error(np.asarray(q), np.asarray(yd))
@@ -219,8 +223,9 @@ def outage_metrics(times, q, yd, events, outages, nu: float) -> list[OutageMetri
 
 def result_outage_metrics(result) -> list[OutageMetrics]:
     """
-    :func:`outage_metrics` of a simulation :class:`~multiagent_ptc.core.simulator.Result` (empty
-    without outages).
+    Return the :func:`outage_metrics` of a simulation.
+
+    Of a :class:`~multiagent_ptc.core.simulator.Result`; empty without outages.
     """
     sc = result.scenario
     if not sc.outages:

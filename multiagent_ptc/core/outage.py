@@ -142,8 +142,10 @@ class Outages:
 
     def cut(self, receiver: int, sender: int, k: int) -> bool:
         """
-        Whether follower ``receiver`` (0-based) misses the sample of step ``k`` from ``sender``
-        (0-based follower index, or :data:`LEADER`).
+        Tell whether follower ``receiver`` misses the sample of step ``k`` from ``sender``.
+
+        ``receiver``: a 0-based follower index; ``sender``: a 0-based follower index, or
+        :data:`LEADER`.
         """
         spans = self._spans.get((receiver, sender))
         if not spans:

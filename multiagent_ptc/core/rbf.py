@@ -45,8 +45,10 @@ class RBFBasis:
 @njit(cache=True)
 def squared_norm_diagonal(norm2, total, m, centres, inv_w2):
     """
-    ||S(v)||^2 = sum_k exp(-2 ||v - c_k 1||^2 / zeta^2) of eq. (10) with centres on the diagonal,
-    from ||v||^2 = ``norm2``, sum(v) = ``total`` and m = dim v: ||v - c 1||^2 = ||v||^2 - 2 c sum(v) + m c^2.
+    Return ||S(v)||^2 of eq. (10) with centres on the diagonal.
+
+    ||S(v)||^2 = sum_k exp(-2 ||v - c_k 1||^2 / zeta^2), from ||v||^2 = ``norm2``, sum(v) =
+    ``total`` and m = dim v: ||v - c 1||^2 = ||v||^2 - 2 c sum(v) + m c^2.
     """
     acc = 0.0
     for k in range(centres.shape[0]):

@@ -40,8 +40,9 @@ def topic_depth(window: int) -> int:
 @dataclass(frozen=True)
 class RunAhead:
     """
-    The run-ahead bounds of a run with ``window`` (the leader's run-ahead window, steps) and
-    ``agents`` followers.
+    The run-ahead bounds of a run with ``window`` and ``agents`` followers.
+
+    ``window``: the leader's run-ahead window, in steps.
     """
 
     window: int
@@ -49,7 +50,11 @@ class RunAhead:
 
     @property
     def lead(self) -> int:
-        """Steps a legitimate in-neighbour or the leader can be ahead of a follower (module docstring)."""
+        """
+        Return how many steps an in-neighbour or the leader can be ahead of a follower.
+
+        A legitimate one; see the module docstring.
+        """
         return self.window + self.agents
 
     @property
@@ -106,7 +111,7 @@ class RunAhead:
 
     @property
     def topic_depth(self) -> int:
-        """The keep-last depth of the run's topics (:func:`topic_depth`)."""
+        """Return the keep-last depth of the run's topics (:func:`topic_depth`)."""
         return topic_depth(self.window)
 
     def recorder_lead(self, dt: float) -> int:

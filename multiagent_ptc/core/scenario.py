@@ -104,8 +104,10 @@ def _num(sec: dict, key: str, path: str, rule: str, check, default=None, integer
 
 def _key(k) -> str:
     """
-    A key as it may appear in a one-line message (repr if it holds a newline or other control,
-    or is empty or starts or ends with a space, so that it can be seen).
+    Return a key as it may appear in a one-line message.
+
+    Its repr if it holds a newline or other control, or is empty or starts or ends with a space, so
+    that it can be seen.
     """
     text = str(k)
     return text if text and text.isprintable() and text.strip() == text else repr(text)
@@ -212,8 +214,9 @@ def _mass_max(arm) -> float:
 
 def _check_xml(path: str) -> None:
     """
-    Reject a URDF that is not well-formed XML before urdfdom parses it (urdfdom writes its own
-    multi-line errors straight to stderr).
+    Reject a URDF that is not well-formed XML before urdfdom parses it.
+
+    Urdfdom writes its own multi-line errors straight to stderr.
     """
     import xml.etree.ElementTree as ET
 
@@ -415,8 +418,9 @@ class Scenario:
 
     def summary(self, mode: str | None = None) -> dict:
         """
-        What a report, or the analysis of a bag recorded in ``mode``, needs to know of the run
-        without the scenario file (JSON types).
+        Return what a report needs to know of the run without the scenario file (JSON types).
+
+        So does the analysis of a bag recorded in ``mode``.
         """
         sim, c = self.simulation, self.controller
         return {

@@ -17,8 +17,10 @@ def stamp_ns(k: int, dt: float) -> int:
 
 def step_of(ns: int, dt: float) -> int | None:
     """
-    The step of a stamp, or None if it is negative or more than :data:`GRID_TOLERANCE_NS` away
-    from the grid (a received message: it may come from anywhere).
+    Return the step of a stamp, or None if it is negative or off the grid.
+
+    Off the grid: more than :data:`GRID_TOLERANCE_NS` away (a received message may come from
+    anywhere).
     """
     if ns < 0:
         return None

@@ -53,8 +53,9 @@ class Trigger:
 
     def state(self) -> dict:
         """
-        The trigger's own state beyond the held input and the event steps (a checkpoint keeps it):
-        none for a static rule.
+        Return the trigger's own state beyond the held input and the event steps.
+
+        A checkpoint keeps it; none for a static rule.
         """
         return {}
 
@@ -106,7 +107,8 @@ class Trigger:
         self, step: int, last_event: int, omega: list[float], held: list[float], limits=None
     ) -> bool:
         """
-        Whether one agent transmits, given its omega_i and held tau_i (per joint), and
+        Tell whether one agent transmits, given its omega_i and held tau_i (per joint).
+
         ``limits`` = :meth:`limits` of ``held`` if already known.
         """
         if limits is None:

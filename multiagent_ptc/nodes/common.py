@@ -50,9 +50,10 @@ def diagnostics_topic(i: int) -> str:
 
 def in_namespace(topic: str, namespace: str = ROOT_NAMESPACE) -> str:
     """
-    The absolute name of a relative ``topic`` of a node in ``namespace`` (as rclpy resolves it: the
-    names above have no ``~`` and no substitution), for whoever reads the names without a node: a
-    bag, a test, the launcher.
+    Return the absolute name of a relative ``topic`` of a node in ``namespace``.
+
+    As rclpy resolves it (the names above have no ``~`` and no substitution), for whoever reads the
+    names without a node: a bag, a test, the launcher.
     """
     return namespace.rstrip('/') + '/' + topic
 
@@ -162,8 +163,10 @@ def qos_profile(depth: int, lease: float | None = None):
 
 def subscription_qos_for(offered, depth: int):
     """
-    The QoS to record a topic with, adapted to its publishers' offered QoS (as rosbag2 does):
-    reliable if every publisher is, transient local if every publisher is, keep-last ``depth``.
+    Return the QoS to record a topic with, adapted to its publishers' offered QoS.
+
+    As rosbag2 does: reliable if every publisher is, transient local if every publisher is,
+    keep-last ``depth``.
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -178,7 +181,11 @@ def subscription_qos_for(offered, depth: int):
 
 
 def resolve_scenario(path: str) -> str:
-    """A scenario path as given, or a file name under the installed share/config or the source config/."""
+    """
+    Return a scenario path as given, or a file name under share/config or config/.
+
+    The installed share/config, or the source config/.
+    """
     if not path:
         raise ConfigError('scenario', 'parameter is required (a scenario YAML file)')
     if os.path.isfile(path):
@@ -209,8 +216,10 @@ def resolve_scenario(path: str) -> str:
 
 def peek_parameter(argv: list[str], name: str):
     """
-    The value of ``-p name:=V`` / ``--param name:=V`` after --ros-args (a string, as given), or in a
-    --params-file (as parsed), before any node exists; None if it is not given.
+    Return a parameter's value before any node exists; None if it is not given.
+
+    The value of ``-p name:=V`` / ``--param name:=V`` after --ros-args (a string, as given), or in
+    a --params-file (as parsed).
     """
     import yaml
 
@@ -458,8 +467,9 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
 
 class IdentityClash(ConfigError):
     """
-    Another node of this node's role (a second follower_i, a second leader) runs in its ROS domain
-    and namespace: one line naming the clash and the way out, exit code 2.
+    Another node of this node's role runs in its ROS domain and namespace.
+
+    A second follower_i, a second leader: one line naming the clash and the way out, exit code 2.
     """
 
 
@@ -576,8 +586,10 @@ class IdentityCheck:
 
 class ProcessNode:
     """
-    One rclpy node per process, driven from the main thread with an EventsExecutor (the fastest
-    executor measured here; its spin() in a thread hung, so it is spun from the run loop).
+    One rclpy node per process, driven from the main thread with an EventsExecutor.
+
+    The fastest executor measured here; its spin() in a thread hung, so it is spun from the run
+    loop.
     """
 
     process_name = 'node'

@@ -231,7 +231,11 @@ class Follower(ProcessNode):
         )
 
     def save_checkpoint(self, step: int, effort) -> None:
-        """A snapshot of step ``step`` with this node's bookkeeping (core.checkpoint.Checkpointer)."""
+        """
+        Return a snapshot of step ``step`` with this node's bookkeeping.
+
+        For core.checkpoint.Checkpointer.
+        """
         self.ckpt.save(
             step,
             {

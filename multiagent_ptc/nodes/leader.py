@@ -136,8 +136,9 @@ class Leader(ProcessNode):
 
     def recorder_behind(self, k: int) -> bool:
         """
-        Whether publishing step k would put the team more than recorder_lead steps ahead of the
-        recorder's flushed step.
+        Tell whether publishing step k would put the team too far ahead of the recorder.
+
+        Too far: more than recorder_lead steps ahead of the recorder's flushed step.
         """
         return self.recorder is not None and self.recorder < k - self.recorder_lead
 

@@ -95,8 +95,9 @@ def _agreed(profiles: list[dict], key: str):
 
 def qos_from_profiles(profiles: list[dict[str, Any]], override: dict[str, Any] | None = None):
     """
-    An rclpy QoSProfile offering what the recorded publishers offered (see the module doc), with
-    the policies ``override`` names (:func:`load_qos_overrides`) replaced.
+    Return an rclpy QoSProfile offering what the recorded publishers offered.
+
+    See the module doc; the policies ``override`` names (:func:`load_qos_overrides`) are replaced.
     """
     from rclpy.duration import Duration
     from rclpy.qos import (
@@ -691,8 +692,9 @@ def format_counts(counts: dict[str, int], replayer: Replayer | None = None, bag:
 
 def cmd_replay(args, ros_args: list[str] | None = None) -> int:
     """
-    A replay of the flags of :func:`add_arguments` (``multiagent-ptc replay``, :func:`main`): runs in
-    this process (rclpy initialised by :func:`run_process`).
+    Replay by the flags of :func:`add_arguments` (``multiagent-ptc replay``, :func:`main`).
+
+    Runs in this process (rclpy initialised by :func:`run_process`).
     """
     try:
         plan = plan_replay(

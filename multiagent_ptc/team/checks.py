@@ -5,8 +5,10 @@ from __future__ import annotations
 
 def assert_equals_simulation(team: 'Team') -> None:
     """
-    The recorded lockstep run of ``team`` equals the in-process simulation of its scenario to 1e-9:
-    states, reference, events, tau (held and applied) and every theta_hat sample of the diagnostics.
+    Assert that the recorded lockstep run of ``team`` equals the in-process simulation.
+
+    The simulation of its scenario, to 1e-9: states, reference, events, tau (held and applied) and
+    every theta_hat sample of the diagnostics.
     """
     from multiagent_ptc.core.simulator import simulate
     from multiagent_ptc.recorded_run import load_run

@@ -1,8 +1,9 @@
 """
-The ``team`` command (``ros2 run multiagent_ptc team``, ``python -m multiagent_ptc.team``,
-scripts/launch_team.sh): a whole team from one scenario as separate processes — the recorder, one
-follower per agent (or follower hosts) and the leader; wait for the run to end; stop everything on
-Ctrl-C; print the bag and the metrics.
+The ``team`` command: a whole team from one scenario as separate processes.
+
+``ros2 run multiagent_ptc team``, ``python -m multiagent_ptc.team``, scripts/launch_team.sh: the
+recorder, one follower per agent (or follower hosts) and the leader; wait for the run to end; stop
+everything on Ctrl-C; print the bag and the metrics.
 
 Runs in the domain and with the discovery range of :mod:`multiagent_ptc.team.domain`: the user's
 ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE if set, else a free domain and LOCALHOST.

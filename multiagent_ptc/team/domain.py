@@ -82,7 +82,11 @@ def fresh_domain() -> int:
 
 
 def resolve_domain(environ=None) -> int:
-    """The user's ``ROS_DOMAIN_ID`` if set (ConfigError if it is no domain), else :func:`fresh_domain`."""
+    """
+    Return the user's ``ROS_DOMAIN_ID`` if set, else :func:`fresh_domain`.
+
+    A ConfigError if it is no domain.
+    """
     text = (os.environ if environ is None else environ).get('ROS_DOMAIN_ID', '').strip()
     if not text:
         return fresh_domain()

@@ -15,8 +15,9 @@ from .domain import DISCOVERY_RANGE
 
 class GraphProbe:
     """
-    An rclpy node of the launching process (a test, a launcher) in the team's domain, to see the
-    ROS graph (ready and active checks).
+    An rclpy node of the launching process in the team's domain, to see the ROS graph.
+
+    The launching process: a test, a launcher; the graph: ready and active checks.
 
     Discovery through localhost unicast peers takes up to ~3.5 s here (one announcement period)
     whichever side joins first, so the team under test must live longer than that.

@@ -67,10 +67,11 @@ def exit_code(returncode: int) -> int:
 
 def die_with_parent(sig: int = signal.SIGTERM, node: bool = False):
     """
-    A ``preexec_fn`` that makes the child receive ``sig`` when the thread that started it ends
-    (Linux; None elsewhere); for a ``node`` also a process group of its own and SIGINT ignored
-    (see the module docstring). libc's functions are looked up here, before the fork: the child
-    only calls them.
+    Return a ``preexec_fn`` that makes the child receive ``sig`` when its starter ends.
+
+    The starter: the thread that started it (Linux; None elsewhere); for a ``node`` also a process
+    group of its own and SIGINT ignored (see the module docstring). libc's functions are looked up
+    here, before the fork: the child only calls them.
     """
     if not sys.platform.startswith('linux'):
         return None
@@ -387,8 +388,9 @@ class Team:
 
     def signal_all(self, sig=signal.SIGINT) -> None:
         """
-        ``sig`` to every live process that has not had it and does not ignore it now (a node
-        still starting up: see the module docstring); call again for the others.
+        Send ``sig`` to every live process that has not had it and does not ignore it now.
+
+        A node still starting up ignores it (see the module docstring); call again for the others.
         """
         for proc in self.procs.values():
             if (
@@ -401,8 +403,9 @@ class Team:
 
     def stop(self, sig=signal.SIGINT, grace: float = 15.0) -> dict[str, int]:
         """
-        ``sig`` to every live process (:meth:`signal_all`), wait, then SIGKILL what still hangs
-        after ``grace`` seconds (exit code -9 recorded).
+        Send ``sig`` to every live process (:meth:`signal_all`), wait, then SIGKILL the rest.
+
+        What still hangs after ``grace`` seconds gets SIGKILL (exit code -9 recorded).
         """
         deadline = time.monotonic() + grace
         while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):

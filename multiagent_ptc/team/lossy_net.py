@@ -132,7 +132,9 @@ class LossyNamespace:
     @staticmethod
     def env(base: dict, shm: bool = False) -> dict:
         """
-        ``base`` with Fast DDS on UDPv4 only (unless ``shm``), discovering the namespace's subnet.
+        Return ``base`` with Fast DDS on UDPv4 only (unless ``shm``).
+
+        Discovering the namespace's subnet.
 
         Not LOCALHOST: for that range rmw_fastrtps installs its own transports, UDPv4 on 127.0.0.1
         *and* shared memory, whatever FASTDDS_BUILTIN_TRANSPORTS says (measured: with LOCALHOST not one
@@ -157,8 +159,9 @@ class LossyNamespace:
 
 class NamespacedTeam(Team):
     """
-    A Team with every process inside ``ns`` (a LossyNamespace), on UDP only, with the Fast DDS
-    XML ``profile`` (None: Fast DDS's defaults).
+    A Team with every process inside ``ns`` (a LossyNamespace), on UDP only.
+
+    With the Fast DDS XML ``profile`` (None: Fast DDS's defaults).
     """
 
     def __init__(self, *args, ns: LossyNamespace, profile: str | None = None, **kwargs):
