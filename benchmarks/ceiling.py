@@ -253,7 +253,8 @@ def bench(args) -> int:
         cfg = probe_config(path, args.tau_share)
         print(
             f'ceiling: {args.scenario}, {cfg["agents"]} followers, {cfg["steps"]} steps, tau on '
-            f'{100 * cfg["tau_share"]:.1f} % of the steps, {len(names)} variants x {args.repeat}; load {load_start}',
+            f'{100 * cfg["tau_share"]:.1f} % of the steps, {len(names)} variants x {args.repeat}; '
+            f'load {load_start}',
             flush=True,
         )
         runs = []
@@ -267,9 +268,10 @@ def bench(args) -> int:
                 done += 1
                 ratio = team['steps_per_s'] / probe['steps_per_s']
                 print(
-                    f'[{done}/{total}] {name:12s} probe {probe["steps_per_s"]:7.0f} steps/s, project '
-                    f'{team["steps_per_s"]:6.0f} steps/s ({"hosted" if shape["hosted"] else "one each"}): '
-                    f'project/ceiling {ratio:.2f}; load {la[0]:.2f}',
+                    f'[{done}/{total}] {name:12s} probe {probe["steps_per_s"]:7.0f} steps/s, '
+                    f'project {team["steps_per_s"]:6.0f} steps/s '
+                    f'({"hosted" if shape["hosted"] else "one each"}): project/ceiling '
+                    f'{ratio:.2f}; load {la[0]:.2f}',
                     flush=True,
                 )
                 runs.append(
@@ -524,18 +526,20 @@ def profile(args) -> int:
     lines = [
         "# Where a hosted follower's CPU goes",
         '',
-        f'Measured {time.strftime("%Y-%m-%d %H:%M")} by `python benchmarks/ceiling.py --profile --steps '
-        f"{args.steps} --profile-seconds {args.profile_seconds} --rate {args.rate}`: the project's team on "
-        f'{args.scenario} (lockstep, recorded, {agents} followers in one follower_host). Once the team steps, '
-        f"the host's threads' CPU times are read from /proc/<pid>/task over {clean_s:.1f} s without "
-        f'sampling, then the host is sampled for {args.profile_seconds} s with',
+        f'Measured {time.strftime("%Y-%m-%d %H:%M")} by `python benchmarks/ceiling.py --profile '
+        f'--steps {args.steps} --profile-seconds {args.profile_seconds} --rate {args.rate}`: the '
+        f"project's team on {args.scenario} (lockstep, recorded, {agents} followers in one "
+        "follower_host). Once the team steps, the host's threads' CPU times are read from "
+        f'/proc/<pid>/task over {clean_s:.1f} s without sampling, then the host is sampled for '
+        f'{args.profile_seconds} s with',
         '',
         f'    {shown}',
         '',
         '(`--native` adds the C/C++ frames under each Python frame). The team ran '
-        f'{team["steps_per_s"]:.0f} steps/s over its whole stepping span, {clean_steps / agents / clean_s:.0f} '
-        f'in the unsampled window and {sampled_steps / agents / sampled_s:.0f} while sampled (py-spy stops '
-        'the process for each sample: the shares below are what the samples saw, the microseconds are the '
+        f'{team["steps_per_s"]:.0f} steps/s over its whole stepping span, '
+        f'{clean_steps / agents / clean_s:.0f} in the unsampled window and '
+        f'{sampled_steps / agents / sampled_s:.0f} while sampled (py-spy stops the process for '
+        'each sample: the shares below are what the samples saw, the microseconds are the '
         f"unsampled window's). Load average {load_start} at the start, {load_end} at the end, on "
         f'{os.cpu_count()} cores shared with other work.',
         '',
@@ -549,25 +553,27 @@ def profile(args) -> int:
             lines.append(f'| {n} | {c:.2f} | {100 * c / cpu_total:.0f} % | {c * us:.1f} |')
     lines += [
         '',
-        f'{cpu_total:.2f} CPU s in {clean_s:.1f} s of wall time for {clean_steps} follower-steps (the '
-        f'states the recorder received in the window): {cpu_total * us:.1f} us of CPU per follower-step, '
-        f'all threads; `{main_thread}` is the main thread (every follower, the executor, the callbacks), '
-        "`dds.*` are Fast DDS's (asynchronous publication, event, shared-memory and UDP receive).",
+        f'{cpu_total:.2f} CPU s in {clean_s:.1f} s of wall time for {clean_steps} follower-steps '
+        f'(the states the recorder received in the window): {cpu_total * us:.1f} us of CPU per '
+        f'follower-step, all threads; `{main_thread}` is the main thread (every follower, the '
+        "executor, the callbacks), `dds.*` are Fast DDS's (asynchronous publication, event, "
+        'shared-memory and UDP receive).',
         '',
         '## The main thread, by what its samples were doing',
         '',
-        'py-spy samples the Python (main) thread only; idle samples (blocked in a wait) are left out. Each '
-        'sample goes to the first category (in this order) one of whose patterns matches a frame of its '
-        'stack (`CATEGORIES` in benchmarks/ceiling.py): a publish inside the diagnostics is diagnostics, an '
-        "input check inside a subscription callback is the inbox, the callback's own work and the message "
-        'conversion is take/convert.',
+        'py-spy samples the Python (main) thread only; idle samples (blocked in a wait) are '
+        'left out. Each sample goes to the first category (in this order) one of whose patterns '
+        'matches a frame of its stack (`CATEGORIES` in benchmarks/ceiling.py): a publish inside '
+        'the diagnostics is diagnostics, an input check inside a subscription callback is the '
+        "inbox, the callback's own work and the message conversion is take/convert.",
         '',
         '| where | samples | share | per follower-step [us] |',
         '|---|---|---|---|',
     ]
     for cat, n in sorted(counts.items(), key=lambda x: -x[1]):
         lines.append(
-            f'| {cat} | {n} | {100 * n / total:.1f} % | {threads[main_thread] * us * n / total:.1f} |'
+            f'| {cat} | {n} | {100 * n / total:.1f} % | '
+            f'{threads[main_thread] * us * n / total:.1f} |'
         )
     lines += [
         '',

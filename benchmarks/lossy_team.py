@@ -131,8 +131,8 @@ def main() -> int:
             runs.append(run_case(loss, profile, args.horizon, fresh_domain()))
             r = runs[-1]
             print(
-                f'  {r["profile"]}, {loss} %: wall {r["wall_s"]:.1f} s, stepping {r["stepping_s"]}, '
-                f'missing {r["missing"]}, codes {r["codes"]}',
+                f'  {r["profile"]}, {loss} %: wall {r["wall_s"]:.1f} s, stepping '
+                f'{r["stepping_s"]}, missing {r["missing"]}, codes {r["codes"]}',
                 file=sys.stderr,
             )
         rows.append(
@@ -149,8 +149,8 @@ def main() -> int:
             }
         )
     print(
-        f'lockstep paper team, {args.horizon:g} s at dt = 1 ms ({int(round(args.horizon * 1000))} steps), '
-        f'every process in one lossy namespace, {args.repeat} run(s) per case (medians)'
+        f'lockstep paper team, {args.horizon:g} s at dt = 1 ms ({int(round(args.horizon * 1000))} '
+        f'steps), every process in one lossy namespace, {args.repeat} run(s) per case (medians)'
     )
     print(
         format_table(

@@ -225,8 +225,8 @@ def main() -> int:
     rt = [r for r in rows if r['mode'] == 'realtime']
     if rt:
         print(
-            '\nrealtime (dt 4 ms, torque limit 300; follower_1 killed at t = 3 s, restarted %.1f s later)'
-            % args.down
+            '\nrealtime (dt 4 ms, torque limit 300; follower_1 killed at t = 3 s, restarted %.1f '
+            's later)' % args.down
         )
         cols = [
             'leader',

@@ -222,8 +222,9 @@ def main() -> int:
     finally:
         shutil.rmtree(work, ignore_errors=True)
     print(
-        f'distributed lockstep at scale: {args.horizon:g} s simulated at dt = 1 ms, followers in one process each '
-        '(hosts -) or in H follower_host processes, + leader + recorder, this 2-core machine'
+        f'distributed lockstep at scale: {args.horizon:g} s simulated at dt = 1 ms, followers in '
+        'one process each (hosts -) or in H follower_host processes, + leader + recorder, this '
+        '2-core machine'
     )
     print(
         format_table(

@@ -232,15 +232,16 @@ def main() -> int:
         + ', '.join(f'eps {e:g}: {v:.4f}' for e, v in reference.items())
     )
     print(
-        "\nthe paper's n1 = 0.5, n2 = 0.7, D = 10 (Table 1); epsilon and rho tuned (the paper gives neither):"
+        "\nthe paper's n1 = 0.5, n2 = 0.7, D = 10 (Table 1); epsilon and rho tuned (the paper "
+        'gives neither):'
     )
     print(format_table(best(paper_rows), cols))
     print('\nwider: n1, n2 and D changed too:')
     print(format_table(best(wide_rows), cols))
     met = [r for r in paper_rows + wide_rows if r['meets_target']]
     print(
-        f'\n{len(paper_rows) + len(wide_rows)} configurations in {time.perf_counter() - t0:.0f} s; '
-        f'target (>= 90 % saved at <= 1.2x the time-triggered error) met by {len(met)}'
+        f'\n{len(paper_rows) + len(wide_rows)} configurations in {time.perf_counter() - t0:.0f} '
+        f's; target (>= 90 % saved at <= 1.2x the time-triggered error) met by {len(met)}'
     )
     out = write_result(
         'trigger_study',

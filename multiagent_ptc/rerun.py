@@ -71,9 +71,9 @@ class RerunReport:
             else f'{self.steps} recorded steps'
         )
         head = (
-            f'follower {self.agent} re-run against {against} ({self.mode}): '
-            f'max |state diff| {self.max_state_error:.3g}, max |tau diff| {self.max_tau_error:.3g}, '
-            f'max |theta diff| {self.max_theta_error:.3g}, event mismatches {self.event_mismatches}'
+            f'follower {self.agent} re-run against {against} ({self.mode}): max |state diff| '
+            f'{self.max_state_error:.3g}, max |tau diff| {self.max_tau_error:.3g}, max |theta '
+            f'diff| {self.max_theta_error:.3g}, event mismatches {self.event_mismatches}'
         )
         if self.first is None:
             return (
@@ -209,6 +209,7 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
     rep.missing_inputs = inbox.total('late')
     if rep.missing_inputs:
         rep.notes.append(
-            f'{rep.missing_inputs} inputs were not there for their own step (newest older one, or the initial one, used)'
+            f'{rep.missing_inputs} inputs were not there for their own step (newest older one, or '
+            'the initial one, used)'
         )
     return rep

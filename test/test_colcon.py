@@ -107,7 +107,8 @@ def test_a_team_runs_from_the_install_space_alone(workspace, tmp_path):
     env['AMENT_PREFIX_PATH'] = str(prefix)
     lookup = (
         'from ament_index_python.packages import get_package_prefix; import os; '
-        "print(os.path.join(get_package_prefix('multiagent_ptc'), 'lib', 'multiagent_ptc', 'team'))"
+        "print(os.path.join(get_package_prefix('multiagent_ptc'), 'lib', 'multiagent_ptc', "
+        "'team'))"
     )
     found = subprocess.run(
         [sys.executable, '-c', lookup], cwd=tmp_path, env=env, capture_output=True, text=True

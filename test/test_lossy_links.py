@@ -178,8 +178,8 @@ def test_realtime_team_with_20_percent_loss_on_every_link_tracks_within_2x_nomin
         for i, d in enumerate(lossy.diagnostics)
     }
     report = (
-        f'median error for t >= {SS_FROM:g} s: simulation {np.round(e_sim, 4)}, '
-        f'lossless {np.round(e_nominal, 4)}, 20 % loss {np.round(e_lossy, 4)}; lossy run diagnostics {diag}'
+        f'median error for t >= {SS_FROM:g} s: simulation {np.round(e_sim, 4)}, lossless '
+        f'{np.round(e_nominal, 4)}, 20 % loss {np.round(e_lossy, 4)}; lossy run diagnostics {diag}'
     )
     print(report)
     # the loss really happened, on every link: each follower dropped ~20 % of what it received
@@ -227,7 +227,8 @@ def test_lockstep_with_20_percent_packet_loss_loses_nothing(tmp_path):
         wall = time.monotonic() - t0
         counters = ns.counters()
     print(
-        f'lockstep under 20 % UDP loss: {wall:.1f} s wall for {LOCKSTEP_HORIZON:g} s simulated; {counters}'
+        f'lockstep under 20 % UDP loss: {wall:.1f} s wall for {LOCKSTEP_HORIZON:g} s simulated; '
+        f'{counters}'
     )
     assert all(c == 0 for c in codes.values()), {
         n: team.log(n)[-1500:] for n, c in codes.items() if c

@@ -375,13 +375,11 @@ def test_a_listed_writer_that_is_not_alive_is_no_clash(tmp_path):
             sys.executable,
             '-c',
             (
-                'import rclpy, sys\n'
-                'from sensor_msgs.msg import JointState\n'
-                'from multiagent_ptc.nodes.common import LIVELINESS_LEASE, qos_profile, state_topic\n'
-                "rclpy.init(); n = rclpy.create_node('follower_1')\n"
-                'p = n.create_publisher(JointState, state_topic(1), qos_profile(10, LIVELINESS_LEASE))\n'
-                "print('up', flush=True)\n"
-                'rclpy.spin(n)\n'
+                'import rclpy, sys\nfrom sensor_msgs.msg import JointState\nfrom '
+                'multiagent_ptc.nodes.common import LIVELINESS_LEASE, qos_profile, '
+                "state_topic\nrclpy.init(); n = rclpy.create_node('follower_1')\np = "
+                'n.create_publisher(JointState, state_topic(1), qos_profile(10, '
+                "LIVELINESS_LEASE))\nprint('up', flush=True)\nrclpy.spin(n)\n"
             ),
         ],
         env=child_env(ROS_DOMAIN_ID=str(domain)),

@@ -91,8 +91,9 @@ def test_a_killed_recorder_loses_at_most_the_recorder_lead_of_team_time(tmp_path
     bag_end = min(ends)
     lost = team_step - bag_end
     print(
-        f'recorder killed at team step >= {team_step}; the bag holds every state up to step {bag_end}: '
-        f'{lost} steps ({lost * dt:.3f} s) of team time lost, bound {lead} ({lead * dt:.3f} s)'
+        f'recorder killed at team step >= {team_step}; the bag holds every state up to step '
+        f'{bag_end}: {lost} steps ({lost * dt:.3f} s) of team time lost, bound {lead} '
+        f'({lead * dt:.3f} s)'
     )
     assert 0 < bag_end < team_step
     assert lost <= lead, (team_step, bag_end, lead)

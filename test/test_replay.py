@@ -368,9 +368,10 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
             continue  # joined near the end of the pass
         span_got, span_want, dev = pacing_errors(p, log_of, rate)
         print(
-            f'{name}: {len(p)} messages over {span_want:.3f} s: span error {1e3 * (span_got - span_want):+.1f} ms; '
-            f'arrival vs recorded pace: median {1e3 * np.median(dev):.2f} ms, p90 {1e3 * np.percentile(dev, 90):.2f} ms, p95 {1e3 * np.percentile(dev, 95):.2f} ms, '
-            f'max {1e3 * dev.max():.2f} ms'
+            f'{name}: {len(p)} messages over {span_want:.3f} s: span error '
+            f'{1e3 * (span_got - span_want):+.1f} ms; arrival vs recorded pace: median '
+            f'{1e3 * np.median(dev):.2f} ms, p90 {1e3 * np.percentile(dev, 90):.2f} ms, p95 '
+            f'{1e3 * np.percentile(dev, 95):.2f} ms, max {1e3 * dev.max():.2f} ms'
         )
         assert abs(span_got - span_want) <= 0.1 * span_want + 0.05, (name, span_got, span_want)
         # a replay that ignores the pace fails the span, one that sends in bursts the median; the 75th
@@ -675,10 +676,9 @@ def test_library_call_with_clock_replays_the_recorded_clock_instead_of_making_on
     --clock on a bag with /clock adds the recorded /clock.
     """
     code = (
-        'import json, sys\n'
-        'from multiagent_ptc.nodes.replay import replay\n'
-        f"counts = replay({BAG!r}, rate=0, topics=['/leader/reference'], start_offset=9.5, clock=True)\n"
-        'print(json.dumps(counts))\n'
+        'import json, sys\nfrom multiagent_ptc.nodes.replay import replay\ncounts = '
+        f"replay({BAG!r}, rate=0, topics=['/leader/reference'], start_offset=9.5, "
+        'clock=True)\nprint(json.dumps(counts))\n'
     )
     res = run([sys.executable, '-c', code], fresh_domain())
     assert res.returncode == 0, res.stderr

@@ -39,7 +39,8 @@ def bag_files(bag: str) -> tuple[str, list[str]]:
         missing = [p for p in files if not os.path.isfile(p)]
         if missing:
             raise BagError(
-                f'{bag}: metadata.yaml lists missing files: {", ".join(map(os.path.basename, missing))}'
+                f'{bag}: metadata.yaml lists missing files: '
+                f'{", ".join(map(os.path.basename, missing))}'
             )
         if files:
             return bag, files
@@ -52,7 +53,8 @@ def bag_files(bag: str) -> tuple[str, list[str]]:
 def _summary(path: str, bag_dir: str, stream):
     if not mcap_is_complete(path):
         raise BagError(
-            f'{path} is incomplete (no summary: its writer did not close it); {_recover_hint(bag_dir)}'
+            f'{path} is incomplete (no summary: its writer did not close it); '
+            f'{_recover_hint(bag_dir)}'
         )
     try:
         reader = make_reader(stream)
@@ -218,7 +220,8 @@ def bag_info(bag_dir: str) -> dict[str, Any]:
     if meta is not None:
         if meta.get('message_count') != count:
             warnings.append(
-                f'metadata.yaml counts {meta.get("message_count")} messages, the MCAP files {count}'
+                f'metadata.yaml counts {meta.get("message_count")} messages, the MCAP files '
+                f'{count}'
             )
         for entry in meta.get('topics_with_message_count') or []:
             tm = entry.get('topic_metadata') or {}

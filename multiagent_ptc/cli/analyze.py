@@ -56,7 +56,8 @@ def _run(args, rec, out) -> int:
         raise ConfigError('bag', 'holds no complete step of the run', args.bag)
     if last < K:
         print(
-            f'warning: samples missing after step {last} of {K}; scoring t <= {last * c["dt"]:.3f} s',
+            f'warning: samples missing after step {last} of {K}; scoring t <= '
+            f'{last * c["dt"]:.3f} s',
             file=sys.stderr,
         )
     tau = np.where(np.isnan(rec.tau), rec.applied, rec.tau)[:last]
@@ -80,9 +81,10 @@ def _run(args, rec, out) -> int:
         else 'no wall span'
     )
     print(
-        f'{args.bag}: {c["name"]}, {c["mode"]}, {c["agents"]} followers, {last} steps of {c["dt"]:g} s '
-        f'({speed}); {total} messages; tau messages {sum(r.events for r in rows)} for {last * c["agents"]} '
-        f'agent-steps ({100 * (1 - sum(r.events for r in rows) / (last * c["agents"])):.1f}% saved)'
+        f'{args.bag}: {c["name"]}, {c["mode"]}, {c["agents"]} followers, {last} steps of '
+        f'{c["dt"]:g} s ({speed}); {total} messages; tau messages {sum(r.events for r in rows)} '
+        f'for {last * c["agents"]} agent-steps '
+        f'({100 * (1 - sum(r.events for r in rows) / (last * c["agents"])):.1f}% saved)'
     )
     outages = _bag_outages(args.bag)
     outage_rows = (

@@ -40,7 +40,8 @@ def format_info(info: dict) -> str:
     meta = f'metadata.yaml v{info["version"]}' if info['metadata'] else 'no metadata.yaml'
     lines = [
         f'bag:      {info["path"]} ({state}; {meta})',
-        f'files:    {", ".join(info["files"])} ({size_text(info["size_bytes"])}, {info["chunks"]} chunks)',
+        f'files:    {", ".join(info["files"])} ({size_text(info["size_bytes"])}, {info["chunks"]} '
+        'chunks)',
         f'messages: {info["message_count"]}',
         f'duration: {info["duration_ns"] / 1e9:.3f} s (start {_seconds(info["start_ns"])}, '
         f'end {_seconds(info["end_ns"])})',
@@ -70,8 +71,8 @@ def format_recover(res: dict) -> str:
         )
     else:
         head = (
-            f'recovered {res["bag_dir"]}: {res["message_count"]} messages on {len(res["topics"])} topics '
-            f'into {res["file"]} (original kept as {res["original"]})'
+            f'recovered {res["bag_dir"]}: {res["message_count"]} messages on {len(res["topics"])} '
+            f'topics into {res["file"]} (original kept as {res["original"]})'
         )
     lines = [head]
     lines += _table(

@@ -336,7 +336,8 @@ def report(
     print(format_table([r.as_dict() for r in rows], AGENT_COLUMNS))
     if outage_rows:
         print(
-            'communication outages (tracking error ||y_i - y_d||, recovery into nu and staying there):'
+            'communication outages (tracking error ||y_i - y_d||, recovery into nu and staying '
+            'there):'
         )
         print(format_table(metrics_mod.outage_rows(outage_rows), metrics_mod.OUTAGE_COLUMNS))
     if out is None:
@@ -360,7 +361,8 @@ def report(
     out.commit()
     if figs:
         print(
-            f'wrote {os.path.join(out.target, "metrics.json")} and {len(figs)} figures to {out.target}'
+            f'wrote {os.path.join(out.target, "metrics.json")} and {len(figs)} figures to '
+            f'{out.target}'
         )
 
 

@@ -124,8 +124,8 @@ def _run(scen, variants, out) -> int:
         summary['agents'] = [r.as_dict() for r in rows]
         table.append(summary)
     print(
-        f'{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.simulation.dt:g} s per run '
-        f'(time-triggered sends {scen.steps * scen.agents} messages)'
+        f'{scen.name}: {scen.agents} followers, {scen.steps} steps of {scen.simulation.dt:g} s '
+        f'per run (time-triggered sends {scen.steps * scen.agents} messages)'
     )
     print(format_table(table, COMPARE_COLUMNS))
     if out is not None:
@@ -133,6 +133,7 @@ def _run(scen, variants, out) -> int:
         path = plots.compare_figure(out.path, [row for row in table if 'events' in row])
         out.commit()
         print(
-            f'wrote {os.path.join(out.target, "compare.json")} and {os.path.join(out.target, os.path.basename(path))}'
+            f'wrote {os.path.join(out.target, "compare.json")} and '
+            f'{os.path.join(out.target, os.path.basename(path))}'
         )
     return EXIT_OK

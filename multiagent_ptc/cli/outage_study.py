@@ -125,8 +125,9 @@ def _run(args, scen, starts, link_sets, lengths, figure, out) -> int:
     wall = time.perf_counter() - t0
     dt, nu = scen.simulation.dt, scen.metrics.nu
     print(
-        f'{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s per run, {len(rows) + 1} runs '
-        f"in {wall:.1f} s; nu = {nu:g} rad; per follower 1/2/.../N; 'never': not back within nu for good"
+        f'{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s per run, '
+        f'{len(rows) + 1} runs in {wall:.1f} s; nu = {nu:g} rad; per follower 1/2/.../N; '
+        "'never': not back within nu for good"
     )
     bm = base.q - base.yd[:, None, :]
     print(

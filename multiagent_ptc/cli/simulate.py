@@ -43,8 +43,8 @@ def _run(args, scen, out) -> int:
     dt, horizon = scen.simulation.dt, scen.simulation.horizon
     rtf = horizon / result.wall_time if result.wall_time > 0 else float('inf')
     print(
-        f'{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s, trigger {result.trigger_name}; '
-        f'{result.wall_time:.2f} s wall, {rtf:.1f}x real time, '
+        f'{scen.name}: {scen.agents} followers, {scen.steps} steps of {dt:g} s, trigger '
+        f'{result.trigger_name}; {result.wall_time:.2f} s wall, {rtf:.1f}x real time, '
         f'{1e6 * result.wall_time / (scen.steps * scen.agents):.1f} us per agent-step'
     )
     report(

@@ -238,7 +238,8 @@ def _run(args, scen, T_rhos, limits, dts, horizon, nu, within, total, out) -> in
     print(format_table(table, SWEEP_COLUMNS))
     if within is None:
         print(
-            f'settled within X = {args.within:g} s: not reported (needs --horizon >= X + {SETTLE_MARGIN:g} s)'
+            f'settled within X = {args.within:g} s: not reported (needs --horizon >= X + '
+            f'{SETTLE_MARGIN:g} s)'
         )
     else:
         print(
@@ -253,8 +254,10 @@ def _run(args, scen, T_rhos, limits, dts, horizon, nu, within, total, out) -> in
     large = [r for r in runs if r.kind == 'large']
     if large:
         print(
-            f'large initial errors ({args.large_error:g} rad): {sum(r.diverged for r in large)} of {len(large)} diverged, '
-            f'{sum(r.settling_time is not None and r.settling_time <= r.T_rho for r in large)} settled by T_rho'
+            f'large initial errors ({args.large_error:g} rad): {sum(r.diverged for r in large)} '
+            f'of {len(large)} diverged, '
+            f'{sum(r.settling_time is not None and r.settling_time <= r.T_rho for r in large)} '
+            'settled by T_rho'
         )
     print(f'{len(runs)} runs in {wall:.1f} s')
     if out is not None:

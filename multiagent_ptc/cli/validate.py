@@ -19,8 +19,9 @@ def run(args) -> int:
         return EXIT_OK
     g, dt = scen.graph, scen.simulation.dt
     print(
-        f'{args.scenario}: ok ({scen.agents} followers, {scen.dof} joints, {scen.steps} steps of {dt:g} s, '
-        f'trigger {scen.trigger.type}, gamma {scen.controller.gamma:.4f}, sigma(L+B) {g.min_singular_value():.4f}'
+        f'{args.scenario}: ok ({scen.agents} followers, {scen.dof} joints, {scen.steps} steps of '
+        f'{dt:g} s, trigger {scen.trigger.type}, gamma {scen.controller.gamma:.4f}, sigma(L+B) '
+        f'{g.min_singular_value():.4f}'
         + (f'; outages: {"; ".join(e.label() for e in scen.outages)}' if scen.outages else '')
         + ')'
     )

@@ -393,9 +393,9 @@ class Inbox:
                 self._held_told = True
                 if self.log is not None:
                     self.log.warning(
-                        f'step {k}: the message of {held[0].name} for this step was rejected; using '
-                        'its last good value (further held inputs are only counted: diagnostics '
-                        'held_inputs)'
+                        f'step {k}: the message of {held[0].name} for this step was rejected; '
+                        'using its last good value (further held inputs are only counted: '
+                        'diagnostics held_inputs)'
                     )
         return self.batch.neighbour_array(states), leader
 
@@ -409,8 +409,9 @@ class Inbox:
         for link in self.links.values():
             if link.held_run > self.max_held:
                 return (
-                    f'no good input from {link.name} for {link.held_run} steps (more than stale_after = '
-                    f'{self.stale_after:g} s), its last good sample held meanwhile; {link.rejections()}'
+                    f'no good input from {link.name} for {link.held_run} steps (more than '
+                    f'stale_after = {self.stale_after:g} s), its last good sample held meanwhile; '
+                    f'{link.rejections()}'
                 )
         return None
 

@@ -175,7 +175,8 @@ def _check_arm(arm, urdf: str) -> None:
         ):
             raise ConfigError(
                 'arm.urdf',
-                f'not a valid URDF (the body of joint {_key(arm.names[j])} needs a finite mass >= 0)',
+                f'not a valid URDF (the body of joint {_key(arm.names[j])} needs a finite mass >= '
+                '0)',
                 urdf,
             )
         if np.linalg.eigvalsh(rot).min() < -1e-9 * max(1.0, float(np.abs(rot).max())):

@@ -299,7 +299,8 @@ class Teardown:
 
     def _expire(self) -> None:
         print(
-            f'{self.name}: ROS teardown still running after {self.LIMIT:g} s; exiting (exit code {self.code})',
+            f'{self.name}: ROS teardown still running after {self.LIMIT:g} s; exiting (exit code '
+            f'{self.code})',
             file=sys.stderr,
             flush=True,
         )
@@ -368,7 +369,8 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
             raise
         except Exception as exc:  # malformed --ros-args
             print(
-                f'{name}: error: bad ROS arguments ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})',
+                f'{name}: error: bad ROS arguments '
+                f'({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})',
                 file=sys.stderr,
             )
             return 2
@@ -579,8 +581,8 @@ class IdentityCheck:
             names.remove(own)  # one of them is this node's (the other one may have the same name)
         where = f'ROS domain {self.node.context.get_domain_id()}, namespace {self.node.get_namespace()}'
         return (
-            f'already published by {", ".join(names)}: another {self.role} runs in {where}; start this '
-            'one (its team) in another ROS_DOMAIN_ID or under another --namespace'
+            f'already published by {", ".join(names)}: another {self.role} runs in {where}; start '
+            'this one (its team) in another ROS_DOMAIN_ID or under another --namespace'
         )
 
 
@@ -658,8 +660,9 @@ class ProcessNode:
         for pub in publishers:
             if pub is not None and not pub.wait_for_all_acked(Duration(seconds=seconds)):
                 self.node.get_logger().warning(
-                    f'{pub.topic_name}: not acknowledged by every subscriber within {seconds:g} s; messages lost on the '
-                    'way may never arrive (lossy link? see config/fastdds_fast_recovery.xml)'
+                    f'{pub.topic_name}: not acknowledged by every subscriber within {seconds:g} '
+                    's; messages lost on the way may never arrive (lossy link? see '
+                    'config/fastdds_fast_recovery.xml)'
                 )
 
     def run(self) -> None:

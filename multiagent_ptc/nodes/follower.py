@@ -338,8 +338,8 @@ class Follower(ProcessNode):
         if refused != self._refused_seen:
             if self._refused_seen == 0:
                 self.node.get_logger().warning(
-                    f'step {k}: the control law gave a non-finite tau; not sent, the last finite tau is held '
-                    '(further refusals are only counted: diagnostics refused_tau)'
+                    f'step {k}: the control law gave a non-finite tau; not sent, the last finite '
+                    'tau is held (further refusals are only counted: diagnostics refused_tau)'
                 )
             self._refused_seen = refused
         if r.events[0]:
@@ -351,8 +351,8 @@ class Follower(ProcessNode):
         bad = self.batch.check()
         if bad is not None:
             raise NodeFailure(
-                f'follower_{self.number}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} s): '
-                f'{bad[1]}; hint: {self.batch.divergence_hint(bad[1])}'
+                f'follower_{self.number}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} '
+                f's): {bad[1]}; hint: {self.batch.divergence_hint(bad[1])}'
             )
         if self.ckpt is not None and self.ckpt.due(k + 1):
             self.save_checkpoint(

@@ -129,8 +129,8 @@ class Leader(ProcessNode):
     def _on_recorder_liveliness(self, info) -> None:
         if self.recorder is not None and info.alive_count == 0 and info.not_alive_count > 0:
             self.node.get_logger().warning(
-                f'the recorder is gone (no liveliness for {LIVELINESS_LEASE:g} s; its bag is flushed up to step '
-                f'{self.recorder}): the run goes on unrecorded'
+                f'the recorder is gone (no liveliness for {LIVELINESS_LEASE:g} s; its bag is '
+                f'flushed up to step {self.recorder}): the run goes on unrecorded'
             )
             self.recorder = None
 

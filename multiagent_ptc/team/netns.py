@@ -42,7 +42,8 @@ def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
     res = subprocess.run(['ip', *args], capture_output=True, text=True, timeout=30)
     if check and res.returncode != 0:
         raise NetnsError(
-            f'ip {" ".join(args)}: {(res.stderr or res.stdout).strip() or f"exit {res.returncode}"}'
+            f'ip {" ".join(args)}: '
+            f'{(res.stderr or res.stdout).strip() or f"exit {res.returncode}"}'
         )
     return res
 
