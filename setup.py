@@ -24,8 +24,8 @@ setup(
     # listing them here would break console scripts on a ROS install, where they are not pip
     # distributions.
     install_requires=['setuptools'],
-    # `colcon test` runs pytest (not unittest) when setup.py names it; the test dependencies themselves
-    # are test_depend keys in package.xml (rosdep) and requirements-test.txt (pip)
+    # `colcon test` runs pytest (not unittest) when setup.py names it; the test dependencies
+    # themselves are test_depend keys in package.xml (rosdep) and requirements-test.txt (pip)
     tests_require=['pytest'],
     extras_require={'test': ['pytest', 'hypothesis', 'rosbags', 'catkin-pkg']},
     zip_safe=False,

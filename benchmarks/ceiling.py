@@ -353,12 +353,12 @@ def bench(args) -> int:
     return 0
 
 
-# -- the profile of the project's follower_host ----------------------------------------------------
+# -- the profile of the project's follower_host ---------------------------------------------------
 
-# where a sample's CPU goes: the first category (in this order) one of whose patterns matches any frame
-# of the sample's stack; so a publish inside publish_diagnostics is diagnostics, the DDS write inside
-# publish_state is the write, an input check inside a subscription callback is the inbox, and the
-# callback's own work (message to Python) is take/convert
+# where a sample's CPU goes: the first category (in this order) one of whose patterns matches any
+# frame of the sample's stack; so a publish inside publish_diagnostics is diagnostics, the DDS
+# write inside publish_state is the write, an input check inside a subscription callback is the
+# inbox, and the callback's own work (message to Python) is take/convert
 CATEGORIES = [
     ('diagnostics', r'publish_diagnostics'),
     ('checkpoint', r'core/checkpoint\.py'),

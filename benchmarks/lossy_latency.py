@@ -51,8 +51,8 @@ def role_pub(count: int, rate: float, ready: str) -> int:
     node = rclpy.create_node('bench_pub')
     pub = node.create_publisher(JointState, TOPIC, _qos())
     deadline = time.monotonic() + 60
-    # both sides matched (the subscriber writes ``ready`` once it sees this publisher): no sample of
-    # the measurement waits for discovery, which under loss can take seconds
+    # both sides matched (the subscriber writes ``ready`` once it sees this publisher): no sample
+    # of the measurement waits for discovery, which under loss can take seconds
     while pub.get_subscription_count() < 1 or not os.path.exists(ready):
         if time.monotonic() > deadline:
             print('pub: no subscriber after 60 s', file=sys.stderr)

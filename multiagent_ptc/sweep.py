@@ -52,7 +52,8 @@ class Run:
     settling_time: float | None  # team: max over followers; None if some follower never settles
     max_tau: float | None  # max |tau| applied to the arm (after the torque limit)
     saturated_share: float | None  # share of agent-steps with a saturated joint
-    # per follower, the settling time into each tolerance of SETTLE_NU ("0.1", "0.05"; None: not settled)
+    # per follower, the settling time into each tolerance of SETTLE_NU ("0.1", "0.05"; None: not
+    # settled)
     agent_settling: dict | None = None
 
 

@@ -37,7 +37,8 @@ MS = 1_000_000
 
 pytestmark = pytest.mark.slow  # every test starts ROS node processes
 
-# instead of the good message of that step (content rejections: the follower holds the last good input)
+# instead of the good message of that step (content rejections: the follower holds the last good
+# input)
 REPLACE = {
     ('f1', 100): 'non_finite',
     ('leader', 110): 'non_finite',
@@ -218,8 +219,9 @@ def _run(tmp, mode: str) -> dict:
                 )
 
         deadline = time.monotonic() + 120
-        # matched: our publishers see follower 2's subscriptions (else the first messages could reach
-        # nobody); in lockstep also follower 2 published its state 0 (it sees our publishers and subscription)
+        # matched: our publishers see follower 2's subscriptions (else the first messages could
+        # reach nobody); in lockstep also follower 2 published its state 0 (it sees our publishers
+        # and subscription)
         while (not realtime and rogue.progress() < 0) or any(
             p.get_subscription_count() < 1 for p in rogue.pubs.values()
         ):

@@ -242,7 +242,8 @@ def test_definition_matches_rosbags_typestore(type_name):
 
 
 def test_definition_order_is_rosbag2s():
-    # dependencies sorted per file, depth first: DiagnosticStatus (and its KeyValue) before std_msgs/Header
+    # dependencies sorted per file, depth first: DiagnosticStatus (and its KeyValue) before
+    # std_msgs/Header
     text = message_definition('diagnostic_msgs/msg/DiagnosticArray')
     headers = [line[5:] for line in text.splitlines() if line.startswith('MSG: ')]
     assert headers == [
@@ -343,7 +344,7 @@ def test_qos_yaml():
         qos_profile_yaml([{'depht': 3}])
 
 
-# -- a bag with several topics and out-of-order receive stamps -----------------------------------------
+# -- a bag with several topics and out-of-order receive stamps ------------------------------------
 T0 = 1_700_000_000_000_000_000
 
 
@@ -624,7 +625,7 @@ def test_writer_rejects_misuse(tmp_path):
         assert reader.message_count == 0
 
 
-# -- recovery -------------------------------------------------------------------------------------------
+# -- recovery -------------------------------------------------------------------------------------
 def _clock_values(log_ns):
     return {'clock': stamp(log_ns)}
 
@@ -916,7 +917,7 @@ def test_recover_after_sigkill(tmp_path):
     assert pad[:last_flushed] == list(range(last_flushed))
 
 
-# -- command line ---------------------------------------------------------------------------------------
+# -- command line ---------------------------------------------------------------------------------
 def _parser():
     p = argparse.ArgumentParser(prog='multiagent-ptc')
     sub = p.add_subparsers(dest='command', required=True)

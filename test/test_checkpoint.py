@@ -147,7 +147,8 @@ def test_a_write_cut_short_leaves_the_previous_checkpoint(short, tmp_path):
         f.seek(checkpoint.SLOT + checkpoint._HEAD.size + 20)
         f.write(b'\0' * 40)
     assert checkpoint.load(file, digest, 2)['step'] == 11
-    # a writer opened on it goes on after the newest valid sequence number and overwrites the torn slot
+    # a writer opened on it goes on after the newest valid sequence number and overwrites the torn
+    # slot
     w = checkpoint.CheckpointFile(file)
     w.write(checkpoint.snapshot(batch, 13, digest, 2))
     w.close()

@@ -44,7 +44,7 @@ def no_computation(monkeypatch):
     monkeypatch.setattr('multiagent_ptc.rerun.rerun', boom)
 
 
-# --------------------------------------------------------------------------- numeric flags, at parse time
+# -------------------------------------------------------------------- numeric flags, at parse time
 
 
 @pytest.mark.parametrize(
@@ -100,7 +100,7 @@ def test_flag_checkers_take_good_values():
     assert POSITIVE('2.5') == 2.5
 
 
-# --------------------------------------------------------------------------- flags checked before computing
+# ------------------------------------------------------------------ flags checked before computing
 
 
 @pytest.mark.parametrize(
@@ -255,7 +255,7 @@ def test_memory_estimate_grows_with_the_run_a_little_faster_than_its_peak():
         assert grown <= estimated <= 1.3 * grown, (path, changes, grown, estimated)
 
 
-# --------------------------------------------------------------------------- bags a recorder left behind
+# --------------------------------------------------------------------- bags a recorder left behind
 
 
 @pytest.fixture(scope='module')

@@ -226,7 +226,8 @@ def test_unreachable_follower_in_cycle_not_reached():
 
 
 def test_edge_direction_matters():
-    # follower 1 hears follower 2 (a_12 > 0), but follower 1 is the pinned one: 2 cannot hear anyone
+    # follower 1 hears follower 2 (a_12 > 0), but follower 1 is the pinned one: 2 cannot hear
+    # anyone
     A = [[0, 1], [0, 0]]
     _, msg = _reject(A, [1, 0])
     assert 'follower(s) 2 are not' in msg

@@ -448,7 +448,8 @@ def test_lockstep_holding_a_rejected_input_is_bounded_by_stale_after(paper):
         if inbox.starved() is not None:
             starved_at = k
             break
-    # held at 0..4, good at 5, held again from 6: the 11th held step in a row (step 16) is one too many
+    # held at 0..4, good at 5, held again from 6: the 11th held step in a row (step 16) is one too
+    # many
     assert starved_at == 16 and inbox.links[j].held_run == 11
     why = inbox.starved()
     assert (

@@ -108,9 +108,9 @@ def test_lockstep_run_equals_the_in_process_simulation(lockstep_team):
 
 
 def test_realtime_run_tracks_the_leader(tmp_path):
-    # 250 Hz and a torque limit above the nominal run's max |tau|: five processes at 1 kHz overrun this
-    # 2-core machine (more so a loaded CI box), and stale inputs can destabilise the high-gain loop
-    # (the overruns and late inputs are counted in the diagnostics)
+    # 250 Hz and a torque limit above the nominal run's max |tau|: five processes at 1 kHz overrun
+    # this 2-core machine (more so a loaded CI box), and stale inputs can destabilise the high-gain
+    # loop (the overruns and late inputs are counted in the diagnostics)
     path = short_scenario(tmp_path, 2.0, simulation={'dt': 0.004, 'torque_limit': 300.0})
     team = Team(
         path, str(tmp_path), mode='realtime', params={'start_at': f'{time.time() + 10.0:.3f}'}
@@ -130,8 +130,9 @@ def test_realtime_run_tracks_the_leader(tmp_path):
         i + 1: (d.get('late_inputs'), d.get('overruns')) for i, d in enumerate(run.diagnostics)
     }
     assert ok.mean() > 0.95, late
-    # close to the simulator's band, not equal: on a loaded machine overruns and late inputs perturb it
-    # for a while (counted in the diagnostics), so most of the time and the median of the last second
+    # close to the simulator's band, not equal: on a loaded machine overruns and late inputs
+    # perturb it for a while (counted in the diagnostics), so most of the time and the median of
+    # the last second
     inside = (err[after][ok] < 2 * team.sc.metrics.nu).all(axis=1)
     assert inside.mean() > 0.8, late
     last = run.times >= run.times[-1] - 1.0
@@ -214,11 +215,13 @@ def test_a_vanished_follower_stops_the_run_with_a_clear_error_not_a_hang(tmp_pat
     team.procs['follower_1'].kill()  # SIGKILL: no goodbye
     codes = team.wait(timeout=45)
     assert codes['follower_1'] == -9
-    # its out-neighbours and the leader notice within the timeout and stop with exit code 1, naming it
+    # its out-neighbours and the leader notice within the timeout and stop with exit code 1, naming
+    # it
     for name in ('follower_2', 'follower_3', 'leader'):
         assert codes[name] == 1, team.log(name)[-1500:]
         assert 'follower_1' in team.log(name)
-    # the leader tells the dead follower (its liveliness lapsed) from the ones blocked waiting for it
+    # the leader tells the dead follower (its liveliness lapsed) from the ones blocked waiting for
+    # it
     leader = team.log('leader')
     assert 'gone (no liveliness for 1 s): follower_1 (last at step' in leader, leader
     gone = leader.split('gone (no liveliness for 1 s): ')[1].split(';')[0]

@@ -32,7 +32,8 @@ HORIZON = 2.0  # simulated seconds, lockstep (dt 1 ms: 2000 steps)
 
 pytestmark = pytest.mark.slow  # root, network namespaces and ROS node processes
 
-# per variant: can the links carry multicast, is there a discovery server (environments: discovery_env)
+# per variant: can the links carry multicast, is there a discovery server (environments:
+# discovery_env)
 VARIANTS = {
     'multicast': dict(multicast=True, server=False),
     'static_peers': dict(multicast=False, server=False),
@@ -67,7 +68,8 @@ def discovery_env(variant: str, net: netns.PrivateNet, server_host: int | None, 
     }
     if node == 'recorder':
         # the recorder subscribes to a topic once it sees its publishers in the ROS graph; a plain
-        # client of the discovery server only hears of topics it has endpoints on, a super client of all
+        # client of the discovery server only hears of topics it has endpoints on, a super client
+        # of all
         env['ROS_SUPER_CLIENT'] = 'TRUE'
     return env
 

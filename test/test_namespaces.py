@@ -37,7 +37,7 @@ def short_scenario(tmp_path, horizon: float, name: str = 'scenario.yaml') -> str
     return str(path)
 
 
-# --- names, without processes ---------------------------------------------------------------------
+# --- names, without processes --------------------------------------------------------------------
 
 
 def test_topic_names_are_relative_and_unchanged_without_a_namespace():
@@ -135,7 +135,7 @@ def test_team_command_refuses_a_bad_namespace_with_one_line(tmp_path):
     assert res.returncode == 2 and len(lines) == 1 and '--namespace' in lines[0], res.stderr
 
 
-# --- two teams in one domain ----------------------------------------------------------------------
+# --- two teams in one domain ---------------------------------------------------------------------
 
 
 @pytest.mark.slow
@@ -239,7 +239,7 @@ def topics_of(team) -> set[str]:
     return {t['name'] for t in bag_info(team.bag)['topics']}
 
 
-# --- duplicate identities -------------------------------------------------------------------------
+# --- duplicate identities ------------------------------------------------------------------------
 
 
 def follower_argv(scenario: str, agent: int, namespace: str | None = None) -> list[str]:

@@ -200,7 +200,7 @@ def test_with_changes_replaces_the_outages_list(paper):
         paper.with_changes({'outages': [{'start': 1.0, 'end': 0.0, 'links': 'all'}]})
 
 
-# --------------------------------------------------------------------------- the step grid and cut()
+# ------------------------------------------------------------------------- the step grid and cut()
 
 
 @pytest.mark.parametrize('dt', [0.001, 0.0001, 0.003, 0.1, 1 / 3])
@@ -370,7 +370,7 @@ def test_per_agent_leader_rows_equal_the_shared_sample_bit_for_bit(paper):
         assert np.array_equal(ra.tau, rb.tau) and np.array_equal(a.x, b.x)
 
 
-# --------------------------------------------------------------------------- degradation and metrics
+# ------------------------------------------------------------------------- degradation and metrics
 
 
 @pytest.fixture(scope='module')
@@ -461,7 +461,7 @@ def test_paper_outage_config_loads_and_simulates_without_diverging():
     assert tracking_error(r.q, r.yd)[-1].max() < sc.metrics.nu
 
 
-# --------------------------------------------------------------------------- the command line and the figure
+# ----------------------------------------------------------------- the command line and the figure
 
 
 @pytest.mark.slow

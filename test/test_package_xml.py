@@ -15,8 +15,9 @@ import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-# Python import name -> the rosdep key that provides it. A third-party import missing here fails the
-# test: find its key in rosdistro (rosdep/python.yaml, rosdep/base.yaml, jazzy/distribution.yaml).
+# Python import name -> the rosdep key that provides it. A third-party import missing here fails
+# the test: find its key in rosdistro (rosdep/python.yaml, rosdep/base.yaml,
+# jazzy/distribution.yaml).
 KEYS = {
     'rclpy': 'rclpy',
     'rcl_interfaces': 'rcl_interfaces',

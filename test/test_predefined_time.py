@@ -32,7 +32,8 @@ def settling_integral(alpha, beta):
 
 @pytest.mark.parametrize('alpha,beta', [(0.5, 3.0), (0.3, 1.5), (0.8, 5.0), (0.1, 2.0)])
 def test_gamma_is_the_settling_time_bound(alpha, beta):
-    # V' <= -(gamma/T)(V^p + b V^q) reaches 0 from any V(0) within T exactly when gamma equals the integral
+    # V' <= -(gamma/T)(V^p + b V^q) reaches 0 from any V(0) within T exactly when gamma equals the
+    # integral
     assert gamma_lemma7(alpha, beta) == pytest.approx(settling_integral(alpha, beta), rel=1e-7)
 
 

@@ -348,7 +348,8 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
     assert len(pubs) == 1
     assert pubs[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE
     assert pubs[0].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-    # --start: every message received is from the window; split into passes where the stamps go back
+    # --start: every message received is from the window; split into passes where the stamps go
+    # back
     arrivals = [(a, stamp_ns(deserialize_message(d, JointState))) for a, d in leader]
     assert all(s in log_of for _, s in arrivals)
     passes, cur = [], [arrivals[0]]
@@ -360,8 +361,8 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
     passes.append(cur)
     # --loop: the second pass is whole, from the start offset on (nothing lost)
     assert [s for _, s in passes[1]] == sorted(log_of, key=log_of.get)
-    # the pace: a whole pass, and the pass the subscriber joined, less its first 0.3 s (the messages sent
-    # while the subscriber was being matched arrive in one burst)
+    # the pace: a whole pass, and the pass the subscriber joined, less its first 0.3 s (the
+    # messages sent while the subscriber was being matched arrive in one burst)
     joined = [x for x in passes[0] if x[0] >= passes[0][0][0] + 0.3]
     for name, p in (('whole pass', passes[1]), ('joined pass', joined)):
         if name == 'joined pass' and len(p) < 200:
@@ -374,12 +375,13 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
             f'{1e3 * np.percentile(dev, 95):.2f} ms, max {1e3 * dev.max():.2f} ms'
         )
         assert abs(span_got - span_want) <= 0.1 * span_want + 0.05, (name, span_got, span_want)
-        # a replay that ignores the pace fails the span, one that sends in bursts the median; the 75th
-        # percentile bounds the stragglers (36 ms measured with a busy loop competing for the 2 cores)
+        # a replay that ignores the pace fails the span, one that sends in bursts the median; the
+        # 75th percentile bounds the stragglers (36 ms measured with a busy loop competing for the
+        # 2 cores)
         assert np.median(dev) < 0.005 and np.percentile(dev, 75) < 0.05, name
 
 
-# --- 2b. --clock on a bag without /clock -----------------------------------------------------------
+# --- 2b. --clock on a bag without /clock ---------------------------------------------------------
 
 
 @pytest.fixture(scope='module')
@@ -471,7 +473,8 @@ def test_clock_publishes_the_recorded_times_and_qos_follows_the_bag(small_bag):
     for a, b in zip(got, want):
         assert stamp_ns(a) == stamp_ns(b) and list(a.name) == list(b.name)
         assert np.array_equal(a.position, b.position) and np.array_equal(a.velocity, b.velocity)
-    # the clock: ticks every 1 ms of bag time from the first log time, and the last log time at the end
+    # the clock: ticks every 1 ms of bag time from the first log time, and the last log time at the
+    # end
     first, last = recorded[0][0], recorded[-1][0]
     ticks = list(range(first, last + 1, 1_000_000)) + [last]
     assert printed_counts(out)['/clock'] == len(ticks)
@@ -602,8 +605,9 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
     overrides.write_text(f'{topic}:\n  durability: transient_local\n')
     recorded = read_values(BAG)
     final = {i: np.array(recorded[in_namespace(state_topic(i))][-1].position) for i in (2, 3)}
-    # a replay is paced by the recorded times, not by its readers: a window of 500 lets the followers
-    # accept samples up to 4 * 500 + 3 steps ahead of the step they are at while they start up
+    # a replay is paced by the recorded times, not by its readers: a window of 500 lets the
+    # followers accept samples up to 4 * 500 + 3 steps ahead of the step they are at while they
+    # start up
     team = Team(PAPER, str(tmp_path), record=False, params={'window': 500, 'timeout': 30.0})
     procs = {i: team.start_node(f'follower_{i}', 'follower', {'agent_id': i}) for i in (2, 3)}
     probe = GraphProbe(team.domain)  # the followers' state reader (the leader's, in a team)
@@ -650,7 +654,7 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
         np.testing.assert_allclose(np.array(last[i].position), final[i], rtol=0, atol=1e-9)
 
 
-# --- 3. --topics, --start, --loop, SIGINT ----------------------------------------------------------
+# --- 3. --topics, --start, --loop, SIGINT --------------------------------------------------------
 
 
 @pytest.mark.slow
@@ -726,7 +730,7 @@ def test_sigint_mid_replay_exits_0_promptly_with_the_counts_so_far():
     assert 0 < total < 56722
 
 
-# --- 4. bad input: one line on stderr, exit 2 --------------------------------------------------------
+# --- 4. bad input: one line on stderr, exit 2 ----------------------------------------------------
 
 
 @pytest.mark.slow

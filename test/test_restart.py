@@ -22,7 +22,8 @@ def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(t
     path = short_scenario(tmp_path, 8.0)
     ckpt = tmp_path / 'checkpoints'
     ckpt.mkdir()
-    # checkpoints every 20 steps: the restarted follower recomputes up to 20 steps from its inputs' history
+    # checkpoints every 20 steps: the restarted follower recomputes up to 20 steps from its inputs'
+    # history
     team = Team(
         path,
         str(tmp_path),
@@ -49,7 +50,8 @@ def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(t
     log = team.log('follower_1_restarted')
     assert 'resumed from' in log, log[-1500:]
     resumed = int(log.split('resumed from')[1].split('step ')[1].split(',')[0])
-    # it went on from where it was (at most window + agents + 2 + checkpoint_every steps back), not from the start
+    # it went on from where it was (at most window + agents + 2 + checkpoint_every steps back), not
+    # from the start
     assert resumed >= int(1.0 / team.sc.simulation.dt) - (50 + 3 + 2 + 20)
     # nothing was lost or rejected: the run is the in-process simulation's, to 1e-9
     assert_equals_simulation(team)
@@ -67,9 +69,10 @@ def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(t
 def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_again(tmp_path):
     from multiagent_ptc.recorded_run import load_run
 
-    # 250 Hz (five processes at 1 kHz overrun this machine) and a slow leader: the restarted follower's arm
-    # stood still for the seconds its process was down, and at 250 Hz the law diverges for a large share of
-    # initial errors above ~0.5 rad (README, Reliability); this leader moves < 0.3 rad in that time
+    # 250 Hz (five processes at 1 kHz overrun this machine) and a slow leader: the restarted
+    # follower's arm stood still for the seconds its process was down, and at 250 Hz the law
+    # diverges for a large share of initial errors above ~0.5 rad (README, Reliability); this
+    # leader moves < 0.3 rad in that time
     path = short_scenario(
         tmp_path,
         14.0,

@@ -226,7 +226,8 @@ def _unit_bad():
     )
 
 
-# path -> (rule(x, data) True when valid on its own, integer field, sane values, certainly bad values(data), assumes)
+# path -> (rule(x, data) True when valid on its own, integer field, sane values, certainly bad
+# values(data), assumes)
 def _positive(lo, hi):
     return (lambda x, d: x > 0, False, st.floats(lo, hi), lambda d: _pos_bad(), ())
 
@@ -533,8 +534,9 @@ def matrix_edit(draw, case):
         else:
             x = [[x]]
         d[sec][key] = x
-        # wrapping a pinning vector, or dropping an agent from a matrix of initial states, is still a shape error;
-        # wrapping an initial vector gives a 1 x n matrix: wrong for N > 1 agents (both bases have 3 or 5)
+        # wrapping a pinning vector, or dropping an agent from a matrix of initial states, is still
+        # a shape error; wrapping an initial vector gives a 1 x n matrix: wrong for N > 1 agents
+        # (both bases have 3 or 5)
         case.add(
             Edit(path, f'shape {how} = {x!r}', invalid=True, assumes=shape_assumes, exact=path)
         )
@@ -1516,7 +1518,7 @@ def test_yaml_alias_bomb_rejected_at_once(workdir, path, value):
     assert time.perf_counter() - start < 2.0
 
 
-# --------------------------------------------------------------------------- through the command line
+# ------------------------------------------------------------------------ through the command line
 
 
 def _validate(path: str, *extra: str):
@@ -1559,8 +1561,9 @@ def _setter(path, value):
     return edit
 
 
-# one of each kind, most of them files that gave a traceback or a wrong 'ok' before the loader was fixed; the
-# rest of the kinds run in process above, and test_scenario.py runs a few more through the command line
+# one of each kind, most of them files that gave a traceback or a wrong 'ok' before the loader was
+# fixed; the rest of the kinds run in process above, and test_scenario.py runs a few more through
+# the command line
 CLI_CASES = {
     'alpha-string': _case('controller.alpha', _setter('controller.alpha', '0.5')),
     'adjacency-string-entry': _case(

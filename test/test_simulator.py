@@ -15,7 +15,8 @@ def test_paper_run_tracks_the_leader(paper, paper_run):
     after = r.times >= T
     # every follower inside a small neighbourhood of the leader after T_rho, and it stays there
     assert err[after].max() < 0.1
-    # the band grows along the chain of the graph (agents 2 and 3 follow agent 1): 0.02 / 0.04 / 0.06 rad
+    # the band grows along the chain of the graph (agents 2 and 3 follow agent 1): 0.02 / 0.04 /
+    # 0.06 rad
     band = err[after].max(axis=0)
     assert band[0] < 0.03 and band[1] < 0.05 and band[2] < 0.07
     assert np.all(np.isfinite(r.q)) and np.all(np.isfinite(r.tau))
@@ -82,7 +83,8 @@ def test_batches_of_one_equal_the_team_batch_bit_for_bit(paper):
 
 
 def test_divergence_is_detected_with_step_and_agent(paper):
-    # random-like initial state at a coarse step: the beta = 3 cubic term makes the sampled loop blow up
+    # random-like initial state at a coarse step: the beta = 3 cubic term makes the sampled loop
+    # blow up
     sc = paper.with_changes(
         {
             'simulation.dt': 0.01,

@@ -63,7 +63,8 @@ def test_switching_per_joint_and_norm_rules():
     assert [f[0] for f in flags] == [True, False, True]
     np.testing.assert_array_equal(held[2], [[1.5, 2.0]])
     norm = SwitchingThreshold(0.2, 0.5, 0.7, 10.0, rule='norm')
-    # ||tau|| = sqrt 2: threshold 0.2 sqrt2 + 0.5 = 0.783; ||e|| = 0.707 -> no; then ||(0.5, 1)|| = 1.118 -> yes
+    # ||tau|| = sqrt 2: threshold 0.2 sqrt2 + 0.5 = 0.783; ||e|| = 0.707 -> no; then ||(0.5, 1)|| =
+    # 1.118 -> yes
     flags, _ = run(norm, omegas)
     assert [f[0] for f in flags] == [True, False, True]
 
@@ -140,7 +141,8 @@ def test_dynamic_trigger_is_the_switching_rule_without_credit_and_spends_its_cre
         assert dyn.update(k, [[1.1, 1.0]]) == [False]
     eta = dyn.eta[0]
     assert eta > 0.01  # credit built up: ~ (b - |e|) / lambda
-    # an excursion beyond the static bound: the switching rule fires at once, the dynamic one spends eta first
+    # an excursion beyond the static bound: the switching rule fires at once, the dynamic one
+    # spends eta first
     assert sw.update(200, [[1.0 + 0.8, 1.0]]) == [True]
     assert dyn.update(200, [[1.0 + 0.8, 1.0]]) == [False] and dyn.eta[0] < eta
     fired = next(k for k in range(201, 5000) if dyn.update(k, [[1.0 + 0.8, 1.0]])[0])

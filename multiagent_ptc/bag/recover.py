@@ -245,7 +245,8 @@ def recover(
         dropped['bytes'] = scan.dropped_bytes
         dropped['reason'] = None if scan.complete else scan.stop_reason
         result['source_complete'] = scan.complete
-        # keep the originals, then swap each file in with one rename: the folder is never less than a bag
+        # keep the originals, then swap each file in with one rename: the folder is never less than
+        # a bag
         backup = _backup_dir(bag_dir)
         _keep(source, os.path.join(backup, name))
         if os.path.exists(meta_path):

@@ -103,7 +103,8 @@ def run(args) -> int:
     lengths = _floats(args.lengths, '--lengths')
     link_sets = [(t.strip(), parse_links(t)) for t in args.links.split(',') if t.strip()]
     figure = _figure(args.figure, starts, [text for text, _ in link_sets], lengths)
-    # every entry checked by the loader before anything runs; every run's result is kept (the figure's pick)
+    # every entry checked by the loader before anything runs; every run's result is kept (the
+    # figure's pick)
     variants = [
         scen.with_changes({'outages': [{'start': start, 'end': start + length, 'links': links}]})
         for start in starts

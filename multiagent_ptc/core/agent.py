@@ -82,7 +82,8 @@ class AgentBatch:
         N, n = len(self.ids), sc.dof
         sim, arm, rbf = sc.simulation, sc.arm, sc.rbf
         self.size, self.dof, self.dt = N, n, sim.dt
-        # the arms (eq. 2), with the masses and lengths of the scenario's plant section (1: the URDF's)
+        # the arms (eq. 2), with the masses and lengths of the scenario's plant section (1: the
+        # URDF's)
         self.plant = Team(
             [
                 scaled_arm(
@@ -121,14 +122,16 @@ class AgentBatch:
         # dim v_{i,1} (eq. 25): own position, the in-neighbours', the leader's if pinned
         m1 = [n * (1 + len(x) + (1 if p else 0)) for x, p in zip(self.neighbours, self.pinned)]
         db = (graph.in_degree + graph.pinning)[self.ids]
-        # one row per agent: slot weights a_ij, slot masks, b_i, d_i + b_i, m (see controller.control_batch)
+        # one row per agent: slot weights a_ij, slot masks, b_i, d_i + b_i, m (see
+        # controller.control_batch)
         self.graph_rows = np.array(
             [
                 w + mk + [float(bi), float(d), float(m)]
                 for w, mk, bi, d, m in zip(weights, masks, b, db, m1)
             ]
         ).reshape(N, 2 * S + 3)
-        # flat indices into x of the (N, S, 2, n) slot array when every in-neighbour is in this batch
+        # flat indices into x of the (N, S, 2, n) slot array when every in-neighbour is in this
+        # batch
         rows = {i: a for a, i in enumerate(self.ids)}
         self._team_slots = None
         if all(j in rows for x in self.neighbours for j in x):

@@ -21,10 +21,11 @@ import numpy as np
 from .predefined_time import gamma_algorithm1, gamma_lemma7, sig, varpi_ratio, VarpiTerm
 from .rbf import squared_norm_diagonal
 
-# columns of the per-agent graph row G (see Controller.graph_rows): S slot weights a_ij, S slot masks,
-# then b_i, d_i + b_i, m = dim v_{i,1}
+# columns of the per-agent graph row G (see Controller.graph_rows): S slot weights a_ij, S slot
+# masks, then b_i, d_i + b_i, m = dim v_{i,1}
 G_B, G_DB, G_M = 0, 1, 2
-# the output block W (N, 5 n + 3): z1, z2, alpha1, alpha2, omega (n each), d theta/dt, ||S_1||^2, ||S_2||^2
+# the output block W (N, 5 n + 3): z1, z2, alpha1, alpha2, omega (n each), d theta/dt, ||S_1||^2,
+# ||S_2||^2
 
 
 @dataclass(frozen=True)
@@ -43,9 +44,10 @@ class ControllerParams:
     rho: float
     n_bar: float
     gamma_rule: str = 'lemma7'  # or "algorithm1"
-    # Not in the paper (the initial-state study, docs/studies): with a bound R, the beta-term of eqs. (27)/(46) uses
-    # min(z^T z, R) in s^((beta-1)/2), so the law is the paper's inside z^T z <= R and its gain stops
-    # growing outside (beta = 3: linear instead of cubic in z there). None: the paper's law everywhere.
+    # Not in the paper (the initial-state study, docs/studies): with a bound R, the beta-term of
+    # eqs. (27)/(46) uses min(z^T z, R) in s^((beta-1)/2), so the law is the paper's inside z^T z
+    # <= R and its gain stops growing outside (beta = 3: linear instead of cubic in z there). None:
+    # the paper's law everywhere.
     beta_region: float | None = None
     theta0: float = 0.0  # theta_hat_i(0), the adaptive estimate's start (eq. 51)
     # how eq. (51) is stepped from t_k to t_k+1: "implicit" (the leakage at t_k+1, one scalar root:
@@ -56,13 +58,15 @@ class ControllerParams:
     # eq. 45) or "per_joint" tanh(n_bar (M^-1 z2)_j / eps) (eq. 40 as printed, with scalar n_bar)
     nbar_term: str = 'scalar'
     # not in the paper: alpha_{i,1} of eq. (27) plus (sum_j a_ij q_j' + b_i y_d')/(d_i + b_i), the
-    # velocity the consensus error needs from what follower i hears (its in-neighbours, y_d' if pinned)
+    # velocity the consensus error needs from what follower i hears (its in-neighbours, y_d' if
+    # pinned)
     velocity_feedforward: bool = False
-    # not in the paper: omega_i of eq. (40) plus G_i(q_i) of the controller's model of the arm (the URDF's,
-    # as M_i in eq. 46), so that the feedback terms need not hold the arm up with a tracking error
+    # not in the paper: omega_i of eq. (40) plus G_i(q_i) of the controller's model of the arm (the
+    # URDF's, as M_i in eq. 46), so that the feedback terms need not hold the arm up with a
+    # tracking error
     gravity_compensation: bool = False
-    # not in the paper: with a torque limit, omega_i is scaled as a vector into it (its direction kept)
-    # instead of each joint being clipped at the arm, which turns a coupled arm's input askew
+    # not in the paper: with a torque limit, omega_i is scaled as a vector into it (its direction
+    # kept) instead of each joint being clipped at the arm, which turns a coupled arm's input askew
     torque_scaling: bool = False
 
     @property
@@ -402,8 +406,9 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
             for s in range(S):
                 e += G[i, s] * (x[base + j] - nbr[i, s, 0, j])
             W[i, j] = e + b * (x[base + j] - leader[li, 0, j])
-        # RBF inputs (eqs. 25, 38): v_{i,1} = [q_i, q_j (j in N_i), y_d if b_i > 0]; v_{i,2} = [v_{i,1},
-        # the matching velocities]. ||S||^2 needs ||v||^2 and sum(v) (rbf.squared_norm_diagonal).
+        # RBF inputs (eqs. 25, 38): v_{i,1} = [q_i, q_j (j in N_i), y_d if b_i > 0]; v_{i,2} =
+        # [v_{i,1}, the matching velocities]. ||S||^2 needs ||v||^2 and sum(v)
+        # (rbf.squared_norm_diagonal).
         sq, tq, sv, tv = 0.0, 0.0, 0.0, 0.0
         for j in range(n):
             p, r = x[base + j], x[off + base + j]
@@ -432,7 +437,8 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
         s1 = 0.0
         for j in range(n):
             s1 += W[i, j] * W[i, j]
-        # eq. (27): alpha_{i,1} = ((-(1+sigma)/2 + gain(s1)) z_{i,1} - theta r1 z_{i,1}) / (d_i + b_i)
+        # eq. (27): alpha_{i,1} = ((-(1+sigma)/2 + gain(s1)) z_{i,1} - theta r1 z_{i,1}) / (d_i +
+        # b_i)
         k1 = (
             k0 + predefined_time_gain(s1, ca, cb, pb, lam1, pw1, c01, c11, region) - th * S1 * h1
         ) / db
@@ -449,8 +455,8 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
             z2 = x[off + base + j] - a1
             W[i, n + j] = z2
             s2 += z2 * z2
-        # eq. (46): alpha_{i,2} = M_i a_i, a_i = (-(1+sigma)/2 + gain(s2) - theta r2) z_{i,2} - (d_i + b_i) z_{i,1};
-        # eq. (40) needs z2^T M^-1 alpha2 = z2^T a_i and z2^T M^-1 1
+        # eq. (46): alpha_{i,2} = M_i a_i, a_i = (-(1+sigma)/2 + gain(s2) - theta r2) z_{i,2} -
+        # (d_i + b_i) z_{i,1}; eq. (40) needs z2^T M^-1 alpha2 = z2^T a_i and z2^T M^-1 1
         k2 = k0 + predefined_time_gain(s2, ca, cb, pb, lam2, pw2, c02, c12, region) - th * S2 * h2
         za, zm = 0.0, 0.0
         for r in range(n):
@@ -461,7 +467,8 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
             W[i, 3 * n + r] = acc
             za += W[i, n + r] * (k2 * W[i, n + r] - db * W[i, r])
             zm += W[i, n + r] * row
-        # eq. (40): omega_i = -(1+rho) (tanh(z2^T M^-1 alpha2 / eps) alpha2 + n_bar tanh(n_bar z2^T M^-1 1 / eps) 1)
+        # eq. (40): omega_i = -(1+rho) (tanh(z2^T M^-1 alpha2 / eps) alpha2 + n_bar tanh(n_bar z2^T
+        # M^-1 1 / eps) 1)
         f1 = omf * math.tanh(za * inv_eps)
         if (
             nbar_joint

@@ -290,8 +290,9 @@ class Inbox:
         self.batch, self.mode, self.dt, self.log = batch, mode, sc.simulation.dt, log
         self.stale_after = stale_after
         # Lockstep bounds the held steps by simulated time, not by the wall clock: the outcome of a
-        # lockstep run must not depend on the machine's speed (on a wall-clock bound a fast run could
-        # finish on invented input where a slow one fails); realtime's stale bound is the same time.
+        # lockstep run must not depend on the machine's speed (on a wall-clock bound a fast run
+        # could finish on invented input where a slow one fails); realtime's stale bound is the
+        # same time.
         self.max_held = (
             math.ceil(stale_after / self.dt - 1e-9) if math.isfinite(stale_after) else math.inf
         )

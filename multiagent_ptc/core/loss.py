@@ -49,7 +49,8 @@ class Dropper:
     def __init__(self, rate: float, seed: int = 0, link: str = ''):
         check_drop_parameters(rate, seed)
         self.rate = float(rate)
-        # a string seed is hashed with SHA-512 by random.seed: stable across runs and Python versions
+        # a string seed is hashed with SHA-512 by random.seed: stable across runs and Python
+        # versions
         self._random = random.Random(f'{seed}/{link}').random
         self.seen = 0
         self.dropped = 0

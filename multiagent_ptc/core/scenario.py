@@ -248,8 +248,9 @@ def _matrix(x, where: str, shape_rule: str) -> np.ndarray:
     """
     if not isinstance(x, list):
         raise ConfigError(where, shape_rule, x)
-    # checked by hand before NumPy sees it: NumPy would turn "1.5" or None into a float, a self-referencing
-    # YAML list (&a [*a]) has no end, and aliases of aliases can stand for billions of entries
+    # checked by hand before NumPy sees it: NumPy would turn "1.5" or None into a float, a
+    # self-referencing YAML list (&a [*a]) has no end, and aliases of aliases can stand for
+    # billions of entries
     if any(isinstance(item, list) for item in x):
         if not all(isinstance(item, list) and len(item) == len(x[0]) for item in x):
             raise ConfigError(
@@ -444,8 +445,9 @@ class Scenario:
         }
 
 
-# YAML 1.2 floats (1e-3, 1E+7, -2e5, 1.0e5): PyYAML's YAML 1.1 rule needs a dot and a signed exponent
-# and would read them as strings. Added after PyYAML's own resolvers, so that an integer stays an int.
+# YAML 1.2 floats (1e-3, 1E+7, -2e5, 1.0e5): PyYAML's YAML 1.1 rule needs a dot and a signed
+# exponent and would read them as strings. Added after PyYAML's own resolvers, so that an integer
+# stays an int.
 _FLOAT_12 = re.compile(
     r'^[-+]?(?:[0-9]+[eE][-+]?[0-9]+|[0-9]*\.[0-9]+(?:[eE][-+]?[0-9]+)?'
     r'|[0-9]+\.[0-9]*(?:[eE][-+]?[0-9]+)?)$'
@@ -459,7 +461,8 @@ def _with_floats(base):
 
 
 PyLoader = _with_floats(yaml.SafeLoader)
-# the C parser (libyaml) where PyYAML was built with it: the same resolvers and checks, far faster on large files
+# the C parser (libyaml) where PyYAML was built with it: the same resolvers and checks, far faster
+# on large files
 Loader = _with_floats(yaml.CSafeLoader) if getattr(yaml, '__with_libyaml__', False) else PyLoader
 
 
@@ -538,8 +541,8 @@ def load(path: str) -> Scenario:
         OverflowError,
         RecursionError,
     ) as exc:
-        # PyYAML's own constructors fail this way on some tagged values (!!float abc, !!timestamp x,
-        # !!bool maybe) and its composer recurses once per level of nesting
+        # PyYAML's own constructors fail this way on some tagged values (!!float abc,
+        # !!timestamp x, !!bool maybe) and its composer recurses once per level of nesting
         raise ConfigError(
             'scenario', f'not valid YAML ({type(exc).__name__})', source=path
         ) from None
@@ -776,7 +779,8 @@ def from_dict(data, source: str | None = None) -> Scenario:
         raise ConfigError('rbf.high', 'high - low must be finite', rbf_high)
     if not _finite(lambda: 1.0 / rbf_width**2):
         raise ConfigError('rbf.width', 'too small (1/width^2 of eq. 10 must be finite)', rbf_width)
-    # the exponents of eq. (10) hold m c_k^2 / width^2 for an input of dimension m: finite up to m = 1e6
+    # the exponents of eq. (10) hold m c_k^2 / width^2 for an input of dimension m: finite up to
+    # m = 1e6
     c_key, c = max((('rbf.low', rbf_low), ('rbf.high', rbf_high)), key=lambda kv: abs(kv[1]))
     c_max = abs(c)
     if not _finite(lambda: 1e6 * c_max**2):

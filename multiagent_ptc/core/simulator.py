@@ -52,8 +52,9 @@ def simulate(
     K, N, n, dt = scenario.steps, scenario.agents, scenario.dof, scenario.simulation.dt
     times = np.arange(K + 1) * dt
     yd, ydr = scenario.leader.sample(times)
-    # per step: x = [q; q'] (see Integrator), theta_hat, held and applied input, events. Every array the
-    # batch hands out is fresh or never modified afterwards, so the loop keeps references and stacks once.
+    # per step: x = [q; q'] (see Integrator), theta_hat, held and applied input, events. Every
+    # array the batch hands out is fresh or never modified afterwards, so the loop keeps references
+    # and stacks once.
     xs, theta, tau, applied, events = [], [], [], [], []
     leader = np.stack((yd, ydr), axis=1)[:, None]  # (K+1, 1, 2, n): one sample shared by the batch
     step, check, nbrs = batch.step, batch.check, batch.team_neighbour_array
@@ -117,8 +118,9 @@ def _held_step(batch: AgentBatch, scenario: Scenario, leader0: np.ndarray):
     return held_step
 
 
-# bytes a small NumPy array object takes beyond its data (object header, shape and strides; measured with
-# tracemalloc on NumPy 1.26-2.x): simulate() keeps several such arrays per step until it stacks them
+# bytes a small NumPy array object takes beyond its data (object header, shape and strides;
+# measured with tracemalloc on NumPy 1.26-2.x): simulate() keeps several such arrays per step until
+# it stacks them
 ARRAY_OVERHEAD = 160
 
 

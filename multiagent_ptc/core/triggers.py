@@ -149,7 +149,8 @@ class Trigger:
         if True in flags:
             for i, fire in enumerate(flags):
                 if fire and not all(map(math.isfinite, omega[i])):
-                    # never transmit a non-finite input: keep the last finite one, count the refusal
+                    # never transmit a non-finite input: keep the last finite one, count the
+                    # refusal
                     flags[i] = False
                     self.refused[i] += 1
                 elif fire:

@@ -189,7 +189,8 @@ class Follower(ProcessNode):
             node.create_subscription(JointState, topics[s], self._on_input(s), qos)
             for s in senders
         ]
-        # the state offers a liveliness lease: the leader tells a dead follower from a blocked one by it
+        # the state offers a liveliness lease: the leader tells a dead follower from a blocked one
+        # by it
         self.state_pub = node.create_publisher(
             JointState, state_topic(self.number), qos_profile(ahead.topic_depth, LIVELINESS_LEASE)
         )
@@ -471,8 +472,9 @@ class Follower(ProcessNode):
 
     def prepare(self) -> None:
         """Wait until every subscription and publisher of this follower has matched its peers."""
-        # the recorder's diagnostics subscription too: a follower that finished before the recorder had
-        # matched it would take its diagnostics with it (seen under 20 % packet loss, where discovery is slow)
+        # the recorder's diagnostics subscription too: a follower that finished before the recorder
+        # had matched it would take its diagnostics with it (seen under 20 % packet loss, where
+        # discovery is slow)
         self.wait_matched(
             self.subs,
             [

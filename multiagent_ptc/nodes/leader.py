@@ -73,7 +73,8 @@ class Leader(ProcessNode):
 
             state_qos = qos_profile(depth, LIVELINESS_LEASE)
             for i in range(self.N):
-                # raw: only the stamp is read, straight from the CDR bytes (no Python message per step)
+                # raw: only the stamp is read, straight from the CDR bytes (no Python message per
+                # step)
                 events = SubscriptionEventCallbacks(liveliness=self._on_liveliness(i))
                 self.subs.append(
                     node.create_subscription(

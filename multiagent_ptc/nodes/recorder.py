@@ -101,7 +101,8 @@ class Recorder(ProcessNode):
 
         from ..recorded_run import CUSTOM_KEY
 
-        # the namespace too: a bag is read back by its topics' absolute names (recorded_run.load_run)
+        # the namespace too: a bag is read back by its topics' absolute names
+        # (recorded_run.load_run)
         constants = {
             CUSTOM_KEY: json.dumps({**sc.summary(self.mode), 'namespace': node.get_namespace()})
         }
@@ -113,7 +114,8 @@ class Recorder(ProcessNode):
         self.counts = {}
         self.last_stamp = {}
         self.subs = []
-        # its team's topics: resolved against this node's namespace; subscribed once a publisher appears
+        # its team's topics: resolved against this node's namespace; subscribed once a publisher
+        # appears
         self.pending = [
             (node.resolve_topic_name(t), type_name) for t, type_name in run_topics(sc, self.mode)
         ]
@@ -207,7 +209,8 @@ class Recorder(ProcessNode):
                 self.flush()
                 next_flush = now + self.flush_period
             if self.stop_when_done and self.done():
-                # the last messages of other topics may still be on their way: wait for 0.3 s of quiet
+                # the last messages of other topics may still be on their way: wait for 0.3 s of
+                # quiet
                 if quiet_since is None or self._last_rx > quiet_since:
                     quiet_since = max(now, self._last_rx)
                 elif now - quiet_since > 0.3:

@@ -241,8 +241,8 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(ckpt_dir, ignore_errors=True)
     if failed:
         _say(f'failed: {" ".join(failed)}')
-        # every failure a refusal at start-up (bad input, another node of the same identity): exit 2;
-        # the nodes this launcher stopped after it (SIGINT/SIGTERM) are no failures of their own
+        # every failure a refusal at start-up (bad input, another node of the same identity): exit
+        # 2; the nodes this launcher stopped after it (SIGINT/SIGTERM) are no failures of their own
         stopped = {-signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM}
         codes = [code for code in team.codes.values() if code not in stopped]
         refused = EXIT_INPUT in codes and all(code in (0, EXIT_INPUT) for code in codes)

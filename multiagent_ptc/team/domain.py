@@ -24,8 +24,8 @@ import time
 
 DISCOVERY_RANGE = 'LOCALHOST'
 
-# Fast DDS's (and the RTPS standard's) port mapping: domain d owns the UDP ports
-# PORT_BASE + DOMAIN_GAIN * d ... + DOMAIN_GAIN - 1 (discovery and user traffic of its participants)
+# Fast DDS's (and the RTPS standard's) port mapping: domain d owns the UDP ports PORT_BASE +
+# DOMAIN_GAIN * d ... + DOMAIN_GAIN - 1 (discovery and user traffic of its participants)
 PORT_BASE, DOMAIN_GAIN = 7400, 250
 
 # Only 1..101 and 215..232: the ports of domains 102..214 fall in Linux's ephemeral port range

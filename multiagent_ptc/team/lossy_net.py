@@ -94,7 +94,8 @@ class LossyNamespace:
         _run(['ip', 'netns', 'add', self.name])
         self.created = True
         try:
-            # loopback only, with multicast (SPDP) routed to it: SUBNET discovery never leaves the namespace
+            # loopback only, with multicast (SPDP) routed to it: SUBNET discovery never leaves the
+            # namespace
             _run(['ip', '-n', self.name, 'link', 'set', 'lo', 'up', 'multicast', 'on'])
             _run(['ip', '-n', self.name, 'route', 'add', '224.0.0.0/4', 'dev', 'lo'])
             self._nft(['-f', '-'], input=RULESET.format(percent=self.percent))

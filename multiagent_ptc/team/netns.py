@@ -191,7 +191,8 @@ class PrivateNet:
             _ip('-n', ns, 'link', 'set', 'eth0', 'multicast', 'on' if self.multicast else 'off')
             _ip('-n', ns, 'link', 'set', 'eth0', 'up')
             if self.multicast:
-                # multicast (DDS discovery: 239.255.0.1) goes out on the bridge; still no default route
+                # multicast (DDS discovery: 239.255.0.1) goes out on the bridge; still no default
+                # route
                 _ip('-n', ns, 'route', 'add', '224.0.0.0/4', 'dev', 'eth0')
 
     def routes(self, k: int) -> list[str]:
