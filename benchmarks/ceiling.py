@@ -608,7 +608,8 @@ def main() -> int:
         '--tau-share',
         type=float,
         default=None,
-        help='tau on this share of the steps (default: as in an in-process simulation of the scenario)',
+        help='tau on this share of the steps (default: as in an in-process simulation of the '
+        'scenario)',
     )
     ap.add_argument(
         '--profile',

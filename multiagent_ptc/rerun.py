@@ -82,8 +82,8 @@ class RerunReport:
                 + (f' up to step {self.end}' if self.ends_early else '')
             )
         return (
-            head
-            + f'; diverges at step {self.first.step} (t = {self.first.time:.4f} s): {self.first.what}'
+            head + f'; diverges at step {self.first.step} (t = {self.first.time:.4f} s): '
+            f'{self.first.what}'
         )
 
 

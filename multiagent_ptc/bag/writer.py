@@ -389,4 +389,7 @@ class BagWriter:
 
     def __repr__(self) -> str:
         state = 'closed' if self.closed else 'open'
-        return f'BagWriter({self.bag_dir!r}, {len(self._topics)} topics, {self.message_count} messages, {state})'
+        return (
+            f'BagWriter({self.bag_dir!r}, {len(self._topics)} topics, {self.message_count} '
+            f'messages, {state})'
+        )

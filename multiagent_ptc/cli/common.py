@@ -99,7 +99,10 @@ def progress(label: str):
         frac = k / total if total else 1.0
         el = time.perf_counter() - start
         eta = el / frac - el if frac > 0 else 0.0
-        msg = f'{label}: {100 * frac:5.1f}%  step {k}/{total}  {el:5.1f} s elapsed, ~{eta:4.1f} s left'
+        msg = (
+            f'{label}: {100 * frac:5.1f}%  step {k}/{total}  {el:5.1f} s elapsed, '
+            f'~{eta:4.1f} s left'
+        )
         if tty:
             sys.stderr.write('\r' + msg + ('\n' if k >= total else ''))
         elif k >= total or (k * 10 // total) != ((k - 1) * 10 // total):

@@ -103,18 +103,21 @@ def register(sub) -> None:
         '--mismatch',
         type=MISMATCH,
         default=0.0,
-        help="plant masses and lengths x U[1-m, 1+m] per follower and run (default 0: the model's)",
+        help='plant masses and lengths x U[1-m, 1+m] per follower and run (default 0: the '
+        "model's)",
     )
     sp.add_argument(
         '--paper-initial',
         action='store_true',
-        help="every run from the scenario's own initial state (only the plant varies; no large runs)",
+        help="every run from the scenario's own initial state (only the plant varies; no "
+        'large runs)',
     )
     sp.add_argument(
         '--within',
         type=POSITIVE,
         default=1.0,
-        help='X of the settled-within-X shares at nu = 0.1 and 0.05 (default 1 s; the horizon must be '
+        help='X of the settled-within-X shares at nu = 0.1 and 0.05 (default 1 s; the '
+        'horizon must be '
         'at least X + 2 s)',
     )
     sp.add_argument('--seed', type=COUNT, default=0, help='seed of the initial states (default 0)')

@@ -290,16 +290,25 @@ class AgentBatch:
         )
         if self._last is not None:
             omega, tau = self._last
-            what += f' (last max |omega| = {np.abs(omega[i]).max():.3g}, max |tau| = {np.abs(tau[i]).max():.3g})'
+            what += (
+                f' (last max |omega| = {np.abs(omega[i]).max():.3g}, max |tau| = '
+                f'{np.abs(tau[i]).max():.3g})'
+            )
         return i, what
 
     def divergence_hint(self, what: str) -> str:
         """Return the remedy that fits a divergence :meth:`check` reported as ``what``."""
         p = self.controller.p
         if what.startswith('theta_hat') and p.theta_update == 'euler':
-            return 'forward Euler of eq. (51) is unstable for a large theta_hat: set controller.theta_update: implicit'
+            return (
+                'forward Euler of eq. (51) is unstable for a large theta_hat: set '
+                'controller.theta_update: implicit'
+            )
         if self.limit is None:
             return 'use a smaller simulation.dt or set simulation.torque_limit'
         if p.beta_region is None:
-            return 'use a smaller simulation.dt or bound the beta-term (controller.beta_region: torque_limit)'
+            return (
+                'use a smaller simulation.dt or bound the beta-term '
+                '(controller.beta_region: torque_limit)'
+            )
         return 'use a smaller simulation.dt or a smaller controller.beta_region'

@@ -579,7 +579,10 @@ class IdentityCheck:
         own = f'{self.node.get_namespace().rstrip("/")}/{self.node.get_name()}'
         if own in names:
             names.remove(own)  # one of them is this node's (the other one may have the same name)
-        where = f'ROS domain {self.node.context.get_domain_id()}, namespace {self.node.get_namespace()}'
+        where = (
+            f'ROS domain {self.node.context.get_domain_id()}, namespace '
+            f'{self.node.get_namespace()}'
+        )
         return (
             f'already published by {", ".join(names)}: another {self.role} runs in {where}; start '
             'this one (its team) in another ROS_DOMAIN_ID or under another --namespace'

@@ -624,7 +624,8 @@ def add_arguments(sp) -> None:
         type=float,
         default=1.0,
         metavar='R',
-        help='speed factor on the recorded receive times (2: twice as fast; 0 or inf: as fast as possible)',
+        help='speed factor on the recorded receive times (2: twice as fast; 0 or inf: as '
+        'fast as possible)',
     )
     sp.add_argument(
         '--loop',
@@ -644,7 +645,8 @@ def add_arguments(sp) -> None:
     sp.add_argument(
         '--clock',
         action='store_true',
-        help='publish /clock from the recorded times (every 1 ms of bag time); a recorded /clock is '
+        help='publish /clock from the recorded times (every 1 ms of bag time); a recorded '
+        '/clock is '
         'replayed instead',
     )
     sp.add_argument(
@@ -652,7 +654,8 @@ def add_arguments(sp) -> None:
         type=_nonneg_int,
         default=0,
         metavar='N',
-        help='send nothing until every replayed topic has N subscribers (default 0: start at once, '
+        help='send nothing until every replayed topic has N subscribers (default 0: start at '
+        'once, '
         'so the first messages may reach nobody while subscribers are still being discovered)',
     )
     sp.add_argument(
@@ -678,7 +681,10 @@ def format_counts(counts: dict[str, int], replayer: Replayer | None = None, bag:
         head += f' from {bag}'
     if replayer is not None:
         plan = replayer.plan
-        head += f' in {replayer.sent_s:.2f} s ({replayer.passes} pass{"es" if replayer.passes != 1 else ""}'
+        head += (
+            f' in {replayer.sent_s:.2f} s ({replayer.passes} '
+            f'pass{"es" if replayer.passes != 1 else ""}'
+        )
         if plan.inv_rate:
             head += (
                 f', rate {plan.rate:g}; late by {1e3 * replayer.mean_late():.2f} ms on average, '

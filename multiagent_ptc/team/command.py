@@ -45,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = Parser(
         prog=PROG,
         allow_abbrev=False,
-        description='Start a whole team from one scenario as separate processes (recorder, followers, '
+        description='Start a whole team from one scenario as separate processes (recorder, '
+        'followers, '
         'leader), wait for the run to end, print the bag and the metrics.',
     )
     ap.add_argument(
@@ -89,7 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         '--namespace',
         metavar='NS',
-        help='start the whole team under the ROS namespace NS (its topics /NS/leader/reference, ...), '
+        help='start the whole team under the ROS namespace NS (its topics '
+        '/NS/leader/reference, ...), '
         'so that two teams can share a ROS domain',
     )
     ap.add_argument(

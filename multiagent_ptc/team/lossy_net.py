@@ -64,7 +64,10 @@ def unavailable() -> str | None:
             pass
     except (OSError, subprocess.SubprocessError) as exc:
         detail = getattr(exc, 'stderr', '') or str(exc)
-        return f'cannot create a network namespace with an nftables rule here: {detail.strip().splitlines()[-1:]}'
+        return (
+            'cannot create a network namespace with an nftables rule here: '
+            f'{detail.strip().splitlines()[-1:]}'
+        )
     return None
 
 
