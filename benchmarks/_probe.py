@@ -134,7 +134,7 @@ class ProbeFollower:
         depth = RunAhead(cfg['window'], cfg['agents']).topic_depth
         q = qos(cfg, depth)
         senders = list(cfg['in_neighbours'][i]) + (['leader'] if cfg['pinned'][i] else [])
-        self.have = {s: -1 for s in senders}
+        self.have = dict.fromkeys(senders, -1)
         typed = cfg['take'] == 'message'
         self.subs = [
             self.node.create_subscription(
@@ -435,7 +435,9 @@ def main(argv: list[str]) -> int:
         body = lambda _args, stop: run_leader(cfg, stop)  # noqa: E731
     elif role == 'followers':
         numbers = [int(x) for x in argv[3].split(',')]
-        body = lambda _args, stop: run_followers(cfg, stop, numbers, '--recorder' in argv)  # noqa: E731
+        body = lambda _args, stop: run_followers(  # noqa: E731
+            cfg, stop, numbers, '--recorder' in argv
+        )
     elif role == 'recorder':
         body = lambda _args, stop: run_recorder(cfg, stop)  # noqa: E731
     else:

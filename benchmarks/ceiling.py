@@ -43,8 +43,6 @@ import sys
 import tempfile
 import time
 
-import yaml
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
@@ -53,6 +51,7 @@ from multiagent_ptc.core.metrics import format_table  # noqa: E402
 from multiagent_ptc.nodes.common import state_topic  # noqa: E402
 from multiagent_ptc.team import fresh_domain, node_env, Team  # noqa: E402
 from multiagent_ptc.team.launcher import die_with_parent  # noqa: E402
+import yaml  # noqa: E402
 
 PROBE = os.path.join(REPO, 'benchmarks', '_probe.py')
 DIAGNOSTICS_PERIOD_S = 0.1  # the follower's diagnostics_period default (nodes/follower.py)

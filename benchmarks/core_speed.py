@@ -5,7 +5,8 @@ Prints a table and writes benchmarks/results/core_speed.json:
   * us per controller evaluation (a team batch of the paper's 3 agents),
   * us per Pinocchio forward-dynamics call (one arm, and the 3-arm team model),
   * us per agent-step (controller + trigger + adaptive law + RK4 of the arm),
-  * the in-process paper scenario (3 followers, 10 s, dt 1 ms, RK4): wall time and real-time factor,
+  * the in-process paper scenario (3 followers, 10 s, dt 1 ms, RK4): wall time and real-time
+    factor,
   * per agent-step cost for larger teams on a chain (the batch vectorises across agents).
 Medians of repeated runs. Target: paper scenario >= 20x real time, aim 50x.
 
@@ -21,9 +22,6 @@ import statistics
 import sys
 import timeit
 
-import numpy as np
-import pinocchio as pin
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
@@ -32,6 +30,8 @@ from multiagent_ptc.core import scenario as scenario_mod  # noqa: E402
 from multiagent_ptc.core.agent import AgentBatch  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 from multiagent_ptc.core.simulator import simulate  # noqa: E402
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
 
 
 def per_call_us(fn, number: int, repeat: int = 7) -> float:

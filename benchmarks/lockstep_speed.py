@@ -25,14 +25,13 @@ import sys
 import tempfile
 import time
 
-import yaml
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 from _common import team_env, write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 from multiagent_ptc.team import fresh_domain  # noqa: E402
+import yaml  # noqa: E402
 
 
 def run_once(scenario: str, workdir: str, record: bool, domain: int, hosts: int = 0) -> dict:
@@ -60,7 +59,8 @@ def run_once(scenario: str, workdir: str, record: bool, domain: int, hosts: int 
     m = re.search(r'nodes exited 0 in ([0-9.]+) s', res.stdout)
     out['team_s'] = float(m.group(1)) if m else None
     m = re.search(
-        r'\(([0-9.]+)x real time over ([0-9.]+) s of wall time\); (\d+) messages; tau messages (\d+) for (\d+)',
+        r'\(([0-9.]+)x real time over ([0-9.]+) s of wall time\); (\d+) messages; '
+        r'tau messages (\d+) for (\d+)',
         res.stdout,
     )
     if m:

@@ -5,9 +5,10 @@ With Fast DDS's default timing and with config/fastdds_fast_recovery.xml.
 
 A publisher and a subscriber process (rclpy, the team's QoS: reliable, transient local, keep-last
 1000; sensor_msgs/JointState of a two-link arm) run inside a network namespace of their own where
-nftables drops a share of all UDP packets (multiagent_ptc/team/lossy_net.py; Fast DDS on UDPv4 only, since shared
-memory would bypass the filter). The publisher sends ``--count`` messages at ``--rate`` Hz, each
-stamped with the wall clock just before publish; the subscriber notes the wall clock on receipt.
+nftables drops a share of all UDP packets (multiagent_ptc/team/lossy_net.py; Fast DDS on UDPv4
+only, since shared memory would bypass the filter). The publisher sends ``--count`` messages at
+``--rate`` Hz, each stamped with the wall clock just before publish; the subscriber notes the wall
+clock on receipt.
 Latency = receive - send time (one clock: same host). Every case reports how many messages arrived
 (reliable: all of them), p50/p99/max latency, and the share of UDP packets the rule dropped.
 

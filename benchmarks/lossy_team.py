@@ -141,7 +141,9 @@ def main() -> int:
                 'profile': runs[0]['profile'],
                 'ok': f'{sum(r["ok"] for r in runs)}/{len(runs)}',
                 'wall': f'{statistics.median(r["wall_s"] for r in runs):.1f}',
-                'stepping': f'{statistics.median(r["stepping_s"] or float("nan") for r in runs):.1f}',
+                'stepping': (
+                    f'{statistics.median(r["stepping_s"] or float("nan") for r in runs):.1f}'
+                ),
                 'missing': '/'.join(str(r['missing_total']) for r in runs),
                 'equal': f'{sum(r["equals_simulation"] for r in runs)}/{len(runs)}',
                 'dropped': f'{100 * statistics.median(share(r) for r in runs):.1f} %',

@@ -34,13 +34,12 @@ import sys
 import tempfile
 import time
 
-import numpy as np
-import yaml
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 from _common import write_result  # noqa: E402
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
 
 def scenario_file(work: str, horizon: float, **sections) -> str:

@@ -13,7 +13,8 @@ follower step (median over the follower processes, a host's divided by its follo
 excluded; sampled from /proc every 0.25 s).
 Target: 30 followers at >= 0.5x real time; per-follower cost independent of team size.
 
-Usage: python benchmarks/scale_speed.py [--sizes 10,30] [--horizon 2] [--graphs chain,star,random] [--hosts 0,2]
+Usage: python benchmarks/scale_speed.py [--sizes 10,30] [--horizon 2]
+                                         [--graphs chain,star,random] [--hosts 0,2]
 """
 
 from __future__ import annotations
@@ -28,15 +29,14 @@ import tempfile
 import threading
 import time
 
-import numpy as np
-import yaml
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 from _common import team_env, write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 from multiagent_ptc.team import fresh_domain  # noqa: E402
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
 TICK = os.sysconf('SC_CLK_TCK')
 

@@ -27,8 +27,6 @@ import os
 import sys
 import time
 
-import numpy as np
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
@@ -36,6 +34,7 @@ from _common import write_result  # noqa: E402
 from multiagent_ptc.core import scenario as scenario_mod  # noqa: E402
 from multiagent_ptc.core.errors import SimulationDiverged  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
+import numpy as np  # noqa: E402
 
 PAPER = os.path.join(REPO, 'config', 'paper.yaml')
 

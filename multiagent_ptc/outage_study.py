@@ -9,8 +9,8 @@ For every outage start time (``--start``), set of cut links (``--links``) and ou
 receivers hold the last sample they got on a cut link) in place of the scenario's own ``outages``,
 and scored with :func:`~.core.metrics.outage_metrics`: per follower the peak tracking error
 ||y_i - y_d|| during the outage and after it, and the recovery time into ``metrics.nu``; plus the
-team's transmissions (events) during the outage and in the whole run, and max |tau|. One run without
-any outage is the baseline. Runs that diverge are reported with the time they diverged at.
+team's transmissions (events) during the outage and in the whole run, and max |tau|. One run
+without any outage is the baseline. Runs that diverge are reported with the time they diverged at.
 
 Results: one table on stdout; with ``--out``, ``outage_study.json`` (every run, every follower),
 ``outage_peak.png`` (peak error during the outage against its length) and ``outage_error.png``

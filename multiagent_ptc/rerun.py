@@ -154,7 +154,7 @@ def rerun(run, scenario, agent: int, tolerance: float = 1e-9) -> RerunReport:
     rep = RerunReport(agent, mode, K, tolerance)
     lead = np.stack((run.yd, run.yd_rate), axis=1)  # (K+1, 2, n)
     nbr_states = {j: np.stack((run.q[:, j], run.dq[:, j]), axis=1) for j in nbrs}  # (K+1, 2, n)
-    diag = {step: value for step, value in run.theta_samples[i]}
+    diag = dict(run.theta_samples[i])
     own = np.stack((run.q[:, i], run.dq[:, i]), axis=1)
     inbox = Inbox(batch, BAG)
     recorded = [(j, nbr_states[j]) for j in nbrs] + ([(LEADER, lead)] if pinned else [])

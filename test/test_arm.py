@@ -109,8 +109,8 @@ def test_team_model_is_bit_identical_to_single_arms(arm):
     q, dq = random_states(30, seed=5)
     rng = np.random.default_rng(6)
     for k in range(0, 30, 3):
-        Q = q[k : k + 3].reshape(-1)
-        V = dq[k : k + 3].reshape(-1)
+        Q = q[k:k + 3].reshape(-1)  # fmt: skip
+        V = dq[k:k + 3].reshape(-1)  # fmt: skip
         U = rng.uniform(-20, 20, 6)
         a = team.forward_dynamics(Q, V, U).copy()
         M, Minv = team.mass_and_inverse_blocks(Q)

@@ -856,8 +856,10 @@ while True:
         t = T0 + k * 1_000_000
         clock = Clock(clock=Time(sec=t // 10**9, nanosec=t % 10**9))
         # receive stamps a little out of order
-        w.write("/clock", bytes(ts.serialize_cdr(clock, "rosgraph_msgs/msg/Clock")), t + (k % 3) * 500_000)
-        w.write("/pad", bytes(ts.serialize_cdr(String(data=str(k) * 40), "std_msgs/msg/String")), t)
+        cdr = bytes(ts.serialize_cdr(clock, "rosgraph_msgs/msg/Clock"))
+        w.write("/clock", cdr, t + (k % 3) * 500_000)
+        cdr = bytes(ts.serialize_cdr(String(data=str(k) * 40), "std_msgs/msg/String"))
+        w.write("/pad", cdr, t)
         k += 1
     w.flush(fsync=False)
     print(k, flush=True)

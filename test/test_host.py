@@ -24,7 +24,9 @@ def test_hosted_followers_have_the_graph_edges_and_the_run_equals_the_simulation
 
     graph = team.start_ready(inspect)
     codes = team.wait(timeout=120)
-    assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
+    assert codes == dict.fromkeys(codes, 0), {
+        n: team.log(n)[-1500:] for n, c in codes.items() if c
+    }
     assert len([n for n in codes if n.startswith('host_')]) == len(
         hosts
     )  # no follower process of its own
@@ -48,7 +50,9 @@ def test_a_realtime_host_tracks_the_leader(tmp_path):
     )
     team.start()
     codes = team.wait(timeout=120)
-    assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
+    assert codes == dict.fromkeys(codes, 0), {
+        n: team.log(n)[-1500:] for n, c in codes.items() if c
+    }
     run = load_run(team.bag)
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     last = run.times >= run.times[-1] - 1.0

@@ -128,7 +128,13 @@ def reference_lockstep(arrivals, K, cut, start_step=0):
     """
     ahead = RunAhead(WINDOW, AGENTS).future
     last, buf, bad, used = INITIAL, {}, set(), {}
-    count = dict(cut=0, held=0, repeated=0, history_skipped=0, rejected=dict.fromkeys(REASONS, 0))
+    count = {
+        'cut': 0,
+        'held': 0,
+        'repeated': 0,
+        'history_skipped': 0,
+        'rejected': dict.fromkeys(REASONS, 0),
+    }
     inputs, ready = [], []
     for k in range(start_step, K):
         for s, kind, variant in arrivals.get(k, []):
@@ -330,6 +336,8 @@ def paper():
 
 
 class Log:
+    """A node's logger that keeps the lines."""
+
     def __init__(self):
         self.lines = []
 

@@ -125,7 +125,7 @@ def test_realtime_stamps_may_be_horizon_seconds_behind_or_ahead():
     assert good(c, now + 2001, now).reason == 'future_stamp'
 
 
-def test_checks_run_in_a_fixed_order_and_content_rejections_name_their_step_only_with_a_good_stamp():
+def test_checks_run_in_a_fixed_order_and_content_rejections_name_their_step_only_if_well_stamped():
     c = lock()
     # the sender first, then the shape, then the names, then the values, then the stamp
     assert c.check(0, 'x', ('a',), (math.nan,), (), 5).reason == 'sender'

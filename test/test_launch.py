@@ -148,7 +148,7 @@ def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):
     time.sleep(3.0)  # mid-run
     assert all(p.poll() is None for p in team.procs.values())
     codes = team.stop(signal.SIGINT)
-    assert codes == {n: 0 for n in team.procs}, {n: team.log(n)[-1500:] for n in team.procs}
+    assert codes == dict.fromkeys(team.procs, 0), {n: team.log(n)[-1500:] for n in team.procs}
     msgs = _read_rosbags(team.bag)
     assert len(msgs['/follower_1/joint_states']) > 10
 
@@ -211,7 +211,8 @@ def test_bad_scenario_file_fails_with_exit_2(tmp_path):
 def test_a_vanished_follower_stops_the_run_with_a_clear_error_not_a_hang(tmp_path):
     path = short_scenario(tmp_path, 60.0)
     team = Team(path, str(tmp_path), record=False, params={'timeout': 3.0})
-    team.start_stepping()  # past start-up: a peer missing at start-up is the startup_timeout's case
+    # past start-up: a peer missing at start-up is the startup_timeout's case
+    team.start_stepping()
     team.procs['follower_1'].kill()  # SIGKILL: no goodbye
     codes = team.wait(timeout=45)
     assert codes['follower_1'] == -9
@@ -297,7 +298,9 @@ def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
     team = Team(path, str(tmp_path))
     team.start()
     codes = team.wait(timeout=120)
-    assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
+    assert codes == dict.fromkeys(codes, 0), {
+        n: team.log(n)[-1500:] for n, c in codes.items() if c
+    }
     assert_equals_simulation(team)
     run = load_run(team.bag)
     cut = [int(d['cut_inputs']) for d in run.diagnostics]
@@ -324,7 +327,9 @@ def test_realtime_run_with_an_outage_holds_reports_stale_and_tracks_again(tmp_pa
     )
     team.start()
     codes = team.wait(timeout=120)
-    assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
+    assert codes == dict.fromkeys(codes, 0), {
+        n: team.log(n)[-1500:] for n, c in codes.items() if c
+    }
     run = load_run(team.bag)
     cut = [int(d['cut_inputs']) for d in run.diagnostics]
     assert cut[0] == 0 and 60 <= cut[1] <= 76 and 60 <= cut[2] <= 76, (
@@ -360,6 +365,8 @@ def test_lockstep_run_with_the_dynamic_trigger_and_the_practical_options_equals_
     team = Team(str(path), str(tmp_path))
     team.start()
     codes = team.wait(timeout=120)
-    assert codes == {n: 0 for n in codes}, {n: team.log(n)[-1500:] for n, c in codes.items() if c}
+    assert codes == dict.fromkeys(codes, 0), {
+        n: team.log(n)[-1500:] for n, c in codes.items() if c
+    }
     assert team.sc.controller.velocity_feedforward and team.sc.trigger.type == 'dynamic'
     assert_equals_simulation(team)

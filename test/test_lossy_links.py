@@ -4,8 +4,8 @@ Lossy links: 20 % of the messages lost on every link.
 * realtime, loss injected in the followers' receive path (``drop_rate``): the team still tracks
   within 2x the nominal steady-state error;
 * lockstep with reliable QoS, 20 % of all UDP packets dropped by nftables in a network namespace of
-  our own (multiagent_ptc/team/lossy_net.py): DDS repairs every loss, the bag holds every message and the run equals
-  the in-process simulation bit for bit.
+  our own (multiagent_ptc/team/lossy_net.py): DDS repairs every loss, the bag holds every message
+  and the run equals the in-process simulation bit for bit.
 """
 
 from __future__ import annotations

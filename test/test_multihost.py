@@ -35,9 +35,9 @@ pytestmark = pytest.mark.slow  # root, network namespaces and ROS node processes
 # per variant: can the links carry multicast, is there a discovery server (environments:
 # discovery_env)
 VARIANTS = {
-    'multicast': dict(multicast=True, server=False),
-    'static_peers': dict(multicast=False, server=False),
-    'discovery_server': dict(multicast=False, server=True),
+    'multicast': {'multicast': True, 'server': False},
+    'static_peers': {'multicast': False, 'server': False},
+    'discovery_server': {'multicast': False, 'server': True},
 }
 
 

@@ -108,7 +108,7 @@ def test_team_puts_every_node_in_the_namespace(tmp_path):
     ):
         argv = team.command(module, extra)
         i = argv.index('--ros-args')
-        assert argv[i + 1 : i + 3] == ['-r', '__ns:=/team_a'], argv
+        assert argv[i + 1:i + 3] == ['-r', '__ns:=/team_a'], argv  # fmt: skip
     assert '__ns:=' not in ' '.join(
         Team(short_scenario(tmp_path, 0.5), str(tmp_path)).command('leader', {})
     )

@@ -280,7 +280,7 @@ def test_outage_run_equals_nominal_until_the_first_cut_step_then_differs(paper, 
     assert np.array_equal(r.q[: k0 + 1], paper_run.q[: k0 + 1]) and np.array_equal(
         r.tau[:k0], paper_run.tau[:k0]
     )
-    assert not np.array_equal(r.q[k0 + 2 :], paper_run.q[k0 + 2 :])
+    assert not np.array_equal(r.q[k0 + 2:], paper_run.q[k0 + 2:])  # fmt: skip
 
 
 def _last_uncut(entries, receiver, sender, k, dt):
@@ -582,7 +582,8 @@ def test_outage_study_command_table_json_and_figures(tmp_path, capsys):
         for a, n in zip(r['agents'], r['nominal']):
             if a['agent'] in receivers:
                 assert a['peak_error_during'] > n['peak_error_during']
-            else:  # follower 1 hears the leader on an uncut link: bit for bit the baseline until t = 2
+            else:
+                # follower 1 hears the leader on an uncut link: bit for bit the baseline to t = 2
                 assert a['peak_error_during'] == n['peak_error_during']
     longer = {r['links']: r for r in runs if r['length'] == 0.3}
     shorter = {r['links']: r for r in runs if r['length'] == 0.1}

@@ -84,15 +84,15 @@ def test_nan_refused_and_nothing_written(tmp_path):
 
 def test_compare_figure(tmp_path):
     rows = [
-        dict(
-            trigger=name,
-            events=ev,
-            transmissions_saved=1 - ev / 1500,
-            steady_max_error=e,
-            steady_rms_error=e / 3,
-            max_tau=m,
-            tau_total_variation=10 * m,
-        )
+        {
+            'trigger': name,
+            'events': ev,
+            'transmissions_saved': 1 - ev / 1500,
+            'steady_max_error': e,
+            'steady_rms_error': e / 3,
+            'max_tau': m,
+            'tau_total_variation': 10 * m,
+        }
         for name, ev, e, m in (
             ('time', 1500, 0.01, 30.0),
             ('fixed', 400, 0.02, 32.0),
@@ -245,15 +245,15 @@ def test_the_outages_shade_the_tracking_error_figure_and_add_the_outage_figure(c
 
 def test_the_comparison_bars_are_the_rows_values(closing):
     rows = [
-        dict(
-            trigger=name,
-            events=ev,
-            transmissions_saved=1 - ev / 1500,
-            steady_max_error=e,
-            steady_rms_error=e / 3,
-            max_tau=m,
-            tau_total_variation=10 * m,
-        )
+        {
+            'trigger': name,
+            'events': ev,
+            'transmissions_saved': 1 - ev / 1500,
+            'steady_max_error': e,
+            'steady_rms_error': e / 3,
+            'max_tau': m,
+            'tau_total_variation': 10 * m,
+        }
         for name, ev, e, m in (
             ('time', 1500, 0.01, 30.0),
             ('fixed', 400, 0.02, 32.0),

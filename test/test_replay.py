@@ -325,7 +325,7 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
             seen = {'n': 0, 'last': -1, 'boundaries': 0}
 
             def two_pass_boundaries():  # the stamps go back where a pass starts again
-                for _, data in leader[seen['n'] :]:
+                for _, data in leader[seen['n']:]:  # fmt: skip
                     s = stamp_of_cdr(data)
                     seen['boundaries'] += s < seen['last']
                     seen['last'] = s

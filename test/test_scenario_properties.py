@@ -66,11 +66,11 @@ def _urdf_text(name):
 
 URDF_TEXT = {name: _urdf_text(name) for name in ('two_link.urdf', 'three_link.urdf')}
 
-SETTINGS = dict(
-    deadline=None,
-    database=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
+SETTINGS = {
+    'deadline': None,
+    'database': None,
+    'suppress_health_check': [HealthCheck.too_slow, HealthCheck.data_too_large],
+}
 SCALE = float(
     os.environ.get('PTC_PROPERTY_SCALE', '1')
 )  # e.g. 20 for a long hunt; 1 keeps this file near 20 s
@@ -108,7 +108,11 @@ DEPENDS = {
 
 
 def _covers(a: str, b: str) -> bool:
-    """Field b is a or lies inside a (``graph`` covers ``graph.pinning``, ``outages`` covers ``outages[0].end``)."""
+    """
+    Tell whether field b is a or lies inside a.
+
+    ``graph`` covers ``graph.pinning``, ``outages`` covers ``outages[0].end``.
+    """
     return b == a or b.startswith(a + '.') or b.startswith(a + '[')
 
 
@@ -799,20 +803,21 @@ def _mutated_urdf(draw, text):
                     _text(max_size=6),
                 )
             )
-            text = text[: m.start(1)] + value + text[m.end(1) :]
+            text = text[:m.start(1)] + value + text[m.end(1):]  # fmt: skip
         elif how == 'drop':
             spots = list(
                 re.finditer(
-                    r'<(joint|link|inertial|origin|axis|mass|inertia|limit|parent|child)\b[^>]*?(/>|>.*?</\1>)',
+                    r'<(joint|link|inertial|origin|axis|mass|inertia|limit|parent|child)\b'
+                    r'[^>]*?(/>|>.*?</\1>)',
                     text,
                     re.S,
                 )
             )
             m = draw(st.sampled_from(spots))
-            text = text[: m.start()] + text[m.end() :]
+            text = text[:m.start()] + text[m.end():]  # fmt: skip
         elif how == 'cut':
             i = draw(st.integers(0, len(text)))
-            text = text[:i] + text[i + draw(st.integers(1, 80)) :]
+            text = text[:i] + text[i + draw(st.integers(1, 80)):]  # fmt: skip
         else:
             spots = list(re.finditer(r'<(joint|link)\b.*?</\1>', text, re.S))
             m = draw(st.sampled_from(spots))
@@ -1635,7 +1640,7 @@ def test_cli_validate_random_bad_file(workdir, case):
     if (
         not case.any_field
     ):  # "error: FILE: FIELD: rule", or "error: FIELD: rule (got FILE)" for a file it cannot read
-        line = proc.stderr.strip()[len('error: ') :]
-        line = line[len(path) + 2 :] if line.startswith(path + ': ') else line
+        line = proc.stderr.strip()[len('error: '):]  # fmt: skip
+        line = line[len(path) + 2:] if line.startswith(path + ': ') else line  # fmt: skip
         named = line.split(': ', 1)[0]
         assert any(_covers(b, named) for b in case.blame), (sorted(case.blame), proc.stderr)

@@ -173,7 +173,7 @@ def test_settled_within_x_does_not_change_when_only_the_horizon_grows(paper):
     """
     from multiagent_ptc.sweep import SETTLE_NU, summarize, sweep
 
-    args = dict(runs=4, large=0, nu=0.05, seed=0, jobs=2)
+    args = {'runs': 4, 'large': 0, 'nu': 0.05, 'seed': 0, 'jobs': 2}
     short = sweep(paper, [0.2], [200.0], [0.001], horizon=3.0, **args)
     long = sweep(paper, [0.2], [200.0], [0.001], horizon=5.0, **args)
     a, b = summarize(short, 1.0, 3), summarize(long, 1.0, 3)

@@ -21,10 +21,13 @@ METADATA_FILE = 'metadata.yaml'
 METADATA_VERSION = 9
 ROS_DISTRO = 'jazzy'
 ROSBAG2_RECORD = 'rosbag2'
-"""The MCAP metadata record in which rosbag2's MCAP plugin keeps the bag metadata (written at close)."""
+"""The MCAP metadata record in which rosbag2's MCAP plugin keeps the bag metadata (at close)."""
 CUSTOM_DATA_RECORD = 'rosbag2.custom_data'
-"""The MCAP metadata record holding the bag's ``custom_data``, written when the file is opened, so that
-a bag whose writer was killed before close still carries it (``bag recover`` restores it)."""
+"""
+The MCAP metadata record holding the bag's ``custom_data``, written when the file is opened.
+
+So a bag whose writer was killed before close still carries it (``bag recover`` restores it).
+"""
 
 
 class BagError(Exception):
@@ -34,7 +37,7 @@ class BagError(Exception):
 @dataclass
 class TopicRecord:
     name: str
-    type: str
+    type: str  # noqa: A003 (rosbag2's metadata.yaml names the field so)
     serialization_format: str = 'cdr'
     offered_qos_profiles: list[dict[str, Any]] = field(default_factory=list)
     type_description_hash: str = ''

@@ -70,7 +70,7 @@ def _policy(key: str, value: Any) -> str:
         v = value.strip().lower()
         for prefix in (f'rmw_qos_policy_{key}_', 'rmw_qos_policy_'):
             if v.startswith(prefix):
-                v = v[len(prefix) :]
+                v = v[len(prefix):]  # fmt: skip
         if v in names:
             return v
     raise ValueError(f'QoS {key}: {value!r} is not one of {", ".join(names)}')

@@ -41,8 +41,12 @@ from .scan import MAGIC, mcap_is_complete, McapScan
 from .writer import BagWriter
 
 ORIG_SUFFIX = '.orig'
-"""The suffix of the sibling folder that keeps the original files of a recovered bag; earlier
-versions of :func:`recover` kept ``<name>.mcap.orig`` inside the bag, which a recovery moves out."""
+"""
+The suffix of the sibling folder that keeps the original files of a recovered bag.
+
+Earlier versions of :func:`recover` kept ``<name>.mcap.orig`` inside the bag, which a recovery
+moves out.
+"""
 
 
 def _pick_file(bag_dir: str) -> str:

@@ -28,7 +28,9 @@ EXIT_OK, EXIT_INPUT, EXIT_DIVERGED = 0, 2, 3
 
 
 class Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2, like every other input error
+    """An argparse parser whose errors are one line and exit 2, like every other input error."""
+
+    def error(self, message):
         self.exit(EXIT_INPUT, f'{self.prog}: error: {message}\n')
 
 

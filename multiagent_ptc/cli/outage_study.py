@@ -65,7 +65,11 @@ def register(sub) -> None:
 
 
 def parse_links(text: str) -> list:
-    """``all`` or ``S-R+S-R...`` -> the ``links`` value of an outage entry (1-based, as in a scenario file)."""
+    """
+    Read ``all`` or ``S-R+S-R...`` as the ``links`` value of an outage entry.
+
+    1-based, as in a scenario file.
+    """
     text = text.strip()
     if text == 'all':
         return 'all'
@@ -131,9 +135,10 @@ def _run(args, scen, starts, link_sets, lengths, figure, out) -> int:
         "'never': not back within nu for good"
     )
     bm = base.q - base.yd[:, None, :]
+    peak = np.linalg.norm(bm, axis=-1)[base.times >= scen.controller.T_rho].max(axis=0)
     print(
         f'no outage: {int(base.events.sum())} events, peak ||y_i - y_d|| after T_rho '
-        f'{per_agent(np.linalg.norm(bm, axis=-1)[base.times >= scen.controller.T_rho].max(axis=0), ".3f")} rad'
+        f'{per_agent(peak, ".3f")} rad'
     )
     print(format_table(rows, STUDY_COLUMNS))
     if out is not None:

@@ -161,7 +161,7 @@ class AgentBatch:
     @property
     def v(self) -> np.ndarray:
         """x_{i,2} of every agent, flat (N n)."""
-        return self.x[self.size * self.dof :]
+        return self.x[self.size * self.dof:]  # fmt: skip
 
     def state(self) -> np.ndarray:
         """(N, 2, n): (q_i, q_i') per agent, the layout of neighbour slots."""

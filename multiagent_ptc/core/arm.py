@@ -236,7 +236,7 @@ class Integrator:
                 np.array(cols).reshape(-1, self.CHUNK + count).T, (1, self.team.size)
             )
             i = 0
-        return self._table[i : i + count]
+        return self._table[i:i + count]  # fmt: skip
 
     def step(self, x: np.ndarray, u: np.ndarray, k: int) -> np.ndarray:
         """

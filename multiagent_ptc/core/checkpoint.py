@@ -53,7 +53,8 @@ def snapshot(
 
     The state before computing that step.
 
-    ``extra``: the node's own bookkeeping (event counts, the team's start time, ...), stored as given.
+    ``extra``: the node's own bookkeeping (event counts, the team's start time, ...), stored as
+    given.
     """
     if batch.size != 1:
         raise ValueError('a checkpoint holds one follower')
@@ -111,11 +112,11 @@ def _slots(path: str) -> list[tuple[int, bytes]]:
         return []
     out = []
     for off in (0, SLOT):
-        head = raw[off : off + _HEAD.size]
+        head = raw[off:off + _HEAD.size]  # fmt: skip
         if len(head) < _HEAD.size:
             continue
         magic, length, seq, crc = _HEAD.unpack(head)
-        data = raw[off + _HEAD.size : off + _HEAD.size + length]
+        data = raw[off + _HEAD.size:off + _HEAD.size + length]  # fmt: skip
         if magic == MAGIC and len(data) == length and zlib.crc32(data) == crc:
             out.append((seq, data))
     return out

@@ -124,7 +124,7 @@ class ControlOutput:
         self.n = n
 
     def _cols(self, j: int) -> np.ndarray:
-        return self.W[:, j * self.n : (j + 1) * self.n]
+        return self.W[:, j * self.n:(j + 1) * self.n]  # fmt: skip
 
     z1 = property(lambda self: self._cols(0), doc='z_{i,1} (N, n), eq. (16)')
     z2 = property(lambda self: self._cols(1), doc='z_{i,2} (N, n), eq. (16)')
@@ -371,12 +371,13 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
 
     See :class:`ControlOutput`.
 
-    ``x`` = [q; q'] of the batch, flat (N n q's, then N n q''s); ``nbr`` (N, S, 2, n): (q_j, q_j') of
-    each agent's S in-neighbour slots; ``leader`` (L, 2, n): (y_d, y_d') as agent i received it, row i
-    if L = N, row 0 for every agent if L = 1 (one sample shared by the batch); ``G`` (N, 2 S + 3): slot weights
-    a_ij (0 on padding), slot masks, b_i, d_i + b_i, m = dim v_{i,1}; ``centres``, ``inv_w2``: the RBF
-    basis (:class:`~.rbf.RBFBasis`); ``c``: :attr:`Controller.constants` (slots :class:`Constants`);
-    ``theta`` (N,); ``M``, ``Minv`` (N n, N n): the controller model's mass matrix and its inverse (block diagonal).
+    ``x`` = [q; q'] of the batch, flat (N n q's, then N n q''s); ``nbr`` (N, S, 2, n): (q_j, q_j')
+    of each agent's S in-neighbour slots; ``leader`` (L, 2, n): (y_d, y_d') as agent i received it,
+    row i if L = N, row 0 for every agent if L = 1 (one sample shared by the batch); ``G``
+    (N, 2 S + 3): slot weights a_ij (0 on padding), slot masks, b_i, d_i + b_i, m = dim v_{i,1};
+    ``centres``, ``inv_w2``: the RBF basis (:class:`~.rbf.RBFBasis`); ``c``:
+    :attr:`Controller.constants` (slots :class:`Constants`); ``theta`` (N,); ``M``, ``Minv``
+    (N n, N n): the controller model's mass matrix and its inverse (block diagonal).
     """
     ca, cb, pb, k0, h1, h2, la, lb = (
         c[C.ca],
@@ -446,7 +447,8 @@ def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, thet
         s2 = 0.0
         for j in range(n):
             a1 = k1 * W[i, j]
-            if ff:  # not in the paper: the heard velocities the consensus error needs (ControllerParams)
+            # not in the paper: the heard velocities the consensus error needs (ControllerParams)
+            if ff:
                 u = b * leader[li, 1, j]
                 for s in range(S):
                     u += G[i, s] * nbr[i, s, 1, j]

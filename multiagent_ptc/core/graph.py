@@ -88,7 +88,7 @@ class CommunicationGraph:
 
     def unreachable_followers(self) -> list[int]:
         """Followers with no directed path from the leader (the spanning-tree check)."""
-        reached = set(int(i) for i in np.flatnonzero(self.pinning > 0))
+        reached = {int(i) for i in np.flatnonzero(self.pinning > 0)}
         frontier = list(reached)
         while frontier:
             j = frontier.pop()

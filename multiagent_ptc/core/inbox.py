@@ -9,19 +9,20 @@ takes each message through the same pipeline, in this order:
 2. the scenario's outages (:mod:`~.outage`): a message of a step its link is cut at is dropped on
    arrival (counted ``cut``), as if the link had carried nothing;
 3. the checks (:class:`~.inputs.InputCheck`): an accepted sample is buffered by its step; a
-   rejected message is counted per reason, unless it is a harmless old one: history from before this
-   process's first step (``history_skipped``: a resumed follower) or, in lockstep, a restarted
-   in-neighbour sending again a sample this follower has already used, recognised by its values
-   (``repeated``). Rejected messages do not count as "heard from".
+   rejected message is counted per reason, unless it is a harmless old one: history from before
+   this process's first step (``history_skipped``: a resumed follower) or, in lockstep, a
+   restarted in-neighbour sending again a sample this follower has already used, recognised by its
+   values (``repeated``). Rejected messages do not count as "heard from".
 
 :meth:`Link.input` gives the input of step k, by the rule of the run's mode:
 
-``lockstep`` (a follower node; :meth:`Link.ready` first): the link cut at step k -> the held sample
-  (the hold rule, :func:`~.outage.hold`, as the in-process simulator); step k's message rejected for
-  its content and no good one arrived -> the last good sample, counted ``held`` (a rejection for the
-  sender or the stamp names no step of the real sender: the follower waits for it as usual);
-  else step k's own sample. Holding is bounded: after ``stale_after`` seconds of steps held in a row
-  (:attr:`Inbox.max_held`) :meth:`Inbox.starved` names the link, and the node stops.
+``lockstep`` (a follower node; :meth:`Link.ready` first): the link cut at step k -> the held
+  sample (the hold rule, :func:`~.outage.hold`, as the in-process simulator); step k's message
+  rejected for its content and no good one arrived -> the last good sample, counted ``held`` (a
+  rejection for the sender or the stamp names no step of the real sender: the follower waits for
+  it as usual); else step k's own sample. Holding is bounded: after ``stale_after`` seconds of
+  steps held in a row (:attr:`Inbox.max_held`) :meth:`Inbox.starved` names the link, and the node
+  stops.
 ``realtime`` (a follower node): the newest sample of step <= k (what existed at t_k), counted
   ``late`` if it is not step k's own; the initial sample while there is none. A link without a new
   good sample (silent, or sending only rejected messages) holds its newest one; :meth:`Inbox.watch`
@@ -202,7 +203,7 @@ class Link:
         """
         return k in self.buf or k in self.bad or self.cut_at(k)
 
-    def input(self, k: int) -> np.ndarray:
+    def input(self, k: int) -> np.ndarray:  # noqa: A003 (an attribute: shadows nothing)
         """
         Return the (2, n) input of step k by the mode's rule (module docstring).
 

@@ -8,31 +8,36 @@ this order (the first that applies is the one counted):
 
 ``sender``
     ``header.frame_id`` is not the sender this topic belongs to (``follower_<j>`` on
-    ``/follower_<j>/joint_states``, ``leader`` on ``/leader/reference``): the message comes from a
-    node that is not this follower's in-neighbour (or the leader). Publisher GIDs would identify the
-    writer itself, but rclpy's EventsExecutor, which the nodes use, crashes on subscription callbacks
-    that take ``(msg, info)``; so the sender is identified by the frame_id the nodes stamp on every
-    message. That catches a misconfigured or replaying node, not a malicious one that forges it.
+    ``/follower_<j>/joint_states``, ``leader`` on ``/leader/reference``): the message comes from
+    a node that is not this follower's in-neighbour (or the leader). Publisher GIDs would identify
+    the writer itself, but rclpy's EventsExecutor, which the nodes use, crashes on subscription
+    callbacks that take ``(msg, info)``; so the sender is identified by the frame_id the nodes
+    stamp on every message. That catches a misconfigured or replaying node, not a malicious one
+    that forges it.
 ``joint_count``
-    ``name``, ``position`` or ``velocity`` does not have exactly one entry per joint of the scenario.
+    ``name``, ``position`` or ``velocity`` does not have exactly one entry per joint of the
+    scenario.
 ``joint_names``
     ``name`` is not the scenario's joint names in the scenario's order (no reordering by name).
 ``non_finite``
-    a position or velocity is NaN or +-inf (``effort`` is not checked: the follower does not use it).
+    a position or velocity is NaN or +-inf (``effort`` is not checked: the follower does not use
+    it).
 ``out_of_range``
-    a position or velocity is finite but larger in magnitude than ``limit`` (the follower passes the
-    scenario's ``simulation.max_state``, the bound it holds its own state to): such a value would
-    overflow the control law (z^T z to inf) and make tau non-finite.
+    a position or velocity is finite but larger in magnitude than ``limit`` (the follower passes
+    the scenario's ``simulation.max_state``, the bound it holds its own state to): such a value
+    would overflow the control law (z^T z to inf) and make tau non-finite.
 ``stale_stamp``
-    the stamp is not on the step grid (:func:`~.stamps.step_of`: more than 1 us away from a multiple
-    of dt, or negative), or its step k = round(t / dt) is too old: in lockstep, a step the follower
-    has already consumed (k < the step it is at); in realtime, more than ``horizon`` seconds behind the follower's clock.
+    the stamp is not on the step grid (:func:`~.stamps.step_of`: more than 1 us away from a
+    multiple of dt, or negative), or its step k = round(t / dt) is too old: in lockstep, a step the
+    follower has already consumed (k < the step it is at); in realtime, more than ``horizon``
+    seconds behind the follower's clock.
 ``future_stamp``
     the step is too far ahead: in lockstep more than :attr:`~.runahead.RunAhead.future` steps ahead
     of the step the follower is at (a legitimate in-neighbour is never more than
     :attr:`~.runahead.RunAhead.lead` steps ahead; core/runahead.py has both and their reasons); in
-    realtime more than ``horizon`` seconds ahead of the follower's clock (the nodes' clocks may start
-    a few seconds apart when ``start_at`` is 0, so the step bound of lockstep does not apply there).
+    realtime more than ``horizon`` seconds ahead of the follower's clock (the nodes' clocks may
+    start a few seconds apart when ``start_at`` is 0, so the step bound of lockstep does not apply
+    there).
 
 So a stamp is accepted iff it is on the grid and ``now - behind <= k <= now + ahead``, with
 (behind, ahead) = (0, RunAhead.future) in lockstep and (horizon/dt, horizon/dt) in realtime.

@@ -147,10 +147,10 @@ class OutageMetrics:
     One follower's tracking around one outage entry (core/outage.py). Times in s, errors in rad.
 
     *During*: the samples t_k with start <= t_k < end. *After*: end <= t_k < the start of the next
-    outage entry that starts at or after ``end`` (or up to the last sample). ``recovery_time``: from
-    ``end`` to the first sample after which ||y_i - y_d|| <= nu at every sample of the after-window
-    (0 if it is within nu throughout); None ("not recovered") if the window's last sample is outside
-    nu, or the after-window is empty (the outage lasts to the end of the run).
+    outage entry that starts at or after ``end`` (or up to the last sample). ``recovery_time``:
+    from ``end`` to the first sample after which ||y_i - y_d|| <= nu at every sample of the
+    after-window (0 if it is within nu throughout); None ("not recovered") if the window's last
+    sample is outside nu, or the after-window is empty (the outage lasts to the end of the run).
     """
 
     outage: int  # 1-based position in the scenario's outages list

@@ -22,7 +22,7 @@ leader (:meth:`RunAhead.recorder_lead`). Half of the 0.5 s a SIGKILLed recorder 
 the leader holds the team at this bound, so the loss is at most the bound itself."""
 
 MIN_TOPIC_DEPTH = 1000
-"""The least keep-last depth of a run's topics, whatever the window (cheap; generous for small windows)."""
+"""The least keep-last depth of a run's topics, whatever the window (cheap; generous for few)."""
 
 
 def topic_depth(window: int) -> int:

@@ -145,10 +145,10 @@ def _check_gains(p: ControllerParams) -> None:
                 f'too small for alpha ({key}^((alpha-3)/2) of eq. 28 must be finite)',
                 lam,
             )
-    for key, l in (('l1', p.l1), ('l2', p.l2)):
-        if not _finite(lambda: 1.0 / (2.0 * l * l)):
+    for key, ell in (('l1', p.l1), ('l2', p.l2)):
+        if not _finite(lambda: 1.0 / (2.0 * ell * ell)):
             raise ConfigError(
-                f'controller.{key}', f'too small (1/(2 {key}^2) of eq. 51 must be finite)', l
+                f'controller.{key}', f'too small (1/(2 {key}^2) of eq. 51 must be finite)', ell
             )
     if not _finite(lambda: 1.0 / p.epsilon):
         raise ConfigError(

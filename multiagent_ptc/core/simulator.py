@@ -99,7 +99,7 @@ def _held_step(batch: AgentBatch, scenario: Scenario, leader0: np.ndarray):
 
     See core/outage.py.
     """
-    slot_masks = batch.graph_rows[:, batch.slots : 2 * batch.slots]
+    slot_masks = batch.graph_rows[:, batch.slots:2 * batch.slots]  # fmt: skip
     hold = HeldInputs(
         scenario.outages,
         batch.ids,

@@ -7,7 +7,7 @@ The one conversion each way, used by the nodes, the input checks and the bag rea
 from __future__ import annotations
 
 GRID_TOLERANCE_NS = 1000
-"""A stamp within 1 us of k dt is on the step grid (float products of k and dt differ by far less)."""
+"""A stamp within 1 us of k dt is on the step grid (float products k dt differ by far less)."""
 
 
 def stamp_ns(k: int, dt: float) -> int:

@@ -26,7 +26,7 @@ import numpy as np
 class TriggerParams:
     """The ``trigger`` section of a scenario: which rule (``type``) and the constants of each."""
 
-    type: str  # switching, fixed, relative, time or periodic
+    type: str  # noqa: A003 (the scenario key): switching, fixed, relative, time or periodic
     rule: str  # per_joint or norm
     rho: float  # the switching threshold of eq. (40)
     n1: float

@@ -6,12 +6,16 @@ Topic names, relative to the node's namespace (users and tools rely on them; fol
 --namespace NS``, ``-r __ns:=NS``) ``NS/leader/reference`` and so on:
   /leader/reference            sensor_msgs/JointState  y_d (position), y_d' (velocity), every step
   /clock                       rosgraph_msgs/Clock     simulated time t_k (lockstep mode)
-  /follower_<i>/joint_states   sensor_msgs/JointState  q_i(t_k), q_i'(t_k), effort = tau_i applied over
-                                                       [t_{k-1}, t_k) (zeros at k = 0), every step
-  /follower_<i>/tau            sensor_msgs/JointState  effort = tau_i transmitted at t_k, only at events
-  /follower_<i>/diagnostics    diagnostic_msgs/DiagnosticArray  theta_hat_i, events, last inter-event time
-  /recorder/progress           rosgraph_msgs/Clock     t_p: every state and reference up to step p is
-                                                       flushed to the bag (lockstep; the leader paces by it)
+  /follower_<i>/joint_states   sensor_msgs/JointState  q_i(t_k), q_i'(t_k), effort = tau_i applied
+                                                       over [t_{k-1}, t_k) (zeros at k = 0), every
+                                                       step
+  /follower_<i>/tau            sensor_msgs/JointState  effort = tau_i transmitted at t_k, only at
+                                                       events
+  /follower_<i>/diagnostics    diagnostic_msgs/DiagnosticArray
+                                                       theta_hat_i, events, last inter-event time
+  /recorder/progress           rosgraph_msgs/Clock     t_p: every state and reference up to step p
+                                                       is flushed to the bag (lockstep; the leader
+                                                       paces by it)
 Stamps carry simulated time t_k = k dt (in both modes; core/stamps.py converts each way).
 """
 
@@ -112,15 +116,16 @@ def set_stamp(stamp, ns: int) -> None:
 
 
 def ns_of(stamp) -> int:
-    """Return a builtin_interfaces/Time in nanoseconds."""
+    """Convert a builtin_interfaces/Time to nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-#: Liveliness lease (seconds) offered by the followers' joint-state publishers, automatic liveliness.
-#: A process killed without a goodbye (SIGKILL, power loss) is known to be gone this long after its
-#: last assertion; DDS discovery alone notices only when its participant lease (20 s in Fast DDS by
-#: default) runs out. The leader asks for it to tell a dead follower from one that is blocked waiting
-#: for it. A subscription that does not ask keeps the infinite lease, which matches any offer.
+#: Liveliness lease (seconds) offered by the followers' joint-state publishers, automatic
+#: liveliness. A process killed without a goodbye (SIGKILL, power loss) is known to be gone this
+#: long after its last assertion; DDS discovery alone notices only when its participant lease (20 s
+#: in Fast DDS by default) runs out. The leader asks for it to tell a dead follower from one that
+#: is blocked waiting for it. A subscription that does not ask keeps the infinite lease, which
+#: matches any offer.
 LIVELINESS_LEASE = 1.0
 
 
@@ -498,10 +503,13 @@ class IdentityCheck:
     """
 
     SETTLE = 1.0
-    """Seconds the graph is watched, once this node's peers have matched, before a lone writer counts
-    as settled; at least as long again as the peers took to match: the peers this node waits for can
-    all match before discovery has reported another writer of its role (its participant announces
-    itself on its own schedule, later still on a loaded machine)."""
+    """
+    Seconds the graph is watched, once this node's peers have matched, before a lone writer counts.
+
+    A lone writer counts as settled after at least as long again as the peers took to match: the
+    peers this node waits for can all match before discovery has reported another writer of its
+    role (its participant announces itself on its own schedule, later still on a loaded machine).
+    """
 
     def __init__(self, node, publisher, role: str, lease: float | None = None):
         self.node, self.publisher, self.role, self.lease = node, publisher, role, lease

@@ -126,7 +126,8 @@ class Follower(ProcessNode):
         self.index = agent_id - 1  # 0-based, as in the scenario's arrays
         self.runahead = ahead = RunAhead(self.window, sc.agents)
         self.batch = AgentBatch(sc, [self.index])
-        self.batch.warm_up()  # the compiled control law is loaded now, not at the first (timed) step
+        # the compiled control law is loaded now, not at the first (timed) step
+        self.batch.warm_up()
         self.ckpt = (
             checkpoint.Checkpointer(
                 ckpt_dir,
@@ -393,7 +394,8 @@ class Follower(ProcessNode):
         if time.monotonic() - self._last_rx <= self.timeout:
             return
         if self.now == self.start_step and self.inbox.rejected.get('future_stamp'):
-            self.identity.recheck()  # stamps far ahead of a new node: a team runs already, maybe its twin
+            # stamps far ahead of a new node: a team runs already, maybe its twin
+            self.identity.recheck()
         n_bad = sum(self.inbox.rejected.values())
         raise NodeFailure(
             f'follower_{self.number}: no input for step {self.now} from '
@@ -402,7 +404,11 @@ class Follower(ProcessNode):
         )
 
     def lockstep_step(self) -> None:
-        """Compute step ``self.now`` from its inputs (lockstep_ready must be true), publish, go to the next."""
+        """
+        Compute step ``self.now`` from its inputs, publish, go to the next.
+
+        lockstep_ready must be true.
+        """
         k = self.now
         inputs = self.inbox.inputs(k)
         starved = self.inbox.starved()

@@ -118,13 +118,13 @@ def qos_from_profiles(profiles: list[dict[str, Any]], override: dict[str, Any] |
         max((p['depth'] for p in profiles if p['history'] != 'keep_all'), default=0)
         or DEFAULT_QOS['depth']
     )
-    kwargs = dict(
-        history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
-        liveliness=LivelinessPolicy.AUTOMATIC,
-    )
+    kwargs = {
+        'history': HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
+        'depth': depth,
+        'reliability': ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        'durability': DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
+        'liveliness': LivelinessPolicy.AUTOMATIC,
+    }
     for key in ('deadline', 'lifespan', 'liveliness_lease_duration'):
         ns = _agreed(profiles, key)
         if ns is not None:
@@ -415,7 +415,7 @@ class Replayer(ProcessNode):
                 'wait_for_subscribers', 'names topics that are not replayed', ', '.join(unknown)
             )
         self.wait = [(self.pubs[t], int(n)) for t, n in wait.items() if int(n) > 0]
-        self.counts = {name: 0 for name in self.pubs}
+        self.counts = dict.fromkeys(self.pubs, 0)
         self.passes = 0
         self.sent_s = 0.0
         self.max_late = 0.0
@@ -506,7 +506,11 @@ class Replayer(ProcessNode):
         return n
 
     def run(self) -> dict[str, int]:
-        """Wait for subscribers, send the bag (again and again with ``loop``), wait for acknowledgements."""
+        """
+        Wait for subscribers, send the bag, wait for acknowledgements.
+
+        With ``loop``, the bag is sent again and again.
+        """
         if self.wait:
             self.wait_matched([], self.wait, self.startup_timeout)
         while True:

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .launcher import Team
+
 
 def assert_equals_simulation(team: 'Team') -> None:
     """

@@ -279,7 +279,11 @@ class Team:
 
     def _spawn(self, name: str, again: bool = False) -> subprocess.Popen:
         argv, env = self.launches[name]
-        common = dict(env=env, stdin=subprocess.DEVNULL, preexec_fn=die_with_parent(node=True))
+        common = {
+            'env': env,
+            'stdin': subprocess.DEVNULL,
+            'preexec_fn': die_with_parent(node=True),
+        }
         if self.output == 'logs':
             with open(os.path.join(self.workdir, f'{name}.log'), 'ab' if again else 'wb') as log:
                 proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, **common)

@@ -34,9 +34,9 @@ PREFIX = 'mptc-lossy-'
 _count = itertools.count()
 
 
-def _run(args, check=True, input=None) -> subprocess.CompletedProcess:
+def _run(args, check=True, stdin=None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        args, check=check, capture_output=True, text=True, input=input, timeout=30
+        args, check=check, capture_output=True, text=True, input=stdin, timeout=30
     )
 
 
@@ -101,7 +101,7 @@ class LossyNamespace:
             # namespace
             _run(['ip', '-n', self.name, 'link', 'set', 'lo', 'up', 'multicast', 'on'])
             _run(['ip', '-n', self.name, 'route', 'add', '224.0.0.0/4', 'dev', 'lo'])
-            self._nft(['-f', '-'], input=RULESET.format(percent=self.percent))
+            self._nft(['-f', '-'], stdin=RULESET.format(percent=self.percent))
         except BaseException:
             self.close()
             raise
@@ -126,8 +126,8 @@ class LossyNamespace:
             _run(['ip', 'netns', 'del', self.name], check=False)
             self.created = False
 
-    def _nft(self, args, input=None) -> str:
-        return _run(['ip', 'netns', 'exec', self.name, 'nft', *args], input=input).stdout
+    def _nft(self, args, stdin=None) -> str:
+        return _run(['ip', 'netns', 'exec', self.name, 'nft', *args], stdin=stdin).stdout
 
     def command(self, argv: list[str]) -> list[str]:
         """``argv`` run inside the namespace."""
@@ -141,8 +141,8 @@ class LossyNamespace:
         Discovering the namespace's subnet.
 
         Not LOCALHOST: for that range rmw_fastrtps installs its own transports, UDPv4 on 127.0.0.1
-        *and* shared memory, whatever FASTDDS_BUILTIN_TRANSPORTS says (measured: with LOCALHOST not one
-        data packet crossed the filter). SUBNET inside this namespace is as confined: its only
+        *and* shared memory, whatever FASTDDS_BUILTIN_TRANSPORTS says (measured: with LOCALHOST not
+        one data packet crossed the filter). SUBNET inside this namespace is as confined: its only
         interface is the loopback.
         """
         env = dict(base)
