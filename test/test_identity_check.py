@@ -1,4 +1,19 @@
-"""IdentityCheck's decisions with a stand-in node and clock (the real processes: test_namespaces.py).
+# Copyright 2026 The multiagent_ptc Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+IdentityCheck's decisions with a stand-in node and clock (the real processes: test_namespaces.py).
 
 A lone writer settles only after the node's peers have matched, for at least SETTLE seconds and at
 least as long again as the peers took; a second writer listed later is caught by recheck().
@@ -6,19 +21,22 @@ least as long again as the peers took; a second writer listed later is caught by
 
 from types import SimpleNamespace
 
-import pytest
-
 from multiagent_ptc.nodes import common
 from multiagent_ptc.nodes.common import IdentityCheck, IdentityClash
+import pytest
 
 
 class FakeNode:
+    """The graph calls IdentityCheck makes, answered from a list of writers."""
+
     def __init__(self):
         self.writers = []  # (namespace, name) of every publisher the graph lists
 
     def get_publishers_info_by_topic(self, topic):
-        return [SimpleNamespace(node_namespace=ns, node_name=name, topic_type='x/msg/Y')
-                for ns, name in self.writers]
+        return [
+            SimpleNamespace(node_namespace=ns, node_name=name, topic_type='x/msg/Y')
+            for ns, name in self.writers
+        ]
 
     def get_namespace(self):
         return '/'

@@ -1,12 +1,25 @@
-"""The paper scenario in process, the shared agent step, and divergence detection."""
+# Copyright 2026 The multiagent_ptc Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
 
-import numpy as np
-import pytest
+"""The paper scenario in process, the shared agent step, and divergence detection."""
 
 from multiagent_ptc.core.agent import AgentBatch
 from multiagent_ptc.core.errors import SimulationDiverged
 from multiagent_ptc.core.metrics import result_metrics, tracking_error
 from multiagent_ptc.core.simulator import simulate
+import numpy as np
+import pytest
 
 
 def test_paper_run_tracks_the_leader(paper, paper_run):
@@ -16,7 +29,8 @@ def test_paper_run_tracks_the_leader(paper, paper_run):
     after = r.times >= T
     # every follower inside a small neighbourhood of the leader after T_rho, and it stays there
     assert err[after].max() < 0.1
-    # the band grows along the chain of the graph (agents 2 and 3 follow agent 1): 0.02 / 0.04 / 0.06 rad
+    # the band grows along the chain of the graph (agents 2 and 3 follow agent 1): 0.02 / 0.04 /
+    # 0.06 rad
     band = err[after].max(axis=0)
     assert band[0] < 0.03 and band[1] < 0.05 and band[2] < 0.07
     assert np.all(np.isfinite(r.q)) and np.all(np.isfinite(r.tau))
@@ -25,7 +39,9 @@ def test_paper_run_tracks_the_leader(paper, paper_run):
 def test_paper_run_theta_bounded(paper, paper_run):
     th = paper_run.theta
     assert np.all(np.isfinite(th))
-    assert np.abs(th).max() <= abs(paper.controller.theta0) + 1e-12  # the leakage of eq. (51) pulls it to ~0
+    assert (
+        np.abs(th).max() <= abs(paper.controller.theta0) + 1e-12
+    )  # the leakage of eq. (51) pulls it to ~0
     assert np.abs(th[paper_run.times > 0.1]).max() < 1e-2
 
 
@@ -45,7 +61,11 @@ def test_paper_run_events_sparse_and_no_zeno(paper, paper_run):
 
 
 def assert_batches_of_one_equal_the_team(sc) -> None:
-    """The in-process team and N separate single-agent batches (what the nodes run) agree exactly."""
+    """
+    Assert that the in-process team and N separate single-agent batches agree exactly.
+
+    The batches are what the nodes run.
+    """
     team = AgentBatch(sc, range(3))
     singles = [AgentBatch(sc, [i]) for i in range(3)]
     times = np.arange(sc.steps + 1) * sc.simulation.dt
@@ -65,26 +85,40 @@ def assert_batches_of_one_equal_the_team(sc) -> None:
 
 
 def test_batches_of_one_equal_the_team_batch_bit_for_bit(paper):
-    assert_batches_of_one_equal_the_team(paper.with_changes({
-        "simulation.horizon": 0.3, "initial.q": [[0.05, -0.05], [0.02, 0.03], [-0.04, 0.01]],
-        "initial.dq": [[0.1, 0.0], [0.0, -0.1], [0.05, 0.05]]}))
+    assert_batches_of_one_equal_the_team(
+        paper.with_changes(
+            {
+                'simulation.horizon': 0.3,
+                'initial.q': [[0.05, -0.05], [0.02, 0.03], [-0.04, 0.01]],
+                'initial.dq': [[0.1, 0.0], [0.0, -0.1], [0.05, 0.05]],
+            }
+        )
+    )
 
 
 def test_divergence_is_detected_with_step_and_agent(paper):
-    # random-like initial state at a coarse step: the beta = 3 cubic term makes the sampled loop blow up
-    sc = paper.with_changes({"simulation.dt": 0.01, "simulation.horizon": 2.0,
-                             "initial.q": [[1.5, -1.5], [0, 0], [0, 0]]})
+    # random-like initial state at a coarse step: the beta = 3 cubic term makes the sampled loop
+    # blow up
+    sc = paper.with_changes(
+        {
+            'simulation.dt': 0.01,
+            'simulation.horizon': 2.0,
+            'initial.q': [[1.5, -1.5], [0, 0], [0, 0]],
+        }
+    )
     with pytest.raises(SimulationDiverged) as exc:
         simulate(sc)
     e = exc.value
     assert 0 < e.step <= sc.steps and e.agent in (0, 1, 2)
     msg = str(e)
-    assert "step" in msg and f"agent {e.agent + 1}" in msg and "dt" in msg and "torque_limit" in msg
-    assert "\n" not in msg
+    assert (
+        'step' in msg and f'agent {e.agent + 1}' in msg and 'dt' in msg and 'torque_limit' in msg
+    )
+    assert '\n' not in msg
 
 
 def test_torque_limit_saturates_and_is_counted(paper):
-    sc = paper.with_changes({"simulation.horizon": 0.5, "simulation.torque_limit": 50.0})
+    sc = paper.with_changes({'simulation.horizon': 0.5, 'simulation.torque_limit': 50.0})
     r = simulate(sc)
     assert np.abs(r.applied).max() <= 50.0 + 1e-12
     assert np.abs(r.tau).max() > 50.0

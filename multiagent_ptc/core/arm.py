@@ -1,4 +1,19 @@
-"""The arm: a Pinocchio model from a URDF, and the plant dynamics of eqs. (1)-(2).
+# Copyright 2026 The multiagent_ptc Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The arm: a Pinocchio model from a URDF, and the plant dynamics of eqs. (1)-(2).
 
 M(q), C(q, q')q' + G(q) and forward dynamics all come from Pinocchio. A :class:`Team`
 holds several arms in one Pinocchio model (each arm its own kinematic tree under the
@@ -14,18 +29,25 @@ import functools
 import os
 import sys
 import tempfile
+
+from numba import njit
 import numpy as np
 import pinocchio as pin
-from numba import njit
 
 from .errors import ConfigError
 from .signals import Sinusoid
 
-PACKAGE_URDF_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "urdf")
+PACKAGE_URDF_DIR = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'urdf'
+)
 
 
 def resolve_urdf(path: str, base_dir: str | None = None) -> str:
-    """A URDF path as given in a scenario: absolute, relative to the scenario file, or a packaged name."""
+    """
+    Return a URDF path as given in a scenario.
+
+    Absolute, relative to the scenario file, or a packaged name.
+    """
     candidates = [path] if os.path.isabs(path) else []
     if not os.path.isabs(path):
         if base_dir:
@@ -35,12 +57,18 @@ def resolve_urdf(path: str, base_dir: str | None = None) -> str:
     for c in candidates:
         if os.path.isfile(c):
             return os.path.abspath(c)
-    raise ConfigError("arm.urdf", "file not found (absolute, relative to the scenario, or a packaged URDF)", path)
+    raise ConfigError(
+        'arm.urdf', 'file not found (absolute, relative to the scenario, or a packaged URDF)', path
+    )
 
 
 @contextlib.contextmanager
 def _stderr_captured():
-    """Collect what C++ code writes to file descriptor 2 (urdfdom prints its own error lines there)."""
+    """
+    Collect what C++ code writes to file descriptor 2.
+
+    Urdfdom prints its own error lines there.
+    """
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as tmp:
@@ -53,15 +81,19 @@ def _stderr_captured():
 
 
 def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
-    """A fixed-base Pinocchio model from a URDF, gravity ``-gravity`` along z.
+    """
+    Return a fixed-base Pinocchio model from a URDF, gravity ``-gravity`` along z.
 
-    A file Pinocchio cannot parse gives one ConfigError line; urdfdom's own messages are folded into it.
+    A file Pinocchio cannot parse gives one ConfigError line; urdfdom's own messages are folded
+    into it.
     """
     try:
-        with open(urdf_path, encoding="utf-8") as f:
+        with open(urdf_path, encoding='utf-8') as f:
             xml = f.read()
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError("arm.urdf", f"cannot read the file ({type(exc).__name__})", urdf_path) from None
+        raise ConfigError(
+            'arm.urdf', f'cannot read the file ({type(exc).__name__})', urdf_path
+        ) from None
     with _stderr_captured() as err:
         try:
             model = pin.buildModelFromXML(xml)
@@ -69,32 +101,43 @@ def load_arm(urdf_path: str, gravity: float = 9.81) -> pin.Model:
         except Exception as exc:  # Pinocchio raises a bare RuntimeError / ValueError on bad XML
             failure = str(exc).strip()
         err.seek(0)
-        printed = err.read().decode("utf-8", "replace").strip()
-    if failure is None and "Error:" in printed:  # urdfdom drops some bad values (a mass "abc") and goes on
-        failure = ""
+        printed = err.read().decode('utf-8', 'replace').strip()
+    if (
+        failure is None and 'Error:' in printed
+    ):  # urdfdom drops some bad values (a mass "abc") and goes on
+        failure = ''
     if failure is not None:
-        lines = [ln.strip() for ln in (printed + "\n" + failure).splitlines() if ln.strip()]
-        detail = lines[0] if lines else "unknown error"
-        raise ConfigError("arm.urdf", f"not a valid URDF ({detail})", urdf_path) from None
+        lines = [ln.strip() for ln in (printed + '\n' + failure).splitlines() if ln.strip()]
+        detail = lines[0] if lines else 'unknown error'
+        raise ConfigError('arm.urdf', f'not a valid URDF ({detail})', urdf_path) from None
     if model.nq != model.nv:
-        raise ConfigError("arm.urdf", "only joints with nq == nv (revolute, prismatic) are supported", urdf_path)
+        raise ConfigError(
+            'arm.urdf', 'only joints with nq == nv (revolute, prismatic) are supported', urdf_path
+        )
     if model.nv < 1:
-        raise ConfigError("arm.urdf", "the URDF has no movable joint", urdf_path)
+        raise ConfigError('arm.urdf', 'the URDF has no movable joint', urdf_path)
     model.gravity = pin.Motion(np.array([0.0, 0.0, -float(gravity)]), np.zeros(3))
     return model
 
 
 def scaled_arm(model: pin.Model, mass_scale: float = 1.0, length_scale: float = 1.0) -> pin.Model:
-    """A copy of ``model`` with every link's mass scaled by ``mass_scale`` and every length (joint
-    placements, centres of mass) by ``length_scale``; rotational inertia about the COM scales with
-    mass x length^2. The plant of a robustness study: the controller keeps the nominal model for M_i."""
+    """
+    Return a copy of ``model`` with scaled masses and lengths.
+
+    Every link's mass is scaled by ``mass_scale`` and every length (joint placements, centres of
+    mass) by ``length_scale``; rotational inertia about the COM scales with mass x length^2. The
+    plant of a robustness study: the controller keeps the nominal model for M_i.
+    """
     arm = pin.Model(model)
     for j in range(1, arm.njoints):
         placement = arm.jointPlacements[j]
         arm.jointPlacements[j] = pin.SE3(placement.rotation, placement.translation * length_scale)
         inertia = arm.inertias[j]
-        arm.inertias[j] = pin.Inertia(inertia.mass * mass_scale, inertia.lever * length_scale,
-                                      inertia.inertia * (mass_scale * length_scale**2))
+        arm.inertias[j] = pin.Inertia(
+            inertia.mass * mass_scale,
+            inertia.lever * length_scale,
+            inertia.inertia * (mass_scale * length_scale**2),
+        )
     return arm
 
 
@@ -107,16 +150,21 @@ class Team:
 
     def __init__(self, arms: list[pin.Model]):
         if not arms:
-            raise ValueError("a team needs at least one arm")
+            raise ValueError('a team needs at least one arm')
         n = arms[0].nv
         if any(a.nv != n for a in arms):
-            raise ConfigError("arm", "every arm of a team must have the same number of joints")
+            raise ConfigError('arm', 'every arm of a team must have the same number of joints')
         model = pin.Model()
         model.gravity = arms[0].gravity
         for k, arm in enumerate(arms):
             idmap = {0: 0}
             for jid in range(1, arm.njoints):
-                new = model.addJoint(idmap[arm.parents[jid]], arm.joints[jid], arm.jointPlacements[jid], f"arm{k}/{arm.names[jid]}")
+                new = model.addJoint(
+                    idmap[arm.parents[jid]],
+                    arm.joints[jid],
+                    arm.jointPlacements[jid],
+                    f'arm{k}/{arm.names[jid]}',
+                )
                 model.appendBodyToJoint(new, arm.inertias[jid], pin.SE3.Identity())
                 idmap[jid] = new
         self.model = model
@@ -128,10 +176,12 @@ class Team:
         base = np.arange(self.size)[:, None, None] * n
         r = np.arange(n)
         # flat indices of the diagonal blocks of an (N n) x (N n) matrix
-        self._blocks = (base + r[None, :, None]) * (self.size * n) + base + r[None, None, :]  # (N, n, n)
+        self._blocks = (
+            (base + r[None, :, None]) * (self.size * n) + base + r[None, None, :]
+        )  # (N, n, n)
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """q'' = M^-1 (u - C q' - G) for flat state (eq. 2); u already includes -f_dis."""
+        """Return q'' = M^-1 (u - C q' - G) for flat state (eq. 2); u already includes -f_dis."""
         return pin.aba(self.model, self.data, q, v, u)
 
     def mass_blocks(self, q: np.ndarray) -> np.ndarray:
@@ -144,7 +194,11 @@ class Team:
         return M.take(self._blocks), Minv.take(self._blocks)
 
     def mass_and_inverse(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(M(q), M(q)^-1) of the team, (N n, N n) block diagonal, from Pinocchio (fresh arrays)."""
+        """
+        Return (M(q), M(q)^-1) of the team.
+
+        (N n, N n) block diagonal, from Pinocchio, in fresh arrays.
+        """
         return pin.crba(self.model, self.data, q), pin.computeMinverse(self.model, self.data, q)
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -157,14 +211,16 @@ class Team:
 
 
 class ChunkedTeam:
-    """Many arms (a sweep's runs stacked into one batch) as Teams of at most ``chunk`` arms each.
+    """
+    Many arms (a sweep's runs stacked into one batch) as Teams of at most ``chunk`` arms each.
 
     Each arm is its own kinematic tree in any Team, so its numbers are those of one large Team; the
     chunks spare the (N n)^2 matrices of one model and its building, whose costs grow faster
     than N.
     ``keys`` (one per arm, e.g. its mass and length scales): chunks of the same keys share one Team
     (every call copies its result out). The methods the batch uses (:attr:`forward`,
-    :meth:`mass_and_inverse`, :meth:`gravity`) take and give flat arrays as :class:`Team` does."""
+    :meth:`mass_and_inverse`, :meth:`gravity`) take and give flat arrays as :class:`Team` does.
+    """
 
     def __init__(self, arms: list[pin.Model], chunk: int, keys: list | None = None):
         self.size, self.dof = len(arms), arms[0].nv
@@ -172,26 +228,30 @@ class ChunkedTeam:
         built: dict[tuple, Team] = {}
         self._spans = []
         for a in range(0, self.size, chunk):
-            key = tuple(keys[a:a + chunk])
+            key = tuple(keys[a:a + chunk])  # fmt: skip
             if key not in built:
-                built[key] = Team(arms[a:a + chunk])
+                built[key] = Team(arms[a:a + chunk])  # fmt: skip
             team = built[key]
             self._spans.append((team, a * self.dof, (a + team.size) * self.dof))
         self._width = min(chunk, self.size) * self.dof
 
     def forward(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """q'' = M^-1 (u - C q' - G) for flat state (eq. 2), chunk by chunk."""
+        """Return q'' = M^-1 (u - C q' - G) for flat state (eq. 2), chunk by chunk."""
         return np.concatenate([p.forward(q[a:b], v[a:b], u[a:b]) for p, a, b in self._spans])
 
     def mass_and_inverse(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(M, M^-1) as the rows of their diagonal blocks, each (N n, chunk n): arm a's block at
+        """
+        Return M and M^-1 as the rows of their diagonal blocks.
+
+        Each is (N n, chunk n) (N n, chunk n): arm a's block at
         rows [a n, (a+1) n), columns from (a n) mod (chunk n), the layout that
         :func:`~.controller.control_batch` reads (a Team's square matrices are the one-chunk case).
-        Columns past a shorter last chunk are left unset."""
+        Columns past a shorter last chunk are left unset.
+        """
         M = np.empty((self.size * self.dof, self._width))
         Minv = np.empty_like(M)
         for p, a, b in self._spans:
-            M[a:b, :b - a], Minv[a:b, :b - a] = p.mass_and_inverse(q[a:b])
+            M[a:b, : b - a], Minv[a:b, : b - a] = p.mass_and_inverse(q[a:b])
         return M, Minv
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
@@ -200,7 +260,8 @@ class ChunkedTeam:
 
 
 class Integrator:
-    """One fixed step of the arms under a held input (zero-order hold over [t_k, t_k+1)).
+    """
+    One fixed step of the arms under a held input (zero-order hold over [t_k, t_k+1)).
 
     The state is one flat array x = [q; q'] (q of every arm, then q' of every arm). ``method``
     is ``rk4`` (classic Runge-Kutta; f_dis evaluated at the stage times t_k, t_k + dt/2,
@@ -211,9 +272,9 @@ class Integrator:
 
     CHUNK = 4096  # half-steps of f_dis tabulated at a time
 
-    def __init__(self, team: Team, disturbance: Sinusoid, dt: float, method: str = "rk4"):
-        if method not in ("rk4", "euler"):
-            raise ValueError(f"unknown integrator {method!r}")
+    def __init__(self, team: Team, disturbance: Sinusoid, dt: float, method: str = 'rk4'):
+        if method not in ('rk4', 'euler'):
+            raise ValueError(f'unknown integrator {method!r}')
         self.team = team
         self.disturbance = disturbance
         self.dt = dt
@@ -231,28 +292,36 @@ class Integrator:
         self._stage_states = [(xs, xs[:m], xs[m:]) for xs in np.empty((3, 2 * m))]
 
     def disturbance_rows(self, j: int, count: int = 3) -> np.ndarray:
-        """f_dis at the half-step times (j + r) dt/2, r < count, for every arm: shape (count, N n).
+        """
+        f_dis at the half-step times (j + r) dt/2, r < count, for every arm: shape (count, N n).
 
-        Each value is computed once with scalar math (tabulated in chunks), so every process agrees.
+        Each value is computed once with scalar math (tabulated in chunks), so every process
+        agrees.
         """
         i = j - self._table_start
         if i < 0 or i + count > len(self._table):
             self._table_start = j
             h = 0.5 * self.dt
             cols = self.disturbance.value_columns([(j + r) * h for r in range(self.CHUNK + count)])
-            self._table = np.tile(np.array(cols).reshape(-1, self.CHUNK + count).T, (1, self.team.size))
+            self._table = np.tile(
+                np.array(cols).reshape(-1, self.CHUNK + count).T, (1, self.team.size)
+            )
             i = 0
-        return self._table[i:i + count]
+        return self._table[i:i + count]  # fmt: skip
 
     def step(self, x: np.ndarray, u: np.ndarray, k: int) -> np.ndarray:
-        """x at t_{k+1} from x at t_k = k dt with the input u (flat, N n) held; f_dis enters as u - f_dis.
+        """
+        Return x at t_{k+1} from x at t_k = k dt with the input u (flat, N n) held.
 
-        RK4: x_{k+1} = x + dt/6 k_1 + dt/3 k_2 + dt/3 k_3 + dt/6 k_4 with k_s = [q'_s; q''_s], q''_s from
-        Pinocchio's ABA at the stage state; the stage states and the weighted sum are elementwise
-        (:func:`_stage`, :func:`_rk4_sum`), so a batch of arms integrates bit-identically to the arms one by one.
+        f_dis enters as u - f_dis.
+
+        RK4: x_{k+1} = x + dt/6 k_1 + dt/3 k_2 + dt/3 k_3 + dt/6 k_4 with k_s = [q'_s; q''_s],
+        q''_s from Pinocchio's ABA at the stage state; the stage states and the weighted sum are
+        elementwise (:func:`_stage`, :func:`_rk4_sum`), so a batch of arms integrates
+        bit-identically to the arms one by one.
         """
         aba, m = self.team.forward, self._m
-        if self.method == "euler":
+        if self.method == 'euler':
             _inputs_into(u, self.disturbance_rows(2 * k, 1), self._inputs[:1])
             return _euler(x, aba(x[:m], x[m:], self._inputs[0]), self.dt)
         U = self._inputs  # inputs at t_k, t_k + dt/2, t_k+1
@@ -273,8 +342,11 @@ class Integrator:
 
 @njit(cache=True)
 def _inputs_into(u, fdis, out):
-    """u - f_dis(t) for each row of tabulated disturbances (eq. 2: the input the arm sees), into
-    ``out``."""
+    """
+    Write u - f_dis(t) into ``out``.
+
+    For each row of tabulated disturbances (eq. 2: the input the arm sees).
+    """
     for r in range(fdis.shape[0]):
         for j in range(u.shape[0]):
             out[r, j] = u[j] - fdis[r, j]
@@ -282,8 +354,12 @@ def _inputs_into(u, fdis, out):
 
 @njit(cache=True)
 def _stage(x, v, a, h, out):
-    """The RK4 stage state x + h k with k = [v; a] (the previous stage's q' and q''), into ``out``
-    (the callers pass buffers: a compiled function that returns a new array costs more to call)."""
+    """
+    Write the RK4 stage state x + h k into ``out``.
+
+    k = [v; a] (the previous stage's q' and q''). The callers pass buffers: a compiled function
+    that returns a new array costs more to call.
+    """
     m = v.shape[0]
     for j in range(m):
         out[j] = x[j] + h * v[j]
@@ -292,8 +368,11 @@ def _stage(x, v, a, h, out):
 
 @njit(cache=True)
 def _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, w, out):
-    """x + w1 k1 + w2 k2 + w3 k3 + w4 k4, k_s = [q'_s; q''_s] (q'_1 = x's velocities), into
-    ``out``."""
+    """
+    Write the RK4 sum x + w1 k1 + w2 k2 + w3 k3 + w4 k4 into ``out``.
+
+    k_s = [q'_s; q''_s] (q'_1 = x's velocities).
+    """
     m = a1.shape[0]
     w1, w2, w3, w4 = w
     for j in range(m):
@@ -303,7 +382,7 @@ def _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, w, out):
 
 @njit(cache=True)
 def _euler(x, a, dt):
-    """x + dt [q'; q'']."""
+    """Return x + dt [q'; q'']."""
     m = a.shape[0]
     out = np.empty(2 * m)
     for j in range(m):

@@ -1,4 +1,19 @@
-"""The predefined-time pieces: gamma (Lemma 7, eq. 14), varpi (eqs. 28-29, 47), sig^a.
+# Copyright 2026 The multiagent_ptc Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The predefined-time pieces: gamma (Lemma 7, eq. 14), varpi (eqs. 28-29, 47), sig^a.
 
 See docs/paper.md ("Misprints and ambiguities") for the two misprints corrected here: eq. (28) uses
 ``lambda10^(-j+(1+alpha)/2)`` (not ``(lambda10^2)^...``), and gamma follows Lemma 7
@@ -13,7 +28,8 @@ from numba import njit
 
 
 def gamma_lemma7(alpha: float, beta: float) -> float:
-    """gamma of Lemma 7 (eq. 14) for the bound of eq. (63).
+    """
+    Return gamma of Lemma 7 (eq. 14) for the bound of eq. (63).
 
     With V' <= -(gamma/T)(V^p + b V^q), p = (1+alpha)/2, q = (1+beta)/2, k = a = 1,
     b = 3^((1-beta)/2):  gamma = Gamma(m1) Gamma(m2) / (q - p) * (1/b)^m1 with
@@ -22,16 +38,26 @@ def gamma_lemma7(alpha: float, beta: float) -> float:
     """
     m1 = (1.0 - alpha) / (beta - alpha)
     m2 = (beta - 1.0) / (beta - alpha)
-    return math.gamma(m1) * math.gamma(m2) / ((beta - alpha) / 2.0) * 3.0 ** ((beta - 1.0) * m1 / 2.0)
+    return (
+        math.gamma(m1) * math.gamma(m2) / ((beta - alpha) / 2.0) * 3.0 ** ((beta - 1.0) * m1 / 2.0)
+    )
 
 
 def gamma_algorithm1(alpha: float, beta: float) -> float:
-    """gamma as printed in Algorithm 1: (beta - alpha) instead of (beta - alpha)/2, half of Lemma 7's."""
+    """
+    Return gamma as printed in Algorithm 1.
+
+    (beta - alpha) instead of (beta - alpha)/2, half of Lemma 7's.
+    """
     return gamma_lemma7(alpha, beta) / 2.0
 
 
 def settling_time_bound_integrand(V, alpha: float, beta: float):
-    """1 / (V^p + 3^((1-beta)/2) V^q): integrating it over V in (0, inf) gives gamma (eq. 63-64)."""
+    """
+    Return 1 / (V^p + 3^((1-beta)/2) V^q).
+
+    Integrating it over V in (0, inf) gives gamma (eq. 63-64).
+    """
     p = (1.0 + alpha) / 2.0
     q = (1.0 + beta) / 2.0
     return 1.0 / (V**p + 3.0 ** ((1.0 - beta) / 2.0) * V**q)
@@ -44,7 +70,8 @@ def varpi_coefficients(alpha: float) -> tuple[float, float]:
 
 
 class VarpiTerm:
-    """The singularity-free power term of eqs. (28)/(47), used as the ratio varpi(s)/s.
+    """
+    The singularity-free power term of eqs. (28)/(47), used as the ratio varpi(s)/s.
 
     varpi(s) = s^((1+alpha)/2) for s >= lam, and a1 s lam^((alpha-1)/2) + a2 s^2 lam^((alpha-3)/2)
     below (s = z^T z, corrected eq. 28), which matches value and slope at s = lam.
@@ -79,8 +106,12 @@ class VarpiTerm:
 
 @njit(cache=True)
 def varpi_ratio(s, lam, power, c0, c1):
-    """varpi(s) / s of eq. (28) (corrected, see :class:`VarpiTerm`): s^((alpha-1)/2) for s >= lam,
-    c0 + c1 s below. Compiled: the control law (:func:`~.controller.control_batch`) calls it."""
+    """
+    varpi(s) / s of eq. (28) (corrected, see :class:`VarpiTerm`).
+
+    s^((alpha-1)/2) for s >= lam, c0 + c1 s below. Compiled: the control law
+    (:func:`~.controller.control_batch`) calls it.
+    """
     if s >= lam:
         return s**power
     return c0 + c1 * s

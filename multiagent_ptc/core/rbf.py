@@ -1,4 +1,19 @@
-"""The Gaussian RBF basis of eq. (10); the controller needs only ||S(v)||^2 (eqs. 25, 38).
+# Copyright 2026 The multiagent_ptc Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The Gaussian RBF basis of eq. (10); the controller needs only ||S(v)||^2 (eqs. 25, 38).
 
 Centres are placed on the diagonal of the input space, u_k = c_k * (1, ..., 1), with the
 c_k evenly spaced over a range (the choice documented in the README): then
@@ -10,8 +25,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
+import numpy as np
 
 
 class RBFBasis:
@@ -23,7 +38,7 @@ class RBFBasis:
         self.inv_w2 = 1.0 / self.width**2
 
     @classmethod
-    def evenly_spaced(cls, nodes: int, low: float, high: float, width: float) -> "RBFBasis":
+    def evenly_spaced(cls, nodes: int, low: float, high: float, width: float) -> 'RBFBasis':
         return cls(np.linspace(low, high, nodes), width)
 
     def basis(self, v) -> np.ndarray:
@@ -34,13 +49,21 @@ class RBFBasis:
 
     def squared_norm(self, norm2: float, total: float, dim: float) -> float:
         """||S(v)||^2 from ||v||^2, sum(v) and m = dim v (see :func:`squared_norm_diagonal`)."""
-        return float(squared_norm_diagonal(float(norm2), float(total), float(dim), self.centres, self.inv_w2))
+        return float(
+            squared_norm_diagonal(
+                float(norm2), float(total), float(dim), self.centres, self.inv_w2
+            )
+        )
 
 
 @njit(cache=True)
 def squared_norm_diagonal(norm2, total, m, centres, inv_w2):
-    """||S(v)||^2 = sum_k exp(-2 ||v - c_k 1||^2 / zeta^2) of eq. (10) with centres on the diagonal,
-    from ||v||^2 = ``norm2``, sum(v) = ``total`` and m = dim v: ||v - c 1||^2 = ||v||^2 - 2 c sum(v) + m c^2."""
+    """
+    Return ||S(v)||^2 of eq. (10) with centres on the diagonal.
+
+    ||S(v)||^2 = sum_k exp(-2 ||v - c_k 1||^2 / zeta^2), from ||v||^2 = ``norm2``, sum(v) =
+    ``total`` and m = dim v: ||v - c 1||^2 = ||v||^2 - 2 c sum(v) + m c^2.
+    """
     acc = 0.0
     for k in range(centres.shape[0]):
         c = centres[k]

@@ -1,4 +1,19 @@
-"""Stamps and steps: every message of a run is stamped with simulated time t_k = k dt (both modes).
+# Copyright 2026 The multiagent_ptc Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Stamps and steps: every message of a run is stamped with simulated time t_k = k dt (both modes).
 
 The one conversion each way, used by the nodes, the input checks and the bag readers.
 """
@@ -6,17 +21,21 @@ The one conversion each way, used by the nodes, the input checks and the bag rea
 from __future__ import annotations
 
 GRID_TOLERANCE_NS = 1000
-"""A stamp within 1 us of k dt is on the step grid (float products of k and dt differ by far less)."""
+"""A stamp within 1 us of k dt is on the step grid (float products k dt differ by far less)."""
 
 
 def stamp_ns(k: int, dt: float) -> int:
-    """Simulated time of step k in nanoseconds."""
+    """Return simulated time of step k in nanoseconds."""
     return int(round(k * dt * 1e9))
 
 
 def step_of(ns: int, dt: float) -> int | None:
-    """The step of a stamp, or None if it is negative or more than :data:`GRID_TOLERANCE_NS` away
-    from the grid (a received message: it may come from anywhere)."""
+    """
+    Return the step of a stamp, or None if it is negative or off the grid.
+
+    Off the grid: more than :data:`GRID_TOLERANCE_NS` away (a received message may come from
+    anywhere).
+    """
     if ns < 0:
         return None
     k = int(round(ns / (dt * 1e9)))

@@ -1,4 +1,19 @@
-"""Event triggers behind one interface, per agent of a batch (eq. 40 and the baselines).
+# Copyright 2026 The multiagent_ptc Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Event triggers behind one interface, per agent of a batch (eq. 40 and the baselines).
 
 A trigger holds, per agent, the transmitted (held) input tau_i(t) = omega_i(t_k) and the
 step of the last event. At every sample it is handed omega_i and decides, once per step,
@@ -14,9 +29,9 @@ cheaper than NumPy calls, and it reads like the paper.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import operator
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,7 +40,8 @@ import numpy as np
 class TriggerParams:
     """The ``trigger`` section of a scenario: which rule (``type``) and the constants of each."""
 
-    type: str  # switching, fixed, relative, time, periodic, dynamic or dwell
+    # switching, fixed, relative, time, periodic, dynamic or dwell
+    type: str  # noqa: A003 (the scenario key)
     rule: str  # per_joint or norm
     rho: float  # the switching threshold of eq. (40)
     n1: float
@@ -36,26 +52,35 @@ class TriggerParams:
     relative_offset: float  # the relative threshold's m (default n1)
     period_steps: int  # the periodic trigger's period (default 1)
     dynamic_lambda: float = 10.0  # the dynamic trigger's decay rate of eta (1/s)
-    dynamic_theta: float = 0.01  # the dynamic trigger's weight of eta (s): fire when excess >= eta / theta
+    dynamic_theta: float = (
+        0.01  # the dynamic trigger's weight of eta (s): fire when excess >= eta / theta
+    )
     dwell_steps: int = 10  # the dwell trigger's least number of steps between two events
 
 
 class Trigger:
-    """Base class: held input, last event step, and the loop over agents; subclasses define :meth:`fires`."""
+    """
+    Base class.
 
-    name = "trigger"
+    Held input, last event step, and the loop over agents; subclasses define :meth:`fires`.
+    """
+
+    name = 'trigger'
 
     def state(self) -> dict:
-        """The trigger's own state beyond the held input and the event steps (a checkpoint keeps it):
-        none for a static rule."""
+        """
+        Return the trigger's own state beyond the held input and the event steps.
+
+        A checkpoint keeps it; none for a static rule.
+        """
         return {}
 
     def load_state(self, state: dict) -> None:
         """Put back what :meth:`state` gave."""
 
-    def __init__(self, rule: str = "per_joint"):
-        if rule not in ("per_joint", "norm"):
-            raise ValueError(f"unknown trigger rule {rule!r}")
+    def __init__(self, rule: str = 'per_joint'):
+        if rule not in ('per_joint', 'norm'):
+            raise ValueError(f'unknown trigger rule {rule!r}')
         self.rule = rule
         self._held: list[list[float]] = []
         self.last_event: list[int] = []
@@ -69,49 +94,70 @@ class Trigger:
 
     @property
     def held(self) -> np.ndarray:
-        """The held (last transmitted) input tau_i of every agent, (N, n).
+        """
+        Return the last transmitted (held) input tau_i of every agent, (N, n).
 
-        Rebuilt only after an event; the array is never modified in place (treat it as read-only)."""
+        Rebuilt only after an event; the array is never modified in place (treat it as read-only).
+        """
         if self._held_array is None:
             self._held_array = np.array(self._held)
             self._held_array.flags.writeable = False
         return self._held_array
 
     def bound(self, t: float) -> float:
-        """The threshold on |e| for a held input of size t (threshold rules)."""
+        """Return the threshold on |e| for a held input of size t (threshold rules)."""
         raise NotImplementedError
 
     def limits(self, held: list[float]) -> list[float]:
-        """The thresholds on |e| for a held input: bound(|tau_j|) per joint, or [bound(||tau||)] for the
-        norm rule. They change only with tau, i.e. at events, so :meth:`update` keeps them per agent."""
-        if self.rule == "norm":
+        """
+        Return the thresholds on |e| for a held input.
+
+        bound(|tau_j|) per joint, or [bound(||tau||)] for the norm rule. They change only with tau,
+        i.e. at events, so :meth:`update` keeps them per agent.
+        """
+        if self.rule == 'norm':
             return [self.bound(math.sqrt(sum(t * t for t in held)))]
         return [self.bound(abs(t)) for t in held]
 
-    def fires(self, step: int, last_event: int, omega: list[float], held: list[float], limits=None) -> bool:
-        """Whether one agent transmits, given its omega_i and held tau_i (per joint), and
-        ``limits`` = :meth:`limits` of ``held`` if already known."""
+    def fires(
+        self, step: int, last_event: int, omega: list[float], held: list[float], limits=None
+    ) -> bool:
+        """
+        Tell whether one agent transmits, given its omega_i and held tau_i (per joint).
+
+        ``limits`` = :meth:`limits` of ``held`` if already known.
+        """
         if limits is None:
             limits = self.limits(held)
         return self.fires_rows(step, [last_event], [omega], [held], [limits])[0]
 
     def fires_rows(self, step: int, last_events, omegas, helds, limits) -> list[bool]:
-        """:meth:`fires` for every agent (rows of floats): |e_j| = |omega_j - tau_j| >= limit_j for some
-        joint j (per_joint), or ||e|| >= limit (norm). An agent that never transmitted always does."""
-        if self.rule == "norm":
-            return [last < 0 or math.sqrt(sum((w - t) * (w - t) for w, t in zip(om, h))) >= lim[0]
-                    for last, om, h, lim in zip(last_events, omegas, helds, limits)]
+        """
+        :meth:`fires` for every agent (rows of floats).
+
+        |e_j| = |omega_j - tau_j| >= limit_j for some joint j (per_joint), or ||e|| >= limit
+        (norm). An agent that never transmitted always does.
+        """
+        if self.rule == 'norm':
+            return [
+                last < 0 or math.sqrt(sum((w - t) * (w - t) for w, t in zip(om, h))) >= lim[0]
+                for last, om, h, lim in zip(last_events, omegas, helds, limits)
+            ]
         ge, sub = operator.ge, operator.sub
-        return [last < 0 or any(map(ge, map(abs, map(sub, om, h)), lim))
-                for last, om, h, lim in zip(last_events, omegas, helds, limits)]
+        return [
+            last < 0 or any(map(ge, map(abs, map(sub, om, h)), lim))
+            for last, om, h, lim in zip(last_events, omegas, helds, limits)
+        ]
 
     def update(self, step: int, omega) -> list[bool]:
-        """Decide this step's events for every agent, update the held input, return the event flags.
+        """
+        Decide this step's events for every agent, update the held input, return the event flags.
 
-        An event whose omega_i has a NaN or inf is refused: no transmission, the held tau_i stays the
-        last finite one, and ``refused[i]`` counts it.
+        An event whose omega_i has a NaN or inf is refused: no transmission, the held tau_i stays
+        the last finite one, and ``refused[i]`` counts it.
 
-        ``omega``: (N, n) array or N lists of n floats."""
+        ``omega``: (N, n) array or N lists of n floats.
+        """
         if isinstance(omega, np.ndarray):
             omega = omega.tolist()
         held, last, lim = self._held, self.last_event, self._limits
@@ -119,7 +165,8 @@ class Trigger:
         if True in flags:
             for i, fire in enumerate(flags):
                 if fire and not all(map(math.isfinite, omega[i])):
-                    # never transmit a non-finite input: keep the last finite one, count the refusal
+                    # never transmit a non-finite input: keep the last finite one, count the
+                    # refusal
                     flags[i] = False
                     self.refused[i] += 1
                 elif fire:
@@ -131,14 +178,16 @@ class Trigger:
 
 
 class SwitchingThreshold(Trigger):
-    """The paper's switching threshold (eq. 40, cited as 41), with e = omega - tau:
+    """
+    The paper's switching threshold (eq. 40, cited as 41), with e = omega - tau.
 
-    fire when |e| >= rho |tau| + n1 while |tau| < D (relative), or |e| >= n2 while |tau| >= D (fixed).
+    fire when |e| >= rho |tau| + n1 while |tau| < D (relative), or |e| >= n2 while |tau| >= D
+    (fixed).
     """
 
-    name = "switching"
+    name = 'switching'
 
-    def __init__(self, rho: float, n1: float, n2: float, D: float, rule: str = "per_joint"):
+    def __init__(self, rho: float, n1: float, n2: float, D: float, rule: str = 'per_joint'):
         super().__init__(rule)
         self.rho, self.n1, self.n2, self.D = rho, n1, n2, D
 
@@ -149,9 +198,9 @@ class SwitchingThreshold(Trigger):
 class FixedThreshold(Trigger):
     """Fixed threshold: fire when |e| >= m (the paper's Ref. [21])."""
 
-    name = "fixed"
+    name = 'fixed'
 
-    def __init__(self, threshold: float, rule: str = "per_joint"):
+    def __init__(self, threshold: float, rule: str = 'per_joint'):
         super().__init__(rule)
         self.threshold = threshold
 
@@ -162,9 +211,9 @@ class FixedThreshold(Trigger):
 class RelativeThreshold(Trigger):
     """Relative threshold: fire when |e| >= delta |tau| + m (the paper's Ref. [22])."""
 
-    name = "relative"
+    name = 'relative'
 
-    def __init__(self, delta: float, offset: float, rule: str = "per_joint"):
+    def __init__(self, delta: float, offset: float, rule: str = 'per_joint'):
         super().__init__(rule)
         self.delta, self.offset = delta, offset
 
@@ -173,12 +222,16 @@ class RelativeThreshold(Trigger):
 
 
 class Periodic(Trigger):
-    """Time-triggered: transmit every ``period`` steps (period 1: every step, the classic baseline)."""
+    """
+    Time-triggered: transmit every ``period`` steps.
+
+    Period 1: every step, the classic baseline.
+    """
 
     def __init__(self, period: int = 1):
-        super().__init__("per_joint")
+        super().__init__('per_joint')
         self.period = int(period)
-        self.name = "time" if self.period == 1 else f"periodic_{self.period}"
+        self.name = 'time' if self.period == 1 else f'periodic_{self.period}'
 
     def limits(self, held):
         return None
@@ -188,8 +241,11 @@ class Periodic(Trigger):
 
 
 class DynamicThreshold(SwitchingThreshold):
-    """A dynamic event trigger (not in the paper; the dynamic rule of Girard, IEEE TAC 60(7), 2015, on
-    the switching threshold of eq. (40)): agent i keeps an internal variable eta_i >= 0 and fires when
+    """
+    A dynamic event trigger (not in the paper.
+
+    The dynamic rule of Girard, IEEE TAC 60(7), 2015, on the switching threshold of eq. (40)):
+    agent i keeps an internal variable eta_i >= 0 and fires when
 
         theta_d * x_k >= eta_k,   x_k = max_j (|e_j| - b_j)   (per_joint; ||e|| - b for ``norm``),
 
@@ -198,14 +254,17 @@ class DynamicThreshold(SwitchingThreshold):
         eta_k+1 = max(0, (1 - lambda_d dt) eta_k - dt x_k),
 
     with x_k = -min_j b_j at an event (e is 0 after it). While |e| stays below the threshold eta
-    grows (a credit of ~ b / lambda_d), and an excess of e beyond it is spent from the credit before
-    an event is sent: the short excursions that a static threshold answers with a burst of events
-    are absorbed, a lasting one still fires once eta is spent (eta = 0 is the static rule). The
-    filter state eta lives in the trigger, so the nodes and the simulator run it alike."""
+    grows (a credit of ~ b / lambda_d), and an excess of e beyond it is spent from the credit
+    before an event is sent: the short excursions that a static threshold answers with a burst of
+    events are absorbed, a lasting one still fires once eta is spent (eta = 0 is the static rule).
+    The filter state eta lives in the trigger, so the nodes and the simulator run it alike.
+    """
 
-    name = "dynamic"
+    name = 'dynamic'
 
-    def __init__(self, rho, n1, n2, D, lam: float, theta: float, dt: float, rule: str = "per_joint"):
+    def __init__(
+        self, rho, n1, n2, D, lam: float, theta: float, dt: float, rule: str = 'per_joint'
+    ):
         super().__init__(rho, n1, n2, D, rule)
         self.lam, self.theta_d, self.dt = lam, theta, dt
 
@@ -215,12 +274,12 @@ class DynamicThreshold(SwitchingThreshold):
         self._excess = [0.0] * agents
 
     def state(self) -> dict:
-        return {"eta": [float(e) for e in self.eta]}
+        return {'eta': [float(e) for e in self.eta]}
 
     def load_state(self, state: dict) -> None:
-        eta = [float(e) for e in state["eta"]]
+        eta = [float(e) for e in state['eta']]
         if len(eta) != len(self.eta):
-            raise ValueError(f"{len(eta)} values of eta for {len(self.eta)} agents")
+            raise ValueError(f'{len(eta)} values of eta for {len(self.eta)} agents')
         self.eta = eta
 
     def fires_rows(self, step, last_events, omegas, helds, limits) -> list[bool]:
@@ -229,7 +288,7 @@ class DynamicThreshold(SwitchingThreshold):
             if last < 0:
                 out.append(True)
                 continue
-            if self.rule == "norm":
+            if self.rule == 'norm':
                 x = math.sqrt(sum((w - t) * (w - t) for w, t in zip(om, h))) - lim[0]
             else:
                 x = max(abs(w - t) - b for w, t, b in zip(om, h, lim))
@@ -247,9 +306,11 @@ class DynamicThreshold(SwitchingThreshold):
 
 
 class DwellThreshold(SwitchingThreshold):
-    """The switching threshold of eq. (40) with a dwell time (not in the paper; a time-regularized
-    event trigger, Tabuada, IEEE TAC 52(9), 2007, and Heemels et al., CDC 2012): agent i fires at
-    step k when
+    """
+    The switching threshold of eq. (40) with a dwell time (not in the paper).
+
+    A time-regularized event trigger (Tabuada, IEEE TAC 52(9), 2007, and Heemels et al., CDC
+    2012): agent i fires at step k when
 
         k - k_last >= h   and   the switching rule fires (|e_j| >= b_j for some joint j),
 
@@ -261,11 +322,12 @@ class DwellThreshold(SwitchingThreshold):
     those bursts to one event per h steps, while a slowly changing omega_i still waits for the
     threshold, i.e. is held longer than h. h must stay below the slowest stable periodic hold
     (benchmarks/trigger_study.py --dwell). No state beyond the last event step, which every
-    trigger keeps (h = 1 is the switching rule)."""
+    trigger keeps (h = 1 is the switching rule).
+    """
 
-    name = "dwell"
+    name = 'dwell'
 
-    def __init__(self, rho, n1, n2, D, dwell: int, rule: str = "per_joint"):
+    def __init__(self, rho, n1, n2, D, dwell: int, rule: str = 'per_joint'):
         super().__init__(rho, n1, n2, D, rule)
         self.dwell = int(dwell)
 
@@ -276,10 +338,14 @@ class DwellThreshold(SwitchingThreshold):
 
 
 class RowsTrigger:
-    """A static per-joint threshold rule (switching, fixed, relative) or a periodic one for a large
-    batch (the runs of a sweep, core/agent.py): the test of :meth:`Trigger.fires_rows` and the
-    update of :meth:`Trigger.update` on arrays, the thresholds of each event from the rule's own
-    :meth:`Trigger.bound`. The same comparisons of the same floats, so the same events."""
+    """
+    A static per-joint threshold rule or a periodic one, on arrays, for a large batch.
+
+    Switching, fixed or relative, for the runs of a sweep (core/agent.py): the test of
+    :meth:`Trigger.fires_rows` and the update of :meth:`Trigger.update` on arrays, the thresholds
+    of each event from the rule's own :meth:`Trigger.bound`. The same comparisons of the same
+    floats, so the same events.
+    """
 
     def __init__(self, rule: Trigger):
         self.rule, self.name = rule, rule.name
@@ -288,8 +354,10 @@ class RowsTrigger:
     @staticmethod
     def supports(rule: Trigger) -> bool:
         """Whether the rule is one this class runs (not the norm rule, not the dynamic trigger)."""
-        return type(rule) in (SwitchingThreshold, FixedThreshold, RelativeThreshold, Periodic) \
-            and rule.rule == "per_joint"
+        return (
+            type(rule) in (SwitchingThreshold, FixedThreshold, RelativeThreshold, Periodic)
+            and rule.rule == 'per_joint'
+        )
 
     def reset(self, agents: int, dof: int) -> None:
         self.held = np.zeros((agents, dof))
@@ -299,8 +367,11 @@ class RowsTrigger:
         self.refused = np.zeros(agents, dtype=int)
 
     def update(self, step: int, omega: np.ndarray) -> np.ndarray:
-        """:meth:`Trigger.update` for every agent: the event flags (N,); ``held`` is a new array
-        after an event."""
+        """
+        Apply :meth:`Trigger.update` to every agent; return the event flags (N,).
+
+        ``held`` is a new array after an event.
+        """
         last = self.last_event
         if isinstance(self.rule, Periodic):
             flags = (last < 0) | (step - last >= self.rule.period)
@@ -322,21 +393,26 @@ class RowsTrigger:
 
 
 def make_trigger(spec: TriggerParams, dt: float = 0.001) -> Trigger:
-    """A trigger from a validated ``trigger`` section of a scenario (``dt``: the control period, which
-    the dynamic trigger's filter steps with)."""
+    """
+    Return a trigger from a validated ``trigger`` section of a scenario (``dt``.
+
+    The control period, which the dynamic trigger's filter steps with).
+    """
     kind, rule = spec.type, spec.rule
-    if kind == "switching":
+    if kind == 'switching':
         return SwitchingThreshold(spec.rho, spec.n1, spec.n2, spec.D, rule)
-    if kind == "fixed":
+    if kind == 'fixed':
         return FixedThreshold(spec.fixed_threshold, rule)
-    if kind == "relative":
+    if kind == 'relative':
         return RelativeThreshold(spec.relative_delta, spec.relative_offset, rule)
-    if kind == "time":
+    if kind == 'time':
         return Periodic(1)
-    if kind == "periodic":
+    if kind == 'periodic':
         return Periodic(spec.period_steps)
-    if kind == "dynamic":
-        return DynamicThreshold(spec.rho, spec.n1, spec.n2, spec.D, spec.dynamic_lambda, spec.dynamic_theta, dt, rule)
-    if kind == "dwell":
+    if kind == 'dynamic':
+        return DynamicThreshold(
+            spec.rho, spec.n1, spec.n2, spec.D, spec.dynamic_lambda, spec.dynamic_theta, dt, rule
+        )
+    if kind == 'dwell':
         return DwellThreshold(spec.rho, spec.n1, spec.n2, spec.D, spec.dwell_steps, rule)
-    raise ValueError(f"unknown trigger type {kind!r}")
+    raise ValueError(f'unknown trigger type {kind!r}')

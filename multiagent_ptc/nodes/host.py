@@ -1,4 +1,19 @@
-"""Several followers in one process, like composable nodes in one container.
+# Copyright 2026 The multiagent_ptc Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Several followers in one process, like composable nodes in one container.
 
   ros2 run multiagent_ptc follower_host --ros-args -p scenario:=paper.yaml -p agents:=1-3
 
@@ -12,11 +27,11 @@ publishers, so the ROS graph, the topics and the bag are the same as with one pr
 and a lockstep run still equals the in-process simulation. They share one EventsExecutor, spun by
 this process's loop: in lockstep every follower computes its next step as soon as its inputs are
 there (cooperatively, in the order given: along a chain, one pass computes one step of each); in
-realtime every hosted follower steps at each tick of the common clock. Messages between followers of
-one process are still DDS messages (Fast DDS hands them over within the process). What a host saves
-is a process per follower: the interpreter, rclpy, Pinocchio and numba are loaded once
-(``benchmarks/scale_speed.py --hosts`` and ``benchmarks/lockstep_speed.py --hosts`` measure speed and
-memory against one process per follower).
+realtime every hosted follower steps at each tick of the common clock. Messages between followers
+of one process are still DDS messages (Fast DDS hands them over within the process). What a host
+saves is a process per follower: the interpreter, rclpy, Pinocchio and numba are loaded once
+(``benchmarks/scale_speed.py --hosts`` and ``benchmarks/lockstep_speed.py --hosts`` measure speed
+and memory against one process per follower).
 
 A failure of any hosted follower (no input within ``timeout``, divergence) stops the host with exit
 code 1 naming it; a bad scenario, agent list or parameter, exit code 2.
@@ -27,33 +42,44 @@ from __future__ import annotations
 import sys
 import time
 
+from .common import peek_parameter, resolve_scenario, run_node, StopFlag
 from ..core.errors import ConfigError
-from .common import StopFlag, peek_parameter, resolve_scenario, run_node
 
-PROCESS_NAME = "follower_host"
+PROCESS_NAME = 'follower_host'
 
 
 def parse_agents(text, agents: int) -> list[int]:
-    """The 1-based follower numbers of an ``agents`` parameter: ``all``, ``1,2,5-8``, or a list."""
-    if text is None or text == "":
-        raise ConfigError("agents", "parameter is required: the followers to host, e.g. 1-3 or 1,4 or all")
+    """
+    Return the 1-based follower numbers of an ``agents`` parameter.
+
+    ``all``, ``1,2,5-8``, or a list.
+    """
+    if text is None or text == '':
+        raise ConfigError(
+            'agents', 'parameter is required: the followers to host, e.g. 1-3 or 1,4 or all'
+        )
     if isinstance(text, (list, tuple)):
         parts = [str(x) for x in text]
     else:
         body = str(text).strip()
-        if body == "all":
+        if body == 'all':
             return list(range(1, agents + 1))
-        parts = [p.strip() for p in body.strip("[]").split(",")]
+        parts = [p.strip() for p in body.strip('[]').split(',')]
     out = []
     for part in parts:
-        lo, sep, hi = part.partition("-")
+        lo, sep, hi = part.partition('-')
         try:
             a, b = (int(lo), int(hi)) if sep else (int(part), int(part))
         except ValueError:
-            raise ConfigError("agents", "must be follower numbers and ranges such as 1,2,5-8 (or all)", text) from None
+            raise ConfigError(
+                'agents', 'must be follower numbers and ranges such as 1,2,5-8 (or all)', text
+            ) from None
         if not 1 <= a <= b <= agents:
-            raise ConfigError("agents", f"numbers must be in 1..{agents} (the scenario's followers), ranges low-high",
-                                text)
+            raise ConfigError(
+                'agents',
+                f"numbers must be in 1..{agents} (the scenario's followers), ranges low-high",
+                text,
+            )
         out += [i for i in range(a, b + 1) if i not in out]
     return out
 
@@ -66,17 +92,19 @@ class FollowerHost:
         from rclpy.experimental import EventsExecutor
         from rclpy.parameter import Parameter
 
-        from ..core import scenario as scenario_mod
         from .follower import Follower
+        from ..core import scenario as scenario_mod
 
         self.stop = stop
-        path = peek_parameter(argv, "scenario")
-        sc = scenario_mod.load(resolve_scenario("" if path is None else str(path)))
-        ids = parse_agents(peek_parameter(argv, "agents"), sc.agents)
+        path = peek_parameter(argv, 'scenario')
+        sc = scenario_mod.load(resolve_scenario('' if path is None else str(path)))
+        ids = parse_agents(peek_parameter(argv, 'agents'), sc.agents)
         self.executor = EventsExecutor()
         self.followers = []
         for i in ids:
-            node = rclpy.create_node(f"follower_{i}", parameter_overrides=[Parameter("agent_id", value=i)])
+            node = rclpy.create_node(
+                f'follower_{i}', parameter_overrides=[Parameter('agent_id', value=i)]
+            )
             self.followers.append(Follower(stop, node=node, executor=self.executor))
         self.mode = self.followers[0].mode
         self.K = sc.steps
@@ -89,7 +117,7 @@ class FollowerHost:
     def run(self) -> None:
         for f in self.followers:
             f.prepare()
-        (self.run_lockstep if self.mode == "lockstep" else self.run_realtime)()
+        (self.run_lockstep if self.mode == 'lockstep' else self.run_realtime)()
         for f in self.followers:
             f.finish()
 
@@ -137,5 +165,5 @@ def main(argv: list[str] | None = None) -> int:
     return run_node(FollowerHost, PROCESS_NAME, argv)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,8 +1,26 @@
-"""A team of real node processes from one scenario: the launcher (:class:`Team`), the ROS-domain
-policy (:mod:`.domain`), the ``team`` command (:mod:`.command`), and private networks for tests and
-benchmarks (:mod:`.netns`, :mod:`.lossy_net`). Importing this loads no ROS library."""
+# Copyright 2026 The multiagent_ptc Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A team of real node processes from one scenario.
+
+The launcher (:class:`Team`), the ROS-domain policy (:mod:`.domain`), the ``team`` command
+(:mod:`.command`), and private networks for tests and benchmarks (:mod:`.netns`,
+:mod:`.lossy_net`). Importing this loads no ROS library.
+"""
 
 from .domain import fresh_domain, node_env, resolve_domain
 from .launcher import Team
 
-__all__ = ["Team", "fresh_domain", "node_env", "resolve_domain"]
+__all__ = ['Team', 'fresh_domain', 'node_env', 'resolve_domain']

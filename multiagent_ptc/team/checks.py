@@ -1,15 +1,37 @@
+# Copyright 2026 The multiagent_ptc Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """Post-run checks of a team's bag shared by the tests and the benchmarks."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
-def assert_equals_simulation(team: "Team") -> None:
-    """The recorded lockstep run of ``team`` equals the in-process simulation of its scenario to 1e-9:
-    states, reference, events, tau (held and applied) and every theta_hat sample of the diagnostics."""
-    import numpy as np
+if TYPE_CHECKING:
+    from .launcher import Team
 
+
+def assert_equals_simulation(team: 'Team') -> None:
+    """
+    Assert that the recorded lockstep run of ``team`` equals the in-process simulation.
+
+    The simulation of its scenario, to 1e-9: states, reference, events, tau (held and applied) and
+    every theta_hat sample of the diagnostics.
+    """
     from multiagent_ptc.core.simulator import simulate
     from multiagent_ptc.recorded_run import load_run
+    import numpy as np
 
     ref = simulate(team.sc)
     run = load_run(team.bag)
@@ -25,4 +47,3 @@ def assert_equals_simulation(team: "Team") -> None:
         assert samples
         for step, value in samples:
             assert abs(value - ref.theta[step, i]) <= 1e-9
-
