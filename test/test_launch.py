@@ -52,15 +52,29 @@ def lockstep_team(tmp_path_factory):
 
     The graph is probed while it runs.
     """
+    from launching import assert_follower_topics_are_the_graph
+
     tmp = tmp_path_factory.mktemp('lockstep')
-    path = short_scenario(
-        tmp, 6.0
-    )  # long enough for discovery by the probe (~3.5 s at worst here)
+    # long enough for discovery by the probe (~3.5 s at worst on a quiet machine)
+    path = short_scenario(tmp, 6.0)
     team = Team(path, str(tmp))
 
     def inspect(probe):  # active checks, while the team runs
-        graph = {n: (probe.subscriptions(n), probe.publications(n)) for n in team.node_names()}
-        return graph, {n: p.poll() is None for n, p in team.procs.items()}
+        alive = {n: p.poll() is None for n, p in team.procs.items()}
+        # a node's endpoints reach the probe a little after its name, later on a loaded machine:
+        # look again until the graph is whole, the team ends or 30 s pass
+        deadline = time.monotonic() + 30
+        while True:
+            graph = {n: (probe.subscriptions(n), probe.publications(n)) for n in team.node_names()}
+            try:
+                assert_follower_topics_are_the_graph(team, graph)
+                return graph, alive
+            except AssertionError:
+                if time.monotonic() > deadline or any(
+                    p.poll() is not None for p in team.procs.values()
+                ):
+                    return graph, alive
+                time.sleep(0.1)
 
     graph, alive = team.start_ready(inspect)
     codes = team.wait(timeout=120)
