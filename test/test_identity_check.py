@@ -105,7 +105,7 @@ def test_recheck_catches_a_writer_discovered_after_settling(clock):
     check.look(None, peers_ready=True)
     clock[0] += 2 * IdentityCheck.SETTLE
     assert check.look(None, peers_ready=True)
-    check.recheck()  # still alone: nothing raised
+    check.recheck(None)  # still alone: nothing raised
     node.writers.append(('/', 'follower_1'))
     with pytest.raises(IdentityClash):
-        check.recheck()
+        check.recheck(None)

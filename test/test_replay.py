@@ -619,10 +619,10 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
     overrides.write_text(f'{topic}:\n  durability: transient_local\n')
     recorded = read_values(BAG)
     final = {i: np.array(recorded[in_namespace(state_topic(i))][-1].position) for i in (2, 3)}
-    # a replay is paced by the recorded times, not by its readers: a window of 500 lets the
-    # followers accept samples up to 4 * 500 + 3 steps ahead of the step they are at while they
-    # start up
-    team = Team(PAPER, str(tmp_path), record=False, params={'window': 500, 'timeout': 30.0})
+    # a replay is paced by the recorded times, not by its readers: a window of 2000 lets the
+    # followers accept samples up to 4 * 2000 + 3 steps (8 s) ahead of the step they are at while
+    # they end their start-up waits, which watch the graph for as long again as discovery took
+    team = Team(PAPER, str(tmp_path), record=False, params={'window': 2000, 'timeout': 30.0})
     procs = {i: team.start_node(f'follower_{i}', 'follower', {'agent_id': i}) for i in (2, 3)}
     probe = GraphProbe(team.domain)  # the followers' state reader (the leader's, in a team)
     last = {}
@@ -631,7 +631,7 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
             JointState,
             state_topic(i),
             lambda m, i=i: last.__setitem__(i, m),
-            qos_profile(topic_depth(500)),
+            qos_profile(topic_depth(2000)),
         )
         for i in (2, 3)
     ]

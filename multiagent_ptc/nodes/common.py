@@ -531,6 +531,7 @@ class IdentityCheck:
         self.peers_at = None  # when this node's peers had all matched
         self.probe = None
         self.alive = 0  # live writers the probe hears (other nodes': this one's is silent)
+        self.alive_writers = 0  # their count by the liveliness events alone
         self.since = 0.0  # when the probe was made, then when it first matched a writer
         self.matched = False
 
@@ -553,48 +554,56 @@ class IdentityCheck:
                 self.SETTLE, self.peers_at - self.first_look
             )
         if self.lease is not None:
-            if self.probe is None:
-                from rclpy.event_handler import SubscriptionEventCallbacks
-
-                def heard(info) -> None:
-                    self.alive = info.alive_count
-
-                def sample(
-                    _msg,
-                ) -> None:  # a writer that delivers (its transient-local history) is alive
-                    self.alive = max(self.alive, 1)
-
-                self.since = now
-                self.probe = self.node.create_subscription(
-                    message_class(infos[0].topic_type),
-                    topic,
-                    sample,
-                    qos_profile(1, self.lease),
-                    raw=True,
-                    event_callbacks=SubscriptionEventCallbacks(liveliness=heard),
-                )
-                executor.add_node(
-                    self.node
-                )  # an EventsExecutor takes a node's new entities so (no-op otherwise)
+            self._ensure_probe(executor, infos, now)
             if not self.matched and self.probe.get_publisher_count() > 0:
-                self.matched, self.since = (
-                    True,
-                    now,
-                )  # a live writer now has two leases to be heard
+                # a live writer now has two leases to be heard
+                self.matched, self.since = True, now
             if self.alive < 1:
                 return now - self.since > 2 * self.lease
         raise IdentityClash(topic, self.clash_line(infos))
 
-    def recheck(self) -> None:
-        """
-        Raise :class:`IdentityClash` if the graph now lists another writer of the role's topic.
+    def _ensure_probe(self, executor, infos, now: float) -> None:
+        """Make the probe subscription (once) that hears the other writers' liveliness."""
+        if self.probe is not None:
+            return
+        from rclpy.event_handler import SubscriptionEventCallbacks
 
-        For a node that has waited in vain for its first input (a team already far ahead of it is
-        the likely reason, its writer discovered only after the start-up look settled).
+        def heard(info) -> None:
+            self.alive = self.alive_writers = info.alive_count
+
+        def sample(_msg) -> None:
+            # a writer that delivers (its transient-local history) is alive
+            self.alive = max(self.alive, 1)
+
+        self.since = now
+        self.probe = self.node.create_subscription(
+            message_class(infos[0].topic_type),
+            self.publisher.topic_name,
+            sample,
+            qos_profile(1, self.lease),
+            raw=True,
+            event_callbacks=SubscriptionEventCallbacks(liveliness=heard),
+        )
+        # an EventsExecutor takes a node's new entities so (no-op otherwise)
+        executor.add_node(self.node)
+
+    def recheck(self, executor) -> None:
+        """
+        Raise :class:`IdentityClash` if the graph now lists another live writer of the role.
+
+        For a node that waits for its first input while the stamps it gets are far ahead (a team
+        already running, its writer discovered only after the start-up look settled). This node
+        has published by then, so with a lease the probe must hear two live writers: this one and
+        another (a dead writer that a discovery server still lists is none).
         """
         infos = self.node.get_publishers_info_by_topic(self.publisher.topic_name)
-        if len(infos) >= 2:
-            raise IdentityClash(self.publisher.topic_name, self.clash_line(infos))
+        if len(infos) < 2:
+            return
+        if self.lease is not None:
+            self._ensure_probe(executor, infos, time.monotonic())
+            if self.alive_writers < 2:
+                return
+        raise IdentityClash(self.publisher.topic_name, self.clash_line(infos))
 
     def clash_line(self, infos) -> str:
         names = [f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos]

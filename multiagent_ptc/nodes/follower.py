@@ -404,16 +404,24 @@ class Follower(ProcessNode):
         return self.inbox.ready(self.now)
 
     def lockstep_check_timeout(self) -> None:
-        """Fail (NodeFailure naming who is missing) after ``timeout`` seconds without an input."""
-        if time.monotonic() - self._last_rx <= self.timeout:
-            return
-        if self.now == self.start_step and self.inbox.rejected.get('future_stamp'):
+        """
+        Fail (NodeFailure naming who is missing) after ``timeout`` seconds without an input.
+
+        The first step's inputs come once every peer has ended its own start-up wait, whose
+        identity check watches the graph for as long again as discovery took: until then the
+        wait is part of the start-up, bounded by ``startup_timeout`` (if longer).
+        """
+        first = self.now == self.start_step
+        if first and self.inbox.rejected.get('future_stamp'):
             # stamps far ahead of a new node: a team runs already, maybe its twin
-            self.identity.recheck()
+            self.identity.recheck(self.executor)
+        limit = max(self.timeout, self.startup_timeout) if first else self.timeout
+        if time.monotonic() - self._last_rx <= limit:
+            return
         n_bad = sum(self.inbox.rejected.values())
         raise NodeFailure(
             f'follower_{self.number}: no input for step {self.now} from '
-            f'{", ".join(self.inbox.missing(self.now))} within {self.timeout:g} s (node gone?)'
+            f'{", ".join(self.inbox.missing(self.now))} within {limit:g} s (node gone?)'
             + (f'; {n_bad} messages rejected: {self._rejected_summary()}' if n_bad else '')
         )
 

@@ -183,14 +183,21 @@ class Leader(ProcessNode):
 
         Fail if none moves for ``timeout`` seconds, naming first the followers that are gone
         (liveliness lapsed), then those it waits for. A follower blocked by a dead in-neighbour is
-        slow but alive; the dead one may well be ahead.
+        slow but alive; the dead one may well be ahead. Until every follower has reported once,
+        the wait is still start-up (each ends its own start-up wait at its own moment), bounded
+        by ``startup_timeout`` when that is longer.
         """
         self._last_rx = time.monotonic()
         while min(self.progress) < k or self.recorder_behind(k + self.window):
             self.spin()
-            if time.monotonic() - self._last_rx > self.timeout:
+            limit = (
+                self.timeout
+                if min(self.progress) >= 0
+                else max(self.timeout, self.startup_timeout)
+            )
+            if time.monotonic() - self._last_rx > limit:
                 raise NodeFailure(
-                    f'leader: no progress for {self.timeout:g} s {what}: {self.stall_report(k)}'
+                    f'leader: no progress for {limit:g} s {what}: {self.stall_report(k)}'
                 )
 
     def stall_report(self, k: int) -> str:
