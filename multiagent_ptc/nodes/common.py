@@ -113,6 +113,67 @@ def stamp_of_cdr(data: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
+class StateCdr:
+    """
+    The CDR of one follower's joint states, laid out once; per step only the numbers are written.
+
+    A follower's state message has a fixed frame, fixed joint names and three float64 arrays of
+    one length; so its CDR (little-endian XCDR1, the encapsulation rmw serialises with) is built
+    once here, every padding byte zero, and :meth:`state` writes the stamp and the position,
+    velocity and effort in place at their offsets. The bytes deserialise to the message
+    ``sensor_msgs/JointState`` would have been, without a Python message or its conversion per
+    step; ``message`` (that message, any stamp and values) checks the layout once.
+    """
+
+    def __init__(self, message):
+        import numpy as np
+        from rclpy.serialization import deserialize_message
+
+        names, n = list(message.name), len(message.name)
+        lengths = {len(message.position), len(message.velocity), len(message.effort)}
+        if n == 0 or lengths != {n}:
+            raise ValueError('a state has one position, velocity and effort per joint name')
+        buf = bytearray(b'\x00\x01\x00\x00')  # CDR_LE encapsulation; alignment counts after it
+
+        def align(size: int) -> None:
+            buf.extend(bytes(-(len(buf) - 4) % size))
+
+        def u32(value: int) -> None:
+            align(4)
+            buf.extend(struct.pack('<I', value))
+
+        def string(text: str) -> None:
+            data = text.encode() + b'\x00'
+            u32(len(data))
+            buf.extend(data)
+
+        buf.extend(bytes(_STAMP.size))
+        string(message.header.frame_id)
+        u32(n)
+        for name in names:
+            string(name)
+        offsets = []
+        for _ in range(3):  # position, velocity, effort
+            u32(n)
+            align(8)
+            offsets.append(len(buf))
+            buf.extend(bytes(8 * n))
+        self.buf = buf
+        self.arrays = [np.frombuffer(buf, '<f8', n, offset) for offset in offsets]
+        m = message
+        check = deserialize_message(self.state(0, m.position, m.velocity, m.effort), type(m))
+        check.header.stamp = m.header.stamp
+        if check != m:
+            raise RuntimeError("the state's CDR layout does not deserialise to its message")
+
+    def state(self, ns: int, position, velocity, effort) -> bytes:
+        """Return the CDR of the state stamped ``ns`` (nanoseconds) with these values."""
+        _STAMP.pack_into(self.buf, 4, *divmod(ns, 1_000_000_000))
+        p, v, e = self.arrays
+        p[:], v[:], e[:] = position, velocity, effort
+        return bytes(self.buf)
+
+
 def message_class(type_name: str):
     """
     Return the Python class of an installed message type.

@@ -47,6 +47,7 @@ from .common import (
     resolve_scenario,
     set_stamp,
     state_topic,
+    StateCdr,
     tau_topic,
 )
 from ..core import checkpoint
@@ -216,6 +217,9 @@ class Follower(ProcessNode):
         self.identity = IdentityCheck(
             node, self.state_pub, f'follower_{self.number}', LIVELINESS_LEASE
         )
+        # the state goes out as CDR written in place (StateCdr), the same message as _joint_state's
+        zeros = np.zeros(self.batch.dof)
+        self.state_cdr = StateCdr(self._joint_state(0, zeros, zeros, zeros))
         self.tau_pub = node.create_publisher(JointState, tau_topic(self.number), qos)
         self.diag_pub = node.create_publisher(DiagnosticArray, diagnostics_topic(self.number), qos)
         out = len(sc.graph.out_neighbours(self.index))
@@ -306,7 +310,9 @@ class Follower(ProcessNode):
         return msg
 
     def publish_state(self, k: int, effort) -> None:
-        self.state_pub.publish(self._joint_state(k, self.batch.q, self.batch.v, effort))
+        self.state_pub.publish(
+            self.state_cdr.state(stamp_ns(k, self.dt), self.batch.q, self.batch.v, effort)
+        )
 
     def publish_diagnostics(self, k: int) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
