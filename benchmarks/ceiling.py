@@ -39,9 +39,14 @@ follower_host process while the team steps, plus the CPU time of each of its thr
 the samples are sorted into where a follower step's CPU goes (``CATEGORIES``) and written to
 benchmarks/results/follower_profile.md.
 
+``--publish-cost`` times one follower's state publish, the Python message path against the CDR
+written in place that the follower uses (``publish_cost``), alternating blocks in one process, and
+writes benchmarks/results/ceiling_publish.json.
+
 Usage: python benchmarks/ceiling.py [--scenario config/paper.yaml] [--steps 5000] [--repeat 2]
                                     [--variants today,volatile,...] [--tau-share P]
        python benchmarks/ceiling.py --profile --steps 30000 [--profile-seconds 10] [--rate 100]
+       python benchmarks/ceiling.py --publish-cost [--publishes 5000] [--repeat 2]
 """
 
 from __future__ import annotations
@@ -376,7 +381,10 @@ CATEGORIES = [
     ('diagnostics', r'publish_diagnostics'),
     ('checkpoint', r'core/checkpoint\.py'),
     ('publish: rclpy/DDS write (message to C, serialise, hand to DDS)', r'Publisher\.publish '),
-    ('publish: building the Python JointState', r'Follower\.publish_state|Follower\._joint_state'),
+    (
+        'publish: building the state (Python JointState or its CDR in place)',
+        r'Follower\.publish_state|Follower\._joint_state|StateCdr\.',
+    ),
     ('inbox: receive (checks of each message)', r'Inbox\.receive'),
     (
         'inbox: ready, inputs (per step)',
@@ -609,6 +617,123 @@ def profile(args) -> int:
     return 0
 
 
+# -- the follower's state publish, message path against CDR written in place ---------------------
+
+
+def publish_cost(args) -> int:
+    """
+    Time a follower's state publish both ways, alternating blocks in one process.
+
+    ``message``: the Python JointState that ``Follower._joint_state`` builds, published (the path
+    before StateCdr); ``cdr``: ``Follower.publish_state``, the state's CDR written in place
+    (nodes/common.py StateCdr) and published as bytes. Each to a publisher with the state's QoS
+    (transient local, the liveliness lease) and one matched raw subscription, on the scenario's
+    joints. Reports the main thread's CPU (``time.thread_time``) and the wall time per publish.
+    """
+    import types
+
+    import numpy as np
+    import rclpy
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+
+    from multiagent_ptc.core import scenario as scenario_mod
+    from multiagent_ptc.core.runahead import RunAhead
+    from multiagent_ptc.nodes.common import LIVELINESS_LEASE, qos_profile, StateCdr
+    from multiagent_ptc.nodes.follower import Follower
+
+    sc = scenario_mod.load(args.scenario)
+    os.environ.update(node_env(fresh_domain()))
+    rclpy.init()
+    node = rclpy.create_node('publish_cost')
+    depth = RunAhead(WINDOW, sc.agents).topic_depth
+    pub = node.create_publisher(
+        JointState, state_topic(1), qos_profile(depth, LIVELINESS_LEASE)
+    )
+    sub = node.create_subscription(
+        JointState, state_topic(1), lambda data: None, QoSProfile(depth=depth), raw=True
+    )
+    dof = len(sc.joint_names)
+    x = np.linspace(-1.0, 1.0, 2 * dof)  # q and v as AgentBatch holds them: views of one x
+    me = types.SimpleNamespace(
+        JointState=JointState,
+        dt=sc.simulation.dt,
+        number=1,
+        joint_names=list(sc.joint_names),
+        batch=types.SimpleNamespace(q=x[:dof], v=x[dof:]),
+        state_pub=pub,
+    )
+    zeros = np.zeros(dof)
+    me.state_cdr = StateCdr(Follower._joint_state(me, 0, zeros, zeros, zeros))
+    effort = np.arange(dof, dtype=float)
+
+    def message(k: int) -> None:
+        pub.publish(Follower._joint_state(me, k, me.batch.q, me.batch.v, effort))
+
+    def cdr(k: int) -> None:
+        Follower.publish_state(me, k, effort)
+
+    paths = {'message': message, 'cdr': cdr}
+    times = {name: {'cpu': [], 'wall': []} for name in paths}
+    n, k = args.publishes, 0
+    for name, publish in paths.items():  # warm-up, untimed
+        for _ in range(200):
+            publish(k)
+            k += 1
+    for _ in range(args.repeat):
+        for name, publish in paths.items():
+            c0, w0 = time.thread_time(), time.perf_counter()
+            for _ in range(n):
+                publish(k)
+                k += 1
+            times[name]['cpu'].append(1e6 * (time.thread_time() - c0) / n)
+            times[name]['wall'].append(1e6 * (time.perf_counter() - w0) / n)
+    node.destroy_subscription(sub)
+    node.destroy_node()
+    rclpy.shutdown()
+    ratios = {
+        what: [c / m for c, m in zip(times['cdr'][what], times['message'][what])]
+        for what in ('cpu', 'wall')
+    }
+    rows = [
+        {
+            'path': name,
+            'cpu': statistics.median(t['cpu']),
+            'wall': statistics.median(t['wall']),
+            'cpu_ratio': statistics.median(ratios['cpu']) if name == 'cdr' else 1.0,
+            'wall_ratio': statistics.median(ratios['wall']) if name == 'cdr' else 1.0,
+        }
+        for name, t in times.items()
+    ]
+    print(
+        format_table(
+            rows,
+            [
+                ('path', 'path', 's'),
+                ('main-thread CPU us/publish (median)', 'cpu', '.2f'),
+                ('wall us/publish (median)', 'wall', '.2f'),
+                ('CPU / message (median of pairs)', 'cpu_ratio', '.3f'),
+                ('wall / message (median of pairs)', 'wall_ratio', '.3f'),
+            ],
+        )
+    )
+    path = write_result(
+        'ceiling_publish',
+        {
+            'command': f'python benchmarks/ceiling.py --publish-cost --publishes {n} '
+            f'--repeat {args.repeat} --scenario {args.scenario}',
+            'joints': dof,
+            'publishes_per_block': n,
+            'loadavg': loadavg(),
+            'us_per_publish': times,
+            'cdr_over_message': ratios,
+            'rows': rows,
+        },
+    )
+    print(f'wrote {path}')
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--scenario', default=os.path.join('config', 'paper.yaml'))
@@ -631,7 +756,15 @@ def main() -> int:
     )
     ap.add_argument('--profile-seconds', type=int, default=10)
     ap.add_argument('--rate', type=int, default=100, help='py-spy samples per second')
+    ap.add_argument(
+        '--publish-cost',
+        action='store_true',
+        help="time the follower's state publish, message path against CDR in place, instead",
+    )
+    ap.add_argument('--publishes', type=int, default=5000, help='--publish-cost: per block')
     args = ap.parse_args()
+    if args.publish_cost:
+        return publish_cost(args)
     if args.steps < 1 or args.repeat < 1:
         print('ceiling: error: --steps and --repeat must be >= 1', file=sys.stderr)
         return 2
