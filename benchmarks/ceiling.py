@@ -67,7 +67,7 @@ sys.path.insert(0, REPO)
 
 from _common import write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
-from multiagent_ptc.nodes.common import state_topic  # noqa: E402
+from multiagent_ptc.nodes.common import in_namespace, state_topic  # noqa: E402
 from multiagent_ptc.team import fresh_domain, node_env, Team  # noqa: E402
 from multiagent_ptc.team.launcher import die_with_parent  # noqa: E402
 import yaml  # noqa: E402
@@ -224,7 +224,8 @@ def state_times(bag: str, agents: int) -> list[int]:
     """
     from multiagent_ptc.bag import read_bag
 
-    return [t for _, _, t, _ in read_bag(bag, [state_topic(i) for i in range(1, agents + 1)])]
+    topics = [in_namespace(state_topic(i)) for i in range(1, agents + 1)]  # as the bag names them
+    return [t for _, _, t, _ in read_bag(bag, topics)]
 
 
 def run_project(
