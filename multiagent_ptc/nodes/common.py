@@ -120,9 +120,9 @@ class StateCdr:
     A follower's state message has a fixed frame, fixed joint names and three float64 arrays of
     one length; so its CDR (little-endian XCDR1, the encapsulation rmw serialises with) is built
     once here, every padding byte zero, and :meth:`state` writes the stamp and the position,
-    velocity and effort in place at their offsets. The bytes deserialise to the message
-    ``sensor_msgs/JointState`` would have been, without a Python message or its conversion per
-    step; ``message`` (that message, any stamp and values) checks the layout once.
+    velocity and effort in place at their offsets. The bytes deserialise to the JointState that
+    would have been published, without a Python message or its conversion per step. ``message``
+    is that state (any stamp and values); the layout is checked once by deserialising against it.
     """
 
     def __init__(self, message):
