@@ -39,9 +39,9 @@ follower_host process while the team steps, plus the CPU time of each of its thr
 the samples are sorted into where a follower step's CPU goes (``CATEGORIES``) and written to
 benchmarks/results/follower_profile.md.
 
-``--publish-cost`` times one follower's state publish, the Python message path against the CDR
-written in place that the follower uses (``publish_cost``), alternating blocks in one process, and
-writes benchmarks/results/ceiling_publish.json.
+``--publish-cost`` times one follower's state publish and input read, the Python message path
+against the CDR written and read in place that the follower uses (``publish_cost``), alternating
+blocks in one process, and writes benchmarks/results/ceiling_publish.json.
 
 Usage: python benchmarks/ceiling.py [--scenario config/paper.yaml] [--steps 5000] [--repeat 2]
                                     [--variants today,volatile,...] [--tau-share P]
@@ -623,24 +623,28 @@ def profile(args) -> int:
 
 def publish_cost(args) -> int:
     """
-    Time a follower's state publish both ways, alternating blocks in one process.
+    Time a follower's state publish and input read both ways, alternating blocks in one process.
 
-    ``message``: the Python JointState that ``Follower._joint_state`` builds, published (the path
-    before StateCdr); ``cdr``: ``Follower.publish_state``, the state's CDR written in place
-    (nodes/common.py StateCdr) and published as bytes. Each to a publisher with the state's QoS
-    (transient local, the liveliness lease) and one matched raw subscription, on the scenario's
-    joints. Reports the main thread's CPU (``time.thread_time``) and the wall time per publish.
+    Publish, ``message``: the Python JointState that ``Follower._joint_state`` builds, published
+    (the path before StateCdr); ``cdr``: ``Follower.publish_state``, the state's CDR written in
+    place (nodes/common.py StateCdr) and published as bytes; each to a publisher with the state's
+    QoS (transient local, the liveliness lease) and one matched raw subscription. Read, of a
+    neighbour's state as rmw serialised it: ``message``: deserialised to a Python JointState and
+    its fields taken (what a message subscription's take and callback did); ``cdr``:
+    ``StateCdr.read``, what the follower's raw subscription does now. On the scenario's joints;
+    reports the main thread's CPU (``time.thread_time``) and the wall time per call.
     """
     import types
 
     import numpy as np
     import rclpy
     from rclpy.qos import QoSProfile
+    from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
 
     from multiagent_ptc.core import scenario as scenario_mod
     from multiagent_ptc.core.runahead import RunAhead
-    from multiagent_ptc.nodes.common import LIVELINESS_LEASE, qos_profile, StateCdr
+    from multiagent_ptc.nodes.common import LIVELINESS_LEASE, ns_of, qos_profile, StateCdr
     from multiagent_ptc.nodes.follower import Follower
 
     sc = scenario_mod.load(args.scenario)
@@ -667,42 +671,62 @@ def publish_cost(args) -> int:
     zeros = np.zeros(dof)
     me.state_cdr = StateCdr(Follower._joint_state(me, 0, zeros, zeros, zeros))
     effort = np.arange(dof, dtype=float)
+    data = serialize_message(Follower._joint_state(me, 7, me.batch.q, me.batch.v, effort))
 
-    def message(k: int) -> None:
+    def publish_message(k: int) -> None:
         pub.publish(Follower._joint_state(me, k, me.batch.q, me.batch.v, effort))
 
-    def cdr(k: int) -> None:
+    def publish_cdr(k: int) -> None:
         Follower.publish_state(me, k, effort)
 
-    paths = {'message': message, 'cdr': cdr}
-    times = {name: {'cpu': [], 'wall': []} for name in paths}
+    def read_message(k: int) -> tuple:
+        msg = deserialize_message(data, JointState)
+        return ns_of(msg.header.stamp), msg.header.frame_id, msg.name, msg.position, msg.velocity
+
+    def read_cdr(k: int) -> tuple:
+        ns, q, v = me.state_cdr.read(data)
+        return ns, me.state_cdr.frame_id, me.state_cdr.names, q, v
+
+    pairs = {'publish': (publish_message, publish_cdr), 'read': (read_message, read_cdr)}
+    times = {
+        f'{op}: {way}': {'cpu': [], 'wall': []} for op in pairs for way in ('message', 'cdr')
+    }
     n, k = args.publishes, 0
-    for name, publish in paths.items():  # warm-up, untimed
-        for _ in range(200):
-            publish(k)
-            k += 1
-    for _ in range(args.repeat):
-        for name, publish in paths.items():
-            c0, w0 = time.thread_time(), time.perf_counter()
-            for _ in range(n):
-                publish(k)
-                k += 1
-            times[name]['cpu'].append(1e6 * (time.thread_time() - c0) / n)
-            times[name]['wall'].append(1e6 * (time.perf_counter() - w0) / n)
+    for round_ in range(args.repeat + 1):  # the first round warms up, untimed
+        for op, fns in pairs.items():
+            for way, fn in zip(('message', 'cdr'), fns):
+                c0, w0 = time.thread_time(), time.perf_counter()
+                for _ in range(n if round_ else 200):
+                    fn(k)
+                    k += 1
+                if round_:
+                    times[f'{op}: {way}']['cpu'].append(1e6 * (time.thread_time() - c0) / n)
+                    times[f'{op}: {way}']['wall'].append(1e6 * (time.perf_counter() - w0) / n)
     node.destroy_subscription(sub)
     node.destroy_node()
     rclpy.shutdown()
     ratios = {
-        what: [c / m for c, m in zip(times['cdr'][what], times['message'][what])]
-        for what in ('cpu', 'wall')
+        op: {
+            what: [
+                c / m for c, m in zip(times[f'{op}: cdr'][what], times[f'{op}: message'][what])
+            ]
+            for what in ('cpu', 'wall')
+        }
+        for op in pairs
     }
     rows = [
         {
             'path': name,
             'cpu': statistics.median(t['cpu']),
             'wall': statistics.median(t['wall']),
-            'cpu_ratio': statistics.median(ratios['cpu']) if name == 'cdr' else 1.0,
-            'wall_ratio': statistics.median(ratios['wall']) if name == 'cdr' else 1.0,
+            **(
+                {
+                    'cpu_ratio': statistics.median(ratios[name.split(':')[0]]['cpu']),
+                    'wall_ratio': statistics.median(ratios[name.split(':')[0]]['wall']),
+                }
+                if name.endswith('cdr')
+                else {'cpu_ratio': 1.0, 'wall_ratio': 1.0}
+            ),
         }
         for name, t in times.items()
     ]
@@ -711,8 +735,8 @@ def publish_cost(args) -> int:
             rows,
             [
                 ('path', 'path', 's'),
-                ('main-thread CPU us/publish (median)', 'cpu', '.2f'),
-                ('wall us/publish (median)', 'wall', '.2f'),
+                ('main-thread CPU us/call (median)', 'cpu', '.2f'),
+                ('wall us/call (median)', 'wall', '.2f'),
                 ('CPU / message (median of pairs)', 'cpu_ratio', '.3f'),
                 ('wall / message (median of pairs)', 'wall_ratio', '.3f'),
             ],
@@ -724,9 +748,9 @@ def publish_cost(args) -> int:
             'command': f'python benchmarks/ceiling.py --publish-cost --publishes {n} '
             f'--repeat {args.repeat} --scenario {args.scenario}',
             'joints': dof,
-            'publishes_per_block': n,
+            'calls_per_block': n,
             'loadavg': loadavg(),
-            'us_per_publish': times,
+            'us_per_call': times,
             'cdr_over_message': ratios,
             'rows': rows,
         },
@@ -760,9 +784,9 @@ def main() -> int:
     ap.add_argument(
         '--publish-cost',
         action='store_true',
-        help="time the follower's state publish, message path against CDR in place, instead",
+        help="time the follower's state publish and input read, message against CDR, instead",
     )
-    ap.add_argument('--publishes', type=int, default=5000, help='--publish-cost: per block')
+    ap.add_argument('--publishes', type=int, default=5000, help='--publish-cost: calls per block')
     args = ap.parse_args()
     if args.publish_cost:
         return publish_cost(args)

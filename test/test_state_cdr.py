@@ -19,6 +19,8 @@ Its bytes must deserialise to exactly the JointState that the follower's message
 (Follower._joint_state) builds for the same step and values: every float64 bit for bit (negative
 zero, infinities, NaN payloads), the stamp, the frame and the joint names, for 2- and 3-joint arms;
 one template reused step after step carries nothing over; no byte of it is left uninitialised.
+Read back (StateCdr.read, how a follower takes its inputs), any received message either reads as
+exactly its stamp, position and velocity, or is not of the layout (None) and goes the message way.
 """
 
 from __future__ import annotations
@@ -131,3 +133,67 @@ def test_template_needs_one_value_per_joint():
     msg = old_message('follower_1', ['a', 'b'], 0.001, 0, [0.0], [0.0], [0.0])
     with pytest.raises(ValueError, match='one position, velocity and effort per joint'):
         StateCdr(msg)
+
+
+def received(frame: str, names: list[str], k: int, q, v, effort) -> JointState:
+    msg = JointState(name=names, position=q, velocity=v, effort=effort)
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns(k, 0.001), 1_000_000_000)
+    return msg
+
+
+@st.composite
+def inputs(draw):
+    """Draw a layout and a received message: of it, or off it in one field."""
+    n = draw(st.sampled_from([2, 3]))
+    names = draw(st.lists(NAMES, min_size=n, max_size=n))
+    frame = draw(FRAMES)
+    got = {
+        'frame': frame,
+        'names': names,
+        'q': draw(st.lists(VALUES, min_size=n, max_size=n)),
+        'v': draw(st.lists(VALUES, min_size=n, max_size=n)),
+        'effort': draw(st.lists(VALUES, max_size=4)),  # any length: not read
+    }
+    off = draw(st.sampled_from([None, 'frame', 'names', 'q', 'v']))
+    if off == 'frame':
+        got['frame'] = draw(FRAMES)
+    elif off == 'names':
+        got['names'] = draw(st.lists(NAMES, max_size=4))
+    elif off in ('q', 'v'):
+        got[off] = draw(st.lists(VALUES, max_size=4))
+    return frame, names, got, draw(st.integers(0, 10**7))
+
+
+@settings(max_examples=300, deadline=None)
+@given(inputs())
+def test_read_is_the_message_or_none(case):
+    frame, names, got, k = case
+    zeros = np.zeros(len(names))
+    layout = StateCdr(received(frame, names, 0, zeros, zeros, zeros))
+    msg = received(got['frame'], got['names'], k, got['q'], got['v'], got['effort'])
+    data = serialize_message(msg)  # rmw's bytes, uninitialised padding and all
+    of_layout = (msg.header.frame_id, list(msg.name), len(msg.position), len(msg.velocity)) == (
+        frame,
+        names,
+        len(names),
+        len(names),
+    )
+    read = layout.read(data)
+    if not of_layout:
+        assert read is None
+        return
+    assert read is not None
+    ns, q, v = read
+    assert ns == stamp_ns(k, 0.001)
+    assert bits(q) == bits(msg.position) and bits(v) == bits(msg.velocity)
+    assert (layout.frame_id, layout.names) == (msg.header.frame_id, list(msg.name))
+
+
+def test_read_refuses_short_and_big_endian_data():
+    zeros = np.zeros(2)
+    layout = StateCdr(received('leader', ['a', 'b'], 0, zeros, zeros, zeros))
+    data = layout.state(5, zeros + 1, zeros + 2, zeros)
+    assert layout.read(data) is not None
+    assert layout.read(data[: layout.read_end - 1]) is None
+    assert layout.read(b'\x00\x00' + data[2:]) is None

@@ -123,6 +123,7 @@ class StateCdr:
     velocity and effort in place at their offsets. The bytes deserialise to the JointState that
     would have been published, without a Python message or its conversion per step. ``message``
     is that state (any stamp and values); the layout is checked once by deserialising against it.
+    :meth:`read` is the other way: a received message of this layout, read without a message.
     """
 
     def __init__(self, message):
@@ -134,17 +135,20 @@ class StateCdr:
         if n == 0 or lengths != {n}:
             raise ValueError('a state has one position, velocity and effort per joint name')
         buf = bytearray(b'\x00\x01\x00\x00')  # CDR_LE encapsulation; alignment counts after it
+        fixed = []  # (start, end) of the bytes every state of this layout has: lengths and text
 
         def align(size: int) -> None:
             buf.extend(bytes(-(len(buf) - 4) % size))
 
         def u32(value: int) -> None:
             align(4)
+            fixed.append([len(buf), len(buf) + 4])
             buf.extend(struct.pack('<I', value))
 
         def string(text: str) -> None:
             data = text.encode() + b'\x00'
             u32(len(data))
+            fixed[-1][1] += len(data)
             buf.extend(data)
 
         buf.extend(bytes(_STAMP.size))
@@ -158,7 +162,12 @@ class StateCdr:
             align(8)
             offsets.append(len(buf))
             buf.extend(bytes(8 * n))
-        self.buf = buf
+        self.buf, self.n, self.offsets = buf, n, offsets
+        self.frame_id, self.names = message.header.frame_id, names
+        # a received state's position and velocity are where this one's are if these bytes match
+        # (the effort, last, may have any length); its padding may hold anything
+        self.read_end = offsets[1] + 8 * n
+        self.fixed = [(a, bytes(buf[a:b])) for a, b in fixed if b <= self.read_end]
         self.arrays = [np.frombuffer(buf, '<f8', n, offset) for offset in offsets]
         m = message
         check = deserialize_message(self.state(0, m.position, m.velocity, m.effort), type(m))
@@ -172,6 +181,28 @@ class StateCdr:
         p, v, e = self.arrays
         p[:], v[:], e[:] = position, velocity, effort
         return bytes(self.buf)
+
+    def read(self, data: bytes):
+        """
+        Return (stamp ns, position, velocity) of a received CDR message of this layout.
+
+        None unless it is one: little-endian CDR with this frame, these names and this many
+        positions and velocities (then the message, deserialised, says the same). The arrays are
+        read-only views of ``data``.
+        """
+        import numpy as np
+
+        if len(data) < self.read_end or data[:2] != b'\x00\x01':
+            return None
+        for start, want in self.fixed:
+            if data[start:start + len(want)] != want:  # fmt: skip
+                return None
+        p, v = self.offsets[0], self.offsets[1]
+        return (
+            stamp_of_cdr(data),
+            np.frombuffer(data, '<f8', self.n, p),
+            np.frombuffer(data, '<f8', self.n, v),
+        )
 
 
 def message_class(type_name: str):

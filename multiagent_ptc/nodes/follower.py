@@ -201,8 +201,9 @@ class Follower(ProcessNode):
             else (self.start_at if self.mode == 'realtime' and self.start_at > 0 else None)
         )
         qos = qos_profile(ahead.topic_depth)
+        # inputs are taken as CDR: one of the sender's layout is read in place (StateCdr.read)
         self.subs = [
-            node.create_subscription(JointState, topics[s], self._on_input(s), qos)
+            node.create_subscription(JointState, topics[s], self._on_input(s), qos, raw=True)
             for s in senders
         ]
         # the state offers a liveliness lease: the leader tells a dead follower from a blocked one
@@ -281,18 +282,26 @@ class Follower(ProcessNode):
         return max(0, int((time.time() - self.rt_start) / self.dt))
 
     def _on_input(self, sender: int):
-        receive = self.inbox.receive
+        from rclpy.serialization import deserialize_message
 
-        def cb(msg):
-            if receive(
-                sender,
-                ns_of(msg.header.stamp),
-                msg.header.frame_id,
-                msg.name,
-                msg.position,
-                msg.velocity,
-                self._step_now(),
-            ):
+        receive = self.inbox.receive
+        # the layout of a good input from this sender: its frame, the joints, the sender's state
+        # shape (the inputs check, core/inputs.py, still judges every message, whichever way read)
+        check = self.inbox.links[sender].check
+        zeros = np.zeros(len(check.names))
+        good = self.JointState(name=check.names, position=zeros, velocity=zeros, effort=zeros)
+        good.header.frame_id = check.sender
+        layout = StateCdr(good)
+
+        def cb(data: bytes):
+            got = layout.read(data)
+            if got is None:  # another layout: as a message, for the check to say what is wrong
+                msg = deserialize_message(data, self.JointState)
+                fields = (msg.header.frame_id, msg.name, msg.position, msg.velocity)
+                got = (ns_of(msg.header.stamp), *fields)
+            else:
+                got = (got[0], layout.frame_id, layout.names, got[1], got[2])
+            if receive(sender, *got, self._step_now()):
                 self._last_rx = time.monotonic()
 
         return cb
