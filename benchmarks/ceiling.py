@@ -384,7 +384,7 @@ CATEGORIES = [
     ('publish: rclpy/DDS write (message to C, serialise, hand to DDS)', r'Publisher\.publish '),
     (
         'publish: building the state (Python JointState or its CDR in place)',
-        r'Follower\.publish_state|Follower\._joint_state|StateCdr\.',
+        r'Follower\.publish_state|Follower\._joint_state|StateCdr\.state',
     ),
     ('inbox: receive (checks of each message)', r'Inbox\.receive'),
     (
@@ -397,7 +397,7 @@ CATEGORIES = [
         r'core/rbf\.py|core/predefined_time\.py|pinocchio|numba',
     ),
     (
-        'take/convert (message to Python, callback)',
+        'take/convert (message to Python or CDR read, callback)',
         r'_on_input|convert_to_py|rmw_take|take_serialized',
     ),
     (
