@@ -39,9 +39,14 @@ follower_host process while the team steps, plus the CPU time of each of its thr
 the samples are sorted into where a follower step's CPU goes (``CATEGORIES``) and written to
 benchmarks/results/follower_profile.md.
 
+``--publish-cost`` times one follower's state publish and input read, the Python message path
+against the CDR written and read in place that the follower uses (``publish_cost``), alternating
+blocks in one process, and writes benchmarks/results/ceiling_publish.json.
+
 Usage: python benchmarks/ceiling.py [--scenario config/paper.yaml] [--steps 5000] [--repeat 2]
                                     [--variants today,volatile,...] [--tau-share P]
        python benchmarks/ceiling.py --profile --steps 30000 [--profile-seconds 10] [--rate 100]
+       python benchmarks/ceiling.py --publish-cost [--publishes 5000] [--repeat 2]
 """
 
 from __future__ import annotations
@@ -62,7 +67,7 @@ sys.path.insert(0, REPO)
 
 from _common import write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
-from multiagent_ptc.nodes.common import state_topic  # noqa: E402
+from multiagent_ptc.nodes.common import in_namespace, state_topic  # noqa: E402
 from multiagent_ptc.team import fresh_domain, node_env, Team  # noqa: E402
 from multiagent_ptc.team.launcher import die_with_parent  # noqa: E402
 import yaml  # noqa: E402
@@ -219,7 +224,8 @@ def state_times(bag: str, agents: int) -> list[int]:
     """
     from multiagent_ptc.bag import read_bag
 
-    return [t for _, _, t, _ in read_bag(bag, [state_topic(i) for i in range(1, agents + 1)])]
+    topics = [in_namespace(state_topic(i)) for i in range(1, agents + 1)]  # as the bag names them
+    return [t for _, _, t, _ in read_bag(bag, topics)]
 
 
 def run_project(
@@ -376,7 +382,10 @@ CATEGORIES = [
     ('diagnostics', r'publish_diagnostics'),
     ('checkpoint', r'core/checkpoint\.py'),
     ('publish: rclpy/DDS write (message to C, serialise, hand to DDS)', r'Publisher\.publish '),
-    ('publish: building the Python JointState', r'Follower\.publish_state|Follower\._joint_state'),
+    (
+        'publish: building the state (Python JointState or its CDR in place)',
+        r'Follower\.publish_state|Follower\._joint_state|StateCdr\.state',
+    ),
     ('inbox: receive (checks of each message)', r'Inbox\.receive'),
     (
         'inbox: ready, inputs (per step)',
@@ -388,7 +397,7 @@ CATEGORIES = [
         r'core/rbf\.py|core/predefined_time\.py|pinocchio|numba',
     ),
     (
-        'take/convert (message to Python, callback)',
+        'take/convert (message to Python or CDR read, callback)',
         r'_on_input|convert_to_py|rmw_take|take_serialized',
     ),
     (
@@ -609,6 +618,147 @@ def profile(args) -> int:
     return 0
 
 
+# -- the follower's state publish, message path against CDR written in place ---------------------
+
+
+def publish_cost(args) -> int:
+    """
+    Time a follower's state publish and input read both ways, alternating blocks in one process.
+
+    Publish, ``message``: the Python JointState that ``Follower._joint_state`` builds, published
+    (the path before StateCdr); ``cdr``: ``Follower.publish_state``, the state's CDR written in
+    place (nodes/common.py StateCdr) and published as bytes; each to a publisher with the state's
+    QoS (transient local, the liveliness lease) and one matched raw subscription. Read, of a
+    neighbour's state as rmw serialised it: ``message``: deserialised to a Python JointState and
+    its fields taken (what a message subscription's take and callback did); ``cdr``:
+    ``StateCdr.read``, what the follower's raw subscription does now. On the scenario's joints;
+    reports the main thread's CPU (``time.thread_time``) and the wall time per call.
+    """
+    import types
+
+    import numpy as np
+    import rclpy
+    from rclpy.qos import QoSProfile
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+
+    from multiagent_ptc.core import scenario as scenario_mod
+    from multiagent_ptc.core.runahead import RunAhead
+    from multiagent_ptc.nodes.common import LIVELINESS_LEASE, ns_of, qos_profile, StateCdr
+    from multiagent_ptc.nodes.follower import Follower
+
+    sc = scenario_mod.load(args.scenario)
+    os.environ.update(node_env(fresh_domain()))
+    rclpy.init()
+    node = rclpy.create_node('publish_cost')
+    depth = RunAhead(WINDOW, sc.agents).topic_depth
+    pub = node.create_publisher(
+        JointState, state_topic(1), qos_profile(depth, LIVELINESS_LEASE)
+    )
+    sub = node.create_subscription(
+        JointState, state_topic(1), lambda data: None, QoSProfile(depth=depth), raw=True
+    )
+    dof = len(sc.joint_names)
+    x = np.linspace(-1.0, 1.0, 2 * dof)  # q and v as AgentBatch holds them: views of one x
+    me = types.SimpleNamespace(
+        JointState=JointState,
+        dt=sc.simulation.dt,
+        number=1,
+        joint_names=list(sc.joint_names),
+        batch=types.SimpleNamespace(q=x[:dof], v=x[dof:]),
+        state_pub=pub,
+    )
+    zeros = np.zeros(dof)
+    me.state_cdr = StateCdr(Follower._joint_state(me, 0, zeros, zeros, zeros))
+    effort = np.arange(dof, dtype=float)
+    data = serialize_message(Follower._joint_state(me, 7, me.batch.q, me.batch.v, effort))
+
+    def publish_message(k: int) -> None:
+        pub.publish(Follower._joint_state(me, k, me.batch.q, me.batch.v, effort))
+
+    def publish_cdr(k: int) -> None:
+        Follower.publish_state(me, k, effort)
+
+    def read_message(k: int) -> tuple:
+        msg = deserialize_message(data, JointState)
+        return ns_of(msg.header.stamp), msg.header.frame_id, msg.name, msg.position, msg.velocity
+
+    def read_cdr(k: int) -> tuple:
+        ns, q, v = me.state_cdr.read(data)
+        return ns, me.state_cdr.frame_id, me.state_cdr.names, q, v
+
+    pairs = {'publish': (publish_message, publish_cdr), 'read': (read_message, read_cdr)}
+    times = {
+        f'{op}: {way}': {'cpu': [], 'wall': []} for op in pairs for way in ('message', 'cdr')
+    }
+    n, k = args.publishes, 0
+    for round_ in range(args.repeat + 1):  # the first round warms up, untimed
+        for op, fns in pairs.items():
+            for way, fn in zip(('message', 'cdr'), fns):
+                c0, w0 = time.thread_time(), time.perf_counter()
+                for _ in range(n if round_ else 200):
+                    fn(k)
+                    k += 1
+                if round_:
+                    times[f'{op}: {way}']['cpu'].append(1e6 * (time.thread_time() - c0) / n)
+                    times[f'{op}: {way}']['wall'].append(1e6 * (time.perf_counter() - w0) / n)
+    node.destroy_subscription(sub)
+    node.destroy_node()
+    rclpy.shutdown()
+    ratios = {
+        op: {
+            what: [
+                c / m for c, m in zip(times[f'{op}: cdr'][what], times[f'{op}: message'][what])
+            ]
+            for what in ('cpu', 'wall')
+        }
+        for op in pairs
+    }
+    rows = [
+        {
+            'path': name,
+            'cpu': statistics.median(t['cpu']),
+            'wall': statistics.median(t['wall']),
+            **(
+                {
+                    'cpu_ratio': statistics.median(ratios[name.split(':')[0]]['cpu']),
+                    'wall_ratio': statistics.median(ratios[name.split(':')[0]]['wall']),
+                }
+                if name.endswith('cdr')
+                else {'cpu_ratio': 1.0, 'wall_ratio': 1.0}
+            ),
+        }
+        for name, t in times.items()
+    ]
+    print(
+        format_table(
+            rows,
+            [
+                ('path', 'path', 's'),
+                ('main-thread CPU us/call (median)', 'cpu', '.2f'),
+                ('wall us/call (median)', 'wall', '.2f'),
+                ('CPU / message (median of pairs)', 'cpu_ratio', '.3f'),
+                ('wall / message (median of pairs)', 'wall_ratio', '.3f'),
+            ],
+        )
+    )
+    path = write_result(
+        'ceiling_publish',
+        {
+            'command': f'python benchmarks/ceiling.py --publish-cost --publishes {n} '
+            f'--repeat {args.repeat} --scenario {args.scenario}',
+            'joints': dof,
+            'calls_per_block': n,
+            'loadavg': loadavg(),
+            'us_per_call': times,
+            'cdr_over_message': ratios,
+            'rows': rows,
+        },
+    )
+    print(f'wrote {path}')
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--scenario', default=os.path.join('config', 'paper.yaml'))
@@ -631,7 +781,15 @@ def main() -> int:
     )
     ap.add_argument('--profile-seconds', type=int, default=10)
     ap.add_argument('--rate', type=int, default=100, help='py-spy samples per second')
+    ap.add_argument(
+        '--publish-cost',
+        action='store_true',
+        help="time the follower's state publish and input read, message against CDR, instead",
+    )
+    ap.add_argument('--publishes', type=int, default=5000, help='--publish-cost: calls per block')
     args = ap.parse_args()
+    if args.publish_cost:
+        return publish_cost(args)
     if args.steps < 1 or args.repeat < 1:
         print('ceiling: error: --steps and --repeat must be >= 1', file=sys.stderr)
         return 2
