@@ -652,9 +652,7 @@ def publish_cost(args) -> int:
     rclpy.init()
     node = rclpy.create_node('publish_cost')
     depth = RunAhead(WINDOW, sc.agents).topic_depth
-    pub = node.create_publisher(
-        JointState, state_topic(1), qos_profile(depth, LIVELINESS_LEASE)
-    )
+    pub = node.create_publisher(JointState, state_topic(1), qos_profile(depth, LIVELINESS_LEASE))
     sub = node.create_subscription(
         JointState, state_topic(1), lambda data: None, QoSProfile(depth=depth), raw=True
     )
@@ -688,9 +686,7 @@ def publish_cost(args) -> int:
         return ns, me.state_cdr.frame_id, me.state_cdr.names, q, v
 
     pairs = {'publish': (publish_message, publish_cdr), 'read': (read_message, read_cdr)}
-    times = {
-        f'{op}: {way}': {'cpu': [], 'wall': []} for op in pairs for way in ('message', 'cdr')
-    }
+    times = {f'{op}: {way}': {'cpu': [], 'wall': []} for op in pairs for way in ('message', 'cdr')}
     n, k = args.publishes, 0
     for round_ in range(args.repeat + 1):  # the first round warms up, untimed
         for op, fns in pairs.items():
@@ -707,9 +703,7 @@ def publish_cost(args) -> int:
     rclpy.shutdown()
     ratios = {
         op: {
-            what: [
-                c / m for c, m in zip(times[f'{op}: cdr'][what], times[f'{op}: message'][what])
-            ]
+            what: [c / m for c, m in zip(times[f'{op}: cdr'][what], times[f'{op}: message'][what])]
             for what in ('cpu', 'wall')
         }
         for op in pairs

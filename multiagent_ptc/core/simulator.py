@@ -136,13 +136,16 @@ def _held_step(batch: AgentBatch, scenario: Scenario, leader0: np.ndarray):
 # measured with tracemalloc on NumPy 1.26-2.x): simulate() keeps several such arrays per step until
 # it stacks them
 ARRAY_OVERHEAD = 160
+# a view's object without its data, and a list's without its slots (sys.getsizeof, CPython 3.11)
+VIEW_OVERHEAD = 112
+LIST_OVERHEAD = 56
 
 
 def memory_estimate(scenario: Scenario) -> int:
     """
     Bytes :func:`simulate` holds at its peak for ``scenario`` (some 5-15 % above what it measures).
 
-    Per step the arrays the loop keeps (x, theta, tau, events, applied with a torque limit, a list
+    Per step what the loop keeps (x, theta, tau, events, applied with a torque limit, a list
     slot each), the stacked result (q, dq, theta, tau, applied, events), the leader's samples and
     times, and with outages the cut masks of core/outage.py (K x N x slots, bool). Lets a caller
     refuse a run that cannot fit before it starts.
@@ -151,8 +154,13 @@ def memory_estimate(scenario: Scenario) -> int:
     f, o = 8, ARRAY_OVERHEAD
     limited = scenario.simulation.torque_limit is not None
     inputs = 2 if limited else 1  # tau, and applied when it differs from tau
+    # x and the inputs are arrays of their own; theta a view of the step's output; events a list
     kept = (
-        (2 * N * n * f + o) + (N * f + o) + inputs * (N * n * f + o) + (N + o) + (3 + inputs) * 8
+        (2 * N * n * f + o)
+        + (N * f + VIEW_OVERHEAD)
+        + inputs * (N * n * f + o)
+        + (LIST_OVERHEAD + 8 * N)
+        + (3 + inputs) * 8
     )
     stacked = (
         2 * (2 * N * n * f) + N * f + inputs * N * n * f + N
