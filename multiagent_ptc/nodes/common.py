@@ -234,6 +234,11 @@ def ns_of(stamp) -> int:
 #: matches any offer.
 LIVELINESS_LEASE = 1.0
 
+#: Default ``startup_timeout`` (seconds) of the leader and the followers: how long a node waits for
+#: its peers at start. The recorder, which has no such parameter, waits as long for its first
+#: message (the team's start-up waits end before anything is published).
+STARTUP_TIMEOUT = 60.0
+
 
 def qos_profile(depth: int, lease: float | None = None):
     """
@@ -561,7 +566,7 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
     )
     obj.record = declare(node, 'record', False, 'a recorder will subscribe: wait for it')
     obj.startup_timeout = declare_seconds(
-        node, 'startup_timeout', 60.0, 'seconds to wait for peers at start'
+        node, 'startup_timeout', STARTUP_TIMEOUT, 'seconds to wait for peers at start'
     )
     obj.timeout = declare_seconds(node, 'timeout', 10.0, timeout_help)
     obj.start_at = declare_seconds(

@@ -54,6 +54,7 @@ from .common import (
     resolve_scenario,
     set_stamp,
     stamp_of_cdr,
+    STARTUP_TIMEOUT,
     state_topic,
     subscription_qos_for,
     tau_topic,
@@ -229,10 +230,19 @@ class Recorder(ProcessNode):
                     quiet_since = max(now, self._last_rx)
                 elif now - quiet_since > 0.3:
                     return
-            elif now - self._last_rx > self.timeout:
+            elif now - self._last_rx > self._limit():
                 raise NodeFailure(
-                    f'recorder: no message for {self.timeout:g} s; bag closed at {self.bag_dir}'
+                    f'recorder: no message for {self._limit():g} s; bag closed at {self.bag_dir}'
                 )
+
+    def _limit(self) -> float:
+        """
+        Return the seconds without a message before failing.
+
+        ``timeout``; while nothing has been heard yet (start-up: the team's nodes end their
+        start-up waits before they publish) at least STARTUP_TIMEOUT.
+        """
+        return self.timeout if any(self.counts.values()) else max(self.timeout, STARTUP_TIMEOUT)
 
     def close(self) -> None:
         if self.writer is not None:

@@ -373,9 +373,13 @@ class Team:
         probe = GraphProbe(self.domain)
         try:
             for i in range(1, self.sc.agents + 1):
-                probe.wait_for_stamp(
-                    in_namespace(state_topic(i), self.namespace), sim_time, timeout
-                )
+                try:
+                    probe.wait_for_stamp(
+                        in_namespace(state_topic(i), self.namespace), sim_time, timeout
+                    )
+                except TimeoutError as exc:  # say what the nodes said
+                    report = {n: (p.poll(), self.log(n)[-1500:]) for n, p in self.procs.items()}
+                    raise TimeoutError(f'{exc}; the nodes (exit code, log): {report}') from None
         finally:
             probe.close()
 
