@@ -462,7 +462,7 @@ def profile(args) -> int:
 
     def on_start(team):  # once the host steps: its threads' CPU over a clean window, then py-spy
         pid = team.procs['host_1'].pid
-        from multiagent_ptc.team.graph import GraphProbe
+        from multiagent_ptc.nodes.graph_probe import GraphProbe
 
         probe = GraphProbe(team.domain)
         try:
@@ -636,16 +636,15 @@ def publish_cost(args) -> int:
     """
     import types
 
+    from multiagent_ptc.core import scenario as scenario_mod
+    from multiagent_ptc.core.runahead import RunAhead
+    from multiagent_ptc.nodes.common import LIVELINESS_LEASE, ns_of, qos_profile, StateCdr
+    from multiagent_ptc.nodes.follower import Follower
     import numpy as np
     import rclpy
     from rclpy.qos import QoSProfile
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
-
-    from multiagent_ptc.core import scenario as scenario_mod
-    from multiagent_ptc.core.runahead import RunAhead
-    from multiagent_ptc.nodes.common import LIVELINESS_LEASE, ns_of, qos_profile, StateCdr
-    from multiagent_ptc.nodes.follower import Follower
 
     sc = scenario_mod.load(args.scenario)
     os.environ.update(node_env(fresh_domain()))

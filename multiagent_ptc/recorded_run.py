@@ -15,10 +15,10 @@
 """
 A recorded run as arrays: read a bag of the project's topics back into the samples the core scores.
 
-Uses rclpy's deserializer (the messages are CDR as received). The layout of a run is described in
-:mod:`multiagent_ptc.nodes.common`; the recorder stores the run's constants (``Scenario.summary``
-and the team's namespace, under which its topics are) in the bag's custom data
-(``multiagent_ptc.*`` keys), so a bag is enough to score it.
+Uses rclpy's deserializer through :func:`multiagent_ptc.nodes.common.deserialize` (the messages are
+CDR as received). The layout of a run is described in :mod:`multiagent_ptc.nodes.common`; the
+recorder stores the run's constants (``Scenario.summary`` and the team's namespace, under which its
+topics are) in the bag's custom data (``multiagent_ptc.*`` keys), so a bag is enough to score it.
 """
 
 from __future__ import annotations
@@ -138,8 +138,6 @@ class RecordedRun:
 
 def load_run(bag_dir: str) -> RecordedRun:
     """Read a bag recorded by the project's recorder into a :class:`RecordedRun`."""
-    from rclpy.serialization import deserialize_message
-
     from .core.stamps import step_of
     from .nodes import common
 
@@ -181,7 +179,7 @@ def load_run(bag_dir: str) -> RecordedRun:
     for topic, type_name, log_time, data in read_bag(bag_dir):
         counts[topic] = counts.get(topic, 0) + 1
         cls = classes.get(type_name) or classes.setdefault(type_name, message_class(type_name))
-        msg = deserialize_message(data, cls)
+        msg = common.deserialize(data, cls)
         if topic in state_idx:
             k, i = step(msg), state_idx[topic]
             if 0 <= k <= K:

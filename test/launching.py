@@ -23,9 +23,9 @@ runs (ready and active checks); the bag and the exit codes stay for the post-shu
 
 from __future__ import annotations
 
+from multiagent_ptc.nodes.graph_probe import GraphProbe
 from multiagent_ptc.team import fresh_domain, Team
 from multiagent_ptc.team.checks import assert_equals_simulation
-from multiagent_ptc.team.graph import GraphProbe
 
 __all__ = [
     'GraphProbe',

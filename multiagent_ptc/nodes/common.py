@@ -217,6 +217,13 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
 
 
+def deserialize(data: bytes, cls):
+    """Return the message of class ``cls`` that the CDR bytes ``data`` hold (rclpy's reader)."""
+    from rclpy.serialization import deserialize_message
+
+    return deserialize_message(data, cls)
+
+
 def set_stamp(stamp, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 

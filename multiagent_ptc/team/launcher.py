@@ -35,7 +35,7 @@ the node no longer ignores it (:func:`ignores`), so a stop in the first seconds 
 start-up (interpreter, imports) is heard too.
 
 No ROS library is loaded here; only the ready checks (:meth:`Team.start_ready`,
-:meth:`Team.start_stepping`) use rclpy, through :mod:`multiagent_ptc.team.graph`.
+:meth:`Team.start_stepping`) use rclpy, through :mod:`multiagent_ptc.nodes.graph_probe`.
 """
 
 from __future__ import annotations
@@ -348,7 +348,7 @@ class Team:
         ``inspect(probe)`` runs while the team runs and the probe is open (active checks); its
         result is returned.
         """
-        from .graph import GraphProbe
+        from ..nodes.graph_probe import GraphProbe
 
         self.start()
         probe = GraphProbe(self.domain)
@@ -367,7 +367,7 @@ class Team:
         """
         from multiagent_ptc.nodes.common import in_namespace, state_topic
 
-        from .graph import GraphProbe
+        from ..nodes.graph_probe import GraphProbe
 
         self.start()
         probe = GraphProbe(self.domain)

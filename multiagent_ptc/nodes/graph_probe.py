@@ -24,7 +24,7 @@ from __future__ import annotations
 import os
 import time
 
-from .domain import DISCOVERY_RANGE
+from ..team.domain import DISCOVERY_RANGE
 
 
 class GraphProbe:
