@@ -424,13 +424,16 @@ class Follower(ProcessNode):
 
         The first step's inputs come once every peer has ended its own start-up wait, whose
         identity check watches the graph for as long again as discovery took: until then the
-        wait is part of the start-up, bounded by ``startup_timeout`` (if longer).
+        wait is part of the start-up, bounded by ``startup_timeout`` (if longer), unless the stamps
+        heard are far ahead (a team already running).
         """
         first = self.now == self.start_step
-        if first and self.inbox.rejected.get('future_stamp'):
+        running = self.inbox.rejected.get('future_stamp')
+        if first and running:
             # stamps far ahead of a new node: a team runs already, maybe its twin
             self.identity.recheck(self.executor)
-        limit = max(self.timeout, self.startup_timeout) if first else self.timeout
+        # a team already running (stamps far ahead) is past its start-up: the plain timeout
+        limit = max(self.timeout, self.startup_timeout) if first and not running else self.timeout
         if time.monotonic() - self._last_rx <= limit:
             return
         n_bad = sum(self.inbox.rejected.values())
