@@ -33,6 +33,7 @@ __all__ = [
     'assert_equals_simulation',
     'assert_follower_topics_are_the_graph',
     'fresh_domain',
+    'team_graphs',
 ]
 
 
@@ -61,3 +62,26 @@ def assert_follower_topics_are_the_graph(team: 'Team', graph: dict) -> None:
             in_namespace(f'follower_{i + 1}/{t}', ns)
             for t in ('joint_states', 'tau', 'diagnostics')
         } <= pubs
+
+
+def team_graphs(probe: GraphProbe, *teams: 'Team', timeout: float = 30.0) -> list[dict]:
+    """
+    Each team's graph, {node: (subscribed, published)}, seen by ``probe`` while the teams run.
+
+    It looks again until every team's graph is whole (every follower's topics as the scenario's
+    graph says) or ``timeout`` passes, and returns what it saw: the assertions are the caller's.
+    """
+    keys = [(n, t.namespace) for t in teams for n in t.node_names()]
+
+    def split(seen):
+        return [{n: seen[n, t.namespace] for n in t.node_names()} for t in teams]
+
+    def whole(seen):
+        try:
+            for team, graph in zip(teams, split(seen)):
+                assert_follower_topics_are_the_graph(team, graph)
+        except AssertionError:
+            return False
+        return True
+
+    return split(probe.observe(keys, whole, timeout))

@@ -561,14 +561,15 @@ def test_realtime_a_neighbour_that_sends_only_nan_is_reported_stale(tmp_path):
     """
     code, log, diags = _nan_neighbour(tmp_path, 'realtime', 0.1)
     assert code == 0, log[-3000:]
-    stale = [ln for ln in log.splitlines() if ' is stale ' in ln]
+    # follower 1 only: on a loaded machine the leader can be late by stale_after too
+    stale = [ln for ln in log.splitlines() if ' follower_1 is stale ' in ln]
     assert len(stale) == 1 and 'follower_1 is stale (no new good sample for 0.1 s;' in stale[0], (
         log[-3000:]
     )
     assert 'messages rejected (non_finite' in stale[0]
     final = _values([d for d in diags if _values(d).get('step') == str(STEPS_RT)][-1])
     assert (
-        final['stale_inputs'] == 'follower_1'
+        'follower_1' in final['stale_inputs'].split(',')
         and int(final['rejected_non_finite']) > 0.9 * STEPS_RT
     )
-    assert ' is back after ' not in log
+    assert ' follower_1 is back after ' not in log

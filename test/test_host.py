@@ -21,7 +21,12 @@ import sys
 import time
 
 from conftest import child_env, REPO
-from launching import assert_equals_simulation, assert_follower_topics_are_the_graph, Team
+from launching import (
+    assert_equals_simulation,
+    assert_follower_topics_are_the_graph,
+    Team,
+    team_graphs,
+)
 import numpy as np
 import pytest
 from test_launch import short_scenario
@@ -33,10 +38,7 @@ def test_hosted_followers_have_the_graph_edges_and_the_run_equals_the_simulation
     path = short_scenario(tmp_path, 5.0)
     team = Team(path, str(tmp_path), hosts=hosts)
 
-    def inspect(probe):
-        return {n: (probe.subscriptions(n), probe.publications(n)) for n in team.node_names()}
-
-    graph = team.start_ready(inspect)
+    graph = team.start_ready(lambda probe: team_graphs(probe, team)[0])
     codes = team.wait(timeout=120)
     assert codes == dict.fromkeys(codes, 0), {
         n: team.log(n)[-1500:] for n, c in codes.items() if c

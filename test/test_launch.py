@@ -26,7 +26,7 @@ import sys
 import time
 
 from conftest import child_env, PAPER, REPO
-from launching import Team
+from launching import Team, team_graphs
 import numpy as np
 import pytest
 import yaml
@@ -52,8 +52,6 @@ def lockstep_team(tmp_path_factory):
 
     The graph is probed while it runs.
     """
-    from launching import assert_follower_topics_are_the_graph
-
     tmp = tmp_path_factory.mktemp('lockstep')
     # long enough for discovery by the probe (~3.5 s at worst on a quiet machine)
     path = short_scenario(tmp, 6.0)
@@ -61,20 +59,7 @@ def lockstep_team(tmp_path_factory):
 
     def inspect(probe):  # active checks, while the team runs
         alive = {n: p.poll() is None for n, p in team.procs.items()}
-        # a node's endpoints reach the probe a little after its name, later on a loaded machine:
-        # look again until the graph is whole, the team ends or 30 s pass
-        deadline = time.monotonic() + 30
-        while True:
-            graph = {n: (probe.subscriptions(n), probe.publications(n)) for n in team.node_names()}
-            try:
-                assert_follower_topics_are_the_graph(team, graph)
-                return graph, alive
-            except AssertionError:
-                if time.monotonic() > deadline or any(
-                    p.poll() is not None for p in team.procs.values()
-                ):
-                    return graph, alive
-                time.sleep(0.1)
+        return team_graphs(probe, team)[0], alive
 
     graph, alive = team.start_ready(inspect)
     codes = team.wait(timeout=120)

@@ -37,6 +37,7 @@ from launching import (
     assert_follower_topics_are_the_graph,
     fresh_domain,
     Team,
+    team_graphs,
 )
 import pytest
 import yaml
@@ -172,25 +173,7 @@ def test_two_namespaced_teams_share_a_domain(tmp_path):
 
     def inspect(probe):  # both teams are up: each node where it belongs, with its team's topics
         probe.wait_for_nodes(b.node_names(), namespace='/team_b')
-        deadline = (
-            time.monotonic() + 30
-        )  # a node's endpoints are discovered a little after its name
-        while True:
-            graphs = {
-                ns: {
-                    n: (probe.subscriptions(n, ns), probe.publications(n, ns))
-                    for n in t.node_names()
-                }
-                for ns, t in (('/team_a', a), ('/team_b', b))
-            }
-            try:
-                for team in (a, b):
-                    assert_follower_topics_are_the_graph(team, graphs[team.namespace])
-                return graphs
-            except AssertionError:
-                if time.monotonic() > deadline:
-                    return graphs
-                time.sleep(0.1)
+        return dict(zip(('/team_a', '/team_b'), team_graphs(probe, a, b)))
 
     b.start()
     graphs = a.start_ready(inspect)

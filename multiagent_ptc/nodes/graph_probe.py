@@ -92,10 +92,40 @@ class GraphProbe:
             self.node.destroy_subscription(sub)
 
     def subscriptions(self, node: str, namespace: str = '/') -> set[str]:
-        return {t for t, _ in self.node.get_subscriber_names_and_types_by_node(node, namespace)}
+        """Topics ``node`` subscribes to; none while it is not (or no longer) in the graph."""
+        return self._endpoints(self.node.get_subscriber_names_and_types_by_node, node, namespace)
 
     def publications(self, node: str, namespace: str = '/') -> set[str]:
-        return {t for t, _ in self.node.get_publisher_names_and_types_by_node(node, namespace)}
+        """Topics ``node`` publishes; none while it is not (or no longer) in the graph."""
+        return self._endpoints(self.node.get_publisher_names_and_types_by_node, node, namespace)
+
+    def observe(self, nodes, whole, timeout: float = 30.0) -> dict:
+        """
+        Each node's topics as seen over time, until ``whole(graph)`` holds or ``timeout`` passes.
+
+        ``nodes``: (name, namespace) pairs; the result maps each pair to (subscribed, published)
+        topics, the union of every look. A node's endpoints reach the probe a little after its
+        name, later on a loaded machine, and a short run can end while the probe still looks: the
+        union keeps what a node showed while it lived, and still holds any topic it should not have.
+        """
+        graph = {key: (set(), set()) for key in nodes}
+        deadline = time.monotonic() + timeout
+        while True:
+            for (name, ns), (subs, pubs) in graph.items():
+                subs |= self.subscriptions(name, ns)
+                pubs |= self.publications(name, ns)
+            if whole(graph) or time.monotonic() > deadline:
+                return graph
+            time.sleep(0.1)
+
+    @staticmethod
+    def _endpoints(query, node: str, namespace: str) -> set[str]:
+        from rclpy.node import NodeNameNonExistentError
+
+        try:
+            return {t for t, _ in query(node, namespace)}
+        except NodeNameNonExistentError:  # not yet discovered, or already gone
+            return set()
 
     def close(self) -> None:
         import rclpy
