@@ -105,8 +105,8 @@ class GraphProbe:
 
         ``nodes``: (name, namespace) pairs; the result maps each pair to (subscribed, published)
         topics, the union of every look. A node's endpoints reach the probe a little after its
-        name, later on a loaded machine, and a short run can end while the probe still looks: the
-        union keeps what a node showed while it lived, and still holds any topic it should not have.
+        name, later on a loaded machine, and a short run can end while the probe still looks:
+        the union keeps what a node showed while it lived, and any topic it should not have.
         """
         graph = {key: (set(), set()) for key in nodes}
         deadline = time.monotonic() + timeout
