@@ -34,6 +34,10 @@ The tau steps are each follower's event steps in an in-process simulation of the
 (``--tau-share`` replaces them by an even pattern of that share). Absolute speeds on a shared VM
 drift between runs; the ratios within one run are the numbers to report.
 
+``--sizes`` instead runs today's shape (hosted) for teams of those sizes on the graphs of
+benchmarks/scale_speed.py (``--graphs``), probe and project alternating, and writes
+benchmarks/results/ceiling_scale.json.
+
 ``--profile`` instead profiles the project's hosted team: ``py-spy record --native`` on the
 follower_host process while the team steps, plus the CPU time of each of its threads from /proc;
 the samples are sorted into where a follower step's CPU goes (``CATEGORIES``) and written to
@@ -45,6 +49,7 @@ blocks in one process, and writes benchmarks/results/ceiling_publish.json.
 
 Usage: python benchmarks/ceiling.py [--scenario config/paper.yaml] [--steps 5000] [--repeat 2]
                                     [--variants today,volatile,...] [--tau-share P]
+       python benchmarks/ceiling.py --sizes 10,30 [--graphs chain,star,random] [--steps 2000]
        python benchmarks/ceiling.py --profile --steps 30000 [--profile-seconds 10] [--rate 100]
        python benchmarks/ceiling.py --publish-cost [--publishes 5000] [--repeat 2]
 """
@@ -65,7 +70,7 @@ import time
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
-from _common import write_result  # noqa: E402
+from _common import scale_scenario, write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 from multiagent_ptc.nodes.common import in_namespace, state_topic  # noqa: E402
 from multiagent_ptc.team import fresh_domain, node_env, Team  # noqa: E402
@@ -256,6 +261,24 @@ def run_project(
     }
 
 
+def report(name: str, title: str, table, columns, load_start, fields: dict) -> None:
+    """Print ``title`` (with the load) and the table; write benchmarks/results/<name>.json."""
+    load_end = loadavg()
+    print(f'\n{title}; load {load_start} -> {load_end}')
+    print(format_table(table, columns))
+    write_result(
+        name,
+        {
+            'command': ' '.join([os.path.relpath(sys.argv[0], REPO), *sys.argv[1:]]),
+            'window': WINDOW,
+            'loadavg_start': load_start,
+            'loadavg_end': load_end,
+            'cpus': os.cpu_count(),
+            **fields,
+        },
+    )
+
+
 def bench(args) -> int:
     names = [v.strip() for v in args.variants.split(',') if v.strip()]
     bad = [v for v in names if v not in VARIANTS]
@@ -306,7 +329,6 @@ def bench(args) -> int:
                 )
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    load_end = loadavg()
     rows = []
     base_probe = {r['repeat']: r['probe']['steps_per_s'] for r in runs if r['variant'] == 'today'}
     for name in names:
@@ -333,38 +355,116 @@ def bench(args) -> int:
         }
         for row in rows
     ]
-    print(
-        f"\nceiling of the team's shape, {cfg['steps']} steps, {args.repeat} runs each (min-max); "
-        f'load {load_start} -> {load_end}'
-    )
-    print(
-        format_table(
-            table,
-            [
-                ('variant', 'variant', 's'),
-                ('shape', 'what', 's'),
-                ('probe steps/s', 'probe_s', 's'),
-                ("probe / today's probe", 'vs_today', '.2f'),
-                ('project steps/s', 'project_s', 's'),
-                ('project / ceiling (median)', 'ratio', '.2f'),
-            ],
-        )
-    )
-    write_result(
+    report(
         'ceiling',
+        f"ceiling of the team's shape, {cfg['steps']} steps, {args.repeat} runs each (min-max)",
+        table,
+        [
+            ('variant', 'variant', 's'),
+            ('shape', 'what', 's'),
+            ('probe steps/s', 'probe_s', 's'),
+            ("probe / today's probe", 'vs_today', '.2f'),
+            ('project steps/s', 'project_s', 's'),
+            ('project / ceiling (median)', 'ratio', '.2f'),
+        ],
+        load_start,
         {
-            'command': ' '.join([os.path.relpath(sys.argv[0], REPO), *sys.argv[1:]]),
             'scenario': args.scenario,
             'steps': cfg['steps'],
             'agents': cfg['agents'],
             'tau_share': cfg['tau_share'],
             'diag_every': cfg['diag_every'],
-            'window': WINDOW,
             'speed': 'steps / (last - first follower-state receive time at the recorder; the '
             "leader's when the probe has no recorder)",
-            'loadavg_start': load_start,
-            'loadavg_end': load_end,
-            'cpus': os.cpu_count(),
+            'rows': rows,
+            'runs': runs,
+        },
+    )
+    return 0
+
+
+def scale(args) -> int:
+    """Today's shape, hosted, for larger teams: project/ceiling per team."""
+    kinds = [k.strip() for k in args.graphs.split(',') if k.strip()]
+    try:
+        sizes = [int(x) for x in args.sizes.split(',')]
+    except ValueError:
+        sizes = []
+    if not sizes or min(sizes) < 1 or not kinds or set(kinds) - {'chain', 'star', 'random'}:
+        print(
+            'ceiling: error: --sizes must be follower counts >= 1 (10,30) and --graphs of chain, '
+            'star, random',
+            file=sys.stderr,
+        )
+        return 2
+    shape = {**BASE}
+    load_start = loadavg()
+    work = tempfile.mkdtemp(prefix='ceiling_scale_')
+    runs, rows = [], []
+    total, done = len(sizes) * len(kinds) * args.repeat, 0
+    try:
+        for N in sizes:
+            for kind in kinds:
+                path = scenario_file(scale_scenario(kind, N, 1.0, work), args.steps, work)
+                cfg = probe_config(path, args.tau_share)
+                mine = []
+                for r in range(args.repeat):
+                    la = loadavg()
+                    probe = run_probe(cfg, shape, work)
+                    team = run_project(path, True, work, cfg['steps'], N)
+                    done += 1
+                    ratio = team['steps_per_s'] / probe['steps_per_s']
+                    print(
+                        f'[{done}/{total}] {kind} {N:3d}: probe {probe["steps_per_s"]:6.0f} '
+                        f'steps/s, project {team["steps_per_s"]:6.0f} steps/s: project/ceiling '
+                        f'{ratio:.2f}; load {la[0]:.2f}',
+                        flush=True,
+                    )
+                    mine.append(
+                        {
+                            'team': f'{kind}, {N} followers',
+                            'repeat': r,
+                            'tau_share': cfg['tau_share'],
+                            'load_before': la,
+                            'probe': probe,
+                            'project': team,
+                            'ratio': ratio,
+                        }
+                    )
+                runs += mine
+                dt = cfg['dt']
+                project = [m['project']['steps_per_s'] for m in mine]
+                probe = [m['probe']['steps_per_s'] for m in mine]
+                rows.append(
+                    {
+                        'team': f'{kind}, {N} followers',
+                        'probe': [round(x) for x in probe],
+                        'project': [round(x) for x in project],
+                        'probe_s': f'{min(probe):.0f}-{max(probe):.0f}',
+                        'project_s': f'{min(project):.0f}-{max(project):.0f}',
+                        'realtime': statistics.median(project) * dt,
+                        'ratio': statistics.median(m['ratio'] for m in mine),
+                    }
+                )
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    report(
+        'ceiling_scale',
+        f"ceiling of today's shape (followers in one follower_host), {args.steps} steps, "
+        f'{args.repeat} runs each (min-max)',
+        rows,
+        [
+            ('team', 'team', 's'),
+            ('probe steps/s', 'probe_s', 's'),
+            ('project steps/s', 'project_s', 's'),
+            ('project sim s / wall s (median)', 'realtime', '.2f'),
+            ('project / ceiling (median)', 'ratio', '.2f'),
+        ],
+        load_start,
+        {
+            'steps': args.steps,
+            'shape': shape,
+            'speed': 'steps / (last - first follower-state receive time at the recorder)',
             'rows': rows,
             'runs': runs,
         },
@@ -772,6 +872,12 @@ def main() -> int:
         action='store_true',
         help="profile the project's follower_host instead (py-spy)",
     )
+    ap.add_argument(
+        '--sizes',
+        default=None,
+        help="teams of these follower counts (10,30) in today's shape, hosted, instead",
+    )
+    ap.add_argument('--graphs', default='chain,star,random', help='--sizes: the graphs')
     ap.add_argument('--profile-seconds', type=int, default=10)
     ap.add_argument('--rate', type=int, default=100, help='py-spy samples per second')
     ap.add_argument(
@@ -789,6 +895,8 @@ def main() -> int:
     if args.tau_share is not None and not 0 <= args.tau_share <= 1:
         print('ceiling: error: --tau-share must be in [0, 1]', file=sys.stderr)
         return 2
+    if args.sizes is not None:
+        return scale(args)
     return profile(args) if args.profile else bench(args)
 
 

@@ -22,6 +22,8 @@ Prints a table and writes benchmarks/results/core_speed.json:
     that the Pinocchio calls of a step (M, M^-1, 4 ABA) take, measured alone at the run's states,
   * the in-process paper scenario (3 followers, 10 s, dt 1 ms, RK4): wall and CPU time, real-time
     factor,
+  * an agent-step in a batch of one, as a node (and each follower of a follower_host) steps it,
+    against the same agents in one batch,
   * per agent-step cost for larger teams on a chain (the batch vectorises across agents),
   * the sweep (3 s runs, torque limit 200): seconds per run run by run and batched in one process,
     the Pinocchio calls alone per run of the batch, and the command
@@ -96,6 +98,34 @@ def pinocchio_step_us(batch, q, dq, steps: int | None = None) -> float:
         for _ in range(4):
             forward(x, v, u)
     return (time.perf_counter() - t0) / len(states) * 1e6
+
+
+def node_batch_us(paper, steps: int = 1000, repeat: int = 5) -> tuple[float, float]:
+    """
+    Return µs per agent-step, each follower in a batch of its own (a node's) and in one batch.
+
+    The same agents and inputs (every neighbour slot and the leader held at a fixed state), in
+    turn: ``repeat`` times ``steps`` steps of three 1-agent batches, then of one 3-agent batch.
+    """
+    N = paper.agents
+    leader = np.array([[0.1, 0.1], [0.0, 0.0]])
+    fixed = np.array([[0.1, 0.1], [0.0, 0.0]])
+    ones, teams = [], []
+    for _ in range(repeat):
+        singles = [AgentBatch(paper, [i]) for i in range(N)]
+        team = AgentBatch(paper, range(N))
+        nbr1 = np.broadcast_to(fixed, (1, singles[0].slots, 2, paper.dof)).copy()
+        nbrN = np.broadcast_to(fixed, (N, team.slots, 2, paper.dof)).copy()
+        t0 = time.perf_counter()
+        for k in range(steps):
+            for b in singles:
+                b.step(k, nbr1, leader)
+        ones.append((time.perf_counter() - t0) / (steps * N) * 1e6)
+        t0 = time.perf_counter()
+        for k in range(steps):
+            team.step(k, nbrN, leader)
+        teams.append((time.perf_counter() - t0) / (steps * N) * 1e6)
+    return statistics.median(ones), statistics.median(teams)
 
 
 def sweep_speed(paper, runs: int, quick: bool = False):
@@ -247,6 +277,13 @@ def main() -> int:
     rows.append({'what': 'Pinocchio calls of an agent-step, alone', 'us': pin_us, 'target': ''})
     rows.append(
         {'what': '  share of the agent-step [%]', 'us': 100 * pin_us / step_us, 'target': ''}
+    )
+
+    # a node steps its follower in a batch of one; a follower_host steps each of its own so
+    one, together = node_batch_us(paper, repeat=reps)
+    rows.append({'what': "agent-step in a batch of one (a node's)", 'us': one, 'target': ''})
+    rows.append(
+        {'what': 'agent-step, the same 3 agents in one batch', 'us': together, 'target': ''}
     )
 
     # larger teams on a chain (per agent-step)

@@ -47,6 +47,8 @@ import time
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
+from _common import write_result  # noqa: E402
+
 PROFILE = os.path.join(REPO, 'config', 'fastdds_fast_recovery.xml')
 TOPIC = '/bench/lossy'
 
@@ -326,15 +328,10 @@ def main() -> int:
             ],
         )
     )
-    os.makedirs(os.path.join(REPO, 'benchmarks', 'results'), exist_ok=True)
-    with open(
-        os.path.join(REPO, 'benchmarks', 'results', 'lossy_latency.json'), 'w', encoding='utf-8'
-    ) as f:
-        json.dump(
-            {'rate_hz': args.rate, 'count': args.count, 'repeat': args.repeat, 'cases': rows},
-            f,
-            indent=2,
-        )
+    write_result(
+        'lossy_latency',
+        {'rate_hz': args.rate, 'count': args.count, 'repeat': args.repeat, 'cases': rows},
+    )
     return 0
 
 

@@ -34,18 +34,18 @@ Usage: python benchmarks/lossy_team.py [--loss 20] [--horizon 1.0] [--repeat 2]
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
 import tempfile
 import time
 
-import numpy as np
-import yaml
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
+
+from _common import write_result  # noqa: E402
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
 PROFILE = os.path.join(REPO, 'config', 'fastdds_fast_recovery.xml')
 
@@ -183,11 +183,7 @@ def main() -> int:
             ],
         )
     )
-    os.makedirs(os.path.join(REPO, 'benchmarks', 'results'), exist_ok=True)
-    with open(
-        os.path.join(REPO, 'benchmarks', 'results', 'lossy_team.json'), 'w', encoding='utf-8'
-    ) as f:
-        json.dump({'horizon_s': args.horizon, 'repeat': args.repeat, 'cases': rows}, f, indent=2)
+    write_result('lossy_team', {'horizon_s': args.horizon, 'repeat': args.repeat, 'cases': rows})
     return 0
 
 

@@ -46,40 +46,12 @@ import time
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
-from _common import team_env, write_result  # noqa: E402
+from _common import scale_scenario, team_env, write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
 from multiagent_ptc.team import fresh_domain  # noqa: E402
 import numpy as np  # noqa: E402
-import yaml  # noqa: E402
 
 TICK = os.sysconf('SC_CLK_TCK')
-
-
-def graph(kind: str, N: int, seed: int = 0) -> dict:
-    """
-    Adjacency and pinning.
-
-    ``chain`` (i hears i-1), ``star`` (every follower hears follower 1), ``random`` (a random
-    spanning tree from follower 1 plus N/2 extra random edges).
-    """
-    A = np.zeros((N, N))
-    if kind == 'chain':
-        for i in range(1, N):
-            A[i, i - 1] = 1.0
-    elif kind == 'star':
-        A[1:, 0] = 1.0
-    elif kind == 'random':
-        rng = np.random.default_rng(seed)
-        order = [0] + list(rng.permutation(np.arange(1, N)))
-        for pos in range(1, N):
-            A[order[pos], order[rng.integers(0, pos)]] = 1.0
-        for _ in range(N // 2):
-            i, j = rng.choice(N, 2, replace=False)
-            A[i, j] = 1.0
-    else:
-        raise ValueError(kind)
-    b = [1.0] + [0.0] * (N - 1)
-    return {'adjacency': A.tolist(), 'pinning': b}
 
 
 class Sampler(threading.Thread):
@@ -120,14 +92,7 @@ class Sampler(threading.Thread):
 
 
 def run_team(kind: str, N: int, horizon: float, work: str, domain: int, hosts: int = 0) -> dict:
-    with open(os.path.join(REPO, 'config', 'paper.yaml'), encoding='utf-8') as f:
-        data = yaml.safe_load(f)
-    data['graph'] = graph(kind, N)
-    data['simulation']['horizon'] = horizon
-    data['name'] = f'{kind}{N}'
-    scen = os.path.join(work, f'{kind}{N}.yaml')
-    with open(scen, 'w', encoding='utf-8') as f:
-        yaml.safe_dump(data, f)
+    scen = scale_scenario(kind, N, horizon, work)
     env = team_env(domain)
     name = f'scale_{kind}{N}_{int(time.time())}'
     sampler = Sampler(scen)
@@ -174,7 +139,9 @@ def run_team(kind: str, N: int, horizon: float, work: str, domain: int, hosts: i
         lo, _, hi = name[5:].partition('-')
         return int(hi or lo) - int(lo) + 1
 
-    steps = int(round(horizon / data['simulation']['dt']))
+    from multiagent_ptc.core import scenario as scenario_mod
+
+    steps = scenario_mod.load(scen).steps
 
     def stepping_cpu(
         name: str,

@@ -138,36 +138,19 @@ def build_outage_figure(times, q, yd, outages, nu: float, title: str = ''):
     return _finish(fig, title, 'tracking error with the communication outages shaded')
 
 
-def run_figures(
-    out_dir: str,
-    times,
-    q,
-    yd,
-    tau,
-    events,
-    theta,
-    T_rho: float,
-    nu: float,
-    joint_names=None,
-    title: str = '',
-    outages=None,
-) -> list[str]:
+def run_figures(out_dir: str, *data, **options) -> list[str]:
     """
     Write the PNG figures that reproduce the paper's Figs.
 
     3-13 for any team size N and joint count n; return their paths.
 
-    trajectory_agent{i}.png (Figs. 3-5), tracking_error.png (Fig. 6), theta.png (Fig. 7),
-    tau_agent{i}.png (Figs. 8-10), inter_event_agent{i}.png (Figs. 11-13); i is 1-based.
-    ``outages``: (start, end) intervals [s] of communication outages (core/outage.py), shaded in
-    the tracking error figure.
+    ``data`` and ``options``: those of :func:`build_run_figures` (times, q, y_d, tau, events,
+    theta_hat, T_rho, nu; joint_names, title, outages). trajectory_agent{i}.png (Figs. 3-5),
+    tracking_error.png (Fig. 6), theta.png (Fig. 7), tau_agent{i}.png (Figs. 8-10),
+    inter_event_agent{i}.png (Figs. 11-13); i is 1-based. ``outages``: (start, end) intervals [s]
+    of communication outages (core/outage.py), shaded in the tracking error figure.
     """
-    return [
-        _save(fig, out_dir, name)
-        for name, fig in build_run_figures(
-            times, q, yd, tau, events, theta, T_rho, nu, joint_names, title, outages
-        )
-    ]
+    return [_save(fig, out_dir, name) for name, fig in build_run_figures(*data, **options)]
 
 
 def build_run_figures(

@@ -242,6 +242,50 @@ def test_a_vanished_follower_stops_the_run_with_a_clear_error_not_a_hang(tmp_pat
     assert 'follower_2' not in gone and 'follower_3' not in gone, leader
 
 
+def test_the_start_barrier_holds_the_team_for_a_slow_follower_past_timeout(tmp_path):
+    """
+    Lockstep: the team's first steps wait for its slowest node, not ``timeout``.
+
+    follower_2 (a leaf: only the leader hears it) is a stand-in whose writer matches at once but
+    whose first state comes 3 timeouts later, as a node slow to discover its peers on a loaded
+    machine is. The leader holds the team at its window meanwhile; followers 1 and 3, waiting at
+    step ``window`` for the leader, do not give up after ``timeout`` (the start-up bound applies up
+    to ``RunAhead.startup_steps``), and the run goes on to the end once follower_2 reports.
+    """
+    from multiagent_ptc.core.runahead import RunAhead, topic_depth
+    from multiagent_ptc.core.stamps import stamp_ns
+    from multiagent_ptc.nodes.common import LIVELINESS_LEASE, qos_profile, set_stamp, state_topic
+    from multiagent_ptc.nodes.graph_probe import GraphProbe
+    from sensor_msgs.msg import JointState
+
+    timeout, window = 2.0, 50
+    path = short_scenario(tmp_path, 0.5)
+    team = Team(path, str(tmp_path), record=False, params={'timeout': timeout, 'window': window})
+    assert window < RunAhead(window, team.sc.agents).startup_steps
+    probe = GraphProbe(team.domain)
+    try:
+        stand_in = probe.node.create_publisher(
+            JointState, state_topic(2), qos_profile(topic_depth(window), LIVELINESS_LEASE)
+        )
+        for i in (1, 3):
+            team.start_node(f'follower_{i}', 'follower', {'agent_id': i})
+        team.start_leader()
+        # followers 1 and 3 at the barrier: their states of step `window` are out
+        for i in (1, 3):
+            probe.wait_for_stamp(state_topic(i), window * team.sc.simulation.dt, 90)
+        time.sleep(3 * timeout)
+        assert all(p.poll() is None for p in team.procs.values()), {
+            n: team.log(n)[-1500:] for n in team.procs
+        }
+        msg = JointState()  # the leader reads the stamp alone: follower_2 done
+        set_stamp(msg.header.stamp, stamp_ns(team.sc.steps, team.sc.simulation.dt))
+        stand_in.publish(msg)
+        codes = team.wait(timeout=120)
+    finally:
+        probe.close()
+    assert codes == dict.fromkeys(codes, 0), {n: team.log(n)[-1500:] for n in team.procs}
+
+
 def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
     from multiagent_ptc.bag import recover
     from multiagent_ptc.recorded_run import load_run

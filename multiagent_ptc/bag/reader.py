@@ -118,6 +118,23 @@ def read_bag(
         yield topic, type_name, log_time, data
 
 
+def _topics(channels, schemas, counts) -> list[dict]:
+    """One :func:`_topic_entry` per channel, in channel id order, with its message count."""
+    out = []
+    for cid, ch in sorted(channels.items()):
+        schema = schemas.get(ch.schema_id)
+        out.append(
+            _topic_entry(
+                ch.topic,
+                schema.name if schema else '',
+                ch.message_encoding,
+                dict(ch.metadata),
+                counts.get(cid, 0),
+            )
+        )
+    return out
+
+
 def _topic_entry(
     name: str, type_name: str, encoding: str, metadata: dict[str, str], count: int
 ) -> dict[str, Any]:
@@ -144,18 +161,7 @@ def _file_info(path: str, bag_dir: str) -> dict[str, Any]:
         if stats is None:
             raise BagError(f'{path}: the summary has no statistics record')
         counts = dict(stats.channel_message_counts)
-        topics = []
-        for cid, ch in sorted(summary.channels.items()):
-            schema = summary.schemas.get(ch.schema_id)
-            topics.append(
-                _topic_entry(
-                    ch.topic,
-                    schema.name if schema else '',
-                    ch.message_encoding,
-                    dict(ch.metadata),
-                    counts.get(cid, 0),
-                )
-            )
+        topics = _topics(summary.channels, summary.schemas, counts)
         n = stats.message_count
         return {
             'complete': True,
@@ -181,18 +187,7 @@ def _file_info(path: str, bag_dir: str) -> dict[str, Any]:
             counts[rec.channel_id] = counts.get(rec.channel_id, 0) + 1
             start = rec.log_time if start is None else min(start, rec.log_time)
             end = rec.log_time if end is None else max(end, rec.log_time)
-    topics = []
-    for cid, ch in sorted(scan.channels.items()):
-        schema = scan.schemas.get(ch.schema_id)
-        topics.append(
-            _topic_entry(
-                ch.topic,
-                schema.name if schema else '',
-                ch.message_encoding,
-                dict(ch.metadata),
-                counts.get(cid, 0),
-            )
-        )
+    topics = _topics(scan.channels, scan.schemas, counts)
     header = scan.header
     return {
         'complete': scan.complete,

@@ -76,17 +76,10 @@ def _run(args, rec, out) -> int:
         )
     tau = np.where(np.isnan(rec.tau), rec.applied, rec.tau)[:last]
     applied = rec.applied[:last]
-    rows = agent_metrics(
-        rec.times[: last + 1],
-        rec.q[: last + 1],
-        rec.yd[: last + 1],
-        applied,
-        rec.events[:last],
-        rec.theta[: last + 1],
-        c['T_rho'],
-        c['nu'],
-        saturated=(tau != applied).any(axis=-1),
-    )
+    # the scored steps, in the order of agent_metrics and plots.build_run_figures
+    times, q, yd = rec.times[: last + 1], rec.q[: last + 1], rec.yd[: last + 1]
+    scored = (times, q, yd, applied, rec.events[:last], rec.theta[: last + 1], c['T_rho'], c['nu'])
+    rows = agent_metrics(*scored, saturated=(tau != applied).any(axis=-1))
     total = sum(rec.counts.values())
     span = rec.wall_span_s
     speed = (
@@ -102,14 +95,7 @@ def _run(args, rec, out) -> int:
     )
     outages = _bag_outages(args.bag)
     outage_rows = (
-        metrics_mod.outage_metrics(
-            rec.times[: last + 1],
-            rec.q[: last + 1],
-            rec.yd[: last + 1],
-            rec.events[:last],
-            outages,
-            c['nu'],
-        )
+        metrics_mod.outage_metrics(times, q, yd, rec.events[:last], outages, c['nu'])
         if outages
         else []
     )
@@ -124,17 +110,7 @@ def _run(args, rec, out) -> int:
             'wall_span_s': span,
             'messages': rec.counts,
         },
-        (
-            rec.times[: last + 1],
-            rec.q[: last + 1],
-            rec.yd[: last + 1],
-            applied,
-            rec.events[:last],
-            rec.theta[: last + 1],
-            c['T_rho'],
-            c['nu'],
-            c['joint_names'],
-        ),
+        (*scored, c['joint_names']),
         c['name'] + ' (bag)',
         outages=outages,
         outage_rows=outage_rows,

@@ -72,6 +72,19 @@ class RunAhead:
         return self.window + self.agents
 
     @property
+    def startup_steps(self) -> int:
+        """
+        Lockstep: the steps a node may still be held by the team's start-up.
+
+        The leader publishes steps 0 .. window - 1 and holds step ``window`` until every follower
+        has reported once: the team's start barrier, which waits for the slowest node's discovery
+        and start-up wait (seconds on a loaded machine). A follower is at most ``lead`` steps past
+        the leader, so up to step ``lead`` every wait (of a follower, of the recorder) may be that
+        barrier, bounded by the start-up timeout rather than the plain one.
+        """
+        return self.lead
+
+    @property
     def future(self) -> int:
         """
         Lockstep.

@@ -422,18 +422,23 @@ class Follower(ProcessNode):
         """
         Fail (NodeFailure naming who is missing) after ``timeout`` seconds without an input.
 
-        The first step's inputs come once every peer has ended its own start-up wait, whose
-        identity check watches the graph for as long again as discovery took: until then the
-        wait is part of the start-up, bounded by ``startup_timeout`` (if longer), unless the stamps
-        heard are far ahead (a team already running).
+        Up to step ``RunAhead.startup_steps`` the team's start barrier may hold the inputs (the
+        leader waits for every follower's first report, so for the slowest node's discovery and
+        start-up wait); the first step's inputs come once every peer has ended its own start-up
+        wait, whose identity check watches the graph for as long again as discovery took. Those
+        waits are bounded by ``startup_timeout`` (if longer), unless the stamps heard are far ahead
+        (a team already running).
         """
         first = self.now == self.start_step
         running = self.inbox.rejected.get('future_stamp')
         if first and running:
             # stamps far ahead of a new node: a team runs already, maybe its twin
             self.identity.recheck(self.executor)
+        starting = first or self.now <= self.runahead.startup_steps
         # a team already running (stamps far ahead) is past its start-up: the plain timeout
-        limit = max(self.timeout, self.startup_timeout) if first and not running else self.timeout
+        limit = (
+            max(self.timeout, self.startup_timeout) if starting and not running else self.timeout
+        )
         if time.monotonic() - self._last_rx <= limit:
             return
         n_bad = sum(self.inbox.rejected.values())

@@ -111,7 +111,10 @@ class Recorder(ProcessNode):
             raise ConfigError('bag', 'folder exists and is not empty', bag)
         self.scenario = sc = scenario_mod.load(resolve_scenario(path))
         self.bag_dir = bag
-        self.depth = RunAhead(window, sc.agents).recorder_depth
+        ahead = RunAhead(window, sc.agents)
+        self.depth = ahead.recorder_depth
+        # past the team's start barrier once every paced topic is beyond this stamp
+        self.startup_end_ns = stamp_ns(ahead.startup_steps, sc.simulation.dt)
         import json
 
         from ..recorded_run import CUSTOM_KEY
@@ -239,10 +242,13 @@ class Recorder(ProcessNode):
         """
         Return the seconds without a message before failing.
 
-        ``timeout``; while nothing has been heard yet (start-up: the team's nodes end their
-        start-up waits before they publish) at least STARTUP_TIMEOUT.
+        ``timeout`` once the team is past its start barrier (every paced topic beyond step
+        ``RunAhead.startup_steps``); before that at least STARTUP_TIMEOUT: the team's nodes end
+        their start-up waits before they publish, and the leader holds the team at its window
+        until the slowest follower has reported once.
         """
-        return self.timeout if any(self.counts.values()) else max(self.timeout, STARTUP_TIMEOUT)
+        started = all(self.last_stamp.get(t, -1) > self.startup_end_ns for t in self.paced_topics)
+        return self.timeout if started else max(self.timeout, STARTUP_TIMEOUT)
 
     def close(self) -> None:
         if self.writer is not None:
