@@ -41,13 +41,14 @@ test: venv
 test-fast: venv
 	$(PY) -m pytest -q -m "not slow" test
 
-# every benchmark, each prints its table and writes benchmarks/results/<name>.json (~17 min on 2 cores;
+# every benchmark, each prints its table and writes benchmarks/results/<name>.json (~25 min on 2 cores;
 # the lossy ones need root and nftables and say so otherwise)
 bench: venv
 	$(PY) benchmarks/core_speed.py
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lockstep_speed.py
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lockstep_speed.py --hosts 1
 	$(PY) benchmarks/ceiling.py
+	$(PY) benchmarks/ceiling.py --sizes 10,30 --steps 2000
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/scale_speed.py --hosts 0,2
 	$(PY) benchmarks/trigger_study.py
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/restart.py

@@ -40,9 +40,7 @@ def test_hosted_followers_have_the_graph_edges_and_the_run_equals_the_simulation
 
     graph = team.start_ready(lambda probe: team_graphs(probe, team)[0])
     codes = team.wait(timeout=120)
-    assert codes == dict.fromkeys(codes, 0), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert codes == dict.fromkeys(codes, 0), team.failures(codes)
     assert len([n for n in codes if n.startswith('host_')]) == len(
         hosts
     )  # no follower process of its own
@@ -66,9 +64,7 @@ def test_a_realtime_host_tracks_the_leader(tmp_path):
     )
     team.start()
     codes = team.wait(timeout=120)
-    assert codes == dict.fromkeys(codes, 0), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert codes == dict.fromkeys(codes, 0), team.failures(codes)
     run = load_run(team.bag)
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     last = run.times >= run.times[-1] - 1.0

@@ -130,9 +130,7 @@ def test_realtime_run_tracks_the_leader(tmp_path):
     )
     team.start()
     codes = team.wait(timeout=120)
-    assert all(c == 0 for c in codes.values()), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert all(c == 0 for c in codes.values()), team.failures(codes)
     from multiagent_ptc.recorded_run import load_run
 
     run = load_run(team.bag)
@@ -355,9 +353,7 @@ def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
     team = Team(path, str(tmp_path))
     team.start()
     codes = team.wait(timeout=120)
-    assert codes == dict.fromkeys(codes, 0), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert codes == dict.fromkeys(codes, 0), team.failures(codes)
     assert_equals_simulation(team)
     run = load_run(team.bag)
     cut = [int(d['cut_inputs']) for d in run.diagnostics]
@@ -384,9 +380,7 @@ def test_realtime_run_with_an_outage_holds_reports_stale_and_tracks_again(tmp_pa
     )
     team.start()
     codes = team.wait(timeout=120)
-    assert codes == dict.fromkeys(codes, 0), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert codes == dict.fromkeys(codes, 0), team.failures(codes)
     run = load_run(team.bag)
     cut = [int(d['cut_inputs']) for d in run.diagnostics]
     assert cut[0] == 0 and 60 <= cut[1] <= 76 and 60 <= cut[2] <= 76, (
@@ -422,9 +416,7 @@ def test_lockstep_run_with_the_dynamic_trigger_and_the_practical_options_equals_
     team = Team(str(path), str(tmp_path))
     team.start()
     codes = team.wait(timeout=120)
-    assert codes == dict.fromkeys(codes, 0), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert codes == dict.fromkeys(codes, 0), team.failures(codes)
     assert team.sc.controller.velocity_feedforward and team.sc.trigger.type == 'dynamic'
     assert_equals_simulation(team)
 
@@ -448,8 +440,6 @@ def test_lockstep_run_with_the_dwell_trigger_equals_the_simulation(tmp_path):
     team = Team(path, str(tmp_path))
     team.start()
     codes = team.wait(timeout=120)
-    assert codes == dict.fromkeys(codes, 0), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert codes == dict.fromkeys(codes, 0), team.failures(codes)
     assert team.sc.trigger.type == 'dwell' and team.sc.trigger.dwell_steps == 10
     assert_equals_simulation(team)

@@ -161,9 +161,7 @@ def _realtime_run(tmp_path, path, params):
     )
     team.start()
     codes = team.wait(timeout=150)
-    assert all(c == 0 for c in codes.values()), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert all(c == 0 for c in codes.values()), team.failures(codes)
     return team, load_run(team.bag)
 
 
@@ -244,9 +242,7 @@ def test_lockstep_with_20_percent_packet_loss_loses_nothing(tmp_path):
         f'lockstep under 20 % UDP loss: {wall:.1f} s wall for {LOCKSTEP_HORIZON:g} s simulated; '
         f'{counters}'
     )
-    assert all(c == 0 for c in codes.values()), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert all(c == 0 for c in codes.values()), team.failures(codes)
     sc = team.sc
     K = sc.steps
     # the loss was real and on the data path: UDP carried at least every state and reference sample

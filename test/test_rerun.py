@@ -175,9 +175,7 @@ def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
     )
     team.start()
     codes = team.wait(timeout=120)
-    assert all(c == 0 for c in codes.values()), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert all(c == 0 for c in codes.values()), team.failures(codes)
     run = load_run(team.bag)
     rep = rerun(run, team.sc, 2, tolerance=1e-3)
     assert np.isfinite(rep.max_state_error)

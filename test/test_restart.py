@@ -60,9 +60,7 @@ def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(t
     team.start_node('follower_1_restarted', 'follower', {'agent_id': 1})  # the same command line
     codes = team.wait(timeout=180)
     assert codes.pop('follower_1') == -9
-    assert codes == dict.fromkeys(codes, 0), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert codes == dict.fromkeys(codes, 0), team.failures(codes)
     log = team.log('follower_1_restarted')
     assert 'resumed from' in log, log[-1500:]
     resumed = int(log.split('resumed from')[1].split('step ')[1].split(',')[0])
@@ -117,9 +115,7 @@ def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_
     team.start_node('follower_1_restarted', 'follower', {'agent_id': 1})
     codes = team.wait(timeout=120)
     assert codes.pop('follower_1') == -9
-    assert codes == dict.fromkeys(codes, 0), {
-        n: team.log(n)[-1500:] for n, c in codes.items() if c
-    }
+    assert codes == dict.fromkeys(codes, 0), team.failures(codes)
     for i in (2, 3):  # follower_1's out-neighbours: stale, then back
         log = team.log(f'follower_{i}')
         assert 'follower_1 is stale' in log and 'follower_1 is back' in log, log[-2000:]

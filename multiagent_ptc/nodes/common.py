@@ -474,6 +474,8 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
 
     0: finished or stopped by SIGINT/SIGTERM; 1: NodeFailure; 2: bad scenario or parameter.
     """
+    # a crash in the middleware (SIGSEGV, SIGABRT) leaves the Python stack in the node's log
+    faulthandler.enable()
     stop = StopFlag()
     stop.install()  # first: a signal during start-up is a clean stop too
     teardown = stop.teardown = Teardown(name)

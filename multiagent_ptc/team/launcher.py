@@ -391,6 +391,10 @@ class Team:
         ) as f:
             return f.read()
 
+    def failures(self, codes: dict[str, int], tail: int = 1500) -> dict[str, tuple[int, str]]:
+        """Each node of ``codes`` that did not exit 0: its exit code and the end of its log."""
+        return {n: (c, self.log(n)[-tail:]) for n, c in codes.items() if c}
+
     def wait(self, timeout: float) -> dict[str, int]:
         """
         Wait for every process to exit by itself.
