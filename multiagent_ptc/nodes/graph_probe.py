@@ -64,16 +64,23 @@ class GraphProbe:
             time.sleep(0.05)
 
     def wait_for_stamp(self, topic: str, seconds: float, timeout: float) -> None:
-        """Until a JointState on ``topic`` carries a header stamp >= ``seconds``."""
+        """
+        Until a JointState on ``topic`` carries a header stamp >= ``seconds``.
+
+        Transient local, as the run's topics: a writer that published its state before this
+        subscription matched, and then waits (for its inputs), still hands over what it sent.
+        """
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
+
+        from .common import qos_profile
 
         seen = []
         sub = self.node.create_subscription(
             JointState,
             topic,
             lambda m: seen.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec),
-            10,
+            qos_profile(10),
         )
         executor = SingleThreadedExecutor(context=self.context)
         executor.add_node(self.node)
