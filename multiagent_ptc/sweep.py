@@ -200,7 +200,7 @@ def _batch(args) -> list[Run]:
     times = np.arange(K + 1) * dt
     yd, ydr = first.leader.sample(times)
     leader = np.stack((yd, ydr), axis=1)[:, None]  # as simulate() hands it to the batch
-    lim, limited = first.simulation.max_state, batch.limit is not None
+    limited = batch.limit is not None
     err = np.empty((K + 1, R * N))  # ||y_i - y_d|| of every row at t_0..t_K
     max_tau, saturated = np.zeros(R), np.zeros(R, dtype=np.int64)
     diverged_at: list[float | None] = [None] * R
@@ -214,15 +214,12 @@ def _batch(args) -> list[Run]:
             saturated += (r.tau != r.applied).any(axis=-1).reshape(R, N).sum(axis=1)
         if batch.check() is None:  # no run diverged at this step
             continue
-        x, theta = batch.x, batch.theta
-        bad = (~(np.abs(x.reshape(2, R, N * n)) <= lim)).any(axis=(0, 2)) | (
-            ~(np.abs(theta) <= lim)
-        ).reshape(R, N).any(axis=1)
+        bad = batch.bad_rows().reshape(R, N).any(axis=1)
         for j in np.flatnonzero(bad):
             if diverged_at[j] is None:
                 diverged_at[j] = (k + 1) * dt  # SimulationDiverged.time of simulate()
         rows = np.repeat(bad, N)
-        x, theta = x.copy(), theta.copy()
+        x, theta = batch.x.copy(), batch.theta.copy()
         x.reshape(2, R * N, n)[:, rows] = start_x.reshape(2, R * N, n)[:, rows]
         theta[rows] = start_theta[rows]
         batch.x, batch.theta = x, theta

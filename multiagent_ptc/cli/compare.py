@@ -72,7 +72,9 @@ def register(sub) -> None:
 def trigger_variants(scen, names: list[str]):
     """(label, scenario) for each trigger name; ``periodic:P`` sets the period in steps."""
     from ..core.errors import ConfigError
+    from ..core.scenario import TRIGGER_TYPES
 
+    plain = [t for t in TRIGGER_TYPES if t != 'periodic']  # periodic takes its period: periodic:P
     out = []
     for name in names:
         if name.startswith('periodic'):
@@ -96,12 +98,8 @@ def trigger_variants(scen, names: list[str]):
                 )
             )
         else:
-            if name not in ('switching', 'dynamic', 'dwell', 'fixed', 'relative', 'time'):
-                raise ConfigError(
-                    '--triggers',
-                    'names are switching, dynamic, dwell, fixed, relative, time, periodic:P',
-                    name,
-                )
+            if name not in plain:
+                raise ConfigError('--triggers', f'names are {", ".join(plain)}, periodic:P', name)
             out.append((name, scen.with_changes({'trigger.type': name})))
     return out
 

@@ -299,13 +299,13 @@ class AgentBatch:
         lim = self.max_state
         if _within(self.x, self._theta, lim):  # the fast path, one compiled pass
             return None
-        N, n = self.size, self.dof
-        x = np.concatenate([self.state().reshape(N, -1), self._theta[:, None]], axis=1)
-        bad = (~np.isfinite(x) | (np.abs(x) > lim)).any(axis=1)
+        n = self.dof
+        x = self._state_rows()
+        bad = self.bad_rows(x)
         if not bad.any():
             return None  # large norm, but every component within the limit
         i = int(np.flatnonzero(bad)[0])
-        j = int(np.flatnonzero(~np.isfinite(x[i]) | (np.abs(x[i]) > lim))[0])
+        j = int(np.flatnonzero(self._beyond(x[i]))[0])
         name = ('q', "q'")[j // n] + f' of joint {j % n + 1}' if j < 2 * n else 'theta_hat'
         value = x[i, j]
         what = (
@@ -320,6 +320,18 @@ class AgentBatch:
                 f'{np.abs(tau[i]).max():.3g})'
             )
         return i, what
+
+    def _state_rows(self) -> np.ndarray:
+        """(N, 2 n + 1): q_i, q_i' and theta_hat_i of each agent."""
+        return np.concatenate([self.state().reshape(self.size, -1), self._theta[:, None]], axis=1)
+
+    def _beyond(self, values: np.ndarray) -> np.ndarray:
+        """Elementwise: non-finite, or beyond simulation.max_state in magnitude."""
+        return ~np.isfinite(values) | (np.abs(values) > self.max_state)
+
+    def bad_rows(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(N,) bools: whether agent i's state or theta_hat is non-finite or beyond max_state."""
+        return self._beyond(self._state_rows() if rows is None else rows).any(axis=1)
 
     def divergence_hint(self, what: str) -> str:
         """Return the remedy that fits a divergence :meth:`check` reported as ``what``."""

@@ -242,9 +242,20 @@ def ns_of(stamp) -> int:
 LIVELINESS_LEASE = 1.0
 
 #: Default ``startup_timeout`` (seconds) of the leader and the followers: how long a node waits for
-#: its peers at start. The recorder, which has no such parameter, waits as long for its first
-#: message (the team's start-up waits end before anything is published).
+#: its peers at start. The recorder, which has no such parameter, uses it as its start-up bound
+#: (:func:`wait_limit`).
 STARTUP_TIMEOUT = 60.0
+
+
+def wait_limit(timeout: float, startup_timeout: float, starting: bool) -> float:
+    """
+    Return the seconds a node waits without input (progress, messages) before it fails.
+
+    ``timeout``; while the team is still ``starting`` at least ``startup_timeout``: its nodes end
+    their start-up waits at different moments, and in lockstep the leader holds the team at its
+    window until the slowest follower has reported once (``RunAhead.startup_steps``).
+    """
+    return max(timeout, startup_timeout) if starting else timeout
 
 
 def qos_profile(depth: int, lease: float | None = None):

@@ -49,6 +49,7 @@ from .common import (
     state_topic,
     StateCdr,
     tau_topic,
+    wait_limit,
 )
 from ..core import checkpoint
 from ..core.outage import LEADER
@@ -434,11 +435,9 @@ class Follower(ProcessNode):
         if first and running:
             # stamps far ahead of a new node: a team runs already, maybe its twin
             self.identity.recheck(self.executor)
-        starting = first or self.now <= self.runahead.startup_steps
         # a team already running (stamps far ahead) is past its start-up: the plain timeout
-        limit = (
-            max(self.timeout, self.startup_timeout) if starting and not running else self.timeout
-        )
+        starting = (first or self.now <= self.runahead.startup_steps) and not running
+        limit = wait_limit(self.timeout, self.startup_timeout, starting)
         if time.monotonic() - self._last_rx <= limit:
             return
         n_bad = sum(self.inbox.rejected.values())

@@ -47,6 +47,7 @@ from .common import (
     set_stamp,
     stamp_of_cdr,
     state_topic,
+    wait_limit,
 )
 from ..core.stamps import stamp_ns, step_of
 
@@ -190,11 +191,7 @@ class Leader(ProcessNode):
         self._last_rx = time.monotonic()
         while min(self.progress) < k or self.recorder_behind(k + self.window):
             self.spin()
-            limit = (
-                self.timeout
-                if min(self.progress) >= 0
-                else max(self.timeout, self.startup_timeout)
-            )
+            limit = wait_limit(self.timeout, self.startup_timeout, min(self.progress) < 0)
             if time.monotonic() - self._last_rx > limit:
                 raise NodeFailure(
                     f'leader: no progress for {limit:g} s {what}: {self.stall_report(k)}'

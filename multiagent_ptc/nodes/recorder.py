@@ -58,6 +58,7 @@ from .common import (
     state_topic,
     subscription_qos_for,
     tau_topic,
+    wait_limit,
 )
 
 
@@ -248,7 +249,7 @@ class Recorder(ProcessNode):
         until the slowest follower has reported once.
         """
         started = all(self.last_stamp.get(t, -1) > self.startup_end_ns for t in self.paced_topics)
-        return self.timeout if started else max(self.timeout, STARTUP_TIMEOUT)
+        return wait_limit(self.timeout, STARTUP_TIMEOUT, not started)
 
     def close(self) -> None:
         if self.writer is not None:
