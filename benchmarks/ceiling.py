@@ -72,14 +72,17 @@ sys.path.insert(0, REPO)
 
 from _common import scale_scenario, write_result  # noqa: E402
 from multiagent_ptc.core.metrics import format_table  # noqa: E402
-from multiagent_ptc.nodes.common import in_namespace, state_topic  # noqa: E402
+from multiagent_ptc.nodes.common import (  # noqa: E402
+    DIAGNOSTICS_PERIOD,
+    in_namespace,
+    state_topic,
+    WINDOW,
+)
 from multiagent_ptc.team import fresh_domain, node_env, Team  # noqa: E402
 from multiagent_ptc.team.launcher import die_with_parent  # noqa: E402
 import yaml  # noqa: E402
 
 PROBE = os.path.join(REPO, 'benchmarks', '_probe.py')
-DIAGNOSTICS_PERIOD_S = 0.1  # the follower's diagnostics_period default (nodes/follower.py)
-WINDOW = 50  # the nodes' window default (nodes/common.py declare_run_parameters)
 TIMEOUT = 300.0  # seconds one team may take, start-up included
 
 # name -> (what it is, shape); today's shape first, each other variant changes one thing
@@ -149,7 +152,7 @@ def probe_config(path: str, tau_share: float | None) -> dict:
         'out_degree': [len(sc.graph.out_neighbours(i)) for i in range(N)],
         'joint_names': list(sc.joint_names),
         'events': events,
-        'diag_every': max(1, int(round(DIAGNOSTICS_PERIOD_S / sc.simulation.dt))),
+        'diag_every': max(1, int(round(DIAGNOSTICS_PERIOD / sc.simulation.dt))),
         'tau_share': sum(map(len, events)) / (K * N),
     }
 

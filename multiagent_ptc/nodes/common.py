@@ -246,6 +246,15 @@ LIVELINESS_LEASE = 1.0
 #: (:func:`wait_limit`).
 STARTUP_TIMEOUT = 60.0
 
+#: Default ``timeout`` of the leader and the followers (seconds without input or progress).
+TIMEOUT = 10.0
+
+#: Default ``window`` of every node: the steps the leader may run ahead of the slowest follower.
+WINDOW = 50
+
+#: Default ``diagnostics_period`` of a follower (simulated seconds between diagnostics).
+DIAGNOSTICS_PERIOD = 0.1
+
 
 def wait_limit(timeout: float, startup_timeout: float, starting: bool) -> float:
     """
@@ -582,13 +591,13 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
     )
     obj.mode = declare(node, 'mode', 'lockstep', 'lockstep or realtime')
     obj.window = declare(
-        node, 'window', 50, 'steps the leader may run ahead of the slowest follower'
+        node, 'window', WINDOW, 'steps the leader may run ahead of the slowest follower'
     )
     obj.record = declare(node, 'record', False, 'a recorder will subscribe: wait for it')
     obj.startup_timeout = declare_seconds(
         node, 'startup_timeout', STARTUP_TIMEOUT, 'seconds to wait for peers at start'
     )
-    obj.timeout = declare_seconds(node, 'timeout', 10.0, timeout_help)
+    obj.timeout = declare_seconds(node, 'timeout', TIMEOUT, timeout_help)
     obj.start_at = declare_seconds(
         node,
         'start_at',

@@ -36,6 +36,7 @@ from .common import (
     declare,
     declare_run_parameters,
     declare_seconds,
+    DIAGNOSTICS_PERIOD,
     diagnostics_topic,
     LEADER_TOPIC,
     LIVELINESS_LEASE,
@@ -86,7 +87,7 @@ class Follower(ProcessNode):
         path = declare_run_parameters(self, 'seconds to wait for a neighbour before failing')
         agent_id = declare(node, 'agent_id', 0, "this follower's number, 1..N")
         diag_period = declare_seconds(
-            node, 'diagnostics_period', 0.1, 'simulated seconds between diagnostics'
+            node, 'diagnostics_period', DIAGNOSTICS_PERIOD, 'simulated seconds between diagnostics'
         )
         horizon = declare_seconds(
             node,

@@ -59,6 +59,7 @@ from .common import (
     subscription_qos_for,
     tau_topic,
     wait_limit,
+    WINDOW,
 )
 
 
@@ -93,7 +94,7 @@ class Recorder(ProcessNode):
         bag = declare(node, 'bag', '', 'bag folder to create (rosbag2 layout)')
         self.mode = declare(node, 'mode', 'lockstep', 'lockstep or realtime')
         window = int(
-            declare(node, 'window', 50, 'run-ahead window of the run (sets queue depths)')
+            declare(node, 'window', WINDOW, 'run-ahead window of the run (sets queue depths)')
         )
         self.flush_period = declare_seconds(
             node, 'flush_period', 0.1, 'seconds between flushes of complete chunks'

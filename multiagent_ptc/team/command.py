@@ -43,6 +43,7 @@ from .domain import discovery_range, node_env, resolve_domain
 from .launcher import find_executables, host_blocks, own_pythonpath, Team
 from ..cli.common import COUNT, EXIT_INPUT, Parser, POSITIVE, POSITIVE_INT
 from ..core.errors import ConfigError
+from ..nodes.common import TIMEOUT, WINDOW
 
 PROG = 'team'
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = (
@@ -73,10 +74,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--bags', help='directory of the bags (default: ./bags)')
     ap.add_argument('--no-record', dest='record', action='store_false', help='no recorder, no bag')
     ap.add_argument(
-        '--window', type=POSITIVE_INT, default=50, help='steps the leader may run ahead (lockstep)'
+        '--window',
+        type=POSITIVE_INT,
+        default=WINDOW,
+        help='steps the leader may run ahead (lockstep)',
     )
     ap.add_argument(
-        '--timeout', type=POSITIVE, default=10.0, help='seconds a node waits for a peer'
+        '--timeout', type=POSITIVE, default=TIMEOUT, help='seconds a node waits for a peer'
     )
     ap.add_argument(
         '--no-analyze', dest='analyze', action='store_false', help='do not score the recorded run'
