@@ -47,6 +47,7 @@ STEPS_RT, DT_RT, HORIZON_RT = (
     0.002,
     0.5,
 )  # realtime: 1 s at 500 Hz; stamps may be 0.5 s off the clock
+DELIVERY = 0.05  # s: a message published this long before a step has reached the follower at it
 MS = 1_000_000
 
 pytestmark = pytest.mark.slow  # every test starts ROS node processes
@@ -484,7 +485,7 @@ def _nan_neighbour(tmp, mode: str, stale_after: float):
     Run follower 2 alone against a follower 1 whose every message is NaN.
 
     With good stamps and frame_id, and a good leader, in ``mode``; returns (exit code, log, the
-    diagnostics received).
+    diagnostics received, when follower 1's messages were published, in seconds after start_at).
     """
     from multiagent_ptc.core import scenario as scenario_mod
     from multiagent_ptc.core.stamps import stamp_ns
@@ -503,6 +504,7 @@ def _nan_neighbour(tmp, mode: str, stale_after: float):
     proc = team.start_node('follower_2', 'follower', {'agent_id': 2})
     rogue = Rogue(team.domain, sc)
     nan = [math.nan] * sc.dof
+    sent = []
     try:
         deadline = time.monotonic() + 120
         while (not realtime and rogue.progress() < 0) or any(
@@ -525,13 +527,14 @@ def _nan_neighbour(tmp, mode: str, stale_after: float):
             ns = stamp_ns(k, dt)
             rogue.pubs['leader'].publish(rogue.msg(ns, 'leader', yd[k], yd_rate[k]))
             rogue.pubs['f1'].publish(rogue.msg(ns, 'follower_1', nan, nan))
+            sent.append(time.time() - start_at)
             rogue.executor.spin_once(timeout_sec=0)
         while proc.poll() is None:
             assert time.monotonic() < deadline, team.log('follower_2')[-3000:]
             rogue.executor.spin_once(timeout_sec=0.05)
     finally:
         _stop(proc, rogue)
-    return proc.returncode, team.log('follower_2'), rogue.diags
+    return proc.returncode, team.log('follower_2'), rogue.diags, sent
 
 
 def test_lockstep_a_neighbour_that_sends_only_nan_stops_the_run_after_stale_after(tmp_path):
@@ -541,7 +544,7 @@ def test_lockstep_a_neighbour_that_sends_only_nan_stops_the_run_after_stale_afte
     After stale_after seconds of steps without a good message from follower 1 the follower stops
     with one line naming it and the rejections.
     """
-    code, log, _ = _nan_neighbour(tmp_path, 'lockstep', 0.1)
+    code, log, *_ = _nan_neighbour(tmp_path, 'lockstep', 0.1)
     assert code == 1, log[-3000:]
     err = [ln for ln in log.splitlines() if 'error:' in ln]
     assert len(err) == 1, log[-3000:]
@@ -559,7 +562,7 @@ def test_realtime_a_neighbour_that_sends_only_nan_is_reported_stale(tmp_path):
 
     With its rejections: its rejected messages are no new samples.
     """
-    code, log, diags = _nan_neighbour(tmp_path, 'realtime', 0.1)
+    code, log, diags, sent = _nan_neighbour(tmp_path, 'realtime', 0.1)
     assert code == 0, log[-3000:]
     # follower 1 only: on a loaded machine the leader can be late by stale_after too
     stale = [ln for ln in log.splitlines() if ' follower_1 is stale ' in ln]
@@ -568,8 +571,11 @@ def test_realtime_a_neighbour_that_sends_only_nan_is_reported_stale(tmp_path):
     )
     assert 'messages rejected (non_finite' in stale[0]
     final = _values([d for d in diags if _values(d).get('step') == str(STEPS_RT)][-1])
-    assert (
-        'follower_1' in final['stale_inputs'].split(',')
-        and int(final['rejected_non_finite']) > 0.9 * STEPS_RT
-    )
+    assert 'follower_1' in final['stale_inputs'].split(','), final
+    # Every message of follower 1 that reached the follower by its last step is counted as a
+    # non_finite rejection. On a loaded machine this test's own publisher runs late, so the bound
+    # is the messages published at least DELIVERY before the follower's last step (by the clock
+    # both pace on), not all of them.
+    due = sum(t <= STEPS_RT * DT_RT - DELIVERY for t in sent)
+    assert 0.9 * due <= int(final['rejected_non_finite']) <= len(sent), (final, due, len(sent))
     assert ' follower_1 is back after ' not in log
