@@ -256,6 +256,45 @@ def test_implicit_theta_step_solves_eq51_and_keeps_theta_nonnegative(paper, dt):
     )  # odd: a negative start decays from below, it does not flip
 
 
+def _root_to_60_digits(ctl, theta, drive):
+    """The implicit step's root by bisection in 60-digit decimals: the plain reference."""
+    from decimal import Decimal, localcontext
+
+    from multiagent_ptc.core.controller import C
+
+    c = ctl.constants
+    with localcontext() as ctx:
+        ctx.prec = 60
+        dt, la, lb, al, be = (Decimal(c[k]) for k in (C.dt, C.leak_a, C.leak_b, C.alpha, C.beta))
+        u = Decimal(theta) + dt * Decimal(drive)
+        lo, hi = Decimal(0), u
+        for _ in range(220):
+            x = (lo + hi) / 2
+            if x * (1 + dt) + dt * (la * x**al + lb * x**be) > u:
+                hi = x
+            else:
+                lo = x
+        return float((lo + hi) / 2)
+
+
+@pytest.mark.parametrize('dt', [1e-3, 0.05])
+def test_implicit_theta_step_is_the_root_to_rounding(paper, dt):
+    """
+    Within a few ulps of the root of a 60-digit bisection, from theta_hat ~ 0 to 1e6.
+
+    Near 0, where x^alpha has an infinite slope, too (the leakage drives theta_hat there).
+    """
+    from multiagent_ptc.core.controller import Controller
+
+    ctl = Controller(paper.controller, dt)
+    rng = np.random.default_rng(4)
+    cases = [(1e-39, 0.0), (1e-12, 1e-9), (5e-4, 0.0), (0.1, 3.0), (379.0, 0.0), (1e6, 1e4)]
+    cases += [(10 ** rng.uniform(-30, 3), 10 ** rng.uniform(-6, 4)) for _ in range(8)]
+    for theta, drive in cases:
+        x, root = ctl.theta_step(theta, drive), _root_to_60_digits(ctl, theta, drive)
+        assert abs(x - root) <= 8 * math.ulp(root), (theta, drive, x, root)
+
+
 def test_euler_theta_step_is_what_the_implicit_one_fixes(paper):
     """
     Forward Euler of eq. (51) flips the sign of a small theta_hat and blows up a large one.

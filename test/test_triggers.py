@@ -281,3 +281,5 @@ def test_rows_trigger_fires_as_the_rule_on_lists(make):
         assert np.array_equal(rows.held, plain.held)
     assert rows.last_event.tolist() == plain.last_event and rows.refused.tolist() == plain.refused
     assert plain.refused[3] == 1  # its first omega (inf) refused, the next one sent
+    if not isinstance(plain, Periodic):  # the thresholds: the rule's bound on arrays, bit for bit
+        assert np.array_equal(rows._limits, np.array(plain._limits, dtype=float))

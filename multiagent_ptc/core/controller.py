@@ -348,34 +348,38 @@ def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
     with its data term ``drive`` = z1^T z1 ||S1||^2/(2 l1^2) + z2^T z2 ||S2||^2/(2 l2^2) at t_k and
     its leakage at t_k+1. The left side minus the right is odd and strictly increasing in x, so the
     root is unique, has the sign of c = theta + dt drive and |x| <= |c|/(1 + dt): from theta >= 0
-    (drive >= 0) it stays >= 0, and the step is stable for any dt. Found by Newton steps kept
-    inside a shrinking bracket (bisection when a step would leave it).
+    (drive >= 0) it stays >= 0, and the step is stable for any dt.
+
+    Solved for y = |x|^alpha: with p = 1/alpha > 1,
+
+        h(y) = (1 + dt) y^p + dt leak_a y + dt leak_b y^(p beta) - |c| = 0
+
+    has no infinite slope at 0 (x^alpha's, which stalls Newton steps in x near 0) and is convex and
+    increasing for y >= 0, so Newton steps from any y_0 with h(y_0) >= 0 decrease monotonically to
+    the root. y_0 is the least of the three y at which one term alone reaches |c|; at the root the
+    largest term is at least |c|/3, so y_0 is within a factor 3 of it: five evaluations of h on
+    average reach it to rounding, at most eight (40 000 random (theta, drive), docs/paper.md).
     """
     c = theta + dt * drive
     u = abs(c)
-    if u == 0.0:
-        return 0.0
-    lo, hi = 0.0, u / (1.0 + dt)
-    x = hi
-    for _ in range(200):
-        f = x * (1.0 + dt) + dt * (leak_a * x**alpha + leak_b * x**beta) - u
-        if f > 0.0:
-            hi = x
-        elif f < 0.0:
-            lo = x
-        else:
+    if u == 0.0 or not u < math.inf:  # 0 stays 0; NaN and inf go on as they are
+        return c
+    p, pb = 1.0 / alpha, beta / alpha
+    a, b, d = 1.0 + dt, dt * leak_a, dt * leak_b
+    hi = u / a  # the bound on |x|
+    y = min(hi**alpha, u / b, (u / d) ** (1.0 / pb))
+    for _ in range(100):
+        yp, ypb = y**p, y**pb
+        h = a * yp + b * y + d * ypb - u
+        if h <= 0.0:  # at the root, or past it by rounding
             break
-        d = (1.0 + dt) + dt * (
-            leak_a * alpha * x ** (alpha - 1.0) + leak_b * beta * x ** (beta - 1.0)
-        )
-        xn = x - f / d
-        if not (lo < xn < hi):
-            xn = 0.5 * (lo + hi)
-        if xn == x or hi - lo <= 4e-16 * hi:
-            x = xn
+        yn = y - h * y / (
+            a * p * yp + b * y + d * pb * ypb
+        )  # h / h'(y), with h'(y) y from yp, ypb
+        if not yn < y:  # no further progress in floating point
             break
-        x = xn
-    return math.copysign(x, c)
+        y = yn
+    return math.copysign(min(y**p, hi), c)
 
 
 @njit(cache=True)

@@ -58,6 +58,11 @@ class TriggerParams:
     dwell_steps: int = 10  # the dwell trigger's least number of steps between two events
 
 
+def _choose(condition, a, b):
+    """``np.where`` for one float: the rules' bounds run on floats (a node) and arrays (a sweep)."""
+    return a if condition else b
+
+
 class Trigger:
     """
     Base class.
@@ -104,8 +109,13 @@ class Trigger:
             self._held_array.flags.writeable = False
         return self._held_array
 
-    def bound(self, t: float) -> float:
-        """Return the threshold on |e| for a held input of size t (threshold rules)."""
+    def bound(self, t, where=_choose):
+        """
+        Return the threshold on |e| for a held input of size t (threshold rules).
+
+        ``t`` a float; or an array of them with ``where=np.where`` (:class:`RowsTrigger`): the
+        same formula, the same operations on each element, so the same floats.
+        """
         raise NotImplementedError
 
     def limits(self, held: list[float]) -> list[float]:
@@ -191,8 +201,8 @@ class SwitchingThreshold(Trigger):
         super().__init__(rule)
         self.rho, self.n1, self.n2, self.D = rho, n1, n2, D
 
-    def bound(self, t: float) -> float:
-        return self.rho * t + self.n1 if t < self.D else self.n2
+    def bound(self, t, where=_choose):
+        return where(t < self.D, self.rho * t + self.n1, self.n2)
 
 
 class FixedThreshold(Trigger):
@@ -204,7 +214,7 @@ class FixedThreshold(Trigger):
         super().__init__(rule)
         self.threshold = threshold
 
-    def bound(self, t: float) -> float:
+    def bound(self, t, where=_choose):
         return self.threshold
 
 
@@ -217,7 +227,7 @@ class RelativeThreshold(Trigger):
         super().__init__(rule)
         self.delta, self.offset = delta, offset
 
-    def bound(self, t: float) -> float:
+    def bound(self, t, where=_choose):
         return self.delta * t + self.offset
 
 
@@ -343,13 +353,12 @@ class RowsTrigger:
 
     Switching, fixed or relative, for the runs of a sweep (core/agent.py): the test of
     :meth:`Trigger.fires_rows` and the update of :meth:`Trigger.update` on arrays, the thresholds
-    of each event from the rule's own :meth:`Trigger.bound`. The same comparisons of the same
-    floats, so the same events.
+    of each event from the rule's own :meth:`Trigger.bound` on arrays. The same comparisons of the
+    same floats, so the same events.
     """
 
     def __init__(self, rule: Trigger):
         self.rule, self.name = rule, rule.name
-        self._bound = np.frompyfunc(rule.bound, 1, 1)  # the rule's own bound, element by element
 
     @staticmethod
     def supports(rule: Trigger) -> bool:
@@ -388,7 +397,7 @@ class RowsTrigger:
             self.held = held
             last[fired] = step
             if not isinstance(self.rule, Periodic):  # Trigger.limits of the per_joint rule
-                self._limits[fired] = self._bound(np.abs(omega[fired])).astype(float)
+                self._limits[fired] = self.rule.bound(np.abs(omega[fired]), np.where)
         return flags
 
 
