@@ -257,7 +257,7 @@ def test_implicit_theta_step_solves_eq51_and_keeps_theta_nonnegative(paper, dt):
 
 
 def _root_to_60_digits(ctl, theta, drive):
-    """The implicit step's root by bisection in 60-digit decimals: the plain reference."""
+    """Return the implicit step's root by bisection in 60-digit decimals: the plain reference."""
     from decimal import Decimal, localcontext
 
     from multiagent_ptc.core.controller import C

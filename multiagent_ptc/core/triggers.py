@@ -59,7 +59,7 @@ class TriggerParams:
 
 
 def _choose(condition, a, b):
-    """``np.where`` for one float: the rules' bounds run on floats (a node) and arrays (a sweep)."""
+    """Pick a or b: ``np.where`` for one float (a node's bounds; a sweep's take ``np.where``)."""
     return a if condition else b
 
 
