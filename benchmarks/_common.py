@@ -51,14 +51,15 @@ def team_env(domain: int, **extra) -> dict:
 
 def write_result(name: str, payload: dict) -> str:
     """
-    benchmarks/results/<name>.json with ``payload`` and the time of the measurement.
+    benchmarks/results/<name>.json with ``payload``, the time of the measurement and the load.
 
-    Returns the path.
+    The load average at its end, which says how busy the machine was. Returns the path.
     """
     os.makedirs(os.path.join(REPO, 'benchmarks', 'results'), exist_ok=True)
     path = os.path.join(REPO, 'benchmarks', 'results', f'{name}.json')
+    stamp = {'measured': time.strftime('%Y-%m-%d %H:%M:%S'), 'load_average': os.getloadavg()}
     with open(path, 'w', encoding='utf-8') as f:
-        json.dump({'measured': time.strftime('%Y-%m-%d %H:%M:%S'), **payload}, f, indent=2)
+        json.dump({**stamp, **payload}, f, indent=2)
     return path
 
 

@@ -131,7 +131,6 @@ def main() -> int:
             'this': head,
             'base': base_sha,
             'repeat': args.repeat,
-            'load_average': list(os.getloadavg()),
             'runs': rows,
             'median': med,
             'this_over_base': ratio,

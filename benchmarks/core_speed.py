@@ -322,14 +322,12 @@ def main() -> int:
         f'{sweep_info["command"]}: {wall_s:.1f} s -> target 30 s (1000 runs) '
         f'{"met" if wall_s <= 30 and args.sweep_runs >= 1000 else "NOT met"}'
     )
-    load = os.getloadavg()
     out = write_result(
         'core_speed',
         {
             'python': platform.python_version(),
             'numpy': np.__version__,
             'pinocchio': pin.__version__,
-            'load_average': load,
             'rows': rows,
             'paper_real_time_factor': rtf,
             'sweep': sweep_info,
