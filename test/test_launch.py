@@ -155,7 +155,7 @@ def test_realtime_run_tracks_the_leader(tmp_path):
 def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):
     path = short_scenario(tmp_path, 30.0)
     team = Team(path, str(tmp_path))
-    team.start_ready()
+    team.start_stepping()  # past start-up, which can take 10-20 s on a loaded machine
     time.sleep(3.0)  # mid-run
     assert all(p.poll() is None for p in team.procs.values())
     codes = team.stop(signal.SIGINT)

@@ -618,7 +618,7 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
     overrides = tmp_path / 'qos.yaml'
     overrides.write_text(f'{topic}:\n  durability: transient_local\n')
     recorded = read_values(BAG)
-    final = {i: np.array(recorded[in_namespace(state_topic(i))][-1].position) for i in (2, 3)}
+    final = {i: recorded[in_namespace(state_topic(i))][-1] for i in (2, 3)}
     # a replay is paced by the recorded times, not by its readers: a window of 2000 lets the
     # followers accept samples up to 4 * 2000 + 3 steps (8 s) ahead of the step they are at while
     # they end their start-up waits, which watch the graph for as long again as discovery took
@@ -655,6 +655,13 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
                     i: team.log(f'follower_{i}')[-2000:] for i in procs
                 }
                 executor.spin_once(timeout_sec=0.05)
+            # a follower exits once its readers acknowledged every state; on a loaded machine the
+            # last ones may still wait in the probe's queue: take them all
+            drain = time.monotonic() + 30
+            while time.monotonic() < drain and any(
+                i not in last or stamp_ns(last[i]) < stamp_ns(final[i]) for i in procs
+            ):
+                executor.spin_once(timeout_sec=0.05)
             out, err = rep.communicate(timeout=30)
     finally:
         executor.shutdown()
@@ -665,7 +672,8 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
     for i, proc in procs.items():
         assert proc.returncode == 0, team.log(f'follower_{i}')[-2000:]
         assert 'done: 10000 steps' in team.log(f'follower_{i}')
-        np.testing.assert_allclose(np.array(last[i].position), final[i], rtol=0, atol=1e-9)
+        assert stamp_ns(last[i]) == stamp_ns(final[i])
+        np.testing.assert_allclose(last[i].position, final[i].position, rtol=0, atol=1e-9)
 
 
 # --- 3. --topics, --start, --loop, SIGINT --------------------------------------------------------
