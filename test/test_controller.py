@@ -268,7 +268,7 @@ def _root_to_60_digits(ctl, theta, drive):
         dt, la, lb, al, be = (Decimal(c[k]) for k in (C.dt, C.leak_a, C.leak_b, C.alpha, C.beta))
         u = Decimal(theta) + dt * Decimal(drive)
         lo, hi = Decimal(0), u
-        for _ in range(220):
+        for _ in range(400):  # halvings: resolves roots down to |c| 1e-120
             x = (lo + hi) / 2
             if x * (1 + dt) + dt * (la * x**al + lb * x**be) > u:
                 hi = x
@@ -293,6 +293,26 @@ def test_implicit_theta_step_is_the_root_to_rounding(paper, dt):
     for theta, drive in cases:
         x, root = ctl.theta_step(theta, drive), _root_to_60_digits(ctl, theta, drive)
         assert abs(x - root) <= 8 * math.ulp(root), (theta, drive, x, root)
+
+
+@pytest.mark.parametrize('alpha', [0.1, 0.02])
+def test_implicit_theta_step_is_the_root_to_its_condition_for_a_small_alpha(paper, alpha):
+    """
+    For a small alpha the root inherits the rounding of theta + dt drive, times 1/alpha.
+
+    Where leak_a x^alpha dominates, x ~ (|c| / (dt leak_a))^(1/alpha): no solver in doubles does
+    better than 1/alpha ulps; this one stays within 4/alpha.
+    """
+    from dataclasses import replace
+
+    from multiagent_ptc.core.controller import Controller
+
+    ctl = Controller(replace(paper.controller, alpha=alpha), 1e-3)
+    rng = np.random.default_rng(5)
+    for _ in range(12):
+        theta, drive = 10 ** rng.uniform(-4, 3), 10 ** rng.uniform(-6, 3)
+        x, root = ctl.theta_step(theta, drive), _root_to_60_digits(ctl, theta, drive)
+        assert abs(x - root) <= 4 / alpha * math.ulp(root), (theta, drive, x, root)
 
 
 def test_euler_theta_step_is_what_the_implicit_one_fixes(paper):

@@ -359,6 +359,8 @@ def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
     the root. y_0 is the least of the three y at which one term alone reaches |c|; at the root the
     largest term is at least |c|/3, so y_0 is within a factor 3 of it: five evaluations of h on
     average reach it to rounding, at most eight (40 000 random (theta, drive), docs/paper.md).
+    x = y^p then holds y's rounding times p: the root's own condition where the leak_a term
+    dominates (within 4/alpha ulps, tested).
     """
     c = theta + dt * drive
     u = abs(c)
