@@ -84,14 +84,15 @@ def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_
     from multiagent_ptc.recorded_run import load_run
 
     # 250 Hz (five processes at 1 kHz overrun this machine) and a slow leader: the restarted
-    # follower's arm stood still for the seconds its process was down, and at 250 Hz the law
-    # diverges for a large share of initial errors above ~0.5 rad (README, Reliability); this
-    # leader moves < 0.3 rad in that time
+    # follower's arm stood still for the seconds its process was down (a restart waits for DDS to
+    # match it: 1-8 s, longer on a loaded machine), and at 250 Hz the law diverges for a large
+    # share of initial errors above ~0.5 rad (README, Reliability); this leader moves < 0.5 rad in
+    # any 10 s, and the horizon leaves time to track again after a slow restart
     path = short_scenario(
         tmp_path,
-        14.0,
+        20.0,
         simulation={'dt': 0.004, 'torque_limit': 300.0},
-        leader={'amplitude': [0.5, 0.5], 'frequency': [0.1, 0.1]},
+        leader={'amplitude': [0.25, 0.25], 'frequency': [0.05, 0.05]},
     )
     ckpt = tmp_path / 'checkpoints'
     ckpt.mkdir()
