@@ -375,9 +375,8 @@ def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
         h = a * yp + b * y + d * ypb - u
         if h <= 0.0:  # at the root, or past it by rounding
             break
-        yn = y - h * y / (
-            a * p * yp + b * y + d * pb * ypb
-        )  # h / h'(y), with h'(y) y from yp, ypb
+        slope_y = a * p * yp + b * y + d * pb * ypb  # h'(y) y, from the powers at hand
+        yn = y - h * y / slope_y
         if not yn < y:  # no further progress in floating point
             break
         y = yn
