@@ -20,9 +20,11 @@ multiagent_ptc/team/domain.py).
 """
 
 import os
+import signal
+import subprocess
 import sys
 
-from multiagent_ptc.team.domain import DISCOVERY_RANGE, fresh_domain, node_env
+from multiagent_ptc.team.domain import DISCOVERY_RANGE, DOMAIN_SHARE, fresh_domain, node_env
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -34,7 +36,49 @@ PAPER = os.path.join(REPO, 'config', 'paper.yaml')
 NOT_SOURCES = ('.venv', 'build', 'install', 'log', 'bags')
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = DISCOVERY_RANGE
+# A parallel run (pytest-xdist): worker i of n, and every process it starts, takes its domains
+# from share i of n only, its own session domain included, so that no two workers' teams ever
+# meet in one domain (a single ROS_DOMAIN_ID cannot serve several workers at once).
+_WORKER = os.environ.get('PYTEST_XDIST_WORKER')
+_WORKERS = os.environ.get('PYTEST_XDIST_WORKER_COUNT')
+if _WORKER and _WORKERS:
+    os.environ[DOMAIN_SHARE] = f'{int(_WORKER.removeprefix("gw"))}/{_WORKERS}'
+    os.environ.pop('ROS_DOMAIN_ID', None)
 os.environ.setdefault('ROS_DOMAIN_ID', str(fresh_domain()))
+
+#: The busy loop of ``--cpu-hogs``: a shell that never sleeps, one core's worth of load.
+HOG = ['/bin/sh', '-c', 'while :; do :; done']
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        '--cpu-hogs',
+        type=int,
+        default=0,
+        metavar='N',
+        help='run N busy-loop processes beside the whole session (the load run: make test-load)',
+    )
+
+
+def pytest_configure(config):
+    hogs = config.getoption('--cpu-hogs')
+    if hogs < 0:
+        raise pytest.UsageError('--cpu-hogs: must be a whole number >= 0')
+    if hogs and not _WORKER:  # the controller starts them once; the workers run beside them
+        config._cpu_hogs = [
+            subprocess.Popen(HOG, start_new_session=True) for _ in range(hogs)
+        ]
+
+
+def pytest_unconfigure(config):
+    for hog in getattr(config, '_cpu_hogs', ()):
+        os.killpg(hog.pid, signal.SIGKILL)
+        hog.wait()
+
+
+def pytest_report_header(config):
+    hogs = getattr(config, '_cpu_hogs', ())
+    return f'cpu hogs: {len(hogs)} busy loops beside the tests' if hogs else None
 
 
 def child_env(**extra) -> dict:

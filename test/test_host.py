@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 
 from conftest import child_env, REPO
 from launching import (
@@ -60,8 +59,7 @@ def test_a_realtime_host_tracks_the_leader(tmp_path):
         str(tmp_path),
         mode='realtime',
         hosts=[[1, 2, 3]],
-        params={'start_at': f'{time.time() + 8.0:.3f}'},
-    )
+    )  # the leader's start barrier: every follower ready, then the start
     team.start()
     codes = team.wait(timeout=120)
     assert codes == dict.fromkeys(codes, 0), team.failures(codes)

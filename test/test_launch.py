@@ -125,9 +125,7 @@ def test_realtime_run_tracks_the_leader(tmp_path):
     # this 2-core machine (more so a loaded CI box), and stale inputs can destabilise the high-gain
     # loop (the overruns and late inputs are counted in the diagnostics)
     path = short_scenario(tmp_path, 2.0, simulation={'dt': 0.004, 'torque_limit': 300.0})
-    team = Team(
-        path, str(tmp_path), mode='realtime', params={'start_at': f'{time.time() + 10.0:.3f}'}
-    )
+    team = Team(path, str(tmp_path), mode='realtime')  # the leader's start barrier
     team.start()
     codes = team.wait(timeout=120)
     assert all(c == 0 for c in codes.values()), team.failures(codes)
@@ -376,7 +374,7 @@ def test_realtime_run_with_an_outage_holds_reports_stale_and_tracks_again(tmp_pa
         path,
         str(tmp_path),
         mode='realtime',
-        params={'start_at': f'{time.time() + 8.0:.3f}', 'stale_after': 0.2},
+        params={'stale_after': 0.2},
     )
     team.start()
     codes = team.wait(timeout=120)

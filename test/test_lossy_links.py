@@ -157,7 +157,7 @@ def _realtime_run(tmp_path, path, params):
         path,
         str(tmp_path),
         mode='realtime',
-        params={'start_at': f'{time.time() + 10.0:.3f}', **params},
+        params=params,
     )
     team.start()
     codes = team.wait(timeout=150)

@@ -226,6 +226,28 @@ def test_a_hanging_teardown_is_cut_short_with_the_nodes_exit_code():
     assert 'follower: ROS teardown still running after 0.5 s; exiting (exit code 3)' in res.stderr
 
 
+@pytest.mark.parametrize('code', [0, 1])
+def test_a_teardown_that_hangs_holding_the_interpreter_lock_still_exits_with_the_code(code):
+    # a C call that keeps the GIL (ctypes.PyDLL does not release it): no Python thread runs again
+    program = (
+        'import ctypes\nfrom multiagent_ptc.nodes.common import Teardown\n'
+        f"t = Teardown('follower'); t.LIMIT = 0.5; t.arm(); t.code = {code}\n"
+        'ctypes.PyDLL(None).sleep(60)\n'
+    )
+    t0 = time.monotonic()
+    res = subprocess.run(
+        [sys.executable, '-c', program],
+        cwd=REPO,
+        env=child_env(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.returncode == code and time.monotonic() - t0 < 30, res.stderr
+    assert 'most recent call first' in res.stderr  # where it hung
+    assert 'exiting (exit code' not in res.stderr  # the Python deadline never ran
+
+
 @pytest.mark.parametrize('hosts', [0, 2], ids=['one process per follower', 'two hosts'])
 def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exact(
     tmp_path, hosts

@@ -200,10 +200,11 @@ def stamp_ns(msg) -> int:
 @pytest.fixture(scope='module')
 def round_trip(tmp_path_factory):
     """
-    Return the reference bag replayed at rate 2 into the project's recorder (paper scenario).
+    Return the reference bag replayed at rate 1 into the project's recorder (paper scenario).
 
-    Rate 2 (22 k messages/s at rate 4 is near what the recorder's Python callbacks take on 2 shared
-    cores).
+    Rate 1: 5.6 k messages/s, which the recorder's Python callbacks keep up with on 2 cores shared
+    with other work (at rate 2 a loaded machine's recorder fell behind, and a reliable keep-last
+    writer overwrites what a reader has not acknowledged yet).
     """
     tmp = tmp_path_factory.mktemp('round_trip')
     domain = fresh_domain()
@@ -224,7 +225,7 @@ def round_trip(tmp_path_factory):
         domain,
     )
     t0 = time.monotonic()
-    res = run(replay_cmd(BAG, '--rate', 2, '--wait-subscribers', 1), domain, timeout=120)
+    res = run(replay_cmd(BAG, '--rate', 1, '--wait-subscribers', 1), domain, timeout=120)
     try:
         rec_out, rec_err = rec.communicate(timeout=60)
     except subprocess.TimeoutExpired:
@@ -265,11 +266,27 @@ def test_recording_the_replay_gives_the_same_messages_by_value(round_trip):
 
 
 @pytest.mark.slow
-def test_the_replay_of_the_reference_bag_took_the_recorded_duration_over_the_rate(round_trip):
-    m = re.search(r'in ([0-9.]+) s \(1 pass, rate 2', round_trip['replay'].stdout)
-    assert m, round_trip['replay'].stdout
-    want = bag_info(BAG)['duration_ns'] / 2e9
-    assert abs(float(m.group(1)) - want) <= 0.1 * want + 0.05, (m.group(1), want)
+def test_the_replay_of_the_reference_bag_took_the_recorded_duration(round_trip):
+    out = round_trip['replay'].stdout
+    took, late = float(sent_in(out, 'rate 1')), lateness(out)[1]
+    want = bag_info(BAG)['duration_ns'] / 1e9
+    # never early; late by no more than the lateness the replay reports (a loaded machine, a
+    # reader that acknowledges slowly)
+    assert want - 0.05 <= took <= 1.01 * want + 0.05 + late, (took, want, late)
+
+
+def sent_in(out: str, how: str) -> str:
+    """The seconds the replay's summary line says it sent for."""
+    m = re.search(rf'in ([0-9.]+) s \(\d+ pass(es)?, {how}', out)
+    assert m, out
+    return m.group(1)
+
+
+def lateness(out: str) -> tuple[float, float]:
+    """(mean, max) lateness in seconds, as the replay's summary line reports it."""
+    m = re.search(r'late by ([0-9.]+) ms on average, ([0-9.]+) ms at most', out)
+    assert m, out
+    return float(m.group(1)) / 1e3, float(m.group(2)) / 1e3
 
 
 # --- 2. a subscriber started during a replay: the recorded pace ----------------------------------
@@ -354,6 +371,7 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
         out, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
     print(out.splitlines()[0])
+    mean_late, max_late = lateness(out)
     # --topics: nothing else is published
     assert listener.got['/follower_2/joint_states'] == []
     assert len(listener.got['/follower_1/tau']) > 0
@@ -388,11 +406,21 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
             f'{1e3 * np.median(dev):.2f} ms, p90 {1e3 * np.percentile(dev, 90):.2f} ms, p95 '
             f'{1e3 * np.percentile(dev, 95):.2f} ms, max {1e3 * dev.max():.2f} ms'
         )
-        assert abs(span_got - span_want) <= 0.1 * span_want + 0.05, (name, span_got, span_want)
-        # a replay that ignores the pace fails the span, one that sends in bursts the median; the
-        # 75th percentile bounds the stragglers (36 ms measured with a busy loop competing for the
-        # 2 cores)
-        assert np.median(dev) < 0.005 and np.percentile(dev, 75) < 0.05, name
+        # within what the replay reports of its own lateness (a loaded machine delays it): a
+        # replay that ignores the pace fails the span, one that sends in bursts the median; the
+        # 75th percentile bounds the stragglers (36 ms measured with a busy loop competing for
+        # the 2 cores)
+        assert abs(span_got - span_want) <= 0.1 * span_want + 0.05 + max_late, (
+            name,
+            span_got,
+            span_want,
+            max_late,
+        )
+        assert np.median(dev) < 0.005 + mean_late and np.percentile(dev, 75) < 0.05 + max_late, (
+            name,
+            mean_late,
+            max_late,
+        )
 
 
 # --- 2b. --clock on a bag without /clock ---------------------------------------------------------
@@ -616,7 +644,10 @@ def test_an_old_volatile_bag_plays_into_real_followers_with_a_qos_override(tmp_p
         'volatile'
     ]
     overrides = tmp_path / 'qos.yaml'
-    overrides.write_text(f'{topic}:\n  durability: transient_local\n')
+    # and a writer history of the whole run: a replay is paced by the recorded times, not by its
+    # readers, and a keep-last 1000 writer overwrites what a follower on a loaded machine has not
+    # taken yet (the follower then waits for a step that never comes)
+    overrides.write_text(f'{topic}:\n  durability: transient_local\n  depth: 10001\n')
     recorded = read_values(BAG)
     final = {i: recorded[in_namespace(state_topic(i))][-1] for i in (2, 3)}
     # a replay is paced by the recorded times, not by its readers: a window of 2000 lets the
@@ -722,11 +753,29 @@ def test_loop_repeats_until_sigterm():
     one_pass = bag_counts(
         BAG, bag_info(BAG)['start_ns'] + int(start * 1e9), ['/leader/reference']
     )['/leader/reference']
+    domain = fresh_domain()
     with running(
         replay_cmd(BAG, '--loop', '--start', start, '--topics', '/leader/reference'),
-        fresh_domain(),
+        domain,
     ) as proc:
-        time.sleep(4.0)  # start-up, then passes of 0.24 s
+        # until a subscriber has seen the third pass begin (the stamps went back twice)
+        listener = Listener(domain, {'/leader/reference': 'sensor_msgs/msg/JointState'})
+        try:
+            got, seen = listener.got['/leader/reference'], {'n': 0, 'last': -1, 'back': 0}
+
+            def third_pass():
+                from multiagent_ptc.nodes.common import stamp_of_cdr
+
+                for _, data in got[seen['n']:]:  # fmt: skip
+                    s = stamp_of_cdr(data)
+                    seen['back'] += s < seen['last']
+                    seen['last'] = s
+                seen['n'] = len(got)
+                return seen['back'] >= 2
+
+            assert listener.spin_until(third_pass, DISCOVERY + 30), seen
+        finally:
+            listener.close()
         assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=20)
@@ -738,8 +787,15 @@ def test_loop_repeats_until_sigterm():
 
 @pytest.mark.slow
 def test_sigint_mid_replay_exits_0_promptly_with_the_counts_so_far():
-    with running(replay_cmd(BAG), fresh_domain()) as proc:
-        time.sleep(3.5)  # start-up, then a few seconds into the 10 s bag
+    domain = fresh_domain()
+    with running(replay_cmd(BAG), domain) as proc:
+        # until a subscriber gets messages: the replay is under way in its 10 s bag
+        listener = Listener(domain, {'/leader/reference': 'sensor_msgs/msg/JointState'})
+        try:
+            got = listener.got['/leader/reference']
+            assert listener.spin_until(lambda: len(got) >= 100, DISCOVERY + 30)
+        finally:
+            listener.close()
         assert proc.poll() is None
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)

@@ -156,8 +156,6 @@ def test_rerun_rejects_a_bad_agent_with_one_line(tmp_path):
 
 def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
     """A realtime run: the re-run uses the newest input of step <= k and reports how far it is."""
-    import time
-
     from launching import Team
     from multiagent_ptc.recorded_run import load_run
     from multiagent_ptc.rerun import rerun
@@ -169,10 +167,8 @@ def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
     )  # 200 Hz: slack for a loaded machine
     path = tmp_path / 'rt.yaml'
     path.write_text(yaml.safe_dump(data))
-    # start together once discovery is surely over, also on a loaded machine
-    team = Team(
-        str(path), str(tmp_path), mode='realtime', params={'start_at': f'{time.time() + 10.0:.3f}'}
-    )
+    # the leader's start barrier: every follower ready, then the start
+    team = Team(str(path), str(tmp_path), mode='realtime')
     team.start()
     codes = team.wait(timeout=120)
     assert all(c == 0 for c in codes.values()), team.failures(codes)

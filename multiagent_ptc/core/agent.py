@@ -280,7 +280,7 @@ class AgentBatch:
         omega, trigger = out.omega, self.trigger
         events = trigger.update(k, omega)
         tau = trigger.held
-        applied = tau if self.limit is None else np.clip(tau, -self.limit, self.limit)
+        applied = self.applied(tau)
         x = self.x
         result = StepResult(x, out, self._theta, tau, applied, events)
         self._last = (omega, tau)  # for the divergence report of check()
@@ -288,6 +288,23 @@ class AgentBatch:
         self.x = self.integrator.step(x, applied.reshape(-1), k)
         self.step_index = k + 1
         return result
+
+    def applied(self, tau: np.ndarray) -> np.ndarray:
+        """Return the torque the arms get for the held ``tau``: clipped to the limit, if any."""
+        return tau if self.limit is None else np.clip(tau, -self.limit, self.limit)
+
+    def coast(self, k: int) -> np.ndarray:
+        """
+        Advance every arm from t_k to t_{k+1} under the held tau, with no control computed.
+
+        A realtime follower's step whose time has passed before it could be computed: a real arm
+        moves on under its last command meanwhile. theta_hat and the trigger stay as they are (the
+        controller did not run). Returns the torque applied.
+        """
+        applied = self.applied(self.trigger.held)
+        self.x = self.integrator.step(self.x, applied.reshape(-1), k)
+        self.step_index = k + 1
+        return applied
 
     def check(self) -> tuple[int, str] | None:
         """

@@ -536,9 +536,10 @@ def load(path: str) -> Scenario:
         with open(path, encoding='utf-8') as f:
             text = f.read()
     except OSError as exc:
-        raise ConfigError('scenario', f'cannot read file ({exc.strerror})', path) from None
+        # the path as the source, whole (a value in "got" is cut at 80 characters)
+        raise ConfigError('scenario', f'cannot read file ({exc.strerror})', source=path) from None
     except UnicodeDecodeError:
-        raise ConfigError('scenario', 'not a UTF-8 text file', path) from None
+        raise ConfigError('scenario', 'not a UTF-8 text file', source=path) from None
     try:
         data = parse_yaml(text)
     except ConfigError as exc:

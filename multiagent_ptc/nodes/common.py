@@ -49,6 +49,13 @@ from ..core.errors import ConfigError
 LEADER_TOPIC = 'leader/reference'
 CLOCK_TOPIC = 'clock'
 RECORDER_PROGRESS_TOPIC = 'recorder/progress'
+#: realtime without ``start_at``: the team's start, wall-clock epoch time of step 0 (a
+#: rosgraph_msgs/Clock, transient local), published once by the leader when every follower has
+#: reported ready; the followers wait for it. It carries the team's clock, not the control law's
+#: information: that flows along the graph's edges only.
+START_TOPIC = 'leader/start'
+#: seconds between the leader's start decision and step 0, for the start to reach every follower
+START_LEAD = 0.5
 MODES = ('lockstep', 'realtime')
 ROOT_NAMESPACE = '/'
 
@@ -424,21 +431,42 @@ class Teardown:
     Everything the node owns (the bag, the last messages, acknowledged) is done before teardown
     starts; what is left is rclpy's and Fast DDS's own clean-up, which was seen to hang in
     ``destroy_node`` on a loaded machine. If it takes longer than ``LIMIT`` seconds the process
-    says so on stderr and exits with the exit code it would have had.
+    says so on stderr and exits with the exit code it would have had. That hang can hold the
+    interpreter lock, so that no Python thread runs again: ``BACKSTOP`` seconds later the
+    stacks go to stderr and a C-library timer (:class:`~.exit_timer.ExitTimer`) exits with that
+    code all the same.
     """
 
     LIMIT = 5.0
+    BACKSTOP = 1.0
 
     def __init__(self, name: str):
+        from .exit_timer import ExitTimer
+
         self.name = name
-        self.code = 0
+        self._code = 0
         self._timer = None
+        self._hard = ExitTimer()
+        self._deadline = None
+
+    @property
+    def code(self) -> int:
+        return self._code
+
+    @code.setter
+    def code(self, value: int) -> None:
+        self._code = value
+        if self._deadline is not None:  # the pending hard exit takes the new code
+            self._hard.arm(max(0.0, self._deadline - time.monotonic()), value)
 
     def arm(self) -> None:
         if self._timer is None:
             self._timer = threading.Timer(self.LIMIT, self._expire)
             self._timer.daemon = True
             self._timer.start()
+            self._deadline = time.monotonic() + self.LIMIT + self.BACKSTOP
+            faulthandler.dump_traceback_later(self.LIMIT + self.BACKSTOP / 2, exit=False)
+            self._hard.arm(self.LIMIT + self.BACKSTOP, self._code)
 
     def _expire(self) -> None:
         print(
@@ -451,8 +479,15 @@ class Teardown:
         os._exit(self.code)
 
     def cancel(self) -> None:
+        """
+        Teardown is done: no message, no stacks.
+
+        The hard exit stays armed through the interpreter's own exit (which ends DDS objects
+        left to the garbage collector) and dies with the process.
+        """
         if self._timer is not None:
             self._timer.cancel()
+        faulthandler.cancel_dump_traceback_later()
 
 
 class StopFlag:
@@ -602,7 +637,7 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
         node,
         'start_at',
         0.0,
-        'realtime: wall-clock epoch seconds to start (0: when matched)',
+        "realtime: wall-clock epoch seconds to start (0: at the leader's start barrier)",
         zero=True,
     )
     if obj.mode not in MODES:
@@ -660,6 +695,7 @@ class IdentityCheck:
         self.alive_writers = 0  # their count by the liveliness events alone
         self.since = 0.0  # when the probe was made, then when it first matched a writer
         self.matched = False
+        self.rematched = None  # when the probe matched two writers during a recheck
 
     def look(self, executor, peers_ready: bool = True) -> bool:
         """
@@ -713,7 +749,7 @@ class IdentityCheck:
         # an EventsExecutor takes a node's new entities so (no-op otherwise)
         executor.add_node(self.node)
 
-    def recheck(self, executor) -> None:
+    def recheck(self, executor) -> bool:
         """
         Raise :class:`IdentityClash` if the graph now lists another live writer of the role.
 
@@ -721,14 +757,23 @@ class IdentityCheck:
         already running, its writer discovered only after the start-up look settled). This node
         has published by then, so with a lease the probe must hear two live writers: this one and
         another (a dead writer that a discovery server still lists is none).
+
+        Return whether the answer is still open: another writer is listed that the probe has
+        neither heard alive nor matched and then heard nothing from for twice its lease. Matching
+        the probe to a running writer takes as long as discovery does, so the caller keeps
+        waiting for as long as it waits for start-up (never the plain timeout) before it fails
+        for want of input.
         """
         infos = self.node.get_publishers_info_by_topic(self.publisher.topic_name)
         if len(infos) < 2:
-            return
+            return False
         if self.lease is not None:
-            self._ensure_probe(executor, infos, time.monotonic())
+            now = time.monotonic()
+            self._ensure_probe(executor, infos, now)
+            if self.rematched is None and self.probe.get_publisher_count() >= 2:
+                self.rematched = now  # this node's writer and the other: two leases to hear it
             if self.alive_writers < 2:
-                return
+                return self.rematched is None or now - self.rematched <= 2 * self.lease
         raise IdentityClash(self.publisher.topic_name, self.clash_line(infos))
 
     def clash_line(self, infos) -> str:

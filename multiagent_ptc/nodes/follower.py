@@ -47,6 +47,7 @@ from .common import (
     qos_profile,
     resolve_scenario,
     set_stamp,
+    START_TOPIC,
     state_topic,
     StateCdr,
     tau_topic,
@@ -226,12 +227,23 @@ class Follower(ProcessNode):
         self.tau_pub = node.create_publisher(JointState, tau_topic(self.number), qos)
         self.diag_pub = node.create_publisher(DiagnosticArray, diagnostics_topic(self.number), qos)
         out = len(sc.graph.out_neighbours(self.index))
+        # realtime without start_at: the leader's start barrier hears every follower's state, and
+        # a follower that has no start of its own (a checkpoint's) waits for the leader's start
+        barrier = self.mode == 'realtime' and self.start_at <= 0
+        self.start_sub, self.start_time = None, None
+        if barrier and self.rt_start is None:
+            from rosgraph_msgs.msg import Clock
+
+            self.start_sub = node.create_subscription(
+                Clock, START_TOPIC, self._on_start, qos_profile(1)
+            )
         self.expect_state_subs = (
-            out + (1 if self.mode == 'lockstep' else 0) + (1 if self.record else 0)
+            out + (1 if self.mode == 'lockstep' or barrier else 0) + (1 if self.record else 0)
         )
         self.expect_tau_subs = 1 if self.record else 0
         self.start_executor()
-        self.overruns = 0
+        self.overruns = 0  # realtime: the times this follower fell a period or more behind
+        self.skipped = 0  # realtime: the steps it skipped then (the arm coasted)
         self._last_rx = time.monotonic()
 
     # -- crash and restart
@@ -342,6 +354,7 @@ class Follower(ProcessNode):
             'last_inter_event_s': repr(self.last_gap),
             'late_inputs': inbox.total('late'),
             'overruns': self.overruns,
+            'skipped_steps': self.skipped,
             'mode': self.mode,
         }
         values.update({f'rejected_{reason}': n for reason, n in rejected.items()})
@@ -433,11 +446,11 @@ class Follower(ProcessNode):
         """
         first = self.now == self.start_step
         running = self.inbox.rejected.get('future_stamp')
-        if first and running:
-            # stamps far ahead of a new node: a team runs already, maybe its twin
-            self.identity.recheck(self.executor)
+        # stamps far ahead of a new node: a team runs already, maybe its twin; while the twin's
+        # writer is listed but undecided, the wait is start-up's (discovery's pace, not the team's)
+        undecided = first and running and self.identity.recheck(self.executor)
         # a team already running (stamps far ahead) is past its start-up: the plain timeout
-        starting = (first or self.now <= self.runahead.startup_steps) and not running
+        starting = (first or self.now <= self.runahead.startup_steps) and not running or undecided
         limit = wait_limit(self.timeout, self.startup_timeout, starting)
         if time.monotonic() - self._last_rx <= limit:
             return
@@ -471,12 +484,36 @@ class Follower(ProcessNode):
                 self.lockstep_check_timeout()
             self.lockstep_step()
 
+    def _on_start(self, msg) -> None:
+        self.start_time = ns_of(msg.clock) / 1e9
+
+    def realtime_ready(self) -> None:
+        """
+        Report ready for the leader's start barrier: the first state, before the start is known.
+
+        Only where this follower waits for the leader's start (:attr:`start_sub`).
+        """
+        if self.start_sub is not None:
+            self.publish_state(self.start_step, self.effort0)
+
+    def wait_for_start(self) -> None:
+        """Wait (bounded by ``startup_timeout``) for the leader's start; it fixes ``rt_start``."""
+        deadline = time.monotonic() + self.startup_timeout
+        while self.start_time is None:
+            if time.monotonic() > deadline:
+                raise NodeFailure(
+                    f'follower_{self.number}: no start from the leader ({START_TOPIC}) within '
+                    f'{self.startup_timeout:g} s'
+                )
+            self.spin(0.02)
+        self.rt_start = self.start_time
+
     def realtime_begin(self) -> float:
         """
         Fix the team's start time and this follower's first step (later when resumed.
 
-        The wall clock went on meanwhile); publish the first state. Returns the wall-clock start
-        (epoch seconds).
+        The wall clock went on meanwhile); publish the first state (where the start barrier has
+        not had it). Returns the wall-clock start (epoch seconds).
         """
         start = self.rt_start if self.rt_start is not None else time.time()
         self.rt_start = start
@@ -491,20 +528,31 @@ class Follower(ProcessNode):
                 k0 = self.start_step = late
         elif self.ckpt is not None:
             self.save_checkpoint(k0, self.effort0)
-        self.inbox.begin(
-            k0
-        )  # an input is stale after stale_after seconds of this process's run, not before
-        self.publish_state(k0, self.effort0)
+        # an input is stale after stale_after seconds of this process's run, not before
+        self.inbox.begin(k0)
+        if self.start_sub is None:  # the barrier's first state went out already
+            self.publish_state(k0, self.effort0)
         return start
 
-    def realtime_step(self, k: int, now: float) -> None:
+    def realtime_coast(self, k: int, first: bool) -> None:
         """
-        Step k at wall-clock time ``now`` (>= its target).
+        Step k's time has passed before it was computed: the arm moves on under the held tau.
 
-        With the newest inputs of step <= k.
+        Counted (diagnostics ``skipped_steps``; ``overruns``: the times this follower fell behind,
+        ``first`` of a run of skipped steps); the arm's state still goes out, as a real arm's does
+        while its controller is late.
         """
-        if now > self.rt_start + (k + 1) * self.dt:
-            self.overruns += 1
+        self.skipped += 1
+        self.overruns += first
+        applied = self.batch.coast(k)
+        if self.ckpt is not None and self.ckpt.due(k + 1):
+            self.save_checkpoint(k + 1, applied[0])
+        self.publish_state(k + 1, applied[0])
+        if (k + 1) % self.diag_every == 0:
+            self.publish_diagnostics(k + 1)
+
+    def realtime_step(self, k: int) -> None:
+        """Step k in its period (:func:`pace_realtime`), with the newest inputs of step <= k."""
         for _ in range(
             len(self.batch.neighbours[0]) + 2
         ):  # take what has just arrived, without blocking
@@ -513,13 +561,13 @@ class Follower(ProcessNode):
         self.after_step(k, self.batch.step(k, *self.inbox.inputs(k)))
 
     def run_realtime(self) -> None:
-        """Step on the wall clock at dt from ``start_at``, with the newest inputs of step <= k."""
+        """Step on the wall clock at dt from the start, with the newest inputs of step <= k."""
+        if self.start_sub is not None:
+            self.realtime_ready()
+            self.wait_for_start()
         start = self.realtime_begin()
-        for k in range(self.start_step, self.K):
-            target = start + k * self.dt
-            while (now := time.time()) < target:
-                self.spin(min(0.05, target - now))
-            self.realtime_step(k, now)
+        k0, coast, step = self.start_step, self.realtime_coast, self.realtime_step
+        pace_realtime(start, k0, self.K, self.dt, self.spin, coast, step)
 
     def prepare(self) -> None:
         """Wait until every subscription and publisher of this follower has matched its peers."""
@@ -527,7 +575,7 @@ class Follower(ProcessNode):
         # had matched it would take its diagnostics with it (seen under 20 % packet loss, where
         # discovery is slow)
         self.wait_matched(
-            self.subs,
+            self.subs + ([self.start_sub] if self.start_sub is not None else []),
             [
                 (self.state_pub, self.expect_state_subs),
                 (self.tau_pub, self.expect_tau_subs),
@@ -561,6 +609,31 @@ class Follower(ProcessNode):
 
     def _rejected_summary(self) -> str:
         return ', '.join(f'{reason} {n}' for reason, n in self.inbox.rejected.items() if n)
+
+
+def pace_realtime(start, k0, K, dt, spin, coast, step) -> None:
+    """
+    The realtime loop (of one follower, or of a host's followers): step k at wall clock start + k dt.
+
+    ``spin(seconds)`` waits for messages, ``step(k)`` computes step k, ``coast(k, first)`` skips
+    it. A step whose whole period has passed before it could start (the process was late: a
+    loaded machine, a slow start) is skipped, so that a late follower catches up with the wall
+    clock instead of stretching its time: the arm moves on under the held tau, as a real arm does
+    under its last command, and the team's clocks stay together.
+    """
+    k = k0
+    while k < K:
+        target = start + k * dt
+        while (now := time.time()) < target:
+            spin(min(0.05, target - now))
+        first = True
+        while k < K and time.time() >= start + (k + 1) * dt:
+            coast(k, first)
+            first = False
+            k += 1
+        if k < K:
+            step(k)
+            k += 1
 
 
 main = Follower.main

@@ -141,19 +141,31 @@ class FollowerHost:
                     f.lockstep_check_timeout()
 
     def run_realtime(self) -> None:
+        for f in self.followers:  # the leader's start barrier: each follower ready, then the start
+            f.realtime_ready()
+        for f in self.followers:
+            if f.start_sub is not None:
+                f.wait_for_start()
         first = self.followers[0]
         start = first.rt_start if first.rt_start is not None else time.time()
         for f in self.followers:
             if f.rt_start is None:
                 f.rt_start = start  # one clock for the process (start_at = 0: now)
             f.realtime_begin()
-        for k in range(min(f.start_step for f in self.followers), self.K):
-            target = start + k * self.dt
-            while (now := time.time()) < target:
-                self.spin(min(0.05, target - now))
+        def coast(k: int, first: bool) -> None:
             for f in self.followers:
                 if k >= f.start_step:
-                    f.realtime_step(k, now)
+                    f.realtime_coast(k, first)
+
+        def step(k: int) -> None:
+            for f in self.followers:
+                if k >= f.start_step:
+                    f.realtime_step(k)
+
+        from .follower import pace_realtime
+
+        k0 = min(f.start_step for f in self.followers)
+        pace_realtime(start, k0, self.K, self.dt, self.spin, coast, step)
 
     def close(self) -> None:
         for f in self.followers:  # each close arms the teardown deadline (common.Teardown) first

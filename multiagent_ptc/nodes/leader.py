@@ -17,6 +17,10 @@ Leader node: publishes the reference y_d, y_d' (sensor_msgs/JointState) at every
 
   ros2 run multiagent_ptc leader --ros-args -p scenario:=paper.yaml
 
+realtime: without ``start_at``, the leader waits until every follower has reported its first
+state, then publishes the team's start (``leader/start``: the wall-clock time of step 0, a moment
+ahead) and steps from there on; with ``start_at`` every node starts at that time by its own clock.
+
 lockstep: publishes step k, and /clock = t_k, only when every follower has reported step k - window
 or later (it hears their joint states), so no node runs more than ``window`` steps ahead and every
 queue stays bounded; it ends when every follower has reached the last step. Recorded (``record``),
@@ -46,6 +50,8 @@ from .common import (
     resolve_scenario,
     set_stamp,
     stamp_of_cdr,
+    START_LEAD,
+    START_TOPIC,
     state_topic,
     wait_limit,
 )
@@ -83,7 +89,12 @@ class Leader(ProcessNode):
             False
         ] * self.N  # the follower's liveliness lapsed (killed, or starved for a lease)
         self.subs = []
-        if self.mode == 'lockstep':
+        # realtime without start_at: the start barrier (every follower reported), then the start
+        self.barrier = self.mode == 'realtime' and self.start_at <= 0
+        self.start_pub = (
+            node.create_publisher(Clock, START_TOPIC, qos_profile(1)) if self.barrier else None
+        )
+        if self.mode == 'lockstep' or self.barrier:
             from rclpy.event_handler import SubscriptionEventCallbacks
 
             state_qos = qos_profile(depth, LIVELINESS_LEASE)
@@ -231,12 +242,18 @@ class Leader(ProcessNode):
                     self.executor.spin_once(timeout_sec=0)  # keep up with the followers' progress
             self.wait_progress(self.K, 'at the end of the run')
         else:
-            start = self.start_at if self.start_at > 0 else time.time()
+            start = self.start_at
+            if self.barrier:
+                self.wait_progress(0, 'before the start')  # every follower's first state
+                start = time.time() + START_LEAD
+                c = self.Clock()
+                set_stamp(c.clock, int(start * 1e9))
+                self.start_pub.publish(c)
             for k in range(self.K + 1):
                 while (now := time.time()) < start + k * self.dt:
                     self.spin(min(0.05, start + k * self.dt - now))
                 self.publish(k)
-        self.wait_acked((self.pub, self.clock_pub))
+        self.wait_acked((self.pub, self.clock_pub, self.start_pub))
         lag = ''
         if self.mode == 'lockstep' and self.record:
             lag = (

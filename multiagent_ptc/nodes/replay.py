@@ -80,7 +80,10 @@ from ..core.errors import ConfigError
 
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 DEFAULT_CLOCK_PERIOD = 0.001  # seconds of bag time between generated /clock ticks
-ACK_TIMEOUT = 5.0  # seconds, in total, for reliable subscribers to acknowledge the last messages
+# seconds, in total, for reliable subscribers to acknowledge the last messages: it ends as soon as
+# they have (a reader that is gone no longer counts); a slow reader on a loaded machine, or a lost
+# packet repaired only at the writer's next heartbeat (3 s by default), takes several seconds
+ACK_TIMEOUT = 30.0
 _CLOCK_CDR = struct.Struct(
     '<4siI'
 )  # CDR little-endian header, builtin_interfaces/Time {int32 sec, uint32 nanosec}
@@ -534,7 +537,11 @@ class Replayer(ProcessNode):
 
         deadline = time.monotonic() + ACK_TIMEOUT
         for pub in self.pubs.values():
-            pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
+            if not pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic()))):
+                self.node.get_logger().warning(
+                    f'{pub.topic_name}: not acknowledged by every subscriber within '
+                    f'{ACK_TIMEOUT:g} s of the end; its last messages may not have arrived'
+                )
         return self.counts
 
     def mean_late(self) -> float:

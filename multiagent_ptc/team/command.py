@@ -51,9 +51,6 @@ EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = (
     1,
     130,
 )  # and EXIT_INPUT (2), as every command of the package
-START_DELAY = (
-    5  # realtime: every node starts at the same wall-clock second, this long after the launch
-)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -212,8 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     discovery = discovery_range()
     params = {'window': args.window, 'timeout': args.timeout}
-    if args.mode == 'realtime':  # everyone starts together once discovery is done
-        params['start_at'] = f'{int(time.time()) + START_DELAY}.0'
+    # realtime: no start_at, so the leader starts the team once every follower is ready
     ckpt_dir = None
     if args.respawn > 0:  # every follower keeps a checkpoint and resumes from it when restarted
         ckpt_dir = tempfile.mkdtemp(prefix=f'multiagent_ptc_{run["name"]}_')

@@ -50,7 +50,28 @@ SAFE_DOMAINS = tuple(range(1, 102)) + tuple(range(215, 233))
 # the variables a child must not inherit (see the module docstring)
 BOOTSTRAP_VARIABLES = ('LD_LIBRARY_PATH', '_ROS_WHEELS_BOOTSTRAP_COMPLETE')
 
+#: ``i/n`` (0 <= i < n): this process and its children take their fresh domains from share i of n
+#: of :data:`SAFE_DOMAINS` only (every n-th, from the i-th). Parallel test workers each get one
+#: share, so two of them choosing at the same moment, before either has bound a port, never pick
+#: the same domain.
+DOMAIN_SHARE = 'MULTIAGENT_PTC_DOMAIN_SHARE'
+
 _used: set[int] = set()
+
+
+def domain_share(environ=None) -> tuple[int, ...]:
+    """Return the domains :func:`fresh_domain` chooses from (:data:`DOMAIN_SHARE`, else all)."""
+    text = (os.environ if environ is None else environ).get(DOMAIN_SHARE, '').strip()
+    if not text:
+        return SAFE_DOMAINS
+    i, sep, n = text.partition('/')
+    if not (sep and i.isdigit() and n.isdigit() and 0 <= int(i) < int(n) <= len(SAFE_DOMAINS)):
+        from ..core.errors import ConfigError
+
+        raise ConfigError(
+            DOMAIN_SHARE, f'must be i/n with 0 <= i < n <= {len(SAFE_DOMAINS)}', text
+        )
+    return SAFE_DOMAINS[int(i)::int(n)]
 
 
 def bound_udp_ports() -> set[int]:
@@ -78,19 +99,19 @@ def domain_in_use(domain: int, ports: set[int] | None = None) -> bool:
 
 def fresh_domain() -> int:
     """
-    Return a free domain of :data:`SAFE_DOMAINS`.
+    Return a free domain of :data:`SAFE_DOMAINS` (of this process's :func:`domain_share`).
 
-    Not the session's ``ROS_DOMAIN_ID``, not one this process handed out before, no socket on its
-    ports; random among those (so that processes choosing at the same moment rarely collide).
+    Not the session's ``ROS_DOMAIN_ID``, no socket on its ports, and one this process has not
+    handed out before while there is such a one (then the free ones again: a domain whose ports
+    are free has no participant left); random among those (so that processes choosing at the same
+    moment rarely collide).
     """
     rng = random.Random(os.getpid() * 1000 + time.time_ns() % 1000)
-    taken = set(_used)
-    session = os.environ.get('ROS_DOMAIN_ID', '')
-    if session.strip().isdigit():
-        taken.add(int(session))
+    session = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    pool = [d for d in domain_share() if not (session.isdigit() and d == int(session))]
     ports = bound_udp_ports()
-    choices = [d for d in SAFE_DOMAINS if d not in taken and not domain_in_use(d, ports)]
-    d = rng.choice(choices or [d for d in SAFE_DOMAINS if d not in taken])
+    free = [d for d in pool if not domain_in_use(d, ports)]
+    d = rng.choice([d for d in free if d not in _used] or free or pool)
     _used.add(d)
     return d
 
