@@ -14,7 +14,13 @@ unexport LD_LIBRARY_PATH _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
 SOURCES := $(shell find multiagent_ptc config -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.urdf' \)) setup.py setup.cfg package.xml
 
-.PHONY: demo simulate test test-fast bench venv clean
+# pytest-xdist workers: the process tests mostly wait on DDS discovery and on their peers, not on
+# a core, so more workers than the 2 cores pay; each worker takes its ROS domains from its own
+# share (test/conftest.py)
+JOBS ?= 4
+PYTEST := $(PY) -m pytest -q -n $(JOBS) --dist loadfile
+
+.PHONY: demo simulate test test-fast test-load bench venv clean
 
 venv: $(VENV)/.installed
 
@@ -35,11 +41,15 @@ simulate: venv
 	$(VENV)/bin/multiagent-ptc simulate config/paper.yaml --out $(OUT)/simulated
 
 test: venv
-	$(PY) -m pytest -q test
+	$(PYTEST) test
 
 # the unit tests only (under a minute): no node processes, no root, nothing slower than ~1 s
 test-fast: venv
 	$(PY) -m pytest -q -m "not slow" test
+
+# the process tests beside two busy loops (a loaded CI box, a laptop with a browser open)
+test-load: venv
+	$(PYTEST) --cpu-hogs 2 -m slow test
 
 # every benchmark, each prints its table and writes benchmarks/results/<name>.json (~25 min on 2 cores;
 # the lossy ones need root and nftables and say so otherwise)

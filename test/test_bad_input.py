@@ -147,6 +147,26 @@ class Rogue:
     def progress(self) -> int:
         return max(self.states, default=-1)
 
+    def start(self, spin, deadline: float, log) -> float:
+        """
+        Be the leader's start barrier (realtime): once follower 2 has reported, publish the start.
+
+        Returns the start (epoch seconds of step 0), START_LEAD ahead.
+        """
+        from multiagent_ptc.nodes.common import qos_profile, set_stamp, START_LEAD, START_TOPIC
+        from rosgraph_msgs.msg import Clock
+
+        pub = self.probe.node.create_publisher(Clock, START_TOPIC, qos_profile(1))
+        while self.progress() < 0 or pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, f'follower_2 not ready:\n{log()[-3000:]}'
+            spin(0.05)
+        start = time.time() + START_LEAD
+        c = Clock()
+        set_stamp(c.clock, int(start * 1e9))
+        pub.publish(c)
+        self.start_pub = pub  # alive until the run ends (transient local)
+        return start
+
     def msg(self, ns: int, frame: str, q, v, names=None):
         from multiagent_ptc.nodes.common import set_stamp
 
@@ -216,11 +236,8 @@ def _run(tmp, mode: str) -> dict:
     good = {'f1': (ref.q[:, 0], ref.dq[:, 0]), 'leader': (yd, yd_rate)}
 
     params = {'window': WINDOW, 'timeout': 30.0}
-    start_at = (
-        time.time() + 12.0
-    )  # realtime: after start-up and discovery (~3.5 s here), on a loaded machine too
-    if realtime:
-        params.update(start_at=f'{start_at:.3f}', stamp_horizon=HORIZON_RT)
+    if realtime:  # started by this test's start barrier (Rogue.start), as the leader would
+        params.update(stamp_horizon=HORIZON_RT)
     team = Team(path, str(tmp), mode=mode, record=False, params=params)
     proc = team.start_node('follower_2', 'follower', {'agent_id': 2})
     rogue = Rogue(team.domain, sc)
@@ -244,6 +261,8 @@ def _run(tmp, mode: str) -> dict:
                 f'follower_2 not matched:\n{team.log("follower_2")[-3000:]}'
             )
             spin(0.05)
+        if realtime:
+            start_at = rogue.start(spin, deadline, lambda: team.log('follower_2'))
         for k in range(steps + 1):
             if realtime:  # on the wall clock, as the leader and the followers step in realtime
                 while (wait := start_at + k * sc.simulation.dt - time.time()) > 0:
@@ -497,9 +516,9 @@ def _nan_neighbour(tmp, mode: str, stale_after: float):
     dt = sc.simulation.dt
     yd, yd_rate = sc.leader.sample([k * dt for k in range(steps + 1)])
     params = {'window': WINDOW, 'timeout': 30.0, 'stale_after': stale_after}
-    start_at = time.time() + 12.0
-    if realtime:
-        params.update(start_at=f'{start_at:.3f}', stamp_horizon=HORIZON_RT)
+    start_at = time.time()
+    if realtime:  # started by this test's start barrier (Rogue.start), as the leader would
+        params.update(stamp_horizon=HORIZON_RT)
     team = Team(path, str(tmp), mode=mode, record=False, params=params)
     proc = team.start_node('follower_2', 'follower', {'agent_id': 2})
     rogue = Rogue(team.domain, sc)
@@ -514,6 +533,13 @@ def _nan_neighbour(tmp, mode: str, stale_after: float):
                 -3000:
             ]
             rogue.executor.spin_once(timeout_sec=0.05)
+        if realtime:
+
+            def spin(timeout):
+                assert proc.poll() is None, team.log('follower_2')[-3000:]
+                rogue.executor.spin_once(timeout_sec=timeout)
+
+            start_at = rogue.start(spin, deadline, lambda: team.log('follower_2'))
         for k in range(steps + 1):
             if proc.poll() is not None:
                 break

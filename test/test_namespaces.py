@@ -264,9 +264,8 @@ def clashes(tmp_path_factory):
     domain and namespace. Each must refuse while the first runs on.
     """
     tmp = tmp_path_factory.mktemp('clash')
-    path = short_scenario(
-        tmp, 25.0
-    )  # long enough to outlive both newcomers' start-up on a loaded machine
+    # long enough to outlive both newcomers' start-up and discovery on a loaded machine
+    path = short_scenario(tmp, 40.0)
     domain = fresh_domain()
     first = Team(path, str(tmp), domain=domain)
     first.start_stepping(sim_time=0.1)
@@ -294,8 +293,8 @@ def clashes(tmp_path_factory):
         text=True,
     )
     dup_out, dup_err = dup.communicate(timeout=120)
+    running = {n: p.poll() is None for n, p in first.procs.items()}  # when the refusal came
     second_out, second_err = second.communicate(timeout=180)
-    running = {n: p.poll() is None for n, p in first.procs.items()}
     codes = first.wait(timeout=240)
     yield {
         'first': first,

@@ -276,14 +276,14 @@ def test_the_replay_of_the_reference_bag_took_the_recorded_duration(round_trip):
 
 
 def sent_in(out: str, how: str) -> str:
-    """The seconds the replay's summary line says it sent for."""
+    """Return the seconds the replay's summary line says it sent for."""
     m = re.search(rf'in ([0-9.]+) s \(\d+ pass(es)?, {how}', out)
     assert m, out
     return m.group(1)
 
 
 def lateness(out: str) -> tuple[float, float]:
-    """(mean, max) lateness in seconds, as the replay's summary line reports it."""
+    """Return the (mean, max) lateness in seconds that the replay's summary line reports."""
     m = re.search(r'late by ([0-9.]+) ms on average, ([0-9.]+) ms at most', out)
     assert m, out
     return float(m.group(1)) / 1e3, float(m.group(2)) / 1e3

@@ -256,6 +256,12 @@ STARTUP_TIMEOUT = 60.0
 #: Default ``timeout`` of the leader and the followers (seconds without input or progress).
 TIMEOUT = 10.0
 
+#: Default ``realtime_nice`` of the leader and the followers: in realtime a node asks for this nice
+#: value (CFS weight ~9x a normal process's), as a real controller asks for a realtime priority,
+#: so that other work on the machine (a build, a browser, a test's busy loop) does not take its
+#: period.
+REALTIME_NICE = -10
+
 #: Default ``window`` of every node: the steps the leader may run ahead of the slowest follower.
 WINDOW = 50
 
@@ -640,11 +646,48 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
         "realtime: wall-clock epoch seconds to start (0: at the leader's start barrier)",
         zero=True,
     )
+    obj.realtime_nice = declare(
+        node,
+        'realtime_nice',
+        REALTIME_NICE,
+        'realtime: the nice value the node runs at (-20..19; lower needs root or CAP_SYS_NICE)',
+    )
     if obj.mode not in MODES:
         raise ConfigError('mode', "must be 'lockstep' or 'realtime'", obj.mode)
     if obj.window < 1:
         raise ConfigError('window', 'must be >= 1', obj.window)
+    if not -20 <= obj.realtime_nice <= 19:
+        raise ConfigError('realtime_nice', 'must be a whole number in -20..19', obj.realtime_nice)
+    if obj.mode == 'realtime':
+        run_at_nice(obj.realtime_nice, node.get_logger())
     return path
+
+
+def run_at_nice(nice: int, logger) -> bool:
+    """
+    Give every thread of this process (and those it starts later) the nice value ``nice``.
+
+    Linux keeps a nice value per thread, so each of /proc/self/task is set: the middleware's
+    threads, which deliver the inputs, as well as the control loop's. Where that is not permitted
+    one warning says so and the node goes on at its own priority. Returns whether it was set.
+    """
+    try:
+        tids = [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        tids = [0]
+    try:
+        for tid in tids:
+            if os.getpriority(os.PRIO_PROCESS, tid) != nice:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+    except PermissionError:
+        logger.warning(
+            f'realtime: cannot run at nice {nice} (needs root or CAP_SYS_NICE): other work on '
+            "this machine may take this node's control period (diagnostics skipped_steps)"
+        )
+        return False
+    except (OSError, ProcessLookupError):  # a thread that ended meanwhile
+        pass
+    return True
 
 
 class IdentityClash(ConfigError):
@@ -695,7 +738,6 @@ class IdentityCheck:
         self.alive_writers = 0  # their count by the liveliness events alone
         self.since = 0.0  # when the probe was made, then when it first matched a writer
         self.matched = False
-        self.rematched = None  # when the probe matched two writers during a recheck
 
     def look(self, executor, peers_ready: bool = True) -> bool:
         """
@@ -749,7 +791,7 @@ class IdentityCheck:
         # an EventsExecutor takes a node's new entities so (no-op otherwise)
         executor.add_node(self.node)
 
-    def recheck(self, executor) -> bool:
+    def recheck(self, executor) -> None:
         """
         Raise :class:`IdentityClash` if the graph now lists another live writer of the role.
 
@@ -757,23 +799,14 @@ class IdentityCheck:
         already running, its writer discovered only after the start-up look settled). This node
         has published by then, so with a lease the probe must hear two live writers: this one and
         another (a dead writer that a discovery server still lists is none).
-
-        Return whether the answer is still open: another writer is listed that the probe has
-        neither heard alive nor matched and then heard nothing from for twice its lease. Matching
-        the probe to a running writer takes as long as discovery does, so the caller keeps
-        waiting for as long as it waits for start-up (never the plain timeout) before it fails
-        for want of input.
         """
         infos = self.node.get_publishers_info_by_topic(self.publisher.topic_name)
         if len(infos) < 2:
-            return False
+            return
         if self.lease is not None:
-            now = time.monotonic()
-            self._ensure_probe(executor, infos, now)
-            if self.rematched is None and self.probe.get_publisher_count() >= 2:
-                self.rematched = now  # this node's writer and the other: two leases to hear it
+            self._ensure_probe(executor, infos, time.monotonic())
             if self.alive_writers < 2:
-                return self.rematched is None or now - self.rematched <= 2 * self.lease
+                return
         raise IdentityClash(self.publisher.topic_name, self.clash_line(infos))
 
     def clash_line(self, infos) -> str:

@@ -441,16 +441,19 @@ class Follower(ProcessNode):
         leader waits for every follower's first report, so for the slowest node's discovery and
         start-up wait); the first step's inputs come once every peer has ended its own start-up
         wait, whose identity check watches the graph for as long again as discovery took. Those
-        waits are bounded by ``startup_timeout`` (if longer), unless the stamps heard are far ahead
-        (a team already running).
+        waits are bounded by ``startup_timeout`` (if longer): beyond the first step not where the
+        stamps heard are far ahead (a team already running).
         """
         first = self.now == self.start_step
         running = self.inbox.rejected.get('future_stamp')
-        # stamps far ahead of a new node: a team runs already, maybe its twin; while the twin's
-        # writer is listed but undecided, the wait is start-up's (discovery's pace, not the team's)
-        undecided = first and running and self.identity.recheck(self.executor)
-        # a team already running (stamps far ahead) is past its start-up: the plain timeout
-        starting = (first or self.now <= self.runahead.startup_steps) and not running or undecided
+        if first and running:
+            # stamps far ahead of a new node: a team runs already, maybe its twin
+            self.identity.recheck(self.executor)
+        # the first step waits with the start-up bound, also where a team already runs: its twin's
+        # writer, if there is one, is discovered at discovery's pace (seconds on a loaded machine),
+        # and refused then (exit code 2), never for want of input; later steps of a node that
+        # joined a running team take the plain timeout
+        starting = first or (self.now <= self.runahead.startup_steps and not running)
         limit = wait_limit(self.timeout, self.startup_timeout, starting)
         if time.monotonic() - self._last_rx <= limit:
             return
@@ -613,7 +616,7 @@ class Follower(ProcessNode):
 
 def pace_realtime(start, k0, K, dt, spin, coast, step) -> None:
     """
-    The realtime loop (of one follower, or of a host's followers): step k at wall clock start + k dt.
+    Run the realtime loop of one follower, or of a host's followers: step k at start + k dt.
 
     ``spin(seconds)`` waits for messages, ``step(k)`` computes step k, ``coast(k, first)`` skips
     it. A step whose whole period has passed before it could start (the process was late: a

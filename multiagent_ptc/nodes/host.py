@@ -150,8 +150,9 @@ class FollowerHost:
         start = first.rt_start if first.rt_start is not None else time.time()
         for f in self.followers:
             if f.rt_start is None:
-                f.rt_start = start  # one clock for the process (start_at = 0: now)
+                f.rt_start = start  # one clock for the process
             f.realtime_begin()
+
         def coast(k: int, first: bool) -> None:
             for f in self.followers:
                 if k >= f.start_step:
