@@ -19,11 +19,11 @@ A negative, zero, NaN or infinite value fails at once with one line naming the p
 code 2 (real node processes).
 """
 
-import os
 import subprocess
 import sys
 
 from conftest import child_env, PAPER, REPO
+from multiagent_ptc.team.domain import fresh_domain
 import pytest
 
 pytestmark = pytest.mark.slow  # starts node processes
@@ -66,7 +66,9 @@ def test_a_bad_duration_parameter_fails_at_once_with_one_line_and_exit_2(tmp_pat
             subprocess.Popen(
                 cmd,
                 cwd=REPO,
-                env=child_env(ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID']),
+                # a domain each: participants of one domain starting at the same moment race for
+                # their participant ids and Fast DDS may print a shared-memory port error
+                env=child_env(ROS_DOMAIN_ID=fresh_domain()),
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
                 text=True,

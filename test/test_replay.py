@@ -35,6 +35,7 @@ from launching import fresh_domain, GraphProbe
 from multiagent_ptc.bag import bag_info, read_bag
 import numpy as np
 import pytest
+import yaml
 
 BAG = os.path.join(REPO, 'bags', 'reference')
 DISCOVERY = 3.5  # seconds: localhost-unicast discovery takes up to that long here
@@ -202,9 +203,10 @@ def round_trip(tmp_path_factory):
     """
     Return the reference bag replayed at rate 1 into the project's recorder (paper scenario).
 
-    Rate 1: 5.6 k messages/s, which the recorder's Python callbacks keep up with on 2 cores shared
-    with other work (at rate 2 a loaded machine's recorder fell behind, and a reliable keep-last
-    writer overwrites what a reader has not acknowledged yet).
+    Rate 1: 5.6 k messages/s. The replay is paced by the recorded times, not by its reader, and a
+    reliable keep-last writer overwrites what a reader has not acknowledged yet: a recorder on a
+    loaded machine falls more than the recorded depth (1000) behind now and then. So the writers
+    get the whole run's depth with a QoS override, as a user replaying into a slow reader would.
     """
     tmp = tmp_path_factory.mktemp('round_trip')
     domain = fresh_domain()
@@ -225,7 +227,17 @@ def round_trip(tmp_path_factory):
         domain,
     )
     t0 = time.monotonic()
-    res = run(replay_cmd(BAG, '--rate', 1, '--wait-subscribers', 1), domain, timeout=120)
+    overrides = tmp / 'deep.yaml'
+    overrides.write_text(
+        yaml.safe_dump({t['name']: {'depth': 20000} for t in bag_info(BAG)['topics']})
+    )
+    res = run(
+        replay_cmd(
+            BAG, '--rate', 1, '--wait-subscribers', 1, '--qos-profile-overrides-path', overrides
+        ),
+        domain,
+        timeout=120,
+    )
     try:
         rec_out, rec_err = rec.communicate(timeout=60)
     except subprocess.TimeoutExpired:

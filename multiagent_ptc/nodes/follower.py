@@ -55,6 +55,7 @@ from .common import (
 )
 from ..core import checkpoint
 from ..core.outage import LEADER
+from ..core.pacing import pace_realtime
 from ..core.stamps import stamp_ns
 
 
@@ -612,31 +613,6 @@ class Follower(ProcessNode):
 
     def _rejected_summary(self) -> str:
         return ', '.join(f'{reason} {n}' for reason, n in self.inbox.rejected.items() if n)
-
-
-def pace_realtime(start, k0, K, dt, spin, coast, step) -> None:
-    """
-    Run the realtime loop of one follower, or of a host's followers: step k at start + k dt.
-
-    ``spin(seconds)`` waits for messages, ``step(k)`` computes step k, ``coast(k, first)`` skips
-    it. A step whose whole period has passed before it could start (the process was late: a
-    loaded machine, a slow start) is skipped, so that a late follower catches up with the wall
-    clock instead of stretching its time: the arm moves on under the held tau, as a real arm does
-    under its last command, and the team's clocks stay together.
-    """
-    k = k0
-    while k < K:
-        target = start + k * dt
-        while (now := time.time()) < target:
-            spin(min(0.05, target - now))
-        first = True
-        while k < K and time.time() >= start + (k + 1) * dt:
-            coast(k, first)
-            first = False
-            k += 1
-        if k < K:
-            step(k)
-            k += 1
 
 
 main = Follower.main

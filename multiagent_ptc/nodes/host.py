@@ -163,7 +163,7 @@ class FollowerHost:
                 if k >= f.start_step:
                     f.realtime_step(k)
 
-        from .follower import pace_realtime
+        from ..core.pacing import pace_realtime
 
         k0 = min(f.start_step for f in self.followers)
         pace_realtime(start, k0, self.K, self.dt, self.spin, coast, step)
