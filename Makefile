@@ -18,7 +18,7 @@ SOURCES := $(shell find multiagent_ptc config -type f \( -name '*.py' -o -name '
 # a core, so more workers than the 2 cores pay; each worker takes its ROS domains from its own
 # share (test/conftest.py)
 JOBS ?= 4
-PYTEST := $(PY) -m pytest -q -n $(JOBS) --dist loadfile
+PYTEST := $(PY) -m pytest -q -n $(JOBS) --dist loadgroup
 
 .PHONY: demo simulate test test-fast test-load bench venv clean
 

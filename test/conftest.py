@@ -76,6 +76,20 @@ def pytest_unconfigure(config):
         hog.wait()
 
 
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
+def pytest_collection_modifyitems(config, items):
+    """
+    The pytest-xdist groups (``--dist loadgroup``, make test).
+
+    A module's tests stay together on one worker (its module fixtures, a team run that several
+    tests read, run once); the realtime tests run one after another on one worker: each needs the
+    wall clock to itself, and two realtime teams at once on 2 cores would fight over it.
+    """
+    for item in items:
+        realtime = item.get_closest_marker('realtime') is not None
+        item.add_marker(pytest.mark.xdist_group('realtime' if realtime else item.module.__name__))
+
+
 def pytest_report_header(config):
     hogs = getattr(config, '_cpu_hogs', ())
     return f'cpu hogs: {len(hogs)} busy loops beside the tests' if hogs else None

@@ -31,6 +31,7 @@ the rogue sent a bad one instead of the good one.
 from __future__ import annotations
 
 import math
+import os
 import time
 
 from conftest import PAPER
@@ -156,6 +157,12 @@ class Rogue:
         from multiagent_ptc.nodes.common import qos_profile, set_stamp, START_LEAD, START_TOPIC
         from rosgraph_msgs.msg import Clock
 
+        from multiagent_ptc.nodes.common import REALTIME_NICE, run_at_nice
+
+        # this process stands in for follower 1 and the leader: at their priority (restored by
+        # close), so that other work on the machine does not delay its messages
+        self.nice = os.getpriority(os.PRIO_PROCESS, 0)
+        run_at_nice(REALTIME_NICE, self.probe.node.get_logger())
         pub = self.probe.node.create_publisher(Clock, START_TOPIC, qos_profile(1))
         while self.progress() < 0 or pub.get_subscription_count() < 1:
             assert time.monotonic() < deadline, f'follower_2 not ready:\n{log()[-3000:]}'
@@ -181,6 +188,12 @@ class Rogue:
     def close(self):
         self.executor.shutdown()
         self.probe.close()
+        if getattr(self, 'nice', None) is not None:  # back to this test process's own priority
+            for tid in os.listdir('/proc/self/task'):
+                try:
+                    os.setpriority(os.PRIO_PROCESS, int(tid), self.nice)
+                except OSError:  # a thread that ended meanwhile
+                    pass
 
 
 def _bad(rogue, who, reason, how, k, good_q, good_v):
@@ -402,6 +415,7 @@ def test_the_follower_held_its_last_good_input_and_ignored_every_bad_message(bad
     assert not np.allclose(states[STEPS][0], sim[STEPS], rtol=0, atol=1e-9)
 
 
+@pytest.mark.realtime
 def test_realtime_the_same_bad_messages_are_rejected_counted_and_the_follower_goes_on(
     bad_input_realtime_run,
 ):
@@ -582,6 +596,7 @@ def test_lockstep_a_neighbour_that_sends_only_nan_stops_the_run_after_stale_afte
     assert 'Traceback' not in log
 
 
+@pytest.mark.realtime
 def test_realtime_a_neighbour_that_sends_only_nan_is_reported_stale(tmp_path):
     """
     Realtime goes on (it holds a silent input too), and reports follower 1 stale.

@@ -49,6 +49,7 @@ def test_hosted_followers_have_the_graph_edges_and_the_run_equals_the_simulation
     assert_equals_simulation(team)
 
 
+@pytest.mark.realtime
 @pytest.mark.slow
 def test_a_realtime_host_tracks_the_leader(tmp_path):
     from multiagent_ptc.recorded_run import load_run

@@ -120,6 +120,7 @@ def test_lockstep_run_equals_the_in_process_simulation(lockstep_team):
     assert_equals_simulation(lockstep_team['team'])
 
 
+@pytest.mark.realtime
 def test_realtime_run_tracks_the_leader(tmp_path):
     # 250 Hz and a torque limit above the nominal run's max |tau|: five processes at 1 kHz overrun
     # this 2-core machine (more so a loaded CI box), and stale inputs can destabilise the high-gain
@@ -359,6 +360,7 @@ def test_lockstep_run_with_outages_equals_the_simulation(tmp_path):
     assert cut == [300, 300, 500], cut
 
 
+@pytest.mark.realtime
 def test_realtime_run_with_an_outage_holds_reports_stale_and_tracks_again(tmp_path):
     from multiagent_ptc.recorded_run import load_run
 

@@ -165,6 +165,7 @@ def _realtime_run(tmp_path, path, params):
     return team, load_run(team.bag)
 
 
+@pytest.mark.realtime
 @pytest.mark.slow
 def test_realtime_team_with_20_percent_loss_on_every_link_tracks_within_2x_nominal(tmp_path):
     """

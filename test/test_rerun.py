@@ -154,6 +154,7 @@ def test_rerun_rejects_a_bad_agent_with_one_line(tmp_path):
     assert len(lines) == 1 and '--agent' in lines[0]
 
 
+@pytest.mark.realtime
 def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
     """A realtime run: the re-run uses the newest input of step <= k and reports how far it is."""
     from launching import Team

@@ -80,6 +80,7 @@ def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(t
         assert int(d['held_inputs']) == 0
 
 
+@pytest.mark.realtime
 def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_again(tmp_path):
     from multiagent_ptc.recorded_run import load_run
 
@@ -96,22 +97,16 @@ def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_
     )
     ckpt = tmp_path / 'checkpoints'
     ckpt.mkdir()
-    start = time.time() + 10.0
     team = Team(
         path,
         str(tmp_path),
         mode='realtime',
-        params={
-            'start_at': f'{start:.3f}',
-            'checkpoint_dir': str(ckpt),
-            'resume': 'true',
-            'stale_after': 0.3,
-        },
+        params={'checkpoint_dir': str(ckpt), 'resume': 'true', 'stale_after': 0.3},
     )
-    team.start()
-    time.sleep(max(0.0, start + 3.0 - time.time()))  # 3 s into the run
+    # the leader's start barrier, then 3 s into the run: every follower published t >= 3 s
+    t_kill = 3.0
+    team.start_stepping(sim_time=t_kill)
     team.procs['follower_1'].kill()
-    t_kill = time.time() - start
     time.sleep(1.0)
     team.start_node('follower_1_restarted', 'follower', {'agent_id': 1})
     codes = team.wait(timeout=120)
