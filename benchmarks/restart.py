@@ -123,20 +123,17 @@ def run_realtime(down: float, leader: str) -> dict:
     sections = {'simulation': {'dt': 0.004, 'torque_limit': 300.0}}
     if leader == 'slow':
         sections['leader'] = {'amplitude': [0.5, 0.5], 'frequency': [0.1, 0.1]}
-    start = time.time() + 10.0
     team = Team(
         scenario_file(work, 14.0, **sections),
         work,
         mode='realtime',
         params={
-            'start_at': f'{start:.3f}',
             'checkpoint_dir': os.path.join(work, 'ckpt'),
             'resume': 'true',
             'stale_after': 0.3,
         },
     )
-    team.start()
-    time.sleep(max(0.0, start + 3.0 - time.time()))
+    team.start_stepping(sim_time=3.0)  # the leader's start barrier, then 3 s into the run
     team.procs['follower_1'].kill()
     time.sleep(down)
     team.start_node('follower_1_restarted', 'follower', {'agent_id': 1})

@@ -79,7 +79,7 @@ def pytest_unconfigure(config):
 @pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
 def pytest_collection_modifyitems(config, items):
     """
-    The pytest-xdist groups (``--dist loadgroup``, make test).
+    Put the tests into pytest-xdist groups (``--dist loadgroup``, make test).
 
     A module's tests stay together on one worker (its module fixtures, a team run that several
     tests read, run once); the realtime tests run one after another on one worker: each needs the

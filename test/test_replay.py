@@ -195,6 +195,29 @@ def stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
+def passes_began(messages: list, n: int):
+    """
+    Return a predicate: the stamps of ``messages`` ((arrival, CDR) as they come) went back n times.
+
+    A looping replay's stamps go back where a pass starts again: n times, n passes after the first
+    began. ``.seen``: what it counted so far.
+    """
+    from multiagent_ptc.nodes.common import stamp_of_cdr
+
+    seen = {'n': 0, 'last': -1, 'back': 0}
+
+    def began() -> bool:
+        for _, data in messages[seen['n']:]:  # fmt: skip
+            s = stamp_of_cdr(data)
+            seen['back'] += s < seen['last']
+            seen['last'] = s
+        seen['n'] = len(messages)
+        return seen['back'] >= n
+
+    began.seen = seen
+    return began
+
+
 # --- 1. replay -> record again: the same messages ------------------------------------------------
 
 
@@ -322,7 +345,6 @@ def pacing_errors(arrivals: list[tuple[float, int]], log_of: dict[int, int], rat
 
 @pytest.mark.slow
 def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_the_chosen_topics():
-    from multiagent_ptc.nodes.common import stamp_of_cdr
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
@@ -365,17 +387,8 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
                 'no message after discovery'
             )
             pubs = listener.probe.node.get_publishers_info_by_topic('/leader/reference')
-            seen = {'n': 0, 'last': -1, 'boundaries': 0}
-
-            def two_pass_boundaries():  # the stamps go back where a pass starts again
-                for _, data in leader[seen['n']:]:  # fmt: skip
-                    s = stamp_of_cdr(data)
-                    seen['boundaries'] += s < seen['last']
-                    seen['last'] = s
-                seen['n'] = len(leader)
-                return seen['boundaries'] >= 2
-
-            assert listener.spin_until(two_pass_boundaries, 12.0), seen
+            two_pass_boundaries = passes_began(leader, 2)
+            assert listener.spin_until(two_pass_boundaries, 12.0), two_pass_boundaries.seen
         finally:
             listener.close()
         assert proc.poll() is None, proc.communicate()[1]
@@ -773,19 +786,8 @@ def test_loop_repeats_until_sigterm():
         # until a subscriber has seen the third pass begin (the stamps went back twice)
         listener = Listener(domain, {'/leader/reference': 'sensor_msgs/msg/JointState'})
         try:
-            got, seen = listener.got['/leader/reference'], {'n': 0, 'last': -1, 'back': 0}
-
-            def third_pass():
-                from multiagent_ptc.nodes.common import stamp_of_cdr
-
-                for _, data in got[seen['n']:]:  # fmt: skip
-                    s = stamp_of_cdr(data)
-                    seen['back'] += s < seen['last']
-                    seen['last'] = s
-                seen['n'] = len(got)
-                return seen['back'] >= 2
-
-            assert listener.spin_until(third_pass, DISCOVERY + 30), seen
+            third_pass = passes_began(listener.got['/leader/reference'], 2)
+            assert listener.spin_until(third_pass, DISCOVERY + 30), third_pass.seen
         finally:
             listener.close()
         assert proc.poll() is None
