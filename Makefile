@@ -41,7 +41,7 @@ simulate: venv
 	$(VENV)/bin/multiagent-ptc simulate config/paper.yaml --out $(OUT)/simulated
 
 test: venv
-	$(PYTEST) test
+	$(PYTEST) --durations=10 test
 
 # the unit tests only (under a minute): no node processes, no root, nothing slower than ~1 s
 test-fast: venv
@@ -49,7 +49,7 @@ test-fast: venv
 
 # the process tests beside two busy loops (a loaded CI box, a laptop with a browser open)
 test-load: venv
-	$(PYTEST) --cpu-hogs 2 -m slow test
+	$(PYTEST) --durations=10 --cpu-hogs 2 -m slow test
 
 # every benchmark, each prints its table and writes benchmarks/results/<name>.json (~25 min on 2 cores;
 # the lossy ones need root and nftables and say so otherwise)
