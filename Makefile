@@ -40,8 +40,11 @@ demo: venv
 simulate: venv
 	$(VENV)/bin/multiagent-ptc simulate config/paper.yaml --out $(OUT)/simulated
 
+# the realtime teams last: alone on the machine, one after another (each needs the wall clock to
+# itself; beside the parallel workers' teams they skip steps)
 test: venv
-	$(PYTEST) --durations=10 test
+	$(PYTEST) --durations=10 -m "not realtime" test
+	$(PY) -m pytest -q -m realtime test
 
 # the unit tests only (under a minute): no node processes, no root, nothing slower than ~1 s
 test-fast: venv

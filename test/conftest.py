@@ -83,7 +83,8 @@ def pytest_collection_modifyitems(config, items):
 
     A module's tests stay together on one worker (its module fixtures, a team run that several
     tests read, run once); the realtime tests run one after another on one worker: each needs the
-    wall clock to itself, and two realtime teams at once on 2 cores would fight over it.
+    wall clock to itself, and two realtime teams at once on 2 cores would fight over it (make test
+    runs them after the others, alone).
     """
     for item in items:
         realtime = item.get_closest_marker('realtime') is not None
