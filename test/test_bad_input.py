@@ -186,14 +186,12 @@ class Rogue:
         return m
 
     def close(self):
+        if getattr(self, 'nice', None) is not None:  # back to this test process's own priority
+            from multiagent_ptc.nodes.common import run_at_nice
+
+            run_at_nice(self.nice, self.probe.node.get_logger())
         self.executor.shutdown()
         self.probe.close()
-        if getattr(self, 'nice', None) is not None:  # back to this test process's own priority
-            for tid in os.listdir('/proc/self/task'):
-                try:
-                    os.setpriority(os.PRIO_PROCESS, int(tid), self.nice)
-                except OSError:  # a thread that ended meanwhile
-                    pass
 
 
 def _bad(rogue, who, reason, how, k, good_q, good_v):

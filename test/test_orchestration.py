@@ -228,11 +228,12 @@ def test_a_hanging_teardown_is_cut_short_with_the_nodes_exit_code():
 
 @pytest.mark.parametrize('code', [0, 1])
 def test_a_teardown_that_hangs_holding_the_interpreter_lock_still_exits_with_the_code(code):
-    # a C call that keeps the GIL (ctypes.PyDLL does not release it): no Python thread runs again
+    # a hang in a C call that keeps the GIL (ctypes.PyDLL does not release it; pause() returns
+    # only on a signal): no Python thread runs again
     program = (
         'import ctypes\nfrom multiagent_ptc.nodes.common import Teardown\n'
         f"t = Teardown('follower'); t.LIMIT = 0.5; t.arm(); t.code = {code}\n"
-        'ctypes.PyDLL(None).sleep(60)\n'
+        'ctypes.PyDLL(None).pause()\n'
     )
     t0 = time.monotonic()
     res = subprocess.run(

@@ -685,7 +685,7 @@ def run_at_nice(nice: int, logger) -> bool:
             "this machine may take this node's control period (diagnostics skipped_steps)"
         )
         return False
-    except (OSError, ProcessLookupError):  # a thread that ended meanwhile
+    except OSError:  # a thread that ended meanwhile
         pass
     return True
 

@@ -401,11 +401,14 @@ class Follower(ProcessNode):
                 f'follower_{self.number}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} '
                 f's): {bad[1]}; hint: {self.batch.divergence_hint(bad[1])}'
             )
+        self.publish_step(k, r.applied[0])
+
+    def publish_step(self, k: int, applied) -> None:
+        """After step k, computed or coasted: the checkpoint and diagnostics if due, the state."""
         if self.ckpt is not None and self.ckpt.due(k + 1):
-            self.save_checkpoint(
-                k + 1, r.applied[0]
-            )  # before the state goes out: a restart never skips a step
-        self.publish_state(k + 1, r.applied[0])
+            # before the state goes out: a restart never skips a step
+            self.save_checkpoint(k + 1, applied)
+        self.publish_state(k + 1, applied)
         if (k + 1) % self.diag_every == 0:
             self.publish_diagnostics(k + 1)
 
@@ -548,12 +551,7 @@ class Follower(ProcessNode):
         """
         self.skipped += 1
         self.overruns += first
-        applied = self.batch.coast(k)
-        if self.ckpt is not None and self.ckpt.due(k + 1):
-            self.save_checkpoint(k + 1, applied[0])
-        self.publish_state(k + 1, applied[0])
-        if (k + 1) % self.diag_every == 0:
-            self.publish_diagnostics(k + 1)
+        self.publish_step(k, self.batch.coast(k)[0])
 
     def realtime_step(self, k: int) -> None:
         """Step k in its period (:func:`pace_realtime`), with the newest inputs of step <= k."""
