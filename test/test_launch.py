@@ -158,7 +158,7 @@ def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):
     time.sleep(3.0)  # mid-run
     assert all(p.poll() is None for p in team.procs.values())
     codes = team.stop(signal.SIGINT)
-    assert codes == dict.fromkeys(team.procs, 0), {n: team.log(n)[-1500:] for n in team.procs}
+    assert codes == dict.fromkeys(team.procs, 0), team.logs()
     msgs = _read_rosbags(team.bag)
     assert len(msgs['/follower_1/joint_states']) > 10
 
@@ -271,16 +271,14 @@ def test_the_start_barrier_holds_the_team_for_a_slow_follower_past_timeout(tmp_p
         for i in (1, 3):
             probe.wait_for_stamp(state_topic(i), window * team.sc.simulation.dt, 90)
         time.sleep(3 * timeout)
-        assert all(p.poll() is None for p in team.procs.values()), {
-            n: team.log(n)[-1500:] for n in team.procs
-        }
+        assert all(p.poll() is None for p in team.procs.values()), team.logs()
         msg = JointState()  # the leader reads the stamp alone: follower_2 done
         set_stamp(msg.header.stamp, stamp_ns(team.sc.steps, team.sc.simulation.dt))
         stand_in.publish(msg)
         codes = team.wait(timeout=120)
     finally:
         probe.close()
-    assert codes == dict.fromkeys(codes, 0), {n: team.log(n)[-1500:] for n in team.procs}
+    assert codes == dict.fromkeys(codes, 0), team.logs()
 
 
 def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):

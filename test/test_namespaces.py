@@ -179,9 +179,7 @@ def test_two_namespaced_teams_share_a_domain(tmp_path):
     graphs = a.start_ready(inspect)
     codes = {'a': a.wait(timeout=180), 'b': b.wait(timeout=180)}
     for key, team in (('a', a), ('b', b)):
-        assert all(c == 0 for c in codes[key].values()), {
-            n: team.log(n)[-1500:] for n in team.procs
-        }
+        assert all(c == 0 for c in codes[key].values()), team.logs()
     for team in (a, b):
         assert_follower_topics_are_the_graph(team, graphs[team.namespace])
         lsubs, lpubs = graphs[team.namespace]['leader']

@@ -40,6 +40,28 @@ def script_env(**extra):
     return child_env(VIRTUAL_ENV=os.path.dirname(VENV_BIN), ROS_DOMAIN_ID=fresh_domain(), **extra)
 
 
+def wait_stepping(env, proc, sim_time=0.2, timeout=120.0):
+    """
+    Until each follower of the paper team in ``env``'s domain has published a state of ``sim_time``.
+
+    Start-up is then over (every node up, discovery and matching done), however loaded the machine.
+    """
+    from multiagent_ptc.nodes.common import state_topic
+    from multiagent_ptc.nodes.graph_probe import GraphProbe
+
+    probe = GraphProbe(int(env['ROS_DOMAIN_ID']))
+    try:
+        for i in range(1, 4):
+            try:
+                probe.wait_for_stamp(state_topic(i), sim_time, timeout)
+            except TimeoutError as exc:
+                os.killpg(proc.pid, signal.SIGKILL)
+                pytest.fail(f'{exc}; launch_team said: {proc.communicate()[1][-3000:]}')
+    finally:
+        probe.close()
+    assert proc.poll() is None
+
+
 def needs_entry_points():
     if not os.path.exists(os.path.join(VENV_BIN, 'follower')):
         pytest.skip("the package's entry points are not installed in this venv (run `make venv`)")
@@ -119,6 +141,7 @@ def test_launch_team_rejects_a_bad_scenario_with_exit_2(tmp_path):
 
 def test_launch_team_ctrl_c_stops_every_node_cleanly(tmp_path):
     needs_entry_points()
+    env = script_env()
     proc = subprocess.Popen(
         [
             'bash',
@@ -131,14 +154,13 @@ def test_launch_team_ctrl_c_stops_every_node_cleanly(tmp_path):
             '--no-analyze',
         ],
         cwd=REPO,
-        env=script_env(),
+        env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
     )
-    time.sleep(12.0)
-    assert proc.poll() is None
+    wait_stepping(env, proc)  # mid-run: the recorder is recording
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
     out, err = communicate(proc, timeout=60)
     assert proc.returncode == 130, out[-1500:] + err[-1500:]
@@ -150,17 +172,17 @@ def test_launch_team_ctrl_c_stops_every_node_cleanly(tmp_path):
 
 def test_launch_team_kills_a_node_that_hangs_in_shutdown_and_names_it(tmp_path):
     needs_entry_points()
+    env = script_env()
     proc = subprocess.Popen(
         ['bash', SCRIPT, short(tmp_path, 60.0), '--no-record', '--grace', '3'],
         cwd=REPO,
-        env=script_env(),
+        env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
     )
-    time.sleep(8.0)
-    assert proc.poll() is None
+    wait_stepping(env, proc)  # mid-run
     hung = subprocess.run(
         ['pgrep', '-s', str(proc.pid), '-f', 'agent_id:=2'], capture_output=True, text=True
     )
@@ -196,12 +218,18 @@ def test_params_file_with_a_wildcard_section_and_sigterm_exit_0(tmp_path):
             str(params),
         ],
         cwd=REPO,
-        env=child_env(ROS_DOMAIN_ID=fresh_domain()),
+        env=child_env(ROS_DOMAIN_ID=(domain := fresh_domain())),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(6.0)  # started and waiting for its peers
+    from multiagent_ptc.nodes.graph_probe import GraphProbe
+
+    probe = GraphProbe(domain)
+    try:  # up under the name the file's agent_id gives it, and waiting for its peers
+        probe.wait_for_nodes({'follower_2'}, timeout=120.0)
+    finally:
+        probe.close()
     assert proc.poll() is None, proc.communicate()[1]
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=30)

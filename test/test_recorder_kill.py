@@ -69,7 +69,7 @@ def test_a_killed_recorder_loses_at_most_the_recorder_lead_of_team_time(tmp_path
     try:
         deadline = time.monotonic() + 120
         while not seen or seen[-1][1] < 1500:  # 1.5 s into the run: stepping at full speed
-            assert time.monotonic() < deadline, {n: team.log(n)[-1500:] for n in team.procs}
+            assert time.monotonic() < deadline, team.logs()
             executor.spin_once(timeout_sec=0.05)
         killed_at = time.time()
         team.procs['recorder'].send_signal(signal.SIGKILL)
@@ -82,9 +82,7 @@ def test_a_killed_recorder_loses_at_most_the_recorder_lead_of_team_time(tmp_path
         probe.close()
         team.stop()  # whatever still runs after a failure
     assert codes['recorder'] == -signal.SIGKILL
-    assert all(codes[n] == 0 for n in codes if n != 'recorder'), {
-        n: team.log(n)[-1500:] for n in codes
-    }
+    assert all(codes[n] == 0 for n in codes if n != 'recorder'), team.logs(codes=codes)
     assert 'the recorder is gone' in team.log('leader')
     res = subprocess.run(
         [sys.executable, '-m', 'multiagent_ptc.cli', 'bag', 'recover', team.bag],

@@ -343,6 +343,22 @@ def pacing_errors(arrivals: list[tuple[float, int]], log_of: dict[int, int], rat
     return got[-1], want[-1], np.abs(diff - np.median(diff))
 
 
+def caught_up(arrivals: list[tuple[float, int]], log_of: dict[int, int], rate: float, slack: float):
+    """
+    The messages of a pass from the one on which a subscriber that joined mid-pass is caught up.
+
+    What was sent before it matched reaches it in one burst (transient local), faster than the
+    recorded pace, so the arrival lags the pace less and less; once the backlog is through, the lag
+    stays level. Caught up: the first message whose lag is within ``slack`` of the level (the
+    median lag over the pass's second half).
+    """
+    arr = np.array([a for a, _ in arrivals])
+    log = np.array([log_of[s] for _, s in arrivals], dtype=np.int64)
+    lag = (arr - arr[0]) - (log - log[0]) / 1e9 / rate
+    level = np.median(lag[len(lag) // 2 :])
+    return arrivals[int(np.argmax(lag <= level + slack)) :]
+
+
 @pytest.mark.slow
 def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_the_chosen_topics():
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
@@ -418,9 +434,9 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
     passes.append(cur)
     # --loop: the second pass is whole, from the start offset on (nothing lost)
     assert [s for _, s in passes[1]] == sorted(log_of, key=log_of.get)
-    # the pace: a whole pass, and the pass the subscriber joined, less its first 0.3 s (the
-    # messages sent while the subscriber was being matched arrive in one burst)
-    joined = [x for x in passes[0] if x[0] >= passes[0][0][0] + 0.3]
+    # the pace: a whole pass, and the pass the subscriber joined from where it caught up (the
+    # messages sent while it was being matched arrive in one burst)
+    joined = caught_up(passes[0], log_of, rate, 0.005 + mean_late)
     for name, p in (('whole pass', passes[1]), ('joined pass', joined)):
         if name == 'joined pass' and len(p) < 200:
             continue  # joined near the end of the pass

@@ -539,12 +539,13 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
     faulthandler.enable()
     stop = StopFlag()
     stop.install()  # first: a signal during start-up is a clean stop too
-    teardown = stop.teardown = Teardown(name)
     # Fast DDS publishes synchronously by default in Jazzy (the publishing thread delivers to every
     # matched reader); asynchronous publication measured 1.4x faster for the lockstep team here
     # (benchmarks/lockstep_speed.py). Reliable delivery is the same; a user's setting wins.
     os.environ.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'ASYNCHRONOUS')
     try:
+        # inside the try: its imports take a while on a loaded machine, and a signal then is a stop
+        teardown = stop.teardown = Teardown(name)
         import rclpy
         from rclpy.signals import SignalHandlerOptions
 
@@ -575,6 +576,7 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
         print(f'{name}: error: {exc}', file=sys.stderr)
         code = 1
     finally:
+        stop.immediate = False  # a signal during the clean-up below only sets the flag
         teardown.code = code
         teardown.arm()
         try:

@@ -391,9 +391,22 @@ class Team:
         ) as f:
             return f.read()
 
-    def failures(self, codes: dict[str, int], tail: int = 1500) -> dict[str, tuple[int, str]]:
+    def logs(self, names=None, tail: int = 1500, codes: dict[str, int] | None = None) -> str:
+        """
+        Return the end of each node's log (of ``names``, default every node), a section each.
+
+        A string, not a dict: an assertion message shows it whole (pytest cuts a dict's repr).
+        """
+        codes = codes or {}
+        return ''.join(
+            f'\n--- {n}' + (f' (exit code {codes[n]})' if n in codes else '') + ':\n'
+            + self.log(n)[-tail:]
+            for n in (self.procs if names is None else names)
+        )
+
+    def failures(self, codes: dict[str, int], tail: int = 1500) -> str:
         """Each node of ``codes`` that did not exit 0: its exit code and the end of its log."""
-        return {n: (c, self.log(n)[-tail:]) for n, c in codes.items() if c}
+        return self.logs([n for n, c in codes.items() if c], tail, codes)
 
     def wait(self, timeout: float) -> dict[str, int]:
         """
