@@ -35,7 +35,8 @@
 # The bags go to bags/ of this source tree unless --bags says otherwise. Runs localhost-only
 # (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in a free ROS domain of its own unless those variables
 # are already set (multiagent_ptc/team/domain.py). Exit code: 0 if every node exited 0; 1 naming
-# the node(s) that failed; 2 for bad arguments; 130 after Ctrl-C (SIGINT/SIGTERM), once every node
+# the node(s) that failed; 2 for bad arguments; 4 when every failure is a realtime follower that did
+# not keep time (docs/nodes.md); 130 after Ctrl-C (SIGINT/SIGTERM), once every node
 # has stopped cleanly and the bag is closed. A node still running --grace seconds after the stop is
 # killed and reported (exit code 1).
 set -uo pipefail

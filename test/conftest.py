@@ -29,6 +29,9 @@ import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PAPER = os.path.join(REPO, 'config', 'paper.yaml')
+# the parameters of a realtime run whose subject is not keeping time (tracking, outages, restarts):
+# it passes however many steps a loaded machine makes it miss (test_timekeeping.py is about those)
+NOT_TIMED = {'missed_steps_bound': 1.0}
 # What sits in the package root but is not its source, so the linters (test_flake8, test_pep257,
 # test_copyright, test_headers) leave it out: the venv, colcon's spaces when colcon runs in the
 # package itself, and recorded bags. ament's linters skip folders named with a leading '.' or '_'

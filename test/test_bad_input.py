@@ -34,7 +34,7 @@ import math
 import os
 import time
 
-from conftest import PAPER
+from conftest import NOT_TIMED, PAPER
 from launching import GraphProbe, Team
 from multiagent_ptc.core.inputs import REASONS
 import numpy as np
@@ -248,7 +248,7 @@ def _run(tmp, mode: str) -> dict:
 
     params = {'window': WINDOW, 'timeout': 30.0}
     if realtime:  # started by this test's start barrier (Rogue.start), as the leader would
-        params.update(stamp_horizon=HORIZON_RT)
+        params.update(stamp_horizon=HORIZON_RT, **NOT_TIMED)
     team = Team(path, str(tmp), mode=mode, record=False, params=params)
     proc = team.start_node('follower_2', 'follower', {'agent_id': 2})
     rogue = Rogue(team.domain, sc)
@@ -530,7 +530,7 @@ def _nan_neighbour(tmp, mode: str, stale_after: float):
     params = {'window': WINDOW, 'timeout': 30.0, 'stale_after': stale_after}
     start_at = time.time()
     if realtime:  # started by this test's start barrier (Rogue.start), as the leader would
-        params.update(stamp_horizon=HORIZON_RT)
+        params.update(stamp_horizon=HORIZON_RT, **NOT_TIMED)
     team = Team(path, str(tmp), mode=mode, record=False, params=params)
     proc = team.start_node('follower_2', 'follower', {'agent_id': 2})
     rogue = Rogue(team.domain, sc)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from conftest import child_env, REPO
+from conftest import child_env, NOT_TIMED, REPO
 from launching import (
     assert_equals_simulation,
     assert_follower_topics_are_the_graph,
@@ -60,6 +60,7 @@ def test_a_realtime_host_tracks_the_leader(tmp_path):
         str(tmp_path),
         mode='realtime',
         hosts=[[1, 2, 3]],
+        params=NOT_TIMED,
     )  # the leader's start barrier: every follower ready, then the start
     team.start()
     codes = team.wait(timeout=120)

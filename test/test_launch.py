@@ -25,7 +25,7 @@ import subprocess
 import sys
 import time
 
-from conftest import child_env, PAPER, REPO
+from conftest import child_env, NOT_TIMED, PAPER, REPO
 from launching import Team, team_graphs
 import numpy as np
 import pytest
@@ -126,7 +126,7 @@ def test_realtime_run_tracks_the_leader(tmp_path):
     # this 2-core machine (more so a loaded CI box), and stale inputs can destabilise the high-gain
     # loop (the overruns and late inputs are counted in the diagnostics)
     path = short_scenario(tmp_path, 2.0, simulation={'dt': 0.004, 'torque_limit': 300.0})
-    team = Team(path, str(tmp_path), mode='realtime')  # the leader's start barrier
+    team = Team(path, str(tmp_path), mode='realtime', params=NOT_TIMED)  # the start barrier
     team.start()
     codes = team.wait(timeout=120)
     assert all(c == 0 for c in codes.values()), team.failures(codes)
@@ -139,6 +139,12 @@ def test_realtime_run_tracks_the_leader(tmp_path):
     late = {
         i + 1: (d.get('late_inputs'), d.get('overruns')) for i, d in enumerate(run.diagnostics)
     }
+    # how each follower kept time: in its last diagnostics and its last line
+    for i, d in enumerate(run.diagnostics):
+        p50, p99, top = (float(d[f'lateness_{q}']) for q in ('p50', 'p99', 'max'))
+        assert 0 <= p50 <= p99 <= top and 0 <= float(d['missed_share']) <= 1, d
+        assert int(d['input_age_p99']) <= int(d['input_age_max']), d
+        assert f'lateness p50 {p50:.2f} / p99 {p99:.2f}' in team.log(f'follower_{i + 1}')
     assert ok.mean() > 0.95, late
     # close to the simulator's band, not equal: on a loaded machine overruns and late inputs
     # perturb it for a while (counted in the diagnostics), so most of the time and the median of
@@ -374,7 +380,7 @@ def test_realtime_run_with_an_outage_holds_reports_stale_and_tracks_again(tmp_pa
         path,
         str(tmp_path),
         mode='realtime',
-        params={'stale_after': 0.2},
+        params={'stale_after': 0.2, **NOT_TIMED},
     )
     team.start()
     codes = team.wait(timeout=120)

@@ -29,7 +29,7 @@ import subprocess
 import sys
 import time
 
-from conftest import child_env, PAPER, REPO
+from conftest import child_env, NOT_TIMED, PAPER, REPO
 from launching import Team
 from multiagent_ptc.core.errors import ConfigError
 from multiagent_ptc.core.loss import check_drop_parameters, Dropper
@@ -157,7 +157,7 @@ def _realtime_run(tmp_path, path, params):
         path,
         str(tmp_path),
         mode='realtime',
-        params=params,
+        params={**params, **NOT_TIMED},
     )
     team.start()
     codes = team.wait(timeout=150)

@@ -42,7 +42,7 @@ def script_env(**extra):
 
 def wait_stepping(env, proc, sim_time=0.2, timeout=120.0):
     """
-    Until each follower of the paper team in ``env``'s domain has published a state of ``sim_time``.
+    Wait until each follower of the paper team in ``env``'s domain sent a state of ``sim_time``.
 
     Start-up is then over (every node up, discovery and matching done), however loaded the machine.
     """

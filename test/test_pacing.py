@@ -84,6 +84,22 @@ def test_a_step_that_takes_two_periods_makes_the_next_ones_coast_and_the_loop_ca
         assert 100.0 + k * dt <= t < 100.0 + (k + 1) * dt
 
 
+def test_coasting_slower_than_a_period_still_computes_a_step_every_pass():
+    clock, dt = FakeClock(), 0.004
+    stepped, coasted = [], []
+
+    def step(k):
+        stepped.append(k)
+
+    def coast(k, first):
+        coasted.append(k)
+        clock.t += 2 * dt  # each skipped step costs two periods: the loop never catches up
+
+    pace_realtime(clock.t - 3.5 * dt, 0, 200, dt, clock.spin, coast, step, clock=clock)
+    assert stepped[:2] == [3, 9] and len(stepped) > 3  # after 3 coasted, after 5 more, ...
+    assert sorted(stepped + coasted) == list(range(200))
+
+
 def test_coast_moves_the_arm_under_the_held_tau_and_leaves_theta_and_the_trigger(paper):
     batch = AgentBatch(paper, [0, 1, 2])
     nbr = batch.team_neighbour_array()

@@ -343,9 +343,9 @@ def pacing_errors(arrivals: list[tuple[float, int]], log_of: dict[int, int], rat
     return got[-1], want[-1], np.abs(diff - np.median(diff))
 
 
-def caught_up(arrivals: list[tuple[float, int]], log_of: dict[int, int], rate: float, slack: float):
+def caught_up(arrivals: list[tuple[float, int]], log_of: dict[int, int], rate, slack: float):
     """
-    The messages of a pass from the one on which a subscriber that joined mid-pass is caught up.
+    Return the messages of a pass from the one where a subscriber that joined it is caught up.
 
     What was sent before it matched reaches it in one burst (transient local), faster than the
     recorded pace, so the arrival lags the pace less and less; once the backlog is through, the lag
@@ -355,8 +355,8 @@ def caught_up(arrivals: list[tuple[float, int]], log_of: dict[int, int], rate: f
     arr = np.array([a for a, _ in arrivals])
     log = np.array([log_of[s] for _, s in arrivals], dtype=np.int64)
     lag = (arr - arr[0]) - (log - log[0]) / 1e9 / rate
-    level = np.median(lag[len(lag) // 2 :])
-    return arrivals[int(np.argmax(lag <= level + slack)) :]
+    level = np.median(lag[len(lag) // 2:])
+    return arrivals[int(np.argmax(lag <= level + slack)):]
 
 
 @pytest.mark.slow

@@ -23,7 +23,7 @@ import os
 import subprocess
 import sys
 
-from conftest import child_env, REPO
+from conftest import child_env, NOT_TIMED, REPO
 import numpy as np
 import pytest
 
@@ -169,7 +169,7 @@ def test_rerun_of_a_realtime_bag_reports_the_difference(tmp_path):
     path = tmp_path / 'rt.yaml'
     path.write_text(yaml.safe_dump(data))
     # the leader's start barrier: every follower ready, then the start
-    team = Team(str(path), str(tmp_path), mode='realtime')
+    team = Team(str(path), str(tmp_path), mode='realtime', params=NOT_TIMED)
     team.start()
     codes = team.wait(timeout=120)
     assert all(c == 0 for c in codes.values()), team.failures(codes)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 
+from conftest import NOT_TIMED
 from launching import assert_equals_simulation, Team
 import numpy as np
 import pytest
@@ -101,7 +102,7 @@ def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_
         path,
         str(tmp_path),
         mode='realtime',
-        params={'checkpoint_dir': str(ckpt), 'resume': 'true', 'stale_after': 0.3},
+        params={'checkpoint_dir': str(ckpt), 'resume': 'true', 'stale_after': 0.3, **NOT_TIMED},
     )
     # the leader's start barrier, then 3 s into the run: every follower published t >= 3 s
     t_kill = 3.0

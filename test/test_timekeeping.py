@@ -45,10 +45,10 @@ def test_percentiles_and_counts_are_numpys_to_a_bin(samples, skipped):
         got = tk.lateness_at(q)
         if want < LATENESS_RANGE:  # resolved: the bin's lower edge
             assert got == pytest.approx(np.floor(want * LATENESS_BINS) / LATENESS_BINS)
-        else:  # beyond the range: the last bin
-            assert got == pytest.approx(LATENESS_RANGE)
-        want_age = np.percentile(age, q, method='inverted_cdf')
-        assert tk.age_at(q) == min(int(want_age), AGE_RANGE)
+        else:  # beyond the range: the maximum, an upper bound
+            assert got == late.max()
+        want_age = int(np.percentile(age, q, method='inverted_cdf'))
+        assert tk.age_at(q) == (want_age if want_age < AGE_RANGE else age.max())
     assert tk.lateness_at(100) == late.max() and tk.age_at(100) == age.max()
     assert tk.overruns == int((late > 1.0).sum())
     assert tk.skipped == skipped and tk.fell_behind == (1 if skipped else 0)
@@ -76,3 +76,35 @@ def test_an_empty_run_kept_time_and_a_bad_bound_is_refused():
     assert Timekeeping().summary()['lateness_p99'] == 0.0
     with pytest.raises(ValueError):
         Timekeeping(1.5)
+
+
+@pytest.mark.realtime
+@pytest.mark.slow
+def test_a_realtime_team_that_cannot_keep_time_does_not_exit_0(tmp_path):
+    """The paper team at 10 kHz in one host: far more than this machine can step in time."""
+    import subprocess
+    import sys
+
+    from conftest import child_env, PAPER, REPO
+    from multiagent_ptc.team import fresh_domain
+    import yaml
+
+    data = yaml.safe_load(open(PAPER, encoding='utf-8'))
+    data['simulation'].update(dt=0.0001, horizon=0.3)
+    path = tmp_path / 'fast.yaml'
+    path.write_text(yaml.safe_dump(data))
+    res = subprocess.run(
+        [sys.executable, '-m', 'multiagent_ptc.team', str(path), '--mode', 'realtime']
+        + ['--hosts', '1', '--no-record'],
+        cwd=REPO,
+        env=child_env(ROS_DOMAIN_ID=fresh_domain()),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    # 4: it ran to its end late; 1: its arms diverged while they coasted (the line says why)
+    assert res.returncode in (1, 4), res.stdout[-2000:] + res.stderr[-2000:]
+    out = res.stdout + res.stderr
+    assert 'did not keep time: ' in out and 'steps missed' in out, out[-3000:]
+    if res.returncode == 4:
+        assert 'host_1 (exit code 4: did not keep time)' in out, out[-3000:]

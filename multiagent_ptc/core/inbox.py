@@ -123,6 +123,7 @@ class Link:
             {} if repeats and mode == LOCKSTEP else None
         )  # step -> the sample used there
         self.newest = -1  # the newest step received
+        self.age = 0  # realtime: steps between the step an input was used at and its own step
         self.stale_since = None  # realtime: the step it went stale at, while it is
         self.held_run = 0  # lockstep: the steps held in a row since the last good sample used
         for name in COUNTERS:
@@ -265,6 +266,7 @@ class Link:
         used = k if k in buf else newest_step(buf, k)
         if used != k:
             self.late += 1
+        self.age = k - (0 if used is None else used)  # the initial value is step 0's
         item = self.initial if used is None else buf[used]
         if len(buf) > self.prune:
             newest = max(buf)
@@ -414,6 +416,11 @@ class Inbox:
                         'diagnostics held_inputs)'
                     )
         return self.batch.neighbour_array(states), leader
+
+    @property
+    def input_age(self) -> int:
+        """Realtime: the age of the oldest input the last :meth:`inputs` returned, in steps."""
+        return max((link.age for link in self.links.values()), default=0)
 
     def starved(self) -> str | None:
         """

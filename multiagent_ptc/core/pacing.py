@@ -42,18 +42,20 @@ def pace_realtime(
     whole period has passed before it could start (the process was late: a loaded machine, a slow
     start) is skipped, so that a late follower catches up with the wall clock instead of
     stretching its time: its arm moves on under the held tau, as a real arm does under its last
-    command, and the team's clocks stay together. ``clock``: epoch seconds (``time.time``).
+    command, and the team's clocks stay together. The steps to skip are the ones gone when the
+    loop looks, and the step after them is computed however long coasting them took: every pass
+    computes a step, also where coasting costs more than a period. ``clock``: epoch seconds
+    (``time.time``).
     """
     k = k0
     while k < K:
         target = start + k * dt
         while (now := clock()) < target:
             spin(min(0.05, target - now))
-        first = True
-        while k < K and clock() >= start + (k + 1) * dt:
-            coast(k, first)
-            first = False
-            k += 1
+        gone = min(int((now - start) / dt), K) - k  # steps k .. k + gone - 1: their periods passed
+        for j in range(gone):
+            coast(k + j, j == 0)
+        k += max(gone, 0)
         if k < K:
             step(k)
             k += 1

@@ -31,7 +31,8 @@ controller at that rate. The follower exits :data:`EXIT_LATE` after such a run.
 
 Both distributions are histograms of fixed size (the memory stays the same however long the run):
 lateness in :data:`LATENESS_BINS` bins per step up to :data:`LATENESS_RANGE` steps, ages in whole
-steps up to :data:`AGE_RANGE`; anything beyond falls in the last bin (the maxima stay exact).
+steps up to :data:`AGE_RANGE`; anything beyond falls in the last bin (the maxima stay exact), and a
+percentile there is given as the maximum (an upper bound).
 """
 
 from __future__ import annotations
@@ -100,13 +101,15 @@ class Timekeeping:
 
     def lateness_at(self, q: float) -> float:
         """Return the ``q``-th percentile of the lateness, in steps (to 1/LATENESS_BINS)."""
-        if q >= 100:
+        b = _percentile(self.lateness, q)
+        if q >= 100 or b == len(self.lateness) - 1:  # past the range: the maximum bounds it
             return self.max_lateness
-        return min(_percentile(self.lateness, q) / LATENESS_BINS, self.max_lateness)
+        return min(b / LATENESS_BINS, self.max_lateness)
 
     def age_at(self, q: float) -> int:
         """Return the ``q``-th percentile of the input age, in steps."""
-        return self.max_age if q >= 100 else min(_percentile(self.ages, q), self.max_age)
+        b = _percentile(self.ages, q)
+        return self.max_age if q >= 100 or b == AGE_RANGE else min(b, self.max_age)
 
     def summary(self) -> dict:
         """Return the numbers a follower's diagnostics and last line carry."""
@@ -132,7 +135,7 @@ class Timekeeping:
         )
 
     def failure(self) -> str | None:
-        """Say why the run did not keep time (more than ``bound`` of its steps missed), else None."""
+        """Say why the run did not keep time (over ``bound`` of its steps missed), else None."""
         if self.missed_share <= self.bound:
             return None
         return (

@@ -45,6 +45,7 @@ import threading
 import time
 
 from ..core.errors import ConfigError
+from ..core.timekeeping import EXIT_LATE
 
 LEADER_TOPIC = 'leader/reference'
 CLOCK_TOPIC = 'clock'
@@ -426,6 +427,10 @@ class NodeFailure(RuntimeError):
     """A run cannot go on (a neighbour vanished, a timeout, divergence): one line, exit code 1."""
 
 
+class LateRun(NodeFailure):
+    """A realtime follower ran to its end but did not keep time: one line, exit code 4."""
+
+
 class Stopped(Exception):
     """SIGINT/SIGTERM arrived: shut down cleanly, exit code 0."""
 
@@ -533,7 +538,8 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
     """
     Run ``body(args, stop)`` inside an rclpy context; map outcomes to exit codes.
 
-    0: finished or stopped by SIGINT/SIGTERM; 1: NodeFailure; 2: bad scenario or parameter.
+    0: finished or stopped by SIGINT/SIGTERM; 1: NodeFailure; 2: bad scenario or parameter; 4
+    (:data:`~multiagent_ptc.core.timekeeping.EXIT_LATE`): a realtime run that did not keep time.
     """
     # a crash in the middleware (SIGSEGV, SIGABRT) leaves the Python stack in the node's log
     faulthandler.enable()
@@ -574,7 +580,7 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
         code = 2
     except NodeFailure as exc:
         print(f'{name}: error: {exc}', file=sys.stderr)
-        code = 1
+        code = EXIT_LATE if isinstance(exc, LateRun) else 1
     finally:
         stop.immediate = False  # a signal during the clean-up below only sets the flag
         teardown.code = code
@@ -937,8 +943,8 @@ def run_node(make, name: str, argv: list[str] | None = None) -> int:
         stop.check()
         try:
             node.run()
-        except NodeFailure:
-            stop.teardown.code = 1
+        except NodeFailure as exc:
+            stop.teardown.code = EXIT_LATE if isinstance(exc, LateRun) else 1
             raise
         except ConfigError:
             stop.teardown.code = 2

@@ -38,6 +38,7 @@ from .common import (
     declare_seconds,
     DIAGNOSTICS_PERIOD,
     diagnostics_topic,
+    LateRun,
     LEADER_TOPIC,
     LIVELINESS_LEASE,
     NodeFailure,
@@ -57,6 +58,7 @@ from ..core import checkpoint
 from ..core.outage import LEADER
 from ..core.pacing import pace_realtime
 from ..core.stamps import stamp_ns
+from ..core.timekeeping import MISSED_BOUND, Timekeeping
 
 
 class Follower(ProcessNode):
@@ -122,6 +124,15 @@ class Follower(ProcessNode):
         resume = declare(
             node, 'resume', False, "start from this follower's checkpoint if there is one"
         )
+        missed_bound = declare(
+            node,
+            'missed_steps_bound',
+            MISSED_BOUND,
+            'realtime: the share of its steps a follower may miss (skipped or more than a period '
+            'late) and still keep time; past it the run exits 4',
+        )
+        if not 0.0 <= missed_bound <= 1.0:
+            raise ConfigError('missed_steps_bound', 'must be a share in 0..1', missed_bound)
         if drop_rate > 0 and self.mode != 'realtime':
             raise ConfigError(
                 'drop_rate',
@@ -243,8 +254,7 @@ class Follower(ProcessNode):
         )
         self.expect_tau_subs = 1 if self.record else 0
         self.start_executor()
-        self.overruns = 0  # realtime: the times this follower fell a period or more behind
-        self.skipped = 0  # realtime: the steps it skipped then (the arm coasted)
+        self.timekeeping = Timekeeping(missed_bound)  # realtime: lateness, misses, input ages
         self._last_rx = time.monotonic()
 
     # -- crash and restart
@@ -354,10 +364,10 @@ class Follower(ProcessNode):
             'events': self.events,
             'last_inter_event_s': repr(self.last_gap),
             'late_inputs': inbox.total('late'),
-            'overruns': self.overruns,
-            'skipped_steps': self.skipped,
             'mode': self.mode,
         }
+        if self.mode == 'realtime':
+            values.update(self.timekeeping.summary())
         values.update({f'rejected_{reason}': n for reason, n in rejected.items()})
         values.update(
             held_inputs=held,
@@ -397,10 +407,14 @@ class Follower(ProcessNode):
             self.tau_pub.publish(self._joint_state(k, effort=r.tau[0]))
         bad = self.batch.check()
         if bad is not None:
-            raise NodeFailure(
+            why = (
                 f'follower_{self.number}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} '
-                f's): {bad[1]}; hint: {self.batch.divergence_hint(bad[1])}'
+                f's): {bad[1]}'
             )
+            late = self.timekeeping.failure() if self.mode == 'realtime' else None
+            if late is not None:  # the arm coasted under a held tau: the cause is the clock
+                raise NodeFailure(f'{why}; before that it {late}')
+            raise NodeFailure(f'{why}; hint: {self.batch.divergence_hint(bad[1])}')
         self.publish_step(k, r.applied[0])
 
     def publish_step(self, k: int, applied) -> None:
@@ -545,12 +559,11 @@ class Follower(ProcessNode):
         """
         Step k's time has passed before it was computed: the arm moves on under the held tau.
 
-        Counted (diagnostics ``skipped_steps``; ``overruns``: the times this follower fell behind,
-        ``first`` of a run of skipped steps); the arm's state still goes out, as a real arm's does
-        while its controller is late.
+        Counted (:class:`~multiagent_ptc.core.timekeeping.Timekeeping`: diagnostics
+        ``skipped_steps``); the arm's state still goes out, as a real arm's does while its
+        controller is late.
         """
-        self.skipped += 1
-        self.overruns += first
+        self.timekeeping.skip(first)
         self.publish_step(k, self.batch.coast(k)[0])
 
     def realtime_step(self, k: int) -> None:
@@ -561,6 +574,9 @@ class Follower(ProcessNode):
             self.executor.spin_once(timeout_sec=0)
         self.inbox.watch(k)
         self.after_step(k, self.batch.step(k, *self.inbox.inputs(k)))
+        # how long after its time step k's state and tau went out, in steps
+        lateness = (time.time() - (self.rt_start + k * self.dt)) / self.dt
+        self.timekeeping.step(lateness, self.inbox.input_age)
 
     def run_realtime(self) -> None:
         """Step on the wall clock at dt from the start, with the newest inputs of step <= k."""
@@ -602,7 +618,11 @@ class Follower(ProcessNode):
                 else ''
             )
             + (f'; {dropped} inputs dropped (drop_rate)' if dropped else '')
+            + (f'; {self.timekeeping.line()}' if self.mode == 'realtime' else '')
         )
+        late = self.timekeeping.failure() if self.mode == 'realtime' else None
+        if late is not None:
+            raise LateRun(f'follower_{self.number}: {late}')
 
     def run(self) -> None:
         self.prepare()

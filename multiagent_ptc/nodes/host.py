@@ -34,7 +34,9 @@ saves is a process per follower: the interpreter, rclpy, Pinocchio and numba are
 and memory against one process per follower).
 
 A failure of any hosted follower (no input within ``timeout``, divergence) stops the host with exit
-code 1 naming it; a bad scenario, agent list or parameter, exit code 2.
+code 1 naming it; a bad scenario, agent list or parameter, exit code 2; a realtime run in which a
+hosted follower did not keep time, exit code 4 naming each such follower (after every follower's
+last line).
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from __future__ import annotations
 import sys
 import time
 
-from .common import peek_parameter, resolve_scenario, run_node, StopFlag
+from .common import LateRun, peek_parameter, resolve_scenario, run_node, StopFlag
 from ..core.errors import ConfigError
 
 PROCESS_NAME = 'follower_host'
@@ -118,8 +120,14 @@ class FollowerHost:
         for f in self.followers:
             f.prepare()
         (self.run_lockstep if self.mode == 'lockstep' else self.run_realtime)()
+        late = []  # every follower's last line and diagnostics go out, then the late ones fail
         for f in self.followers:
-            f.finish()
+            try:
+                f.finish()
+            except LateRun as exc:
+                late.append(str(exc))
+        if late:
+            raise LateRun('; '.join(late))
 
     def run_lockstep(self) -> None:
         for f in self.followers:

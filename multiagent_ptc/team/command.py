@@ -23,7 +23,9 @@ Runs in the domain and with the discovery range of :mod:`multiagent_ptc.team.dom
 ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE if set, else a free domain and LOCALHOST.
 Exit code: 0 if every node exited 0; 1 naming the node(s) that failed; 2 for bad arguments (one
 line, before any node starts) and when every node that failed refused to start with exit code 2
-(a bad parameter, or another team in the domain and namespace: see ``--namespace``); 130 after
+(a bad parameter, or another team in the domain and namespace: see ``--namespace``); 4 when every
+node that failed is a realtime follower (or host) that ran to its end without keeping time (its
+line says by how much; the bag is analysed as usual, the others were not stopped); 130 after
 Ctrl-C (SIGINT/SIGTERM), once every node has stopped cleanly and the bag is closed. A node still
 running --grace seconds after the stop is killed and reported (exit code 1).
 """
@@ -43,6 +45,7 @@ from .domain import discovery_range, node_env, resolve_domain
 from .launcher import find_executables, host_blocks, own_pythonpath, Team
 from ..cli.common import COUNT, EXIT_INPUT, Parser, POSITIVE, POSITIVE_INT
 from ..core.errors import ConfigError
+from ..core.timekeeping import EXIT_LATE
 from ..nodes.common import TIMEOUT, WINDOW
 
 PROG = 'team'
@@ -262,16 +265,21 @@ def main(argv: list[str] | None = None) -> int:
         stopped = {-signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM}
         codes = [code for code in team.codes.values() if code not in stopped]
         refused = EXIT_INPUT in codes and all(code in (0, EXIT_INPUT) for code in codes)
-        return EXIT_INPUT if refused else EXIT_FAILED
-    if interrupted:
+        # every failure a realtime follower that ran to its end without keeping time: exit 4
+        late = EXIT_LATE in codes and all(code in (0, EXIT_LATE) for code in codes)
+        if not late or interrupted:
+            return EXIT_INPUT if refused else EXIT_FAILED
+    elif interrupted:
         _say(f'interrupted; every node stopped cleanly (bag, if recording: {run["bag"]})')
         return EXIT_INTERRUPTED
-    print(f'{PROG}: all {len(team.procs)} nodes exited 0 in {t1 - t0:.1f} s', flush=True)
+    else:
+        print(f'{PROG}: all {len(team.procs)} nodes exited 0 in {t1 - t0:.1f} s', flush=True)
+    # a run that did not keep time ran to its end: its bag and metrics show how it went
     if args.record:
         print(f'{PROG}: bag {run["bag"]}', flush=True)
         if args.analyze and analyze(run['bag'], run['out'], run['domain']) != 0:
             return EXIT_FAILED
-    return EXIT_OK
+    return EXIT_LATE if failed else EXIT_OK
 
 
 if __name__ == '__main__':

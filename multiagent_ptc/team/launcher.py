@@ -49,6 +49,7 @@ import threading
 import time
 
 from .domain import DISCOVERY_RANGE, fresh_domain, node_env
+from ..core.timekeeping import EXIT_LATE
 
 # node module (multiagent_ptc.nodes.<module>) -> its console script (setup.py)
 NODE_EXECUTABLES = {
@@ -72,6 +73,11 @@ def own_pythonpath() -> str | None:
         if os.path.basename(PACKAGE_ROOT) in ('site-packages', 'dist-packages')
         else PACKAGE_ROOT
     )
+
+
+def failure_kind(returncode: int) -> str:
+    """Return what a node's exit code says beyond failing (``': did not keep time'`` for 4)."""
+    return ': did not keep time' if returncode == EXIT_LATE else ''
 
 
 def exit_code(returncode: int) -> int:
@@ -517,8 +523,8 @@ class Team:
                     continue
                 self.codes[name] = rc
                 if rc != 0:
-                    failed.append(f'{name} (exit code {exit_code(rc)})')
-                    if kill_at is None:
+                    failed.append(f'{name} (exit code {exit_code(rc)}{failure_kind(rc)})')
+                    if kill_at is None and rc != EXIT_LATE:  # a late follower ran to its end
                         stop_all()
             if not live:
                 break
