@@ -18,6 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from multiagent_ptc.core.timekeeping import (
     AGE_RANGE,
+    from_diagnostics,
     LATENESS_BINS,
     LATENESS_RANGE,
     MISSED_BOUND,
@@ -69,6 +70,17 @@ def test_a_run_keeps_time_up_to_the_bound_and_not_past_it():
     why = tk.failure()
     assert why.startswith('did not keep time: ') and 'missed_steps_bound' in why
     assert f'{missed + 1} of {steps + 1} steps missed' in why
+
+
+def test_the_diagnostics_strings_give_the_summary_back():
+    tk = Timekeeping()
+    for k in range(500):
+        tk.step((k % 7) / 3.0, k % 5)
+    tk.skip(True)
+    values = {key: str(value) for key, value in tk.summary().items()}  # as KeyValues carry them
+    assert from_diagnostics({**values, 'step': '500'}) == tk.summary()
+    del values['input_age_max']
+    assert from_diagnostics(values) is None  # a lockstep follower's diagnostics
 
 
 def test_an_empty_run_kept_time_and_a_bad_bound_is_refused():

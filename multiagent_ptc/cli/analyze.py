@@ -58,6 +58,7 @@ def _run(args, rec, out) -> int:
     import numpy as np
 
     from ..core import metrics as metrics_mod
+    from ..core import timekeeping
     from ..core.errors import ConfigError
     from ..core.metrics import agent_metrics
 
@@ -93,6 +94,13 @@ def _run(args, rec, out) -> int:
         f'for {last * c["agents"]} agent-steps '
         f'({100 * (1 - sum(r.events for r in rows) / (last * c["agents"])):.1f}% saved)'
     )
+    # realtime: how each follower kept its clock (its last diagnostics)
+    kept = [timekeeping.from_diagnostics(d) for d in rec.diagnostics]
+    kept = [{'agent': i + 1, **t} for i, t in enumerate(kept) if t is not None]
+    tables = []
+    if kept:
+        heading = 'timekeeping (realtime; lateness and input age in steps):'
+        tables.append((heading, kept, timekeeping.COLUMNS))
     outages = _bag_outages(args.bag)
     outage_rows = (
         metrics_mod.outage_metrics(times, q, yd, rec.events[:last], outages, c['nu'])
@@ -109,10 +117,12 @@ def _run(args, rec, out) -> int:
             'steps_scored': last,
             'wall_span_s': span,
             'messages': rec.counts,
+            **({'timekeeping': kept} if kept else {}),
         },
         (*scored, c['joint_names']),
         c['name'] + ' (bag)',
         outages=outages,
         outage_rows=outage_rows,
+        tables=tables,
     )
     return EXIT_OK

@@ -339,7 +339,15 @@ def simulate_with_progress(scen, label: str):
 
 
 def report(
-    args, out, rows, payload: dict, samples: tuple, title: str, outages=None, outage_rows=()
+    args,
+    out,
+    rows,
+    payload: dict,
+    samples: tuple,
+    title: str,
+    outages=None,
+    outage_rows=(),
+    tables=(),
 ) -> None:
     """
     Return the per-agent table.
@@ -347,7 +355,7 @@ def report(
     With ``--out`` (``out``: its :class:`OutFolder`), metrics.json (``payload`` + the scores) and,
     unless ``--no-figures``, the paper's figures from ``samples`` (the arguments of
     plots.run_figures). With outages (core/outage.py): their table too, ``outages`` in
-    metrics.json, shaded figures.
+    metrics.json, shaded figures. ``tables``: (heading, rows, columns) printed after those.
     """
     from ..core import metrics as metrics_mod
     from ..core.metrics import AGENT_COLUMNS, format_table, team_summary
@@ -359,6 +367,9 @@ def report(
             'there):'
         )
         print(format_table(metrics_mod.outage_rows(outage_rows), metrics_mod.OUTAGE_COLUMNS))
+    for heading, table_rows, columns in tables:
+        print(heading)
+        print(format_table(table_rows, columns))
     if out is None:
         return
     extra = {}

@@ -112,7 +112,7 @@ class Timekeeping:
         return self.max_age if q >= 100 or b == AGE_RANGE else min(b, self.max_age)
 
     def summary(self) -> dict:
-        """Return the numbers a follower's diagnostics and last line carry."""
+        """Return what a follower's diagnostics and last line carry (:data:`SUMMARY_TYPES`)."""
         return {
             'lateness_p50': self.lateness_at(50),
             'lateness_p99': self.lateness_at(99),
@@ -142,3 +142,36 @@ class Timekeeping:
             f'did not keep time: {100 * self.missed_share:.1f} % of its steps missed (bound '
             f'{100 * self.bound:g} %, missed_steps_bound): {self.line()}'
         )
+
+
+#: The keys of :meth:`Timekeeping.summary` with their types (a diagnostics value is a string).
+SUMMARY_TYPES = {
+    'lateness_p50': float,
+    'lateness_p99': float,
+    'lateness_max': float,
+    'overruns': int,
+    'skipped_steps': int,
+    'missed_share': float,
+    'input_age_p99': int,
+    'input_age_max': int,
+}
+
+#: The timekeeping table of ``analyze`` for a realtime bag (metrics.format_table columns).
+COLUMNS = [
+    ('agent', 'agent', 'd'),
+    ('late p50', 'lateness_p50', '.2f'),
+    ('late p99', 'lateness_p99', '.2f'),
+    ('late max', 'lateness_max', '.2f'),
+    ('overran', 'overruns', 'd'),
+    ('skipped', 'skipped_steps', 'd'),
+    ('missed', 'missed_share', '%'),
+    ('age p99', 'input_age_p99', 'd'),
+    ('age max', 'input_age_max', 'd'),
+]
+
+
+def from_diagnostics(values: dict) -> dict | None:
+    """Return a follower's timekeeping from its diagnostics' KeyValues (None: it has none)."""
+    if not all(key in values for key in SUMMARY_TYPES):
+        return None
+    return {key: kind(values[key]) for key, kind in SUMMARY_TYPES.items()}
