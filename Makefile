@@ -50,9 +50,11 @@ test: venv
 test-fast: venv
 	$(PY) -m pytest -q -m "not slow" test
 
-# the process tests beside two busy loops (a loaded CI box, a laptop with a browser open)
+# the process tests beside two busy loops (a loaded CI box, a laptop with a browser open); the
+# realtime teams after the others, as in `make test`, with the busy loops beside them too
 test-load: venv
-	$(PYTEST) --durations=10 --cpu-hogs 2 -m slow test
+	$(PYTEST) --durations=10 --cpu-hogs 2 -m "slow and not realtime" test
+	$(PY) -m pytest -q --cpu-hogs 2 -m realtime test
 
 # every benchmark, each prints its table and writes benchmarks/results/<name>.json (~25 min on 2 cores;
 # the lossy ones need root and nftables and say so otherwise)
