@@ -106,6 +106,13 @@ def test_check_namespace():
     assert check_namespace(None) == check_namespace('') == check_namespace('/') == '/'
     assert check_namespace('team_a') == check_namespace('/team_a') == '/team_a'
     assert check_namespace('/lab/arm_2') == '/lab/arm_2'
+    # every name under it fits rmw's bound: /NS/follower_<N>/set_parameters_atomically the longest
+    from multiagent_ptc.nodes.common import LONGEST_NODE_NAME, NAME_MAX
+
+    room = NAME_MAX - len(f'/follower_12/{LONGEST_NODE_NAME}')
+    assert check_namespace('/' + 'n' * (room - 1), agents=12) == '/' + 'n' * (room - 1)
+    with pytest.raises(ConfigError, match=f'at most {room} characters'):
+        check_namespace('/' + 'n' * room, agents=12)
     for bad in ('1team', '/team a', '/team_a/', '//x', 'a-b', '/x/~'):
         with pytest.raises(ConfigError, match='namespace'):
             check_namespace(bad)

@@ -75,6 +75,10 @@ def session_pids(sid: int) -> list[int]:
         (['--hosts', '4'], "--hosts: must be at most the scenario's 3 followers"),
         (['--bags', '/proc/x'], '--bags: cannot create the directory /proc/x'),
         (['--fastdds-profile', '/nonexistent.xml'], '--fastdds-profile: file not found'),
+        (['--name', '../escape'], '--name: must be a file name, without a directory'),
+        (['--name', '..'], '--name: must be a file name'),
+        (['--namespace', 'n' * 235], '--namespace: must be at most 210 characters'),
+        (['--namespace', 'n' * 300], '--namespace: must be at most 210 characters'),
     ],
     ids=lambda v: ' '.join(v) if isinstance(v, list) else None,
 )

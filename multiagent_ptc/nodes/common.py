@@ -85,15 +85,19 @@ def in_namespace(topic: str, namespace: str = ROOT_NAMESPACE) -> str:
 
 
 _NAMESPACE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
+NAME_MAX = 247  # rmw: a full topic or service name has at most 255 - 8 characters
+# the longest name rclpy gives a node's own topics and services (a parameter service)
+LONGEST_NODE_NAME = 'set_parameters_atomically'
 
 
-def check_namespace(text: str | None) -> str:
+def check_namespace(text: str | None, agents: int = 1) -> str:
     """
     Return a team's namespace as ``__ns`` takes it.
 
     Absolute (a missing leading ``/`` is added), or the root for None, "" and "/"; ConfigError
     unless it is ``/``-separated tokens of letters, digits and underscores, none starting with a
-    digit (ROS's rule).
+    digit (ROS's rule), short enough that every name of a team of ``agents`` followers under it
+    (``NS/follower_<agents>/set_parameters_atomically`` the longest) fits in :data:`NAME_MAX`.
     """
     if text is None or text.strip() in ('', ROOT_NAMESPACE):
         return ROOT_NAMESPACE
@@ -104,6 +108,15 @@ def check_namespace(text: str | None) -> str:
             'must be names of letters, digits and _ separated by /, none '
             'starting with a digit (e.g. /team_a)',
             text,
+        )
+    longest = f'{ns}/follower_{agents}/{LONGEST_NODE_NAME}'
+    if len(longest) > NAME_MAX:
+        room = NAME_MAX - len(longest) + len(ns)
+        raise ConfigError(
+            'namespace',
+            f'must be at most {room} characters: the names under it ({longest[len(ns):]} the '
+            f'longest) may have {NAME_MAX} at most',
+            text if len(text) <= 40 else f'{text[:37]}... ({len(text)} characters)',
         )
     return ns
 

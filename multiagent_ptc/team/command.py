@@ -153,7 +153,7 @@ def prepare(args) -> dict:
     from multiagent_ptc.nodes.common import check_namespace
 
     try:
-        namespace = check_namespace(args.namespace)
+        namespace = check_namespace(args.namespace, sc.agents)
     except ConfigError as exc:
         raise ConfigError(f'--{exc.field}', exc.rule, exc.got) from None
     if args.hosts > sc.agents:
@@ -164,6 +164,9 @@ def prepare(args) -> dict:
         args.name
         or f'{os.path.splitext(os.path.basename(scenario))[0]}_{time.strftime("%Y%m%d_%H%M%S")}'
     )
+    if name in ('.', '..') or os.sep in name or (os.altsep and os.altsep in name):
+        # the bag is BAGS/NAME: a path in NAME would put it elsewhere
+        raise ConfigError('--name', 'must be a file name, without a directory', name)
     bags = _directory('--bags', args.bags or 'bags')
     bag = os.path.join(bags, name)
     if args.record and os.path.exists(bag):

@@ -231,7 +231,6 @@ class Team:
         self.executables = executables
         self.discovery = discovery
         self.extra_env = dict(env or {})
-        self.namespace = check_namespace(namespace)
         self.procs: dict[str, subprocess.Popen] = {}
         self.codes: dict[str, int] = {}
         self.launches: dict[
@@ -241,6 +240,7 @@ class Team:
         self.stop_requested = False
         self._signalled: set[tuple[int, int]] = set()  # (pid, signal) delivered
         self.sc = scenario_mod.load(scenario)
+        self.namespace = check_namespace(namespace, self.sc.agents)
 
     # -- what a node process runs -------------------------------------------------------------
 
