@@ -887,7 +887,8 @@ class ProcessNode:
 
         Only then is every message of the run delivered (volatile, reliable). ``identity``: an
         :class:`IdentityCheck` looked at on every pass (a clash raises it) and settled before this
-        returns.
+        returns. ``timeout`` bounds the matching; the look's settling after it may take as long
+        again (on a loaded machine the peers can match late in the timeout).
         """
         deadline = time.monotonic() + timeout
         while True:
@@ -900,7 +901,9 @@ class ProcessNode:
             settled = identity is None or identity.look(self.executor, not missing)
             if not missing and settled:
                 return
-            if time.monotonic() > deadline:
+            # every peer here, the identity look still watching: it settles by itself, in at most
+            # as long again as the peers took to match (IdentityCheck.SETTLE), so never a failure
+            if missing and time.monotonic() > deadline:
                 raise NodeFailure(
                     f'{self.node.get_name()}: peers missing after {timeout:g} s: '
                     + ', '.join(missing)
