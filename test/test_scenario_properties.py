@@ -378,6 +378,21 @@ REQUIRED_KEYS = {
 }
 
 
+def _assumed_intact(d, path) -> bool:
+    """
+    Tell whether every field the rule of ``path`` reads is still a finite number in ``d``.
+
+    An earlier edit of the same case may have deleted or corrupted it (``rbf.low`` for
+    ``rbf.high``); the rule cannot be judged then, so the edit is not made.
+    """
+    for other in SCALARS[path][4]:
+        sec, key = other.split('.')
+        v = d.get(sec, {}).get(key) if isinstance(d.get(sec), dict) else None
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            return False
+    return True
+
+
 def _breaks_rule(path, x, d) -> bool:
     """Return a number certainly rejected by the rule of `path` alone."""
     rule, integer = SCALARS[path][:2]
@@ -434,6 +449,8 @@ def scalar_edit(draw, case):
         )
         return
     rule, integer, sane, bad, assumes = SCALARS[path]
+    if not _assumed_intact(d, path):
+        return
     if kind == 'junk':
         x = draw(junk)
         invalid = True
@@ -602,6 +619,8 @@ def extreme_edit(draw, case):
     sec, key = path.split('.')
     x = draw(extreme)
     if path in SCALARS:
+        if not _assumed_intact(d, path):
+            return
         d[sec][key] = x
         case.add(
             Edit(
