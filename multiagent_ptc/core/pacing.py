@@ -24,6 +24,16 @@ import time
 from typing import Callable
 
 
+def due(start: float, k: int, dt: float) -> float:
+    """Return the wall-clock time (epoch seconds) of step k of a run started at ``start``."""
+    return start + k * dt
+
+
+def lateness(start: float, k: int, dt: float, now: float) -> float:
+    """Return how long after its time ``now`` is for step k, in steps (0.3: a third of one)."""
+    return (now - due(start, k, dt)) / dt
+
+
 def pace_realtime(
     start: float,
     k0: int,
@@ -49,7 +59,7 @@ def pace_realtime(
     """
     k = k0
     while k < K:
-        target = start + k * dt
+        target = due(start, k, dt)
         while (now := clock()) < target:
             spin(min(0.05, target - now))
         gone = min(int((now - start) / dt), K) - k  # steps k .. k + gone - 1: their periods passed

@@ -46,6 +46,19 @@ LATENESS_RANGE = 16  # steps of lateness the histogram resolves; later ones shar
 AGE_RANGE = 4096  # steps of input age the histogram resolves
 
 
+#: The keys of :meth:`Timekeeping.summary` with their types (a diagnostics value is a string).
+SUMMARY_TYPES = {
+    'lateness_p50': float,
+    'lateness_p99': float,
+    'lateness_max': float,
+    'overruns': int,
+    'skipped_steps': int,
+    'missed_share': float,
+    'input_age_p99': int,
+    'input_age_max': int,
+}
+
+
 def _percentile(hist: np.ndarray, q: float) -> int:
     """Return the bin of the ``q``-th percentile (0..100) of a histogram (0 when it is empty)."""
     total = int(hist.sum())
@@ -113,16 +126,17 @@ class Timekeeping:
 
     def summary(self) -> dict:
         """Return what a follower's diagnostics and last line carry (:data:`SUMMARY_TYPES`)."""
-        return {
-            'lateness_p50': self.lateness_at(50),
-            'lateness_p99': self.lateness_at(99),
-            'lateness_max': self.max_lateness,
-            'overruns': self.overruns,
-            'skipped_steps': self.skipped,
-            'missed_share': self.missed_share,
-            'input_age_p99': self.age_at(99),
-            'input_age_max': self.max_age,
-        }
+        values = (
+            self.lateness_at(50),
+            self.lateness_at(99),
+            self.max_lateness,
+            self.overruns,
+            self.skipped,
+            self.missed_share,
+            self.age_at(99),
+            self.max_age,
+        )
+        return dict(zip(SUMMARY_TYPES, values))
 
     def line(self) -> str:
         """Return the summary in one phrase (a follower's last line, the team's report)."""
@@ -143,18 +157,6 @@ class Timekeeping:
             f'{100 * self.bound:g} %, missed_steps_bound): {self.line()}'
         )
 
-
-#: The keys of :meth:`Timekeeping.summary` with their types (a diagnostics value is a string).
-SUMMARY_TYPES = {
-    'lateness_p50': float,
-    'lateness_p99': float,
-    'lateness_max': float,
-    'overruns': int,
-    'skipped_steps': int,
-    'missed_share': float,
-    'input_age_p99': int,
-    'input_age_max': int,
-}
 
 #: The timekeeping table of ``analyze`` for a realtime bag (metrics.format_table columns).
 COLUMNS = [

@@ -439,9 +439,13 @@ def peek_int_parameter(argv: list[str], name: str) -> int | None:
 class NodeFailure(RuntimeError):
     """A run cannot go on (a neighbour vanished, a timeout, divergence): one line, exit code 1."""
 
+    code = 1  # the process's exit code
+
 
 class LateRun(NodeFailure):
     """A realtime follower ran to its end but did not keep time: one line, exit code 4."""
+
+    code = EXIT_LATE
 
 
 class Stopped(Exception):
@@ -593,7 +597,7 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
         code = 2
     except NodeFailure as exc:
         print(f'{name}: error: {exc}', file=sys.stderr)
-        code = EXIT_LATE if isinstance(exc, LateRun) else 1
+        code = exc.code
     finally:
         stop.immediate = False  # a signal during the clean-up below only sets the flag
         teardown.code = code
@@ -960,7 +964,7 @@ def run_node(make, name: str, argv: list[str] | None = None) -> int:
         try:
             node.run()
         except NodeFailure as exc:
-            stop.teardown.code = EXIT_LATE if isinstance(exc, LateRun) else 1
+            stop.teardown.code = exc.code
             raise
         except ConfigError:
             stop.teardown.code = 2

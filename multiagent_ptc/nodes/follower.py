@@ -56,7 +56,7 @@ from .common import (
 )
 from ..core import checkpoint
 from ..core.outage import LEADER
-from ..core.pacing import pace_realtime
+from ..core.pacing import lateness, pace_realtime
 from ..core.stamps import stamp_ns
 from ..core.timekeeping import MISSED_BOUND, Timekeeping
 
@@ -574,9 +574,9 @@ class Follower(ProcessNode):
             self.executor.spin_once(timeout_sec=0)
         self.inbox.watch(k)
         self.after_step(k, self.batch.step(k, *self.inbox.inputs(k)))
-        # how long after its time step k's state and tau went out, in steps
-        lateness = (time.time() - (self.rt_start + k * self.dt)) / self.dt
-        self.timekeeping.step(lateness, self.inbox.input_age)
+        # how long after its time step k's state and tau went out
+        late = lateness(self.rt_start, k, self.dt, time.time())
+        self.timekeeping.step(late, self.inbox.input_age)
 
     def run_realtime(self) -> None:
         """Step on the wall clock at dt from the start, with the newest inputs of step <= k."""

@@ -55,6 +55,7 @@ from .common import (
     state_topic,
     wait_limit,
 )
+from ..core.pacing import due
 from ..core.stamps import stamp_ns, step_of
 
 
@@ -250,8 +251,8 @@ class Leader(ProcessNode):
                 set_stamp(c.clock, int(start * 1e9))
                 self.start_pub.publish(c)
             for k in range(self.K + 1):
-                while (now := time.time()) < start + k * self.dt:
-                    self.spin(min(0.05, start + k * self.dt - now))
+                while (now := time.time()) < (at := due(start, k, self.dt)):
+                    self.spin(min(0.05, at - now))
                 self.publish(k)
         self.wait_acked((self.pub, self.clock_pub, self.start_pub))
         lag = ''

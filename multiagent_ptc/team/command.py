@@ -267,11 +267,13 @@ def main(argv: list[str] | None = None) -> int:
         # 2; the nodes this launcher stopped after it (SIGINT/SIGTERM) are no failures of their own
         stopped = {-signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM}
         codes = [code for code in team.codes.values() if code not in stopped]
-        refused = EXIT_INPUT in codes and all(code in (0, EXIT_INPUT) for code in codes)
+
+        def only(kind: int) -> bool:  # every failure one of this exit code
+            return kind in codes and all(code in (0, kind) for code in codes)
+
         # every failure a realtime follower that ran to its end without keeping time: exit 4
-        late = EXIT_LATE in codes and all(code in (0, EXIT_LATE) for code in codes)
-        if not late or interrupted:
-            return EXIT_INPUT if refused else EXIT_FAILED
+        if not only(EXIT_LATE) or interrupted:
+            return EXIT_INPUT if only(EXIT_INPUT) else EXIT_FAILED
     elif interrupted:
         _say(f'interrupted; every node stopped cleanly (bag, if recording: {run["bag"]})')
         return EXIT_INTERRUPTED
