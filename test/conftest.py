@@ -109,6 +109,18 @@ def child_env(**extra) -> dict:
     return node_env(pythonpath=REPO, **extra)
 
 
+def cli_process(*argv, timeout: float = 120) -> subprocess.CompletedProcess:
+    """Run ``multiagent-ptc ARGV...`` as a child process of this repo; its output as text."""
+    return subprocess.run(
+        [sys.executable, '-m', 'multiagent_ptc.cli', *map(str, argv)],
+        cwd=REPO,
+        env=child_env(),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
 @pytest.fixture(scope='session')
 def paper():
     from multiagent_ptc.core import scenario

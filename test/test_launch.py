@@ -25,7 +25,7 @@ import subprocess
 import sys
 import time
 
-from conftest import child_env, NOT_TIMED, PAPER, REPO
+from conftest import child_env, cli_process, NOT_TIMED, PAPER, REPO
 from launching import Team, team_graphs
 import numpy as np
 import pytest
@@ -145,14 +145,7 @@ def test_realtime_run_tracks_the_leader(tmp_path):
         assert 0 <= p50 <= p99 <= top and 0 <= float(d['missed_share']) <= 1, d
         assert int(d['input_age_p99']) <= int(d['input_age_max']), d
         assert f'lateness p50 {p50:.2f} / p99 {p99:.2f}' in team.log(f'follower_{i + 1}')
-    res = subprocess.run(  # analyze shows them for a realtime bag
-        [sys.executable, '-m', 'multiagent_ptc.cli', 'analyze', team.bag],
-        cwd=REPO,
-        env=child_env(),
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    res = cli_process('analyze', team.bag)  # analyze shows them for a realtime bag
     assert res.returncode == 0, res.stderr
     table = res.stdout.split('timekeeping (realtime')[1].splitlines()
     assert table[1].split()[:3] == ['agent', 'late', 'p50'] and len(table) == 3 + team.sc.agents

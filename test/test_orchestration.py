@@ -40,25 +40,15 @@ def script_env(**extra):
     return child_env(VIRTUAL_ENV=os.path.dirname(VENV_BIN), ROS_DOMAIN_ID=fresh_domain(), **extra)
 
 
-def wait_stepping(env, proc, sim_time=0.2, timeout=120.0):
-    """
-    Wait until each follower of the paper team in ``env``'s domain sent a state of ``sim_time``.
+def wait_stepping(env, proc):
+    """Wait until the paper team that ``proc`` started in ``env``'s domain is stepping."""
+    from multiagent_ptc.team.launcher import wait_stepping as team_stepping
 
-    Start-up is then over (every node up, discovery and matching done), however loaded the machine.
-    """
-    from multiagent_ptc.nodes.common import state_topic
-    from multiagent_ptc.nodes.graph_probe import GraphProbe
-
-    probe = GraphProbe(int(env['ROS_DOMAIN_ID']))
     try:
-        for i in range(1, 4):
-            try:
-                probe.wait_for_stamp(state_topic(i), sim_time, timeout)
-            except TimeoutError as exc:
-                os.killpg(proc.pid, signal.SIGKILL)
-                pytest.fail(f'{exc}; launch_team said: {proc.communicate()[1][-3000:]}')
-    finally:
-        probe.close()
+        team_stepping(int(env['ROS_DOMAIN_ID']), 3)
+    except TimeoutError as exc:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail(f'{exc}; launch_team said: {proc.communicate()[1][-3000:]}')
     assert proc.poll() is None
 
 

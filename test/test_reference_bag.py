@@ -19,10 +19,8 @@ Readable by rosbags, complete, and scored by `analyze` like a simulation.
 """
 
 import os
-import subprocess
-import sys
 
-from conftest import child_env, REPO
+from conftest import cli_process, REPO
 import numpy as np
 import pytest
 
@@ -55,14 +53,7 @@ def test_analyze_scores_the_reference_bag(tmp_path):
     assert run.complete and run.constants['mode'] == 'lockstep'
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
     assert err[run.times >= 0.2].max() < 0.1
-    res = subprocess.run(
-        [sys.executable, '-m', 'multiagent_ptc.cli', 'analyze', BAG, '--out', str(tmp_path)],
-        cwd=REPO,
-        env=child_env(),
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    res = cli_process('analyze', BAG, '--out', tmp_path, timeout=300)
     assert res.returncode == 0, res.stderr
     assert (tmp_path / 'metrics.json').is_file() and (tmp_path / 'tracking_error.png').is_file()
 

@@ -327,6 +327,13 @@ def lateness(out: str) -> tuple[float, float]:
 # --- 2. a subscriber started during a replay: the recorded pace ----------------------------------
 
 
+def _spans(arrivals: list[tuple[float, int]], log_of: dict[int, int], rate: float):
+    """Return (received, recorded / rate): each message's seconds after the first one's."""
+    arr = np.array([a for a, _ in arrivals])
+    log = np.array([log_of[s] for _, s in arrivals], dtype=np.int64)
+    return arr - arr[0], (log - log[0]) / 1e9 / rate
+
+
 def pacing_errors(arrivals: list[tuple[float, int]], log_of: dict[int, int], rate: float):
     """
     (span received, span recorded / rate, |arrival - recorded pace| per message).
@@ -335,10 +342,7 @@ def pacing_errors(arrivals: list[tuple[float, int]], log_of: dict[int, int], rat
     late first message (this VM stalls a process for 15-30 ms now and then even when idle) does not
     shift them all.
     """
-    arr = np.array([a for a, _ in arrivals])
-    log = np.array([log_of[s] for _, s in arrivals], dtype=np.int64)
-    want = (log - log[0]) / 1e9 / rate
-    got = arr - arr[0]
+    got, want = _spans(arrivals, log_of, rate)
     diff = got - want
     return got[-1], want[-1], np.abs(diff - np.median(diff))
 
@@ -352,9 +356,8 @@ def caught_up(arrivals: list[tuple[float, int]], log_of: dict[int, int], rate, s
     stays level. Caught up: the first message whose lag is within ``slack`` of the level (the
     median lag over the pass's second half).
     """
-    arr = np.array([a for a, _ in arrivals])
-    log = np.array([log_of[s] for _, s in arrivals], dtype=np.int64)
-    lag = (arr - arr[0]) - (log - log[0]) / 1e9 / rate
+    got, want = _spans(arrivals, log_of, rate)
+    lag = got - want
     level = np.median(lag[len(lag) // 2:])
     return arrivals[int(np.argmax(lag <= level + slack)):]
 

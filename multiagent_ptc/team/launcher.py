@@ -75,6 +75,26 @@ def own_pythonpath() -> str | None:
     )
 
 
+def wait_stepping(
+    domain: int, agents: int, sim_time: float = 0.2, timeout: float = 120.0, namespace: str = '/'
+) -> None:
+    """
+    Wait until each of ``agents`` followers in ``domain`` published a state of ``sim_time``.
+
+    Start-up is then over (every node up, discovery and matching done), however loaded the
+    machine; TimeoutError after ``timeout`` seconds for one follower.
+    """
+    from ..nodes.common import in_namespace, state_topic
+    from ..nodes.graph_probe import GraphProbe
+
+    probe = GraphProbe(domain)
+    try:
+        for i in range(1, agents + 1):
+            probe.wait_for_stamp(in_namespace(state_topic(i), namespace), sim_time, timeout)
+    finally:
+        probe.close()
+
+
 def failure_kind(returncode: int) -> str:
     """Return what a node's exit code says beyond failing (``': did not keep time'`` for 4)."""
     return ': did not keep time' if returncode == EXIT_LATE else ''
@@ -371,23 +391,12 @@ class Team:
         Every follower has published a state of simulated time >= ``sim_time`` (discovery and
         matching are over; on a loaded machine that takes a while).
         """
-        from multiagent_ptc.nodes.common import in_namespace, state_topic
-
-        from ..nodes.graph_probe import GraphProbe
-
         self.start()
-        probe = GraphProbe(self.domain)
         try:
-            for i in range(1, self.sc.agents + 1):
-                try:
-                    probe.wait_for_stamp(
-                        in_namespace(state_topic(i), self.namespace), sim_time, timeout
-                    )
-                except TimeoutError as exc:  # say what the nodes said
-                    report = {n: (p.poll(), self.log(n)[-1500:]) for n, p in self.procs.items()}
-                    raise TimeoutError(f'{exc}; the nodes (exit code, log): {report}') from None
-        finally:
-            probe.close()
+            wait_stepping(self.domain, self.sc.agents, sim_time, timeout, self.namespace)
+        except TimeoutError as exc:  # say what the nodes said
+            codes = {n: p.poll() for n, p in self.procs.items()}
+            raise TimeoutError(f'{exc}; the nodes: {self.logs(codes=codes)}') from None
 
     # -- watching and stopping ----------------------------------------------------------------
 
