@@ -18,7 +18,7 @@ SOURCES := $(shell find multiagent_ptc config -type f \( -name '*.py' -o -name '
 # a core, so more workers than the 2 cores pay; each worker takes its ROS domains from its own
 # share (test/conftest.py)
 JOBS ?= 4
-PYTEST := $(PY) -m pytest -q -n $(JOBS) --dist loadgroup
+PYTEST := $(PY) -m pytest -q -rs -n $(JOBS) --dist loadgroup
 
 .PHONY: demo simulate test test-fast test-load bench venv clean
 
@@ -44,7 +44,7 @@ simulate: venv
 # itself; beside the parallel workers' teams they skip steps)
 test: venv
 	$(PYTEST) --durations=10 -m "not realtime" test
-	$(PY) -m pytest -q -m realtime test
+	$(PY) -m pytest -q -rs -m realtime test
 
 # the unit tests only (under a minute): no node processes, no root, nothing slower than ~1 s
 test-fast: venv
@@ -54,7 +54,7 @@ test-fast: venv
 # realtime teams after the others, as in `make test`, with the busy loops beside them too
 test-load: venv
 	$(PYTEST) --durations=10 --cpu-hogs 2 -m "slow and not realtime" test
-	$(PY) -m pytest -q --cpu-hogs 2 -m realtime test
+	$(PY) -m pytest -q -rs --cpu-hogs 2 -m realtime test
 
 # every benchmark, each prints its table and writes benchmarks/results/<name>.json (~25 min on 2 cores;
 # the lossy ones need root and nftables and say so otherwise)

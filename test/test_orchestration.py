@@ -184,7 +184,10 @@ def test_launch_team_kills_a_node_that_hangs_in_shutdown_and_names_it(tmp_path):
     out, err = communicate(proc, timeout=60)
     assert proc.returncode == 1, err[-1500:]
     assert 'follower_2 still running 3 s after the stop: killed' in err
-    assert 'failed: follower_2' in err
+    # on a loaded machine a healthy node's own teardown can outlast the 3 s too: it is killed and
+    # named as well, in no set order
+    (failed,) = [line for line in err.splitlines() if line.startswith('team: failed: ')]
+    assert 'follower_2 (exit code 137)' in failed, failed
 
 
 def test_params_file_with_a_wildcard_section_and_sigterm_exit_0(tmp_path):
