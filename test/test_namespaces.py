@@ -179,10 +179,14 @@ def test_two_namespaced_teams_share_a_domain(tmp_path):
     b = Team(path, str(tmp_path / 'b'), domain=domain, namespace='/team_b', hosts=[[1, 2], [3]])
 
     def inspect(probe):  # both teams are up: each node where it belongs, with its team's topics
+        if 'leader' in a.procs:  # the second look (Team.start_ready): b's leader starts too
+            b.start_leader()
         probe.wait_for_nodes(b.node_names(), namespace='/team_b')
         return dict(zip(('/team_a', '/team_b'), team_graphs(probe, a, b)))
 
-    b.start()
+    # both teams' followers wait for their leaders while the probe first looks at them
+    b.start_recorder()
+    b.start_followers()
     graphs = a.start_ready(inspect)
     codes = {'a': a.wait(timeout=180), 'b': b.wait(timeout=180)}
     for key, team in (('a', a), ('b', b)):

@@ -47,6 +47,7 @@ class GraphProbe:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain)
         self.node = rclpy.create_node('graph_probe', context=self.context)
+        self.seen: dict = {}  # (name, namespace) -> (subscribed, published): every look's union
 
     def node_names(self, namespace: str = '/') -> set[str]:
         """Return the names of the nodes in ``namespace``."""
@@ -111,11 +112,12 @@ class GraphProbe:
         Each node's topics as seen over time, until ``whole(graph)`` holds or ``timeout`` passes.
 
         ``nodes``: (name, namespace) pairs; the result maps each pair to (subscribed, published)
-        topics, the union of every look. A node's endpoints reach the probe a little after its
-        name, later on a loaded machine, and a short run can end while the probe still looks:
-        the union keeps what a node showed while it lived, and any topic it should not have.
+        topics, the union of every look (of this call and the probe's earlier ones). A node's
+        endpoints reach the probe a little after its name, later on a loaded machine, and a short
+        run can end while the probe still looks: the union keeps what a node showed while it
+        lived, and any topic it should not have.
         """
-        graph = {key: (set(), set()) for key in nodes}
+        graph = {key: self.seen.setdefault(key, (set(), set())) for key in nodes}
         deadline = time.monotonic() + timeout
         while True:
             for (name, ns), (subs, pubs) in graph.items():

@@ -372,13 +372,20 @@ class Team:
         Start the team and wait until every node is visible in the ROS graph (ready).
 
         ``inspect(probe)`` runs while the team runs and the probe is open (active checks); its
-        result is returned.
+        result is returned. It runs twice: first while the followers wait for the leader (started
+        only then), so that a short run cannot end before the probe has seen them whole, and
+        again with the leader; :meth:`GraphProbe.observe` keeps what the first look saw.
         """
         from ..nodes.graph_probe import GraphProbe
 
-        self.start()
+        self.start_recorder()
+        self.start_followers()
         probe = GraphProbe(self.domain)
         try:
+            probe.wait_for_nodes(self.node_names(), timeout=timeout, namespace=self.namespace)
+            if inspect is not None:
+                inspect(probe)
+            self.start_leader()
             probe.wait_for_nodes(self.node_names(), timeout=timeout, namespace=self.namespace)
             return inspect(probe) if inspect is not None else None
         finally:
