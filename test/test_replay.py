@@ -123,6 +123,14 @@ def read_values(bag) -> dict[str, list]:
     return out
 
 
+def first_difference(sent: list, got: list) -> int | None:
+    """Return the index of the first message of ``sent`` that ``got`` lacks or has otherwise."""
+    for i, msg in enumerate(sent):
+        if i >= len(got) or not same(msg, got[i]):
+            return i
+    return None
+
+
 def same(a, b) -> bool:
     """
     Tell whether two messages are equal by value.
@@ -290,7 +298,15 @@ def test_recording_the_replay_gives_the_same_messages_by_value(round_trip):
     code, err = round_trip['recorder']
     assert code == 0, err[-2000:]
     original, again = read_values(BAG), read_values(round_trip['bag'])
-    assert {t: len(v) for t, v in again.items()} == {t: len(v) for t, v in original.items()}
+    short = {
+        topic: (len(again.get(topic, [])), len(msgs), first_difference(msgs, again.get(topic, [])))
+        for topic, msgs in original.items()
+        if len(again.get(topic, [])) != len(msgs)
+    }
+    # where the first message went missing tells a late start from a loss on the way
+    assert not short and again.keys() == original.keys(), (
+        '(recorded, sent, first missing index): ' + repr(short) + '\n' + err[-1500:]
+    )
     for topic, msgs in original.items():
         bad = [i for i, (a, b) in enumerate(zip(msgs, again[topic])) if not same(a, b)]
         assert not bad, f'{topic}: {len(bad)} messages differ, first at index {bad[0]}'
