@@ -64,6 +64,24 @@ def assert_follower_topics_are_the_graph(team: 'Team', graph: dict) -> None:
         } <= pubs
 
 
+def assert_leader_topics_are_the_team(team: 'Team', graph: dict) -> None:
+    """
+    ``graph`` as in :func:`assert_follower_topics_are_the_graph`.
+
+    The leader publishes the reference and the clock and hears every follower's state, under the
+    team's namespace.
+    """
+    from multiagent_ptc.nodes.common import in_namespace
+
+    ns = team.namespace
+    subs, pubs = graph['leader']
+    assert {in_namespace('leader/reference', ns), in_namespace('clock', ns)} <= pubs, pubs
+    states = {t for t in subs if t.endswith('/joint_states')}
+    assert states == {
+        in_namespace(f'follower_{i + 1}/joint_states', ns) for i in range(team.sc.agents)
+    }, subs
+
+
 def team_graphs(probe: GraphProbe, *teams: 'Team', timeout: float = 30.0) -> list[dict]:
     """
     Each team's graph, {node: (subscribed, published)}, seen by ``probe`` while the teams run.
@@ -80,6 +98,8 @@ def team_graphs(probe: GraphProbe, *teams: 'Team', timeout: float = 30.0) -> lis
         try:
             for team, graph in zip(teams, split(seen)):
                 assert_follower_topics_are_the_graph(team, graph)
+                if 'leader' in team.procs:  # started (Team.start_ready starts it last)
+                    assert_leader_topics_are_the_team(team, graph)
         except AssertionError:
             return False
         return True

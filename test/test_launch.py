@@ -74,16 +74,11 @@ def test_every_node_was_ready_and_exited_0(lockstep_team):
 
 
 def test_subscriptions_are_exactly_the_graph_edges(lockstep_team):
-    from launching import assert_follower_topics_are_the_graph
+    from launching import assert_follower_topics_are_the_graph, assert_leader_topics_are_the_team
 
     team, graph = lockstep_team['team'], lockstep_team['graph']
-    g = team.sc.graph
     assert_follower_topics_are_the_graph(team, graph)
-    lsubs, lpubs = graph['leader']
-    assert {'/leader/reference', '/clock'} <= lpubs
-    assert {t for t in lsubs if t.startswith('/follower_')} == {
-        f'/follower_{i + 1}/joint_states' for i in range(g.size)
-    }
+    assert_leader_topics_are_the_team(team, graph)
 
 
 def _read_rosbags(bag):

@@ -35,6 +35,7 @@ from conftest import child_env, PAPER
 from launching import (
     assert_equals_simulation,
     assert_follower_topics_are_the_graph,
+    assert_leader_topics_are_the_team,
     fresh_domain,
     Team,
     team_graphs,
@@ -193,11 +194,7 @@ def test_two_namespaced_teams_share_a_domain(tmp_path):
         assert all(c == 0 for c in codes[key].values()), team.logs()
     for team in (a, b):
         assert_follower_topics_are_the_graph(team, graphs[team.namespace])
-        lsubs, lpubs = graphs[team.namespace]['leader']
-        assert {
-            in_namespace('leader/reference', team.namespace),
-            in_namespace('clock', team.namespace),
-        } <= lpubs
+        assert_leader_topics_are_the_team(team, graphs[team.namespace])
         assert_equals_simulation(team)
         assert topics_of(team) == {
             in_namespace(t, team.namespace) for t, _ in run_topics(team.sc, 'lockstep')

@@ -763,6 +763,7 @@ class IdentityCheck:
         self.alive_writers = 0  # their count by the liveliness events alone
         self.since = 0.0  # when the probe was made, then when it first matched a writer
         self.matched = False
+        self.newest = -1  # the newest stamp [ns] the probe has heard (any writer's)
 
     def look(self, executor, peers_ready: bool = True) -> bool:
         """
@@ -800,9 +801,13 @@ class IdentityCheck:
         def heard(info) -> None:
             self.alive = self.alive_writers = info.alive_count
 
-        def sample(_msg) -> None:
+        def sample(data: bytes) -> None:
             # a writer that delivers (its transient-local history) is alive
             self.alive = max(self.alive, 1)
+            try:
+                self.newest = max(self.newest, stamp_of_cdr(data))
+            except struct.error:  # too short to hold a stamp: alive all the same
+                pass
 
         self.since = now
         self.probe = self.node.create_subscription(
@@ -816,23 +821,32 @@ class IdentityCheck:
         # an EventsExecutor takes a node's new entities so (no-op otherwise)
         executor.add_node(self.node)
 
-    def recheck(self, executor) -> None:
+    def recheck(self, executor, published_ns: int) -> None:
         """
         Raise :class:`IdentityClash` if the graph now lists another live writer of the role.
 
         For a node that waits for its first input while the stamps it gets are far ahead (a team
-        already running, its writer discovered only after the start-up look settled). This node
-        has published by then, so with a lease the probe must hear two live writers: this one and
-        another (a dead writer that a discovery server still lists is none).
+        already running, its writer discovered only after the start-up look settled).
+        ``published_ns``: the newest stamp this node's writer has sent. With a lease the other
+        writer must be alive (a dead writer that a discovery server still lists is none): the
+        probe hears a stamp newer than any of this node's (it just sent), or the liveliness
+        count says two (this node's writer and another).
         """
         infos = self.node.get_publishers_info_by_topic(self.publisher.topic_name)
         if len(infos) < 2:
             return
         if self.lease is not None:
             self._ensure_probe(executor, infos, time.monotonic())
-            if self.alive_writers < 2:
+            if self.alive_writers < 2 and self.newest <= published_ns:
                 return
         raise IdentityClash(self.publisher.topic_name, self.clash_line(infos))
+
+    def listed(self) -> str:
+        """Say how many writers of the role's topic the graph lists and the probe heard."""
+        topic = self.publisher.topic_name
+        n = len(self.node.get_publishers_info_by_topic(topic))
+        heard = '' if self.probe is None else f', {self.alive_writers} alive by liveliness'
+        return f'the graph lists {n} publisher{"s" if n != 1 else ""} of {topic}{heard}'
 
     def clash_line(self, infos) -> str:
         names = [f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos]

@@ -466,7 +466,7 @@ class Follower(ProcessNode):
         running = self.inbox.rejected.get('future_stamp')
         if first and running:
             # stamps far ahead of a new node: a team runs already, maybe its twin
-            self.identity.recheck(self.executor)
+            self.identity.recheck(self.executor, stamp_ns(self.now, self.dt))
         # the first step waits with the start-up bound, also where a team already runs: its twin's
         # writer, if there is one, is discovered at discovery's pace (seconds on a loaded machine),
         # and refused then (exit code 2), never for want of input; later steps of a node that
@@ -480,6 +480,7 @@ class Follower(ProcessNode):
             f'follower_{self.number}: no input for step {self.now} from '
             f'{", ".join(self.inbox.missing(self.now))} within {limit:g} s (node gone?)'
             + (f'; {n_bad} messages rejected: {self._rejected_summary()}' if n_bad else '')
+            + (f'; {self.identity.listed()}' if first and running else '')
         )
 
     def lockstep_step(self) -> None:
