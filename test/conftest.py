@@ -84,14 +84,36 @@ def pytest_collection_modifyitems(config, items):
     """
     Put the tests into pytest-xdist groups (``--dist loadgroup``, make test).
 
-    A module's tests stay together on one worker (its module fixtures, a team run that several
-    tests read, run once); the realtime tests run one after another on one worker: each needs the
-    wall clock to itself, and two realtime teams at once on 2 cores would fight over it (make test
-    runs them after the others, alone).
+    The tests that share a module fixture (a team run that several tests read), directly or
+    through another test's fixtures, stay together on one worker, so that it runs once; a test
+    without one goes to whichever worker is free. The realtime tests run one after another on one
+    worker: each needs the wall clock to itself, and two realtime teams at once on 2 cores would
+    fight over it (make test runs them after the others, alone).
     """
+    parent: dict[str, str] = {}
+
+    def root(key: str) -> str:
+        while parent.setdefault(key, key) != key:
+            key = parent[key]
+        return key
+
+    shared = {}
     for item in items:
-        realtime = item.get_closest_marker('realtime') is not None
-        item.add_marker(pytest.mark.xdist_group('realtime' if realtime else item.module.__name__))
+        info = getattr(item, '_fixtureinfo', None)
+        defs = info.name2fixturedefs if info is not None else {}
+        keys = [
+            f'{item.module.__name__}::{name}'
+            for name, fixturedefs in defs.items()
+            if any(d.scope in ('module', 'class', 'package') for d in fixturedefs)
+        ]
+        shared[item] = keys
+        for key in keys[1:]:
+            parent[root(key)] = root(keys[0])
+    for item in items:
+        if item.get_closest_marker('realtime') is not None:
+            item.add_marker(pytest.mark.xdist_group('realtime'))
+        elif shared[item]:
+            item.add_marker(pytest.mark.xdist_group(root(shared[item][0])))
 
 
 def pytest_report_header(config):

@@ -105,7 +105,23 @@ def test_recheck_catches_a_writer_discovered_after_settling(clock):
     check.look(None, peers_ready=True)
     clock[0] += 2 * IdentityCheck.SETTLE
     assert check.look(None, peers_ready=True)
-    check.recheck(None)  # still alone: nothing raised
+    check.recheck(None, 0)  # still alone: nothing raised
     node.writers.append(('/', 'follower_1'))
     with pytest.raises(IdentityClash):
-        check.recheck(None)
+        check.recheck(None, 0)
+
+
+def test_recheck_with_a_lease_counts_a_writer_alive_or_ahead_of_this_one(clock):
+    node, _ = make_check()
+    pub = SimpleNamespace(topic_name='/follower_1/joint_states')
+    check = IdentityCheck(node, pub, 'follower_1', lease=0.5)
+    check.probe = object()  # the probe subscription exists: its callbacks set what follows
+    node.writers.append(('/', 'follower_1'))
+    check.alive_writers, check.newest = 1, 5_000_000
+    check.recheck(None, 5_000_000)  # one live writer (this one), no stamp newer than its own
+    check.newest = 5_000_001  # a sample stamped after this node's newest: a running twin
+    with pytest.raises(IdentityClash):
+        check.recheck(None, 5_000_000)
+    check.newest, check.alive_writers = 0, 2  # or liveliness counts two writers
+    with pytest.raises(IdentityClash):
+        check.recheck(None, 5_000_000)
