@@ -40,21 +40,19 @@ demo: venv
 simulate: venv
 	$(VENV)/bin/multiagent-ptc simulate config/paper.yaml --out $(OUT)/simulated
 
-# the realtime teams last: alone on the machine, one after another (each needs the wall clock to
-# itself; beside the parallel workers' teams they skip steps)
+# one run: the realtime tests on one worker, one after another, beside the other workers' tests
+# (their nodes run at SCHED_FIFO where permitted: realtime_priority, docs/nodes.md), which are
+# load to them as a busy machine is
 test: venv
-	$(PYTEST) --durations=10 -m "not realtime" test
-	$(PY) -m pytest -q -rs -m realtime test
+	$(PYTEST) --durations=10 test
 
 # the unit tests only (under a minute): no node processes, no root, nothing slower than ~1 s
 test-fast: venv
 	$(PY) -m pytest -q -m "not slow" test
 
-# the process tests beside two busy loops (a loaded CI box, a laptop with a browser open); the
-# realtime teams after the others, as in `make test`, with the busy loops beside them too
+# the process tests beside two busy loops (a loaded CI box, a laptop with a browser open)
 test-load: venv
-	$(PYTEST) --durations=10 --cpu-hogs 2 -m "slow and not realtime" test
-	$(PY) -m pytest -q -rs --cpu-hogs 2 -m realtime test
+	$(PYTEST) --durations=10 --cpu-hogs 2 -m "slow or realtime" test
 
 # every benchmark, each prints its table and writes benchmarks/results/<name>.json (~25 min on 2 cores;
 # the lossy ones need root and nftables and say so otherwise)

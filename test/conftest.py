@@ -87,8 +87,8 @@ def pytest_collection_modifyitems(config, items):
     The tests that share a module fixture (a team run that several tests read), directly or
     through another test's fixtures, stay together on one worker, so that it runs once; a test
     without one goes to whichever worker is free. The realtime tests run one after another on one
-    worker: each needs the wall clock to itself, and two realtime teams at once on 2 cores would
-    fight over it (make test runs them after the others, alone).
+    worker: two realtime teams at once on 2 cores would fight over the cores at the same (realtime)
+    priority; beside the other workers' tests, which run at normal priority, each keeps its time.
     """
     parent: dict[str, str] = {}
 

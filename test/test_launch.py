@@ -170,7 +170,11 @@ def test_sigint_mid_run_every_node_exits_0_and_the_bag_is_complete(tmp_path):
 
 @pytest.mark.parametrize(
     'params,needle',
-    [({'agent_id': 7}, 'agent_id'), ({'agent_id': 1, 'scenario': 'missing.yaml'}, 'scenario')],
+    [
+        ({'agent_id': 7}, 'agent_id'),
+        ({'agent_id': 1, 'scenario': 'missing.yaml'}, 'scenario'),
+        ({'agent_id': 1, 'realtime_priority': 100}, 'realtime_priority'),
+    ],
 )
 def test_follower_with_bad_input_fails_at_once_with_one_line(tmp_path, params, needle):
     args = [

@@ -270,8 +270,9 @@ def clashes(tmp_path_factory):
     domain and namespace. Each must refuse while the first runs on.
     """
     tmp = tmp_path_factory.mktemp('clash')
-    # long enough to outlive both newcomers' start-up and discovery on a loaded machine
-    path = short_scenario(tmp, 40.0)
+    # longer than both newcomers' start-up and discovery take on a loaded machine: the team is
+    # stopped once both have exited, so the horizon only bounds the wait
+    path = short_scenario(tmp, 600.0)
     domain = fresh_domain()
     first = Team(path, str(tmp), domain=domain)
     first.start_stepping(sim_time=0.1)
@@ -298,10 +299,10 @@ def clashes(tmp_path_factory):
         stderr=subprocess.PIPE,
         text=True,
     )
-    dup_out, dup_err = dup.communicate(timeout=120)
-    running = {n: p.poll() is None for n, p in first.procs.items()}  # when the refusal came
-    second_out, second_err = second.communicate(timeout=180)
-    codes = first.wait(timeout=240)
+    dup_out, dup_err = dup.communicate(timeout=240)
+    second_out, second_err = second.communicate(timeout=240)
+    running = {n: p.poll() is None for n, p in first.procs.items()}  # when both had gone
+    codes = first.stop(signal.SIGINT, grace=60.0)
     yield {
         'first': first,
         'codes': codes,
@@ -322,7 +323,7 @@ def test_a_second_follower_1_is_refused_with_one_line(clashes):
     ), line
     assert 'ROS_DOMAIN_ID' in line and '--namespace' in line, line
     assert all(clashes['running'].values()), (
-        'the first team finished before the refusal',
+        'a node of the first team ended before the refusals',
         clashes['running'],
     )
 
@@ -344,7 +345,8 @@ def test_the_running_team_is_untouched(clashes):
     assert all(c == 0 for c in clashes['codes'].values()), {
         n: first.log(n)[-1500:] for n in first.procs
     }
-    assert_equals_simulation(first)
+    # stopped (SIGINT) once both newcomers had gone: what it recorded until then is the simulation
+    assert assert_equals_simulation(first, stopped=True) > 100
     from multiagent_ptc.recorded_run import load_run
 
     diagnostics = load_run(first.bag).diagnostics

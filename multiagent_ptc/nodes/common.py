@@ -270,11 +270,16 @@ STARTUP_TIMEOUT = 60.0
 #: Default ``timeout`` of the leader and the followers (seconds without input or progress).
 TIMEOUT = 10.0
 
-#: Default ``realtime_nice`` of the leader and the followers: in realtime a node asks for this nice
-#: value (CFS weight ~9x a normal process's), as a real controller asks for a realtime priority,
-#: so that other work on the machine (a build, a browser, a test's busy loop) does not take its
-#: period.
+#: Default ``realtime_nice`` of the leader and the followers: in realtime a node that may not run
+#: at ``realtime_priority`` (or is told 0) asks for this nice value (CFS weight ~9x a normal
+#: process's), so that other work on the machine (a build, a browser, a test's busy loop) takes
+#: less of its period.
 REALTIME_NICE = -10
+
+#: Default ``realtime_priority`` of the leader and the followers: the SCHED_FIFO priority a
+#: realtime node asks for, ros2_control's default for its control thread (1..99 on Linux).
+REALTIME_PRIORITY = 50
+REALTIME_PRIORITY_MAX = 99
 
 #: Default ``window`` of every node: the steps the leader may run ahead of the slowest follower.
 WINDOW = 50
@@ -677,42 +682,80 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
         REALTIME_NICE,
         'realtime: the nice value the node runs at (-20..19; lower needs root or CAP_SYS_NICE)',
     )
+    obj.realtime_priority = declare(
+        node,
+        'realtime_priority',
+        REALTIME_PRIORITY,
+        'realtime: the SCHED_FIFO priority every thread of the node runs at (1..99; 0: normal '
+        'scheduling at realtime_nice; needs root, CAP_SYS_NICE or an rtprio limit)',
+    )
     if obj.mode not in MODES:
         raise ConfigError('mode', "must be 'lockstep' or 'realtime'", obj.mode)
     if obj.window < 1:
         raise ConfigError('window', 'must be >= 1', obj.window)
     if not -20 <= obj.realtime_nice <= 19:
         raise ConfigError('realtime_nice', 'must be a whole number in -20..19', obj.realtime_nice)
+    if not 0 <= obj.realtime_priority <= REALTIME_PRIORITY_MAX:
+        raise ConfigError(
+            'realtime_priority',
+            f'must be a whole number in 0..{REALTIME_PRIORITY_MAX} (0: normal scheduling)',
+            obj.realtime_priority,
+        )
     if obj.mode == 'realtime':
-        run_at_nice(obj.realtime_nice, node.get_logger())
+        run_at_priority(obj.realtime_priority, obj.realtime_nice, node.get_logger())
     return path
 
 
-def run_at_nice(nice: int, logger) -> bool:
-    """
-    Give every thread of this process (and those it starts later) the nice value ``nice``.
-
-    Linux keeps a nice value per thread, so each of /proc/self/task is set: the middleware's
-    threads, which deliver the inputs, as well as the control loop's. Where that is not permitted
-    one warning says so and the node goes on at its own priority. Returns whether it was set.
-    """
+def _threads() -> list[int]:
+    """Return the ids of this process's threads (Linux keeps the scheduling per thread)."""
     try:
-        tids = [int(t) for t in os.listdir('/proc/self/task')]
+        return [int(t) for t in os.listdir('/proc/self/task')]
     except OSError:
-        tids = [0]
+        return [0]
+
+
+def run_at_priority(priority: int, nice: int, logger) -> str:
+    """
+    Give every thread of this process (and those it starts later) a realtime node's scheduling.
+
+    ``priority`` 1..99: SCHED_FIFO at that priority, above every normally scheduled process (as
+    ros2_control's control thread asks for; the kernel's realtime throttling still leaves the rest
+    of the machine 5 % of each core); 0, or where SCHED_FIFO is not permitted, normal scheduling at
+    the nice value ``nice``. Each thread of /proc/self/task is set: the middleware's threads, which
+    deliver the inputs, as well as the control loop's; threads started later inherit it. Where
+    neither is permitted one warning says so and the node goes on as it was. Returns what it runs
+    at: ``'fifo'``, ``'nice'`` or ``'unchanged'``.
+    """
+    if priority:
+        try:
+            for tid in _threads():
+                try:
+                    os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+                except ProcessLookupError:  # a thread that ended meanwhile
+                    pass
+            return 'fifo'
+        except PermissionError:
+            logger.warning(
+                f'realtime: cannot run at SCHED_FIFO priority {priority} (realtime_priority; '
+                f'needs root, CAP_SYS_NICE or an rtprio limit): at nice {nice} instead, where '
+                'other work on this machine can take part of the period'
+            )
     try:
-        for tid in tids:
-            if os.getpriority(os.PRIO_PROCESS, tid) != nice:
-                os.setpriority(os.PRIO_PROCESS, tid, nice)
+        for tid in _threads():
+            try:
+                if os.sched_getscheduler(tid) != os.SCHED_OTHER:
+                    os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                if os.getpriority(os.PRIO_PROCESS, tid) != nice:
+                    os.setpriority(os.PRIO_PROCESS, tid, nice)
+            except ProcessLookupError:
+                pass
     except PermissionError:
         logger.warning(
             f'realtime: cannot run at nice {nice} (needs root or CAP_SYS_NICE): other work on '
             "this machine may take this node's control period (diagnostics skipped_steps)"
         )
-        return False
-    except OSError:  # a thread that ended meanwhile
-        pass
-    return True
+        return 'unchanged'
+    return 'nice'
 
 
 class IdentityClash(ConfigError):

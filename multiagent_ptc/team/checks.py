@@ -22,28 +22,41 @@ if TYPE_CHECKING:
     from .launcher import Team
 
 
-def assert_equals_simulation(team: 'Team') -> None:
+def assert_equals_simulation(team: 'Team', stopped: bool = False) -> int:
     """
     Assert that the recorded lockstep run of ``team`` equals the in-process simulation.
 
     The simulation of its scenario, to 1e-9: states, reference, events, tau (held and applied) and
-    every theta_hat sample of the diagnostics.
+    every theta_hat sample of the diagnostics. ``stopped``: the team was stopped mid-run, so its
+    bag holds the first L steps of every topic (no gap before) and those are compared. Returns
+    the steps compared.
     """
     from multiagent_ptc.core.simulator import simulate
     from multiagent_ptc.recorded_run import load_run
     import numpy as np
 
-    ref = simulate(team.sc)
     run = load_run(team.bag)
-    assert run.complete
-    assert run.q.shape == ref.q.shape and len(run.times) == team.sc.steps + 1
-    np.testing.assert_allclose(run.q, ref.q, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(run.dq, ref.dq, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(run.yd, ref.yd, rtol=0, atol=1e-12)
-    assert np.array_equal(run.events, ref.events)
-    np.testing.assert_allclose(run.tau, ref.tau, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(run.applied, ref.applied, rtol=0, atol=1e-9)
+    K = team.sc.steps
+    assert len(run.times) == K + 1
+    if stopped:  # the states recorded: a prefix of steps 0..L, every agent's
+        have = np.isfinite(run.q).all(axis=(1, 2))
+        L = int(np.argmin(have)) - 1 if not have.all() else K
+        assert L >= 1 and not have[L + 1:].any(), 'the recorded states are not a prefix'
+        sc = team.sc.with_changes({'simulation.horizon': L * team.sc.simulation.dt})
+    else:
+        assert run.complete
+        L, sc = K, team.sc
+    ref = simulate(sc)
+    assert ref.q.shape == run.q[: L + 1].shape
+    np.testing.assert_allclose(run.q[: L + 1], ref.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.dq[: L + 1], ref.dq, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.yd[: L + 1], ref.yd, rtol=0, atol=1e-12)
+    assert np.array_equal(run.events[:L], ref.events)
+    np.testing.assert_allclose(run.tau[:L], ref.tau, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.applied[:L], ref.applied, rtol=0, atol=1e-9)
     for i, samples in enumerate(run.theta_samples):
         assert samples
         for step, value in samples:
-            assert abs(value - ref.theta[step, i]) <= 1e-9
+            if step <= L:
+                assert abs(value - ref.theta[step, i]) <= 1e-9
+    return L
