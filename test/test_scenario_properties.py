@@ -1546,14 +1546,15 @@ def test_yaml_alias_bomb_rejected_at_once(workdir, path, value):
     """
     Aliases of aliases (10^9 entries from 500 bytes).
 
-    One line naming the field, in well under a second.
+    One line naming the field, without expanding it: this process's CPU time (not the wall
+    clock, which a loaded machine stretches) stays far below what 10^9 entries would take.
     """
     case = Case('paper', _yaml_with(BASES['paper'], path, value))
     case.add(Edit(path, 'alias bomb', invalid=True, exact=path))
-    start = time.perf_counter()
+    start = time.process_time()
     with _folder(workdir) as folder:
         assert _load_case(case, folder) is None
-    assert time.perf_counter() - start < 2.0
+    assert time.process_time() - start < 2.0
 
 
 # ------------------------------------------------------------------------ through the command line

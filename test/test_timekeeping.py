@@ -70,6 +70,7 @@ def test_a_run_keeps_time_up_to_the_bound_and_not_past_it():
     why = tk.failure()
     assert why.startswith('did not keep time: ') and 'missed_steps_bound' in why
     assert f'{missed + 1} of {steps + 1} steps missed' in why
+    assert f'{missed} skipped in 1 runs, 1 overran' in why  # one run of skipped steps
 
 
 def test_the_diagnostics_strings_give_the_summary_back():

@@ -27,6 +27,8 @@ from typing import Any
 
 import yaml
 
+from ..core.stamps import NS_PER_S
+
 INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE: sec 9223372036, nsec 854775807
 
 _POLICIES = {
@@ -107,7 +109,7 @@ def _duration(key: str, value: Any) -> dict[str, int]:
         raise ValueError(f'QoS {key}: {value!r} must be {{sec, nsec}} or integer nanoseconds')
     if value < 0:
         raise ValueError(f'QoS {key}: {value} is negative')
-    sec, nsec = divmod(value, 1_000_000_000)
+    sec, nsec = divmod(value, NS_PER_S)
     return {'sec': sec, 'nsec': nsec}
 
 

@@ -24,6 +24,7 @@ import json
 import sys
 
 from .common import EXIT_INPUT, EXIT_OK, size_text
+from ..core.stamps import NS_PER_S
 
 
 def _error(exc: BaseException) -> int:
@@ -33,7 +34,7 @@ def _error(exc: BaseException) -> int:
 
 
 def _seconds(ns: int | None) -> str:
-    return '-' if ns is None else f'{ns / 1e9:.9f}'
+    return '-' if ns is None else f'{ns / NS_PER_S:.9f}'
 
 
 def _table(rows: list[tuple[str, ...]], indent: str = '  ') -> list[str]:

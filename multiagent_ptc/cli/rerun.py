@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 from .common import check_file, EXIT_OK, load_recorded, NONNEG, POSITIVE_INT, write_json
+from ..core.modes import LOCKSTEP
 
 
 def register(sub) -> None:
@@ -66,7 +67,7 @@ def run(args) -> int:
     recorded = load_recorded(args.bag)
     scen = scenario_of_bag(args.bag, args.scenario)
     check_match(scen, recorded.constants, args.scenario or args.bag)
-    lockstep = recorded.constants.get('mode') == 'lockstep'
+    lockstep = recorded.constants.get('mode') == LOCKSTEP
     tol = args.tolerance if args.tolerance is not None else (1e-9 if lockstep else 1e-3)
     rep = rerun(recorded, scen, args.agent, tol)
     print(rep.summary())

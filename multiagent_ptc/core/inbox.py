@@ -59,11 +59,11 @@ import numpy as np
 
 from .inputs import InputCheck, REASONS
 from .loss import Dropper
+from .modes import BAG, LOCKSTEP, REALTIME
 from .outage import hold, initial_sample, LEADER
 from .runahead import RunAhead
 from .stamps import step_of
 
-LOCKSTEP, REALTIME, BAG = 'lockstep', 'realtime', 'bag'
 COUNTERS = ('dropped', 'cut', 'held', 'repeated', 'history_skipped', 'late', 'stale')
 """The counters of a link (and, summed, of an inbox) besides ``rejected`` (one per reason)."""
 

@@ -71,6 +71,7 @@ import math
 
 import numpy as np
 
+from .modes import LOCKSTEP, RUN_MODES
 from .runahead import RunAhead
 from .stamps import step_of
 
@@ -130,8 +131,8 @@ class InputCheck:
         horizon: float = 5.0,
         limit: float = math.inf,
     ):
-        if mode not in ('lockstep', 'realtime'):
-            raise ValueError(f"mode must be 'lockstep' or 'realtime', not {mode!r}")
+        if mode not in RUN_MODES:
+            raise ValueError(f'mode must be one of {RUN_MODES}, not {mode!r}')
         if not dt > 0 or window < 1 or not horizon > 0:
             raise ValueError('dt and horizon must be > 0 and window >= 1')
         self.names = list(joint_names)
@@ -140,7 +141,7 @@ class InputCheck:
         self.sender = sender
         self.mode = mode
         self.limit = float(limit)
-        if mode == 'lockstep':
+        if mode == LOCKSTEP:
             self.behind, self.ahead = 0, RunAhead(int(window), int(agents)).future
         else:
             self.behind = self.ahead = max(1, int(math.ceil(horizon / self.dt)))
@@ -157,7 +158,7 @@ class InputCheck:
                 f'step {k} is older than step {now - self.behind} '
                 + (
                     '(already consumed)'
-                    if self.mode == 'lockstep'
+                    if self.mode == LOCKSTEP
                     else f'(follower at step {now})'
                 ),
             )

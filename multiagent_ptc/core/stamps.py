@@ -20,13 +20,16 @@ The one conversion each way, used by the nodes, the input checks and the bag rea
 
 from __future__ import annotations
 
+NS_PER_S = 1_000_000_000
+"""Nanoseconds per second: a ROS time's (sec, nanosec) split and its stamps in ns."""
+
 GRID_TOLERANCE_NS = 1000
 """A stamp within 1 us of k dt is on the step grid (float products k dt differ by far less)."""
 
 
 def stamp_ns(k: int, dt: float) -> int:
     """Return simulated time of step k in nanoseconds."""
-    return int(round(k * dt * 1e9))
+    return int(round(k * dt * NS_PER_S))
 
 
 def step_of(ns: int, dt: float) -> int | None:
@@ -38,7 +41,7 @@ def step_of(ns: int, dt: float) -> int | None:
     """
     if ns < 0:
         return None
-    k = int(round(ns / (dt * 1e9)))
-    if abs(ns - int(round(k * (dt * 1e9)))) > GRID_TOLERANCE_NS:
+    k = int(round(ns / (dt * NS_PER_S)))
+    if abs(ns - int(round(k * (dt * NS_PER_S)))) > GRID_TOLERANCE_NS:
         return None
     return k

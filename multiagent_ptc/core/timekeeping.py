@@ -144,7 +144,8 @@ class Timekeeping:
         return (
             f'lateness p50 {s["lateness_p50"]:.2f} / p99 {s["lateness_p99"]:.2f} / max '
             f'{s["lateness_max"]:.2f} steps; {self.missed} of {self.steps} steps missed '
-            f'({100 * s["missed_share"]:.1f} %: {self.skipped} skipped, {self.overruns} overran); '
+            f'({100 * s["missed_share"]:.1f} %: {self.skipped} skipped in {self.fell_behind} '
+            f'runs, {self.overruns} overran); '
             f'input age p99 {s["input_age_p99"]} / max {s["input_age_max"]} steps'
         )
 

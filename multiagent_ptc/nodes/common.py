@@ -45,6 +45,8 @@ import threading
 import time
 
 from ..core.errors import ConfigError
+from ..core.modes import REALTIME, RUN_MODES
+from ..core.stamps import NS_PER_S
 from ..core.timekeeping import EXIT_LATE
 
 LEADER_TOPIC = 'leader/reference'
@@ -57,7 +59,6 @@ RECORDER_PROGRESS_TOPIC = 'recorder/progress'
 START_TOPIC = 'leader/start'
 #: seconds between the leader's start decision and step 0, for the start to reach every follower
 START_LEAD = 0.5
-MODES = ('lockstep', 'realtime')
 ROOT_NAMESPACE = '/'
 
 
@@ -131,7 +132,7 @@ def stamp_of_cdr(data: bytes) -> int:
     A std_msgs/Header or builtin_interfaces/Time first.
     """
     sec, nsec = _STAMP.unpack_from(data, 4)
-    return sec * 1_000_000_000 + nsec
+    return sec * NS_PER_S + nsec
 
 
 class StateCdr:
@@ -198,7 +199,7 @@ class StateCdr:
 
     def state(self, ns: int, position, velocity, effort) -> bytes:
         """Return the CDR of the state stamped ``ns`` (nanoseconds) with these values."""
-        _STAMP.pack_into(self.buf, 4, *divmod(ns, 1_000_000_000))
+        _STAMP.pack_into(self.buf, 4, *divmod(ns, NS_PER_S))
         p, v, e = self.arrays
         p[:], v[:], e[:] = position, velocity, effort
         return bytes(self.buf)
@@ -246,12 +247,12 @@ def deserialize(data: bytes, cls):
 
 
 def set_stamp(stamp, ns: int) -> None:
-    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+    stamp.sec, stamp.nanosec = divmod(ns, NS_PER_S)
 
 
 def ns_of(stamp) -> int:
     """Convert a builtin_interfaces/Time to nanoseconds."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
+    return stamp.sec * NS_PER_S + stamp.nanosec
 
 
 #: Liveliness lease (seconds) offered by the followers' joint-state publishers, automatic
@@ -332,7 +333,7 @@ def qos_profile(depth: int, lease: float | None = None):
         from rclpy.duration import Duration
 
         qos.liveliness = LivelinessPolicy.AUTOMATIC
-        qos.liveliness_lease_duration = Duration(nanoseconds=int(round(lease * 1e9)))
+        qos.liveliness_lease_duration = Duration(nanoseconds=int(round(lease * NS_PER_S)))
     return qos
 
 
@@ -689,7 +690,7 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
         'realtime: the SCHED_FIFO priority every thread of the node runs at (1..99; 0: normal '
         'scheduling at realtime_nice; needs root, CAP_SYS_NICE or an rtprio limit)',
     )
-    if obj.mode not in MODES:
+    if obj.mode not in RUN_MODES:
         raise ConfigError('mode', "must be 'lockstep' or 'realtime'", obj.mode)
     if obj.window < 1:
         raise ConfigError('window', 'must be >= 1', obj.window)
@@ -701,7 +702,7 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
             f'must be a whole number in 0..{REALTIME_PRIORITY_MAX} (0: normal scheduling)',
             obj.realtime_priority,
         )
-    if obj.mode == 'realtime':
+    if obj.mode == REALTIME:
         run_at_priority(obj.realtime_priority, obj.realtime_nice, node.get_logger())
     return path
 

@@ -30,6 +30,8 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 
+from ..core.stamps import NS_PER_S
+
 CLOCK_MONOTONIC = 1
 SIGEV_THREAD = 2
 
@@ -94,7 +96,7 @@ class ExitTimer:
         if rt.timer_create(CLOCK_MONOTONIC, ctypes.byref(event), ctypes.byref(timer)) != 0:
             return False
         whole = int(seconds)
-        when = _Itimerspec(_Timespec(0, 0), _Timespec(whole, int((seconds - whole) * 1e9)))
+        when = _Itimerspec(_Timespec(0, 0), _Timespec(whole, int((seconds - whole) * NS_PER_S)))
         if rt.timer_settime(timer, 0, ctypes.byref(when), None) != 0:
             rt.timer_delete(timer)
             return False

@@ -55,9 +55,10 @@ from .common import (
     wait_limit,
 )
 from ..core import checkpoint
+from ..core.modes import LOCKSTEP, REALTIME
 from ..core.outage import LEADER
 from ..core.pacing import lateness, pace_realtime
-from ..core.stamps import stamp_ns
+from ..core.stamps import NS_PER_S, stamp_ns
 from ..core.timekeeping import MISSED_BOUND, Timekeeping
 
 
@@ -133,7 +134,7 @@ class Follower(ProcessNode):
         )
         if not 0.0 <= missed_bound <= 1.0:
             raise ConfigError('missed_steps_bound', 'must be a share in 0..1', missed_bound)
-        if drop_rate > 0 and self.mode != 'realtime':
+        if drop_rate > 0 and self.mode != REALTIME:
             raise ConfigError(
                 'drop_rate',
                 'is for realtime mode only (lockstep waits for every message; drop '
@@ -165,7 +166,7 @@ class Follower(ProcessNode):
                 resolve_scenario(path),
                 self.batch,
                 ckpt_every,
-                ahead.checkpoint_lag if self.mode == 'lockstep' else 0,
+                ahead.checkpoint_lag if self.mode == LOCKSTEP else 0,
                 self.window,
             )
             if ckpt_dir
@@ -213,7 +214,7 @@ class Follower(ProcessNode):
         self.rt_start = (
             self.ckpt_start
             if self.ckpt_start is not None
-            else (self.start_at if self.mode == 'realtime' and self.start_at > 0 else None)
+            else (self.start_at if self.mode == REALTIME and self.start_at > 0 else None)
         )
         qos = qos_profile(ahead.topic_depth)
         # inputs are taken as CDR: one of the sender's layout is read in place (StateCdr.read)
@@ -241,7 +242,7 @@ class Follower(ProcessNode):
         out = len(sc.graph.out_neighbours(self.index))
         # realtime without start_at: the leader's start barrier hears every follower's state, and
         # a follower that has no start of its own (a checkpoint's) waits for the leader's start
-        barrier = self.mode == 'realtime' and self.start_at <= 0
+        barrier = self.mode == REALTIME and self.start_at <= 0
         self.start_sub, self.start_time = None, None
         if barrier and self.rt_start is None:
             from rosgraph_msgs.msg import Clock
@@ -250,7 +251,7 @@ class Follower(ProcessNode):
                 Clock, START_TOPIC, self._on_start, qos_profile(1)
             )
         self.expect_state_subs = (
-            out + (1 if self.mode == 'lockstep' or barrier else 0) + (1 if self.record else 0)
+            out + (1 if self.mode == LOCKSTEP or barrier else 0) + (1 if self.record else 0)
         )
         self.expect_tau_subs = 1 if self.record else 0
         self.start_executor()
@@ -300,7 +301,7 @@ class Follower(ProcessNode):
 
         Lockstep, the one it waits for; realtime, its wall-clock step.
         """
-        if self.mode == 'lockstep':
+        if self.mode == LOCKSTEP:
             return self.now
         if self.rt_start is None:
             return 0
@@ -366,7 +367,7 @@ class Follower(ProcessNode):
             'late_inputs': inbox.total('late'),
             'mode': self.mode,
         }
-        if self.mode == 'realtime':
+        if self.mode == REALTIME:
             values.update(self.timekeeping.summary())
         values.update({f'rejected_{reason}': n for reason, n in rejected.items()})
         values.update(
@@ -411,7 +412,7 @@ class Follower(ProcessNode):
                 f'follower_{self.number}: diverged at step {k + 1} (t = {(k + 1) * self.dt:.4f} '
                 f's): {bad[1]}'
             )
-            late = self.timekeeping.failure() if self.mode == 'realtime' else None
+            late = self.timekeeping.failure() if self.mode == REALTIME else None
             if late is not None:  # the arm coasted under a held tau: the cause is the clock
                 raise NodeFailure(f'{why}; before that it {late}')
             raise NodeFailure(f'{why}; hint: {self.batch.divergence_hint(bad[1])}')
@@ -507,7 +508,7 @@ class Follower(ProcessNode):
             self.lockstep_step()
 
     def _on_start(self, msg) -> None:
-        self.start_time = ns_of(msg.clock) / 1e9
+        self.start_time = ns_of(msg.clock) / NS_PER_S
 
     def realtime_ready(self) -> None:
         """
@@ -619,15 +620,15 @@ class Follower(ProcessNode):
                 else ''
             )
             + (f'; {dropped} inputs dropped (drop_rate)' if dropped else '')
-            + (f'; {self.timekeeping.line()}' if self.mode == 'realtime' else '')
+            + (f'; {self.timekeeping.line()}' if self.mode == REALTIME else '')
         )
-        late = self.timekeeping.failure() if self.mode == 'realtime' else None
+        late = self.timekeeping.failure() if self.mode == REALTIME else None
         if late is not None:
             raise LateRun(f'follower_{self.number}: {late}')
 
     def run(self) -> None:
         self.prepare()
-        (self.run_lockstep if self.mode == 'lockstep' else self.run_realtime)()
+        (self.run_lockstep if self.mode == LOCKSTEP else self.run_realtime)()
         self.finish()
 
     def _rejected_summary(self) -> str:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import time
 
+from ..core.stamps import NS_PER_S
 from ..team.domain import DISCOVERY_RANGE
 
 
@@ -80,7 +81,7 @@ class GraphProbe:
         sub = self.node.create_subscription(
             JointState,
             topic,
-            lambda m: seen.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec),
+            lambda m: seen.append(m.header.stamp.sec + m.header.stamp.nanosec / NS_PER_S),
             qos_profile(10),
         )
         executor = SingleThreadedExecutor(context=self.context)

@@ -46,6 +46,7 @@ import time
 
 from .common import LateRun, peek_parameter, resolve_scenario, run_node, StopFlag
 from ..core.errors import ConfigError
+from ..core.modes import LOCKSTEP
 
 PROCESS_NAME = 'follower_host'
 
@@ -119,7 +120,7 @@ class FollowerHost:
     def run(self) -> None:
         for f in self.followers:
             f.prepare()
-        (self.run_lockstep if self.mode == 'lockstep' else self.run_realtime)()
+        (self.run_lockstep if self.mode == LOCKSTEP else self.run_realtime)()
         late = []  # every follower's last line and diagnostics go out, then the late ones fail
         for f in self.followers:
             try:

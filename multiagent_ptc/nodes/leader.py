@@ -55,8 +55,9 @@ from .common import (
     state_topic,
     wait_limit,
 )
+from ..core.modes import LOCKSTEP, REALTIME
 from ..core.pacing import due
-from ..core.stamps import stamp_ns, step_of
+from ..core.stamps import NS_PER_S, stamp_ns, step_of
 
 
 class Leader(ProcessNode):
@@ -83,7 +84,7 @@ class Leader(ProcessNode):
 
         self.identity = IdentityCheck(node, self.pub, 'leader')
         self.clock_pub = (
-            node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == 'lockstep' else None
+            node.create_publisher(Clock, CLOCK_TOPIC, qos) if self.mode == LOCKSTEP else None
         )
         self.progress = [-1] * self.N
         self.gone = [
@@ -91,11 +92,11 @@ class Leader(ProcessNode):
         ] * self.N  # the follower's liveliness lapsed (killed, or starved for a lease)
         self.subs = []
         # realtime without start_at: the start barrier (every follower reported), then the start
-        self.barrier = self.mode == 'realtime' and self.start_at <= 0
+        self.barrier = self.mode == REALTIME and self.start_at <= 0
         self.start_pub = (
             node.create_publisher(Clock, START_TOPIC, qos_profile(1)) if self.barrier else None
         )
-        if self.mode == 'lockstep' or self.barrier:
+        if self.mode == LOCKSTEP or self.barrier:
             from rclpy.event_handler import SubscriptionEventCallbacks
 
             state_qos = qos_profile(depth, LIVELINESS_LEASE)
@@ -114,7 +115,7 @@ class Leader(ProcessNode):
                     )
                 )
         # the recorder's flushed step: -1 before its first report; None when it is not waited for
-        self.recorder = -1 if self.mode == 'lockstep' and self.record else None
+        self.recorder = -1 if self.mode == LOCKSTEP and self.record else None
         self.recorder_lead = ahead.recorder_lead(self.dt)
         self.recorder_lag = 0  # the largest (step published - recorder's flushed step) seen
         if self.recorder is not None:
@@ -232,7 +233,7 @@ class Leader(ProcessNode):
             [(self.clock_pub, 1)] if self.clock_pub is not None and self.record else []
         )
         self.wait_matched(self.subs, pubs, self.startup_timeout, self.identity)
-        if self.mode == 'lockstep':
+        if self.mode == LOCKSTEP:
             for k in range(self.K + 1):
                 if min(self.progress) < k - self.window or self.recorder_behind(k):
                     self.wait_progress(k - self.window, f'before step {k}')
@@ -248,7 +249,7 @@ class Leader(ProcessNode):
                 self.wait_progress(0, 'before the start')  # every follower's first state
                 start = time.time() + START_LEAD
                 c = self.Clock()
-                set_stamp(c.clock, int(start * 1e9))
+                set_stamp(c.clock, int(start * NS_PER_S))
                 self.start_pub.publish(c)
             for k in range(self.K + 1):
                 while (now := time.time()) < (at := due(start, k, self.dt)):
@@ -256,7 +257,7 @@ class Leader(ProcessNode):
                 self.publish(k)
         self.wait_acked((self.pub, self.clock_pub, self.start_pub))
         lag = ''
-        if self.mode == 'lockstep' and self.record:
+        if self.mode == LOCKSTEP and self.record:
             lag = (
                 f"; the recorder's flushed step was at most {self.recorder_lag} steps "
                 f'({self.recorder_lag * self.dt:.3f} s) behind (bound {self.recorder_lead})'

@@ -46,7 +46,6 @@ from .common import (
     LEADER_TOPIC,
     LIVELINESS_LEASE,
     message_class,
-    MODES,
     NodeFailure,
     ProcessNode,
     qos_profile,
@@ -61,12 +60,13 @@ from .common import (
     wait_limit,
     WINDOW,
 )
+from ..core.modes import LOCKSTEP, RUN_MODES
 
 
 def run_topics(scenario, mode: str) -> list[tuple[str, str]]:
     """(topic, type) of every topic a run publishes (names relative to the team's namespace)."""
     topics = [(LEADER_TOPIC, 'sensor_msgs/msg/JointState')]
-    if mode == 'lockstep':
+    if mode == LOCKSTEP:
         topics.append((CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock'))
     for i in range(1, scenario.agents + 1):
         topics += [
@@ -105,7 +105,7 @@ class Recorder(ProcessNode):
         self.timeout = declare_seconds(
             node, 'timeout', 120.0, 'seconds without any message before failing'
         )
-        if self.mode not in MODES:
+        if self.mode not in RUN_MODES:
             raise ConfigError('mode', "must be 'lockstep' or 'realtime'", self.mode)
         if not bag:
             raise ConfigError('bag', 'parameter is required (the bag folder to create)')
@@ -151,7 +151,7 @@ class Recorder(ProcessNode):
             resolve(t) for t in [LEADER_TOPIC] + [state_topic(i) for i in range(1, sc.agents + 1)]
         ]
         self.progress_pub = None
-        if self.mode == 'lockstep':
+        if self.mode == LOCKSTEP:
             from rosgraph_msgs.msg import Clock
 
             self.Clock = Clock

@@ -77,6 +77,7 @@ from typing import Any
 from .common import CLOCK_TOPIC, in_namespace, ProcessNode, run_process, StopFlag, Stopped
 from ..cli.common import Parser
 from ..core.errors import ConfigError
+from ..core.stamps import NS_PER_S
 
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 DEFAULT_CLOCK_PERIOD = 0.001  # seconds of bag time between generated /clock ticks
@@ -362,11 +363,11 @@ def plan_replay(
     end = info['end_ns']
     if start is None:  # an empty bag: nothing to send
         start = end = 0
-    window = int(round(start_offset * 1e9))
+    window = int(round(start_offset * NS_PER_S))
     if start_offset > 0 and start + window > end:
         raise ConfigError(
             'start',
-            f'is beyond the end of the bag ({(end - start) / 1e9:.3f} s long)',
+            f'is beyond the end of the bag ({(end - start) / NS_PER_S:.3f} s long)',
             start_offset,
         )
     return ReplayPlan(
@@ -377,7 +378,7 @@ def plan_replay(
         start_ns=start + window,
         end_ns=end,
         generate_clock=bool(clock) and not has_clock,
-        clock_period_ns=max(1, int(round(clock_period * 1e9))),
+        clock_period_ns=max(1, int(round(clock_period * NS_PER_S))),
         clock_topic=clock_topic,
     )
 
@@ -468,7 +469,7 @@ class Replayer(ProcessNode):
         Returns the messages sent.
         """
         plan = self.plan
-        scale = plan.inv_rate / 1e9  # wall seconds per bag nanosecond
+        scale = plan.inv_rate / NS_PER_S  # wall seconds per bag nanosecond
         base = plan.start_ns
         pubs = {name: pub.publish for name, pub in self.pubs.items()}
         counts = self.counts

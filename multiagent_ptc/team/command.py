@@ -45,6 +45,7 @@ from .domain import discovery_range, node_env, resolve_domain
 from .launcher import find_executables, host_blocks, own_pythonpath, Team
 from ..cli.common import COUNT, EXIT_INPUT, Parser, POSITIVE, POSITIVE_INT
 from ..core.errors import ConfigError
+from ..core.modes import LOCKSTEP, RUN_MODES
 from ..core.timekeeping import EXIT_LATE
 from ..nodes.common import TIMEOUT, WINDOW
 
@@ -67,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         'scenario', help="scenario YAML file (a path, or a name under the package's config/)"
     )
-    ap.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    ap.add_argument('--mode', choices=RUN_MODES, default=LOCKSTEP)
     ap.add_argument(
         '--name', help='run name: the bag is BAGS/NAME (default: <scenario>_<date>_<time>)'
     )
