@@ -65,7 +65,7 @@ bench: venv
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/scale_speed.py --hosts 0,2
 	$(PY) benchmarks/trigger_study.py
 	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/restart.py
-	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/realtime.py
+	VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/realtime.py --repeat 3
 	-VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lossy_latency.py
 	-VIRTUAL_ENV=$(abspath $(VENV)) $(PY) benchmarks/lossy_team.py
 

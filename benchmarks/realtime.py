@@ -24,7 +24,10 @@ steady max error <= 1.5x the simulation's, >= 60 % of transmissions saved, the b
 step. Prints a table, writes benchmarks/results/realtime.json.
 
 Usage: python benchmarks/realtime.py [--scenario config/paper.yaml] [--layouts 0,1]
-(0: one process per follower; H > 0: H follower hosts)
+[--priorities 50,0] [--repeat N]
+(layouts 0: one process per follower, H > 0: H follower hosts; priorities: the nodes'
+``realtime_priority``, 0: normal scheduling at nice -10; each layout runs at each, in turn,
+N times: on a machine at the edge of the rate the outcome varies from run to run)
 """
 
 from __future__ import annotations
@@ -51,15 +54,16 @@ def simulated(path: str) -> list[float]:
     return [row.steady_max_error for row in result_metrics(simulate(scenario_mod.load(path)))]
 
 
-def run_layout(path: str, hosts: int, work: str) -> dict:
-    out = os.path.join(work, f'out{hosts}')
-    name = f'realtime_hosts{hosts}'
+def run_layout(path: str, hosts: int, priority: int, work: str) -> dict:
+    os.makedirs(work, exist_ok=True)
+    out = os.path.join(work, f'out{hosts}_{priority}')
+    name = f'realtime_hosts{hosts}_priority{priority}'
     argv = [sys.executable, '-m', 'multiagent_ptc.team', path, '--mode', 'realtime']
-    argv += ['--name', name, '--bags', work, '--out', out]
+    argv += ['--name', name, '--bags', work, '--out', out, '--realtime-priority', str(priority)]
     if hosts:
         argv += ['--hosts', str(hosts)]
     layout = f'{hosts} host(s)' if hosts else 'one process per follower'
-    print(f'running {layout} ...', flush=True)
+    print(f'running {layout}, realtime_priority {priority} ...', flush=True)
     res = subprocess.run(
         argv, cwd=REPO, env=team_env(fresh_domain()), capture_output=True, text=True, timeout=600
     )
@@ -72,6 +76,7 @@ def run_layout(path: str, hosts: int, work: str) -> dict:
         lines = [ln for ln in text.splitlines() if 'error:' in ln]
         return {
             'hosts': hosts,
+            'priority': priority,
             'exit_code': res.returncode,
             'outcome': outcome,
             'failed': lines[0][-600:] if lines else text[-600:],
@@ -81,6 +86,7 @@ def run_layout(path: str, hosts: int, work: str) -> dict:
     kept = m.get('timekeeping', [])
     return {
         'hosts': hosts,
+        'priority': priority,
         'exit_code': res.returncode,
         'outcome': outcome,
         'steps_in_bag': m['steps_scored'],
@@ -97,18 +103,29 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     ap.add_argument('--scenario', default=os.path.join(REPO, 'config', 'paper.yaml'))
     ap.add_argument('--layouts', default='0,1', help='0: a process per follower; H: H hosts')
+    ap.add_argument(
+        '--priorities', default='50,0', help='realtime_priority values (0: normal scheduling)'
+    )
+    ap.add_argument('--repeat', type=int, default=1, help='runs of each layout and priority')
     args = ap.parse_args()
     sim = simulated(args.scenario)
     rows = []
     with tempfile.TemporaryDirectory(prefix='bench_realtime_') as work:
-        for hosts in (int(h) for h in args.layouts.split(',')):
-            r = run_layout(args.scenario, hosts, work)
+        runs = [
+            (int(h), int(p), n)
+            for n in range(args.repeat)
+            for h in args.layouts.split(',')
+            for p in args.priorities.split(',')
+        ]
+        for hosts, priority, n in runs:
+            r = run_layout(args.scenario, hosts, priority, os.path.join(work, str(n)))
             if 'failed' not in r:
                 r['error_ratio'] = max(e / s for e, s in zip(r['steady_max_error'], sim))
             rows.append(r)
     table = [
         {
             'layout': 'per process' if not r['hosts'] else f'{r["hosts"]} host(s)',
+            'priority': r['priority'],
             **{k: r.get(k) for k in ('exit_code', 'outcome', 'steps_in_bag', 'lateness_p99')},
             'missed_share': r.get('missed_share'),
             **{k: r.get(k) for k in ('input_age_p99', 'error_ratio', 'saved')},
@@ -120,6 +137,7 @@ def main() -> int:
             table,
             [
                 ('layout', 'layout', 's'),
+                ('priority', 'priority', 'd'),
                 ('exit', 'exit_code', 'd'),
                 ('outcome', 'outcome', 's'),
                 ('steps in bag', 'steps_in_bag', 'd'),

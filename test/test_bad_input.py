@@ -157,12 +157,12 @@ class Rogue:
         from multiagent_ptc.nodes.common import qos_profile, set_stamp, START_LEAD, START_TOPIC
         from rosgraph_msgs.msg import Clock
 
-        from multiagent_ptc.nodes.common import REALTIME_NICE, REALTIME_PRIORITY, run_at_priority
+        from multiagent_ptc.nodes.common import REALTIME_NICE, run_at_nice
 
-        # this process stands in for follower 1 and the leader: at their scheduling (restored by
+        # this process stands in for follower 1 and the leader: at their nice value (restored by
         # close), so that other work on the machine does not delay its messages
         self.nice = os.getpriority(os.PRIO_PROCESS, 0)
-        run_at_priority(REALTIME_PRIORITY, REALTIME_NICE, self.probe.node.get_logger())
+        run_at_nice(REALTIME_NICE, self.probe.node.get_logger())
         pub = self.probe.node.create_publisher(Clock, START_TOPIC, qos_profile(1))
         while self.progress() < 0 or pub.get_subscription_count() < 1:
             assert time.monotonic() < deadline, f'follower_2 not ready:\n{log()[-3000:]}'
@@ -187,9 +187,9 @@ class Rogue:
 
     def close(self):
         if getattr(self, 'nice', None) is not None:  # back to this test process's own priority
-            from multiagent_ptc.nodes.common import run_at_priority
+            from multiagent_ptc.nodes.common import run_at_nice
 
-            run_at_priority(0, self.nice, self.probe.node.get_logger())
+            run_at_nice(self.nice, self.probe.node.get_logger())
         self.executor.shutdown()
         self.probe.close()
 

@@ -35,6 +35,7 @@ Stamps carry simulated time t_k = k dt (in both modes; core/stamps.py converts e
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import os
 import re
@@ -271,16 +272,25 @@ STARTUP_TIMEOUT = 60.0
 #: Default ``timeout`` of the leader and the followers (seconds without input or progress).
 TIMEOUT = 10.0
 
-#: Default ``realtime_nice`` of the leader and the followers: in realtime a node that may not run
-#: at ``realtime_priority`` (or is told 0) asks for this nice value (CFS weight ~9x a normal
-#: process's), so that other work on the machine (a build, a browser, a test's busy loop) takes
-#: less of its period.
+#: Default ``realtime_nice`` of the team's nodes: in realtime every thread of a node asks for this
+#: nice value (CFS weight ~9x a normal process's), so that other work on the machine (a build, a
+#: browser, a test's busy loop) takes less of its time; the control loop's thread runs at
+#: ``realtime_priority`` on top where permitted.
 REALTIME_NICE = -10
 
-#: Default ``realtime_priority`` of the leader and the followers: the SCHED_FIFO priority a
-#: realtime node asks for, ros2_control's default for its control thread (1..99 on Linux).
+#: Default ``realtime_priority`` of the leader and the followers: the SCHED_FIFO priority of a
+#: realtime node's control loop thread, ros2_control's default for its control thread (1..99).
 REALTIME_PRIORITY = 50
 REALTIME_PRIORITY_MAX = 99
+REALTIME_PRIORITY_RULE = (
+    f'must be a whole number in 0..{REALTIME_PRIORITY_MAX} (0: normal scheduling)'
+)
+
+
+def realtime_priority_ok(value: int) -> bool:
+    """Whether ``value`` is a ``realtime_priority`` (the parameter, ``--realtime-priority``)."""
+    return 0 <= value <= REALTIME_PRIORITY_MAX
+
 
 #: Default ``window`` of every node: the steps the leader may run ahead of the slowest follower.
 WINDOW = 50
@@ -677,34 +687,44 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
         "realtime: wall-clock epoch seconds to start (0: at the leader's start barrier)",
         zero=True,
     )
-    obj.realtime_nice = declare(
-        node,
-        'realtime_nice',
-        REALTIME_NICE,
-        'realtime: the nice value the node runs at (-20..19; lower needs root or CAP_SYS_NICE)',
-    )
-    obj.realtime_priority = declare(
-        node,
-        'realtime_priority',
-        REALTIME_PRIORITY,
-        'realtime: the SCHED_FIFO priority every thread of the node runs at (1..99; 0: normal '
-        'scheduling at realtime_nice; needs root, CAP_SYS_NICE or an rtprio limit)',
-    )
     if obj.mode not in RUN_MODES:
         raise ConfigError('mode', "must be 'lockstep' or 'realtime'", obj.mode)
     if obj.window < 1:
         raise ConfigError('window', 'must be >= 1', obj.window)
+    declare_scheduling(obj)
+    return path
+
+
+def declare_scheduling(obj, control_loop: bool = True) -> None:
+    """
+    Declare ``realtime_nice`` (and ``realtime_priority``) on ``obj.node``; in realtime, apply nice.
+
+    ``control_loop``: the node runs a realtime control loop (the leader, a follower), whose thread
+    :func:`control_loop_priority` raises to ``realtime_priority`` while it paces; the recorder has
+    none. ``obj.mode`` must be set.
+    """
+    node = obj.node
+    if control_loop:
+        obj.realtime_priority = declare(
+            node,
+            'realtime_priority',
+            REALTIME_PRIORITY,
+            'realtime: the SCHED_FIFO priority of the thread that runs the control loop (1..99; '
+            '0: normal scheduling at realtime_nice; needs root, CAP_SYS_NICE or an rtprio limit)',
+        )
+        if not realtime_priority_ok(obj.realtime_priority):
+            raise ConfigError('realtime_priority', REALTIME_PRIORITY_RULE, obj.realtime_priority)
+    obj.realtime_nice = declare(
+        node,
+        'realtime_nice',
+        REALTIME_NICE,
+        'realtime: the nice value every thread of the node runs at (-20..19; lower needs root or '
+        'CAP_SYS_NICE)',
+    )
     if not -20 <= obj.realtime_nice <= 19:
         raise ConfigError('realtime_nice', 'must be a whole number in -20..19', obj.realtime_nice)
-    if not 0 <= obj.realtime_priority <= REALTIME_PRIORITY_MAX:
-        raise ConfigError(
-            'realtime_priority',
-            f'must be a whole number in 0..{REALTIME_PRIORITY_MAX} (0: normal scheduling)',
-            obj.realtime_priority,
-        )
     if obj.mode == REALTIME:
-        run_at_priority(obj.realtime_priority, obj.realtime_nice, node.get_logger())
-    return path
+        run_at_nice(obj.realtime_nice, node.get_logger())
 
 
 def _threads() -> list[int]:
@@ -715,32 +735,14 @@ def _threads() -> list[int]:
         return [0]
 
 
-def run_at_priority(priority: int, nice: int, logger) -> str:
+def run_at_nice(nice: int, logger) -> bool:
     """
-    Give every thread of this process (and those it starts later) a realtime node's scheduling.
+    Give every thread of this process (and those it starts later) normal scheduling at ``nice``.
 
-    ``priority`` 1..99: SCHED_FIFO at that priority, above every normally scheduled process (as
-    ros2_control's control thread asks for; the kernel's realtime throttling still leaves the rest
-    of the machine 5 % of each core); 0, or where SCHED_FIFO is not permitted, normal scheduling at
-    the nice value ``nice``. Each thread of /proc/self/task is set: the middleware's threads, which
-    deliver the inputs, as well as the control loop's; threads started later inherit it. Where
-    neither is permitted one warning says so and the node goes on as it was. Returns what it runs
-    at: ``'fifo'``, ``'nice'`` or ``'unchanged'``.
+    Linux keeps a nice value per thread, so each of /proc/self/task is set: the middleware's
+    threads, which deliver the inputs, as well as the control loop's. Where that is not permitted
+    one warning says so and the node goes on at its own priority. Returns whether it was set.
     """
-    if priority:
-        try:
-            for tid in _threads():
-                try:
-                    os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-                except ProcessLookupError:  # a thread that ended meanwhile
-                    pass
-            return 'fifo'
-        except PermissionError:
-            logger.warning(
-                f'realtime: cannot run at SCHED_FIFO priority {priority} (realtime_priority; '
-                f'needs root, CAP_SYS_NICE or an rtprio limit): at nice {nice} instead, where '
-                'other work on this machine can take part of the period'
-            )
     try:
         for tid in _threads():
             try:
@@ -748,15 +750,53 @@ def run_at_priority(priority: int, nice: int, logger) -> str:
                     os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
                 if os.getpriority(os.PRIO_PROCESS, tid) != nice:
                     os.setpriority(os.PRIO_PROCESS, tid, nice)
-            except ProcessLookupError:
+            except ProcessLookupError:  # a thread that ended meanwhile
                 pass
     except PermissionError:
         logger.warning(
             f'realtime: cannot run at nice {nice} (needs root or CAP_SYS_NICE): other work on '
             "this machine may take this node's control period (diagnostics skipped_steps)"
         )
-        return 'unchanged'
-    return 'nice'
+        return False
+    return True
+
+
+_fifo_refused = False  # said once per process (a host's followers share its thread)
+
+
+@contextlib.contextmanager
+def control_loop_priority(priority: int, logger):
+    """
+    Run the calling thread at SCHED_FIFO ``priority`` for the block (0: leave it as it is).
+
+    The thread that paces the control loop only, as ros2_control raises its control thread: it
+    then preempts every normally scheduled process (a build, a browser, a test's busy loop), and
+    the kernel's realtime throttling still leaves the rest of the machine 5 % of each core. The
+    middleware's threads stay at normal scheduling (``realtime_nice``): one of them that busy-waits
+    (Fast DDS's asynchronous writer does while a reader's queue is full) must not starve the very
+    reader it waits for, as it would at a realtime priority. Only the pacing loop runs raised: the
+    start-up waits and the teardown run as before. Where SCHED_FIFO is not permitted one warning
+    says so and the loop runs at the thread's nice value. Yields whether it was raised.
+    """
+    global _fifo_refused
+    raised = False
+    if priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            raised = True
+        except PermissionError:
+            if not _fifo_refused:
+                _fifo_refused = True
+                logger.warning(
+                    f'realtime: cannot run the control loop at SCHED_FIFO priority {priority} '
+                    '(realtime_priority; needs root, CAP_SYS_NICE or an rtprio limit): it runs at '
+                    'its nice value, where other work on this machine can take part of its period'
+                )
+    try:
+        yield raised
+    finally:
+        if raised:  # normal scheduling again; the thread keeps its nice value
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 class IdentityClash(ConfigError):

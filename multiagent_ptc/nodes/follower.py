@@ -33,6 +33,7 @@ import time
 import numpy as np
 
 from .common import (
+    control_loop_priority,
     declare,
     declare_run_parameters,
     declare_seconds,
@@ -587,7 +588,8 @@ class Follower(ProcessNode):
             self.wait_for_start()
         start = self.realtime_begin()
         k0, coast, step = self.start_step, self.realtime_coast, self.realtime_step
-        pace_realtime(start, k0, self.K, self.dt, self.spin, coast, step)
+        with control_loop_priority(self.realtime_priority, self.node.get_logger()):
+            pace_realtime(start, k0, self.K, self.dt, self.spin, coast, step)
 
     def prepare(self) -> None:
         """Wait until every subscription and publisher of this follower has matched its peers."""

@@ -44,7 +44,14 @@ from __future__ import annotations
 import sys
 import time
 
-from .common import LateRun, peek_parameter, resolve_scenario, run_node, StopFlag
+from .common import (
+    control_loop_priority,
+    LateRun,
+    peek_parameter,
+    resolve_scenario,
+    run_node,
+    StopFlag,
+)
 from ..core.errors import ConfigError
 from ..core.modes import LOCKSTEP
 
@@ -175,7 +182,9 @@ class FollowerHost:
         from ..core.pacing import pace_realtime
 
         k0 = min(f.start_step for f in self.followers)
-        pace_realtime(start, k0, self.K, self.dt, self.spin, coast, step)
+        log = first.node.get_logger()
+        with control_loop_priority(first.realtime_priority, log):  # one thread steps them all
+            pace_realtime(start, k0, self.K, self.dt, self.spin, coast, step)
 
     def close(self) -> None:
         for f in self.followers:  # each close arms the teardown deadline (common.Teardown) first

@@ -40,6 +40,7 @@ import time
 
 from .common import (
     CLOCK_TOPIC,
+    control_loop_priority,
     declare_run_parameters,
     LEADER_TOPIC,
     LIVELINESS_LEASE,
@@ -251,10 +252,11 @@ class Leader(ProcessNode):
                 c = self.Clock()
                 set_stamp(c.clock, int(start * NS_PER_S))
                 self.start_pub.publish(c)
-            for k in range(self.K + 1):
-                while (now := time.time()) < (at := due(start, k, self.dt)):
-                    self.spin(min(0.05, at - now))
-                self.publish(k)
+            with control_loop_priority(self.realtime_priority, self.node.get_logger()):
+                for k in range(self.K + 1):
+                    while (now := time.time()) < (at := due(start, k, self.dt)):
+                        self.spin(min(0.05, at - now))
+                    self.publish(k)
         self.wait_acked((self.pub, self.clock_pub, self.start_pub))
         lag = ''
         if self.mode == LOCKSTEP and self.record:

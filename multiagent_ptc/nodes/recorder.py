@@ -41,6 +41,7 @@ import time
 from .common import (
     CLOCK_TOPIC,
     declare,
+    declare_scheduling,
     declare_seconds,
     diagnostics_topic,
     LEADER_TOPIC,
@@ -107,6 +108,7 @@ class Recorder(ProcessNode):
         )
         if self.mode not in RUN_MODES:
             raise ConfigError('mode', "must be 'lockstep' or 'realtime'", self.mode)
+        declare_scheduling(self, control_loop=False)  # realtime: the nodes' nice value
         if not bag:
             raise ConfigError('bag', 'parameter is required (the bag folder to create)')
         if os.path.exists(bag) and os.listdir(bag):

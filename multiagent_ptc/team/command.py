@@ -43,11 +43,17 @@ import time
 
 from .domain import discovery_range, node_env, resolve_domain
 from .launcher import find_executables, host_blocks, own_pythonpath, Team
-from ..cli.common import COUNT, EXIT_INPUT, Parser, POSITIVE, POSITIVE_INT
+from ..cli.common import COUNT, EXIT_INPUT, flag_value, Parser, POSITIVE, POSITIVE_INT
 from ..core.errors import ConfigError
 from ..core.modes import LOCKSTEP, RUN_MODES
 from ..core.timekeeping import EXIT_LATE
-from ..nodes.common import TIMEOUT, WINDOW
+from ..nodes.common import (
+    REALTIME_PRIORITY,
+    realtime_priority_ok,
+    REALTIME_PRIORITY_RULE,
+    TIMEOUT,
+    WINDOW,
+)
 
 PROG = 'team'
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = (
@@ -87,6 +93,13 @@ def build_parser() -> argparse.ArgumentParser:
         '--no-analyze', dest='analyze', action='store_false', help='do not score the recorded run'
     )
     ap.add_argument('--out', help='directory of metrics.json and the figures of the recorded run')
+    ap.add_argument(
+        '--realtime-priority',
+        type=flag_value(int, REALTIME_PRIORITY_RULE, realtime_priority_ok),
+        default=REALTIME_PRIORITY,
+        help='realtime: the SCHED_FIFO priority of the leader and the followers (their '
+        'realtime_priority parameter; 0: normal scheduling)',
+    )
     ap.add_argument(
         '--grace',
         type=COUNT,
@@ -215,7 +228,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # before any node started
         return EXIT_INTERRUPTED
     discovery = discovery_range()
-    params = {'window': args.window, 'timeout': args.timeout}
+    params = {
+        'window': args.window,
+        'timeout': args.timeout,
+        'realtime_priority': args.realtime_priority,
+    }
     # realtime: no start_at, so the leader starts the team once every follower is ready
     ckpt_dir = None
     if args.respawn > 0:  # every follower keeps a checkpoint and resumes from it when restarted
