@@ -30,6 +30,7 @@ the rogue sent a bad one instead of the good one.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -194,6 +195,15 @@ class Rogue:
         self.probe.close()
 
 
+def loop_priority(rogue, realtime: bool):
+    """In realtime, the stand-ins' publishing loop at the nodes' control-loop priority."""
+    if not realtime:
+        return contextlib.nullcontext()
+    from multiagent_ptc.nodes.common import control_loop_priority, REALTIME_PRIORITY
+
+    return control_loop_priority(REALTIME_PRIORITY, rogue.probe.node.get_logger())
+
+
 def _bad(rogue, who, reason, how, k, good_q, good_v):
     """
     Return the bad message of a kind around step k.
@@ -274,29 +284,31 @@ def _run(tmp, mode: str) -> dict:
             spin(0.05)
         if realtime:
             start_at = rogue.start(spin, deadline, lambda: team.log('follower_2'))
-        for k in range(steps + 1):
-            if realtime:  # on the wall clock, as the leader and the followers step in realtime
-                while (wait := start_at + k * sc.simulation.dt - time.time()) > 0:
-                    spin(min(wait, 0.05))
-            else:  # lockstep: paced by follower 2, as the leader paces the team
-                while rogue.progress() < k - WINDOW:
-                    assert time.monotonic() < deadline, (
-                        f'no progress at step {k}:\n{team.log("follower_2")[-3000:]}'
+        # this process's stand-ins step as the nodes' control loops do (realtime_priority)
+        with loop_priority(rogue, realtime):
+            for k in range(steps + 1):
+                if realtime:  # on the wall clock, as the leader and the followers step
+                    while (wait := start_at + k * sc.simulation.dt - time.time()) > 0:
+                        spin(min(wait, 0.05))
+                else:  # lockstep: paced by follower 2, as the leader paces the team
+                    while rogue.progress() < k - WINDOW:
+                        assert time.monotonic() < deadline, (
+                            f'no progress at step {k}:\n{team.log("follower_2")[-3000:]}'
+                        )
+                        spin(0.05)
+                for who, pub in rogue.pubs.items():
+                    q, v = good[who][0][k], good[who][1][k]
+                    reason = REPLACE.get((who, k))
+                    if reason is None:
+                        frame = 'follower_1' if who == 'f1' else 'leader'
+                        pub.publish(rogue.msg(stamp_ns(k, sc.simulation.dt), frame, q, v))
+                    else:
+                        pub.publish(_bad(rogue, who, reason, None, k, q, v))
+                for who, reason, how in EXTRA.get(k, []):
+                    rogue.pubs[who].publish(
+                        _bad(rogue, who, reason, how, k, good[who][0][k], good[who][1][k])
                     )
-                    spin(0.05)
-            for who, pub in rogue.pubs.items():
-                q, v = good[who][0][k], good[who][1][k]
-                reason = REPLACE.get((who, k))
-                if reason is None:
-                    frame = 'follower_1' if who == 'f1' else 'leader'
-                    pub.publish(rogue.msg(stamp_ns(k, sc.simulation.dt), frame, q, v))
-                else:
-                    pub.publish(_bad(rogue, who, reason, None, k, q, v))
-            for who, reason, how in EXTRA.get(k, []):
-                rogue.pubs[who].publish(
-                    _bad(rogue, who, reason, how, k, good[who][0][k], good[who][1][k])
-                )
-            spin()
+                spin()
         while rogue.progress() < steps or not any(
             _values(d).get('step') == str(steps) for d in rogue.diags
         ):
@@ -552,21 +564,23 @@ def _nan_neighbour(tmp, mode: str, stale_after: float):
                 rogue.executor.spin_once(timeout_sec=timeout)
 
             start_at = rogue.start(spin, deadline, lambda: team.log('follower_2'))
-        for k in range(steps + 1):
-            if proc.poll() is not None:
-                break
-            if realtime:
-                while (wait := start_at + k * dt - time.time()) > 0:
-                    rogue.executor.spin_once(timeout_sec=min(wait, 0.05))
-            else:
-                while rogue.progress() < k - WINDOW and proc.poll() is None:
-                    assert time.monotonic() < deadline, team.log('follower_2')[-3000:]
-                    rogue.executor.spin_once(timeout_sec=0.05)
-            ns = stamp_ns(k, dt)
-            rogue.pubs['leader'].publish(rogue.msg(ns, 'leader', yd[k], yd_rate[k]))
-            rogue.pubs['f1'].publish(rogue.msg(ns, 'follower_1', nan, nan))
-            sent.append(time.time() - start_at)
-            rogue.executor.spin_once(timeout_sec=0)
+        # this process's stand-ins step as the nodes' control loops do (realtime_priority)
+        with loop_priority(rogue, realtime):
+            for k in range(steps + 1):
+                if proc.poll() is not None:
+                    break
+                if realtime:
+                    while (wait := start_at + k * dt - time.time()) > 0:
+                        rogue.executor.spin_once(timeout_sec=min(wait, 0.05))
+                else:
+                    while rogue.progress() < k - WINDOW and proc.poll() is None:
+                        assert time.monotonic() < deadline, team.log('follower_2')[-3000:]
+                        rogue.executor.spin_once(timeout_sec=0.05)
+                ns = stamp_ns(k, dt)
+                rogue.pubs['leader'].publish(rogue.msg(ns, 'leader', yd[k], yd_rate[k]))
+                rogue.pubs['f1'].publish(rogue.msg(ns, 'follower_1', nan, nan))
+                sent.append(time.time() - start_at)
+                rogue.executor.spin_once(timeout_sec=0)
         while proc.poll() is None:
             assert time.monotonic() < deadline, team.log('follower_2')[-3000:]
             rogue.executor.spin_once(timeout_sec=0.05)
