@@ -98,7 +98,8 @@ def team_graphs(probe: GraphProbe, *teams: 'Team', timeout: float = 30.0) -> lis
         try:
             for team, graph in zip(teams, split(seen)):
                 assert_follower_topics_are_the_graph(team, graph)
-                if 'leader' in team.procs:  # started (Team.start_ready starts it last)
+                leader = team.procs.get('leader')  # started last (Team.start_ready)
+                if leader is not None and leader.poll() is None:  # an ended one is not found
                     assert_leader_topics_are_the_team(team, graph)
         except AssertionError:
             return False

@@ -173,7 +173,10 @@ def test_two_namespaced_teams_share_a_domain(tmp_path):
     from multiagent_ptc.nodes.recorder import run_topics
 
     domain = fresh_domain()
-    path = short_scenario(tmp_path, 0.5)
+    # each leader must run until the probe has discovered its endpoints (as in test_launch: ~3.5 s
+    # at worst on a quiet machine, several times that on a loaded one), and a lockstep team runs
+    # at about real time or slower here
+    path = short_scenario(tmp_path, 6.0)
     (tmp_path / 'a').mkdir()
     (tmp_path / 'b').mkdir()
     a = Team(path, str(tmp_path / 'a'), domain=domain, namespace='/team_a')
