@@ -23,3 +23,7 @@ simulation); ``realtime``: every node steps on its own wall clock, with the newe
 LOCKSTEP, REALTIME, BAG = 'lockstep', 'realtime', 'bag'
 RUN_MODES = (LOCKSTEP, REALTIME)
 """The modes a team runs in (a node's ``mode`` parameter, the scenario tools' ``--mode``)."""
+MODE_HELP = ' or '.join(RUN_MODES)
+"""A ``mode`` parameter's description."""
+MODE_RULE = 'must be ' + ' or '.join(repr(m) for m in RUN_MODES)
+"""The rule of a node's ``mode`` parameter (one line naming it, exit code 2)."""

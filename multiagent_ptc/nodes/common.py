@@ -46,7 +46,7 @@ import threading
 import time
 
 from ..core.errors import ConfigError
-from ..core.modes import REALTIME, RUN_MODES
+from ..core.modes import LOCKSTEP, MODE_HELP, MODE_RULE, REALTIME, RUN_MODES
 from ..core.stamps import NS_PER_S
 from ..core.timekeeping import EXIT_LATE
 
@@ -671,7 +671,7 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
     path = declare(
         node, 'scenario', '', "scenario YAML file (a path, or a name under the package's config/)"
     )
-    obj.mode = declare(node, 'mode', 'lockstep', 'lockstep or realtime')
+    obj.mode = declare(node, 'mode', LOCKSTEP, MODE_HELP)
     obj.window = declare(
         node, 'window', WINDOW, 'steps the leader may run ahead of the slowest follower'
     )
@@ -688,7 +688,7 @@ def declare_run_parameters(obj, timeout_help: str) -> str:
         zero=True,
     )
     if obj.mode not in RUN_MODES:
-        raise ConfigError('mode', "must be 'lockstep' or 'realtime'", obj.mode)
+        raise ConfigError('mode', MODE_RULE, obj.mode)
     if obj.window < 1:
         raise ConfigError('window', 'must be >= 1', obj.window)
     declare_scheduling(obj)
@@ -709,7 +709,8 @@ def declare_scheduling(obj, control_loop: bool = True) -> None:
             node,
             'realtime_priority',
             REALTIME_PRIORITY,
-            'realtime: the SCHED_FIFO priority of the thread that runs the control loop (1..99; '
+            'realtime: the SCHED_FIFO priority of the thread that runs the control loop '
+            f'(1..{REALTIME_PRIORITY_MAX}; '
             '0: normal scheduling at realtime_nice; needs root, CAP_SYS_NICE or an rtprio limit)',
         )
         if not realtime_priority_ok(obj.realtime_priority):

@@ -61,7 +61,7 @@ from .common import (
     wait_limit,
     WINDOW,
 )
-from ..core.modes import LOCKSTEP, RUN_MODES
+from ..core.modes import LOCKSTEP, MODE_HELP, MODE_RULE, RUN_MODES
 
 
 def run_topics(scenario, mode: str) -> list[tuple[str, str]]:
@@ -93,7 +93,7 @@ class Recorder(ProcessNode):
         self.writer = None
         path = declare(node, 'scenario', '', 'scenario YAML file')
         bag = declare(node, 'bag', '', 'bag folder to create (rosbag2 layout)')
-        self.mode = declare(node, 'mode', 'lockstep', 'lockstep or realtime')
+        self.mode = declare(node, 'mode', LOCKSTEP, MODE_HELP)
         window = int(
             declare(node, 'window', WINDOW, 'run-ahead window of the run (sets queue depths)')
         )
@@ -107,7 +107,7 @@ class Recorder(ProcessNode):
             node, 'timeout', 120.0, 'seconds without any message before failing'
         )
         if self.mode not in RUN_MODES:
-            raise ConfigError('mode', "must be 'lockstep' or 'realtime'", self.mode)
+            raise ConfigError('mode', MODE_RULE, self.mode)
         declare_scheduling(self, control_loop=False)  # realtime: the nodes' nice value
         if not bag:
             raise ConfigError('bag', 'parameter is required (the bag folder to create)')

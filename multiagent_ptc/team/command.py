@@ -97,8 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
         '--realtime-priority',
         type=flag_value(int, REALTIME_PRIORITY_RULE, realtime_priority_ok),
         default=REALTIME_PRIORITY,
-        help='realtime: the SCHED_FIFO priority of the leader and the followers (their '
-        'realtime_priority parameter; 0: normal scheduling)',
+        help="realtime: the SCHED_FIFO priority of the leader's and the followers' control loops "
+        '(their realtime_priority parameter; 0: normal scheduling)',
     )
     ap.add_argument(
         '--grace',
