@@ -71,14 +71,14 @@ def assert_leader_topics_are_the_team(team: 'Team', graph: dict) -> None:
     The leader publishes the reference and the clock and hears every follower's state, under the
     team's namespace.
     """
-    from multiagent_ptc.nodes.common import in_namespace
+    from multiagent_ptc.nodes.common import CLOCK_TOPIC, in_namespace, LEADER_TOPIC, state_topic
 
     ns = team.namespace
     subs, pubs = graph['leader']
-    assert {in_namespace('leader/reference', ns), in_namespace('clock', ns)} <= pubs, pubs
+    assert {in_namespace(LEADER_TOPIC, ns), in_namespace(CLOCK_TOPIC, ns)} <= pubs, pubs
     states = {t for t in subs if t.endswith('/joint_states')}
     assert states == {
-        in_namespace(f'follower_{i + 1}/joint_states', ns) for i in range(team.sc.agents)
+        in_namespace(state_topic(i), ns) for i in range(1, team.sc.agents + 1)
     }, subs
 
 

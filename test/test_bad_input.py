@@ -140,10 +140,10 @@ class Rogue:
         self.executor.add_node(node)
 
     def _on_state(self, msg):
-        k = round(
-            (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-            / (self.sc.simulation.dt * 1e9)
-        )
+        from multiagent_ptc.core.stamps import step_of
+        from multiagent_ptc.nodes.common import ns_of
+
+        k = step_of(ns_of(msg.header.stamp), self.sc.simulation.dt)
         self.states[k] = (list(msg.position), list(msg.velocity), list(msg.effort))
 
     def progress(self) -> int:
@@ -155,6 +155,7 @@ class Rogue:
 
         Returns the start (epoch seconds of step 0), START_LEAD ahead.
         """
+        from multiagent_ptc.core.stamps import NS_PER_S
         from multiagent_ptc.nodes.common import qos_profile, set_stamp, START_LEAD, START_TOPIC
         from rosgraph_msgs.msg import Clock
 
@@ -170,7 +171,7 @@ class Rogue:
             spin(0.05)
         start = time.time() + START_LEAD
         c = Clock()
-        set_stamp(c.clock, int(start * 1e9))
+        set_stamp(c.clock, int(start * NS_PER_S))
         pub.publish(c)
         self.start_pub = pub  # alive until the run ends (transient local)
         return start

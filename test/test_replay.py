@@ -33,6 +33,7 @@ import time
 from conftest import child_env, PAPER, REPO
 from launching import fresh_domain, GraphProbe
 from multiagent_ptc.bag import bag_info, read_bag
+from multiagent_ptc.core.stamps import NS_PER_S
 import numpy as np
 import pytest
 import yaml
@@ -100,7 +101,7 @@ def printed_counts(stdout: str) -> dict[str, int]:
 def bag_seconds(bag=BAG) -> float:
     """Return the bag's length in receive time (the recording's wall-clock span)."""
     info = bag_info(bag)
-    return (info['end_ns'] - info['start_ns']) / 1e9
+    return (info['end_ns'] - info['start_ns']) / NS_PER_S
 
 
 def bag_counts(bag, since_ns: int = 0, topics=None) -> dict[str, int]:
@@ -320,7 +321,7 @@ def test_recording_the_replay_gives_the_same_messages_by_value(round_trip):
 def test_the_replay_of_the_reference_bag_took_the_recorded_duration(round_trip):
     out = round_trip['replay'].stdout
     took, late = float(sent_in(out, 'rate 1')), lateness(out)[1]
-    want = bag_info(BAG)['duration_ns'] / 1e9
+    want = bag_info(BAG)['duration_ns'] / NS_PER_S
     # never early; late by no more than the lateness the replay reports (a loaded machine, a
     # reader that acknowledges slowly)
     assert want - 0.05 <= took <= 1.01 * want + 0.05 + late, (took, want, late)
@@ -347,7 +348,7 @@ def _spans(arrivals: list[tuple[float, int]], log_of: dict[int, int], rate: floa
     """Return (received, recorded / rate): each message's seconds after the first one's."""
     arr = np.array([a for a, _ in arrivals])
     log = np.array([log_of[s] for _, s in arrivals], dtype=np.int64)
-    return arr - arr[0], (log - log[0]) / 1e9 / rate
+    return arr - arr[0], (log - log[0]) / NS_PER_S / rate
 
 
 def pacing_errors(arrivals: list[tuple[float, int]], log_of: dict[int, int], rate: float):
@@ -387,7 +388,7 @@ def test_a_subscriber_joining_a_looping_replay_gets_the_recorded_pace_and_only_t
     rate, offset = 2.0, 6.0  # passes of (10.14 - 6) / 2 = 2.07 s
     domain = fresh_domain()
     info = bag_info(BAG)
-    since = info['start_ns'] + int(offset * 1e9)
+    since = info['start_ns'] + int(offset * NS_PER_S)
     log_of = {}  # the leader's stamp -> its recorded log time (stamps are unique: one per step)
     for _, _, t, data in read_bag(BAG, ['/leader/reference']):
         if t >= since:
@@ -587,7 +588,7 @@ def test_clock_publishes_the_recorded_times_and_qos_follows_the_bag(small_bag):
     assert len(values) >= 0.9 * len(
         ticks
     )  # the first ticks may go before /clock's subscriber matched
-    span_want = (values[-1] - values[0]) / 1e9
+    span_want = (values[-1] - values[0]) / NS_PER_S
     span_got = clock[-1][0] - clock[0][0]
     assert abs(span_got - span_want) <= 0.1 * span_want + 0.05
     # QoS as offered in the bag
@@ -780,7 +781,7 @@ def test_topics_and_start_select_what_is_sent():
         fresh_domain(),
     )
     assert res.returncode == 0, res.stderr
-    want = bag_counts(BAG, info['start_ns'] + int(start * 1e9), topics)
+    want = bag_counts(BAG, info['start_ns'] + int(start * NS_PER_S), topics)
     assert printed_counts(res.stdout) == want
     assert 0 < want['/leader/reference'] < 10001 / 5
 
@@ -811,7 +812,7 @@ def test_library_call_with_clock_replays_the_recorded_clock_instead_of_making_on
 def test_loop_repeats_until_sigterm():
     start = round(bag_seconds() - 0.24, 3)  # passes of the bag's last 0.24 s
     one_pass = bag_counts(
-        BAG, bag_info(BAG)['start_ns'] + int(start * 1e9), ['/leader/reference']
+        BAG, bag_info(BAG)['start_ns'] + int(start * NS_PER_S), ['/leader/reference']
     )['/leader/reference']
     domain = fresh_domain()
     with running(
