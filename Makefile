@@ -41,8 +41,8 @@ simulate: venv
 	$(VENV)/bin/multiagent-ptc simulate config/paper.yaml --out $(OUT)/simulated
 
 # one run: the realtime tests on one worker, one after another, beside the other workers' tests
-# (their nodes run at SCHED_FIFO where permitted: realtime_priority, docs/nodes.md), which are
-# load to them as a busy machine is
+# (their control loops run at SCHED_FIFO where permitted: realtime_priority, docs/nodes.md),
+# which are load to them as a busy machine is
 test: venv
 	$(PYTEST) --durations=10 test
 
