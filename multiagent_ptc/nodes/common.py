@@ -738,7 +738,7 @@ def _threads() -> list[int]:
 
 def run_at_nice(nice: int, logger) -> bool:
     """
-    Give every thread of this process (and those it starts later) normal scheduling at ``nice``.
+    Give every thread of this process (and those it starts later) the nice value ``nice``.
 
     Linux keeps a nice value per thread, so each of /proc/self/task is set: the middleware's
     threads, which deliver the inputs, as well as the control loop's. Where that is not permitted
@@ -747,8 +747,6 @@ def run_at_nice(nice: int, logger) -> bool:
     try:
         for tid in _threads():
             try:
-                if os.sched_getscheduler(tid) != os.SCHED_OTHER:
-                    os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
                 if os.getpriority(os.PRIO_PROCESS, tid) != nice:
                     os.setpriority(os.PRIO_PROCESS, tid, nice)
             except ProcessLookupError:  # a thread that ended meanwhile
