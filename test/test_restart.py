@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import re
 import time
 
 from conftest import NOT_TIMED
@@ -83,16 +84,20 @@ def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(t
 
 @pytest.mark.realtime
 def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_again(tmp_path):
+    from multiagent_ptc.nodes.common import state_topic
+    from multiagent_ptc.nodes.graph_probe import GraphProbe
     from multiagent_ptc.recorded_run import load_run
 
     # 250 Hz (five processes at 1 kHz overrun this machine) and a slow leader: the restarted
     # follower's arm stood still for the seconds its process was down (a restart waits for DDS to
     # match it: 1-8 s, longer on a loaded machine), and at 250 Hz the law diverges for a large
     # share of initial errors above ~0.5 rad (README, Reliability); this leader moves < 0.5 rad in
-    # any 10 s, and the horizon leaves time to track again after a slow restart
+    # any 10 s. The horizon only bounds the wait: the team is stopped once the restarted follower
+    # has stepped TRACK seconds after it resumed, however long its start took
+    TRACK = 8.0
     path = short_scenario(
         tmp_path,
-        20.0,
+        300.0,
         simulation={'dt': 0.004, 'torque_limit': 300.0},
         leader={'amplitude': [0.25, 0.25], 'frequency': [0.05, 0.05]},
     )
@@ -110,7 +115,21 @@ def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_
     team.procs['follower_1'].kill()
     time.sleep(1.0)
     team.start_node('follower_1_restarted', 'follower', {'agent_id': 1})
-    codes = team.wait(timeout=120)
+    restarted = team.procs['follower_1_restarted']
+    deadline = time.monotonic() + 240
+    while not (got := re.search(r'resuming at step (\d+)', team.log('follower_1_restarted'))):
+        assert restarted.poll() is None and time.monotonic() < deadline, team.failures(
+            {'follower_1_restarted': restarted.poll()}
+        )
+        time.sleep(0.2)
+    probe = GraphProbe(team.domain)
+    try:  # it has stepped TRACK seconds since it resumed
+        probe.wait_for_stamp(
+            state_topic(1), int(got[1]) * team.sc.simulation.dt + TRACK, timeout=240
+        )
+    finally:
+        probe.close()
+    codes = team.stop()
     assert codes.pop('follower_1') == -9
     assert codes == dict.fromkeys(codes, 0), team.failures(codes)
     for i in (2, 3):  # follower_1's out-neighbours: stale, then back
@@ -129,9 +148,11 @@ def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_
     # the gap: follower_1 published nothing while it was down
     k_states = np.flatnonzero(np.isfinite(run.q[:, 0, 0]))
     assert np.diff(k_states).max() * team.sc.simulation.dt > 0.5
-    # and the team tracks again: the median error of the last second is within the tolerance band
+    # and the team tracks again: the median error of the last second recorded (the team was
+    # stopped) is within the tolerance band
     err = np.linalg.norm(run.q - run.yd[:, None, :], axis=-1)
-    last = run.times >= run.times[-1] - 1.0
+    end = run.times[k_states[-1]]
+    last = (run.times >= end - 1.0) & (run.times <= end)
     assert (np.nanmedian(err[last], axis=0) < 2 * team.sc.metrics.nu).all(), np.nanmedian(
         err[last], axis=0
     )
