@@ -35,11 +35,11 @@ from __future__ import annotations
 import math
 from typing import Mapping, Sequence
 
-from numba import njit
 import numpy as np
 
 from .arm import ChunkedTeam, Integrator, load_arm, scaled_arm, Team
 from .controller import Controller, ControlOutput
+from .jit import kernel
 from .rbf import RBFBasis
 from .scenario import Scenario
 from .triggers import make_trigger, RowsTrigger
@@ -368,7 +368,7 @@ class AgentBatch:
         return 'use a smaller simulation.dt or a smaller controller.beta_region'
 
 
-@njit(cache=True)
+@kernel
 def _within(x, theta, lim):
     """
     Return whether every |x_j| and |theta_i| is <= lim (NaN is not).

@@ -30,11 +30,11 @@ import os
 import sys
 import tempfile
 
-from numba import njit
 import numpy as np
 import pinocchio as pin
 
 from .errors import ConfigError
+from .jit import kernel
 from .signals import Sinusoid
 
 PACKAGE_URDF_DIR = os.path.join(
@@ -340,7 +340,7 @@ class Integrator:
         return out
 
 
-@njit(cache=True)
+@kernel
 def _inputs_into(u, fdis, out):
     """
     Write u - f_dis(t) into ``out``.
@@ -352,7 +352,7 @@ def _inputs_into(u, fdis, out):
             out[r, j] = u[j] - fdis[r, j]
 
 
-@njit(cache=True)
+@kernel
 def _stage(x, v, a, h, out):
     """
     Write the RK4 stage state x + h k into ``out``.
@@ -366,7 +366,7 @@ def _stage(x, v, a, h, out):
         out[m + j] = x[m + j] + h * a[j]
 
 
-@njit(cache=True)
+@kernel
 def _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, w, out):
     """
     Write the RK4 sum x + w1 k1 + w2 k2 + w3 k3 + w4 k4 into ``out``.
@@ -380,7 +380,7 @@ def _rk4_sum(x, x2, x3, x4, a1, a2, a3, a4, w, out):
         out[m + j] = x[m + j] + (w1 * a1[j] + w2 * a2[j] + w3 * a3[j] + w4 * a4[j])
 
 
-@njit(cache=True)
+@kernel
 def _euler(x, a, dt):
     """Return x + dt [q'; q'']."""
     m = a.shape[0]

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 import math
 from typing import NamedTuple
 
-from numba import njit
 import numpy as np
 
+from .jit import kernel
 from .predefined_time import gamma_algorithm1, gamma_lemma7, sig, varpi_ratio, VarpiTerm
 from .rbf import squared_norm_diagonal
 
@@ -310,7 +310,7 @@ class Controller:
         return out
 
 
-@njit(cache=True)
+@kernel
 def predefined_time_gain(s, ca, cb, pb, lam, power, c0, c1, region):
     """
     Return the predefined-time gain of eqs. (27) and (46).
@@ -322,7 +322,7 @@ def predefined_time_gain(s, ca, cb, pb, lam, power, c0, c1, region):
     return -(ca * varpi_ratio(s, lam, power, c0, c1) + cb * min(s, region) ** pb)
 
 
-@njit(cache=True)
+@kernel
 def adaptive_rate(theta, s1, S1_sq, s2, S2_sq, h1, h2, leak_a, leak_b, alpha, beta):
     """
     Return d theta_hat_i / dt of eq. (51).
@@ -339,7 +339,7 @@ def adaptive_rate(theta, s1, S1_sq, s2, S2_sq, h1, h2, leak_a, leak_b, alpha, be
     )
 
 
-@njit(cache=True)
+@kernel
 def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
     """
     Return theta_hat_i(t_k+1) by the implicit step of eq. (51).
@@ -383,7 +383,7 @@ def theta_implicit(theta, drive, dt, leak_a, leak_b, alpha, beta):
     return math.copysign(min(y**p, hi), c)
 
 
-@njit(cache=True)
+@kernel
 def control_batch(x, nbr, leader, G, centres, inv_w2, c, theta, M, Minv, W, theta_next):
     """
     Compute the control law for every agent of a batch.

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from .jit import kernel
 
 
 def gamma_lemma7(alpha: float, beta: float) -> float:
@@ -104,7 +104,7 @@ class VarpiTerm:
         return s * self.ratio(s)
 
 
-@njit(cache=True)
+@kernel
 def varpi_ratio(s, lam, power, c0, c1):
     """
     varpi(s) / s of eq. (28) (corrected, see :class:`VarpiTerm`).
@@ -117,7 +117,7 @@ def varpi_ratio(s, lam, power, c0, c1):
     return c0 + c1 * s
 
 
-@njit(cache=True)
+@kernel
 def sig(x, a):
     """sig^a(x) = |x|^a sgn(x) (Section III, with sgn of eq. 15)."""
     if x == 0.0:

@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
 import numpy as np
+
+from .jit import kernel
 
 
 class RBFBasis:
@@ -56,7 +57,7 @@ class RBFBasis:
         )
 
 
-@njit(cache=True)
+@kernel
 def squared_norm_diagonal(norm2, total, m, centres, inv_w2):
     """
     Return ||S(v)||^2 of eq. (10) with centres on the diagonal.
