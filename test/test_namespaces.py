@@ -40,8 +40,11 @@ from launching import (
     Team,
     team_graphs,
 )
+from multiagent_ptc.team.launcher import wait_stepping
 import pytest
 import yaml
+
+STEPPED = 1.0  # simulated seconds each of the two namespaced teams runs before its stop
 
 
 def short_scenario(tmp_path, horizon: float, name: str = 'scenario.yaml') -> str:
@@ -173,10 +176,9 @@ def test_two_namespaced_teams_share_a_domain(tmp_path):
     from multiagent_ptc.nodes.recorder import run_topics
 
     domain = fresh_domain()
-    # each leader must run until the probe has discovered its endpoints (as in test_launch: ~3.5 s
-    # at worst on a quiet machine, several times that on a loaded one), and a lockstep team runs
-    # at about real time or slower here
-    path = short_scenario(tmp_path, 6.0)
+    # the teams run until both were seen whole and stepped a while (then SIGINT), not for a time
+    # that must outlast the probe's discovery on however loaded a machine
+    path = short_scenario(tmp_path, 600.0)
     (tmp_path / 'a').mkdir()
     (tmp_path / 'b').mkdir()
     a = Team(path, str(tmp_path / 'a'), domain=domain, namespace='/team_a')
@@ -192,13 +194,17 @@ def test_two_namespaced_teams_share_a_domain(tmp_path):
     b.start_recorder()
     b.start_followers()
     graphs = a.start_ready(inspect)
-    codes = {'a': a.wait(timeout=180), 'b': b.wait(timeout=180)}
+    codes = {}
+    for key, team in (('a', a), ('b', b)):  # each stopped once it stepped (the other steps on)
+        wait_stepping(domain, team.sc.agents, STEPPED, namespace=team.namespace)
+        codes[key] = team.stop(signal.SIGINT, grace=60.0)
     for key, team in (('a', a), ('b', b)):
         assert all(c == 0 for c in codes[key].values()), team.logs()
     for team in (a, b):
         assert_follower_topics_are_the_graph(team, graphs[team.namespace])
         assert_leader_topics_are_the_team(team, graphs[team.namespace])
-        assert_equals_simulation(team)
+        # what each recorded until its stop is its simulation
+        assert assert_equals_simulation(team, stopped=True) >= round(STEPPED / team.sc.simulation.dt)
         assert topics_of(team) == {
             in_namespace(t, team.namespace) for t, _ in run_topics(team.sc, 'lockstep')
         }

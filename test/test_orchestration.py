@@ -287,7 +287,9 @@ def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exa
     from multiagent_ptc.core import scenario
 
     needs_entry_points()
-    path = short(tmp_path, 8.0)
+    # lockstep: the team waits for the killed process, so the horizon need only pass the kill,
+    # which follows the first checkpoints at once
+    path = short(tmp_path, 3.0)
     tmp = tmp_path / 'tmp'
     tmp.mkdir()
     proc = subprocess.Popen(
@@ -314,10 +316,10 @@ def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exa
         text=True,
     )
     deadline = time.monotonic() + 120
-    while not glob.glob(str(tmp / 'multiagent_ptc_resp_*' / 'follower_2.ckpt')):  # stepping
+    # stepping: every follower has a checkpoint to resume from
+    while len(glob.glob(str(tmp / 'multiagent_ptc_resp_*' / 'follower_*.ckpt'))) < 3:
         assert time.monotonic() < deadline and proc.poll() is None, 'the team did not start'
-        time.sleep(0.2)
-    time.sleep(1.0)
+        time.sleep(0.05)
     if hosts:
         pattern, label, nodes = (
             f'follower_host --ros-args -p agents:=2-3 -p scenario:={path}',

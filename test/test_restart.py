@@ -35,7 +35,8 @@ def _final_diagnostics(run, i):
 def test_lockstep_restarted_follower_rejoins_and_the_run_equals_the_simulation(tmp_path):
     from multiagent_ptc.recorded_run import load_run
 
-    path = short_scenario(tmp_path, 8.0)
+    # lockstep: the team waits for the killed follower, so the horizon need only pass the kill
+    path = short_scenario(tmp_path, 3.0)
     ckpt = tmp_path / 'checkpoints'
     ckpt.mkdir()
     # checkpoints every 20 steps: the restarted follower recomputes up to 20 steps from its inputs'
