@@ -204,7 +204,8 @@ def test_two_namespaced_teams_share_a_domain(tmp_path):
         assert_follower_topics_are_the_graph(team, graphs[team.namespace])
         assert_leader_topics_are_the_team(team, graphs[team.namespace])
         # what each recorded until its stop is its simulation
-        assert assert_equals_simulation(team, stopped=True) >= round(STEPPED / team.sc.simulation.dt)
+        compared = assert_equals_simulation(team, stopped=True)
+        assert compared >= round(STEPPED / team.sc.simulation.dt)
         assert topics_of(team) == {
             in_namespace(t, team.namespace) for t, _ in run_topics(team.sc, 'lockstep')
         }
@@ -363,7 +364,7 @@ def test_the_running_team_is_untouched(clashes):
 
 
 @pytest.mark.slow
-def test_a_listed_writer_that_is_not_alive_is_no_clash(tmp_path):
+def test_a_listed_writer_that_is_not_alive_is_no_clash(tmp_path, monkeypatch):
     """
     A writer still in the graph whose process asserts no liveliness (stopped here.
 
@@ -383,6 +384,10 @@ def test_a_listed_writer_that_is_not_alive_is_no_clash(tmp_path):
     from sensor_msgs.msg import JointState
 
     domain = fresh_domain()
+    # UDP only, for both participants: a process stopped (SIGSTOP) inside Fast DDS's shared-memory
+    # transport can leave one of its interprocess locks held, after SIGKILL too, and a later send
+    # to its port then waits for ever (seen once: rclpy.shutdown here blocked in send_nts)
+    monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     other = subprocess.Popen(
         [
             sys.executable,

@@ -388,9 +388,17 @@ def _assumed_intact(d, path) -> bool:
     for other in SCALARS[path][4]:
         sec, key = other.split('.')
         v = d.get(sec, {}).get(key) if isinstance(d.get(sec), dict) else None
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _fits_a_float(v):
             return False
     return True
+
+
+def _fits_a_float(v) -> bool:
+    """Whether ``v`` is a finite float, or an int that converts to one (10**400 does not)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def _breaks_rule(path, x, d) -> bool:
