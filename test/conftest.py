@@ -68,9 +68,10 @@ def pytest_configure(config):
     if hogs < 0:
         raise pytest.UsageError('--cpu-hogs: must be a whole number >= 0')
     if hogs and not _WORKER:  # the controller starts them once; the workers run beside them
-        config._cpu_hogs = [
-            subprocess.Popen(HOG, start_new_session=True) for _ in range(hogs)
-        ]
+        # each in a process group of its own (killed as one) but in this session: under Linux's
+        # autogroup scheduling a session of its own would weigh each busy loop as much as the
+        # whole suite, where two busy loops here compete thread for thread as any two would
+        config._cpu_hogs = [subprocess.Popen(HOG, process_group=0) for _ in range(hogs)]
 
 
 def pytest_unconfigure(config):
