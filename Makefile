@@ -20,7 +20,7 @@ SOURCES := $(shell find multiagent_ptc config -type f \( -name '*.py' -o -name '
 JOBS ?= 4
 PYTEST := $(PY) -m pytest -q -rs -n $(JOBS) --dist loadgroup
 
-.PHONY: demo simulate test test-fast test-load bench venv clean
+.PHONY: demo simulate test test-fast bench venv clean
 
 venv: $(VENV)/.installed
 
@@ -40,19 +40,16 @@ demo: venv
 simulate: venv
 	$(VENV)/bin/multiagent-ptc simulate config/paper.yaml --out $(OUT)/simulated
 
-# one run: the realtime tests on one worker, one after another, beside the other workers' tests
-# (their control loops run at SCHED_FIFO where permitted: realtime_priority, docs/nodes.md),
-# which are load to them as a busy machine is
+# one run of the whole suite beside two busy loops (a loaded CI box, a laptop with a browser open;
+# those already running count: test/conftest.py), the realtime tests on one worker, one after
+# another, beside the other workers' tests (their control loops run at SCHED_FIFO where permitted:
+# realtime_priority, docs/nodes.md)
 test: venv
-	$(PYTEST) --durations=10 test
+	$(PYTEST) --durations=10 --cpu-hogs 2 test
 
 # the unit tests only (under a minute): no node processes, no root, nothing slower than ~1 s
 test-fast: venv
 	$(PY) -m pytest -q -m "not slow" test
-
-# the process tests beside two busy loops (a loaded CI box, a laptop with a browser open)
-test-load: venv
-	$(PYTEST) --durations=10 --cpu-hogs 2 -m "slow or realtime" test
 
 # every benchmark, each prints its table and writes benchmarks/results/<name>.json (~25 min on 2 cores;
 # the lossy ones need root and nftables and say so otherwise)

@@ -23,6 +23,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 from multiagent_ptc.team.domain import DISCOVERY_RANGE, DOMAIN_SHARE, fresh_domain, node_env
 import pytest
@@ -53,13 +54,32 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(fresh_domain()))
 HOG = ['/bin/sh', '-c', 'while :; do :; done']
 
 
+def busy_elsewhere(samples: int = 20, every: float = 0.05) -> int:
+    """
+    Return how many tasks other than this one are running, the fewest of a second's samples.
+
+    Linux's ``procs_running`` (/proc/stat) counts this process too; the fewest over the samples
+    counts what runs all the time (busy loops), not a task that happened to be woken.
+    """
+    seen = []
+    for _ in range(samples):
+        with open('/proc/stat', encoding='ascii') as f:
+            line = next(ln for ln in f if ln.startswith('procs_running'))
+        seen.append(int(line.split()[1]) - 1)
+        time.sleep(every)
+    return max(0, min(seen))
+
+
 def pytest_addoption(parser):
     parser.addoption(
         '--cpu-hogs',
         type=int,
         default=0,
         metavar='N',
-        help='run N busy-loop processes beside the whole session (the load run: make test-load)',
+        help=(
+            'run the whole session beside N busy loops: start as many as the machine lacks '
+            '(make test: 2)'
+        ),
     )
 
 
@@ -68,10 +88,20 @@ def pytest_configure(config):
     if hogs < 0:
         raise pytest.UsageError('--cpu-hogs: must be a whole number >= 0')
     if hogs and not _WORKER:  # the controller starts them once; the workers run beside them
+        # the load is N busy loops beside the suite: those already running (another job on a CI
+        # box) count, so that the suite is not run beside twice the load it means
+        config._cpu_hogs_found = min(hogs, busy_elsewhere())
         # each in a process group of its own (killed as one) but in this session: under Linux's
         # autogroup scheduling a session of its own would weigh each busy loop as much as the
         # whole suite, where two busy loops here compete thread for thread as any two would
-        config._cpu_hogs = [subprocess.Popen(HOG, process_group=0) for _ in range(hogs)]
+        config._cpu_hogs = [
+            subprocess.Popen(HOG, process_group=0) for _ in range(hogs - config._cpu_hogs_found)
+        ]
+        print(  # also under -q, so that a CI log says what load the suite ran beside
+            f'cpu hogs: {len(config._cpu_hogs)} busy loops started beside the tests, '
+            f'{config._cpu_hogs_found} found running',
+            file=sys.stderr,
+        )
 
 
 def pytest_unconfigure(config):
@@ -115,11 +145,6 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.xdist_group('realtime'))
         elif shared[item]:
             item.add_marker(pytest.mark.xdist_group(root(shared[item][0])))
-
-
-def pytest_report_header(config):
-    hogs = getattr(config, '_cpu_hogs', ())
-    return f'cpu hogs: {len(hogs)} busy loops beside the tests' if hogs else None
 
 
 def child_env(**extra) -> dict:
