@@ -567,6 +567,23 @@ class StopFlag:
             raise Stopped()
 
 
+def stopped_inside(exc: BaseException) -> bool:
+    """
+    Whether ``exc`` was caused by a :class:`Stopped` raised inside it (a signal during start-up).
+
+    A signal that arrives while a compiled extension runs (rclpy's deserialisation, say) raises
+    Stopped inside it, and the extension may turn that into an error of its own that carries
+    Stopped as its cause; that is a stop too, not a failure.
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, Stopped):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def run_process(body, name: str, argv: list[str] | None = None) -> int:
     """
     Run ``body(args, stop)`` inside an rclpy context; map outcomes to exit codes.
@@ -614,6 +631,10 @@ def run_process(body, name: str, argv: list[str] | None = None) -> int:
     except NodeFailure as exc:
         print(f'{name}: error: {exc}', file=sys.stderr)
         code = exc.code
+    except Exception as exc:  # after the kinds above
+        if not stopped_inside(exc):
+            raise
+        code = 0
     finally:
         stop.immediate = False  # a signal during the clean-up below only sets the flag
         teardown.code = code
