@@ -156,6 +156,25 @@ def test_a_domain_with_a_socket_on_its_ports_is_not_free():
         assert not policy.domain_in_use(d + 1) or d + 1 not in free
 
 
+def test_a_domain_with_an_uninitialised_shared_memory_port_is_never_handed_out(
+    tmp_path, monkeypatch
+):
+    share = policy.domain_share()
+    poisoned, other = share[0], share[1]
+    low = policy.PORT_BASE + policy.DOMAIN_GAIN * poisoned
+    (tmp_path / f'fastrtps_port{low + 11}').write_bytes(b'')  # its creator died before sizing it
+    (tmp_path / f'fastrtps_port{low + 13}').write_bytes(b'\x01\0\0\0' + bytes(60))  # initialising
+    good = policy.PORT_BASE + policy.DOMAIN_GAIN * other + 11
+    (tmp_path / f'fastrtps_port{good}').write_bytes(
+        policy.SEGMENT_INITIALISED.to_bytes(4, sys.byteorder) + bytes(60)
+    )
+    (tmp_path / f'fastrtps_port{good}_el').write_bytes(b'')  # not a port segment
+    assert policy.unready_shm_ports(str(tmp_path)) == {low + 11, low + 13}
+    here = policy.unready_shm_ports
+    monkeypatch.setattr(policy, 'unready_shm_ports', lambda: here(str(tmp_path)))
+    assert all(policy.fresh_domain() != poisoned for _ in range(4 * len(share)))
+
+
 def test_a_child_dies_with_its_launcher_killed_by_sigkill():
     code = (
         'import subprocess, sys, time\n'

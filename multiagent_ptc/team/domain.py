@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import os
 import random
+import re
 import sys
 import time
 
@@ -41,6 +42,11 @@ DISCOVERY_RANGE = 'LOCALHOST'
 # Fast DDS's (and the RTPS standard's) port mapping: domain d owns the UDP ports PORT_BASE +
 # DOMAIN_GAIN * d ... + DOMAIN_GAIN - 1 (discovery and user traffic of its participants)
 PORT_BASE, DOMAIN_GAIN = 7400, 250
+# Fast DDS's shared-memory transport: a port's segment is the file fastrtps_port<port> here, which
+# starts with boost.interprocess's state word (2: initialised)
+SHM_DIR = '/dev/shm'
+SHM_PORT_FILE = re.compile(r'fastrtps_port(\d+)')
+SEGMENT_INITIALISED = 2
 
 # Only 1..101 and 215..232: the ports of domains 102..214 fall in Linux's ephemeral port range
 # (32768..60999), where another program's socket can take a discovery port and discovery fails
@@ -90,6 +96,36 @@ def bound_udp_ports() -> set[int]:
     return ports
 
 
+def unready_shm_ports(directory: str = SHM_DIR) -> set[int]:
+    """
+    Return the ports whose Fast DDS shared-memory segment here was never initialised.
+
+    A process killed while it created its port (a test's SIGKILL, a launcher's after its grace)
+    leaves the file without its segment: boost.interprocess, under Fast DDS, then spins for ever in
+    every later participant that opens that port (seen: a graph probe of domain 51 at
+    ``fastrtps_port20161``, 0 bytes). Its domain is never handed out again on this machine (until
+    the file is removed: ``fastdds shm clean``, or a reboot). A segment being created right now
+    counts too; its domain is in use anyway.
+    """
+    ports = set()
+    try:
+        names = os.listdir(directory)
+    except OSError:  # no /dev/shm: no shared-memory transport either
+        return ports
+    for name in names:
+        match = SHM_PORT_FILE.fullmatch(name)
+        if match is None:
+            continue
+        try:
+            with open(os.path.join(directory, name), 'rb') as f:
+                head = f.read(4)
+        except OSError:
+            continue
+        if len(head) < 4 or int.from_bytes(head, sys.byteorder) != SEGMENT_INITIALISED:
+            ports.add(int(match.group(1)))
+    return ports
+
+
 def domain_in_use(domain: int, ports: set[int] | None = None) -> bool:
     """Whether a DDS participant (or anything else) holds one of ``domain``'s ports here."""
     ports = bound_udp_ports() if ports is None else ports
@@ -101,15 +137,16 @@ def fresh_domain() -> int:
     """
     Return a free domain of :data:`SAFE_DOMAINS` (of this process's :func:`domain_share`).
 
-    Not the session's ``ROS_DOMAIN_ID``, no socket on its ports, and one this process has not
-    handed out before while there is such a one (then the free ones again: a domain whose ports
-    are free has no participant left); random among those (so that processes choosing at the same
-    moment rarely collide).
+    Not the session's ``ROS_DOMAIN_ID``, no socket on its ports, no shared-memory port left
+    uninitialised (:func:`unready_shm_ports`), and one this process has not handed out before
+    while there is such a one (then the free ones again: a domain whose ports are free has no
+    participant left); random among those (so that processes choosing at the same moment rarely
+    collide).
     """
     rng = random.Random(os.getpid() * 1000 + time.time_ns() % 1000)
     session = os.environ.get('ROS_DOMAIN_ID', '').strip()
     pool = [d for d in domain_share() if not (session.isdigit() and d == int(session))]
-    ports = bound_udp_ports()
+    ports = bound_udp_ports() | unready_shm_ports()
     free = [d for d in pool if not domain_in_use(d, ports)]
     d = rng.choice([d for d in free if d not in _used] or free or pool)
     _used.add(d)
