@@ -87,26 +87,39 @@ def communicate(proc, timeout):
 
 
 def test_launch_team_runs_records_and_scores(tmp_path):
+    from multiagent_ptc.team import domain as policy
+
     needs_entry_points()
-    res = subprocess.run(
-        [
-            'bash',
-            SCRIPT,
-            short(tmp_path, 1.0),
-            '--name',
-            'run1',
-            '--bags',
-            str(tmp_path / 'bags'),
-            '--out',
-            str(tmp_path / 'out'),
-        ],
-        cwd=REPO,
-        env=script_env(),
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    env = script_env()
+    # a shared-memory port of this domain that a killed process never initialised, at a
+    # participant index no node of this team takes: the launcher warns of it (and runs)
+    low = policy.PORT_BASE + policy.DOMAIN_GAIN * int(env['ROS_DOMAIN_ID'])
+    stuck = os.path.join(policy.SHM_DIR, f'fastrtps_port{low + policy.DOMAIN_GAIN - 1}')
+    open(stuck, 'wb').close()
+    try:
+        res = subprocess.run(
+            [
+                'bash',
+                SCRIPT,
+                short(tmp_path, 1.0),
+                '--name',
+                'run1',
+                '--bags',
+                str(tmp_path / 'bags'),
+                '--out',
+                str(tmp_path / 'out'),
+            ],
+            cwd=REPO,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+    finally:
+        os.remove(stuck)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    warnings = [ln for ln in res.stderr.splitlines() if 'never initialised' in ln]
+    assert len(warnings) == 1 and stuck in warnings[0], res.stderr[-2000:]
     assert 'all 5 nodes exited 0' in res.stdout
     assert os.path.isfile(tmp_path / 'bags' / 'run1' / 'metadata.yaml')
     assert os.path.isfile(tmp_path / 'bags' / 'run1' / 'run1_0.mcap')

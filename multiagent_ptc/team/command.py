@@ -41,7 +41,14 @@ import sys
 import tempfile
 import time
 
-from .domain import discovery_range, node_env, resolve_domain
+from .domain import (
+    discovery_range,
+    domain_in_use,
+    node_env,
+    resolve_domain,
+    SHM_DIR,
+    unready_shm_ports,
+)
 from .launcher import find_executables, host_blocks, own_pythonpath, Team
 from ..cli.common import COUNT, EXIT_INPUT, flag_value, Parser, POSITIVE, POSITIVE_INT
 from ..core.errors import ConfigError
@@ -269,6 +276,16 @@ def main(argv: list[str] | None = None) -> int:
         f'namespace {run["namespace"]}, discovery {discovery}{profile}',
         flush=True,
     )
+    stuck = sorted(p for p in unready_shm_ports() if domain_in_use(run['domain'], {p}))
+    if stuck:  # only a domain the user chose: fresh_domain never hands one out
+        files = ', '.join(f'{SHM_DIR}/fastrtps_port{p}' for p in stuck)
+        print(
+            f'{PROG}: warning: ROS_DOMAIN_ID={run["domain"]} has Fast DDS shared-memory ports '
+            f'that were never initialised ({files}, left by a process killed as it created '
+            'them): a node that opens one waits for ever; remove them, or choose another domain',
+            file=sys.stderr,
+            flush=True,
+        )
     try:
         team.start_recorder()
         team.start_followers()
