@@ -23,9 +23,12 @@ runs (ready and active checks); the bag and the exit codes stay for the post-shu
 
 from __future__ import annotations
 
+import time
+
 from multiagent_ptc.nodes.graph_probe import GraphProbe
 from multiagent_ptc.team import fresh_domain, Team
 from multiagent_ptc.team.checks import assert_equals_simulation
+from multiagent_ptc.team.launcher import POLL
 
 __all__ = [
     'GraphProbe',
@@ -34,7 +37,24 @@ __all__ = [
     'assert_follower_topics_are_the_graph',
     'fresh_domain',
     'team_graphs',
+    'wait_until',
 ]
+
+
+def wait_until(observe, timeout: float, hopeless=lambda: None):
+    """
+    Return the first true value of ``observe()``, looked at every POLL seconds.
+
+    AssertionError after ``timeout`` seconds, or as soon as ``hopeless()`` returns a message (what
+    ended, so that the condition can no longer come).
+    """
+    deadline = time.monotonic() + timeout
+    while not (seen := observe()):
+        why = hopeless()
+        assert why is None, why
+        assert time.monotonic() < deadline, f'not seen within {timeout:g} s'
+        time.sleep(POLL)
+    return seen
 
 
 def assert_follower_topics_are_the_graph(team: 'Team', graph: dict) -> None:

@@ -93,8 +93,7 @@ def test_launch_team_runs_records_and_scores(tmp_path):
     env = script_env()
     # a shared-memory port of this domain that a killed process never initialised, at a
     # participant index no node of this team takes: the launcher warns of it (and runs)
-    low = policy.PORT_BASE + policy.DOMAIN_GAIN * int(env['ROS_DOMAIN_ID'])
-    stuck = os.path.join(policy.SHM_DIR, f'fastrtps_port{low + policy.DOMAIN_GAIN - 1}')
+    stuck = policy.shm_port_file(policy.domain_ports(int(env['ROS_DOMAIN_ID']))[-1])
     open(stuck, 'wb').close()
     try:
         res = subprocess.run(
@@ -296,7 +295,7 @@ def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exa
     import glob
     import types
 
-    from launching import assert_equals_simulation
+    from launching import assert_equals_simulation, wait_until
     from multiagent_ptc.core import scenario
 
     needs_entry_points()
@@ -328,11 +327,12 @@ def test_launch_team_respawns_a_killed_follower_which_resumes_and_the_run_is_exa
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.monotonic() + 120
     # stepping: every follower has a checkpoint to resume from
-    while len(glob.glob(str(tmp / 'multiagent_ptc_resp_*' / 'follower_*.ckpt'))) < 3:
-        assert time.monotonic() < deadline and proc.poll() is None, 'the team did not start'
-        time.sleep(0.05)
+    wait_until(
+        lambda: len(glob.glob(str(tmp / 'multiagent_ptc_resp_*' / 'follower_*.ckpt'))) >= 3,
+        120,
+        lambda: None if proc.poll() is None else 'the team did not start',
+    )
     if hosts:
         pattern, label, nodes = (
             f'follower_host --ros-args -p agents:=2-3 -p scenario:={path}',

@@ -20,7 +20,7 @@ import re
 import time
 
 from conftest import NOT_TIMED
-from launching import assert_equals_simulation, Team
+from launching import assert_equals_simulation, Team, wait_until
 import numpy as np
 import pytest
 from test_launch import short_scenario
@@ -117,12 +117,13 @@ def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_
     time.sleep(1.0)
     team.start_node('follower_1_restarted', 'follower', {'agent_id': 1})
     restarted = team.procs['follower_1_restarted']
-    deadline = time.monotonic() + 240
-    while not (got := re.search(r'resuming at step (\d+)', team.log('follower_1_restarted'))):
-        assert restarted.poll() is None and time.monotonic() < deadline, team.failures(
-            {'follower_1_restarted': restarted.poll()}
-        )
-        time.sleep(0.2)
+    got = wait_until(
+        lambda: re.search(r'resuming at step (\d+)', team.log('follower_1_restarted')),
+        240,
+        lambda: None
+        if restarted.poll() is None
+        else team.failures({'follower_1_restarted': restarted.poll()}),
+    )
     probe = GraphProbe(team.domain)
     try:  # it has stepped TRACK seconds since it resumed
         probe.wait_for_stamp(

@@ -151,7 +151,7 @@ def test_a_domain_with_a_socket_on_its_ports_is_not_free():
     free = [d for d in policy.SAFE_DOMAINS if not policy.domain_in_use(d)]
     d = free[len(free) // 2]
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', policy.PORT_BASE + policy.DOMAIN_GAIN * d + 11))
+        s.bind(('127.0.0.1', policy.domain_ports(d)[11]))
         assert policy.domain_in_use(d)
         assert not policy.domain_in_use(d + 1) or d + 1 not in free
 
@@ -161,15 +161,17 @@ def test_a_domain_with_an_uninitialised_shared_memory_port_is_never_handed_out(
 ):
     share = policy.domain_share()
     poisoned, other = share[0], share[1]
-    low = policy.PORT_BASE + policy.DOMAIN_GAIN * poisoned
-    (tmp_path / f'fastrtps_port{low + 11}').write_bytes(b'')  # its creator died before sizing it
-    (tmp_path / f'fastrtps_port{low + 13}').write_bytes(b'\x01\0\0\0' + bytes(60))  # initialising
-    good = policy.PORT_BASE + policy.DOMAIN_GAIN * other + 11
-    (tmp_path / f'fastrtps_port{good}').write_bytes(
-        policy.SEGMENT_INITIALISED.to_bytes(4, sys.byteorder) + bytes(60)
-    )
-    (tmp_path / f'fastrtps_port{good}_el').write_bytes(b'')  # not a port segment
-    assert policy.unready_shm_ports(str(tmp_path)) == {low + 11, low + 13}
+    ports = policy.domain_ports(poisoned)
+    bad, busy, good = ports[11], ports[13], policy.domain_ports(other)[11]
+
+    def segment(port):
+        return tmp_path / os.path.basename(policy.shm_port_file(port))
+
+    segment(bad).write_bytes(b'')  # its creator died before sizing it
+    segment(busy).write_bytes(b'\x01\0\0\0' + bytes(60))  # being initialised
+    segment(good).write_bytes(policy.SEGMENT_INITIALISED.to_bytes(4, sys.byteorder) + bytes(60))
+    (tmp_path / (segment(good).name + '_el')).write_bytes(b'')  # not a port segment
+    assert policy.unready_shm_ports(str(tmp_path)) == {bad, busy}
     here = policy.unready_shm_ports
     monkeypatch.setattr(policy, 'unready_shm_ports', lambda: here(str(tmp_path)))
     assert all(policy.fresh_domain() != poisoned for _ in range(4 * len(share)))

@@ -44,8 +44,7 @@ class Kernel:
     """A function to compile with numba on first call (see the module's docstring)."""
 
     def __init__(self, func) -> None:
-        functools.update_wrapper(self, func)
-        self.py_func = func
+        functools.update_wrapper(self, func)  # __wrapped__: the Python function
         self.dispatcher = None
 
     def __call__(self, *args):
@@ -75,7 +74,7 @@ def _bind() -> None:
     import numba
 
     for pending in _pending:
-        pending.dispatcher = numba.njit(cache=True)(pending.py_func)
+        pending.dispatcher = numba.njit(cache=True)(pending.__wrapped__)
     for name, module in list(sys.modules.items()):
         if module is None or not (name == _PACKAGE or name.startswith(_PACKAGE + '.')):
             continue

@@ -43,10 +43,10 @@ import time
 
 from .domain import (
     discovery_range,
-    domain_in_use,
+    domain_ports,
     node_env,
     resolve_domain,
-    SHM_DIR,
+    shm_port_file,
     unready_shm_ports,
 )
 from .launcher import find_executables, host_blocks, own_pythonpath, Team
@@ -276,9 +276,9 @@ def main(argv: list[str] | None = None) -> int:
         f'namespace {run["namespace"]}, discovery {discovery}{profile}',
         flush=True,
     )
-    stuck = sorted(p for p in unready_shm_ports() if domain_in_use(run['domain'], {p}))
+    stuck = sorted(unready_shm_ports() & set(domain_ports(run['domain'])))
     if stuck:  # only a domain the user chose: fresh_domain never hands one out
-        files = ', '.join(f'{SHM_DIR}/fastrtps_port{p}' for p in stuck)
+        files = ', '.join(shm_port_file(p) for p in stuck)
         print(
             f'{PROG}: warning: ROS_DOMAIN_ID={run["domain"]} has Fast DDS shared-memory ports '
             f'that were never initialised ({files}, left by a process killed as it created '

@@ -45,7 +45,8 @@ PORT_BASE, DOMAIN_GAIN = 7400, 250
 # Fast DDS's shared-memory transport: a port's segment is the file fastrtps_port<port> here, which
 # starts with boost.interprocess's state word (2: initialised)
 SHM_DIR = '/dev/shm'
-SHM_PORT_FILE = re.compile(r'fastrtps_port(\d+)')
+SHM_PORT_PREFIX = 'fastrtps_port'
+SHM_PORT_FILE = re.compile(re.escape(SHM_PORT_PREFIX) + r'(\d+)')
 SEGMENT_INITIALISED = 2
 
 # Only 1..101 and 215..232: the ports of domains 102..214 fall in Linux's ephemeral port range
@@ -126,11 +127,21 @@ def unready_shm_ports(directory: str = SHM_DIR) -> set[int]:
     return ports
 
 
+def domain_ports(domain: int) -> range:
+    """Return the ports of ``domain`` (its participants' discovery and user traffic)."""
+    low = PORT_BASE + DOMAIN_GAIN * domain
+    return range(low, low + DOMAIN_GAIN)
+
+
+def shm_port_file(port: int) -> str:
+    """Return the path of the shared-memory segment of Fast DDS's ``port`` here."""
+    return os.path.join(SHM_DIR, SHM_PORT_PREFIX + str(port))
+
+
 def domain_in_use(domain: int, ports: set[int] | None = None) -> bool:
     """Whether a DDS participant (or anything else) holds one of ``domain``'s ports here."""
     ports = bound_udp_ports() if ports is None else ports
-    low = PORT_BASE + DOMAIN_GAIN * domain
-    return any(low <= p < low + DOMAIN_GAIN for p in ports)
+    return any(p in domain_ports(domain) for p in ports)
 
 
 def fresh_domain() -> int:
