@@ -290,6 +290,52 @@ def test_the_start_barrier_holds_the_team_for_a_slow_follower_past_timeout(tmp_p
     assert codes == dict.fromkeys(codes, 0), team.logs()
 
 
+def test_the_leader_gives_up_a_recorder_that_stays_alive_but_reports_no_flush(tmp_path):
+    """
+    Lockstep, recorded: a recorder that holds the team back yet says nothing is given up.
+
+    The recorder is a stand-in in the test process: it hears the team's topics and reports step 0
+    flushed, once, and nothing more, while its writer's liveliness stays
+    asserted (as Fast DDS can keep a killed peer's until the participant's own lease runs out).
+    The leader takes it for gone after ``RECORDER_SILENCE`` seconds with states to flush beyond
+    its report, says so, and the team runs to its end.
+    """
+    from multiagent_ptc.core.modes import LOCKSTEP
+    from multiagent_ptc.nodes.common import (
+        LIVELINESS_LEASE,
+        message_class,
+        qos_profile,
+        RECORDER_PROGRESS_TOPIC,
+        RECORDER_SILENCE,
+    )
+    from multiagent_ptc.nodes.graph_probe import GraphProbe
+    from multiagent_ptc.nodes.recorder import run_topics
+    from rosgraph_msgs.msg import Clock
+
+    path = short_scenario(tmp_path, 0.5)
+    team = Team(path, str(tmp_path), params={'timeout': 3 * RECORDER_SILENCE})
+    probe = GraphProbe(team.domain)
+    try:
+        node = probe.node
+        for topic, type_name in run_topics(team.sc, LOCKSTEP):  # what the recorder hears
+            node.create_subscription(message_class(type_name), topic, lambda m: None, qos_profile(1))
+        progress = node.create_publisher(
+            Clock, RECORDER_PROGRESS_TOPIC, qos_profile(1, LIVELINESS_LEASE)
+        )
+        progress.publish(Clock())  # step 0 flushed; transient local: the leader hears it late
+        team.start_followers()
+        team.start_leader()
+        codes = team.wait(timeout=120)
+    finally:
+        probe.close()
+    assert codes == dict.fromkeys(codes, 0), team.logs(codes=codes)
+    leader = team.log('leader')
+    assert (
+        f'the recorder is gone (no newer flushed step for {RECORDER_SILENCE:g} s; its bag is '
+        'flushed up to step 0)' in leader
+    ), leader
+
+
 def test_recorder_killed_leaves_a_recoverable_bag(tmp_path):
     from multiagent_ptc.bag import recover
     from multiagent_ptc.recorded_run import load_run

@@ -40,6 +40,7 @@ BAD = [
     ('leader', 'timeout', '.nan'),
     ('leader', 'startup_timeout', '0'),
     ('recorder', 'flush_period', '-1.0'),
+    ('recorder', 'flush_period', '2.0'),  # lockstep: the leader would take it for gone
     ('recorder', 'timeout', '.inf'),
 ]
 
@@ -79,4 +80,5 @@ def test_a_bad_duration_parameter_fails_at_once_with_one_line_and_exit_2(tmp_pat
         lines = [ln for ln in (out + err).splitlines() if ln.strip()]
         assert proc.returncode == 2, (module, name, value, out + err)
         assert len(lines) == 1 and lines[0].startswith(f'{module}: error: {name}'), lines
-        assert 'must be a finite number of seconds' in lines[0], lines
+        rule = 'in lockstep' if value == '2.0' else 'must be a finite number of seconds'
+        assert rule in lines[0], lines

@@ -264,6 +264,24 @@ def ns_of(stamp) -> int:
 #: matches any offer.
 LIVELINESS_LEASE = 1.0
 
+#: Seconds a lockstep leader that waits only for the recorder hears no newer flushed step before
+#: it takes the recorder for gone, whether or not DDS has reported its liveliness lapsed: Fast DDS
+#: can report a killed peer's writers only when the participant's own lease (20 s) runs out, and a
+#: live recorder that the team waits for has data to flush and reports every flush period (0.1 s).
+RECORDER_SILENCE = 3 * LIVELINESS_LEASE
+
+
+def liveliness_lapsed(info) -> bool:
+    """
+    Whether a liveliness event (rclpy's QoSLivelinessChangedInfo) leaves no writer alive.
+
+    Either the last live writer's lease ran out (``not_alive_count`` counts it) or it was unmatched
+    alive (its participant removed): both leave ``alive_count`` at 0, the second by a negative
+    ``alive_count_change``.
+    """
+    return info.alive_count == 0 and (info.not_alive_count > 0 or info.alive_count_change < 0)
+
+
 #: Default ``startup_timeout`` (seconds) of the leader and the followers: how long a node waits for
 #: its peers at start. The recorder, which has no such parameter, uses it as its start-up bound
 #: (:func:`wait_limit`).
@@ -1002,6 +1020,8 @@ class ProcessNode:
     def spin(self, timeout: float = 0.05) -> None:
         self.stop.check()
         self.executor.spin_once(timeout_sec=timeout)
+        # after as well: a signal during a long spin is a stop, not the stall its caller then sees
+        self.stop.check()
 
     def wait_matched(self, subscriptions, publishers, timeout: float, identity=None) -> None:
         """

@@ -26,11 +26,12 @@ or later (it hears their joint states), so no node runs more than ``window`` ste
 queue stays bounded; it ends when every follower has reached the last step. Recorded (``record``),
 it also waits for the recorder: step k only when the recorder has flushed every state and reference
 up to step k - ``RunAhead.recorder_lead`` (its /recorder/progress), so that a killed recorder loses
-a bounded part of the run; a recorder whose liveliness lapses (killed) is no longer waited for, and
-the run goes on unrecorded. It logs the recorder's largest lag at the end. realtime: publishes at
-wall-clock pace from ``start_at``. When no follower moves for ``timeout`` seconds it stops with one
-line naming the followers that are gone (their state's liveliness lease lapsed: killed) apart from
-those merely waiting.
+a bounded part of the run; a recorder whose liveliness lapses (killed), or that reports no newer
+flushed step for ``RECORDER_SILENCE`` seconds while every follower's state of a later step is out,
+is no longer waited for, and the run goes on unrecorded. It logs the recorder's largest lag at the
+end. realtime: publishes at wall-clock pace from ``start_at``. When no follower moves for
+``timeout`` seconds it stops with one line naming the followers that are gone (their state's
+liveliness lease lapsed: killed) apart from those merely waiting.
 """
 
 from __future__ import annotations
@@ -43,11 +44,13 @@ from .common import (
     control_loop_priority,
     declare_run_parameters,
     LEADER_TOPIC,
+    liveliness_lapsed,
     LIVELINESS_LEASE,
     NodeFailure,
     ProcessNode,
     qos_profile,
     RECORDER_PROGRESS_TOPIC,
+    RECORDER_SILENCE,
     resolve_scenario,
     set_stamp,
     stamp_of_cdr,
@@ -119,6 +122,7 @@ class Leader(ProcessNode):
         self.recorder = -1 if self.mode == LOCKSTEP and self.record else None
         self.recorder_lead = ahead.recorder_lead(self.dt)
         self.recorder_lag = 0  # the largest (step published - recorder's flushed step) seen
+        self._recorder_rx = time.monotonic()  # when the recorder last reported a newer step
         if self.recorder is not None:
             from rclpy.event_handler import SubscriptionEventCallbacks
             from rosgraph_msgs.msg import Clock as ClockMsg
@@ -154,15 +158,19 @@ class Leader(ProcessNode):
         k = step_of(stamp_of_cdr(data), self.dt)
         if self.recorder is not None and k is not None and k > self.recorder:
             self.recorder = k
-            self._last_rx = time.monotonic()
+            self._last_rx = self._recorder_rx = time.monotonic()
 
     def _on_recorder_liveliness(self, info) -> None:
-        if self.recorder is not None and info.alive_count == 0 and info.not_alive_count > 0:
-            self.node.get_logger().warning(
-                f'the recorder is gone (no liveliness for {LIVELINESS_LEASE:g} s; its bag is '
-                f'flushed up to step {self.recorder}): the run goes on unrecorded'
-            )
-            self.recorder = None
+        if self.recorder is not None and liveliness_lapsed(info):
+            self.give_up_recorder(f'no liveliness for {LIVELINESS_LEASE:g} s')
+
+    def give_up_recorder(self, why: str) -> None:
+        """Wait no longer for the recorder: the run goes on unrecorded."""
+        self.node.get_logger().warning(
+            f'the recorder is gone ({why}; its bag is flushed up to step {self.recorder}): '
+            'the run goes on unrecorded'
+        )
+        self.recorder = None
 
     def recorder_behind(self, k: int) -> bool:
         """
@@ -174,7 +182,7 @@ class Leader(ProcessNode):
 
     def _on_liveliness(self, i):
         def cb(info) -> None:
-            self.gone[i] = info.alive_count == 0 and info.not_alive_count > 0
+            self.gone[i] = liveliness_lapsed(info)
 
         return cb
 
@@ -203,8 +211,18 @@ class Leader(ProcessNode):
         by ``startup_timeout`` when that is longer.
         """
         self._last_rx = time.monotonic()
+        pending = None  # since when the recorder has had states to flush beyond its last report
         while min(self.progress) < k or self.recorder_behind(k + self.window):
             self.spin()
+            # before its first report the recorder may still be starting
+            if self.recorder is None or not 0 <= self.recorder < min(self.progress):
+                pending = None
+            else:
+                now = time.monotonic()
+                pending = now if pending is None else pending
+                if now - max(pending, self._recorder_rx) > RECORDER_SILENCE:
+                    self.give_up_recorder(f'no newer flushed step for {RECORDER_SILENCE:g} s')
+                    continue
             limit = wait_limit(self.timeout, self.startup_timeout, min(self.progress) < 0)
             if time.monotonic() - self._last_rx > limit:
                 raise NodeFailure(

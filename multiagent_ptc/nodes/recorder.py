@@ -29,7 +29,8 @@ closing a complete bag either way.
 In lockstep, after each flush it publishes on /recorder/progress the newest step p up to which
 every state and reference is flushed; the leader holds the team when p falls more than
 :meth:`~multiagent_ptc.core.runahead.RunAhead.recorder_lead` steps behind it, so a SIGKILL loses at
-most that much of the team's time, however slowly this process keeps up (docs/reliability.md).
+most that much of the team's time, however slowly this process keeps up (docs/reliability.md);
+so ``flush_period`` is at most half the leader's ``RECORDER_SILENCE`` there.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ from .common import (
     ProcessNode,
     qos_profile,
     RECORDER_PROGRESS_TOPIC,
+    RECORDER_SILENCE,
     resolve_scenario,
     set_stamp,
     stamp_of_cdr,
@@ -108,6 +110,10 @@ class Recorder(ProcessNode):
         )
         if self.mode not in RUN_MODES:
             raise ConfigError('mode', MODE_RULE, self.mode)
+        if self.mode == LOCKSTEP and self.flush_period > RECORDER_SILENCE / 2:
+            # the leader takes a recorder that reports no flush for RECORDER_SILENCE s for gone
+            rule = f'must be <= {RECORDER_SILENCE / 2:g} s in lockstep'
+            raise ConfigError('flush_period', rule, self.flush_period)
         declare_scheduling(self, control_loop=False)  # realtime: the nodes' nice value
         if not bag:
             raise ConfigError('bag', 'parameter is required (the bag folder to create)')
