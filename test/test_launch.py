@@ -318,7 +318,7 @@ def test_the_leader_gives_up_a_recorder_that_stays_alive_but_reports_no_flush(tm
     try:
         node = probe.node
         for topic, type_name in run_topics(team.sc, LOCKSTEP):  # what the recorder hears
-            node.create_subscription(message_class(type_name), topic, lambda m: None, qos_profile(1))
+            node.create_subscription(message_class(type_name), topic, print, qos_profile(1))
         progress = node.create_publisher(
             Clock, RECORDER_PROGRESS_TOPIC, qos_profile(1, LIVELINESS_LEASE)
         )
