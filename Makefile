@@ -29,6 +29,13 @@ $(VENV)/.installed: requirements.txt requirements-test.txt $(SOURCES)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -r requirements-test.txt
 	$(PY) -m pip install -q --no-deps --force-reinstall .
+	@# compile the kernels into numba's cache once, for the installed package and for this source
+	@# tree (what the tests' node processes import): else every process of a first team compiles
+	@# them at the same moment (~4 s of CPU each)
+	@tmp=$$(mktemp -d) && for path in '' $(CURDIR); do \
+	    (cd $$tmp && PYTHONPATH=$$path $(abspath $(PY)) -m multiagent_ptc.cli simulate \
+	        $(CURDIR)/config/paper.yaml --no-figures --set simulation.horizon=0.01 --out out \
+	        >/dev/null) || exit 1; done; rm -rf $$tmp
 	@touch $@
 
 # the main job: the paper's team as 5 ROS 2 processes (leader, 3 followers, recorder), recorded to
