@@ -135,6 +135,30 @@ def test_torque_scaling_keeps_the_direction_within_the_limit(paper):
     assert np.abs(small).max() < 100.0 and np.array_equal(small, same)
 
 
+def test_torque_scaling_never_passes_the_limit_by_rounding(paper):
+    """Scaled into the limit, omega never exceeds it by an ulp: the arm clips nothing."""
+    rng = np.random.default_rng(7)
+    limit = 200.0
+    sc = paper.with_changes({'simulation.torque_limit': limit, 'controller.torque_scaling': True})
+    reached = 0
+    for _ in range(300):
+        x = rng.uniform(-3.0, 3.0, 4)
+        _, scaled = _one_control(sc, x)
+        assert np.abs(scaled).max() <= limit, scaled
+        reached += np.abs(scaled).max() == limit
+    assert reached > 100  # most of these states ask for more than the limit
+
+
+@pytest.mark.slow
+def test_the_practical_scenario_never_saturates_the_arm(practical):
+    """With torque_scaling the held tau is what the arm applies, at every step."""
+    from multiagent_ptc.core.simulator import simulate
+
+    run = simulate(practical)
+    assert not run.saturated.any()
+    assert (np.abs(run.tau) <= np.asarray(practical.simulation.torque_limit)).all()
+
+
 def test_batches_of_one_equal_the_team_with_every_option(paper):
     from test_simulator import assert_batches_of_one_equal_the_team
 

@@ -254,6 +254,9 @@ class AgentBatch:
             if p.torque_scaling:  # the largest |omega_ij| / limit_j of each agent brought to <= 1
                 over = (np.abs(omega) / self.limit).max(axis=1)
                 omega *= np.where(over > 1.0, 1.0 / np.where(over > 1.0, over, 1.0), 1.0)[:, None]
+                # the product can round a few ulps past the limit: the arm would clip that, so
+                # the largest joint is set to the limit exactly (the direction moves by an ulp)
+                np.clip(omega, -self.limit, self.limit, out=omega)
         return out
 
     def warm_up(self) -> None:
