@@ -160,15 +160,16 @@ class Listener:
     Arrival times on the monotonic clock.
     """
 
-    def __init__(self, domain: int, topics: dict[str, str]):
+    def __init__(self, domain: int, topics: dict[str, str], keep_all: bool = False):
         from multiagent_ptc.nodes.common import message_class
         from rclpy.experimental import EventsExecutor
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         self.probe = GraphProbe(domain)
         self.got: dict[str, list[tuple[float, bytes]]] = {t: [] for t in topics}
         qos = QoSProfile(
             depth=10000,
+            history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
             reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.VOLATILE,
         )
@@ -784,6 +785,40 @@ def test_topics_and_start_select_what_is_sent():
     want = bag_counts(BAG, info['start_ns'] + int(start * NS_PER_S), topics)
     assert printed_counts(res.stdout) == want
     assert 0 < want['/leader/reference'] < 10001 / 5
+
+
+@pytest.mark.slow
+def test_as_fast_as_possible_loses_nothing_to_a_reliable_reader():
+    """
+    ``--rate 0`` sends as fast as the readers acknowledge.
+
+    The reader keeps all and takes nothing for a while once the first state has come: its
+    history fills and it stops acknowledging. An unpaced keep-last writer would overwrite the
+    states it has not acknowledged (gone for good); the replay waits instead, and every state
+    arrives, in order.
+    """
+    from multiagent_ptc.nodes.common import stamp_of_cdr
+
+    topic = '/follower_1/joint_states'
+    want = bag_counts(BAG, topics=[topic])[topic]
+    domain = fresh_domain()
+    listener = Listener(domain, {topic: 'sensor_msgs/msg/JointState'}, keep_all=True)
+    got = listener.got[topic]
+    try:
+        cmd = replay_cmd(BAG, '--rate', 0, '--topics', topic, '--wait-subscribers', 1)
+        with running(cmd, domain) as proc:
+            assert listener.spin_until(lambda: len(got) > 0, 60), proc.poll()
+            time.sleep(2.0)  # a reader that takes nothing for a while (a slow one), on purpose
+            assert listener.spin_until(lambda: proc.poll() is not None, 120), 'replay still runs'
+            out, err = proc.communicate()
+            assert proc.returncode == 0, err
+            # it ended once its reader acknowledged everything: all of it is here
+            listener.spin_until(lambda: len(got) >= want, 10)
+    finally:
+        listener.close()
+    assert printed_counts(out) == {topic: want}
+    stamps = [stamp_of_cdr(data) for _, data in got]
+    assert len(stamps) == want and stamps == sorted(stamps)
 
 
 @pytest.mark.slow

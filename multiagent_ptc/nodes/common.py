@@ -273,13 +273,13 @@ RECORDER_SILENCE = 3 * LIVELINESS_LEASE
 
 def liveliness_lapsed(info) -> bool:
     """
-    Whether a liveliness event (rclpy's QoSLivelinessChangedInfo) leaves no writer alive.
+    Whether a liveliness event (rclpy's QoSLivelinessChangedInfo) says a writer's lease ran out.
 
-    Either the last live writer's lease ran out (``not_alive_count`` counts it) or it was unmatched
-    alive (its participant removed): both leave ``alive_count`` at 0, the second by a negative
-    ``alive_count_change``.
+    Its process was killed (or stopped): no live writer is left and one is counted not alive. A
+    writer that ended cleanly is unmatched instead (``alive_count`` falls, ``not_alive_count``
+    does not): its node exited, which its exit code tells.
     """
-    return info.alive_count == 0 and (info.not_alive_count > 0 or info.alive_count_change < 0)
+    return info.alive_count == 0 and info.not_alive_count > 0
 
 
 #: Default ``startup_timeout`` (seconds) of the leader and the followers: how long a node waits for

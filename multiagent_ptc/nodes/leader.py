@@ -161,8 +161,12 @@ class Leader(ProcessNode):
             self._last_rx = self._recorder_rx = time.monotonic()
 
     def _on_recorder_liveliness(self, info) -> None:
-        if self.recorder is not None and liveliness_lapsed(info):
+        if self.recorder is None or info.alive_count > 0:
+            return
+        if liveliness_lapsed(info):
             self.give_up_recorder(f'no liveliness for {LIVELINESS_LEASE:g} s')
+        else:  # unmatched alive: the recorder ended (or its participant was dropped)
+            self.give_up_recorder('its progress writer is gone')
 
     def give_up_recorder(self, why: str) -> None:
         """Wait no longer for the recorder: the run goes on unrecorded."""

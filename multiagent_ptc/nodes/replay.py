@@ -25,10 +25,11 @@ recorded (absolute) names: a team's bag recorded under a namespace replays under
 Pacing: message m is sent at ``t0 + (log_time(m) - (bag_start + start_offset)) / rate`` on the
 monotonic clock, where log time is the recorder's receive time and ``t0`` is the start of the pass;
 every wait is against that absolute schedule, so lateness (sleep granularity, chunk decompression)
-never accumulates. ``rate`` 0 or inf sends as fast as possible. ``start_offset`` is measured from
-the first message of the whole bag (also when ``topics`` filters), so the silence before the first
-selected message is kept. ``loop`` replays the same window again and again, the pacing restarting
-at each pass, until SIGINT/SIGTERM.
+never accumulates. ``rate`` 0 or inf sends as fast as possible, and loses nothing: on a reliable
+keep-last topic it waits, every half history, until every reader has acknowledged what it sent.
+``start_offset`` is measured from the first message of the whole bag (also when ``topics``
+filters), so the silence before the first selected message is kept. ``loop`` replays the same
+window again and again, the pacing restarting at each pass, until SIGINT/SIGTERM.
 
 QoS (``qos_from_profiles``): from the topic's ``offered_qos_profiles`` as rosbag2's player adapts
 them: reliable only if every recorded publisher offered reliable (else best effort), transient
@@ -74,7 +75,15 @@ import sys
 import time
 from typing import Any
 
-from .common import CLOCK_TOPIC, in_namespace, ProcessNode, run_process, StopFlag, Stopped
+from .common import (
+    CLOCK_TOPIC,
+    in_namespace,
+    NodeFailure,
+    ProcessNode,
+    run_process,
+    StopFlag,
+    Stopped,
+)
 from ..cli.common import Parser
 from ..core.errors import ConfigError
 from ..core.stamps import NS_PER_S
@@ -440,6 +449,32 @@ class Replayer(ProcessNode):
         self.late_sum = 0.0
         self.start_executor()
 
+    def _ack_windows(self) -> dict[str, int]:
+        """Messages a reliable keep-last topic may have unacknowledged: half its history."""
+        from rclpy.qos import HistoryPolicy, ReliabilityPolicy
+
+        return {
+            name: max(1, pub.qos_profile.depth // 2)
+            for name, pub in self.pubs.items()
+            if pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+            and pub.qos_profile.history == HistoryPolicy.KEEP_LAST
+        }
+
+    def _wait_acked(self, topic: str) -> None:
+        """Wait until every reader of ``topic`` acknowledged it all (ACK_TIMEOUT at most)."""
+        from rclpy.duration import Duration
+
+        pub = self.pubs[topic]
+        deadline = time.monotonic() + ACK_TIMEOUT
+        while not pub.wait_for_all_acked(Duration(seconds=0.05)):
+            if self.stop.event.is_set():
+                raise Stopped()
+            if time.monotonic() > deadline:
+                raise NodeFailure(
+                    f'{topic}: not acknowledged by every reader within {ACK_TIMEOUT:g} s (as fast '
+                    'as possible, the replay waits for each reliable reader)'
+                )
+
     def _sleep_until(self, target: float) -> None:
         """Sleep until ``target`` (monotonic seconds), checking the stop flag every 20 ms."""
         is_set = self.stop.event.is_set
@@ -489,9 +524,18 @@ class Replayer(ProcessNode):
             return 0
         sent_late = 0.0
         n = 0
+        # as fast as possible: a reliable keep-last writer would overwrite what its readers have
+        # not acknowledged yet, so every half history the pass waits for their acknowledgements
+        ack_every = {} if scale else self._ack_windows()
+        unacked = dict.fromkeys(ack_every, 0)
 
         def send(publish, topic, t, data):
             nonlocal sent_late, n
+            if topic in unacked:
+                if unacked[topic] >= ack_every[topic]:
+                    self._wait_acked(topic)
+                    unacked[topic] = 0
+                unacked[topic] += 1
             if scale:
                 target = t0 + (t - base) * scale
                 late = monotonic() - target
