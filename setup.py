@@ -41,7 +41,11 @@ setup(
     # `colcon test` runs pytest (not unittest) when setup.py names it; the test dependencies
     # themselves are test_depend keys in package.xml (rosdep) and requirements-test.txt (pip)
     tests_require=['pytest'],
-    extras_require={'test': ['pytest', 'hypothesis', 'rosbags', 'catkin-pkg']},
+    extras_require={
+        'test': ['pytest', 'hypothesis', 'rosbags', 'catkin-pkg'],
+        # sweeps on a Dask cluster (multiagent_ptc/cluster.py, --scheduler)
+        'cluster': ['distributed>=2024.1'],
+    },
     zip_safe=False,
     maintainer='multiagent_ptc maintainers',
     maintainer_email='maintainers@multiagent-ptc.invalid',

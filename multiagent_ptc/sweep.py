@@ -36,19 +36,21 @@ The runs of a configuration are stepped together as one batch of the same core a
 command (:class:`~.core.agent.AgentBatch` with ``runs``: every run's followers are rows of one
 batch, on a block-diagonal graph), which vectorises the control law and the bookkeeping across
 runs; each run's numbers are those of ``simulate`` of that run alone (``--batch 1`` runs them so).
-The batches are spread over the machine's cores (``--jobs``). The random states come from one
-seeded generator, so a sweep is repeatable. Results: a table per configuration on stdout,
-``sweep.json`` (every run) and ``sweep_settling.png`` with ``--out``.
+The batches are spread over the machine's cores (``--jobs``), or over the workers of a Dask
+cluster (``--scheduler ADDRESS``, :mod:`multiagent_ptc.cluster`). The random states come from one
+seeded generator, so a sweep is repeatable, and the same wherever its batches ran. Results: a
+table per configuration on stdout, ``sweep.json`` (every run) and ``sweep_settling.png`` with
+``--out``.
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 import os
 
 import numpy as np
 
+from .cluster import cluster_threads, run_tasks
 from .core.errors import SimulationDiverged
 
 SETTLE_NU = (0.1, 0.05)  # the tolerances every sweep reports besides its own nu, so sweeps compare
@@ -330,12 +332,14 @@ def sweep(
     mismatch: float = 0.0,
     paper_initial: bool = False,
     batch: int | None = None,
+    scheduler: str | None = None,
 ) -> list[Run]:
     """
     Run every run of the sweep, as the module doc describes.
 
     ``batch``: runs stepped as one batch (None: a configuration's runs shared evenly by the jobs;
-    1: each run on its own with ``simulate``).
+    1: each run on its own with ``simulate``). ``scheduler``: the address of a Dask scheduler
+    whose workers run the batches (:mod:`multiagent_ptc.cluster`); the runs are the same.
     """
     if paper_initial:
         states = [('paper', r, None, None) for r in range(runs)]
@@ -355,6 +359,8 @@ def sweep(
     ]
     configs = [(T, lim, dt) for T in T_rhos for lim in limits for dt in dts]
     items = [(kind, i, q0, dq0, sc) for (kind, i, q0, dq0), sc in zip(states, scales)]
+    if jobs is None and scheduler is not None:
+        jobs = cluster_threads(scheduler)  # a batch at least for each of the cluster's threads
     jobs = max(1, jobs or os.cpu_count() or 1)
     if batch == 1 or scen.outages:  # run by run (the simulator's outage handling is per run)
         work, tasks = _one, [(scen, *c, horizon, nu, *it) for c in configs for it in items]
@@ -368,20 +374,17 @@ def sweep(
             for a in range(0, len(items), size)
         ]
     total = len(configs) * len(items)
+    finished = 0
+
+    def done(result) -> None:  # as each task ends, wherever it ran (in any order on a cluster)
+        nonlocal finished
+        finished += len(result) if isinstance(result, list) else 1
+        if progress:
+            progress(finished, total)
+
     out = []
-    if jobs == 1:
-        results = map(work, tasks)
-    else:
-        pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)))
-        results = pool.map(work, tasks, chunksize=4 if work is _one else 1)
-    try:
-        for r in results:
-            out.extend(r if isinstance(r, list) else [r])
-            if progress:
-                progress(len(out), total)
-    finally:
-        if jobs > 1:
-            pool.shutdown()
+    for r in run_tasks(work, tasks, jobs, scheduler, done):
+        out.extend(r if isinstance(r, list) else [r])
     return out
 
 

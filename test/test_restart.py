@@ -120,9 +120,10 @@ def test_realtime_neighbours_report_a_killed_follower_stale_and_the_team_tracks_
     got = wait_until(
         lambda: re.search(r'resuming at step (\d+)', team.log('follower_1_restarted')),
         240,
+        # every node's log: a restart that never matched a peer is about that peer too
         lambda: None
         if restarted.poll() is None
-        else team.failures({'follower_1_restarted': restarted.poll()}),
+        else team.logs(codes={'follower_1_restarted': restarted.poll()}),
     )
     probe = GraphProbe(team.domain)
     try:  # it has stepped TRACK seconds since it resumed

@@ -137,6 +137,12 @@ def register(sub) -> None:
     sp.add_argument('--seed', type=COUNT, default=0, help='seed of the initial states (default 0)')
     sp.add_argument('--jobs', type=POSITIVE_INT, help='worker processes (default: all cores)')
     sp.add_argument(
+        '--scheduler',
+        metavar='ADDRESS',
+        help='run the batches on the Dask cluster of this scheduler (e.g. tcp://host:8786; its '
+        'workers import this package); the runs are those of a local sweep',
+    )
+    sp.add_argument(
         '--batch',
         type=POSITIVE_INT,
         help="runs stepped together as one batch (default: a configuration's runs "
@@ -193,6 +199,10 @@ def run(args) -> int:
         )
     total = len(T_rhos) * len(limits) * len(dts) * (args.runs + args.large)
     # every configuration checked by the loader, and its runs' memory, before anything runs
+    if args.scheduler is not None:  # answers, or one line and exit 2 before any output
+        from ..cluster import cluster_threads
+
+        args.jobs = args.jobs or cluster_threads(args.scheduler)
     jobs = min(total, args.jobs or os.cpu_count() or 1)
     for T in T_rhos:
         for lim in limits:
@@ -206,8 +216,9 @@ def run(args) -> int:
                         'metrics.nu': nu,
                     }
                 )
+                here = 1 if args.scheduler else jobs  # on a cluster its workers hold the runs
                 check_memory(
-                    config, jobs, f'the sweep ({jobs} runs at once)' if jobs > 1 else 'the sweep'
+                    config, here, f'the sweep ({here} runs at once)' if here > 1 else 'the sweep'
                 )
     with out_folder(args.out) as out:
         return _run(args, scen, T_rhos, limits, dts, horizon, nu, within, total, out)
@@ -251,6 +262,7 @@ def _run(args, scen, T_rhos, limits, dts, horizon, nu, within, total, out) -> in
         mismatch=args.mismatch,
         paper_initial=args.paper_initial,
         batch=args.batch,
+        scheduler=args.scheduler,
     )
     wall = time.perf_counter() - t0
     table = []
