@@ -46,64 +46,86 @@ def per_agent(values, spec: str) -> str:
     return '/'.join('-' if v is None else format(v, spec) for v in values)
 
 
-def study(scen, starts, link_sets, lengths, progress=None):
+def _simulated(variant):
+    """
+    Simulate one run of the study.
+
+    Its Result, or where it diverged: the arguments of its SimulationDiverged, as a tuple (an
+    exception of its own does not come back whole from another process).
+    """
+    from .core.simulator import simulate
+
+    try:
+        return simulate(variant)
+    except SimulationDiverged as exc:
+        return (exc.step, exc.time, exc.agent, exc.what, exc.hint)
+
+
+def study(scen, starts, link_sets, lengths, progress=None, jobs=1, scheduler=None):
     """
     (baseline, rows).
 
     The run without outages, and one row per (start, links, length) with the scores (``agents``:
     :class:`~.core.metrics.OutageMetrics` as dicts) and the Result (``result``, None if it
-    diverged).
+    diverged). The runs go to ``jobs`` processes, or to the Dask cluster of ``scheduler``
+    (:mod:`multiagent_ptc.cluster`); the rows are the same, in the same order.
     """
+    from .cluster import run_tasks
     from .core.metrics import outage_metrics, result_metrics, team_summary
-    from .core.simulator import simulate
 
-    nominal = scen.with_changes({'outages': []})
-    base = simulate(nominal)
+    cases = [
+        (start, text, links, length)
+        for start in starts
+        for text, links in link_sets
+        for length in lengths
+    ]
+    variants = [scen.with_changes({'outages': []})] + [
+        scen.with_changes({'outages': [{'start': t, 'end': t + n, 'links': links}]})
+        for t, _, links, n in cases
+    ]
+    results = run_tasks(_simulated, variants, jobs, scheduler)
+    base = next(results)
+    if isinstance(base, tuple):  # the run without outages diverged: nothing to compare with
+        raise SimulationDiverged(*base)
     rows = []
-    for start in starts:
-        for text, links in link_sets:
-            for length in lengths:
-                entry = {'start': start, 'end': start + length, 'links': links}
-                variant = scen.with_changes({'outages': [entry]})
-                row = {'start': start, 'links': text, 'length': length, 'outage': entry}
-                try:
-                    r = simulate(variant)
-                except SimulationDiverged as exc:
-                    row.update(
-                        note=f'diverged at t = {exc.time:.3f} s (agent {exc.agent + 1})',
-                        diverged_at=exc.time,
-                        result=None,
-                        agents=[],
-                    )
-                    rows.append(row)
-                    continue
-                m = outage_metrics(
-                    r.times, r.q, r.yd, r.events, variant.outages, variant.metrics.nu
-                )
-                # the baseline's scores in the same windows: what the outage changed
-                nom = outage_metrics(
-                    base.times, base.q, base.yd, base.events, variant.outages, variant.metrics.nu
-                )
-                team = team_summary(result_metrics(r))
-                row.update(
-                    note='',
-                    diverged_at=None,
-                    result=r,
-                    agents=[x.as_dict() for x in m],
-                    nominal=[x.as_dict() for x in nom],
-                    events=team['events'],
-                    max_tau=team['max_tau'],
-                    events_during=sum(x.events_during for x in m),
-                    nominal_events_during=sum(x.events_during for x in nom),
-                    peak_during=per_agent([x.peak_error_during for x in m], '.3f'),
-                    peak_after=per_agent([x.peak_error_after for x in m], '.3f'),
-                    recovery='/'.join(
-                        'never' if x.recovery_time is None else f'{x.recovery_time:.3f}' for x in m
-                    ),
-                )
-                if progress:
-                    progress(row)
-                rows.append(row)
+    for (start, text, links, length), variant, r in zip(cases, variants[1:], results):
+        entry = {'start': start, 'end': start + length, 'links': links}
+        row = {'start': start, 'links': text, 'length': length, 'outage': entry}
+        if isinstance(r, tuple):
+            _, time, agent = r[:3]
+            row.update(
+                note=f'diverged at t = {time:.3f} s (agent {agent + 1})',
+                diverged_at=time,
+                result=None,
+                agents=[],
+            )
+            rows.append(row)
+            continue
+        m = outage_metrics(r.times, r.q, r.yd, r.events, variant.outages, variant.metrics.nu)
+        # the baseline's scores in the same windows: what the outage changed
+        nom = outage_metrics(
+            base.times, base.q, base.yd, base.events, variant.outages, variant.metrics.nu
+        )
+        team = team_summary(result_metrics(r))
+        row.update(
+            note='',
+            diverged_at=None,
+            result=r,
+            agents=[x.as_dict() for x in m],
+            nominal=[x.as_dict() for x in nom],
+            events=team['events'],
+            max_tau=team['max_tau'],
+            events_during=sum(x.events_during for x in m),
+            nominal_events_during=sum(x.events_during for x in nom),
+            peak_during=per_agent([x.peak_error_during for x in m], '.3f'),
+            peak_after=per_agent([x.peak_error_after for x in m], '.3f'),
+            recovery='/'.join(
+                'never' if x.recovery_time is None else f'{x.recovery_time:.3f}' for x in m
+            ),
+        )
+        if progress:
+            progress(row)
+        rows.append(row)
     return base, rows
 
 

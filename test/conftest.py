@@ -147,6 +147,24 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.xdist_group(root(shared[item][0])))
 
 
+@pytest.fixture(autouse=True)
+def _no_node_left():
+    """
+    Stop every node a test's teams still run when it ends (a failed test's, mostly).
+
+    A team left running (a realtime one at SCHED_FIFO, a 300 s horizon) would load the machine
+    for the tests after it. The teams of module fixtures are made before this and stay.
+    """
+    import launching
+
+    before = len(launching.CREATED)
+    yield
+    for team in launching.CREATED[before:]:
+        if any(p.poll() is None for p in team.procs.values()):
+            team.stop(grace=10.0)
+    del launching.CREATED[before:]
+
+
 def child_env(**extra) -> dict:
     """
     Environment for a subprocess.

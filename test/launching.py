@@ -26,9 +26,21 @@ from __future__ import annotations
 import time
 
 from multiagent_ptc.nodes.graph_probe import GraphProbe
-from multiagent_ptc.team import fresh_domain, Team
+from multiagent_ptc.team import fresh_domain, Team as _Team
 from multiagent_ptc.team.checks import assert_equals_simulation
 from multiagent_ptc.team.launcher import POLL
+
+#: every Team the tests made, in order (conftest stops what a test left running)
+CREATED: list = []
+
+
+class Team(_Team):
+    """The package's launcher, remembered so that a failed test leaves no node running."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        CREATED.append(self)
+
 
 __all__ = [
     'GraphProbe',

@@ -128,6 +128,24 @@ def test_a_sweep_on_the_cluster_equals_the_local_one_though_a_worker_is_killed(t
     assert len(_runs(local)) == 16
 
 
+def test_the_outage_study_on_the_cluster_equals_the_local_one(tmp_path):
+    study = ['outage-study', PAPER, '--set', 'simulation.horizon=2.0', '--start', '0.5']
+    study += ['--lengths', '0.1,0.3', '--links', 'all,1-2+1-3', '--out']
+    local = tmp_path / 'local'
+    res = cli_process(*study, local, '--jobs', '1')
+    assert res.returncode == 0, res.stderr
+    remote = tmp_path / 'remote'
+    with cluster(tmp_path) as (address, _):
+        res = cli_process(*study, remote, '--scheduler', address)
+    assert res.returncode == 0, res.stderr
+
+    def rows(out):
+        with open(os.path.join(out, 'outage_study.json'), encoding='utf-8') as f:
+            return json.load(f)['runs']
+
+    assert rows(remote) == rows(local) and len(rows(local)) == 4
+
+
 def test_a_scheduler_nobody_runs_is_one_line_and_exit_2(tmp_path):
     out = tmp_path / 'out'
     res = cli_process('sweep', PAPER, *SWEEP, '--scheduler', 'tcp://127.0.0.1:9', '--out', out)
@@ -135,3 +153,5 @@ def test_a_scheduler_nobody_runs_is_one_line_and_exit_2(tmp_path):
     assert res.returncode == 2, res.stdout + res.stderr
     assert len(lines) == 1 and '--scheduler' in lines[0] and 'Traceback' not in res.stderr
     assert not out.exists()  # nothing written
+    res = cli_process('outage-study', PAPER, '--scheduler', 'tcp://127.0.0.1:9', '--out', out)
+    assert res.returncode == 2 and '--scheduler' in res.stderr and not out.exists()

@@ -23,6 +23,7 @@ and ``from ... import`` at any depth), so an import added without its declaratio
 
 import ast
 import os
+import re
 import sys
 
 import pytest
@@ -57,6 +58,10 @@ KEYS = {
     'ament_pep257': 'ament_pep257',
     'ament_copyright': 'ament_copyright',
 }
+# imports of the package's optional extras (setup.py extras_require: module -> extra), which no
+# rosdep key installs: package.xml leaves them out, and the code that imports them says, when they
+# are missing, how to install them
+OPTIONAL = {'distributed': 'cluster'}
 RUNTIME_DIRS = ('multiagent_ptc',)
 TEST_DIRS = ('test',)
 
@@ -105,8 +110,18 @@ def _third_party(dirs) -> dict[str, str]:
     return {
         m: f
         for m, f in _imports(dirs).items()
-        if m not in sys.stdlib_module_names and m not in local and m != '__future__'
+        if m not in sys.stdlib_module_names
+        and m not in local
+        and m != '__future__'
+        and m not in OPTIONAL
     }
+
+
+def test_every_optional_import_is_an_extra_of_setup_py():
+    with open(os.path.join(REPO, 'setup.py'), encoding='utf-8') as f:
+        setup = f.read()
+    for module, extra in OPTIONAL.items():
+        assert re.search(rf"'{extra}': \[[^]]*'{module}\b", setup), (module, extra)
 
 
 @pytest.fixture(scope='module')

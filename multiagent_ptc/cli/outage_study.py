@@ -30,7 +30,15 @@ import time
 
 import numpy as np
 
-from .common import check_memory, EXIT_OK, load_scenario, out_folder, scenario_args, write_json
+from .common import (
+    check_memory,
+    EXIT_OK,
+    load_scenario,
+    out_folder,
+    POSITIVE_INT,
+    scenario_args,
+    write_json,
+)
 from ..core.errors import ConfigError
 
 STUDY_COLUMNS = [
@@ -71,6 +79,12 @@ def register(sub) -> None:
     )
     sp.add_argument(
         '--figure', help='the run shown in outage_error.png: START:LINKS:LENGTH (e.g. 3:all:0.5)'
+    )
+    sp.add_argument('--jobs', type=POSITIVE_INT, help='worker processes (default: all cores)')
+    sp.add_argument(
+        '--scheduler',
+        metavar='ADDRESS',
+        help='run the simulations on the Dask cluster of this scheduler (as sweep --scheduler)',
     )
     sp.add_argument(
         '--out', help='output folder for outage_study.json, outage_peak.png, outage_error.png'
@@ -130,6 +144,10 @@ def run(args) -> int:
         for length in lengths
     ]
     check_memory(variants[0], 1 + len(variants), f'the study ({1 + len(variants)} runs kept)')
+    if args.scheduler is not None:  # answers, or one line and exit 2 before any output
+        from ..cluster import cluster_threads
+
+        cluster_threads(args.scheduler)
     with out_folder(args.out) as out:
         return _run(args, scen, starts, link_sets, lengths, figure, out)
 
@@ -140,7 +158,8 @@ def _run(args, scen, starts, link_sets, lengths, figure, out) -> int:
     from ..outage_study import peak_figure, per_agent, study
 
     t0 = time.perf_counter()
-    base, rows = study(scen, starts, link_sets, lengths)
+    jobs = args.jobs or os.cpu_count() or 1
+    base, rows = study(scen, starts, link_sets, lengths, jobs=jobs, scheduler=args.scheduler)
     wall = time.perf_counter() - t0
     dt, nu = scen.simulation.dt, scen.metrics.nu
     print(
