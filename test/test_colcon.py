@@ -208,4 +208,10 @@ def test_colcon_test_runs_pytest(workspace):
         text=True,
         timeout=60,
     )
-    assert '4 tests, 0 errors, 0 failures' in result.stdout, result.stdout + result.stderr
+    # every test of the module ran there (its test functions: none is parametrized)
+    import ast
+
+    with open(os.path.join(REPO, 'test', 'test_package_xml.py'), encoding='utf-8') as f:
+        tree = ast.parse(f.read())
+    n = sum(isinstance(d, ast.FunctionDef) and d.name.startswith('test_') for d in tree.body)
+    assert f'{n} tests, 0 errors, 0 failures' in result.stdout, result.stdout + result.stderr

@@ -269,7 +269,7 @@ def round_trip(tmp_path_factory):
             BAG, '--rate', 1, '--wait-subscribers', 1, '--qos-profile-overrides-path', overrides
         ),
         domain,
-        timeout=120,
+        timeout=300,  # 10 s of bag, then up to ACK_TIMEOUT (120 s) for a recorder far behind
     )
     try:
         rec_out, rec_err = rec.communicate(timeout=60)

@@ -58,7 +58,8 @@ Subscribers: with ``wait_for_subscribers`` ({topic: n}; the CLI's ``--wait-subsc
 for every replayed bag topic) nothing is sent until each topic has its subscribers (else exit 1
 after ``startup_timeout``). With 0 (the default) sending starts at once, and the first messages
 may reach nobody while subscribers are still being discovered (up to ~3.5 s here). At the end the
-replayer waits (5 s at most) until reliable subscribers have acknowledged everything.
+replayer waits (``ACK_TIMEOUT``, 120 s, at most; SIGINT ends the wait) until reliable subscribers
+have acknowledged everything.
 
 Exit codes (:func:`~.common.run_process`): 0 done or SIGINT/SIGTERM (the counts so far are
 printed), 1 subscribers missing after ``startup_timeout``, 2 bad input (no or broken bag, unknown
@@ -91,9 +92,11 @@ from ..core.stamps import NS_PER_S
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 DEFAULT_CLOCK_PERIOD = 0.001  # seconds of bag time between generated /clock ticks
 # seconds, in total, for reliable subscribers to acknowledge the last messages: it ends as soon as
-# they have (a reader that is gone no longer counts); a slow reader on a loaded machine, or a lost
-# packet repaired only at the writer's next heartbeat (3 s by default), takes several seconds
-ACK_TIMEOUT = 30.0
+# they have (a reader that is gone no longer counts; SIGINT ends it too); a reader on a loaded
+# machine can be tens of seconds behind a replay at the recorded pace (a recorder beside realtime
+# nodes at SCHED_FIFO was 40 s behind here), and what it has not acknowledged when the replay
+# exits is lost
+ACK_TIMEOUT = 120.0
 _CLOCK_CDR = struct.Struct(
     '<4siI'
 )  # CDR little-endian header, builtin_interfaces/Time {int32 sec, uint32 nanosec}
@@ -460,20 +463,28 @@ class Replayer(ProcessNode):
             and pub.qos_profile.history == HistoryPolicy.KEEP_LAST
         }
 
-    def _wait_acked(self, topic: str) -> None:
-        """Wait until every reader of ``topic`` acknowledged it all (ACK_TIMEOUT at most)."""
+    def _acked(self, pub, deadline: float) -> bool:
+        """
+        Wait until every reader of ``pub`` acknowledged all it was sent; False at ``deadline``.
+
+        In slices, so that SIGINT/SIGTERM stops the wait (Stopped) within a tenth of a second.
+        """
         from rclpy.duration import Duration
 
-        pub = self.pubs[topic]
-        deadline = time.monotonic() + ACK_TIMEOUT
-        while not pub.wait_for_all_acked(Duration(seconds=0.05)):
+        while not pub.wait_for_all_acked(Duration(seconds=0.1)):
             if self.stop.event.is_set():
                 raise Stopped()
             if time.monotonic() > deadline:
-                raise NodeFailure(
-                    f'{topic}: not acknowledged by every reader within {ACK_TIMEOUT:g} s (as fast '
-                    'as possible, the replay waits for each reliable reader)'
-                )
+                return False
+        return True
+
+    def _wait_acked(self, topic: str) -> None:
+        """Wait until every reader of ``topic`` acknowledged it all (ACK_TIMEOUT at most)."""
+        if not self._acked(self.pubs[topic], time.monotonic() + ACK_TIMEOUT):
+            raise NodeFailure(
+                f'{topic}: not acknowledged by every reader within {ACK_TIMEOUT:g} s (as fast '
+                'as possible, the replay waits for each reliable reader)'
+            )
 
     def _sleep_until(self, target: float) -> None:
         """Sleep until ``target`` (monotonic seconds), checking the stop flag every 20 ms."""
@@ -578,11 +589,9 @@ class Replayer(ProcessNode):
         while True:
             if not self._pass() or not self.plan.loop:
                 break
-        from rclpy.duration import Duration
-
         deadline = time.monotonic() + ACK_TIMEOUT
         for pub in self.pubs.values():
-            if not pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic()))):
+            if not self._acked(pub, deadline):
                 self.node.get_logger().warning(
                     f'{pub.topic_name}: not acknowledged by every subscriber within '
                     f'{ACK_TIMEOUT:g} s of the end; its last messages may not have arrived'
