@@ -19,7 +19,8 @@
 # The launcher is the package's `team` command (multiagent_ptc/team/command.py); this script runs it
 # with the package's ROS 2 install if there is one, else with the venv ($VIRTUAL_ENV, else .venv).
 #
-# usage: scripts/launch_team.sh SCENARIO [--mode lockstep|realtime] [--name RUN] [--bags DIR]
+# usage: scripts/launch_team.sh SCENARIO [--set SECTION.KEY=VALUE ...]  (scenario values changed)
+#                               [--mode lockstep|realtime] [--name RUN] [--bags DIR]
 #                               [--no-record] [--window STEPS] [--timeout SECONDS] [--no-analyze]
 #                               [--out DIR]   (metrics.json and figures of the recorded run)
 #                               [--grace SECONDS]  (after a stop: SIGKILL what still runs, default 20)

@@ -79,6 +79,8 @@ def session_pids(sid: int) -> list[int]:
         (['--name', '..'], '--name: must be a file name'),
         (['--namespace', 'n' * 235], '--namespace: must be at most 210 characters'),
         (['--namespace', 'n' * 300], '--namespace: must be at most 210 characters'),
+        (['--set', 'simulation.dt=-1'], 'simulation.dt'),
+        (['--set', 'horizon=2'], '--set: must look like section.key=value'),
     ],
     ids=lambda v: ' '.join(v) if isinstance(v, list) else None,
 )
@@ -109,6 +111,25 @@ def test_a_bad_scenario_or_domain_fails_with_one_line_and_exit_2(tmp_path):
         res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
         lines = res.stderr.strip().splitlines()
         assert res.returncode == 2 and len(lines) == 1 and needle in lines[0], res.stderr
+
+
+@pytest.mark.slow
+def test_set_changes_the_scenario_of_every_node_and_of_the_bag(tmp_path):
+    """``team --set``: the run is the scenario so changed, and the bag holds that scenario."""
+    from multiagent_ptc.recorded_run import load_run
+    from multiagent_ptc.rerun import scenario_of_bag
+
+    cmd = launcher(PAPER, '--set', 'simulation.horizon=0.05', '--set', 'trigger.rule=norm')
+    cmd += ['--name', 'set', '--bags', tmp_path, '--no-analyze']
+    res = subprocess.run(
+        cmd, cwd=REPO, env=child_env(), capture_output=True, text=True, timeout=300
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    bag = str(tmp_path / 'set')
+    sc = scenario_of_bag(bag)
+    assert sc.simulation.horizon == 0.05 and sc.steps == 50 and sc.trigger.rule == 'norm'
+    run = load_run(bag)
+    assert run.q.shape[0] == 51 and not (run.q != run.q).any()  # every step, from every follower
 
 
 def test_host_blocks_are_consecutive_and_differ_by_at_most_one():

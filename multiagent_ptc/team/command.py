@@ -50,7 +50,15 @@ from .domain import (
     unready_shm_ports,
 )
 from .launcher import find_executables, host_blocks, own_pythonpath, Team
-from ..cli.common import COUNT, EXIT_INPUT, flag_value, Parser, POSITIVE, POSITIVE_INT
+from ..cli.common import (
+    COUNT,
+    EXIT_INPUT,
+    flag_value,
+    load_scenario,
+    Parser,
+    POSITIVE,
+    POSITIVE_INT,
+)
 from ..core.errors import ConfigError
 from ..core.modes import LOCKSTEP, RUN_MODES
 from ..core.timekeeping import EXIT_LATE
@@ -82,6 +90,15 @@ def build_parser() -> argparse.ArgumentParser:
         'scenario', help="scenario YAML file (a path, or a name under the package's config/)"
     )
     ap.add_argument('--mode', choices=RUN_MODES, default=LOCKSTEP)
+    ap.add_argument(
+        '--set',
+        action='append',
+        default=[],
+        metavar='SECTION.KEY=VALUE',
+        help='override one scenario value for this run (repeatable, validated like the file), '
+        'e.g. --set simulation.horizon=2; every node runs the scenario so changed, and the bag '
+        'holds it',
+    )
     ap.add_argument(
         '--name', help='run name: the bag is BAGS/NAME (default: <scenario>_<date>_<time>)'
     )
@@ -157,7 +174,6 @@ def _directory(option: str, path: str) -> str:
 
 def prepare(args) -> dict:
     """Everything checked and settled before any node starts (ConfigError otherwise)."""
-    from multiagent_ptc.core import scenario as scenario_mod
     from multiagent_ptc.nodes.common import resolve_scenario
 
     # a path, or a name under the installed share/multiagent_ptc/config (as the nodes take it)
@@ -170,7 +186,7 @@ def prepare(args) -> dict:
         # Fast DDS 2.x (Jazzy) reads the first, Fast DDS 3.x (Kilted on) the second
         env = {'FASTRTPS_DEFAULT_PROFILES_FILE': profile, 'FASTDDS_DEFAULT_PROFILES_FILE': profile}
     domain = resolve_domain()
-    sc = scenario_mod.load(scenario)
+    sc = load_scenario(scenario, args.set)
     from multiagent_ptc.nodes.common import check_namespace
 
     try:
@@ -193,6 +209,8 @@ def prepare(args) -> dict:
     if args.record and os.path.exists(bag):
         raise ConfigError('--name', f'{bag} exists already (choose another name)')
     out = _directory('--out', args.out) if args.out and args.record and args.analyze else None
+    if args.set:  # every node reads the scenario so changed (and the recorder puts it in the bag)
+        scenario = effective_scenario(sc, scenario)
     return {
         'scenario': scenario,
         'agents': sc.agents,
@@ -204,6 +222,33 @@ def prepare(args) -> dict:
         'profile': env.get('FASTRTPS_DEFAULT_PROFILES_FILE'),
         'namespace': namespace,
     }
+
+
+def effective_scenario(sc, path: str) -> str:
+    """
+    Write the scenario ``sc`` (a file's with --set overrides) to a temporary file; its path.
+
+    Its URDF path is made absolute when it was relative to the scenario's own folder. The file
+    lives until the process ends: every node reads it at start, a respawned follower too.
+    """
+    import atexit
+
+    import yaml
+
+    from multiagent_ptc.core.arm import PACKAGE_URDF_DIR
+
+    raw = dict(sc.raw)
+    urdf = (raw.get('arm') or {}).get('urdf')
+    if urdf and not os.path.isabs(urdf):
+        beside = os.path.join(os.path.dirname(path), urdf)
+        if os.path.isfile(beside) and not os.path.isfile(os.path.join(PACKAGE_URDF_DIR, urdf)):
+            raw['arm'] = {**raw['arm'], 'urdf': os.path.abspath(beside)}
+    folder = tempfile.mkdtemp(prefix='multiagent_ptc_scenario_')
+    atexit.register(shutil.rmtree, folder, True)
+    out = os.path.join(folder, os.path.basename(path))
+    with open(out, 'w', encoding='utf-8') as f:
+        yaml.safe_dump(raw, f, sort_keys=False)
+    return out
 
 
 def _say(text: str) -> None:
