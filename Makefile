@@ -31,7 +31,7 @@ $(VENV)/.installed: requirements.txt requirements-test.txt $(SOURCES)
 	$(PY) -m pip install -q --no-deps --force-reinstall .
 	@# compile the kernels into numba's cache once, for the installed package and for this source
 	@# tree (what the tests' node processes import): else every process of a first team compiles
-	@# them at the same moment (~4 s of CPU each)
+	@# them at the same moment
 	@tmp=$$(mktemp -d) && for path in '' $(CURDIR); do \
 	    (cd $$tmp && PYTHONPATH=$$path $(abspath $(PY)) -m multiagent_ptc.cli simulate \
 	        $(CURDIR)/config/paper.yaml --no-figures --set simulation.horizon=0.01 --out out \

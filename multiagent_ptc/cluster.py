@@ -58,6 +58,11 @@ def connect(address: str):
         ) from None
 
 
+def check_scheduler(scheduler: str) -> None:
+    """Raise ConfigError (one line, exit code 2) unless a scheduler answers at ``scheduler``."""
+    connect(scheduler).close()
+
+
 def cluster_threads(scheduler: str) -> int:
     """Return how many tasks the cluster at ``scheduler`` runs at once (its workers' threads)."""
     client = connect(scheduler)

@@ -27,9 +27,9 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 from conftest import child_env, cli_process, PAPER, REPO
+from launching import wait_until
 import pytest
 
 pytest.importorskip('distributed', reason='the cluster extra (pip install distributed)')
@@ -68,12 +68,18 @@ def cluster(tmp_path, workers: int = 2):
         )
     ]
     try:
-        deadline = time.monotonic() + 60
-        while not info.exists() or not info.read_text().strip():
-            assert procs[0].poll() is None, procs[0].communicate()[1][-2000:]
-            assert time.monotonic() < deadline, 'no scheduler file'
-            time.sleep(0.1)
-        address = json.loads(info.read_text())['address']
+
+        def written():  # where the scheduler listens, once its file is whole
+            try:
+                return json.loads(info.read_text())['address']
+            except (OSError, ValueError, KeyError):
+                return None
+
+        address = wait_until(
+            written,
+            60,
+            lambda: None if procs[0].poll() is None else procs[0].communicate()[1][-2000:],
+        )
         for _ in range(workers):
             procs.append(
                 _dask(

@@ -145,9 +145,9 @@ def run(args) -> int:
     ]
     check_memory(variants[0], 1 + len(variants), f'the study ({1 + len(variants)} runs kept)')
     if args.scheduler is not None:  # answers, or one line and exit 2 before any output
-        from ..cluster import cluster_threads
+        from ..cluster import check_scheduler
 
-        cluster_threads(args.scheduler)
+        check_scheduler(args.scheduler)
     with out_folder(args.out) as out:
         return _run(args, scen, starts, link_sets, lengths, figure, out)
 

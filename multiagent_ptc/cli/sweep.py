@@ -200,9 +200,9 @@ def run(args) -> int:
     total = len(T_rhos) * len(limits) * len(dts) * (args.runs + args.large)
     # every configuration checked by the loader, and its runs' memory, before anything runs
     if args.scheduler is not None:  # answers, or one line and exit 2 before any output
-        from ..cluster import cluster_threads
+        from ..cluster import check_scheduler
 
-        args.jobs = args.jobs or cluster_threads(args.scheduler)
+        check_scheduler(args.scheduler)
     jobs = min(total, args.jobs or os.cpu_count() or 1)
     for T in T_rhos:
         for lim in limits:

@@ -266,9 +266,13 @@ LIVELINESS_LEASE = 1.0
 
 #: Seconds a lockstep leader that waits only for the recorder hears no newer flushed step before
 #: it takes the recorder for gone, whether or not DDS has reported its liveliness lapsed: Fast DDS
-#: can report a killed peer's writers only when the participant's own lease (20 s) runs out, and a
-#: live recorder that the team waits for has data to flush and reports every flush period (0.1 s).
+#: can report a killed peer's writers only when the participant's own lease runs out, and a live
+#: recorder that the team waits for has data to flush and reports every ``flush_period``.
 RECORDER_SILENCE = 3 * LIVELINESS_LEASE
+
+#: The longest lockstep ``flush_period`` of the recorder: half :data:`RECORDER_SILENCE`, so that a
+#: live recorder always reports within it.
+LOCKSTEP_FLUSH_MAX = RECORDER_SILENCE / 2
 
 
 def liveliness_lapsed(info) -> bool:

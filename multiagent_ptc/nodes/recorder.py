@@ -30,7 +30,7 @@ In lockstep, after each flush it publishes on /recorder/progress the newest step
 every state and reference is flushed; the leader holds the team when p falls more than
 :meth:`~multiagent_ptc.core.runahead.RunAhead.recorder_lead` steps behind it, so a SIGKILL loses at
 most that much of the team's time, however slowly this process keeps up (docs/reliability.md);
-so ``flush_period`` is at most half the leader's ``RECORDER_SILENCE`` there.
+so ``flush_period`` is at most ``LOCKSTEP_FLUSH_MAX`` there (half the leader's silence bound).
 """
 
 from __future__ import annotations
@@ -47,12 +47,12 @@ from .common import (
     diagnostics_topic,
     LEADER_TOPIC,
     LIVELINESS_LEASE,
+    LOCKSTEP_FLUSH_MAX,
     message_class,
     NodeFailure,
     ProcessNode,
     qos_profile,
     RECORDER_PROGRESS_TOPIC,
-    RECORDER_SILENCE,
     resolve_scenario,
     set_stamp,
     stamp_of_cdr,
@@ -110,9 +110,9 @@ class Recorder(ProcessNode):
         )
         if self.mode not in RUN_MODES:
             raise ConfigError('mode', MODE_RULE, self.mode)
-        if self.mode == LOCKSTEP and self.flush_period > RECORDER_SILENCE / 2:
+        if self.mode == LOCKSTEP and self.flush_period > LOCKSTEP_FLUSH_MAX:
             # the leader takes a recorder that reports no flush for RECORDER_SILENCE s for gone
-            rule = f'must be <= {RECORDER_SILENCE / 2:g} s in lockstep'
+            rule = f'must be <= {LOCKSTEP_FLUSH_MAX:g} s in lockstep'
             raise ConfigError('flush_period', rule, self.flush_period)
         declare_scheduling(self, control_loop=False)  # realtime: the nodes' nice value
         if not bag:

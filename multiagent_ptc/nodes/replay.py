@@ -93,9 +93,8 @@ CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 DEFAULT_CLOCK_PERIOD = 0.001  # seconds of bag time between generated /clock ticks
 # seconds, in total, for reliable subscribers to acknowledge the last messages: it ends as soon as
 # they have (a reader that is gone no longer counts; SIGINT ends it too); a reader on a loaded
-# machine can be tens of seconds behind a replay at the recorded pace (a recorder beside realtime
-# nodes at SCHED_FIFO was 40 s behind here), and what it has not acknowledged when the replay
-# exits is lost
+# machine can be tens of seconds behind a replay at the recorded pace, and what it has not
+# acknowledged when the replay exits is lost
 ACK_TIMEOUT = 120.0
 _CLOCK_CDR = struct.Struct(
     '<4siI'
